@@ -1,0 +1,70 @@
+"""Shared fixtures: real Zenoh on loopback (random free ports, multicast off, no mocks)."""
+
+from __future__ import annotations
+
+import time
+import uuid
+from collections.abc import Callable, Iterator
+
+import pytest
+import zenoh
+
+from twin.bus import Bus, BusConfig, loopback_endpoint, start_router
+
+WaitUntil = Callable[..., bool]
+
+
+@pytest.fixture
+def twin_id() -> str:
+    """A twin id unique to the test, so tests never see each other's keys."""
+    return f"test-{uuid.uuid4().hex[:8]}"
+
+
+@pytest.fixture
+def router(twin_id: str) -> Iterator[tuple[Bus, str]]:
+    """An embedded router on a free loopback port: yields (router bus, its endpoint)."""
+    for attempt in range(3):
+        endpoint = loopback_endpoint()
+        try:
+            bus = start_router([endpoint], twin_id=twin_id)
+            break
+        except zenoh.ZError:  # the free port was taken between probing and binding
+            if attempt == 2:
+                raise
+    try:
+        yield bus, endpoint
+    finally:
+        bus.close()
+
+
+@pytest.fixture
+def client(router: tuple[Bus, str], twin_id: str) -> Iterator[Callable[[], Bus]]:
+    """Factory of client buses connected to ``router``; all are closed at teardown."""
+    _, endpoint = router
+    opened: list[Bus] = []
+
+    def make() -> Bus:
+        bus = Bus(BusConfig(twin_id=twin_id, mode="client", connect=[endpoint]))
+        opened.append(bus)
+        return bus
+
+    try:
+        yield make
+    finally:
+        for bus in reversed(opened):
+            bus.close()
+
+
+def _wait_until(cond: Callable[[], bool], timeout_s: float = 2.0, poll_s: float = 0.005) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() >= deadline:
+            return cond()
+        time.sleep(poll_s)
+    return True
+
+
+@pytest.fixture
+def wait_until() -> WaitUntil:
+    """``wait_until(cond, timeout_s=2.0, poll_s=0.005) -> bool``: poll ``cond`` until true."""
+    return _wait_until

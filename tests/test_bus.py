@@ -1,0 +1,293 @@
+"""twin.bus on real Zenoh: an embedded router, client sessions in this process and in fresh
+subprocesses, loopback only, multicast off."""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from conftest import WaitUntil
+from twin.bus import (
+    Bus,
+    BusConfig,
+    free_port,
+    key,
+    loopback_endpoint,
+    make_config,
+    suffix_of,
+)
+from twin.msgs import Ack, Header, Health, UavState, UsvState, Vector3, WindState
+
+ROOT = Path(__file__).resolve().parents[1]
+Router = tuple[Bus, str]
+Client = Callable[[], Bus]
+
+# A service-shaped child: token + publisher, loops until SIGTERM (StopFlag) or SIGKILL.
+# argv: endpoint, twin id, mode ("serve" | "raise").
+CHILD = """
+import sys
+from twin.bus import Bus, BusConfig, StopFlag
+from twin.msgs import Header, UavState
+
+endpoint, twin_id, mode = sys.argv[1:4]
+stop = StopFlag()
+# Deliberately no `with` / close(): the bus must close itself however the process ends.
+bus = Bus(BusConfig(twin_id=twin_id, connect=[endpoint]))
+bus.subscribe("**", lambda suffix, payload: None)
+bus.watch_liveliness("**", lambda suffix, alive: None)
+pub = bus.publisher("uav/state")
+bus.declare_token("svc/child")
+if mode == "raise":
+    raise RuntimeError("child failed on purpose")
+seq = 0
+while not stop.wait(0.02):
+    pub.put(UavState(header=Header(seq=seq, source="child"), thrust_n=12.5))
+    seq += 1
+"""
+
+
+@contextmanager
+def child_process(endpoint: str, twin_id: str, mode: str, tmp_path: Path) -> Iterator[
+    subprocess.Popen[bytes]
+]:
+    """Run CHILD in a fresh interpreter; kill it if the test leaves it running."""
+    err = (tmp_path / f"child-{mode}.err").open("wb")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD, endpoint, twin_id, mode], cwd=ROOT, stderr=err
+    )
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=5)
+        err.close()
+
+
+def liveliness_queue(bus: Bus, pattern: str) -> queue.SimpleQueue[tuple[str, bool]]:
+    events: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
+    bus.watch_liveliness(pattern, lambda suffix, alive: events.put((suffix, alive)))
+    return events
+
+
+# -- pure helpers ----------------------------------------------------------------------------
+
+
+def test_key_and_suffix_of() -> None:
+    assert key("t1", "usv/state") == "tethertwin/t1/usv/state"
+    assert key("t1", "health/*") == "tethertwin/t1/health/*"
+    assert suffix_of("t1", "tethertwin/t1/usv/state") == "usv/state"
+    for bad_id in ["", "a/b", "*", "a b", "x$"]:
+        with pytest.raises(ValueError):
+            key(bad_id, "usv/state")
+    for bad_suffix in ["", "/usv", "usv/", "usv//state"]:
+        with pytest.raises(ValueError):
+            key("t1", bad_suffix)
+    with pytest.raises(ValueError):
+        suffix_of("t1", "tethertwin/t2/usv/state")
+
+
+def test_free_port_is_bindable() -> None:
+    port = free_port()
+    assert 1024 <= port <= 65535
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port))
+
+
+def test_make_config() -> None:
+    ep = loopback_endpoint()
+    zc = make_config(BusConfig(mode="router", listen=[ep], lease_ms=1500))
+    assert json.loads(zc.get_json("mode")) == "router"
+    assert json.loads(zc.get_json("listen/endpoints")) == [ep]
+    assert json.loads(zc.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(zc.get_json("transport/link/tx/lease")) == 1500
+    assert json.loads(zc.get_json("transport/link/tx/keep_alive")) == 4
+    client = make_config(BusConfig(connect=[ep]))
+    assert json.loads(client.get_json("listen/endpoints")) == []
+    assert json.loads(client.get_json("scouting/gossip/enabled")) is False
+    with pytest.raises(ValueError, match="connect"):
+        make_config(BusConfig(mode="client"))
+    with pytest.raises(ValueError, match="listen"):
+        make_config(BusConfig(mode="router"))
+    with pytest.raises(ValueError, match="mode"):
+        make_config(BusConfig(mode="server", connect=[ep]))
+    with pytest.raises(NotImplementedError):
+        make_config(BusConfig(connect=[ep], tls_dir="/nowhere"))
+
+
+def test_client_without_router_fails_fast() -> None:
+    start = time.monotonic()
+    with pytest.raises(zenoh.ZError):
+        Bus(BusConfig(connect=[loopback_endpoint()]))
+    assert time.monotonic() - start < 2.0
+
+
+# -- in-process sessions through the router --------------------------------------------------
+
+
+def test_pubsub_roundtrip_protobuf(client: Client) -> None:
+    a, b = client(), client()
+    got: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    b.subscribe("usv/state", lambda suffix, payload: got.put((suffix, payload)))
+    pub = a.publisher("usv/state")
+    assert pub.key_expr == a.key("usv/state")
+    assert pub.wait_matched(2.0)
+    msg = UsvState(
+        header=Header(seq=7, tick=3, sim_time_s=0.3, source="test"),
+        winch_point=Vector3(x=1.0, y=-2.0, z=0.5),
+        heave_m=0.42,
+        hs_m=1.9,
+    )
+    pub.put(msg)
+    suffix, payload = got.get(timeout=2.0)
+    assert suffix == "usv/state"
+    assert UsvState.FromString(payload) == msg
+    # Bus.put with pre-serialised bytes takes the same path.
+    a.put("usv/state", msg.SerializeToString())
+    assert UsvState.FromString(got.get(timeout=2.0)[1]) == msg
+
+
+def test_put_checks_the_message_type(client: Client) -> None:
+    a = client()
+    with pytest.raises(TypeError, match=r"tethertwin\.v1\.UsvState"):
+        a.put("usv/state", WindState())
+    with pytest.raises(TypeError):
+        a.put("usv/state", "not bytes")  # type: ignore[arg-type]
+
+
+def test_wildcard_subscriptions_and_twin_isolation(
+    router: Router, client: Client, twin_id: str, wait_until: WaitUntil
+) -> None:
+    a, b = client(), client()
+    health: list[str] = []
+    everything: list[str] = []
+    b.subscribe("health/*", lambda suffix, payload: health.append(suffix))
+    b.subscribe("**", lambda suffix, payload: everything.append(suffix))
+    # Same router, another twin: must never reach our subscribers.
+    other = Bus(BusConfig(twin_id=f"{twin_id}-other", connect=[router[1]]))
+    try:
+        # Declarations travel asynchronously: probe until both subscribers are in place.
+        def both_see_probe() -> bool:
+            a.put("health/probe", Health())
+            return "health/probe" in health and "health/probe" in everything
+
+        assert wait_until(both_see_probe)
+        other.put("health/winch", Health(service="other"))
+        for suffix, msg in [
+            ("health/winch", Health(service="winch")),
+            ("health/uav", Health(service="uav")),
+            ("events", None),
+            ("ack/winch", Ack(tick=1, service="winch")),
+        ]:
+            a.put(suffix, msg if msg is not None else b"")
+        assert wait_until(lambda: "ack/winch" in everything)
+        time.sleep(0.05)  # nothing further must trickle in
+        probe = "health/probe"  # late probes may still arrive
+        assert [s for s in health if s != probe] == ["health/winch", "health/uav"]
+        assert [s for s in everything if s != probe] == [
+            "health/winch",
+            "health/uav",
+            "events",
+            "ack/winch",
+        ]
+    finally:
+        other.close()
+
+
+def test_liveliness_history_and_undeclare(client: Client, wait_until: WaitUntil) -> None:
+    a, b = client(), client()
+    token = a.declare_token("svc/early")
+    assert wait_until(lambda: b.alive("svc/*", timeout_s=0.2) == ["svc/early"])
+    events = liveliness_queue(b, "svc/*")
+    assert events.get(timeout=2.0) == ("svc/early", True)  # history: already alive
+    a.declare_token("svc/late")
+    assert events.get(timeout=2.0) == ("svc/late", True)
+    token.undeclare()
+    assert events.get(timeout=2.0) == ("svc/early", False)
+    a.close()  # a clean close withdraws the remaining token
+    assert events.get(timeout=2.0) == ("svc/late", False)
+    assert b.alive("svc/*", timeout_s=0.5) == []
+
+
+def test_block_loses_nothing_to_a_slow_subscriber(client: Client, wait_until: WaitUntil) -> None:
+    n = 20_000
+    a, b = client(), client()
+    seqs: list[int] = []
+
+    def slow(suffix: str, payload: bytes) -> None:
+        seqs.append(Ack.FromString(payload).header.seq)
+        if len(seqs) % 100 == 0:
+            time.sleep(0.001)  # lag behind the publisher on purpose
+
+    b.subscribe("ack/bench", slow)
+    pub = a.publisher("ack/bench")
+    assert pub.wait_matched(2.0)
+    for i in range(n):
+        pub.put(Ack(header=Header(seq=i, source="bench"), tick=i, service="bench"))
+    assert wait_until(lambda: len(seqs) >= n, timeout_s=15.0), f"got {len(seqs)} of {n}"
+    assert seqs == list(range(n))
+
+
+def test_close_is_idempotent(client: Client) -> None:
+    a = client()
+    a.close()
+    a.close()
+    assert a.closed
+    with pytest.raises(RuntimeError):
+        a.put("events", b"")
+
+
+# -- a service in a fresh process ------------------------------------------------------------
+
+
+def test_subprocess_roundtrip_and_sigkill_liveliness(
+    router: Router, client: Client, twin_id: str, tmp_path: Path
+) -> None:
+    watcher = client()
+    events = liveliness_queue(watcher, "svc/*")
+    states: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+    watcher.subscribe("uav/state", lambda suffix, payload: states.put(payload))
+    with child_process(router[1], twin_id, "serve", tmp_path) as proc:
+        assert events.get(timeout=10.0) == ("svc/child", True)
+        state = UavState.FromString(states.get(timeout=5.0))
+        assert state.header.source == "child"
+        assert state.thrust_n == 12.5
+        assert watcher.alive("svc/*") == ["svc/child"]
+
+        proc.send_signal(signal.SIGKILL)
+        start = time.monotonic()
+        assert events.get(timeout=2.0) == ("svc/child", False)
+        lost_after = time.monotonic() - start
+        assert lost_after < 2.0
+        assert proc.wait(timeout=5) == -signal.SIGKILL
+    assert watcher.alive("svc/*", timeout_s=0.5) == []
+
+
+@pytest.mark.parametrize(("mode", "rc"), [("sigterm", 0), ("raise", 1)])
+def test_subprocess_exits_cleanly_without_close(
+    router: Router, client: Client, twin_id: str, tmp_path: Path, mode: str, rc: int
+) -> None:
+    """A session left open with callbacks must not hang the interpreter at exit."""
+    events = liveliness_queue(client(), "svc/*")
+    child_mode = "raise" if mode == "raise" else "serve"
+    with child_process(router[1], twin_id, child_mode, tmp_path) as proc:
+        assert events.get(timeout=10.0) == ("svc/child", True)
+        if mode == "sigterm":
+            os.kill(proc.pid, signal.SIGTERM)
+        try:
+            assert proc.wait(timeout=5.0) == rc
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"child ({mode}) hung at exit")
+        assert events.get(timeout=2.0) == ("svc/child", False)

@@ -1,0 +1,95 @@
+"""The generated message code is current, the key table resolves, the descriptor set is whole."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+import twin.msgs as msgs
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _gen_msgs() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("gen_msgs", ROOT / "scripts" / "gen_msgs.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_generated_code_is_current(tmp_path: Path) -> None:
+    gen = _gen_msgs()
+    fresh = gen.generate(tmp_path)
+    names = sorted(p.name for p in fresh)
+    assert names == ["tethertwin_pb2.py", "tethertwin_pb2.pyi"]
+    for path in fresh:
+        committed = ROOT / "twin" / "msgs" / path.relative_to(tmp_path)
+        assert committed.read_bytes() == path.read_bytes(), (
+            f"{committed} is stale: run scripts/gen_msgs.py"
+        )
+    assert gen.stale_files() == []
+
+
+def test_every_proto_type_is_exported() -> None:
+    fd = msgs.tethertwin_pb2.DESCRIPTOR
+    for name in [*fd.message_types_by_name, *fd.enum_types_by_name]:
+        assert name in msgs.__all__
+        assert getattr(msgs, name) is getattr(msgs.tethertwin_pb2, name)
+
+
+EXAMPLES = {
+    "clock": msgs.Clock,
+    "ack/winch": msgs.Ack,
+    "ack/*": msgs.Ack,
+    "usv/state": msgs.UsvState,
+    "env/wind": msgs.WindState,
+    "winch/command": msgs.WinchCommand,
+    "winch/state": msgs.WinchState,
+    "tether/state": msgs.TetherState,
+    "uav/state": msgs.UavState,
+    "uav/setpoint": msgs.UavSetpoint,
+    "planner/reference": msgs.PlannerReference,
+    "health/planner": msgs.Health,
+    "health/*": msgs.Health,
+    "events": msgs.Event,
+}
+
+
+@pytest.mark.parametrize(("suffix", "cls"), EXAMPLES.items())
+def test_message_type_for(suffix: str, cls: type) -> None:
+    assert msgs.message_type_for(suffix) is cls
+
+
+def test_every_key_resolves() -> None:
+    assert set(EXAMPLES) >= set(msgs.KEYS)
+    for pattern, cls in msgs.KEYS.items():
+        assert msgs.message_type_for(pattern) is cls
+        assert msgs.message_type_for(pattern.replace("*", "someone")) is cls
+
+
+@pytest.mark.parametrize("suffix", ["", "ack", "ack/a/b", "health", "usv", "usv/state/x", "nope"])
+def test_unknown_keys_resolve_to_none(suffix: str) -> None:
+    assert msgs.message_type_for(suffix) is None
+
+
+def test_descriptor_set_is_self_contained() -> None:
+    fds = descriptor_pb2.FileDescriptorSet.FromString(msgs.file_descriptor_set())
+    assert [f.name for f in fds.file][-1] == "tethertwin.proto"
+    # What an MCAP reader does: build a fresh pool from the set alone, then decode.
+    pool = descriptor_pool.DescriptorPool()
+    for f in fds.file:
+        pool.Add(f)
+    for name in msgs.tethertwin_pb2.DESCRIPTOR.message_types_by_name:
+        assert pool.FindMessageTypeByName(f"tethertwin.v1.{name}") is not None
+    for cls in set(msgs.KEYS.values()):
+        dynamic = message_factory.GetMessageClass(
+            pool.FindMessageTypeByName(cls.DESCRIPTOR.full_name)
+        )
+        original = cls(header=msgs.Header(seq=3, tick=2, sim_time_s=0.2, source="t"))
+        decoded = dynamic.FromString(original.SerializeToString())
+        assert decoded.header.source == "t" and decoded.header.seq == 3

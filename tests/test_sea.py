@@ -1,0 +1,327 @@
+"""Tests of twin.physics.sea against independent truths (closed forms, numerical
+integration, ODE solutions, the WMO table), not against the model's own numbers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from twin.physics.sea import (
+    BoatDrift,
+    BoatHeave,
+    DriftParams,
+    SeaParams,
+    WaveField,
+    WindModel,
+    WindParams,
+    beaufort_mean_speed,
+    beaufort_range,
+    dryden_length_scales_m,
+    dryden_sigma_ratios,
+    jonswap,
+    jonswap_normalisation,
+    pierson_moskowitz,
+    power_law_speed,
+)
+
+KNOT = 0.514444  # m/s
+
+
+# ---------------------------------------------------------------- spectra
+
+
+@pytest.mark.parametrize(
+    ("hs", "tp", "gamma"),
+    [(1.25, 5.0, 3.3), (1.875, 8.0, 3.3), (2.5, 15.0, 1.0), (2.0, 10.0, 7.0), (1.5, 6.0, 2.0)],
+)
+def test_jonswap_m0_is_hs2_over_16(hs: float, tp: float, gamma: float) -> None:
+    w = np.linspace(1e-4, 40.0, 400_001)
+    m0 = np.trapezoid(jonswap(w, hs, tp, gamma), w)
+    assert m0 == pytest.approx(hs**2 / 16.0, rel=2e-5)
+
+
+def test_pierson_moskowitz_m0_and_equals_jonswap_gamma_1() -> None:
+    w = np.linspace(1e-4, 40.0, 400_001)
+    s = pierson_moskowitz(w, 2.0, 9.0)
+    assert np.trapezoid(s, w) == pytest.approx(4.0 / 16.0, rel=2e-5)
+    np.testing.assert_allclose(jonswap(w, 2.0, 9.0, 1.0), s, rtol=1e-9, atol=0.0)
+
+
+@pytest.mark.parametrize("gamma", [1.0, 3.3, 6.0])
+@pytest.mark.parametrize("tp", [5.0, 8.0, 15.0])
+def test_spectrum_peak_is_at_omega_p(tp: float, gamma: float) -> None:
+    wp = 2.0 * math.pi / tp
+    w = np.linspace(0.2 * wp, 3.0 * wp, 200_001)
+    s = jonswap(w, 2.0, tp, gamma)
+    assert w[np.argmax(s)] == pytest.approx(wp, abs=2 * (w[1] - w[0]))
+
+
+def test_jonswap_normalisation_close_to_the_usual_approximation() -> None:
+    # Goda / DNV: C ~ 1 - 0.287 ln(gamma), good to ~1-2 % for 1 <= gamma <= 7.
+    for gamma in (1.0, 2.0, 3.3, 5.0, 7.0):
+        assert jonswap_normalisation(gamma) == pytest.approx(1 - 0.287 * math.log(gamma), rel=0.02)
+
+
+def test_spectrum_is_zero_at_and_below_zero_frequency() -> None:
+    s = jonswap(np.array([-1.0, 0.0, 1e-9]), 2.0, 8.0)
+    assert np.all(s == 0.0)
+    assert np.all(np.isfinite(jonswap(np.logspace(-12, 3, 50), 2.0, 8.0)))
+
+
+# ---------------------------------------------------------------- wave field
+
+
+def test_heave_record_variance_is_hs2_over_16() -> None:
+    p = SeaParams(hs_m=2.0, tp_s=8.0)
+    t = np.arange(0.0, 3 * 3600.0, 0.25)  # 3 h: ~1350 peak periods
+    for seed in (1, 2):
+        eta = BoatHeave(WaveField(p, seed=seed)).heave(t)
+        assert abs(eta.mean()) < 0.01
+        assert eta.var() == pytest.approx(2.0**2 / 16.0, rel=0.03)
+        assert 4.0 * eta.std() == pytest.approx(2.0, rel=0.015)  # Hs = 4 sqrt(m0)
+
+
+def test_wave_field_is_deterministic_for_a_seed() -> None:
+    t = np.linspace(0.0, 600.0, 2001)
+    a = WaveField(seed=42).elevation(t, 3.0, -1.0)
+    b = WaveField(seed=42).elevation(t, 3.0, -1.0)
+    c = WaveField(seed=43).elevation(t, 3.0, -1.0)
+    np.testing.assert_array_equal(a, b)
+    assert np.max(np.abs(a - c)) > 0.1
+
+
+def test_elevation_rate_is_the_time_derivative() -> None:
+    wf = WaveField(seed=5)
+    t = np.linspace(10.0, 500.0, 97)
+    h = 1e-4
+    fd = (wf.elevation(t + h, 7.0, 2.0) - wf.elevation(t - h, 7.0, 2.0)) / (2 * h)
+    np.testing.assert_allclose(wf.elevation_rate(t, 7.0, 2.0), fd, atol=1e-6)
+    fd2 = (wf.elevation_rate(t + h) - wf.elevation_rate(t - h)) / (2 * h)
+    np.testing.assert_allclose(wf.elevation_accel(t), fd2, atol=1e-6)
+
+
+def test_deep_water_dispersion_and_heading() -> None:
+    heading = math.radians(30.0)
+    wf = WaveField(SeaParams(n_components=20, heading_rad=heading), seed=3)
+    t = np.linspace(0.0, 100.0, 51)
+    x, y = 25.0, -10.0
+    # Deep-water wavelength L = g T^2 / (2 pi), written independently of the model's k.
+    period = 2 * math.pi / wf.omega
+    k = 2 * math.pi / (9.81 * period**2 / (2 * math.pi))
+    d = x * math.cos(heading) + y * math.sin(heading)
+    expected = np.cos(np.outer(t, wf.omega) - k * d + wf.phase) @ wf.amplitude
+    np.testing.assert_allclose(wf.elevation(t, x, y), expected, atol=1e-9)
+
+
+def test_elevation_broadcasts_over_t_and_x() -> None:
+    wf = WaveField(seed=0)
+    t = np.linspace(0.0, 10.0, 5)
+    x = np.array([[0.0], [10.0], [20.0]])
+    out = wf.elevation(t, x)
+    assert out.shape == (3, 5)
+    np.testing.assert_allclose(out[1], wf.elevation(t, 10.0))
+    assert np.ndim(wf.elevation(1.0)) == 0
+
+
+def test_boat_heave_filter_matches_the_hull_ode() -> None:
+    p = SeaParams(heave_natural_period_s=2.0, heave_damping_ratio=0.4, n_components=60)
+    wf = WaveField(p, seed=9)
+    boat = BoatHeave(wf)
+    wn, z = 2 * math.pi / 2.0, 0.4
+
+    def rhs(t: float, s: np.ndarray) -> list[float]:
+        return [s[1], wn**2 * (float(wf.elevation(t)) - s[0]) - 2 * z * wn * s[1]]
+
+    sol = solve_ivp(rhs, (0.0, 80.0), [0.0, 0.0], rtol=1e-8, atol=1e-10, dense_output=True)
+    t = np.linspace(50.0, 80.0, 301)  # after the start-up transient (decays as e^-z wn t)
+    np.testing.assert_allclose(boat.heave(t), sol.sol(t)[0], atol=2e-4)
+    np.testing.assert_allclose(boat.heave_rate(t), sol.sol(t)[1], atol=5e-4)
+
+
+def test_boat_follows_surface_by_default() -> None:
+    wf = WaveField(seed=1)
+    t = np.linspace(0.0, 100.0, 11)
+    np.testing.assert_array_equal(BoatHeave(wf).heave(t), wf.elevation(t))
+
+
+# ---------------------------------------------------------------- drift
+
+
+def test_drift_stationary_std_and_bound() -> None:
+    p = DriftParams(amplitude_m=2.0, time_constant_s=20.0, max_offset_m=100.0)
+    d = BoatDrift(p, seed=11)
+    dt = 2.0
+    out = [d.step(dt) for _ in range(40_000)]  # 80000 s = 4000 time constants
+    pos = np.array([o[0] for o in out])[1000:]
+    vel = np.array([o[1] for o in out])[1000:]
+    np.testing.assert_allclose(pos.std(axis=0), 2.0, rtol=0.1)
+    # Second-order Gauss-Markov: var(v) = w0^2 var(x) analytically.
+    np.testing.assert_allclose(vel.std(axis=0), 2.0 / 20.0, rtol=0.1)
+    # Velocity is the derivative of position: their increments agree on average.
+    dx = np.diff(pos[:, 0])
+    assert np.corrcoef(dx, 0.5 * (vel[1:, 0] + vel[:-1, 0]) * dt)[0, 1] > 0.9
+
+
+def test_drift_is_bounded_and_deterministic() -> None:
+    p = DriftParams(amplitude_m=3.0, time_constant_s=5.0, max_offset_m=2.0)
+    a, b = BoatDrift(p, seed=1), BoatDrift(p, seed=1)
+    for _ in range(3000):
+        pa, va = a.step(0.5)
+        pb, vb = b.step(0.5)
+        assert np.all(np.abs(pa) <= 2.0)
+        np.testing.assert_array_equal(pa, pb)
+        np.testing.assert_array_equal(va, vb)
+
+
+# ---------------------------------------------------------------- wind
+
+
+def test_beaufort_table_values() -> None:
+    assert beaufort_mean_speed(4) == pytest.approx(6.7)
+    assert beaufort_mean_speed(5) == pytest.approx(9.35)
+    assert beaufort_mean_speed(0) == pytest.approx(0.1)
+    assert beaufort_mean_speed(8) == pytest.approx(18.95)
+    assert beaufort_mean_speed(12) == pytest.approx(32.7)
+    assert beaufort_range(6) == (10.8, 13.8)
+    # The mission's Beaufort 4-5 is 11-21 kn (WMO knots table), to the table's rounding.
+    assert beaufort_range(4)[0] / KNOT == pytest.approx(11.0, abs=0.5)
+    assert beaufort_range(5)[1] / KNOT == pytest.approx(21.0, abs=0.5)
+    mids = [beaufort_mean_speed(b) for b in range(13)]
+    assert all(np.diff(mids) > 0)
+
+
+@pytest.mark.parametrize("bad", [-1, 13, 4.5, True, "4"])
+def test_beaufort_rejects_bad_force(bad: object) -> None:
+    with pytest.raises(ValueError, match="b="):
+        beaufort_mean_speed(bad)  # type: ignore[arg-type]
+
+
+def test_power_law_shear() -> None:
+    assert power_law_speed(8.0, 50.0, 10.0, 0.12) == pytest.approx(8.0 * 5.0**0.12)
+    z = np.array([2.0, 5.0, 20.0, 50.0, 120.0])
+    u = power_law_speed(7.0, z, 10.0, 0.14)
+    slope = np.diff(np.log(u)) / np.diff(np.log(z))
+    np.testing.assert_allclose(slope, 0.14, rtol=1e-12)
+    assert power_law_speed(7.0, 0.0) == power_law_speed(7.0, 1.0)  # floor at 1 m
+    wm = WindModel(WindParams(beaufort=4, shear_exponent=0.1))
+    assert wm.mean_speed(50.0) == pytest.approx(6.7 * 5.0**0.1)
+
+
+def test_turbulence_std_is_intensity_times_mean() -> None:
+    height = 50.0
+    p = WindParams(beaufort=5, turbulence_intensity=0.12, gust_rate_per_s=0.0)
+    wm = WindModel(p, seed=3)
+    dt = 1.0
+    v = np.array([wm.step(dt, height)[0] for _ in range(30_000)])
+    u_mean = 9.35 * 5.0**0.12
+    assert v[:, 0].mean() == pytest.approx(u_mean, rel=0.02)
+    sigma_u = 0.12 * u_mean
+    assert v[:, 0].std() == pytest.approx(sigma_u, rel=0.08)
+    assert v[:, 1].std() == pytest.approx(sigma_u, rel=0.08)
+    # MIL-F-8785C: sigma_w / sigma_u = (0.177 + 0.000823 h_ft)^0.4.
+    h_ft = height / 0.3048
+    assert v[:, 2].std() == pytest.approx(sigma_u * (0.177 + 0.000823 * h_ft) ** 0.4, rel=0.08)
+    # First-order Dryden: autocorrelation e^-1 at a lag of L_u / U.
+    lu = h_ft / (0.177 + 0.000823 * h_ft) ** 1.2 * 0.3048
+    lag = round(lu / u_mean / dt)
+    x = v[:, 0] - v[:, 0].mean()
+    rho = np.dot(x[:-lag], x[lag:]) / np.dot(x, x)
+    assert rho == pytest.approx(math.exp(-lag * dt * u_mean / lu), abs=0.07)
+
+
+def test_dryden_scales_from_the_spec() -> None:
+    lu, lv, lw = dryden_length_scales_m(0.3048 * 500.0)  # 500 ft
+    assert lw == pytest.approx(0.3048 * 500.0)
+    assert lu == lv == pytest.approx(0.3048 * 500.0 / (0.177 + 0.000823 * 500.0) ** 1.2)
+    assert dryden_sigma_ratios(0.3048 * 500.0)[2] == pytest.approx(
+        (0.177 + 0.000823 * 500.0) ** 0.4
+    )
+
+
+def test_discrete_gusts_shape_rate_and_flag() -> None:
+    p = WindParams(
+        beaufort=4,
+        turbulence_intensity=0.0,
+        gust_rate_per_s=1.0 / 30.0,
+        gust_amplitude_mps=3.0,
+        gust_duration_s=8.0,
+    )
+    wm = WindModel(p, seed=8)
+    dt = 0.1
+    out = [wm.step(dt, 10.0) for _ in range(200_000)]  # 20000 s
+    excess = np.array([o[0][0] - o[1] for o in out])
+    active = np.array([o[2] for o in out])
+    assert np.all(excess[~active] == 0.0)
+    assert excess.max() == pytest.approx(3.0, abs=0.01)
+    assert excess.min() >= 0.0
+    # Renewal process: each 8 s gust is followed by an exponential 30 s gap.
+    assert active.mean() == pytest.approx(8.0 / 38.0, rel=0.1)
+    n_gusts = int(np.sum(active[1:] & ~active[:-1]))
+    assert n_gusts == pytest.approx(20_000 / 38.0, rel=0.1)
+    # A 1-cos gust: mean excess over active time is half the amplitude.
+    assert excess[active].mean() == pytest.approx(1.5, rel=0.02)
+
+
+def test_wind_determinism_and_independent_gust_stream() -> None:
+    calm = WindParams(gust_rate_per_s=0.0)
+    gusty = WindParams(gust_rate_per_s=0.1)
+    a, b, c = WindModel(calm, seed=4), WindModel(calm, seed=4), WindModel(gusty, seed=4)
+    for _ in range(500):
+        va, ua, _ = a.step(0.05, 40.0)
+        vb, _, _ = b.step(0.05, 40.0)
+        vc, uc, _ = c.step(0.05, 40.0)
+        np.testing.assert_array_equal(va, vb)
+        # Gusts act along the mean wind only, and do not disturb the turbulence draws.
+        assert va[1] == vc[1] and va[2] == vc[2]
+        assert ua == uc
+
+
+def test_wind_direction() -> None:
+    p = WindParams(direction_rad=math.pi / 2, turbulence_intensity=0.0, gust_rate_per_s=0.0)
+    v, u, gust = WindModel(p).step(0.1, 10.0)
+    np.testing.assert_allclose(v, [0.0, 9.35, 0.0], atol=1e-12)
+    assert u == pytest.approx(9.35)
+    assert not gust
+
+
+# ---------------------------------------------------------------- validation
+
+
+@pytest.mark.parametrize(
+    ("obj", "field"),
+    [
+        (SeaParams(hs_m=-1.0), "hs_m"),
+        (SeaParams(tp_s=0.0), "tp_s"),
+        (SeaParams(gamma=0.5), "gamma"),
+        (SeaParams(n_components=3), "n_components"),
+        (SeaParams(n_components=200.0), "n_components"),  # type: ignore[arg-type]
+        (SeaParams(heave_natural_period_s=-2.0), "heave_natural_period_s"),
+        (SeaParams(hs_m=float("nan")), "hs_m"),
+        (DriftParams(time_constant_s=0.0), "time_constant_s"),
+        (DriftParams(amplitude_m=-1.0), "amplitude_m"),
+        (WindParams(turbulence_intensity=0.9), "turbulence_intensity"),
+        (WindParams(beaufort=14), "beaufort"),
+        (WindParams(shear_exponent=-0.1), "shear_exponent"),
+        (WindParams(gust_duration_s=0.0), "gust_duration_s"),
+        (WindParams(mean_speed_10m_mps=-3.0), "mean_speed_10m_mps"),
+    ],
+)
+def test_bad_parameters_name_the_field(obj: object, field: str) -> None:
+    with pytest.raises(ValueError, match=rf"\.{field}="):
+        obj.validate()  # type: ignore[attr-defined]
+
+
+def test_models_validate_on_construction() -> None:
+    with pytest.raises(ValueError, match="hs_m"):
+        WaveField(SeaParams(hs_m=50.0))
+    with pytest.raises(ValueError, match="gust_rate_per_s"):
+        WindModel(WindParams(gust_rate_per_s=-1.0))
+    with pytest.raises(ValueError, match="max_offset_m"):
+        BoatDrift(DriftParams(max_offset_m=-1.0))
+    with pytest.raises(ValueError, match="dt"):
+        WindModel().step(0.0, 50.0)
+    with pytest.raises(ValueError, match="tp"):
+        jonswap(np.array([1.0]), 2.0, -8.0)

@@ -1,0 +1,551 @@
+"""Sea and wind disturbances: wave spectra, wave field / boat heave, boat drift, wind.
+
+Pure models: numpy in, numpy out, SI units, no I/O. Frame "world": z up, origin on the
+mean sea surface below the boat's mean position, x from the boat toward the UAV station.
+Every random model takes a seed (int or ``numpy.random.Generator``) and is deterministic
+given it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import numpy.typing as npt
+from scipy import integrate, linalg
+
+G = 9.81  # m/s^2, the project's g (ARCHITECTURE.md)
+KNOT_MPS = 1852.0 / 3600.0  # m/s per knot
+
+Seed = int | np.random.Generator
+
+
+def _rng(seed: Seed) -> np.random.Generator:
+    """A Generator from an int seed, or the Generator itself (shared, not copied)."""
+    if isinstance(seed, np.random.Generator):
+        return seed
+    return np.random.default_rng(seed)
+
+
+def _check(owner: str, name: str, value: float, lo: float, hi: float) -> None:
+    """Raise ValueError naming ``owner.name`` unless lo <= value <= hi (and finite)."""
+    v = float(value)
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{owner}.{name}={value!r} is outside the allowed range [{lo}, {hi}]")
+
+
+def _check_int(owner: str, name: str, value: int, lo: int, hi: int) -> None:
+    """Raise ValueError naming ``owner.name`` unless value is an int in [lo, hi]."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not lo <= value <= hi:
+        raise ValueError(f"{owner}.{name}={value!r} must be an integer in [{lo}, {hi}]")
+
+
+# --------------------------------------------------------------------------------------
+# Wave spectra (one-sided, S(omega) in m^2 s / rad, omega in rad/s)
+# --------------------------------------------------------------------------------------
+
+JONSWAP_SIGMA_LOW = 0.07  # peak width for omega <= omega_p
+JONSWAP_SIGMA_HIGH = 0.09  # peak width for omega > omega_p
+
+
+def _check_spectrum_args(hs: float, tp: float) -> None:
+    _check("spectrum", "hs", hs, 0.0, 30.0)
+    _check("spectrum", "tp", tp, 0.5, 40.0)
+
+
+def _pm_shape(nu: np.ndarray) -> np.ndarray:
+    """5 nu^-5 exp(-5/4 nu^-4), nu = omega/omega_p: the PM shape with unit integral."""
+    out = np.zeros_like(nu)
+    # Below nu = 1/20 the exponential is exactly 0.0 in float64; skipping it avoids inf*0.
+    m = nu > 0.05
+    x = 1.0 / nu[m]
+    out[m] = 5.0 * x**5 * np.exp(-1.25 * x**4)
+    return out
+
+
+def _peak_enhancement(nu: np.ndarray, gamma: float) -> np.ndarray:
+    sigma = np.where(nu <= 1.0, JONSWAP_SIGMA_LOW, JONSWAP_SIGMA_HIGH)
+    return gamma ** np.exp(-((nu - 1.0) ** 2) / (2.0 * sigma**2))
+
+
+def pierson_moskowitz(omega: npt.ArrayLike, hs: float, tp: float) -> np.ndarray:
+    """Pierson–Moskowitz (Bretschneider, ITTC two-parameter) spectrum, m^2 s/rad.
+
+    S(w) = 5/16 Hs^2 wp^4 w^-5 exp(-5/4 (wp/w)^4), wp = 2 pi / Tp. Its zeroth moment is
+    Hs^2/16 analytically and its peak is at wp. S = 0 for w <= 0.
+    """
+    _check_spectrum_args(hs, tp)
+    w = np.asarray(omega, dtype=float)
+    wp = 2.0 * math.pi / tp
+    nu = np.where(w > 0.0, w, 0.0) / wp
+    # S(w) dw = Hs^2/16 * shape(nu) dnu, so S(w) = Hs^2/16 * shape(nu) / wp.
+    return hs**2 / 16.0 * _pm_shape(nu) / wp
+
+
+@lru_cache(maxsize=64)
+def jonswap_normalisation(gamma: float) -> float:
+    """C(gamma) such that C * PM * gamma^r has zeroth moment exactly Hs^2/16.
+
+    Computed once per gamma by adaptive quadrature (scipy ``quad``, split at the peak where
+    sigma changes) of the nondimensional shape, so it is exact to ~1e-10, unlike the usual
+    approximation 1 - 0.287 ln(gamma) (about 1 % off at gamma = 3.3).
+    """
+    _check("jonswap", "gamma", gamma, 1.0, 20.0)
+
+    def f(nu: float) -> float:
+        a = np.array([nu])
+        return float((_pm_shape(a) * _peak_enhancement(a, gamma))[0])
+
+    lo, _ = integrate.quad(f, 0.05, 1.0, epsabs=1e-13, epsrel=1e-12, limit=200)
+    hi, _ = integrate.quad(f, 1.0, np.inf, epsabs=1e-13, epsrel=1e-12, limit=200)
+    return 1.0 / (lo + hi)
+
+
+def jonswap(omega: npt.ArrayLike, hs: float, tp: float, gamma: float = 3.3) -> np.ndarray:
+    """JONSWAP spectrum, m^2 s/rad: C(gamma) * PM(w) * gamma^exp(-(w-wp)^2 / (2 s^2 wp^2)).
+
+    sigma = 0.07 below the peak, 0.09 above. C(gamma) = ``jonswap_normalisation(gamma)``
+    makes m0 = Hs^2/16 exactly for the given Hs; gamma = 1 is Pierson–Moskowitz.
+    """
+    _check_spectrum_args(hs, tp)
+    w = np.asarray(omega, dtype=float)
+    wp = 2.0 * math.pi / tp
+    nu = np.where(w > 0.0, w, 0.0) / wp
+    shape = _pm_shape(nu) * _peak_enhancement(nu, gamma) * jonswap_normalisation(float(gamma))
+    return hs**2 / 16.0 * shape / wp
+
+
+# --------------------------------------------------------------------------------------
+# Wave field and boat heave
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SeaParams:
+    """Long-crested random sea. Defaults: Douglas sea state 4 (Hs 1.25–2.5 m).
+
+    hs_m, tp_s: significant wave height (m) and peak period (s); gamma: JONSWAP peak
+    enhancement (1 = Pierson–Moskowitz). Components are spread over
+    [omega_min_factor, omega_max_factor] * omega_p. heading_rad: direction the waves travel
+    toward, from +x toward +y. heave_natural_period_s: None = the boat follows the surface;
+    otherwise its heave is the surface through a 2nd-order low-pass (natural period, damping).
+    """
+
+    hs_m: float = 1.875
+    tp_s: float = 8.0
+    gamma: float = 3.3
+    n_components: int = 200
+    heading_rad: float = 0.0
+    omega_min_factor: float = 0.5
+    omega_max_factor: float = 5.0
+    heave_natural_period_s: float | None = None
+    heave_damping_ratio: float = 0.5
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first field outside its allowed range."""
+        o = "SeaParams"
+        _check(o, "hs_m", self.hs_m, 0.0, 20.0)
+        _check(o, "tp_s", self.tp_s, 1.0, 30.0)
+        _check(o, "gamma", self.gamma, 1.0, 10.0)
+        _check_int(o, "n_components", self.n_components, 10, 5000)
+        _check(o, "heading_rad", self.heading_rad, -2 * math.pi, 2 * math.pi)
+        _check(o, "omega_min_factor", self.omega_min_factor, 0.2, 0.9)
+        _check(o, "omega_max_factor", self.omega_max_factor, 2.0, 10.0)
+        if self.heave_natural_period_s is not None:
+            _check(o, "heave_natural_period_s", self.heave_natural_period_s, 0.1, 30.0)
+        _check(o, "heave_damping_ratio", self.heave_damping_ratio, 0.05, 2.0)
+
+
+class WaveField:
+    """Sea surface elevation as a sum of random-phase components of a JONSWAP spectrum.
+
+    eta(t, x, y) = sum_i a_i cos(w_i t - k_i (x cos h + y sin h) + phi_i), deep water
+    k_i = w_i^2 / g. One frequency per equal-width bin, drawn uniformly inside its bin so
+    the record does not repeat with period 2 pi / dw. a_i = sqrt(2 S(w_i) dw), then all a_i
+    are scaled so sum a_i^2 / 2 = Hs^2/16 exactly: the cut tails (~0.2 %) and the
+    quadrature error would otherwise bias the generated Hs.
+    """
+
+    _CHUNK = 4096  # rows per evaluation chunk: bounds the (rows x components) temporary
+
+    def __init__(self, params: SeaParams | None = None, seed: Seed = 0) -> None:
+        self.params = params or SeaParams()
+        self.params.validate()
+        p = self.params
+        rng = _rng(seed)
+        wp = 2.0 * math.pi / p.tp_s
+        edges = np.linspace(p.omega_min_factor * wp, p.omega_max_factor * wp, p.n_components + 1)
+        dw = np.diff(edges)
+        self.omega = edges[:-1] + rng.uniform(0.0, 1.0, p.n_components) * dw  # rad/s
+        s = jonswap(self.omega, p.hs_m, p.tp_s, p.gamma)
+        amp = np.sqrt(2.0 * s * dw)
+        target_var = p.hs_m**2 / 16.0
+        var = 0.5 * float(np.sum(amp**2))
+        self.amplitude = amp * math.sqrt(target_var / var) if var > 0 else amp  # m
+        self.phase = rng.uniform(0.0, 2.0 * math.pi, p.n_components)  # rad
+        self.wavenumber = self.omega**2 / G  # rad/m, deep water
+        self._cos_h = math.cos(p.heading_rad)
+        self._sin_h = math.sin(p.heading_rad)
+
+    @property
+    def variance(self) -> float:
+        """Variance of the generated elevation (m^2); equals Hs^2/16 by construction."""
+        return 0.5 * float(np.sum(self.amplitude**2))
+
+    def _sum(
+        self,
+        t: npt.ArrayLike,
+        x: npt.ArrayLike,
+        y: npt.ArrayLike,
+        amp: np.ndarray,
+        phase: np.ndarray,
+        derivative: int,
+    ) -> np.ndarray:
+        """sum_i amp_i * d^n/dt^n cos(w_i t - k_i d + phase_i), broadcast over t, x, y."""
+        tb, xb, yb = np.broadcast_arrays(
+            np.asarray(t, dtype=float), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        )
+        shape = tb.shape
+        tf, df = tb.ravel(), (xb * self._cos_h + yb * self._sin_h).ravel()
+        # d/dt cos(wt + c) = -w sin(wt + c); d2/dt2 = -w^2 cos(wt + c).
+        if derivative == 0:
+            coef, fn = amp, np.cos
+        elif derivative == 1:
+            coef, fn = -amp * self.omega, np.sin
+        else:
+            coef, fn = -amp * self.omega**2, np.cos
+        out = np.empty(tf.size)
+        for i in range(0, tf.size, self._CHUNK):
+            arg = (
+                np.outer(tf[i : i + self._CHUNK], self.omega)
+                - np.outer(df[i : i + self._CHUNK], self.wavenumber)
+                + phase
+            )
+            out[i : i + self._CHUNK] = fn(arg) @ coef
+        return out.reshape(shape)
+
+    def elevation(
+        self, t: npt.ArrayLike, x: npt.ArrayLike = 0.0, y: npt.ArrayLike = 0.0
+    ) -> np.ndarray:
+        """Surface elevation eta (m, world z) at times t (s) and points (x, y) (m)."""
+        return self._sum(t, x, y, self.amplitude, self.phase, 0)
+
+    def elevation_rate(
+        self, t: npt.ArrayLike, x: npt.ArrayLike = 0.0, y: npt.ArrayLike = 0.0
+    ) -> np.ndarray:
+        """d eta / dt (m/s) at times t (s) and points (x, y) (m)."""
+        return self._sum(t, x, y, self.amplitude, self.phase, 1)
+
+    def elevation_accel(
+        self, t: npt.ArrayLike, x: npt.ArrayLike = 0.0, y: npt.ArrayLike = 0.0
+    ) -> np.ndarray:
+        """d^2 eta / dt^2 (m/s^2) at times t (s) and points (x, y) (m)."""
+        return self._sum(t, x, y, self.amplitude, self.phase, 2)
+
+
+class BoatHeave:
+    """Heave (world z, m) of a small boat in a ``WaveField``.
+
+    With ``heave_natural_period_s=None`` the boat follows the surface (a few-metre USV has
+    a heave natural period of ~1–2 s, well below the 5–15 s waves). Otherwise each component
+    passes through H(w) = wn^2 / (wn^2 - w^2 + 2j zeta wn w): the steady-state response of a
+    mass-spring-damper hull, applied in the frequency domain so it stays exact and
+    vectorised (no start-up transient).
+    """
+
+    def __init__(self, waves: WaveField) -> None:
+        self.waves = waves
+        p = waves.params
+        if p.heave_natural_period_s is None:
+            self.amplitude, self.phase = waves.amplitude, waves.phase
+        else:
+            wn = 2.0 * math.pi / p.heave_natural_period_s
+            w = waves.omega
+            h = wn**2 / (wn**2 - w**2 + 2j * p.heave_damping_ratio * wn * w)
+            self.amplitude = waves.amplitude * np.abs(h)
+            self.phase = waves.phase + np.angle(h)
+
+    def heave(self, t: npt.ArrayLike, x: npt.ArrayLike = 0.0, y: npt.ArrayLike = 0.0) -> np.ndarray:
+        """Boat heave z (m) at times t (s), boat at (x, y) (m)."""
+        return self.waves._sum(t, x, y, self.amplitude, self.phase, 0)
+
+    def heave_rate(
+        self, t: npt.ArrayLike, x: npt.ArrayLike = 0.0, y: npt.ArrayLike = 0.0
+    ) -> np.ndarray:
+        """Boat heave rate dz/dt (m/s) at times t (s), boat at (x, y) (m)."""
+        return self.waves._sum(t, x, y, self.amplitude, self.phase, 1)
+
+
+# --------------------------------------------------------------------------------------
+# Slow horizontal drift of the boat
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DriftParams:
+    """Station-keeping drift of the boat about its mean position, per horizontal axis.
+
+    amplitude_m: stationary standard deviation of x and of y; time_constant_s: 1/omega_0 of
+    the process; damping_ratio: its zeta; max_offset_m: hard bound on |x| and |y|.
+    """
+
+    amplitude_m: float = 2.0
+    time_constant_s: float = 60.0
+    damping_ratio: float = 1.0
+    max_offset_m: float = 6.0
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first field outside its allowed range."""
+        o = "DriftParams"
+        _check(o, "amplitude_m", self.amplitude_m, 0.0, 100.0)
+        _check(o, "time_constant_s", self.time_constant_s, 1.0, 1.0e5)
+        _check(o, "damping_ratio", self.damping_ratio, 0.1, 5.0)
+        _check(o, "max_offset_m", self.max_offset_m, 0.0, 1000.0)
+
+
+class BoatDrift:
+    """Bounded second-order Gauss–Markov drift of the boat in x and y (world, m).
+
+    Each axis: dx = v dt, dv = -(w0^2 x + 2 zeta w0 v) dt + sqrt(q) dW, with q set so the
+    stationary std of x is ``amplitude_m``. Second order rather than a first-order OU
+    process because the winch point needs a finite, smooth velocity; an OU position has
+    none (its finite differences grow as 1/sqrt(dt)). Discretised exactly for any dt (Van
+    Loan), then clipped to +-max_offset_m (the outward velocity is zeroed at the bound).
+    Starts at rest at the origin.
+    """
+
+    def __init__(self, params: DriftParams | None = None, seed: Seed = 0) -> None:
+        self.params = params or DriftParams()
+        self.params.validate()
+        self._rng = _rng(seed)
+        self.position = np.zeros(2)  # m, world x, y
+        self.velocity = np.zeros(2)  # m/s
+        self._dt_cached: float | None = None
+        self._f = np.eye(2)
+        self._l = np.zeros((2, 2))
+
+    def _discretise(self, dt: float) -> None:
+        p = self.params
+        w0 = 1.0 / p.time_constant_s
+        z = p.damping_ratio
+        a = np.array([[0.0, 1.0], [-(w0**2), -2.0 * z * w0]])
+        q = 4.0 * z * w0**3 * p.amplitude_m**2
+        qc = np.array([[0.0, 0.0], [0.0, q]])
+        # Van Loan: expm([[-A, Qc], [0, A^T]] dt) = [[., F^-1 Qd], [0, F^T]].
+        m = linalg.expm(np.block([[-a, qc], [np.zeros((2, 2)), a.T]]) * dt)
+        f = m[2:, 2:].T
+        qd = f @ m[:2, 2:]
+        qd = 0.5 * (qd + qd.T)
+        lam, vec = np.linalg.eigh(qd)
+        self._f = f
+        self._l = vec * np.sqrt(np.clip(lam, 0.0, None))
+        self._dt_cached = dt
+
+    def step(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance dt (s); return (position (2,) m, velocity (2,) m/s), world x, y."""
+        _check("BoatDrift.step", "dt", dt, 1e-6, 3600.0)
+        if dt != self._dt_cached:
+            self._discretise(dt)
+        state = np.stack([self.position, self.velocity], axis=1)  # (axis, [x, v])
+        state = state @ self._f.T + self._rng.standard_normal((2, 2)) @ self._l.T
+        pos, vel = state[:, 0], state[:, 1]
+        bound = self.params.max_offset_m
+        hit = np.abs(pos) > bound
+        vel = np.where(hit & (pos * vel > 0.0), 0.0, vel)
+        self.position = np.clip(pos, -bound, bound)
+        self.velocity = vel
+        return self.position.copy(), self.velocity.copy()
+
+
+# --------------------------------------------------------------------------------------
+# Wind
+# --------------------------------------------------------------------------------------
+
+# WMO Beaufort scale, mean wind speed at 10 m (m/s), (low, high) of each force.
+BEAUFORT_RANGES_MPS: tuple[tuple[float, float], ...] = (
+    (0.0, 0.2),
+    (0.3, 1.5),
+    (1.6, 3.3),
+    (3.4, 5.4),
+    (5.5, 7.9),
+    (8.0, 10.7),
+    (10.8, 13.8),
+    (13.9, 17.1),
+    (17.2, 20.7),
+    (20.8, 24.4),
+    (24.5, 28.4),
+    (28.5, 32.6),
+    (32.7, math.inf),
+)
+
+
+def beaufort_range(b: int) -> tuple[float, float]:
+    """(low, high) mean speed at 10 m (m/s) of Beaufort force b (0..12; 12 has high=inf)."""
+    _check_int("beaufort_range", "b", b, 0, 12)
+    return BEAUFORT_RANGES_MPS[int(b)]
+
+
+def beaufort_mean_speed(b: int) -> float:
+    """Mid-range mean wind speed at 10 m (m/s) of Beaufort force b (WMO table).
+
+    Force 12 has no upper bound: its lower bound 32.7 m/s is returned.
+    """
+    lo, hi = beaufort_range(b)
+    return lo if math.isinf(hi) else 0.5 * (lo + hi)
+
+
+def power_law_speed(
+    u_ref: float,
+    height_m: npt.ArrayLike,
+    reference_height_m: float = 10.0,
+    exponent: float = 0.12,
+    min_height_m: float = 1.0,
+) -> np.ndarray:
+    """Mean speed (m/s) at height_m from u_ref at reference_height_m: U = U_ref (z/z_ref)^a.
+
+    Heights below min_height_m use min_height_m: the law is singular at the surface and
+    nothing we model flies lower. a ~ 0.12 over open sea with waves (DNV-RP-C205).
+    """
+    z = np.maximum(np.asarray(height_m, dtype=float), min_height_m)
+    return u_ref * (z / reference_height_m) ** exponent
+
+
+def dryden_length_scales_m(height_m: float) -> tuple[float, float, float]:
+    """MIL-F-8785C low-altitude Dryden length scales (L_u, L_v, L_w) in m at height_m.
+
+    L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2 with h in feet, h clamped to the
+    spec's 10–1000 ft.
+    """
+    h_ft = min(max(height_m / 0.3048, 10.0), 1000.0)
+    lu_ft = h_ft / (0.177 + 0.000823 * h_ft) ** 1.2
+    return lu_ft * 0.3048, lu_ft * 0.3048, h_ft * 0.3048
+
+
+def dryden_sigma_ratios(height_m: float) -> tuple[float, float, float]:
+    """MIL-F-8785C low altitude (sigma_u, sigma_v, sigma_w) / sigma_u at height_m."""
+    h_ft = min(max(height_m / 0.3048, 10.0), 1000.0)
+    return 1.0, 1.0, (0.177 + 0.000823 * h_ft) ** 0.4
+
+
+@dataclass(frozen=True)
+class WindParams:
+    """Wind at the UAV. Defaults: Beaufort 5 (upper end of the mission's 4–5).
+
+    mean_speed_10m_mps: None = ``beaufort_mean_speed(beaufort)``. direction_rad: direction
+    the wind blows toward, from +x toward +y (0: from the boat toward the UAV).
+    turbulence_intensity: sigma_u / U(z). Gusts: 1-cos pulses of gust_amplitude_mps and
+    gust_duration_s along the mean wind, starting at Poisson times (gust_rate_per_s) after
+    the previous gust has ended.
+    """
+
+    beaufort: int = 5
+    mean_speed_10m_mps: float | None = None
+    reference_height_m: float = 10.0
+    shear_exponent: float = 0.12
+    direction_rad: float = 0.0
+    turbulence_intensity: float = 0.10
+    gust_rate_per_s: float = 1.0 / 120.0
+    gust_amplitude_mps: float = 3.0
+    gust_duration_s: float = 8.0
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first field outside its allowed range."""
+        o = "WindParams"
+        _check_int(o, "beaufort", self.beaufort, 0, 12)
+        if self.mean_speed_10m_mps is not None:
+            _check(o, "mean_speed_10m_mps", self.mean_speed_10m_mps, 0.0, 60.0)
+        _check(o, "reference_height_m", self.reference_height_m, 1.0, 200.0)
+        _check(o, "shear_exponent", self.shear_exponent, 0.0, 0.5)
+        _check(o, "direction_rad", self.direction_rad, -2 * math.pi, 2 * math.pi)
+        _check(o, "turbulence_intensity", self.turbulence_intensity, 0.0, 0.5)
+        _check(o, "gust_rate_per_s", self.gust_rate_per_s, 0.0, 1.0)
+        _check(o, "gust_amplitude_mps", self.gust_amplitude_mps, 0.0, 30.0)
+        _check(o, "gust_duration_s", self.gust_duration_s, 0.5, 120.0)
+
+    @property
+    def speed_10m_mps(self) -> float:
+        """Mean wind speed at the reference height (m/s)."""
+        if self.mean_speed_10m_mps is not None:
+            return float(self.mean_speed_10m_mps)
+        return beaufort_mean_speed(self.beaufort)
+
+
+class WindModel:
+    """Wind velocity (world, m/s) at the UAV: sheared mean + Dryden turbulence + gusts.
+
+    Turbulence: each component (u along the mean wind, v lateral, w vertical) is the
+    first-order Dryden form, a Gauss–Markov process with time constant L_i(h)/U(h) and std
+    sigma_i = ratio_i * I * U(h) (MIL-F-8785C low-altitude scales and ratios). The lateral
+    and vertical components use the first-order form too (the spec's are second order):
+    same variance and integral scale, simpler. Stepped exactly for any dt on unit-variance
+    states, so a change of height rescales the std at once.
+    """
+
+    _MIN_SPEED_FOR_TAU = 0.5  # m/s: keeps L/U finite in calm air (sigma -> 0 there anyway)
+
+    def __init__(self, params: WindParams | None = None, seed: Seed = 0) -> None:
+        self.params = params or WindParams()
+        self.params.validate()
+        p = self.params
+        # Separate streams: enabling gusts must not change the turbulence realisation.
+        ss = np.random.SeedSequence(seed) if not isinstance(seed, np.random.Generator) else None
+        if ss is None:
+            self._rng_turb = self._rng_gust = _rng(seed)
+        else:
+            a, b = ss.spawn(2)
+            self._rng_turb, self._rng_gust = np.random.default_rng(a), np.random.default_rng(b)
+        self.time_s = 0.0
+        self._n = self._rng_turb.standard_normal(3)  # stationary start, unit variance
+        c, s = math.cos(p.direction_rad), math.sin(p.direction_rad)
+        self._e_u = np.array([c, s, 0.0])
+        self._e_v = np.array([-s, c, 0.0])
+        self._e_w = np.array([0.0, 0.0, 1.0])
+        self._gust_start = self._next_gust_start(0.0)
+
+    def _next_gust_start(self, after_s: float) -> float:
+        rate = self.params.gust_rate_per_s
+        if rate <= 0.0 or self.params.gust_amplitude_mps <= 0.0:
+            return math.inf
+        return after_s + float(self._rng_gust.exponential(1.0 / rate))
+
+    def mean_speed(self, height_m: float) -> float:
+        """Mean (sheared) wind speed at height_m (m/s)."""
+        p = self.params
+        return float(
+            power_law_speed(p.speed_10m_mps, height_m, p.reference_height_m, p.shear_exponent)
+        )
+
+    def _gust(self, t: float) -> tuple[float, bool]:
+        p = self.params
+        # Past gusts are finished: draw the next start after each one ends.
+        while t > self._gust_start + p.gust_duration_s:
+            self._gust_start = self._next_gust_start(self._gust_start + p.gust_duration_s)
+        if t < self._gust_start:
+            return 0.0, False
+        phase = (t - self._gust_start) / p.gust_duration_s
+        return 0.5 * p.gust_amplitude_mps * (1.0 - math.cos(2.0 * math.pi * phase)), True
+
+    def step(self, dt: float, height_m: float) -> tuple[np.ndarray, float, bool]:
+        """Advance dt (s); return (wind velocity (3,) m/s world, mean speed m/s, gust active).
+
+        The velocity is at the new time and at height_m (m above the mean sea surface).
+        """
+        _check("WindModel.step", "dt", dt, 1e-6, 3600.0)
+        _check("WindModel.step", "height_m", height_m, -100.0, 1000.0)
+        p = self.params
+        self.time_s += dt
+        u_mean = self.mean_speed(height_m)
+        lengths = dryden_length_scales_m(height_m)
+        ratios = dryden_sigma_ratios(height_m)
+        v_tau = max(u_mean, self._MIN_SPEED_FOR_TAU)
+        z = self._rng_turb.standard_normal(3)
+        turb = [0.0, 0.0, 0.0]
+        for i in range(3):
+            phi = math.exp(-dt * v_tau / lengths[i])
+            self._n[i] = phi * self._n[i] + math.sqrt(1.0 - phi * phi) * z[i]
+            turb[i] = ratios[i] * p.turbulence_intensity * u_mean * self._n[i]
+        gust, active = self._gust(self.time_s)
+        vel = (u_mean + turb[0] + gust) * self._e_u + turb[1] * self._e_v + turb[2] * self._e_w
+        return vel, u_mean, active

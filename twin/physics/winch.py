@@ -1,0 +1,223 @@
+"""Tether winch: drum + motor dynamics under a cascaded length/speed controller.
+
+Pure model, SI units. Sign convention: paid-out length L (m) grows when line leaves the
+drum; line speed v = dL/dt = r * omega (m/s) and motor torque tau (N m, at the drum, gear
+ratio folded in) are positive in the pay-out direction. Tether tension T >= 0 (N) pulls line
+off the drum, i.e. acts as a pay-out torque T * r.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from enum import StrEnum
+
+
+def _check(owner: str, name: str, value: float, lo: float, hi: float) -> None:
+    """Raise ValueError naming ``owner.name`` unless lo <= value <= hi (and finite)."""
+    v = float(value)
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{owner}.{name}={value!r} is outside the allowed range [{lo}, {hi}]")
+
+
+class WinchMode(StrEnum):
+    """track: follow length_ref_m + rate_ff_mps; hold: keep the length present on entry;
+    reel_in: haul in at the speed limit down to min_length_m."""
+
+    TRACK = "track"
+    HOLD = "hold"
+    REEL_IN = "reel_in"
+
+
+@dataclass(frozen=True)
+class WinchParams:
+    """Winch parameters. Defaults: a fast winch for a ~50 m, 0.042 kg/m tether that can
+    follow sea-state-4 heave (needs >= ~1.5 m/s line speed and ~2 m/s^2).
+
+    Torque, inertia and friction are referred to the drum (gearbox folded in). inertia
+    includes the reflected rotor and the wound tether (~2 kg at r = 0.05 m -> 5e-3 kg m^2).
+    Position loop: v_ref = rate_ff + min(pos_gain * e, sqrt(2 * 0.5 * max_accel * |e|)) so
+    the approach decelerates within half the acceleration limit. Speed loop: PI on the
+    speed error producing an acceleration, turned into torque through the drum model
+    (inertia, measured tension, friction). efficiency: drive/gear efficiency applied to
+    mechanical power (divided when motoring, multiplied when regenerating);
+    copper_loss_w_per_nm2: I^2 R loss as k * tau^2 (holding a load costs power).
+    Friction: viscous + Coulomb smoothed by tanh(omega / 0.5 rad/s).
+    """
+
+    drum_radius_m: float = 0.05
+    inertia_kgm2: float = 0.012
+    max_torque_nm: float = 8.0
+    max_speed_mps: float = 2.0
+    max_accel_mps2: float = 4.0
+    pos_gain_per_s: float = 4.0
+    speed_kp_per_s: float = 40.0
+    speed_ki_per_s2: float = 100.0
+    efficiency: float = 0.85
+    copper_loss_w_per_nm2: float = 2.0
+    viscous_friction_nms: float = 0.002
+    coulomb_friction_nm: float = 0.05
+    min_length_m: float = 0.5
+    capacity_m: float = 80.0
+    max_substep_s: float = 0.002
+
+    @classmethod
+    def slow(cls) -> WinchParams:
+        """A slow winch (0.3 m/s, 0.5 m/s^2, 3 N m): too slow to follow sea-state-4 heave
+        (a 1.25 m, 0.1 Hz heave already needs 0.79 m/s)."""
+        return replace(cls(), max_speed_mps=0.3, max_accel_mps2=0.5, max_torque_nm=3.0)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first field outside its allowed range."""
+        o = "WinchParams"
+        _check(o, "drum_radius_m", self.drum_radius_m, 0.005, 1.0)
+        _check(o, "inertia_kgm2", self.inertia_kgm2, 1e-5, 100.0)
+        _check(o, "max_torque_nm", self.max_torque_nm, 0.01, 1e4)
+        _check(o, "max_speed_mps", self.max_speed_mps, 0.01, 20.0)
+        _check(o, "max_accel_mps2", self.max_accel_mps2, 0.01, 100.0)
+        _check(o, "pos_gain_per_s", self.pos_gain_per_s, 0.01, 100.0)
+        _check(o, "speed_kp_per_s", self.speed_kp_per_s, 0.1, 1000.0)
+        _check(o, "speed_ki_per_s2", self.speed_ki_per_s2, 0.0, 1e5)
+        _check(o, "efficiency", self.efficiency, 0.05, 1.0)
+        _check(o, "copper_loss_w_per_nm2", self.copper_loss_w_per_nm2, 0.0, 1e4)
+        _check(o, "viscous_friction_nms", self.viscous_friction_nms, 0.0, 100.0)
+        _check(o, "coulomb_friction_nm", self.coulomb_friction_nm, 0.0, 100.0)
+        _check(o, "min_length_m", self.min_length_m, 0.0, 100.0)
+        _check(o, "capacity_m", self.capacity_m, self.min_length_m + 1.0, 10000.0)
+        # The explicit speed loop needs kp * h well below 2 for stability.
+        _check(o, "max_substep_s", self.max_substep_s, 1e-5, 1.0 / self.speed_kp_per_s)
+
+
+@dataclass(frozen=True)
+class WinchStep:
+    """Winch output after a step. Values are at the end of the step, except
+    electrical_power_w: the mean over the step (energy / dt), W, negative when
+    regenerating. saturated: a torque, acceleration or speed limit, or an end stop, was
+    active during the step."""
+
+    length_m: float
+    rate_mps: float
+    accel_mps2: float
+    motor_torque_nm: float
+    electrical_power_w: float
+    saturated: bool
+    length_ref_m: float
+    mode: WinchMode
+
+
+class Winch:
+    """Drum + motor + controller. ``step`` sub-steps at <= max_substep_s for stability."""
+
+    _FRICTION_SMOOTH_RADPS = 0.5  # tanh width of Coulomb friction: no stick-slip chatter
+
+    def __init__(self, params: WinchParams | None = None, initial_length_m: float = 50.0):
+        self.params = params or WinchParams()
+        self.params.validate()
+        p = self.params
+        _check("Winch", "initial_length_m", initial_length_m, p.min_length_m, p.capacity_m)
+        self.length_m = float(initial_length_m)
+        self.rate_mps = 0.0
+        self.accel_mps2 = 0.0
+        self.motor_torque_nm = 0.0
+        self.energy_j = 0.0  # electrical energy drawn (net of regeneration), J
+        self._integral_mps2 = 0.0  # speed-loop integrator state (acceleration)
+        self._mode = WinchMode.TRACK
+        self._hold_length_m = self.length_m
+
+    def _friction_nm(self, omega: float) -> float:
+        """Friction torque opposing drum rotation (N m, sign of omega)."""
+        p = self.params
+        return p.viscous_friction_nms * omega + p.coulomb_friction_nm * math.tanh(
+            omega / self._FRICTION_SMOOTH_RADPS
+        )
+
+    def step(
+        self,
+        dt: float,
+        length_ref_m: float,
+        rate_ff_mps: float,
+        tension_n: float,
+        mode: WinchMode | str = WinchMode.TRACK,
+    ) -> WinchStep:
+        """Advance dt (s) toward length_ref_m (m) with rate feed-forward rate_ff_mps (m/s),
+        the tether pulling with tension_n (N, >= 0) at the drum; return the new state."""
+        p = self.params
+        _check("Winch.step", "dt", dt, 1e-6, 10.0)
+        _check("Winch.step", "length_ref_m", length_ref_m, -1e4, 1e4)
+        _check("Winch.step", "rate_ff_mps", rate_ff_mps, -100.0, 100.0)
+        _check("Winch.step", "tension_n", tension_n, 0.0, 1e6)
+        try:
+            mode = WinchMode(mode)
+        except ValueError:
+            raise ValueError(
+                f"Winch.step.mode={mode!r} must be one of {[m.value for m in WinchMode]}"
+            ) from None
+        if mode is WinchMode.HOLD and self._mode is not WinchMode.HOLD:
+            self._hold_length_m = self.length_m
+        self._mode = mode
+        if mode is WinchMode.HOLD:
+            l_ref, v_ff = self._hold_length_m, 0.0
+        elif mode is WinchMode.REEL_IN:
+            l_ref, v_ff = p.min_length_m, 0.0
+        else:
+            l_ref, v_ff = float(length_ref_m), float(rate_ff_mps)
+        l_ref = min(max(l_ref, p.min_length_m), p.capacity_m)
+
+        n = max(1, math.ceil(dt / p.max_substep_s - 1e-9))
+        h = dt / n
+        r, j = p.drum_radius_m, p.inertia_kgm2
+        a_dec = 0.5 * p.max_accel_mps2
+        saturated = False
+        energy = 0.0
+        for _ in range(n):
+            # Position loop: P near the target, sqrt (constant-deceleration) law far away.
+            e = l_ref - self.length_m
+            v_pos = math.copysign(min(p.pos_gain_per_s * abs(e), math.sqrt(2 * a_dec * abs(e))), e)
+            v_ref = v_ff + v_pos
+            if abs(v_ref) > p.max_speed_mps:
+                v_ref = math.copysign(p.max_speed_mps, v_ref)
+                saturated = True
+            # Speed loop: PI -> acceleration, kept inside the accel limit and so that the
+            # next speed stays inside the speed limit.
+            v = self.rate_mps
+            ev = v_ref - v
+            a_des = p.speed_kp_per_s * ev + self._integral_mps2
+            a_hi = min(p.max_accel_mps2, max(-p.max_accel_mps2, (p.max_speed_mps - v) / h))
+            a_lo = max(-p.max_accel_mps2, min(p.max_accel_mps2, (-p.max_speed_mps - v) / h))
+            a_cmd = min(max(a_des, a_lo), a_hi)
+            # Inverse drum model: torque that gives a_cmd against tension and friction.
+            omega = v / r
+            tau_load = tension_n * r - self._friction_nm(omega)
+            tau_cmd = j * a_cmd / r - tau_load
+            tau = min(max(tau_cmd, -p.max_torque_nm), p.max_torque_nm)
+            clipped = a_cmd != a_des or tau != tau_cmd
+            saturated |= clipped
+            if not clipped:  # conditional integration: no wind-up while limited
+                self._integral_mps2 += p.speed_ki_per_s2 * ev * h
+            a = (tau + tau_load) * r / j
+            v_new = v + a * h
+            l_new = self.length_m + 0.5 * (v + v_new) * h
+            # End stops: the line cannot go below the minimum nor past the drum capacity.
+            if l_new < p.min_length_m or l_new > p.capacity_m:
+                l_new = min(max(l_new, p.min_length_m), p.capacity_m)
+                v_new = 0.0
+                a = (v_new - v) / h
+                saturated = True
+            # Electrical power: drive efficiency on mechanical power, plus copper loss.
+            p_mech = tau * omega
+            p_el = p_mech / p.efficiency if p_mech >= 0 else p_mech * p.efficiency
+            p_el += p.copper_loss_w_per_nm2 * tau * tau
+            energy += p_el * h
+            self.length_m, self.rate_mps, self.accel_mps2 = l_new, v_new, a
+            self.motor_torque_nm = tau
+        self.energy_j += energy
+        return WinchStep(
+            length_m=self.length_m,
+            rate_mps=self.rate_mps,
+            accel_mps2=self.accel_mps2,
+            motor_torque_nm=self.motor_torque_nm,
+            electrical_power_w=energy / dt,
+            saturated=saturated,
+            length_ref_m=l_ref,
+            mode=mode,
+        )
