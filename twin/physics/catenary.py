@@ -398,7 +398,9 @@ def _slack_core(dx: np.ndarray, dy: np.ndarray) -> tuple[np.ndarray]:
         return eta + 2.0 * ln_sinhc(y) - big_l
 
     # Brackets from 0 <= F(y) <= min(y, y^2/6): root y in [lower, dy/dx].
-    lower = np.where(big_l >= 4.0, np.log(np.maximum(big_l, 4.0) / 4.0), big_l - 2.0 * np.exp(big_l))
+    lower = np.where(
+        big_l >= 4.0, np.log(np.maximum(big_l, 4.0) / 4.0), big_l - 2.0 * np.exp(big_l)
+    )
     eta = _root(f, lower, big_l + 1e-12 * np.abs(big_l) + 1e-300, args=(big_l,))
     z = 2.0 * np.exp(eta)
     return (dx * np.exp(ln_sinhc(z)),)
@@ -423,9 +425,7 @@ def _min_tension_core(dx: np.ndarray, dy: np.ndarray) -> tuple[np.ndarray]:
     two_ln_r = 2.0 * (np.log(dx) - np.log(np.abs(dy)))
 
     def m(u, two_ln_r):
-        return (
-            -3.0 * ln_sinhc(u) - _ln_cosh(u) - np.log(u * np.tanh(u) - 1.0) - two_ln_r
-        )
+        return -3.0 * ln_sinhc(u) - _ln_cosh(u) - np.log(u * np.tanh(u) - 1.0) - two_ln_r
 
     lo = np.full_like(dx, _U_CRIT * (1.0 + 1e-14))
     hi = np.full_like(dx, 400.0)
@@ -449,9 +449,7 @@ def min_tension_length(
     dx, dy = _geometry(dx, dy)
     vertical = dx == 0.0
     level = dy == 0.0
-    (length,) = _blockwise(
-        _min_tension_core, np.where(vertical, 1.0, dx), np.where(level, 1.0, dy)
-    )
+    (length,) = _blockwise(_min_tension_core, np.where(vertical, 1.0, dx), np.where(level, 1.0, dy))
     level_length = dx * np.exp(ln_sinhc(np.full_like(dx, _U_CRIT)))
     return np.where(vertical, np.abs(dy), np.where(level, level_length, length))
 
@@ -511,7 +509,9 @@ def heave_tolerance(
     wg = _weight(lam, g)
     limit = _finite("limit", limit)
     _check(limit <= 0, "limit", "> 0 (a fraction: 0.05 for 5 %)", limit)
-    dx, dy, length, limit = (np.asarray(a) for a in np.broadcast_arrays(*_geometry(dx, dy, length), limit))
+    dx, dy, length, limit = (
+        np.asarray(a) for a in np.broadcast_arrays(*_geometry(dx, dy, length), limit)
+    )
     _check(dx <= 0, "dx", "> 0 m for heave tolerance", dx)
     _check(dy <= 0, "dy", "> 0 m for heave tolerance", dy)
     _checked_excess(dx, dy, length)
@@ -545,9 +545,11 @@ def robust_length(
         return (dy - _slack_from_length(dx, length)) - _down_heave(dx, dy, length, target, wg)
 
     lo = np.hypot(dxs, dy)
-    length = _root(
-        balance, lo, np.maximum(l_slack, lo), args=(dxs, dy, target, wg_full)
-    ) if dxs.size else lo
+    length = (
+        _root(balance, lo, np.maximum(l_slack, lo), args=(dxs, dy, target, wg_full))
+        if dxs.size
+        else lo
+    )
     return np.where(vertical, dy, length)
 
 
@@ -648,9 +650,7 @@ def solve_elastic(
     t_a, t_b = np.hypot(h, v), np.hypot(h, vb)
     x_vertex, _ = _elastic_point(-v / w, h, v, w, ea_b)
     # Elongation = (1/EA) * integral of T over the unstretched length.
-    stretch = (
-        (vb * t_b - v * t_a + h * h * _asinh_diff(vb / h, v / h)) / (2.0 * w) / ea_b
-    )
+    stretch = (vb * t_b - v * t_a + h * h * _asinh_diff(vb / h, v / h)) / (2.0 * w) / ea_b
     return CatenaryState(
         dx=dx,
         dy=dy,
@@ -686,7 +686,9 @@ def shape(
     """
     if n < 2:
         raise CatenaryInputError("n", ">= 2 points", np.array([[0]]), np.array([float(n)]))
-    state = solve(dx, dy, length, lam, g) if ea is None else solve_elastic(dx, dy, length, ea, lam, g)
+    state = (
+        solve(dx, dy, length, lam, g) if ea is None else solve_elastic(dx, dy, length, ea, lam, g)
+    )
     w = _weight(lam, g) * np.ones_like(state.dx)
     ea_b = np.full_like(state.dx, np.inf) if ea is None else np.broadcast_to(ea, state.dx.shape)
     straight = ~np.isfinite(state.horizontal_tension)
