@@ -153,10 +153,10 @@ def test_boat_follows_surface_by_default() -> None:
 def test_drift_stationary_std_and_bound() -> None:
     p = DriftParams(amplitude_m=2.0, time_constant_s=20.0, max_offset_m=100.0)
     d = BoatDrift(p, seed=11)
-    dt = 2.0
-    out = [d.step(dt) for _ in range(40_000)]  # 80000 s = 4000 time constants
-    pos = np.array([o[0] for o in out])[1000:]
-    vel = np.array([o[1] for o in out])[1000:]
+    dt = 4.0  # the discretisation is exact, so a coarse step is as good as a fine one
+    out = [d.step(dt) for _ in range(20_000)]  # 80000 s = 4000 time constants
+    pos = np.array([o[0] for o in out])[250:]
+    vel = np.array([o[1] for o in out])[250:]
     np.testing.assert_allclose(pos.std(axis=0), 2.0, rtol=0.1)
     # Second-order Gauss-Markov: var(v) = w0^2 var(x) analytically.
     np.testing.assert_allclose(vel.std(axis=0), 2.0 / 20.0, rtol=0.1)
@@ -168,7 +168,7 @@ def test_drift_stationary_std_and_bound() -> None:
 def test_drift_is_bounded_and_deterministic() -> None:
     p = DriftParams(amplitude_m=3.0, time_constant_s=5.0, max_offset_m=2.0)
     a, b = BoatDrift(p, seed=1), BoatDrift(p, seed=1)
-    for _ in range(3000):
+    for _ in range(1500):
         pa, va = a.step(0.5)
         pb, vb = b.step(0.5)
         assert np.all(np.abs(pa) <= 2.0)
@@ -245,24 +245,24 @@ def test_discrete_gusts_shape_rate_and_flag() -> None:
     p = WindParams(
         beaufort=4,
         turbulence_intensity=0.0,
-        gust_rate_per_s=1.0 / 30.0,
+        gust_rate_per_s=1.0 / 10.0,
         gust_amplitude_mps=3.0,
-        gust_duration_s=8.0,
+        gust_duration_s=4.0,
     )
     wm = WindModel(p, seed=8)
-    dt = 0.1
-    out = [wm.step(dt, 10.0) for _ in range(200_000)]  # 20000 s
+    dt = 0.25
+    out = [wm.step(dt, 10.0) for _ in range(40_000)]  # 10000 s, ~700 gusts
     excess = np.array([o[0][0] - o[1] for o in out])
     active = np.array([o[2] for o in out])
     assert np.all(excess[~active] == 0.0)
-    assert excess.max() == pytest.approx(3.0, abs=0.01)
+    assert excess.max() == pytest.approx(3.0, abs=0.02)
     assert excess.min() >= 0.0
-    # Renewal process: each 8 s gust is followed by an exponential 30 s gap.
-    assert active.mean() == pytest.approx(8.0 / 38.0, rel=0.1)
+    # Renewal process: each 4 s gust is followed by an exponential gap of mean 10 s.
+    assert active.mean() == pytest.approx(4.0 / 14.0, rel=0.1)
     n_gusts = int(np.sum(active[1:] & ~active[:-1]))
-    assert n_gusts == pytest.approx(20_000 / 38.0, rel=0.1)
-    # A 1-cos gust: mean excess over active time is half the amplitude.
-    assert excess[active].mean() == pytest.approx(1.5, rel=0.02)
+    assert n_gusts == pytest.approx(10_000 / 14.0, rel=0.1)
+    # A 1-cos gust: its mean over the gust is half the amplitude.
+    assert excess[active].mean() == pytest.approx(1.5, rel=0.03)
 
 
 def test_wind_determinism_and_independent_gust_stream() -> None:

@@ -28,6 +28,7 @@ Numerics (why the code looks the way it does):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -130,12 +131,12 @@ def excess_sq(dx: np.ndarray, dy: np.ndarray, length: np.ndarray) -> np.ndarray:
     """L^2 - dx^2 - dy^2 (m^2), accurate to a few ulps of the result even near taut.
 
     The plain difference is used where it is already accurate to ~1e-13 (the common case);
-    double-double arithmetic only where the tether is within 0.1 % of taut.
+    double-double arithmetic only where the tether is within 1 % of taut.
     """
     dx, dy, length = np.broadcast_arrays(dx, dy, length)
     l2 = length * length
     e = l2 - (dx * dx + dy * dy)
-    near = np.abs(e) < 1e-3 * l2
+    near = np.abs(e) < 1e-2 * l2
     if near.any():
         x, y, ln = dx[near], dy[near], length[near]
         lh, ll = _sq_dd(ln)
@@ -556,53 +557,111 @@ def robust_length(
 # --- elastic tether and shape -----------------------------------------------------------
 
 
-def _asinh_diff(q: np.ndarray, p: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True)
+class _Ops:
+    """The few functions the elastic equations need, for arrays or for plain floats.
+
+    One set of equations serves the vectorised solver and the per-tick scalar one (where
+    numpy's per-call overhead would cost ~20x).
+    """
+
+    hypot: object
+    asinh: object
+    select: object
+    maximum: object
+
+
+_NP = _Ops(np.hypot, np.arcsinh, np.where, np.maximum)
+_MATH = _Ops(math.hypot, math.asinh, lambda c, a, b: a if c else b, max)
+
+
+def _asinh_diff(q, p, ops: _Ops = _NP):
     """asinh(q) - asinh(p) without cancellation when q and p are close and of one sign."""
-    hq, hp = np.hypot(1.0, q), np.hypot(1.0, p)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        same = np.arcsinh((q - p) * (q + p) / (q * hp + p * hq))
-        return np.where(p * q > 0.0, same, np.arcsinh(q) - np.arcsinh(p))
+    hq, hp = ops.hypot(1.0, q), ops.hypot(1.0, p)
+    den = q * hp + p * hq
+    same = ops.asinh((q - p) * (q + p) / ops.select(den != 0.0, den, 1.0))
+    return ops.select(p * q > 0.0, same, ops.asinh(q) - ops.asinh(p))
 
 
-def _sqrt_diff(q: np.ndarray, p: np.ndarray) -> np.ndarray:
+def _sqrt_diff(q, p, ops: _Ops = _NP):
     """sqrt(1 + q^2) - sqrt(1 + p^2), divided by (q - p): (q + p) / (hypot(1,q) + hypot(1,p))."""
-    return (q + p) / (np.hypot(1.0, q) + np.hypot(1.0, p))
+    return (q + p) / (ops.hypot(1.0, q) + ops.hypot(1.0, p))
 
 
-def _elastic_point(s, h, v, w, ea):
+def _elastic_point(s, h, v, w, ea, ops: _Ops = _NP):
     """Position (x, z) relative to A at unstretched arc length s (Irvine's elastic catenary)."""
-    with np.errstate(over="ignore", invalid="ignore"):
-        p = v / h
-        q = (v + w * s) / h
-        x = h * s / ea + (h / w) * _asinh_diff(q, p)
-        z = (v * s + 0.5 * w * s * s) / ea + s * _sqrt_diff(q, p)
+    p = v / h
+    q = (v + w * s) / h
+    x = h * s / ea + (h / w) * _asinh_diff(q, p, ops)
+    z = (v * s + 0.5 * w * s * s) / ea + s * _sqrt_diff(q, p, ops)
     return x, z
+
+
+def _elastic_newton(h, v, dx, dy, length, ea, w, ops: _Ops):
+    """One Newton step on (H, V_A): residuals of the end point and their Jacobian."""
+    big_w = w * length
+    p, q = v / h, (v + big_w) / h
+    hp, hq = ops.hypot(1.0, p), ops.hypot(1.0, q)
+    d_asinh = _asinh_diff(q, p, ops)
+    f1 = h * length / ea + (h / w) * d_asinh - dx
+    f2 = (v * length + 0.5 * big_w * length) / ea + length * _sqrt_diff(q, p, ops) - dy
+    j11 = length / ea + (d_asinh - q / hq + p / hp) / w
+    j12 = (1.0 / hq - 1.0 / hp) / w
+    j22 = (q / hq - p / hp) / w + length / ea
+    det = j11 * j22 - j12 * j12
+    dh = (f1 * j22 - f2 * j12) / det
+    dv = (j11 * f2 - j12 * f1) / det
+    # Keep H positive: never shrink it by more than 10x in one step.
+    h_new = ops.maximum(h - dh, 0.1 * h)
+    v_new = v - dv
+    converged = (abs(h_new - h) <= 1e-14 * h + 1e-300) & (abs(dv) <= 1e-14 * (abs(v) + big_w))
+    return h_new, v_new, converged
+
+
+_MAX_NEWTON = 100
 
 
 def _elastic_core(dx, dy, length, ea, w, h0, v0):
     """Newton on (H, V_A) for the elastic catenary ending at (dx, dy); 1-D arrays."""
     h, v = h0.copy(), v0.copy()
-    big_w = w * length
-    for _ in range(100):
-        p, q = v / h, (v + big_w) / h
-        hp, hq = np.hypot(1.0, p), np.hypot(1.0, q)
-        d_asinh = _asinh_diff(q, p)
-        f1 = h * length / ea + (h / w) * d_asinh - dx
-        f2 = (v * length + 0.5 * big_w * length) / ea + length * _sqrt_diff(q, p) - dy
-        j11 = length / ea + (d_asinh - q / hq + p / hp) / w
-        j12 = (1.0 / hq - 1.0 / hp) / w
-        j22 = (q / hq - p / hp) / w + length / ea
-        det = j11 * j22 - j12 * j12
-        dh = (f1 * j22 - f2 * j12) / det
-        dv = (j11 * f2 - j12 * f1) / det
-        # Keep H positive: never shrink it by more than 10x in one step.
-        h_new = np.maximum(h - dh, 0.1 * h)
-        v = v - dv
-        done = np.abs(h_new - h) <= 1e-15 * h + 1e-300
-        h = h_new
-        if np.all(done & (np.abs(dv) <= 1e-14 * (np.abs(v) + big_w))):
-            break
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        for _ in range(_MAX_NEWTON):
+            h, v, converged = _elastic_newton(h, v, dx, dy, length, ea, w, _NP)
+            if np.all(converged):
+                break
     return h, v
+
+
+def elastic_hv(
+    dx: float, dy: float, length: float, ea: float, w: float, h0: float, v0: float
+) -> tuple[float, float]:
+    """(H, V_A) in N of the elastic catenary, plain floats, from a guess (h0, v0) in N.
+
+    The per-tick path of the winch plant (~20 us with a warm start); no validation: the
+    caller passes dx > 0, length > 0, ea > 0 and w = lam g > 0. Raises ArithmeticError if
+    Newton does not converge.
+    """
+    h, v = max(h0, 1e-9 * w * length), v0
+    for _ in range(_MAX_NEWTON):
+        h, v, converged = _elastic_newton(h, v, dx, dy, length, ea, w, _MATH)
+        if converged:
+            return h, v
+    raise ArithmeticError(f"elastic catenary did not converge at dx={dx}, dy={dy}, L={length}")
+
+
+def elastic_points(
+    h: float, v: float, length: float, ea: float, w: float, n: int
+) -> list[tuple[float, float]]:
+    """n points (x, z) relative to A, equally spaced in unstretched arc length (plain floats)."""
+    step = length / (n - 1)
+    return [_elastic_point(i * step, h, v, w, ea, _MATH) for i in range(n)]
+
+
+def elastic_stretch(h, v, length, ea, w, ops: _Ops = _NP):
+    """Elongation (m) = (1/EA) * integral of the tension over the unstretched length."""
+    vb = v + w * length
+    t_a, t_b = ops.hypot(h, v), ops.hypot(h, vb)
+    return (vb * t_b - v * t_a + h * h * _asinh_diff(vb / h, v / h, ops)) / (2.0 * w) / ea
 
 
 def solve_elastic(
@@ -612,6 +671,7 @@ def solve_elastic(
     ea: object,
     lam: object = LAMBDA_KG_M,
     g: object = G,
+    guess: tuple[object, object] | None = None,
 ) -> CatenaryState:
     """Elastic static catenary: ``length`` unstretched (m), axial stiffness ``ea`` (N).
 
@@ -620,6 +680,7 @@ def solve_elastic(
     unstretched length. ``stretch`` is the elongation (m). ``a = H / (lam g)`` and ``x0`` is
     the abscissa of the vertex (zero-slope point, possibly outside the span). A horizontal
     offset below 1 um is treated as 1 um (the vertical limit is degenerate in H).
+    ``guess`` = (H, V_A) in N, e.g. the previous time step's, skips the rigid first guess.
     """
     wg = _weight(lam, g)
     ea_a = _finite("ea", ea)
@@ -631,15 +692,19 @@ def solve_elastic(
     )
     dxs = np.maximum(dx, 1e-6)
     chord = np.hypot(dxs, dy)
-    # First guess: the rigid catenary a little longer than the chord, or a stretched line.
-    rigid = solve(dxs, dy, np.maximum(length, chord * (1.0 + 1e-4)), lam, g)
-    t_line = ea_b * np.maximum(chord / length - 1.0, 0.0)
-    h0 = np.maximum(rigid.horizontal_tension, t_line * dxs / chord)
-    v0 = np.where(
-        t_line * dxs / chord > rigid.horizontal_tension,
-        t_line * dy / chord - 0.5 * w * length,
-        rigid.vertical_a,
-    )
+    if guess is not None:
+        h0, v0 = (np.broadcast_to(np.asarray(x, dtype=float), dx.shape) for x in guess)
+        h0 = np.maximum(h0, 1e-9 * w * length)
+    else:
+        # First guess: the rigid catenary a little longer than the chord, or a stretched line.
+        rigid = solve(dxs, dy, np.maximum(length, chord * (1.0 + 1e-4)), lam, g)
+        t_line = ea_b * np.maximum(chord / length - 1.0, 0.0)
+        h0 = np.maximum(rigid.horizontal_tension, t_line * dxs / chord)
+        v0 = np.where(
+            t_line * dxs / chord > rigid.horizontal_tension,
+            t_line * dy / chord - 0.5 * w * length,
+            rigid.vertical_a,
+        )
     h, v = (
         arr.reshape(dx.shape)
         for arr in _elastic_core(
@@ -648,9 +713,10 @@ def solve_elastic(
     )
     vb = v + w * length
     t_a, t_b = np.hypot(h, v), np.hypot(h, vb)
-    x_vertex, _ = _elastic_point(-v / w, h, v, w, ea_b)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        x_vertex, _ = _elastic_point(-v / w, h, v, w, ea_b)
     # Elongation = (1/EA) * integral of T over the unstretched length.
-    stretch = (vb * t_b - v * t_a + h * h * _asinh_diff(vb / h, v / h)) / (2.0 * w) / ea_b
+    stretch = elastic_stretch(h, v, length, ea_b, w)
     return CatenaryState(
         dx=dx,
         dy=dy,
@@ -697,11 +763,11 @@ def shape(
     v = np.where(straight, 0.0, state.vertical_a)
     frac = np.linspace(0.0, 1.0, n)
     s = state.length[..., None] * frac
-    x, z = _elastic_point(s, h[..., None], v[..., None], w[..., None], ea_b[..., None])
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        x, z = _elastic_point(s, h[..., None], v[..., None], w[..., None], ea_b[..., None])
+        xl, zl = _elastic_point(np.clip(-v / w, 0.0, state.length), h, v, w, ea_b)
     x = np.where(straight[..., None], frac * state.dx[..., None], x)
     z = np.where(straight[..., None], frac * state.dy[..., None], z)
-    s_low = np.clip(-v / w, 0.0, state.length)
-    xl, zl = _elastic_point(s_low, h, v, w, ea_b)
     low_straight = np.where(state.dy >= 0, 0.0, 1.0)
     xl = np.where(straight, low_straight * state.dx, xl)
     zl = np.where(straight, low_straight * state.dy, zl)

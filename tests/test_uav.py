@@ -1,0 +1,197 @@
+"""Tests of twin.physics.uav: controller response, limits, momentum-theory power, frames.
+
+Truths used: momentum theory written out here (not the model's helper), static force
+balance in hover and in steady wind, rotation matrices built here from the Euler angles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from twin.physics.uav import Uav, UavParams, UavState
+
+ZERO = np.zeros(3)
+HOME = np.array([0.0, 0.0, 50.0])
+
+
+def _momentum_theory_w(thrust_n: float, p: UavParams) -> float:
+    """Ideal induced power / FM of n rotors sharing thrust_n, plus avionics."""
+    per_rotor = thrust_n / p.n_rotors
+    v_induced = math.sqrt(per_rotor / (2.0 * p.air_density_kgm3 * p.rotor_disk_area_m2))
+    return p.n_rotors * per_rotor * v_induced / p.figure_of_merit + p.avionics_power_w
+
+
+def _hover(
+    u: Uav, seconds: float, wind: np.ndarray = ZERO, tether: np.ndarray = ZERO
+) -> list[UavState]:
+    dt = 0.02
+    return [u.step(dt, HOME, ZERO, wind, tether) for _ in range(int(seconds / dt))]
+
+
+def test_step_response_overshoot_and_settling() -> None:
+    # Bounds: 5 m horizontal step, overshoot < 2 %, 2 % settling < 4 s, 90 % rise > 1 s
+    # (a 5 m move cannot be done much faster at a 35 deg tilt limit).
+    u = Uav(position=HOME)
+    dt = 0.02
+    target = HOME + np.array([5.0, 0.0, 0.0])
+    out = [u.step(dt, target, ZERO, ZERO, ZERO) for _ in range(int(12 / dt))]
+    x = np.array([s.position[0] for s in out])
+    t = dt * np.arange(1, len(out) + 1)
+    outside = np.nonzero(np.abs(x - 5.0) > 0.1)[0]
+    assert (x.max() - 5.0) / 5.0 < 0.02
+    assert t[outside[-1] + 1] < 4.0
+    assert t[np.argmax(x > 4.5)] > 1.0
+    assert abs(x[-1] - 5.0) < 1e-3
+    z = np.array([s.position[2] for s in out])
+    assert np.max(np.abs(z - 50.0)) < 0.05  # altitude held while translating
+
+
+def test_large_step_respects_the_speed_command_limit() -> None:
+    p = UavParams()
+    u = Uav(p, position=HOME)
+    out = [u.step(0.02, HOME + np.array([40.0, 0.0, 0.0]), ZERO, ZERO, ZERO) for _ in range(1000)]
+    speed = max(float(np.linalg.norm(s.velocity)) for s in out)
+    assert p.max_speed_cmd_mps * 0.95 < speed < p.max_speed_cmd_mps * 1.05
+    assert out[-1].position[0] == pytest.approx(40.0, abs=0.01)
+
+
+def test_hover_power_is_the_momentum_theory_closed_form() -> None:
+    p = UavParams()
+    u = Uav(p, position=HOME)
+    s = _hover(u, 5.0)[-1]
+    weight = p.mass_kg * 9.81
+    assert s.thrust_n == pytest.approx(weight, rel=1e-9)
+    assert s.electrical_power_w == pytest.approx(_momentum_theory_w(weight, p), rel=1e-9)
+    # Same closed form as T^1.5 / (FM sqrt(2 rho A_total)) + avionics.
+    a_total = p.n_rotors * p.rotor_disk_area_m2
+    closed = weight**1.5 / (p.figure_of_merit * math.sqrt(2 * p.air_density_kgm3 * a_total))
+    assert s.electrical_power_w == pytest.approx(closed + p.avionics_power_w, rel=1e-9)
+    # Energy is power integrated over time: constant power for 5 s.
+    assert s.energy_j == pytest.approx(5.0 * s.electrical_power_w, rel=1e-6)
+
+
+def test_power_rises_with_downward_tether_force() -> None:
+    p = UavParams()
+    powers = []
+    for pull in (0.0, 10.0, 20.0, 40.0):
+        u = Uav(p, position=HOME)
+        s = _hover(u, 8.0, tether=np.array([0.0, 0.0, -pull]))[-1]
+        # Static balance: thrust carries weight + tether pull, position held.
+        assert s.thrust_n == pytest.approx(p.mass_kg * 9.81 + pull, rel=1e-4)
+        assert np.linalg.norm(s.position - HOME) < 1e-3
+        assert s.electrical_power_w == pytest.approx(
+            _momentum_theory_w(p.mass_kg * 9.81 + pull, p), rel=1e-4
+        )
+        powers.append(s.electrical_power_w)
+    assert all(np.diff(powers) > 0)
+
+
+def test_steady_wind_is_balanced_by_tilting_into_it() -> None:
+    p = UavParams()
+    u = Uav(p, position=HOME)
+    wind = np.array([8.0, 0.0, 0.0])
+    s = _hover(u, 10.0, wind=wind)[-1]
+    drag = 0.5 * p.air_density_kgm3 * p.drag_area_m2 * 8.0**2
+    assert s.thrust_vector_n[0] == pytest.approx(-drag, rel=1e-3)
+    assert s.thrust_vector_n[2] == pytest.approx(p.mass_kg * 9.81, rel=1e-3)
+    assert s.pitch_rad == pytest.approx(-math.atan2(drag, p.mass_kg * 9.81), abs=1e-3)
+    assert np.linalg.norm(s.position - HOME) < 0.01
+
+
+def test_tilt_and_thrust_never_exceed_their_limits() -> None:
+    p = UavParams()
+    u = Uav(p, position=HOME)
+    rng = np.random.default_rng(1)
+    max_tilt = max_thrust = 0.0
+    for k in range(3000):
+        if k % 300 == 0:
+            sp = HOME + rng.uniform(-60.0, 60.0, 3)
+            wind = rng.uniform(-15.0, 15.0, 3) * [1.0, 1.0, 0.2]
+            tether = rng.uniform(-60.0, 60.0, 3) - [0.0, 0.0, 40.0]
+        s = u.step(0.01, sp, rng.uniform(-3.0, 3.0, 3), wind, tether)
+        assert s.tilt_rad <= p.max_tilt_rad + 1e-9
+        assert s.thrust_n <= p.max_thrust_n + 1e-9
+        assert s.thrust_n >= p.min_thrust_n - 1e-9
+        max_tilt, max_thrust = max(max_tilt, s.tilt_rad), max(max_thrust, s.thrust_n)
+    # Not vacuous: the scenario drives both limits.
+    assert max_tilt > p.max_tilt_rad - math.radians(0.5)
+    assert max_thrust > 0.99 * p.max_thrust_n
+
+
+def test_velocity_feed_forward_removes_tracking_lag() -> None:
+    def track(ff: bool) -> float:
+        u = Uav(position=HOME)
+        dt, v = 0.02, np.array([2.0, 1.0, 0.0])
+        err = 0.0
+        for k in range(1000):
+            sp = HOME + v * (k + 1) * dt
+            s = u.step(dt, sp, v if ff else ZERO, ZERO, ZERO)
+            if k > 500:
+                err = max(err, float(np.linalg.norm(s.position - sp)))
+        return err
+
+    with_ff, without = track(True), track(False)
+    # With it only a zero-order-hold artefact is left: the setpoint jumps once per step.
+    assert with_ff < 0.05
+    # Without feed-forward a P-P cascade lags by |v| / pos_gain = 2.24 m.
+    assert without == pytest.approx(math.hypot(2.0, 1.0) / UavParams().pos_gain_per_s, rel=0.05)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7, -2.0, math.pi])
+def test_euler_angles_rebuild_the_thrust_axis(yaw: float) -> None:
+    u = Uav(position=HOME, yaw_rad=yaw)
+    s = u.step(0.3, HOME + np.array([3.0, -4.0, 1.0]), ZERO, [2.0, 5.0, 0.0], [1.0, -2.0, -10.0])
+    cr, sr = math.cos(s.roll_rad), math.sin(s.roll_rad)
+    cp, sp = math.cos(s.pitch_rad), math.sin(s.pitch_rad)
+    cy, sy = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    b3 = rz @ ry @ rx @ [0.0, 0.0, 1.0]
+    np.testing.assert_allclose(b3, s.thrust_vector_n / s.thrust_n, atol=1e-12)
+    assert s.yaw_rad == pytest.approx(math.remainder(yaw, 2 * math.pi))
+
+
+def test_yaw_follows_its_setpoint_the_short_way() -> None:
+    u = Uav(position=HOME, yaw_rad=math.radians(170.0))
+    out = [
+        u.step(0.05, HOME, ZERO, ZERO, ZERO, yaw_sp_rad=math.radians(-170.0)) for _ in range(100)
+    ]
+    yaws = np.degrees([s.yaw_rad for s in out])
+    assert np.all(np.abs(yaws) >= 169.999)  # never swung through 0
+    assert yaws[-1] == pytest.approx(-170.0, abs=0.1)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"mass_kg": 0.0}, "mass_kg"),
+        ({"max_thrust_n": 50.0}, "max_thrust_n"),  # below the 73.6 N weight
+        ({"max_tilt_rad": 2.0}, "max_tilt_rad"),
+        ({"figure_of_merit": 1.2}, "figure_of_merit"),
+        ({"n_rotors": 0}, "n_rotors"),
+        ({"n_rotors": 4.0}, "n_rotors"),
+        ({"rotor_disk_area_m2": -0.1}, "rotor_disk_area_m2"),
+        ({"drag_area_m2": float("nan")}, "drag_area_m2"),
+        ({"thrust_time_constant_s": -0.1}, "thrust_time_constant_s"),
+        ({"observer_time_constant_s": 0.0}, "observer_time_constant_s"),
+    ],
+)
+def test_bad_parameters_name_the_field(kwargs: dict[str, float], field: str) -> None:
+    with pytest.raises(ValueError, match=rf"UavParams\.{field}="):
+        UavParams(**kwargs).validate()
+    with pytest.raises(ValueError, match=field):
+        Uav(UavParams(**kwargs))
+
+
+def test_bad_step_inputs_are_rejected() -> None:
+    u = Uav()
+    with pytest.raises(ValueError, match="tether_force"):
+        u.step(0.01, HOME, ZERO, ZERO, [0.0, 1.0])
+    with pytest.raises(ValueError, match="wind_velocity"):
+        u.step(0.01, HOME, ZERO, [np.nan, 0.0, 0.0], ZERO)
+    with pytest.raises(ValueError, match="dt"):
+        u.step(-0.01, HOME, ZERO, ZERO, ZERO)
