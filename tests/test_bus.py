@@ -18,7 +18,6 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from conftest import WaitUntil
 from twin.bus import (
     Bus,
     BusConfig,
@@ -28,11 +27,12 @@ from twin.bus import (
     make_config,
     suffix_of,
 )
-from twin.msgs import Ack, Header, Health, UavState, UsvState, Vector3, WindState
+from twin.msgs import Ack, Event, Header, Health, UavState, UsvState, Vector3, WindState
 
 ROOT = Path(__file__).resolve().parents[1]
 Router = tuple[Bus, str]
 Client = Callable[[], Bus]
+WaitUntil = Callable[..., bool]  # the wait_until fixture (conftest.py)
 
 # A service-shaped child: token + publisher, loops until SIGTERM (StopFlag) or SIGKILL.
 # argv: endpoint, twin id, mode ("serve" | "raise").
@@ -59,9 +59,9 @@ while not stop.wait(0.02):
 
 
 @contextmanager
-def child_process(endpoint: str, twin_id: str, mode: str, tmp_path: Path) -> Iterator[
-    subprocess.Popen[bytes]
-]:
+def child_process(
+    endpoint: str, twin_id: str, mode: str, tmp_path: Path
+) -> Iterator[subprocess.Popen[bytes]]:
     """Run CHILD in a fresh interpreter; kill it if the test leaves it running."""
     err = (tmp_path / f"child-{mode}.err").open("wb")
     proc = subprocess.Popen(
@@ -74,6 +74,16 @@ def child_process(endpoint: str, twin_id: str, mode: str, tmp_path: Path) -> Ite
             proc.kill()
         proc.wait(timeout=5)
         err.close()
+
+
+def ready(subscriber: Bus, publisher: Bus, name: str = "ready/sub") -> None:
+    """Subscriber declares a token after its subscriptions; the publisher waits to see it.
+
+    Zenoh cannot tell a client's publisher when a remote subscription is in place (its
+    matching status is always true); declarations arrive in order, so the token can.
+    """
+    subscriber.declare_token(name)
+    assert publisher.wait_alive([name], timeout_s=2.0)
 
 
 def liveliness_queue(bus: Bus, pattern: str) -> queue.SimpleQueue[tuple[str, bool]]:
@@ -141,9 +151,9 @@ def test_pubsub_roundtrip_protobuf(client: Client) -> None:
     a, b = client(), client()
     got: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
     b.subscribe("usv/state", lambda suffix, payload: got.put((suffix, payload)))
+    ready(b, a)
     pub = a.publisher("usv/state")
     assert pub.key_expr == a.key("usv/state")
-    assert pub.wait_matched(2.0)
     msg = UsvState(
         header=Header(seq=7, tick=3, sim_time_s=0.3, source="test"),
         winch_point=Vector3(x=1.0, y=-2.0, z=0.5),
@@ -170,6 +180,7 @@ def test_put_checks_the_message_type(client: Client) -> None:
 def test_wildcard_subscriptions_and_twin_isolation(
     router: Router, client: Client, twin_id: str, wait_until: WaitUntil
 ) -> None:
+    """Patterns match by chunks, and a twin id on the same router sees only its own keys."""
     a, b = client(), client()
     health: list[str] = []
     everything: list[str] = []
@@ -178,30 +189,16 @@ def test_wildcard_subscriptions_and_twin_isolation(
     # Same router, another twin: must never reach our subscribers.
     other = Bus(BusConfig(twin_id=f"{twin_id}-other", connect=[router[1]]))
     try:
-        # Declarations travel asynchronously: probe until both subscribers are in place.
-        def both_see_probe() -> bool:
-            a.put("health/probe", Health())
-            return "health/probe" in health and "health/probe" in everything
-
-        assert wait_until(both_see_probe)
+        ready(b, a)
         other.put("health/winch", Health(service="other"))
-        for suffix, msg in [
-            ("health/winch", Health(service="winch")),
-            ("health/uav", Health(service="uav")),
-            ("events", None),
-            ("ack/winch", Ack(tick=1, service="winch")),
-        ]:
-            a.put(suffix, msg if msg is not None else b"")
-        assert wait_until(lambda: "ack/winch" in everything)
+        a.put("health/winch", Health(service="winch"))
+        a.put("health/uav", Health(service="uav"))
+        a.put("events", Event(kind="test", text="hello"))
+        a.put("ack/winch", Ack(tick=1, service="winch"))
+        assert wait_until(lambda: len(everything) >= 4)
         time.sleep(0.05)  # nothing further must trickle in
-        probe = "health/probe"  # late probes may still arrive
-        assert [s for s in health if s != probe] == ["health/winch", "health/uav"]
-        assert [s for s in everything if s != probe] == [
-            "health/winch",
-            "health/uav",
-            "events",
-            "ack/winch",
-        ]
+        assert health == ["health/winch", "health/uav"]
+        assert everything == ["health/winch", "health/uav", "events", "ack/winch"]
     finally:
         other.close()
 
@@ -214,6 +211,9 @@ def test_liveliness_history_and_undeclare(client: Client, wait_until: WaitUntil)
     assert events.get(timeout=2.0) == ("svc/early", True)  # history: already alive
     a.declare_token("svc/late")
     assert events.get(timeout=2.0) == ("svc/late", True)
+    # A session with a liveliness watcher of its own must still answer alive() completely
+    # (zenoh 1.10.2 sometimes returns an empty get then; the bus works around it).
+    assert all(b.alive("svc/*") == ["svc/early", "svc/late"] for _ in range(50))
     token.undeclare()
     assert events.get(timeout=2.0) == ("svc/early", False)
     a.close()  # a clean close withdraws the remaining token
@@ -232,8 +232,8 @@ def test_block_loses_nothing_to_a_slow_subscriber(client: Client, wait_until: Wa
             time.sleep(0.001)  # lag behind the publisher on purpose
 
     b.subscribe("ack/bench", slow)
+    ready(b, a)
     pub = a.publisher("ack/bench")
-    assert pub.wait_matched(2.0)
     for i in range(n):
         pub.put(Ack(header=Header(seq=i, source="bench"), tick=i, service="bench"))
     assert wait_until(lambda: len(seqs) >= n, timeout_s=15.0), f"got {len(seqs)} of {n}"

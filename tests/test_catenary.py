@@ -71,6 +71,15 @@ def test_vertical_hang_is_two_strands() -> None:
     assert near.tension_b == pytest.approx(float(s.tension_b), rel=1e-9)
 
 
+def test_straight_vertical_tether() -> None:
+    up = cat.solve(0.0, 55.0, 55.0)
+    assert up.alpha == up.beta == pytest.approx(math.pi / 2)
+    assert up.tension_a == 0.0 and up.tension_b == pytest.approx(WG * 55.0)
+    down = cat.solve(0.0, -5.0, 5.0)
+    assert down.alpha == down.beta == pytest.approx(-math.pi / 2)
+    assert np.all(np.isfinite(cat.shape(0.0, 55.0, 55.0, 3)[1]))
+
+
 def test_taut_limit_and_near_taut() -> None:
     dx, dy = 44.0, 55.0
     taut = cat.solve(dx, dy, cat.taut_length(dx, dy))

@@ -7,13 +7,20 @@ no multicast are needed (containers and CI often have no multicast).
 
 Rules baked in here (see docs "Pitfalls" in ARCHITECTURE.md):
 
-- Publishing is reliable with congestion control BLOCK: a lagging subscriber slows the
-  publisher instead of silently losing messages.
-- Callbacks run on Zenoh threads. They must return quickly and must not call Zenoh (put,
-  declare, get): push the payload into a ``queue.SimpleQueue`` and handle it in the service's
-  own thread. A blocked callback stalls the whole link and, through BLOCK, every publisher.
-- The session is always closed (``with Bus(...)``, ``close()``, and a finalizer that also runs
-  at interpreter exit): a session left open with callbacks hangs the interpreter at exit.
+- Publishing is reliable with congestion control BLOCK: once the queues towards a lagging
+  subscriber are full (socket buffers and Zenoh queues, tens of MB), the publisher waits
+  instead of dropping. Zenoh closes a link that stays blocked for 5 s (its
+  ``wait_before_close``), losing what was queued: the stalled side's token flaps and sequence
+  numbers show the gap.
+- Callbacks run on a Python thread zenoh-python feeds from its network thread. They must
+  return quickly and must not call Zenoh (put, declare, get): push the payload into a
+  ``queue.SimpleQueue`` and handle it in the service's own thread. A stuck callback stalls
+  its session's link and, through BLOCK, the publishers feeding it.
+- The session is always closed (``with Bus(...)``, ``close()``, on garbage collection, and at
+  interpreter exit before threads are joined): a session left open with callback subscribers
+  hangs the interpreter at exit, because zenoh-python runs each callback on a non-daemon thread.
+- A publisher cannot tell when a remote subscriber is in place: subscribers declare a liveliness
+  token after their subscriptions and publishers wait for it (:meth:`Bus.wait_alive`).
 - SIGINT/SIGTERM are blocked while the session spawns its threads, so signals land in
   Python's threads; handle them with :class:`StopFlag` (set a flag, poll it with short sleeps).
 - Open sessions only in the process that uses them: a process forked after opening a session
@@ -216,8 +223,10 @@ getattr(threading, "_register_atexit", atexit.register)(_close_open_sessions)
 class Publisher:
     """A declared publisher on one key: reliable, congestion control BLOCK.
 
-    ``put`` blocks while the slowest matching subscriber lags (that is the point: nothing is
-    dropped); with no subscriber it returns at once.
+    ``put`` blocks when the network queues towards a subscriber are full, instead of dropping.
+    A subscriber declared elsewhere only receives puts made after its declaration reached the
+    router; wait for the subscriber's liveliness token (:meth:`Bus.wait_alive`) first. Zenoh's
+    own matching status cannot tell: a client's publisher reports "matched" from the start.
     """
 
     def __init__(self, zpub: zenoh.Publisher, suffix: str) -> None:
@@ -232,24 +241,6 @@ class Publisher:
     def put(self, msg: Payload) -> None:
         """Publish a protobuf message (serialised here) or pre-serialised bytes."""
         self._pub.put(_serialise(self.suffix, msg))
-
-    @property
-    def matched(self) -> bool:
-        """True while at least one subscriber matches this key."""
-        return bool(self._pub.matching_status)
-
-    def wait_matched(self, timeout_s: float = 2.0, poll_s: float = 0.005) -> bool:
-        """Wait up to ``timeout_s`` seconds for a matching subscriber; return whether one is.
-
-        A subscriber declared elsewhere takes a few ms to reach this session through the
-        router; a put before then is not delivered to it.
-        """
-        deadline = time.monotonic() + timeout_s
-        while not self.matched:
-            if time.monotonic() >= deadline:
-                return False
-            time.sleep(poll_s)
-        return True
 
     def undeclare(self) -> None:
         """Stop publishing on this key."""
@@ -278,6 +269,8 @@ class Bus:
         # Zenoh undeclares an entity when its Python object is dropped: hold them all.
         self._entities: list[Any] = []
         self._publishers: dict[str, Publisher] = {}
+        # Per liveliness watcher: its full key pattern and the suffixes it sees alive now.
+        self._watched: dict[int, tuple[zenoh.KeyExpr, set[str]]] = {}
 
     # -- lifecycle -----------------------------------------------------------------------
 
@@ -366,6 +359,9 @@ class Bus:
         ``pattern_suffix`` may use Zenoh wildcards (``health/*``, ``**``). The callback runs on
         a Zenoh thread: it must not block or call Zenoh; push into a queue instead. Exceptions
         it raises are logged and swallowed so one bad message cannot kill the link.
+
+        Samples wait in socket buffers and Zenoh queues (tens of MB) before BLOCK throttles the
+        publisher, so a slow callback first shows as latency: compare the header's sim time.
         """
         self._check_open()
 
@@ -385,7 +381,11 @@ class Bus:
     # -- liveliness ----------------------------------------------------------------------
 
     def declare_token(self, suffix: str) -> zenoh.LivelinessToken:
-        """Declare a liveliness token on ``suffix``; it vanishes when the session ends."""
+        """Declare a liveliness token on ``suffix``; it vanishes when the session ends.
+
+        Declare it AFTER the subscriptions: declarations reach the router in order, so whoever
+        sees the token can rely on those subscriptions receiving its next put.
+        """
         self._check_open()
         return self._keep(self._session.liveliness().declare_token(self.key(suffix)))
 
@@ -394,36 +394,81 @@ class Bus:
     ) -> zenoh.Subscriber:
         """Call ``callback(suffix, alive)`` when a token matching the pattern appears or goes.
 
-        Tokens already alive are reported first (alive=True). A killed process is reported
+        Changes only: each token is reported alive once, then gone once. Tokens already alive
+        are reported first. A killed process is reported
         within milliseconds (its socket closes), a hung one after about one lease. Same
         threading rules as :meth:`subscribe`.
         """
         self._check_open()
+        pattern = self.key(pattern_suffix)
+        seen: set[str] = set()
+        watch_id = id(seen)
+        with self._lock:
+            self._watched[watch_id] = (zenoh.KeyExpr(pattern), seen)
 
         def on_sample(sample: zenoh.Sample) -> None:
             suffix = self._suffix(str(sample.key_expr))
+            is_alive = sample.kind == zenoh.SampleKind.PUT
+            with self._lock:
+                # Zenoh may report a token alive twice (history and live declaration racing):
+                # pass on changes only.
+                if is_alive == (suffix in seen):
+                    return
+                (seen.add if is_alive else seen.discard)(suffix)
             try:
-                callback(suffix, sample.kind == zenoh.SampleKind.PUT)
+                callback(suffix, is_alive)
             except Exception:
                 log.exception("liveliness callback failed on %s", suffix)
 
+        def on_undeclared() -> None:
+            with self._lock:
+                self._watched.pop(watch_id, None)
+
+        handler = zenoh.handlers.Callback(on_sample, on_undeclared)
         with _signals_blocked():
-            sub = self._session.liveliness().declare_subscriber(
-                self.key(pattern_suffix), on_sample, history=True
-            )
+            sub = self._session.liveliness().declare_subscriber(pattern, handler, history=True)
         return self._keep(sub)
 
     def alive(self, pattern_suffix: str, timeout_s: float = 1.0) -> list[str]:
         """Suffixes of the tokens alive now matching the pattern (sorted; waits <= timeout_s)."""
         self._check_open()
-        replies = self._session.liveliness().get(self.key(pattern_suffix), timeout=timeout_s)
-        found = {self._suffix(str(r.ok.key_expr)) for r in replies if r.ok is not None}
+        pattern = zenoh.KeyExpr(self.key(pattern_suffix))
+        with self._lock:
+            watched = [
+                (w_pattern, set(seen))
+                for w_pattern, seen in self._watched.values()
+                if w_pattern.intersects(pattern)
+            ]
+        # zenoh 1.10.2: when this session also has a liveliness subscriber intersecting the
+        # query, a get sometimes completes at once with no reply (~1-3 % in trials, often a
+        # few in a row). Retry an empty answer, and add what our own watchers see alive.
+        found: set[str] = set()
+        for attempt in range(3 if watched else 1):
+            if attempt:
+                time.sleep(0.002)
+            replies = self._session.liveliness().get(pattern, timeout=timeout_s)
+            found = {self._suffix(str(r.ok.key_expr)) for r in replies if r.ok is not None}
+            if found:
+                break
+        for _, seen in watched:
+            found.update(s for s in seen if pattern.includes(self.key(s)))
         return sorted(found)
 
+    def wait_alive(self, suffixes: list[str], timeout_s: float = 5.0) -> bool:
+        """Wait until every token in ``suffixes`` is alive; False after ``timeout_s`` seconds."""
+        deadline = time.monotonic() + timeout_s
+        missing = set(suffixes)
+        while missing:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            missing -= set(self.alive("**", timeout_s=min(0.2, remaining)))
+            if missing:
+                time.sleep(0.005)
+        return True
 
-def start_router(
-    listen: list[str], twin_id: str = "default", lease_ms: int = 1000
-) -> Bus:
+
+def start_router(listen: list[str], twin_id: str = "default", lease_ms: int = 1000) -> Bus:
     """Open an embedded Zenoh router in this process, listening on ``listen``.
 
     Clients join with ``BusConfig(mode="client", connect=[<one of listen>])``. The router's

@@ -302,6 +302,12 @@ def _solve_core(dx: np.ndarray, dy: np.ndarray, length: np.ndarray, e: np.ndarra
         x0 = np.where(vertical, 0.0, a * (u - w))
         alpha = _gd(w - u)
         beta = _gd(w + u)
+        straight_up = vertical & (e == 0.0)
+        if straight_up.any():
+            # Straight vertical tether: w and u are both infinite; it points from A to B.
+            chord = np.where(dy >= 0, 0.5 * np.pi, -0.5 * np.pi)
+            alpha = np.where(straight_up, chord, alpha)
+            beta = np.where(straight_up, chord, beta)
         if taut.any():
             # The taut limit (dx > 0): infinite a and tensions, straight-line angles.
             chord = np.arctan2(dy, dx)
@@ -517,7 +523,7 @@ def heave_tolerance(
     _check(dy <= 0, "dy", "> 0 m for heave tolerance", dy)
     _checked_excess(dx, dy, length)
     t_slack, _ = _slack_tension(dx, dy, wg)
-    up = dy - _slack_from_length(dx, length)
+    up = np.asarray(dy - _slack_from_length(dx, length))
     down = _down_heave(dx, dy, length, (1.0 + limit) * t_slack, wg)
     return up, down
 
@@ -573,6 +579,8 @@ class _Ops:
 
 _NP = _Ops(np.hypot, np.arcsinh, np.where, np.maximum)
 _MATH = _Ops(math.hypot, math.asinh, lambda c, a, b: a if c else b, max)
+SCALAR = _MATH
+"""Pass as ``ops`` to evaluate on plain floats (per-tick paths)."""
 
 
 def _asinh_diff(q, p, ops: _Ops = _NP):
@@ -649,6 +657,11 @@ def elastic_hv(
     raise ArithmeticError(f"elastic catenary did not converge at dx={dx}, dy={dy}, L={length}")
 
 
+def elastic_point(s: float, h: float, v: float, ea: float, w: float) -> tuple[float, float]:
+    """(x, z) in m relative to A at unstretched arc length s (m), plain floats."""
+    return _elastic_point(s, h, v, w, ea, _MATH)
+
+
 def elastic_points(
     h: float, v: float, length: float, ea: float, w: float, n: int
 ) -> list[tuple[float, float]]:
@@ -658,7 +671,10 @@ def elastic_points(
 
 
 def elastic_stretch(h, v, length, ea, w, ops: _Ops = _NP):
-    """Elongation (m) = (1/EA) * integral of the tension over the unstretched length."""
+    """Elongation (m) = (1/EA) * integral of the tension over the unstretched length.
+
+    Arrays, or plain floats with ``ops=SCALAR``.
+    """
     vb = v + w * length
     t_a, t_b = ops.hypot(h, v), ops.hypot(h, vb)
     return (vb * t_b - v * t_a + h * h * _asinh_diff(vb / h, v / h, ops)) / (2.0 * w) / ea

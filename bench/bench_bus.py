@@ -1,0 +1,167 @@
+#!/usr/bin/env python3
+"""Bus benchmark: round-trip latency and throughput through the embedded router.
+
+Two processes, as in ``twin launch``: this one hosts the router (and a client session on it),
+a fresh subprocess runs an echo service (a client). Nothing is mocked; loopback TCP only.
+
+- Latency: ping -> router -> echo -> router -> pong, one message in flight. The echo hands
+  each ping from its Zenoh callback to its main thread through a queue, as every service
+  must (no Zenoh calls in callbacks), so the figure includes that hop.
+- Throughput: a burst of small messages with congestion control BLOCK, counted by the echo's
+  callback; rate = messages / (first put -> echo received the last one).
+
+Usage: python bench/bench_bus.py [--pings 5000] [--flood 200000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import queue
+import signal
+import statistics
+import subprocess
+import sys
+import time
+import uuid
+
+from twin.bus import Bus, BusConfig, StopFlag, loopback_endpoint, start_router
+from twin.msgs import Ack, Clock, Header
+
+
+def echo_main(endpoint: str, twin_id: str, flood: int) -> int:
+    """The echo service: returns pings as pongs, counts the flood, reports when complete."""
+    stop = StopFlag()
+    pings: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
+    count = 0
+    first = last = 0.0
+
+    def on_flood(suffix: str, payload: bytes) -> None:
+        nonlocal count, first, last
+        if count == 0:
+            first = time.perf_counter()
+        count += 1
+        if count == flood:
+            last = time.perf_counter()
+            pings.put(None)  # wake the main thread: it reports (no Zenoh call here)
+
+    with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus:
+        bus.subscribe("bench/ping", lambda suffix, payload: pings.put(payload))
+        bus.subscribe("bench/flood", on_flood)
+        pong = bus.publisher("bench/pong")
+        bus.declare_token("bench/echo")  # after the subscriptions: they are in place
+        while not stop:
+            try:
+                item = pings.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            if item is None:
+                done = Ack(header=Header(seq=count, sim_time_s=last - first), service="echo")
+                bus.put("bench/done", done.SerializeToString())
+            else:
+                pong.put(item)
+    return 0
+
+
+def percentile(sorted_values: list[float], p: float) -> float:
+    """Nearest-rank percentile of an ascending list (p in 0..100)."""
+    idx = min(len(sorted_values) - 1, max(0, round(p / 100 * len(sorted_values)) - 1))
+    return sorted_values[idx]
+
+
+def measure_latency(bus: Bus, n: int, express: bool) -> list[float]:
+    """Round-trip times (s) of n pings, after a warm-up."""
+    pongs: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+    sub = bus.subscribe("bench/pong", lambda suffix, payload: pongs.put(payload))
+    ping = bus.publisher("bench/ping", express=express)
+    rtts: list[float] = []
+    warmup = min(500, n // 10)
+    try:
+        for i in range(warmup + n):
+            msg = Clock(header=Header(seq=i, source="bench"), tick=i, dt_s=0.01)
+            t0 = time.perf_counter()
+            ping.put(msg.SerializeToString())
+            reply = pongs.get(timeout=2.0)
+            dt = time.perf_counter() - t0
+            if Clock.FromString(reply).tick != i:
+                raise RuntimeError(f"pong out of order at {i}")
+            if i >= warmup:
+                rtts.append(dt)
+    finally:
+        sub.undeclare()
+        ping.undeclare()
+    return rtts
+
+
+def measure_throughput(bus: Bus, n: int) -> tuple[float, float, int]:
+    """(publisher-side msgs/s, delivered msgs/s, messages the echo counted)."""
+    done: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+    bus.subscribe("bench/done", lambda suffix, payload: done.put(payload))
+    time.sleep(0.05)  # let the subscription reach the echo's side of the router
+    pub = bus.publisher("bench/flood")
+    payloads = [
+        Ack(header=Header(seq=i, source="bench"), tick=i, service="bench").SerializeToString()
+        for i in range(n)
+    ]
+    t0 = time.perf_counter()
+    for p in payloads:
+        pub.put(p)
+    t_put = time.perf_counter() - t0
+    report = Ack.FromString(done.get(timeout=60.0))
+    t_all = time.perf_counter() - t0
+    return n / t_put, n / t_all, report.header.seq
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pings", type=int, default=5000)
+    parser.add_argument("--flood", type=int, default=200_000)
+    parser.add_argument("--echo", nargs=2, metavar=("ENDPOINT", "TWIN_ID"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.echo:
+        return echo_main(args.echo[0], args.echo[1], args.flood)
+
+    twin_id = f"bench-{uuid.uuid4().hex[:6]}"
+    endpoint = loopback_endpoint()
+    with (
+        start_router([endpoint], twin_id=twin_id),
+        Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus,
+    ):
+        echo = subprocess.Popen(
+            [sys.executable, __file__, "--echo", endpoint, twin_id, "--flood", str(args.flood)]
+        )
+        try:
+            if not bus.wait_alive(["bench/echo"], timeout_s=15.0):
+                raise RuntimeError("echo process did not come up")
+            load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+            print(
+                f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs (load {load}), "
+                "loopback TCP"
+            )
+            for express in (False, True):
+                rtts = sorted(measure_latency(bus, args.pings, express))
+                us = [r * 1e6 for r in rtts]
+                print(
+                    f"round trip (express={express!s:5}, n={len(us)}): "
+                    f"p50 {percentile(us, 50):6.0f} us  p90 {percentile(us, 90):6.0f} us  "
+                    f"p99 {percentile(us, 99):6.0f} us  max {us[-1]:7.0f} us  "
+                    f"mean {statistics.fmean(us):6.0f} us"
+                )
+            put_rate, rate, counted = measure_throughput(bus, args.flood)
+            print(
+                f"throughput (BLOCK, {args.flood} msgs of ~16 B, Python -> Python): "
+                f"{rate / 1e3:6.0f} k msg/s delivered ({put_rate / 1e3:.0f} k msg/s put), "
+                f"{counted} of {args.flood} received"
+            )
+        finally:
+            echo.send_signal(signal.SIGTERM)
+            try:
+                echo.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                echo.kill()
+                print("echo did not exit on SIGTERM", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

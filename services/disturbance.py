@@ -1,0 +1,63 @@
+"""The sea and the air: boat heave and drift at the winch point, wind at the UAV's height."""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping
+
+import numpy as np
+from google.protobuf.message import Message
+
+from twin import msgs, scenario
+from twin.physics.sea import BoatDrift, BoatHeave, WaveField, WindModel
+from twin.service import Service, main, vec3
+
+
+class Disturbance(Service):
+    """Publishes ``usv/state`` (winch point A) and ``env/wind`` (at the station height).
+
+    Heave: the sea surface at the boat (random-phase JONSWAP components, seeded). Drift: a
+    bounded second-order Gauss-Markov process. Wind: sheared mean, Dryden turbulence and
+    1-cos gusts, evaluated at the planner's station height above the sea.
+    """
+
+    name = "disturbance"
+    outputs = ("usv/state", "env/wind")
+
+    def __init__(self, sc: scenario.Scenario) -> None:
+        super().__init__(sc)
+        # Independent streams: changing the wind must not change the sea, and so on.
+        sea_seed, drift_seed, wind_seed = np.random.SeedSequence(sc.run.seed).spawn(3)
+        self.waves = WaveField(sc.sea, np.random.default_rng(sea_seed))
+        self.heave = BoatHeave(self.waves)
+        self.drift = BoatDrift(sc.drift, np.random.default_rng(drift_seed))
+        self.wind = WindModel(sc.wind, np.random.default_rng(wind_seed))
+        self.wind_height_m = sc.tether.freeboard_m + sc.planner.height_m
+
+    def step(
+        self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
+    ) -> dict[str, Message]:
+        (px, py), (vx, vy) = self.drift.step(dt_s) if tick > 0 else ((0.0, 0.0), (0.0, 0.0))
+        surface = float(self.heave.heave(t_s, px, py))
+        rate = float(self.heave.heave_rate(t_s, px, py))
+        freeboard = self.scenario.tether.freeboard_m
+        usv = msgs.UsvState(
+            winch_point=vec3((px, py, freeboard + surface)),
+            winch_velocity=vec3((vx, vy, rate)),
+            heave_m=surface,
+            sea_surface_z_m=surface,
+            hs_m=self.scenario.sea.hs_m,
+            tp_s=self.scenario.sea.tp_s,
+        )
+        velocity, mean, gust = self.wind.step(dt_s, self.wind_height_m)
+        wind = msgs.WindState(
+            velocity=vec3(velocity), mean_speed=mean, height_m=self.wind_height_m, gust=gust
+        )
+        if not math.isfinite(surface):
+            raise ArithmeticError(f"heave is {surface} at t={t_s}")
+        return {"usv/state": usv, "env/wind": wind}
+
+
+if __name__ == "__main__":
+    sys.exit(main(Disturbance))

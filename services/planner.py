@@ -1,0 +1,84 @@
+"""The catenary reference planner: tether length for the winch, station for the UAV."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+
+from google.protobuf.message import Message
+
+from twin import msgs, scenario
+from twin.physics.reference import LowPass, ReferenceTable, station
+from twin.service import Service, main, vec3, xyz
+
+_METHODS = {
+    "robust": msgs.LENGTH_METHOD_ROBUST,
+    "slack": msgs.LENGTH_METHOD_SLACK,
+    "min_tension": msgs.LENGTH_METHOD_MIN_TENSION,
+    "fixed": msgs.LENGTH_METHOD_FIXED,
+}
+
+
+class Planner(Service):
+    """From the measured A (``usv/state``) and B (``uav/state``): dx, dy, r and the reference.
+
+    The length follows the instantaneous geometry (the winch is meant to absorb heave); the
+    UAV's station follows only the boat's low-passed position, at the recommended offset.
+    """
+
+    name = "planner"
+    inputs = ("usv/state", "uav/state")
+    outputs = ("planner/reference", "winch/command", "uav/setpoint")
+
+    def __init__(self, sc: scenario.Scenario) -> None:
+        super().__init__(sc)
+        p = sc.planner
+        self.table = ReferenceTable(p, sc.tether.lam_kg_m)
+        self.a0 = (0.0, 0.0, sc.tether.freeboard_m)
+        self.b0 = station(p, self.a0)
+        self.boat_filter = LowPass(p.station_filter_s, self.a0)
+        self.previous_length: float | None = None
+
+    def step(
+        self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
+    ) -> dict[str, Message]:
+        usv, uav = inputs.get("usv/state"), inputs.get("uav/state")
+        a = xyz(usv.winch_point) if usv else self.a0
+        b = xyz(uav.position) if uav else self.b0
+        dx = ((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2) ** 0.5
+        ref = self.table.lookup(dx, b[2] - a[2])
+        rate = (
+            0.0
+            if self.previous_length is None
+            else (ref.length_ref_m - self.previous_length) / dt_s
+        )
+        self.previous_length = ref.length_ref_m
+        p = self.scenario.planner
+        reference = msgs.PlannerReference(
+            dx_m=ref.dx_m,
+            dy_m=ref.dy_m,
+            r=ref.r,
+            length_ref_m=ref.length_ref_m,
+            length_slack_m=ref.length_slack_m,
+            length_min_m=ref.length_min_m,
+            length_taut_m=ref.length_taut_m,
+            tension_a_pred_n=ref.tension_a_n,
+            tension_b_pred_n=ref.tension_b_n,
+            alpha_pred_rad=ref.alpha_rad,
+            beta_pred_rad=ref.beta_rad,
+            heave_tol_up_m=ref.heave_tol_up_m,
+            heave_tol_down_m=ref.heave_tol_down_m,
+            method=_METHODS[p.method],
+            tension_limit=p.tension_limit,
+            from_polynomial=False,
+        )
+        command = msgs.WinchCommand(
+            mode=msgs.WINCH_MODE_TRACK, length_ref_m=ref.length_ref_m, rate_ff_mps=rate
+        )
+        boat = self.boat_filter.step(dt_s, a) if tick > 0 else self.boat_filter.value
+        setpoint = msgs.UavSetpoint(position=vec3(station(p, boat)), velocity_ff=vec3((0, 0, 0)))
+        return {"planner/reference": reference, "winch/command": command, "uav/setpoint": setpoint}
+
+
+if __name__ == "__main__":
+    sys.exit(main(Planner))

@@ -1,0 +1,59 @@
+"""The UAV: a multirotor holding station, loaded by wind drag and the tether's pull."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+
+from google.protobuf.message import Message
+
+from twin import msgs, scenario
+from twin.physics.reference import station
+from twin.physics.uav import Uav as UavModel
+from twin.service import Service, main, vec3, xyz
+
+
+class Uav(Service):
+    """Steps the point-mass multirotor toward ``uav/setpoint`` (the initial station until one
+    arrives), with the wind of ``env/wind`` and the force of ``tether/state`` at B."""
+
+    name = "uav"
+    inputs = ("env/wind", "tether/state", "uav/setpoint")
+    outputs = ("uav/state",)
+
+    def __init__(self, sc: scenario.Scenario) -> None:
+        super().__init__(sc)
+        self.station = station(sc.planner, (0.0, 0.0, sc.tether.freeboard_m))
+        self.model = UavModel(sc.uav, position=self.station)
+
+    def step(
+        self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
+    ) -> dict[str, Message]:
+        if tick > 0:
+            sp = inputs.get("uav/setpoint")
+            wind = inputs.get("env/wind")
+            tether = inputs.get("tether/state")
+            state = self.model.step(
+                dt_s,
+                xyz(sp.position) if sp else self.station,
+                xyz(sp.velocity_ff) if sp else (0.0, 0.0, 0.0),
+                xyz(wind.velocity) if wind else (0.0, 0.0, 0.0),
+                xyz(tether.force_on_uav) if tether else (0.0, 0.0, 0.0),
+                sp.yaw_rad if sp else None,
+            )
+        else:
+            state = self.model.state()
+        return {
+            "uav/state": msgs.UavState(
+                position=vec3(state.position),
+                velocity=vec3(state.velocity),
+                attitude_rpy=vec3((state.roll_rad, state.pitch_rad, state.yaw_rad)),
+                thrust_n=state.thrust_n,
+                electrical_power_w=state.electrical_power_w,
+                energy_j=state.energy_j,
+            )
+        }
+
+
+if __name__ == "__main__":
+    sys.exit(main(Uav))

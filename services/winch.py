@@ -1,0 +1,123 @@
+"""The winch on the boat and the tether it pays out: drum dynamics and the elastic catenary."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+
+from google.protobuf.message import Message
+
+from twin import msgs, scenario
+from twin.physics.reference import nominal_length, station
+from twin.physics.tether import PlantTether
+from twin.physics.winch import Winch as WinchModel
+from twin.physics.winch import WinchMode
+from twin.service import Service, main, vec3, xyz
+
+_MODES = {
+    msgs.WINCH_MODE_TRACK: WinchMode.TRACK,
+    msgs.WINCH_MODE_HOLD: WinchMode.HOLD,
+    msgs.WINCH_MODE_REEL_IN: WinchMode.REEL_IN,
+}
+_REGIMES = {
+    "slack": msgs.TETHER_REGIME_SLACK,
+    "semi-slack": msgs.TETHER_REGIME_SEMI_SLACK,
+    "taut": msgs.TETHER_REGIME_TAUT,
+    "fouled": msgs.TETHER_REGIME_FOULED,
+}
+
+
+class Winch(Service):
+    """Tracks ``winch/command`` under speed/acceleration/torque limits, loaded by the tether.
+
+    The tether runs from the winch point (``usv/state``) to the UAV (``uav/state``) with the
+    paid-out length; its tension at A, from the previous step, loads the drum. Without a
+    command yet the winch holds its initial length. Entering the taut or fouled regime
+    raises an event.
+    """
+
+    name = "winch"
+    inputs = ("winch/command", "usv/state", "uav/state")
+    outputs = ("winch/state", "tether/state")
+
+    def __init__(self, sc: scenario.Scenario) -> None:
+        super().__init__(sc)
+        length = sc.tether.initial_length_m or nominal_length(sc.planner, sc.tether.lam_kg_m)
+        self.model = WinchModel(sc.winch, initial_length_m=length)
+        self.tether = PlantTether(sc.tether)
+        self.a0 = (0.0, 0.0, sc.tether.freeboard_m)
+        self.b0 = station(sc.planner, self.a0)
+        self.tension_a_n = 0.0
+        self.regime = ""
+
+    def step(
+        self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
+    ) -> dict[str, Message]:
+        usv = inputs.get("usv/state")
+        uav = inputs.get("uav/state")
+        cmd = inputs.get("winch/command")
+        a = xyz(usv.winch_point) if usv else self.a0
+        b = xyz(uav.position) if uav else self.b0
+        sea_z = usv.sea_surface_z_m if usv else 0.0
+        m = self.model
+        if cmd is not None and tick > 0:
+            mode = _MODES.get(cmd.mode, WinchMode.HOLD)
+            st = m.step(dt_s, cmd.length_ref_m, cmd.rate_ff_mps, self.tension_a_n, mode)
+            ref, mode_msg, saturated, power = (
+                st.length_ref_m,
+                cmd.mode,
+                st.saturated,
+                st.electrical_power_w,
+            )
+        elif tick > 0:
+            st = m.step(dt_s, m.length_m, 0.0, self.tension_a_n, WinchMode.HOLD)
+            ref, mode_msg, saturated, power = (
+                m.length_m,
+                msgs.WINCH_MODE_HOLD,
+                st.saturated,
+                st.electrical_power_w,
+            )
+        else:
+            ref, mode_msg, saturated, power = m.length_m, msgs.WINCH_MODE_HOLD, False, 0.0
+        sample = self.tether.solve(a, b, m.length_m, sea_z)
+        self.tension_a_n = sample.tension_a_n
+        if sample.regime != self.regime:
+            if sample.regime in ("taut", "fouled"):
+                self.event(
+                    sample.regime,
+                    f"tether {sample.regime}: T_B {sample.tension_b_n:.1f} N, "
+                    f"clearance {sample.clearance_m:.2f} m, length {m.length_m:.2f} m",
+                )
+            self.regime = sample.regime
+        winch = msgs.WinchState(
+            length_m=m.length_m,
+            rate_mps=m.rate_mps,
+            accel_mps2=m.accel_mps2,
+            motor_torque_nm=m.motor_torque_nm,
+            motor_power_w=power,
+            tension_n=sample.tension_a_n,
+            length_ref_m=ref,
+            mode=mode_msg,
+            saturated=saturated,
+        )
+        tether = msgs.TetherState(
+            dx_m=sample.dx_m,
+            dy_m=sample.dy_m,
+            length_m=sample.length_m,
+            a_m=sample.a_m,
+            tension_a_n=sample.tension_a_n,
+            tension_b_n=sample.tension_b_n,
+            alpha_rad=sample.alpha_rad,
+            beta_rad=sample.beta_rad,
+            clearance_m=sample.clearance_m,
+            regime=_REGIMES[sample.regime],
+            force_on_uav=vec3(sample.force_on_uav),
+            shape=[vec3(p) for p in sample.shape],
+            lowest_point=vec3(sample.lowest_point),
+            stretch_m=sample.stretch_m,
+        )
+        return {"winch/state": winch, "tether/state": tether}
+
+
+if __name__ == "__main__":
+    sys.exit(main(Winch))

@@ -1,0 +1,136 @@
+"""``twin``: the command line of tethertwin."""
+
+from __future__ import annotations
+
+import argparse
+import runpy
+import sys
+
+from rich.console import Console
+
+from twin import __version__, analysis, catenary_cli, scenario
+from twin.launch import LaunchOptions, launch
+
+
+def _add_launch(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "launch",
+        help="run the whole twin: router, services, clock, summary",
+        description=(
+            "Start an embedded Zenoh router on a free loopback port (or join --connect), "
+            "every service as its own process and the clock; show progress; at the end or "
+            "on Ctrl-C stop every child cleanly and print the run summary. Packaged "
+            f"scenarios: {', '.join(scenario.packaged())}."
+        ),
+    )
+    p.add_argument("--scenario", default="sea-state-4", help="packaged name or TOML path")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--lockstep",
+        dest="mode",
+        action="store_const",
+        const="lockstep",
+        help="reproducible, as fast as the services go (default)",
+    )
+    mode.add_argument(
+        "--realtime",
+        dest="mode",
+        action="store_const",
+        const="realtime",
+        help="follow the wall clock (times --speed); for real devices in the loop",
+    )
+    p.add_argument("--speed", type=float, metavar="X", help="real-time factor for --realtime")
+    p.add_argument("--rate", type=float, metavar="HZ", help="exchange rate (default 50 Hz)")
+    p.add_argument("--seed", type=int, help="random seed of sea, drift and wind")
+    p.add_argument("--twin-id", default="default", help="namespace: keys tethertwin/<id>/...")
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="join an existing Zenoh network instead of hosting a router",
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint for the embedded router (default tcp/127.0.0.1:<free port>)",
+    )
+    p.add_argument(
+        "--without",
+        action="append",
+        default=[],
+        choices=scenario.SERVICES,
+        metavar="SERVICE",
+        help="run without this service (its inputs are not waited for)",
+    )
+    p.add_argument("--summary-json", metavar="PATH", help="also write the summary as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_launch)
+
+
+def _launch(args: argparse.Namespace) -> int:
+    console = Console()
+    try:
+        sc = scenario.load(args.scenario).with_run(
+            duration_s=args.duration,
+            mode=args.mode,
+            speed=args.speed,
+            rate_hz=args.rate,
+            seed=args.seed,
+        )
+    except scenario.ScenarioError as exc:
+        console.print(f"[red]twin launch: {exc}")
+        return 2
+    opts = LaunchOptions(
+        twin_id=args.twin_id,
+        connect=args.connect,
+        listen=args.listen,
+        without=args.without,
+        summary_json=args.summary_json,
+        progress=not args.no_progress,
+    )
+    result = launch(sc, opts, console)
+    return 0 if result.completed else 1
+
+
+def _add_service(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "service",
+        help="run one service on a network (what twin launch starts for you)",
+        description="Run one service in this process; the rest of the options are the "
+        "service's own (twin service NAME --help).",
+        add_help=False,
+    )
+    p.add_argument("name", choices=scenario.SERVICES, help="which service")
+    p.set_defaults(func=None)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``twin`` console script."""
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) >= 2 and argv[0] == "service" and argv[1] in scenario.SERVICES:
+        # Hand the rest of the line to the service's own parser.
+        sys.argv = [f"twin service {argv[1]}", *argv[2:]]
+        runpy.run_module(f"services.{argv[1]}", run_name="__main__")
+        return 0
+    p = argparse.ArgumentParser(
+        prog="twin",
+        description="tethertwin: a digital twin of a tethered UAV above a heaving boat.",
+    )
+    p.add_argument("--version", action="version", version=f"tethertwin {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    _add_launch(sub)
+    _add_service(sub)
+    analysis.add_cli(sub)
+    catenary_cli.add_catenary_cli(sub)
+    args = p.parse_args(argv)
+    if args.func is None:
+        p.parse_args([args.command, "--help"])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,366 @@
+"""The supervisor behind ``twin launch``: router, services, clock, summary.
+
+It hosts an embedded Zenoh router on a free loopback port (or joins ``--connect``), starts
+every service as a fresh process (never forked from a process with a session), waits for
+their liveliness tokens, drives the clock, and on the end or Ctrl-C stops every child:
+clock ``stop`` first, SIGTERM after a grace period, SIGKILL last. Children also get
+PR_SET_PDEATHSIG, so a SIGKILLed launcher leaves no orphans.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from twin import msgs, scenario
+from twin.bus import Bus, BusConfig, StopFlag, free_port, start_router
+from twin.summary import RunStats
+from twin.validate import InvalidMessage, decode
+
+GRACE_S = 5.0
+"""Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
+_SUMMARY_KEYS = (
+    "tether/state",
+    "winch/state",
+    "planner/reference",
+    "uav/state",
+    "usv/state",
+    "events",
+    "health/*",
+)
+
+
+@dataclass
+class LaunchOptions:
+    """What ``twin launch`` was asked for, beyond the scenario."""
+
+    twin_id: str = "default"
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    without: list[str] = field(default_factory=list)
+    summary_json: str | None = None
+    start_timeout_s: float = 60.0
+    progress: bool = True
+
+
+@dataclass
+class LaunchResult:
+    """How a launch ended: the summary, and whether it ran to the end."""
+
+    summary: dict[str, object]
+    completed: bool
+    exit_codes: dict[str, int | None]
+
+
+class Supervisor:
+    """One run: owns the bus, the children and the clock."""
+
+    def __init__(self, sc: scenario.Scenario, opts: LaunchOptions, console: Console) -> None:
+        self.sc = sc
+        self.opts = opts
+        self.console = console
+        self.children: dict[str, subprocess.Popen] = {}
+        self.endpoint = ""
+        self.stats = RunStats(dt_s=sc.run.dt_s)
+        self._acks: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+        self._lost: queue.SimpleQueue[str] = queue.SimpleQueue()
+        self._clock_seq = 0
+
+    # -- processes -----------------------------------------------------------------------
+
+    def simulated(self) -> list[str]:
+        """Services this launcher starts itself."""
+        skip = set(self.opts.without) | set(self.sc.services.external)
+        return [s for s in scenario.SERVICES if s not in skip]
+
+    def clocked(self) -> list[str]:
+        """Services that step on the clock and acknowledge each tick."""
+        return [s for s in scenario.SERVICES if s not in self.opts.without]
+
+    def _command(self, name: str) -> list[str]:
+        run = self.sc.run
+        cmd = [sys.executable, "-m", f"services.{name}", "--twin-id", self.opts.twin_id]
+        cmd += ["--connect", self.endpoint, "--scenario", self.sc.path]
+        cmd += ["--seed", str(run.seed), "--clock", run.mode, "--rate", repr(run.rate_hz)]
+        cmd += ["--parent-pid", str(os.getpid())]
+        for absent in self.opts.without:
+            cmd += ["--without", absent]
+        return cmd
+
+    def start_children(self) -> None:
+        """Start each simulated service as a fresh Python process."""
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        for name in self.simulated():
+            self.children[name] = subprocess.Popen(
+                self._command(name), env=env, stdin=subprocess.DEVNULL
+            )
+
+    def stop_children(self) -> dict[str, int | None]:
+        """Wait GRACE_S for the children to exit, then SIGTERM, then SIGKILL."""
+        deadline = time.monotonic() + GRACE_S
+        for proc in self.children.values():
+            try:
+                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.terminate()
+        for proc in self.children.values():
+            try:
+                proc.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        return {name: proc.returncode for name, proc in self.children.items()}
+
+    # -- bus -----------------------------------------------------------------------------
+
+    def _subscribe(self, bus: Bus) -> None:
+        bus.subscribe("ack/*", lambda _s, payload: self._acks.put(payload))
+        for pattern in _SUMMARY_KEYS:
+            bus.subscribe(pattern, lambda s, payload: self._observed.put((s, payload)))
+        bus.watch_liveliness(
+            "alive/*", lambda s, alive: None if alive else self._lost.put(s.split("/")[-1])
+        )
+
+    def _observe(self) -> None:
+        """Feed what arrived to the summary; show warnings and errors as they come."""
+        while True:
+            try:
+                suffix, payload = self._observed.get_nowait()
+            except queue.Empty:
+                break
+            cls = msgs.message_type_for(suffix)
+            try:
+                msg = decode(cls, payload)
+            except InvalidMessage:
+                continue  # the services count what they reject; the summary skips it
+            self.stats.add(suffix, msg)
+            if isinstance(msg, msgs.Event) and msg.severity >= msgs.SEVERITY_WARNING:
+                n = self.stats.events[msg.kind]
+                if n & (n - 1) == 0:  # the 1st, 2nd, 4th, ... of each kind
+                    self.console.print(
+                        f"[yellow]t={msg.header.sim_time_s:8.2f} s {msg.service}: "
+                        f"{msg.kind}: {msg.text} (#{n})"
+                    )
+        while True:
+            try:
+                name = self._lost.get_nowait()
+            except queue.Empty:
+                break
+            self.stats.events["service-lost"] = self.stats.events.get("service-lost", 0) + 1
+            self.console.print(f"[red]service {name} went away")
+
+    def _put_clock(self, bus: Bus, tick: int, stop: bool) -> None:
+        run = self.sc.run
+        t = tick * run.dt_s
+        mode = msgs.CLOCK_MODE_LOCKSTEP if run.mode == "lockstep" else msgs.CLOCK_MODE_REALTIME
+        clock = msgs.Clock(tick=tick, sim_time_s=t, dt_s=run.dt_s, mode=mode, stop=stop)
+        h = clock.header
+        h.seq, h.tick, h.sim_time_s, h.source = self._clock_seq, tick, t, "supervisor"
+        self._clock_seq += 1
+        bus.put("clock", clock)
+
+    def _wait_acks(self, tick: int, waiting: set[str], stop: StopFlag) -> set[str]:
+        """Collect acks for ``tick``; returns the services that did not ack in time."""
+        deadline = time.monotonic() + 2.0 * self.sc.run.input_timeout_s + 1.0
+        missing = set(waiting)
+        while missing and not stop:
+            try:
+                payload = self._acks.get(timeout=min(0.05, max(deadline - time.monotonic(), 0)))
+            except queue.Empty:
+                if time.monotonic() > deadline:
+                    break
+                continue
+            try:
+                ack = decode(msgs.Ack, payload)
+            except InvalidMessage:
+                continue
+            if ack.tick == tick:
+                missing.discard(ack.service)
+        return missing
+
+    def run_clock(self, bus: Bus, stop: StopFlag) -> bool:
+        """Drive ticks 0..N; returns True when the run reached its end."""
+        run = self.sc.run
+        n = run.ticks
+        lockstep = run.mode == "lockstep"
+        clocked = set(self.clocked())
+        progress = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            TextColumn("{task.fields[sim]:>9.1f} s sim"),
+            TextColumn("x{task.fields[rtf]:.1f} real time"),
+            TimeElapsedColumn(),
+            console=self.console,
+            disable=not self.opts.progress,
+            transient=False,
+        )
+        started = time.monotonic()
+        last_update = 0.0
+        with progress:
+            task = progress.add_task(self.sc.name, total=n, sim=0.0, rtf=0.0)
+            for tick in range(n + 1):
+                last = tick == n or bool(stop)
+                if not lockstep:
+                    wall = started + tick * run.dt_s / run.speed
+                    while not stop and time.monotonic() < wall:
+                        time.sleep(min(0.002, max(wall - time.monotonic(), 0.0)))
+                self._put_clock(bus, tick, last)
+                if lockstep:
+                    late = self._wait_acks(tick, clocked, stop)
+                    if late and not stop:
+                        self.stats.events["ack-timeout"] = (
+                            self.stats.events.get("ack-timeout", 0) + 1
+                        )
+                        self.console.print(
+                            f"[red]tick {tick}: no ack from {', '.join(sorted(late))}"
+                        )
+                        clocked -= {s for s in late if not self._alive(s)}
+                now = time.monotonic()
+                if now - last_update > 0.2 or last:
+                    self._observe()
+                    sim = tick * run.dt_s
+                    progress.update(
+                        task, completed=tick, sim=sim, rtf=sim / max(now - started, 1e-9)
+                    )
+                    last_update = now
+                if last:
+                    return tick == n
+        return False
+
+    def _wait_started(self, bus: Bus, wanted: list[str], stop: StopFlag) -> bool:
+        """Wait for every token; give up early when a child exits or on Ctrl-C."""
+        deadline = time.monotonic() + self.opts.start_timeout_s
+        while not stop and time.monotonic() < deadline:
+            if bus.wait_alive(wanted, timeout_s=0.5):
+                return True
+            dead = [n for n, p in self.children.items() if p.poll() is not None]
+            if dead:
+                self.console.print(f"[red]{', '.join(dead)} exited during start-up (see above)")
+                return False
+        missing = sorted(set(wanted) - set(bus.alive("alive/*")))
+        self.console.print(f"[red]not up after {self.opts.start_timeout_s} s: {', '.join(missing)}")
+        return False
+
+    def _alive(self, name: str) -> bool:
+        proc = self.children.get(name)
+        return proc is None or proc.poll() is None
+
+    def run(self) -> LaunchResult:
+        """The whole launch, from router to summary."""
+        stop = StopFlag()
+        if self.opts.connect:
+            bus = Bus(BusConfig(twin_id=self.opts.twin_id, connect=self.opts.connect))
+            self.endpoint = self.opts.connect[0]
+        else:
+            listen = self.opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
+            bus = start_router(listen, twin_id=self.opts.twin_id)
+            self.endpoint = listen[0]
+        completed = False
+        with bus:
+            self._subscribe(bus)
+            try:
+                self.start_children()
+                wanted = [f"alive/{s}" for s in self.clocked()]
+                self.console.print(
+                    f"twin [bold]{self.opts.twin_id}[/] on {self.endpoint}: waiting for "
+                    f"{', '.join(self.clocked())}"
+                )
+                if self._wait_started(bus, wanted, stop):
+                    completed = self.run_clock(bus, stop)
+            finally:
+                if not completed:
+                    self._put_clock(bus, self.sc.run.ticks, True)
+                codes = self.stop_children()
+                time.sleep(0.2)  # the children's last health reports
+                self._observe()
+        summary = self.stats.report()
+        summary.update(
+            scenario=self.sc.name,
+            seed=self.sc.run.seed,
+            mode=self.sc.run.mode,
+            completed=completed,
+            exit_codes=codes,
+        )
+        return LaunchResult(summary=summary, completed=completed, exit_codes=codes)
+
+
+def print_summary(summary: dict[str, object], console: Console) -> None:
+    """The run summary as two tables: physics, then messages per service."""
+    t = Table(title=f"run summary: {summary['scenario']} (seed {summary['seed']})")
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    rows = [
+        ("simulated time", f"{summary['sim_time_s']:.1f} s"),
+        ("time fouled", f"{summary['time_fouled_s']:.2f} s"),
+        ("time taut", f"{summary['time_taut_s']:.2f} s"),
+        ("time slack (dipping)", f"{summary['time_slack_s']:.2f} s"),
+        (
+            "UAV-end tension max / mean",
+            f"{summary['tension_b_max_n']:.1f} / {summary['tension_b_mean_n']:.1f} N",
+        ),
+        (
+            "length tracking error max / rms",
+            f"{summary['length_error_max_m']:.3f} / {summary['length_error_rms_m']:.3f} m",
+        ),
+        ("max heave", f"{summary['heave_max_m']:.2f} m"),
+        (
+            "heave tolerance (mean) / used",
+            f"{summary['heave_tolerance_mean_m']:.2f} m / "
+            f"{summary['heave_tolerance_used'] or 0:.2f}",
+        ),
+        (
+            "UAV energy / peak power",
+            f"{summary['uav_energy_wh']:.1f} Wh / {summary['uav_power_max_w']:.0f} W",
+        ),
+        ("winch energy", f"{summary['winch_energy_wh']:.2f} Wh"),
+        ("events", ", ".join(f"{k} x{v}" for k, v in summary["events"].items()) or "none"),
+    ]
+    for row in rows:
+        t.add_row(*row)
+    console.print(t)
+    m = Table(title="messages per service")
+    for col in (
+        "service",
+        "published",
+        "received",
+        "dropped",
+        "rejected",
+        "stale",
+        "loop ms mean/max",
+    ):
+        m.add_column(col, justify="right")
+    for name, h in summary["services"].items():
+        m.add_row(
+            name,
+            str(h["published"]),
+            str(h["received"]),
+            str(h["dropped"]),
+            str(h["rejected"]),
+            str(h["stale"]),
+            f"{h['loop_time_mean_ms']:.2f} / {h['loop_time_max_ms']:.1f}",
+        )
+    console.print(m)
+
+
+def launch(
+    sc: scenario.Scenario, opts: LaunchOptions, console: Console | None = None
+) -> LaunchResult:
+    """Run the twin; prints progress and the summary, writes ``opts.summary_json``."""
+    console = console or Console(stderr=False)
+    result = Supervisor(sc, opts, console).run()
+    print_summary(result.summary, console)
+    if opts.summary_json:
+        Path(opts.summary_json).parent.mkdir(parents=True, exist_ok=True)
+        Path(opts.summary_json).write_text(json.dumps(result.summary, indent=2))
+    return result

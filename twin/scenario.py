@@ -1,0 +1,239 @@
+"""Scenario files: TOML, one table per model, validated with errors that name the bad key.
+
+A scenario fixes everything a run depends on: the sea, drift and wind, the tether, winch and
+UAV parameters, the planner's method, the run's rate, duration, seed and clock mode, and which
+services are provided from outside. Packaged scenarios live in ``twin/scenarios/`` and are
+named without their ``.toml``; any other file is given by path. Every table and key is
+optional: a missing key takes the model's documented default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from twin.physics.reference import PlannerParams
+from twin.physics.sea import DriftParams, SeaParams, WindParams
+from twin.physics.tether import TetherParams
+from twin.physics.uav import UavParams
+from twin.physics.winch import WinchParams
+
+SERVICES = ("disturbance", "winch", "uav", "planner")
+"""The simulated services, in the order they are started."""
+MODES = ("lockstep", "realtime")
+PROVIDES: dict[str, tuple[str, ...]] = {
+    "disturbance": ("usv/state", "env/wind"),
+    "winch": ("winch/state", "tether/state"),
+    "uav": ("uav/state",),
+    "planner": ("planner/reference", "winch/command", "uav/setpoint"),
+}
+"""The keys each service publishes (besides health, events and acks)."""
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class RunParams:
+    """How a run is clocked.
+
+    rate_hz: exchange rate (ticks per simulated second); duration_s: simulated length;
+    mode: "lockstep" (reproducible, as fast as the services go) or "realtime" (wall clock,
+    times ``speed``); input_timeout_s: wall time a lockstep service waits for an input before
+    it raises an event and uses the last one it has; health_period_s: wall time between
+    health reports.
+    """
+
+    rate_hz: float = 50.0
+    duration_s: float = 600.0
+    seed: int = 1
+    mode: str = "lockstep"
+    speed: float = 1.0
+    input_timeout_s: float = 2.0
+    health_period_s: float = 1.0
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad field."""
+        _range("rate_hz", self.rate_hz, 1.0, 1000.0)
+        _range("duration_s", self.duration_s, 0.0, 7 * 24 * 3600.0)
+        _range("seed", self.seed, 0, 2**63 - 1)
+        if self.mode not in MODES:
+            raise ValueError(f"mode={self.mode!r} must be one of {list(MODES)}")
+        _range("speed", self.speed, 0.01, 100.0)
+        _range("input_timeout_s", self.input_timeout_s, 0.01, 600.0)
+        _range("health_period_s", self.health_period_s, 0.05, 60.0)
+
+    @property
+    def dt_s(self) -> float:
+        """Tick length (s)."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def ticks(self) -> int:
+        """Number of ticks in the run (tick 0 is the initial state)."""
+        return round(self.duration_s * self.rate_hz)
+
+
+@dataclass(frozen=True)
+class ServicesParams:
+    """external: services provided by something else (a device, another machine)."""
+
+    external: tuple[str, ...] = ()
+
+    def validate(self) -> None:
+        """Raise ValueError naming an unknown service."""
+        for name in self.external:
+            if name not in SERVICES:
+                raise ValueError(f"external: unknown service {name!r} (known: {list(SERVICES)})")
+
+
+def _range(name: str, value: float, lo: float, hi: float) -> None:
+    if not (lo <= value <= hi):  # also catches NaN
+        raise ValueError(f"{name}={value!r} must be in [{lo}, {hi}]")
+
+
+SECTIONS: dict[str, type] = {
+    "run": RunParams,
+    "sea": SeaParams,
+    "drift": DriftParams,
+    "wind": WindParams,
+    "tether": TetherParams,
+    "winch": WinchParams,
+    "uav": UavParams,
+    "planner": PlannerParams,
+    "services": ServicesParams,
+}
+"""TOML table name -> parameter dataclass."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A loaded, validated scenario. ``text`` is the file as read (recorded with each run)."""
+
+    name: str
+    path: str
+    text: str
+    run: RunParams = field(default_factory=RunParams)
+    sea: SeaParams = field(default_factory=SeaParams)
+    drift: DriftParams = field(default_factory=DriftParams)
+    wind: WindParams = field(default_factory=WindParams)
+    tether: TetherParams = field(default_factory=TetherParams)
+    winch: WinchParams = field(default_factory=WinchParams)
+    uav: UavParams = field(default_factory=UavParams)
+    planner: PlannerParams = field(default_factory=PlannerParams)
+    services: ServicesParams = field(default_factory=ServicesParams)
+
+    def with_run(self, **changes: Any) -> Scenario:
+        """A copy with run parameters overridden (from the command line), validated."""
+        changes = {k: v for k, v in changes.items() if v is not None}
+        run = _build(RunParams, {**dataclasses.asdict(self.run), **changes}, self.path, "run")
+        return dataclasses.replace(self, run=run)
+
+    def with_external(self, names: list[str]) -> Scenario:
+        """A copy with more services marked external."""
+        merged = tuple(dict.fromkeys([*self.services.external, *names]))
+        services = _build(ServicesParams, {"external": list(merged)}, self.path, "services")
+        return dataclasses.replace(self, services=services)
+
+    @property
+    def digest(self) -> str:
+        """Short hash of the file's text: two runs with the same digest read the same file."""
+        return hashlib.sha256(self.text.encode()).hexdigest()[:12]
+
+
+def packaged() -> list[str]:
+    """Names of the scenarios shipped with tethertwin."""
+    folder = resources.files("twin.scenarios")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def resolve(name_or_path: str) -> Path:
+    """Path of a packaged scenario name, or the given file path."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {path} does not exist")
+        return path
+    candidate = resources.files("twin.scenarios") / f"{name_or_path}.toml"
+    if not candidate.is_file():
+        raise ScenarioError(
+            f"no scenario named {name_or_path!r}; packaged: {', '.join(packaged())} "
+            "(or give a path to a .toml file)"
+        )
+    return Path(str(candidate))
+
+
+def load(name_or_path: str = "sea-state-4") -> Scenario:
+    """Load and validate a scenario by packaged name or path."""
+    path = resolve(name_or_path)
+    return loads(path.read_text(encoding="utf-8"), str(path), name=path.stem)
+
+
+def loads(text: str, path: str = "<string>", name: str = "custom") -> Scenario:
+    """Parse and validate scenario TOML text; errors name ``path`` and the key."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    built: dict[str, Any] = {}
+    for section, table in data.items():
+        if section == "name":
+            continue
+        cls = SECTIONS.get(section)
+        if cls is None:
+            raise ScenarioError(f"{path}: unknown table [{section}] (known: {', '.join(SECTIONS)})")
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{path}: {section} must be a table, like [{section}]")
+        built[section] = _build(cls, table, path, section)
+    scenario_name = data.get("name", name)
+    if not isinstance(scenario_name, str):
+        raise ScenarioError(f"{path}: name must be a string")
+    return Scenario(name=scenario_name, path=path, text=text, **built)
+
+
+def _build(cls: type, table: dict[str, Any], path: str, section: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    values = {}
+    for key, value in table.items():
+        if key not in hints:
+            raise ScenarioError(f"{path}: {section}.{key}: unknown key (known: {', '.join(names)})")
+        values[key] = _coerce(value, hints[key], f"{path}: {section}.{key}")
+    obj = cls(**values)
+    try:
+        obj.validate()
+    except ValueError as exc:
+        raise ScenarioError(f"{path}: [{section}] {exc}") from None
+    return obj
+
+
+def _coerce(value: Any, hint: Any, where: str) -> Any:
+    """Check a TOML value against a field's type; ints are accepted for floats."""
+    options = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
+    options = tuple(o for o in options if o is not type(None))
+    for option in options:
+        origin = typing.get_origin(option)
+        if option is bool and isinstance(value, bool):
+            return value
+        if option is int and isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if option is float and isinstance(value, int | float) and not isinstance(value, bool):
+            if not math.isfinite(value):
+                raise ScenarioError(f"{where}: must be finite, got {value!r}")
+            return float(value)
+        if option is str and isinstance(value, str):
+            return value
+        if origin in (tuple, list) and isinstance(value, list):
+            item = typing.get_args(option)[0]
+            return tuple(_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value))
+    wanted = " or ".join(getattr(o, "__name__", str(o)) for o in options)
+    raise ScenarioError(f"{where}: expected {wanted}, got {type(value).__name__} {value!r}")

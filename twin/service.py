@@ -1,0 +1,379 @@
+"""What every service shares: inputs, outputs, the clock protocol, validation, health.
+
+A service is a :class:`Service` subclass naming its input and output keys and implementing
+:meth:`Service.step`. :class:`ServiceRunner` does the rest:
+
+* subscribes to ``clock`` and the inputs; Zenoh callbacks only push payloads into a queue,
+  the main thread decodes and validates them (:mod:`twin.validate`);
+* lockstep: on clock tick k it waits for every input stamped k-1 (tick 0 steps on the
+  initial state), steps, publishes its outputs stamped k, then acknowledges on
+  ``ack/<name>``. An input still missing after ``input_timeout_s`` raises an
+  ``input-timeout`` event and the newest older one is used (counted stale);
+* real time: on each tick it steps with the newest inputs it has; one older than
+  ``STALE_S`` of sim time is counted stale;
+* publishes ``health/<name>`` about every ``health_period_s`` and on exit, declares the
+  liveliness token ``alive/<name>``, and exits on a clock ``stop`` or on SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import queue
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import ClassVar
+
+from google.protobuf.message import Message
+
+from twin import msgs, scenario
+from twin.bus import Bus, BusConfig, StopFlag
+from twin.validate import InvalidMessage, SeqTracker, decode
+
+log = logging.getLogger(__name__)
+
+STALE_S = 0.5
+"""Real time: an input older than this (sim seconds) when used is counted stale."""
+_QUEUE_POLL_S = 0.05
+
+
+class Service:
+    """A model behind keys. Subclasses set ``name``, ``inputs``, ``outputs``; write ``step``."""
+
+    name: ClassVar[str]
+    inputs: ClassVar[tuple[str, ...]] = ()
+    outputs: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, sc: scenario.Scenario) -> None:
+        self.scenario = sc
+        self._events: list[msgs.Event] = []
+
+    def step(
+        self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
+    ) -> dict[str, Message]:
+        """Advance to sim time ``t_s`` and return one message per output key.
+
+        ``inputs`` holds the newest valid message of each input key (stamped tick - 1 in
+        lockstep); a key never received yet is absent. Headers are filled in by the runner.
+        """
+        raise NotImplementedError
+
+    def event(self, kind: str, text: str, severity: int = msgs.SEVERITY_WARNING) -> None:
+        """Queue an event for the bus and the recording (published after this step)."""
+        self._events.append(msgs.Event(severity=severity, kind=kind, service=self.name, text=text))
+
+    def take_events(self) -> list[msgs.Event]:
+        """Events queued since the last call."""
+        events, self._events = self._events, []
+        return events
+
+
+@dataclass
+class Counters:
+    """What goes into ``health/<service>``."""
+
+    received: int = 0
+    rejected: int = 0
+    stale: int = 0
+    published: int = 0
+    steps: int = 0
+    loop_time_sum_s: float = 0.0
+    loop_time_max_s: float = 0.0
+    last_error: str = ""
+
+
+class ServiceRunner:
+    """Runs one :class:`Service` on a bus until the clock says stop or a signal arrives."""
+
+    def __init__(
+        self, service: Service, bus: Bus, run: scenario.RunParams, absent: list[str] = ()
+    ) -> None:
+        self.service = service
+        self.bus = bus
+        self.run_params = run
+        self.lockstep = run.mode == "lockstep"
+        self.counters = Counters()
+        self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+        self._types = {s: msgs.message_type_for(s) for s in service.inputs}
+        self._trackers = {s: SeqTracker() for s in service.inputs}
+        # Newest valid message per input, and (lockstep) the one stamped with each tick.
+        self._latest: dict[str, Message] = {}
+        # Lockstep waits only for inputs whose provider takes part in this run.
+        gone = {key for name in absent for key in scenario.PROVIDES.get(name, ())}
+        self._by_tick: dict[str, dict[int, Message]] = {
+            s: {} for s in service.inputs if s not in gone
+        }
+        self._seq: dict[str, int] = {}
+        self._clock_tracker = SeqTracker()
+        self._pubs = {s: bus.publisher(s) for s in (*service.outputs, "events")}
+        self._health_pub = bus.publisher(f"health/{service.name}")
+        self._ack_pub = bus.publisher(f"ack/{service.name}")
+        for suffix in ("clock", *service.inputs):
+            bus.subscribe(suffix, self._on_sample)
+        # Declared after the subscriptions: whoever sees the token can rely on them.
+        bus.declare_token(f"alive/{service.name}")
+
+    def _on_sample(self, suffix: str, payload: bytes) -> None:
+        self._queue.put((suffix, payload))  # Zenoh thread: no work, no Zenoh calls here
+
+    # -- input handling ------------------------------------------------------------------
+
+    def _reject(self, suffix: str, err: InvalidMessage) -> None:
+        c = self.counters
+        c.rejected += 1
+        c.last_error = f"{suffix}: {err.kind}: {err}"
+        # One event per power of two keeps a flood visible without flooding the log itself.
+        if c.rejected & (c.rejected - 1) == 0:
+            self.service.event("rejected-input", f"{c.last_error} (rejected so far: {c.rejected})")
+
+    def _accept(self, suffix: str, payload: bytes) -> msgs.Clock | None:
+        """Validate one received payload; returns it if it is a clock message."""
+        cls = msgs.Clock if suffix == "clock" else self._types.get(suffix)
+        if cls is None:
+            return None
+        try:
+            msg = decode(cls, payload)
+            (self._clock_tracker if suffix == "clock" else self._trackers[suffix]).check(msg.header)
+        except InvalidMessage as err:
+            self._reject(suffix, err)
+            return None
+        self.counters.received += 1
+        if suffix == "clock":
+            return msg
+        self._latest[suffix] = msg
+        if self.lockstep and suffix in self._by_tick:
+            self._by_tick[suffix][msg.header.tick] = msg
+        return None
+
+    def _drain(self, timeout_s: float) -> list[msgs.Clock]:
+        """Handle everything queued (waiting up to timeout_s for the first); return clocks."""
+        clocks = []
+        try:
+            item = self._queue.get(timeout=timeout_s)
+        except queue.Empty:
+            return clocks
+        while True:
+            clock = self._accept(*item)
+            if clock is not None:
+                clocks.append(clock)
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                return clocks
+
+    def _inputs_for(self, tick: int) -> dict[str, Message] | None:
+        """Lockstep inputs for ``tick`` (stamped tick - 1), or None while some are missing."""
+        if tick == 0:
+            return {}
+        chosen = {}
+        for suffix, by_tick in self._by_tick.items():
+            msg = by_tick.get(tick - 1)
+            if msg is None:
+                return None
+            chosen[suffix] = msg
+        return chosen
+
+    def _stale_inputs(self, tick: int) -> dict[str, Message]:
+        missing = [s for s, by_tick in self._by_tick.items() if tick - 1 not in by_tick]
+        self.counters.stale += len(missing)
+        self.service.event(
+            "input-timeout",
+            f"tick {tick}: no {', '.join(missing)} stamped {tick - 1} after "
+            f"{self.run_params.input_timeout_s} s; using the newest older ones",
+        )
+        return dict(self._latest)
+
+    def _prune(self, tick: int) -> None:
+        for by_tick in self._by_tick.values():
+            for old in [k for k in by_tick if k < tick - 1]:
+                del by_tick[old]
+
+    # -- output --------------------------------------------------------------------------
+
+    def _stamp(self, suffix: str, msg: Message, tick: int, t_s: float) -> None:
+        seq = self._seq.get(suffix, 0)
+        self._seq[suffix] = seq + 1
+        h = msg.header
+        h.seq, h.tick, h.sim_time_s, h.source = seq, tick, t_s, self.service.name
+
+    def _publish(self, suffix: str, msg: Message, tick: int, t_s: float) -> None:
+        self._stamp(suffix, msg, tick, t_s)
+        self._pubs[suffix].put(msg)
+        self.counters.published += 1
+
+    def _step(self, clock: msgs.Clock, inputs: dict[str, Message]) -> None:
+        started = time.perf_counter()
+        tick, t_s = clock.tick, clock.sim_time_s
+        try:
+            outputs = self.service.step(tick, t_s, clock.dt_s, inputs)
+        except Exception as exc:  # a model bug must not take the twin down: report it
+            log.exception("%s: step %d failed", self.service.name, tick)
+            self.counters.last_error = f"step {tick}: {type(exc).__name__}: {exc}"
+            self.service.event("step-failed", self.counters.last_error, msgs.SEVERITY_ERROR)
+            outputs = {}
+        for suffix, msg in outputs.items():
+            self._publish(suffix, msg, tick, t_s)
+        for ev in self.service.take_events():
+            self._publish("events", ev, tick, t_s)
+        if self.lockstep:
+            ack = msgs.Ack(tick=tick, service=self.service.name)
+            self._stamp(f"ack/{self.service.name}", ack, tick, t_s)
+            self._ack_pub.put(ack)
+        elapsed = time.perf_counter() - started
+        c = self.counters
+        c.steps += 1
+        c.loop_time_sum_s += elapsed
+        c.loop_time_max_s = max(c.loop_time_max_s, elapsed)
+
+    def publish_health(self, tick: int = 0, t_s: float = 0.0) -> None:
+        """Publish the counters on ``health/<name>``."""
+        c = self.counters
+        health = msgs.Health(
+            service=self.service.name,
+            received=c.received,
+            dropped=sum(t.dropped for t in self._trackers.values()) + self._clock_tracker.dropped,
+            rejected=c.rejected,
+            stale=c.stale,
+            published=c.published,
+            loop_time_mean_ms=1e3 * c.loop_time_sum_s / max(c.steps, 1),
+            loop_time_max_ms=1e3 * c.loop_time_max_s,
+            last_error=c.last_error,
+            cpu_time_s=time.process_time(),
+        )
+        self._stamp(f"health/{self.service.name}", health, tick, t_s)
+        self._health_pub.put(health)
+
+    # -- main loop -----------------------------------------------------------------------
+
+    def run(self, stop: StopFlag) -> None:
+        """Serve until a clock ``stop`` message or ``stop`` is set."""
+        pending: list[msgs.Clock] = []
+        waiting_since: float | None = None
+        next_health = time.monotonic()
+        last = (0, 0.0)
+        finished = False
+        while not (stop or finished):
+            pending.extend(self._drain(_QUEUE_POLL_S if not pending else 0.001))
+            while pending:
+                clock = pending[0]
+                if self.lockstep:
+                    inputs = self._inputs_for(clock.tick)
+                    if inputs is None:
+                        now = time.monotonic()
+                        waiting_since = waiting_since or now
+                        if now - waiting_since < self.run_params.input_timeout_s:
+                            break
+                        inputs = self._stale_inputs(clock.tick)
+                    waiting_since = None
+                else:
+                    inputs = dict(self._latest)
+                    self.counters.stale += sum(
+                        clock.sim_time_s - m.header.sim_time_s > STALE_S for m in inputs.values()
+                    )
+                pending.pop(0)
+                self._step(clock, inputs)
+                if self.lockstep:
+                    self._prune(clock.tick)
+                last = (clock.tick, clock.sim_time_s)
+                if clock.stop:
+                    finished = True
+                    break
+            if time.monotonic() >= next_health:
+                self.publish_health(*last)
+                next_health = time.monotonic() + self.run_params.health_period_s
+        self.publish_health(*last)
+
+
+def parser(service_name: str) -> argparse.ArgumentParser:
+    """Command-line options every service takes."""
+    p = argparse.ArgumentParser(
+        prog=f"twin service {service_name}",
+        description=f"Run the {service_name} service of a tethertwin on a Zenoh network. "
+        "It steps on the supervisor's clock (twin launch) and exits when the run ends.",
+    )
+    p.add_argument("--twin-id", default="default", help="twin namespace: keys tethertwin/<id>/...")
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to join, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    p.add_argument(
+        "--listen", action="append", default=[], metavar="ENDPOINT", help="endpoint to listen on"
+    )
+    p.add_argument(
+        "--mode", choices=("client", "peer"), default="client", help="Zenoh session mode"
+    )
+    p.add_argument("--scenario", default="sea-state-4", help="packaged name or TOML path")
+    p.add_argument("--seed", type=int, help="override the scenario's seed")
+    p.add_argument("--clock", choices=scenario.MODES, help="override the scenario's clock mode")
+    p.add_argument("--rate", type=float, help="override the scenario's rate (Hz)")
+    p.add_argument(
+        "--without",
+        action="append",
+        default=[],
+        metavar="SERVICE",
+        help="a service absent from this run: its outputs are not waited for",
+    )
+    p.add_argument(
+        "--parent-pid",
+        type=int,
+        help="exit when this process (the launcher) dies (Linux PR_SET_PDEATHSIG)",
+    )
+    return p
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Ask the kernel for SIGTERM when the launcher dies, so a SIGKILLed one leaves no orphan."""
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return  # not Linux: the launcher's own shutdown still stops us
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m services.<name>``."""
+    logging.basicConfig(level=logging.INFO, format=f"{service_cls.name}: %(message)s")
+    args = parser(service_cls.name).parse_args(argv)
+    try:
+        sc = scenario.load(args.scenario).with_run(
+            seed=args.seed, mode=args.clock, rate_hz=args.rate
+        )
+    except scenario.ScenarioError as exc:
+        print(f"{service_cls.name}: {exc}", file=sys.stderr)
+        return 2
+    stop = StopFlag()
+    if args.parent_pid:
+        _die_with_parent(args.parent_pid)
+    cfg = BusConfig(twin_id=args.twin_id, mode=args.mode, connect=args.connect, listen=args.listen)
+    profile_dir = os.environ.get("TETHERTWIN_PROFILE")
+    with Bus(cfg) as bus:
+        runner = ServiceRunner(service_cls(sc), bus, sc.run, absent=args.without)
+        if profile_dir:  # developer aid: cProfile stats per service, for bench/ and tuning
+            import cProfile
+
+            cProfile.runctx("runner.run(stop)", globals(), locals(), f"{profile_dir}/{service_cls.name}.prof")
+        else:
+            runner.run(stop)
+    return 0
+
+
+def vec3(v: object) -> msgs.Vector3:
+    """A Vector3 message from any 3-sequence (m, m/s, N...)."""
+    x, y, z = (float(c) for c in v)  # type: ignore[attr-defined]
+    return msgs.Vector3(x=x, y=y, z=z)
+
+
+def xyz(v: msgs.Vector3) -> tuple[float, float, float]:
+    """The components of a Vector3 message."""
+    return (v.x, v.y, v.z)

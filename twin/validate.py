@@ -1,0 +1,126 @@
+"""Checks every received message must pass before a service uses it.
+
+A message is rejected (never used, counted in health) when its payload does not decode as the
+key's type, when any number in it is NaN or infinite, or when a field is outside its physical
+range. Sequence and time checks need per-key state and live in :class:`SeqTracker`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from google.protobuf.descriptor import FieldDescriptor
+from google.protobuf.message import DecodeError, Message
+
+from twin import msgs
+
+
+class InvalidMessage(ValueError):
+    """A received message that must not be used; ``kind`` is a short machine-readable reason."""
+
+    def __init__(self, kind: str, text: str) -> None:
+        super().__init__(text)
+        self.kind = kind
+
+
+_FLOAT_TYPES = (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT)
+_BIG_M = 1e5  # positions beyond 100 km from the origin are not this twin's world
+
+# (field, lo, hi) per message type; dotted names reach into Vector3 fields (all components).
+RANGES: dict[type[Message], tuple[tuple[str, float, float], ...]] = {
+    msgs.Clock: (("sim_time_s", 0.0, 1e9), ("dt_s", 1e-6, 10.0)),
+    msgs.UsvState: (
+        ("winch_point", -_BIG_M, _BIG_M),
+        ("winch_velocity", -50.0, 50.0),
+        ("heave_m", -30.0, 30.0),
+        ("sea_surface_z_m", -30.0, 30.0),
+        ("hs_m", 0.0, 30.0),
+        ("tp_s", 0.0, 60.0),
+    ),
+    msgs.WindState: (("velocity", -100.0, 100.0), ("mean_speed", 0.0, 100.0)),
+    msgs.WinchCommand: (("length_ref_m", 0.0, 1e4), ("rate_ff_mps", -50.0, 50.0)),
+    msgs.WinchState: (
+        ("length_m", 0.0, 1e4),
+        ("rate_mps", -50.0, 50.0),
+        ("tension_n", 0.0, 1e6),
+    ),
+    msgs.TetherState: (
+        ("length_m", 0.0, 1e4),
+        ("tension_a_n", 0.0, 1e7),
+        ("tension_b_n", 0.0, 1e7),
+        ("alpha_rad", -math.pi / 2, math.pi / 2),
+        ("beta_rad", -math.pi / 2, math.pi / 2),
+        ("force_on_uav", -1e7, 1e7),
+    ),
+    msgs.UavState: (
+        ("position", -_BIG_M, _BIG_M),
+        ("velocity", -100.0, 100.0),
+        ("thrust_n", 0.0, 1e5),
+        ("electrical_power_w", -1e6, 1e6),
+    ),
+    msgs.UavSetpoint: (("position", -_BIG_M, _BIG_M), ("velocity_ff", -50.0, 50.0)),
+    msgs.PlannerReference: (("length_ref_m", 0.0, 1e4), ("tension_limit", 0.0, 10.0)),
+}
+
+
+def _check_finite(msg: Message, path: str = "") -> None:
+    for fd, value in msg.ListFields():
+        name = f"{path}{fd.name}"
+        if fd.type in _FLOAT_TYPES:
+            values = value if fd.is_repeated else (value,)
+            for v in values:
+                if not math.isfinite(v):
+                    raise InvalidMessage("non-finite", f"{name} is {v}")
+        elif fd.type == FieldDescriptor.TYPE_MESSAGE:
+            items = value if fd.is_repeated else (value,)
+            for i, item in enumerate(items):
+                _check_finite(item, f"{name}[{i}]." if len(items) > 1 else f"{name}.")
+
+
+def _check_ranges(msg: Message) -> None:
+    for name, lo, hi in RANGES.get(type(msg), ()):
+        value = getattr(msg, name)
+        components = (value.x, value.y, value.z) if isinstance(value, msgs.Vector3) else (value,)
+        for v in components:
+            if not (lo <= v <= hi):
+                raise InvalidMessage(
+                    "out-of-range", f"{type(msg).__name__}.{name}={v!r} outside [{lo}, {hi}]"
+                )
+
+
+def decode(cls: type[Message], payload: bytes) -> Message:
+    """Parse and check one payload; raises :class:`InvalidMessage` with the reason."""
+    msg = cls()
+    try:
+        msg.ParseFromString(payload)
+    except (DecodeError, RuntimeWarning, ValueError) as exc:
+        raise InvalidMessage("malformed", f"not a {cls.DESCRIPTOR.full_name}: {exc}") from None
+    if not msg.HasField("header"):
+        raise InvalidMessage("no-header", f"{cls.DESCRIPTOR.full_name} without a header")
+    _check_finite(msg)
+    _check_ranges(msg)
+    return msg
+
+
+@dataclass
+class SeqTracker:
+    """Per-key sequence and time checks: gaps count as dropped, repeats and rewinds reject."""
+
+    last_seq: int | None = None
+    last_time_s: float = -math.inf
+    dropped: int = 0
+
+    def check(self, header: msgs.Header) -> None:
+        """Raise InvalidMessage for a duplicate or out-of-order message; count gaps."""
+        seq, t = header.seq, header.sim_time_s
+        if self.last_seq is not None:
+            if seq <= self.last_seq:
+                raise InvalidMessage(
+                    "duplicate" if seq == self.last_seq else "out-of-order",
+                    f"seq {seq} after {self.last_seq}",
+                )
+            if t < self.last_time_s:
+                raise InvalidMessage("time-rewind", f"sim time {t} after {self.last_time_s}")
+            self.dropped += seq - self.last_seq - 1
+        self.last_seq, self.last_time_s = seq, t
