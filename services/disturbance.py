@@ -34,6 +34,11 @@ class Disturbance(Service):
         self.drift = BoatDrift(sc.drift, np.random.default_rng(drift_seed))
         self.wind = WindModel(sc.wind, np.random.default_rng(wind_seed))
         self.wind_height_m = sc.tether.freeboard_m + sc.planner.height_m
+        self.heave_max_m = 0.0
+        self.wind_max_mps = 0.0
+
+    def stats(self) -> dict[str, float]:
+        return {"heave_max_m": self.heave_max_m, "wind_max_mps": self.wind_max_mps}
 
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
@@ -51,6 +56,8 @@ class Disturbance(Service):
             tp_s=self.scenario.sea.tp_s,
         )
         velocity, mean, gust = self.wind.step(dt_s, self.wind_height_m)
+        self.heave_max_m = max(self.heave_max_m, abs(surface))
+        self.wind_max_mps = max(self.wind_max_mps, float(np.linalg.norm(velocity)))
         wind = msgs.WindState(
             velocity=vec3(velocity), mean_speed=mean, height_m=self.wind_height_m, gust=gust
         )

@@ -10,6 +10,7 @@ from google.protobuf.message import Message
 from twin import msgs, scenario
 from twin.physics.reference import LowPass, ReferenceTable, station
 from twin.service import Service, main, vec3, xyz
+from twin.summary import Mean
 
 _METHODS = {
     "robust": msgs.LENGTH_METHOD_ROBUST,
@@ -38,6 +39,10 @@ class Planner(Service):
         self.b0 = station(p, self.a0)
         self.boat_filter = LowPass(p.station_filter_s, self.a0)
         self.previous_length: float | None = None
+        self.heave_tol = Mean()
+
+    def stats(self) -> dict[str, float]:
+        return {"heave_tol_mean_m": self.heave_tol.mean}
 
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
@@ -53,6 +58,7 @@ class Planner(Service):
             else (ref.length_ref_m - self.previous_length) / dt_s
         )
         self.previous_length = ref.length_ref_m
+        self.heave_tol.add(min(ref.heave_tol_up_m, ref.heave_tol_down_m))
         p = self.scenario.planner
         reference = msgs.PlannerReference(
             dx_m=ref.dx_m,

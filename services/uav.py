@@ -25,6 +25,10 @@ class Uav(Service):
         super().__init__(sc)
         self.station = station(sc.planner, (0.0, 0.0, sc.tether.freeboard_m))
         self.model = UavModel(sc.uav, position=self.station)
+        self.power_max_w = 0.0
+
+    def stats(self) -> dict[str, float]:
+        return {"energy_j": self.model.energy_j, "power_max_w": self.power_max_w}
 
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
@@ -41,6 +45,7 @@ class Uav(Service):
                 xyz(tether.force_on_uav) if tether else (0.0, 0.0, 0.0),
                 sp.yaw_rad if sp else None,
             )
+            self.power_max_w = max(self.power_max_w, state.electrical_power_w)
         else:
             state = self.model.state()
         return {

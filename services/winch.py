@@ -13,6 +13,7 @@ from twin.physics.tether import PlantTether
 from twin.physics.winch import Winch as WinchModel
 from twin.physics.winch import WinchMode
 from twin.service import Service, main, vec3, xyz
+from twin.summary import Mean
 
 _MODES = {
     msgs.WINCH_MODE_TRACK: WinchMode.TRACK,
@@ -49,6 +50,21 @@ class Winch(Service):
         self.b0 = station(sc.planner, self.a0)
         self.tension_a_n = 0.0
         self.regime = ""
+        self.time_in = {"slack": 0.0, "semi-slack": 0.0, "taut": 0.0, "fouled": 0.0}
+        self.tension_b = Mean()
+        self.length_error = Mean()
+
+    def stats(self) -> dict[str, float]:
+        return {
+            "time_fouled_s": self.time_in["fouled"],
+            "time_taut_s": self.time_in["taut"],
+            "time_slack_s": self.time_in["slack"],
+            "tension_b_max_n": self.tension_b.max,
+            "tension_b_mean_n": self.tension_b.mean,
+            "length_error_max_m": self.length_error.max,
+            "length_error_rms_m": self.length_error.rms,
+            "energy_j": self.model.energy_j,
+        }
 
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
@@ -81,6 +97,11 @@ class Winch(Service):
             ref, mode_msg, saturated, power = m.length_m, msgs.WINCH_MODE_HOLD, False, 0.0
         sample = self.tether.solve(a, b, m.length_m, sea_z)
         self.tension_a_n = sample.tension_a_n
+        if tick > 0:
+            self.time_in[sample.regime] += dt_s
+            self.tension_b.add(sample.tension_b_n)
+            if cmd is not None:
+                self.length_error.add(abs(m.length_m - cmd.length_ref_m))
         if sample.regime != self.regime:
             if sample.regime in ("taut", "fouled"):
                 self.event(

@@ -24,20 +24,11 @@ from rich.table import Table
 
 from twin import msgs, scenario
 from twin.bus import Bus, BusConfig, StopFlag, free_port, start_router
-from twin.summary import RunStats
+from twin.summary import RunRecord, report
 from twin.validate import InvalidMessage, decode
 
 GRACE_S = 5.0
 """Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
-_SUMMARY_KEYS = (
-    "tether/state",
-    "winch/state",
-    "planner/reference",
-    "uav/state",
-    "usv/state",
-    "events",
-    "health/*",
-)
 
 
 @dataclass
@@ -71,7 +62,10 @@ class Supervisor:
         self.console = console
         self.children: dict[str, subprocess.Popen] = {}
         self.endpoint = ""
-        self.stats = RunStats(dt_s=sc.run.dt_s)
+        self.record = RunRecord(dt_s=sc.run.dt_s)
+        self._clocked: set[str] = set()
+        self._stopping = False
+        self._started = 0.0
         self._acks: queue.SimpleQueue[bytes] = queue.SimpleQueue()
         self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._lost: queue.SimpleQueue[str] = queue.SimpleQueue()
@@ -125,30 +119,32 @@ class Supervisor:
     # -- bus -----------------------------------------------------------------------------
 
     def _subscribe(self, bus: Bus) -> None:
+        # Only low-rate keys: the summary comes from the services' health reports, so the
+        # supervisor stays off the per-tick data path.
         bus.subscribe("ack/*", lambda _s, payload: self._acks.put(payload))
-        for pattern in _SUMMARY_KEYS:
+        for pattern in ("events", "health/*"):
             bus.subscribe(pattern, lambda s, payload: self._observed.put((s, payload)))
         bus.watch_liveliness(
             "alive/*", lambda s, alive: None if alive else self._lost.put(s.split("/")[-1])
         )
 
     def _observe(self) -> None:
-        """Feed what arrived to the summary; show warnings and errors as they come."""
+        """Keep the last health of each service; show warnings and errors as they come."""
         while True:
             try:
                 suffix, payload = self._observed.get_nowait()
             except queue.Empty:
                 break
-            cls = msgs.message_type_for(suffix)
             try:
-                msg = decode(cls, payload)
+                msg = decode(msgs.message_type_for(suffix), payload)
             except InvalidMessage:
                 continue  # the services count what they reject; the summary skips it
-            self.stats.add(suffix, msg)
-            if isinstance(msg, msgs.Event) and msg.severity >= msgs.SEVERITY_WARNING:
-                n = self.stats.events[msg.kind]
-                if n & (n - 1) == 0:  # the 1st, 2nd, 4th, ... of each kind
-                    self.console.print(
+            if isinstance(msg, msgs.Health):
+                self.record.health[msg.service] = msg
+            elif isinstance(msg, msgs.Event):
+                n = self.record.add_event(msg.kind)
+                if msg.severity >= msgs.SEVERITY_WARNING and n & (n - 1) == 0:
+                    self.console.print(  # the 1st, 2nd, 4th, ... of each kind
                         f"[yellow]t={msg.header.sim_time_s:8.2f} s {msg.service}: "
                         f"{msg.kind}: {msg.text} (#{n})"
                     )
@@ -157,8 +153,9 @@ class Supervisor:
                 name = self._lost.get_nowait()
             except queue.Empty:
                 break
-            self.stats.events["service-lost"] = self.stats.events.get("service-lost", 0) + 1
-            self.console.print(f"[red]service {name} went away")
+            if not self._stopping:
+                self.record.add_event("service-lost")
+                self.console.print(f"[red]service {name} went away")
 
     def _put_clock(self, bus: Bus, tick: int, stop: bool) -> None:
         run = self.sc.run
@@ -170,31 +167,49 @@ class Supervisor:
         self._clock_seq += 1
         bus.put("clock", clock)
 
-    def _wait_acks(self, tick: int, waiting: set[str], stop: StopFlag) -> set[str]:
-        """Collect acks for ``tick``; returns the services that did not ack in time."""
-        deadline = time.monotonic() + 2.0 * self.sc.run.input_timeout_s + 1.0
-        missing = set(waiting)
-        while missing and not stop:
+    def _collect_acks(self, acked: dict[str, int], until_tick: int, stop: StopFlag) -> None:
+        """Take acks until every clocked service has acknowledged ``until_tick``.
+
+        A service silent past twice the input timeout raises an ``ack-timeout`` event; one
+        that died leaves the clock set so the run goes on without it, one that is alive
+        but slow is waited for again.
+        """
+        timeout_s = 2.0 * self.sc.run.input_timeout_s + 1.0
+        deadline = time.monotonic() + timeout_s
+        while not stop and any(acked[s] < until_tick for s in self._clocked):
             try:
-                payload = self._acks.get(timeout=min(0.05, max(deadline - time.monotonic(), 0)))
+                payload = self._acks.get(timeout=0.05)
             except queue.Empty:
-                if time.monotonic() > deadline:
-                    break
+                if time.monotonic() < deadline:
+                    continue
+                late = sorted(s for s in self._clocked if acked[s] < until_tick)
+                self.record.add_event("ack-timeout")
+                self.console.print(f"[red]tick {until_tick}: no ack from {', '.join(late)}")
+                self._clocked -= {s for s in late if not self._alive(s)}
+                deadline = time.monotonic() + timeout_s
                 continue
             try:
                 ack = decode(msgs.Ack, payload)
             except InvalidMessage:
                 continue
-            if ack.tick == tick:
-                missing.discard(ack.service)
-        return missing
+            if ack.service in acked:
+                acked[ack.service] = max(acked[ack.service], ack.tick)
 
     def run_clock(self, bus: Bus, stop: StopFlag) -> bool:
-        """Drive ticks 0..N; returns True when the run reached its end."""
+        """Drive ticks 0..N; returns True when the run reached its end.
+
+        Lockstep grants ticks ``grant`` at a time and keeps at most ``window`` granted ticks
+        ahead of the slowest acknowledgement. Each service steps tick k only on inputs
+        stamped k - 1, so the payloads are the same for any grant and window; granting in
+        batches saves two messages per service per tick and lets the processes overlap.
+        Real time grants one tick per dt of wall time (divided by the speed).
+        """
         run = self.sc.run
         n = run.ticks
         lockstep = run.mode == "lockstep"
-        clocked = set(self.clocked())
+        self._clocked = set(self.clocked())
+        acked = {s: -1 for s in self._clocked}
+        step = max(1, min(run.grant, run.window)) if lockstep else 1
         progress = Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
@@ -207,34 +222,34 @@ class Supervisor:
         )
         started = time.monotonic()
         last_update = 0.0
+        granted = -1
         with progress:
             task = progress.add_task(self.sc.name, total=n, sim=0.0, rtf=0.0)
-            for tick in range(n + 1):
+            while granted < n:
+                tick = min(granted + step, n)
                 last = tick == n or bool(stop)
-                if not lockstep:
+                if lockstep:
+                    self._collect_acks(acked, tick - run.window, stop)
+                else:
                     wall = started + tick * run.dt_s / run.speed
                     while not stop and time.monotonic() < wall:
                         time.sleep(min(0.002, max(wall - time.monotonic(), 0.0)))
                 self._put_clock(bus, tick, last)
-                if lockstep:
-                    late = self._wait_acks(tick, clocked, stop)
-                    if late and not stop:
-                        self.stats.events["ack-timeout"] = (
-                            self.stats.events.get("ack-timeout", 0) + 1
-                        )
-                        self.console.print(
-                            f"[red]tick {tick}: no ack from {', '.join(sorted(late))}"
-                        )
-                        clocked -= {s for s in late if not self._alive(s)}
+                granted = tick
                 now = time.monotonic()
                 if now - last_update > 0.2 or last:
                     self._observe()
-                    sim = tick * run.dt_s
+                    done = min(acked.values(), default=tick) if lockstep else tick
+                    sim = max(done, 0) * run.dt_s
                     progress.update(
-                        task, completed=tick, sim=sim, rtf=sim / max(now - started, 1e-9)
+                        task, completed=done, sim=sim, rtf=sim / max(now - started, 1e-9)
                     )
                     last_update = now
                 if last:
+                    if lockstep:
+                        self._collect_acks(acked, tick, stop)
+                    self.record.ticks = tick
+                    progress.update(task, completed=tick, sim=tick * run.dt_s)
                     return tick == n
         return False
 
@@ -259,6 +274,7 @@ class Supervisor:
     def run(self) -> LaunchResult:
         """The whole launch, from router to summary."""
         stop = StopFlag()
+        self._started = time.monotonic()
         if self.opts.connect:
             bus = Bus(BusConfig(twin_id=self.opts.twin_id, connect=self.opts.connect))
             self.endpoint = self.opts.connect[0]
@@ -279,18 +295,21 @@ class Supervisor:
                 if self._wait_started(bus, wanted, stop):
                     completed = self.run_clock(bus, stop)
             finally:
+                self._stopping = True
                 if not completed:
                     self._put_clock(bus, self.sc.run.ticks, True)
                 codes = self.stop_children()
                 time.sleep(0.2)  # the children's last health reports
                 self._observe()
-        summary = self.stats.report()
+        summary = report(self.record)
         summary.update(
             scenario=self.sc.name,
             seed=self.sc.run.seed,
             mode=self.sc.run.mode,
             completed=completed,
             exit_codes=codes,
+            supervisor_cpu_time_s=time.process_time(),
+            wall_time_s=time.monotonic() - self._started,
         )
         return LaunchResult(summary=summary, completed=completed, exit_codes=codes)
 

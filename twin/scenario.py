@@ -50,7 +50,9 @@ class RunParams:
     mode: "lockstep" (reproducible, as fast as the services go) or "realtime" (wall clock,
     times ``speed``); input_timeout_s: wall time a lockstep service waits for an input before
     it raises an event and uses the last one it has; health_period_s: wall time between
-    health reports.
+    health reports; window: lockstep ticks granted ahead of the slowest service, grant:
+    ticks granted per clock message (1 and 1 = strictly one tick at a time; the payloads
+    are the same for any window and grant).
     """
 
     rate_hz: float = 50.0
@@ -60,6 +62,8 @@ class RunParams:
     speed: float = 1.0
     input_timeout_s: float = 2.0
     health_period_s: float = 1.0
+    window: int = 16
+    grant: int = 8
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
@@ -71,6 +75,8 @@ class RunParams:
         _range("speed", self.speed, 0.01, 100.0)
         _range("input_timeout_s", self.input_timeout_s, 0.01, 600.0)
         _range("health_period_s", self.health_period_s, 0.05, 60.0)
+        _range("window", self.window, 1, 1024)
+        _range("grant", self.grant, 1, 1024)
 
     @property
     def dt_s(self) -> float:

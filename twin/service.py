@@ -5,8 +5,9 @@ A service is a :class:`Service` subclass naming its input and output keys and im
 
 * subscribes to ``clock`` and the inputs; Zenoh callbacks only push payloads into a queue,
   the main thread decodes and validates them (:mod:`twin.validate`);
-* lockstep: on clock tick k it waits for every input stamped k-1 (tick 0 steps on the
-  initial state), steps, publishes its outputs stamped k, then acknowledges on
+* lockstep: a clock message grants every tick up to its ``tick``. For each tick k it
+  waits for every input stamped k-1 (tick 0 steps on the initial state), steps and
+  publishes its outputs stamped k; having stepped a granted tick it acknowledges it on
   ``ack/<name>``. An input still missing after ``input_timeout_s`` raises an
   ``input-timeout`` event and the newest older one is used (counted stale);
 * real time: on each tick it steps with the newest inputs it has; one older than
@@ -60,6 +61,10 @@ class Service:
         lockstep); a key never received yet is absent. Headers are filled in by the runner.
         """
         raise NotImplementedError
+
+    def stats(self) -> dict[str, float]:
+        """The service's running figures, reported in ``health/<name>`` (README lists them)."""
+        return {}
 
     def event(self, kind: str, text: str, severity: int = msgs.SEVERITY_WARNING) -> None:
         """Queue an event for the bus and the recording (published after this step)."""
@@ -204,11 +209,11 @@ class ServiceRunner:
         self._pubs[suffix].put(msg)
         self.counters.published += 1
 
-    def _step(self, clock: msgs.Clock, inputs: dict[str, Message]) -> None:
+    def _step(self, tick: int, dt_s: float, inputs: dict[str, Message], ack: bool) -> None:
         started = time.perf_counter()
-        tick, t_s = clock.tick, clock.sim_time_s
+        t_s = tick * dt_s
         try:
-            outputs = self.service.step(tick, t_s, clock.dt_s, inputs)
+            outputs = self.service.step(tick, t_s, dt_s, inputs)
         except Exception as exc:  # a model bug must not take the twin down: report it
             log.exception("%s: step %d failed", self.service.name, tick)
             self.counters.last_error = f"step {tick}: {type(exc).__name__}: {exc}"
@@ -218,10 +223,10 @@ class ServiceRunner:
             self._publish(suffix, msg, tick, t_s)
         for ev in self.service.take_events():
             self._publish("events", ev, tick, t_s)
-        if self.lockstep:
-            ack = msgs.Ack(tick=tick, service=self.service.name)
-            self._stamp(f"ack/{self.service.name}", ack, tick, t_s)
-            self._ack_pub.put(ack)
+        if ack:
+            msg = msgs.Ack(tick=tick, service=self.service.name)
+            self._stamp(f"ack/{self.service.name}", msg, tick, t_s)
+            self._ack_pub.put(msg)
         elapsed = time.perf_counter() - started
         c = self.counters
         c.steps += 1
@@ -242,6 +247,7 @@ class ServiceRunner:
             loop_time_max_ms=1e3 * c.loop_time_max_s,
             last_error=c.last_error,
             cpu_time_s=time.process_time(),
+            stats=self.service.stats(),
         )
         self._stamp(f"health/{self.service.name}", health, tick, t_s)
         self._health_pub.put(health)
@@ -249,42 +255,57 @@ class ServiceRunner:
     # -- main loop -----------------------------------------------------------------------
 
     def run(self, stop: StopFlag) -> None:
-        """Serve until a clock ``stop`` message or ``stop`` is set."""
-        pending: list[msgs.Clock] = []
+        """Serve until a clock ``stop`` message or ``stop`` is set.
+
+        A clock message grants every tick up to its ``tick``; this steps them in order and
+        acknowledges each granted tick once it is done (the supervisor grants a few ticks
+        at a time, so clocks and acks cost a fraction of a message per tick).
+        """
+        grants: list[msgs.Clock] = []  # granted, not yet acknowledged, oldest first
+        next_tick = 0
+        dt_s = self.run_params.dt_s
         waiting_since: float | None = None
         next_health = time.monotonic()
-        last = (0, 0.0)
         finished = False
         while not (stop or finished):
-            pending.extend(self._drain(_QUEUE_POLL_S if not pending else 0.001))
-            while pending:
-                clock = pending[0]
+            grants.extend(self._drain(_QUEUE_POLL_S if not grants else 0.001))
+            while grants and not finished:
+                grant = grants[0]
+                dt_s = grant.dt_s
+                if next_tick > grant.tick:  # a grant at or below what is done: only ack it
+                    grants.pop(0)
+                    continue
                 if self.lockstep:
-                    inputs = self._inputs_for(clock.tick)
+                    inputs = self._inputs_for(next_tick)
                     if inputs is None:
                         now = time.monotonic()
                         waiting_since = waiting_since or now
                         if now - waiting_since < self.run_params.input_timeout_s:
                             break
-                        inputs = self._stale_inputs(clock.tick)
+                        inputs = self._stale_inputs(next_tick)
                     waiting_since = None
                 else:
+                    # Real time: the newest inputs; a service that fell behind jumps ahead.
+                    next_tick = max(next_tick, grants[-1].tick)
+                    grants[:] = grants[-1:]
+                    grant = grants[0]
                     inputs = dict(self._latest)
+                    t_s = next_tick * dt_s
                     self.counters.stale += sum(
-                        clock.sim_time_s - m.header.sim_time_s > STALE_S for m in inputs.values()
+                        t_s - m.header.sim_time_s > STALE_S for m in inputs.values()
                     )
-                pending.pop(0)
-                self._step(clock, inputs)
+                done = next_tick == grant.tick
+                self._step(next_tick, dt_s, inputs, ack=done and self.lockstep)
                 if self.lockstep:
-                    self._prune(clock.tick)
-                last = (clock.tick, clock.sim_time_s)
-                if clock.stop:
-                    finished = True
-                    break
+                    self._prune(next_tick)
+                next_tick += 1
+                if done:
+                    grants.pop(0)
+                    finished = grant.stop
             if time.monotonic() >= next_health:
-                self.publish_health(*last)
+                self.publish_health(max(next_tick - 1, 0), max(next_tick - 1, 0) * dt_s)
                 next_health = time.monotonic() + self.run_params.health_period_s
-        self.publish_health(*last)
+        self.publish_health(max(next_tick - 1, 0), max(next_tick - 1, 0) * dt_s)
 
 
 def parser(service_name: str) -> argparse.ArgumentParser:
@@ -362,7 +383,9 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
         if profile_dir:  # developer aid: cProfile stats per service, for bench/ and tuning
             import cProfile
 
-            cProfile.runctx("runner.run(stop)", globals(), locals(), f"{profile_dir}/{service_cls.name}.prof")
+            cProfile.runctx(
+                "runner.run(stop)", globals(), locals(), f"{profile_dir}/{service_cls.name}.prof"
+            )
         else:
             runner.run(stop)
     return 0

@@ -64,18 +64,75 @@ RANGES: dict[type[Message], tuple[tuple[str, float, float], ...]] = {
 }
 
 
-def _check_finite(msg: Message, path: str = "") -> None:
-    for fd, value in msg.ListFields():
-        name = f"{path}{fd.name}"
-        if fd.type in _FLOAT_TYPES:
-            values = value if fd.is_repeated else (value,)
-            for v in values:
-                if not math.isfinite(v):
-                    raise InvalidMessage("non-finite", f"{name} is {v}")
-        elif fd.type == FieldDescriptor.TYPE_MESSAGE:
-            items = value if fd.is_repeated else (value,)
+def _is_map(fd: FieldDescriptor) -> bool:
+    return fd.type == FieldDescriptor.TYPE_MESSAGE and fd.message_type.GetOptions().map_entry
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Where the floats of one message type are: precomputed so a check costs ~1 us/field."""
+
+    scalars: tuple[str, ...]
+    messages: tuple[tuple[str, bool, _Plan], ...]
+    maps: tuple[str, ...]
+
+    @staticmethod
+    def of(descriptor) -> _Plan:
+        plan = _PLANS.get(descriptor)
+        if plan is None:
+            plan = _PLANS[descriptor] = _Plan(
+                scalars=tuple(f.name for f in descriptor.fields if f.type in _FLOAT_TYPES),
+                messages=tuple(
+                    (f.name, f.is_repeated, _Plan.of(f.message_type))
+                    for f in descriptor.fields
+                    if f.type == FieldDescriptor.TYPE_MESSAGE and not _is_map(f)
+                ),
+                maps=tuple(f.name for f in descriptor.fields if _is_map(f)),
+            )
+        return plan
+
+    def values(self, msg: Message):
+        """Every float in ``msg`` with its path, lazily (the slow, error-reporting path)."""
+        for name in self.scalars:
+            yield name, getattr(msg, name)
+        for name, repeated, sub in self.messages:
+            items = getattr(msg, name) if repeated else (getattr(msg, name),)
             for i, item in enumerate(items):
-                _check_finite(item, f"{name}[{i}]." if len(items) > 1 else f"{name}.")
+                prefix = f"{name}[{i}]." if repeated else f"{name}."
+                for path, v in sub.values(item):
+                    yield prefix + path, v
+        for name in self.maps:
+            for k, v in getattr(msg, name).items():
+                if isinstance(v, float):
+                    yield f"{name}[{k}]", v
+
+    def finite(self, msg: Message) -> bool:
+        """True when every float is finite (the fast path)."""
+        isfinite = math.isfinite
+        for name in self.scalars:
+            if not isfinite(getattr(msg, name)):
+                return False
+        for name, repeated, sub in self.messages:
+            if repeated:
+                if not all(sub.finite(item) for item in getattr(msg, name)):
+                    return False
+            elif not sub.finite(getattr(msg, name)):
+                return False
+        for name in self.maps:
+            if not all(isfinite(v) for v in getattr(msg, name).values() if isinstance(v, float)):
+                return False
+        return True
+
+
+_PLANS: dict[object, _Plan] = {}
+
+
+def _check_finite(msg: Message) -> None:
+    """Every float in ``msg`` (nested, repeated and map values included) is finite."""
+    plan = _Plan.of(msg.DESCRIPTOR)
+    if not plan.finite(msg):
+        path, v = next((p, v) for p, v in plan.values(msg) if not math.isfinite(v))
+        raise InvalidMessage("non-finite", f"{path} is {v}")
 
 
 def _check_ranges(msg: Message) -> None:

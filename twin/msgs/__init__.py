@@ -129,6 +129,7 @@ def file_descriptor_set() -> bytes:
         fds.file.append(descriptor_pb2.FileDescriptorProto.FromString(fd.serialized_pb))
     return fds.SerializeToString()
 
+
 # Enum values as module constants (msgs.SEVERITY_WARNING, msgs.TETHER_REGIME_TAUT, ...), the
 # way the generated module has them, so callers need one import.
 for _enum in tethertwin_pb2.DESCRIPTOR.enum_types_by_name.values():

@@ -285,7 +285,14 @@ class PlannerReference(_message.Message):
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., dx_m: _Optional[float] = ..., dy_m: _Optional[float] = ..., r: _Optional[float] = ..., length_ref_m: _Optional[float] = ..., length_slack_m: _Optional[float] = ..., length_min_m: _Optional[float] = ..., length_taut_m: _Optional[float] = ..., tension_a_pred_n: _Optional[float] = ..., tension_b_pred_n: _Optional[float] = ..., alpha_pred_rad: _Optional[float] = ..., beta_pred_rad: _Optional[float] = ..., heave_tol_up_m: _Optional[float] = ..., heave_tol_down_m: _Optional[float] = ..., method: _Optional[_Union[LengthMethod, str]] = ..., tension_limit: _Optional[float] = ..., from_polynomial: _Optional[bool] = ...) -> None: ...
 
 class Health(_message.Message):
-    __slots__ = ("header", "service", "received", "dropped", "rejected", "stale", "published", "loop_time_mean_ms", "loop_time_max_ms", "last_error", "cpu_time_s")
+    __slots__ = ("header", "service", "received", "dropped", "rejected", "stale", "published", "loop_time_mean_ms", "loop_time_max_ms", "last_error", "cpu_time_s", "stats")
+    class StatsEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: float
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[float] = ...) -> None: ...
     HEADER_FIELD_NUMBER: _ClassVar[int]
     SERVICE_FIELD_NUMBER: _ClassVar[int]
     RECEIVED_FIELD_NUMBER: _ClassVar[int]
@@ -297,6 +304,7 @@ class Health(_message.Message):
     LOOP_TIME_MAX_MS_FIELD_NUMBER: _ClassVar[int]
     LAST_ERROR_FIELD_NUMBER: _ClassVar[int]
     CPU_TIME_S_FIELD_NUMBER: _ClassVar[int]
+    STATS_FIELD_NUMBER: _ClassVar[int]
     header: Header
     service: str
     received: int
@@ -308,7 +316,8 @@ class Health(_message.Message):
     loop_time_max_ms: float
     last_error: str
     cpu_time_s: float
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., service: _Optional[str] = ..., received: _Optional[int] = ..., dropped: _Optional[int] = ..., rejected: _Optional[int] = ..., stale: _Optional[int] = ..., published: _Optional[int] = ..., loop_time_mean_ms: _Optional[float] = ..., loop_time_max_ms: _Optional[float] = ..., last_error: _Optional[str] = ..., cpu_time_s: _Optional[float] = ...) -> None: ...
+    stats: _containers.ScalarMap[str, float]
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., service: _Optional[str] = ..., received: _Optional[int] = ..., dropped: _Optional[int] = ..., rejected: _Optional[int] = ..., stale: _Optional[int] = ..., published: _Optional[int] = ..., loop_time_mean_ms: _Optional[float] = ..., loop_time_max_ms: _Optional[float] = ..., last_error: _Optional[str] = ..., cpu_time_s: _Optional[float] = ..., stats: _Optional[_Mapping[str, float]] = ...) -> None: ...
 
 class Event(_message.Message):
     __slots__ = ("header", "severity", "kind", "service", "text")

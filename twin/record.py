@@ -1,0 +1,1235 @@
+"""MCAP recording of a twin: the writer behind ``services/recorder.py``, and file scanning.
+
+A recording holds every message published under ``tethertwin/<twin-id>/`` exactly as it was
+received (the payload bytes are never decoded and re-encoded), one MCAP channel per key:
+
+- topic = the key suffix (``tether/state``, ``ack/winch``, ...), message encoding
+  ``protobuf``, schema = the full ``FileDescriptorSet`` of ``tethertwin.proto`` named after
+  the message (``tethertwin.v1.TetherState``), zstd-compressed chunks;
+- log_time = publish_time = the run's start epoch (ns, wall clock when recording began) plus
+  the message's own sim time (``header.sim_time_s``), so viewers show sim time on a wall-clock
+  axis and a recording is ordered the way the twin experienced it; the MCAP ``sequence`` is
+  ``header.seq`` (mod 2^32);
+- metadata ``tethertwin.run`` (scenario, seed, mode, rate, twin id, versions, git revision,
+  start epoch) at the start of every file, ``tethertwin.recorder`` (per-key received, written,
+  sequence gaps, why the recording ended) at its end, and the scenario TOML as an attachment;
+- derived Foxglove well-known messages for 3-D (see :class:`Foxglove3D`), so Foxglove and
+  ``rerun FILE.mcap`` show the scene as it is.
+
+Crash safety: the open chunk is closed and written out every ``flush_s`` (0.2 s by default),
+so a SIGKILLed recorder loses at most that much; the file then lacks its summary and index
+but reads with :func:`scan` (``twin info``) and is made whole by :func:`recover`
+(``twin recover``). Long runs rotate into numbered files (``rotate_s`` of sim time each).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import subprocess
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from foxglove_schemas_protobuf.ArrowPrimitive_pb2 import ArrowPrimitive
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
+from foxglove_schemas_protobuf.Log_pb2 import Log
+from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
+from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
+from google.protobuf.message import DecodeError, Message
+from mcap.records import Attachment, Channel, Footer, Metadata, Schema, Statistics
+from mcap.records import Header as McapHeader
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.schema import build_file_descriptor_set
+
+from twin import __version__, msgs
+
+RUN_METADATA = "tethertwin.run"
+RECORDER_METADATA = "tethertwin.recorder"
+RECOVERED_METADATA = "tethertwin.recovered"
+PROFILE = ""  # protobuf has no MCAP profile of its own
+#: Prefix of the derived (non-twin) topics; ``twin play`` never publishes them.
+FOXGLOVE_PREFIX = "foxglove/"
+TOPIC_TRANSFORMS = "foxglove/transforms"
+TOPIC_SCENE = "foxglove/scene"
+TOPIC_TETHER_POINTS = "foxglove/tether_points"
+TOPIC_LOG = "foxglove/log"
+FLUSH_S = 0.2
+CHUNK_BYTES = 512 * 1024
+
+
+# -- headers without decoding the message ---------------------------------------------------
+
+
+def _varint(buf: bytes, i: int) -> tuple[int, int]:
+    result = shift = 0
+    while True:
+        b = buf[i]
+        i += 1
+        result |= (b & 0x7F) << shift
+        if b < 0x80:
+            return result, i
+        shift += 7
+        if shift > 63:
+            raise ValueError("varint too long")
+
+
+def _header_span(payload: bytes) -> tuple[int, int] | None:
+    """Byte range of field 1 (the Header) of a serialised tethertwin message, or None."""
+    i, n = 0, len(payload)
+    while i < n:
+        tag, i = _varint(payload, i)
+        number, wire = tag >> 3, tag & 7
+        if wire == 0:
+            _, i = _varint(payload, i)
+        elif wire == 1:
+            i += 8
+        elif wire == 2:
+            length, i = _varint(payload, i)
+            if number == 1:
+                return (i, i + length) if i + length <= n else None
+            i += length
+        elif wire == 5:
+            i += 4
+        else:
+            return None
+    return None
+
+
+def parse_header(payload: bytes) -> msgs.Header | None:
+    """The ``Header`` (field 1) of any tethertwin message, parsing nothing else; None if absent.
+
+    About 0.6 us a message, against several for a full decode of a TetherState: this is what
+    lets the recorder stamp every message with its sim time at tens of thousands a second.
+    """
+    try:
+        if len(payload) > 1 and payload[0] == 0x0A and payload[1] < 0x80:  # the usual layout
+            start, end = 2, 2 + payload[1]
+            if end > len(payload):
+                return None
+        else:
+            span = _header_span(payload)
+            if span is None:
+                return None
+            start, end = span
+        return msgs.Header.FromString(payload[start:end])
+    except (IndexError, ValueError, DecodeError):
+        return None
+
+
+# -- run description ------------------------------------------------------------------------
+
+
+def _version(dist: str) -> str:
+    try:
+        return importlib_metadata.version(dist)
+    except importlib_metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def git_revision(start: Path | None = None) -> str:
+    """``git rev-parse HEAD`` of the checkout tethertwin runs from (+ "-dirty"), or ""."""
+    where = start or Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(
+            ["git", "-C", str(where), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=2.0,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=2.0,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return rev + ("-dirty" if dirty else "")
+
+
+def run_metadata(
+    *,
+    scenario_name: str = "",
+    scenario_path: str = "",
+    scenario_digest: str = "",
+    seed: int | None = None,
+    mode: str = "",
+    rate_hz: float | None = None,
+    duration_s: float | None = None,
+    twin_id: str = "default",
+    without: Iterable[str] = (),
+    start_epoch_ns: int = 0,
+) -> dict[str, str]:
+    """The ``tethertwin.run`` metadata record: what a run was and what it ran on."""
+    return {
+        "scenario": scenario_name,
+        "scenario_path": scenario_path,
+        "scenario_digest": scenario_digest,
+        "seed": "" if seed is None else str(seed),
+        "mode": mode,
+        "rate_hz": "" if rate_hz is None else repr(float(rate_hz)),
+        "duration_s": "" if duration_s is None else repr(float(duration_s)),
+        "twin_id": twin_id,
+        "without": ",".join(without),
+        "start_epoch_ns": str(start_epoch_ns),
+        "started_utc": datetime.fromtimestamp(start_epoch_ns / 1e9, UTC).isoformat(),
+        "tethertwin_version": __version__,
+        "zenoh_version": _version("eclipse-zenoh"),
+        "mcap_version": _version("mcap"),
+        "protobuf_version": _version("protobuf"),
+        "python_version": platform.python_version(),
+        "git_revision": git_revision(),
+        "host": platform.node(),
+    }
+
+
+def default_file(directory: str | Path, scenario_name: str, twin_id: str = "default") -> Path:
+    """A fresh file name in ``directory``: ``<scenario>-<twin>-<UTC yyyymmdd-hhmmss>.mcap``."""
+    directory = Path(directory)
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    stem = f"{scenario_name}-{twin_id}-{stamp}"
+    path = directory / f"{stem}.mcap"
+    n = 1
+    while path.exists():
+        path = directory / f"{stem}-{n}.mcap"
+        n += 1
+    return path
+
+
+def resolve_output(record: str | Path, scenario_name: str, twin_id: str = "default") -> Path:
+    """``--record PATH``: a ``.mcap`` file as given, anything else a directory for a new file."""
+    path = Path(record)
+    if path.suffix == ".mcap":
+        return path
+    return default_file(path, scenario_name, twin_id)
+
+
+def segment_path(first: Path, index: int) -> Path:
+    """File ``index`` of a rotated recording: the first as given, then ``<stem>.001.mcap``..."""
+    first = Path(first)
+    return first if index == 0 else first.with_name(f"{first.stem}.{index:03d}{first.suffix}")
+
+
+def recording_files(first: str | Path) -> list[Path]:
+    """The files of a (possibly rotated) recording, in order, starting from its first file."""
+    first = Path(first)
+    files = [first] if first.exists() else []
+    index = 1
+    while segment_path(first, index).exists():
+        files.append(segment_path(first, index))
+        index += 1
+    return files
+
+
+# -- per-key bookkeeping --------------------------------------------------------------------
+
+
+@dataclass
+class SeqStats:
+    """Sequence accounting of one publisher on one key (``header.seq``)."""
+
+    messages: int = 0
+    gaps: int = 0
+    repeats: int = 0
+    first_seq: int = -1
+    last_seq: int = -1
+
+    def see(self, seq: int) -> int:
+        """Count ``seq``; returns how many messages its gap says were lost (0 if none)."""
+        self.messages += 1
+        lost = 0
+        if self.last_seq < 0:
+            self.first_seq = seq
+        elif seq <= self.last_seq:
+            self.repeats += 1
+        else:
+            lost = seq - self.last_seq - 1
+            self.gaps += lost
+        self.last_seq = max(self.last_seq, seq)
+        return lost
+
+
+@dataclass
+class KeyStats:
+    """One key as the recorder saw it: messages, headerless ones, sequences per source."""
+
+    received: int = 0
+    written: int = 0
+    no_header: int = 0
+    sources: dict[str, SeqStats] = field(default_factory=dict)
+
+    @property
+    def dropped(self) -> int:
+        """Messages lost in transit: the sequence gaps of all publishers on this key."""
+        return sum(s.gaps for s in self.sources.values())
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data for metadata and JSON."""
+        return {
+            "received": self.received,
+            "written": self.written,
+            "dropped": self.dropped,
+            "no_header": self.no_header,
+            "sources": {k: asdict(v) for k, v in sorted(self.sources.items())},
+        }
+
+
+# -- Foxglove well-known messages derived from the twin's ------------------------------------
+
+
+def _quat_rpy(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of ZYX roll/pitch/yaw."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
+
+
+def _quat_x_to(vx: float, vy: float, vz: float) -> tuple[float, float, float, float]:
+    """Quaternion turning +x onto the direction (vx, vy, vz) (identity for a zero vector)."""
+    n = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if n < 1e-12:
+        return (0.0, 0.0, 0.0, 1.0)
+    vx, vy, vz = vx / n, vy / n, vz / n
+    # half-way quaternion between +x and v: axis = x cross v, w = 1 + x.v
+    w = 1.0 + vx
+    if w < 1e-9:  # v points along -x: half a turn about z
+        return (0.0, 0.0, 1.0, 0.0)
+    qx, qy, qz = 0.0, -vz, vy
+    s = math.sqrt(w * w + qy * qy + qz * qz)
+    return (qx / s, qy / s, qz / s, w / s)
+
+
+def _stamp(ts: Any, log_time_ns: int) -> None:
+    ts.seconds, ts.nanos = divmod(log_time_ns, 1_000_000_000)
+
+
+_XYZ_FIELDS = [
+    PackedElementField(name=n, offset=4 * i, type=PackedElementField.FLOAT32)
+    for i, n in enumerate("xyz")
+]
+_TETHER_COLOR = Color(r=1.0, g=0.55, b=0.0, a=1.0)
+_SEA_COLOR = Color(r=0.1, g=0.35, b=0.8, a=0.35)
+_BOAT_COLOR = Color(r=0.85, g=0.85, b=0.85, a=1.0)
+_UAV_COLOR = Color(r=0.9, g=0.1, b=0.1, a=1.0)
+_WIND_COLOR = Color(r=0.2, g=0.8, b=0.9, a=1.0)
+_SEVERITY_LEVEL = {
+    msgs.SEVERITY_INFO: Log.INFO,
+    msgs.SEVERITY_WARNING: Log.WARNING,
+    msgs.SEVERITY_ERROR: Log.ERROR,
+}
+SEA_PATCH_M = 120.0
+"""Side of the square sea-surface patch drawn around the boat and the UAV (m)."""
+
+
+class Foxglove3D:
+    """Foxglove well-known messages derived from the twin's own, for 3-D viewers.
+
+    - ``foxglove/transforms`` (``foxglove.FrameTransforms``): ``world`` -> ``winch`` on each
+      ``usv/state`` (winch point A), ``world`` -> ``uav`` on each ``uav/state`` (B, with the
+      UAV's attitude);
+    - ``foxglove/scene`` (``foxglove.SceneUpdate``) on each ``tether/state``: the tether as a
+      line strip, a sea-surface patch at the boat's surface level, the boat, the UAV, its
+      lowest point and the wind at the UAV as an arrow, all in ``world``;
+    - ``foxglove/tether_points`` (``foxglove.PointCloud``): the tether's shape points, which
+      Rerun's MCAP import reads (it does not read SceneUpdate);
+    - ``foxglove/log`` (``foxglove.Log``) from ``events``.
+
+    ``period_s`` (sim time) thins the scene and point cloud out (0: every tether/state).
+    """
+
+    def __init__(self, period_s: float = 0.0) -> None:
+        self.period_s = period_s
+        self._next_scene_s = -math.inf
+        self.usv: msgs.UsvState | None = None
+        self.uav: msgs.UavState | None = None
+        self.wind: msgs.WindState | None = None
+
+    def feed(self, suffix: str, payload: bytes, log_time_ns: int) -> list[tuple[str, Message]]:
+        """The derived messages for one received message (often none)."""
+        try:
+            if suffix == "usv/state":
+                self.usv = msgs.UsvState.FromString(payload)
+                a = self.usv.winch_point
+                return [(TOPIC_TRANSFORMS, self._transform("winch", a, None, log_time_ns))]
+            if suffix == "uav/state":
+                self.uav = msgs.UavState.FromString(payload)
+                return [
+                    (
+                        TOPIC_TRANSFORMS,
+                        self._transform(
+                            "uav", self.uav.position, self.uav.attitude_rpy, log_time_ns
+                        ),
+                    )
+                ]
+            if suffix == "env/wind":
+                self.wind = msgs.WindState.FromString(payload)
+                return []
+            if suffix == "tether/state":
+                tether = msgs.TetherState.FromString(payload)
+                t = tether.header.sim_time_s
+                if t < self._next_scene_s:
+                    return []
+                self._next_scene_s = t + self.period_s if self.period_s > 0 else -math.inf
+                return self._scene(tether, log_time_ns)
+            if suffix == "events":
+                ev = msgs.Event.FromString(payload)
+                log = Log(
+                    level=_SEVERITY_LEVEL.get(ev.severity, Log.UNKNOWN),
+                    message=f"{ev.kind}: {ev.text}",
+                    name=ev.service or ev.header.source,
+                )
+                _stamp(log.timestamp, log_time_ns)
+                return [(TOPIC_LOG, log)]
+        except DecodeError:
+            return []
+        return []
+
+    @staticmethod
+    def _transform(
+        child: str, p: msgs.Vector3, rpy: msgs.Vector3 | None, log_time_ns: int
+    ) -> FrameTransforms:
+        tf = FrameTransform(parent_frame_id="world", child_frame_id=child)
+        _stamp(tf.timestamp, log_time_ns)
+        tf.translation.x, tf.translation.y, tf.translation.z = p.x, p.y, p.z
+        q = _quat_rpy(rpy.x, rpy.y, rpy.z) if rpy is not None else (0.0, 0.0, 0.0, 1.0)
+        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = q
+        return FrameTransforms(transforms=[tf])
+
+    def _scene(self, tether: msgs.TetherState, log_time_ns: int) -> list[tuple[str, Message]]:
+        shape = [(p.x, p.y, p.z) for p in tether.shape]
+        out: list[tuple[str, Message]] = []
+        update = SceneUpdate()
+        if shape:
+            a, b = shape[0], shape[-1]
+            line = LinePrimitive(type=LinePrimitive.LINE_STRIP, thickness=0.06, color=_TETHER_COLOR)
+            line.pose.orientation.w = 1.0
+            for x, y, z in shape:
+                pt = line.points.add()
+                pt.x, pt.y, pt.z = x, y, z
+            self._entity(update, "tether", log_time_ns).lines.append(line)
+            low = tether.lowest_point
+            self._entity(update, "lowest_point", log_time_ns).spheres.append(
+                self._sphere((low.x, low.y, low.z), 0.4, _TETHER_COLOR)
+            )
+            cloud = PointCloud(frame_id="world", point_stride=12, fields=_XYZ_FIELDS)
+            _stamp(cloud.timestamp, log_time_ns)
+            cloud.pose.orientation.w = 1.0
+            cloud.data = np.asarray(shape, dtype="<f4").tobytes()
+            out.append((TOPIC_TETHER_POINTS, cloud))
+        else:
+            a = self._xyz(self.usv.winch_point) if self.usv else (0.0, 0.0, 0.0)
+            b = self._xyz(self.uav.position) if self.uav else a
+        sea_z = self.usv.sea_surface_z_m if self.usv else 0.0
+        sea = CubePrimitive(color=_SEA_COLOR)
+        sea.pose.position.x, sea.pose.position.y = (a[0] + b[0]) / 2, (a[1] + b[1]) / 2
+        sea.pose.position.z = sea_z - 0.01
+        sea.pose.orientation.w = 1.0
+        sea.size.x = sea.size.y = SEA_PATCH_M
+        sea.size.z = 0.02
+        self._entity(update, "sea_surface", log_time_ns).cubes.append(sea)
+        hull_h = max(a[2] - sea_z, 0.2)
+        boat = CubePrimitive(color=_BOAT_COLOR)
+        boat.pose.position.x, boat.pose.position.y = a[0], a[1]
+        boat.pose.position.z = a[2] - hull_h / 2
+        boat.pose.orientation.w = 1.0
+        boat.size.x, boat.size.y, boat.size.z = 4.0, 1.8, hull_h
+        self._entity(update, "boat", log_time_ns).cubes.append(boat)
+        self._entity(update, "uav", log_time_ns).spheres.append(self._sphere(b, 0.8, _UAV_COLOR))
+        if self.wind is not None:
+            v = self.wind.velocity
+            speed = math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)
+            arrow = ArrowPrimitive(
+                shaft_length=max(speed * 0.5, 0.01),
+                shaft_diameter=0.15,
+                head_length=0.6,
+                head_diameter=0.4,
+                color=_WIND_COLOR,
+            )
+            arrow.pose.position.x, arrow.pose.position.y, arrow.pose.position.z = b
+            q = _quat_x_to(v.x, v.y, v.z)
+            o = arrow.pose.orientation
+            o.x, o.y, o.z, o.w = q
+            self._entity(update, "wind", log_time_ns).arrows.append(arrow)
+        out.append((TOPIC_SCENE, update))
+        return out
+
+    @staticmethod
+    def _xyz(v: msgs.Vector3) -> tuple[float, float, float]:
+        return (v.x, v.y, v.z)
+
+    @staticmethod
+    def _entity(update: SceneUpdate, name: str, log_time_ns: int) -> SceneEntity:
+        ent = update.entities.add(frame_id="world", id=name)
+        _stamp(ent.timestamp, log_time_ns)
+        return ent
+
+    @staticmethod
+    def _sphere(p: tuple[float, float, float], d: float, color: Color) -> SpherePrimitive:
+        s = SpherePrimitive(color=color)
+        s.pose.position.x, s.pose.position.y, s.pose.position.z = p
+        s.pose.orientation.w = 1.0
+        s.size.x = s.size.y = s.size.z = d
+        return s
+
+
+# -- the writer -----------------------------------------------------------------------------
+
+
+class Recorder:
+    """Writes received payloads into an MCAP recording (rotated, crash-safe).
+
+    ``write(suffix, payload)`` is the hot path: one header parse, one ``add_message``. Call
+    :meth:`tick` regularly (the recorder's loop does, every 50 ms at most): it closes the open
+    chunk and flushes every ``flush_s``. :meth:`close` writes the summary and index.
+
+    ``run_info`` is the ``tethertwin.run`` metadata (see :func:`run_metadata`); its
+    ``start_epoch_ns`` is the epoch log times count from. ``rotate_s`` starts a new file
+    every that many seconds of sim time (see :func:`segment_path`).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        run_info: dict[str, str] | None = None,
+        *,
+        scenario_text: str | None = None,
+        scenario_name: str = "scenario.toml",
+        rotate_s: float | None = None,
+        flush_s: float = FLUSH_S,
+        chunk_size: int = CHUNK_BYTES,
+        foxglove: bool = True,
+        scene_period_s: float = 0.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if rotate_s is not None and not rotate_s > 0:
+            raise ValueError(f"rotate_s must be > 0, got {rotate_s!r}")
+        self.first_path = Path(path)
+        self.first_path.parent.mkdir(parents=True, exist_ok=True)
+        info = dict(run_info or {})
+        if info.get("start_epoch_ns", "0") == "0":
+            info["start_epoch_ns"] = str(time.time_ns())
+        self.run_info = info
+        self.epoch_ns = int(info["start_epoch_ns"])
+        self.scenario_text = scenario_text
+        self.scenario_name = scenario_name
+        self.rotate_s = rotate_s
+        self.flush_s = flush_s
+        self.chunk_size = chunk_size
+        self.foxglove = Foxglove3D(scene_period_s) if foxglove else None
+        self._clock = clock
+        self.keys: dict[str, KeyStats] = {}
+        self.files: list[Path] = []
+        self.written = 0
+        self.derived = 0
+        self.finished = False
+        self._last_log_ns = self.epoch_ns
+        self._segment = 0
+        self._dirty = False
+        self._last_flush = clock()
+        self._fd_set = msgs.file_descriptor_set()
+        self._open(0)
+
+    # -- files ---------------------------------------------------------------------------
+
+    def _open(self, index: int) -> None:
+        path = segment_path(self.first_path, index)
+        self._stream = open(path, "wb")  # closed in _finish_file
+        self._writer = Writer(
+            self._stream, chunk_size=self.chunk_size, compression=CompressionType.ZSTD
+        )
+        self._writer.start(profile=PROFILE, library=f"tethertwin/{__version__}")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._file_index = index
+        self.files.append(path)
+        info = dict(self.run_info, segment=str(index))
+        if self.rotate_s:
+            info["rotate_s"] = repr(self.rotate_s)
+        self._writer.add_metadata(RUN_METADATA, info)
+        if self.scenario_text is not None:
+            self._writer.add_attachment(
+                create_time=self.epoch_ns,
+                log_time=self._last_log_ns,
+                name=self.scenario_name,
+                media_type="application/toml",
+                data=self.scenario_text.encode("utf-8"),
+            )
+        self._stream.flush()
+
+    def _finish_file(self, reason: str) -> None:
+        stats = {
+            "reason": reason,
+            "segment": str(self._file_index),
+            "files": json.dumps([str(p) for p in self.files]),
+            "received": str(sum(k.received for k in self.keys.values())),
+            "written": str(self.written),
+            "dropped": str(sum(k.dropped for k in self.keys.values())),
+            "derived": str(self.derived),
+            "keys": json.dumps({k: v.as_dict() for k, v in sorted(self.keys.items())}),
+            "finished_utc": datetime.now(UTC).isoformat(),
+        }
+        self._writer.add_metadata(RECORDER_METADATA, stats)
+        self._writer.finish()
+        self._stream.close()
+
+    def _rotate(self, segment: int) -> None:
+        self._finish_file("rotated")
+        self._segment = segment
+        self._open(self._file_index + 1)
+
+    # -- channels ------------------------------------------------------------------------
+
+    def _schema_id(self, cls: type[Message] | None) -> int:
+        if cls is None:
+            return 0
+        name = cls.DESCRIPTOR.full_name
+        sid = self._schemas.get(name)
+        if sid is None:
+            if cls.DESCRIPTOR.file.package == msgs.Header.DESCRIPTOR.file.package:
+                data = self._fd_set
+            else:
+                data = build_file_descriptor_set(cls).SerializeToString()
+            sid = self._writer.register_schema(name=name, encoding="protobuf", data=data)
+            self._schemas[name] = sid
+        return sid
+
+    def _channel_id(self, topic: str, cls: type[Message] | None) -> int:
+        cid = self._channels.get(topic)
+        if cid is None:
+            sid = self._schema_id(cls)
+            # A key no schema is known for is kept as opaque bytes.
+            encoding = "protobuf" if sid else ""
+            meta = {"key": topic} if not topic.startswith(FOXGLOVE_PREFIX) else {"derived": "1"}
+            cid = self._writer.register_channel(topic, encoding, sid, meta)
+            self._channels[topic] = cid
+        return cid
+
+    # -- writing -------------------------------------------------------------------------
+
+    def write(self, suffix: str, payload: bytes) -> None:
+        """Record one payload received on key ``suffix`` (bytes stored as they are)."""
+        stats = self.keys.get(suffix)
+        if stats is None:
+            stats = self.keys[suffix] = KeyStats()
+        stats.received += 1
+        header = parse_header(payload)
+        if header is None:
+            stats.no_header += 1
+            seq = 0
+            log_ns = self._last_log_ns
+        else:
+            seq = header.seq
+            src = stats.sources.get(header.source)
+            if src is None:
+                src = stats.sources[header.source] = SeqStats()
+            src.see(seq)
+            t = header.sim_time_s
+            log_ns = self.epoch_ns + round(t * 1e9) if t >= 0 and math.isfinite(t) else 0
+            log_ns = log_ns or self._last_log_ns
+            if self.rotate_s is not None:
+                segment = int(t // self.rotate_s) if math.isfinite(t) else self._segment
+                if segment > self._segment:
+                    self._rotate(segment)
+            self._last_log_ns = max(self._last_log_ns, log_ns)
+        cid = self._channels.get(suffix)
+        if cid is None:
+            cid = self._channel_id(suffix, msgs.message_type_for(suffix))
+        self._writer.add_message(cid, log_ns, payload, log_ns, seq & 0xFFFFFFFF)
+        stats.written += 1
+        self.written += 1
+        self._dirty = True
+        if self.foxglove is not None and header is not None:
+            for topic, derived in self.foxglove.feed(suffix, payload, log_ns):
+                dcid = self._channels.get(topic) or self._channel_id(topic, type(derived))
+                self._writer.add_message(dcid, log_ns, derived.SerializeToString(), log_ns, 0)
+                self.derived += 1
+
+    def tick(self, now: float | None = None) -> bool:
+        """Flush if ``flush_s`` passed since the last flush; returns True when it flushed."""
+        now = self._clock() if now is None else now
+        if self._dirty and now - self._last_flush >= self.flush_s:
+            self.flush()
+            self._last_flush = now
+            return True
+        return False
+
+    def flush(self) -> None:
+        """Close the open chunk and write everything out (survives a SIGKILL after this)."""
+        self._writer.flush()
+        self._dirty = False
+
+    def close(self, reason: str = "stopped") -> list[Path]:
+        """Write the summary and index of the current file; returns every file written."""
+        if not self.finished:
+            self._finish_file(reason)
+            self.finished = True
+        return list(self.files)
+
+    @property
+    def dropped(self) -> int:
+        """Sequence gaps over every key and publisher so far."""
+        return sum(k.dropped for k in self.keys.values())
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close("closed" if exc[0] is None else f"error: {exc[0].__name__}")
+
+
+# -- reading any recording, whole or truncated ----------------------------------------------
+
+
+@dataclass
+class ChannelScan:
+    """What a scan found on one channel."""
+
+    topic: str
+    schema: str
+    encoding: str
+    messages: int = 0
+    first_ns: int = 0
+    last_ns: int = 0
+    no_header: int = 0
+    sources: dict[str, SeqStats] = field(default_factory=dict)
+
+    @property
+    def gaps(self) -> int:
+        """Sequence gaps over all publishers on the channel."""
+        return sum(s.gaps for s in self.sources.values())
+
+    @property
+    def repeats(self) -> int:
+        """Duplicated or out-of-order sequence numbers."""
+        return sum(s.repeats for s in self.sources.values())
+
+
+@dataclass
+class Scan:
+    """A recording file read from start to end (or to where it breaks off).
+
+    ``complete`` is True when the file ends with its summary, footer and closing magic.
+    ``error`` tells where and why reading stopped early (``""`` when it did not).
+    """
+
+    path: Path
+    size: int
+    library: str = ""
+    profile: str = ""
+    complete: bool = False
+    has_summary: bool = False
+    error: str = ""
+    messages: int = 0
+    chunks_ok: int = 0
+    channels: dict[int, ChannelScan] = field(default_factory=dict)
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channel_records: dict[int, Channel] = field(default_factory=dict)
+    metadata: list[Metadata] = field(default_factory=list)
+    attachments: list[Attachment] = field(default_factory=list)
+    statistics: Statistics | None = None
+
+    def meta(self, name: str) -> dict[str, str]:
+        """The first metadata record called ``name`` (merged over several), or {}."""
+        merged: dict[str, str] = {}
+        for m in self.metadata:
+            if m.name == name:
+                merged.update(m.metadata)
+        return merged
+
+    @property
+    def by_topic(self) -> dict[str, ChannelScan]:
+        """Channel scans keyed by topic."""
+        return {c.topic: c for c in self.channels.values()}
+
+    @property
+    def first_ns(self) -> int:
+        """Earliest log time over every channel (0 without messages)."""
+        times = [c.first_ns for c in self.channels.values() if c.messages]
+        return min(times) if times else 0
+
+    @property
+    def last_ns(self) -> int:
+        """Latest log time over every channel (0 without messages)."""
+        times = [c.last_ns for c in self.channels.values() if c.messages]
+        return max(times) if times else 0
+
+
+def iter_records(path: str | Path, errors: list[str]) -> Iterator[Any]:
+    """Every record of an MCAP file in file order, stopping quietly where the file breaks.
+
+    The reason reading stopped early is appended to ``errors``. Chunks come out as their
+    records (a damaged chunk ends the iteration: nothing after it can be trusted to parse).
+    """
+    with open(path, "rb") as f:
+        reader = StreamReader(f, validate_crcs=True, record_size_limit=1 << 31)
+        it = reader.records
+        while True:
+            try:
+                record = next(it)
+            except StopIteration:
+                return
+            except Exception as exc:  # EOF mid-record, bad CRC, zstd error, bad magic, ...
+                errors.append(f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__)
+                return
+            yield record
+
+
+def scan(path: str | Path, *, with_payloads: Callable[[Any, Any], None] | None = None) -> Scan:
+    """Read a recording through to its end or its break: channels, counts, gaps, completeness.
+
+    Works on truncated files (no summary, a chunk cut off mid-way). ``with_payloads``, if
+    given, is called with (channel record, message record) for every message read.
+    """
+    path = Path(path)
+    result = Scan(path=path, size=path.stat().st_size)
+    errors: list[str] = []
+    for record in iter_records(path, errors):
+        if isinstance(record, McapMessage):
+            ch = result.channels.get(record.channel_id)
+            if ch is None:
+                continue  # a message without its channel record cannot be read
+            result.messages += 1
+            if ch.messages == 0:
+                ch.first_ns = record.log_time
+            ch.messages += 1
+            ch.first_ns = min(ch.first_ns, record.log_time)
+            ch.last_ns = max(ch.last_ns, record.log_time)
+            if ch.encoding == "protobuf" and not ch.topic.startswith(FOXGLOVE_PREFIX):
+                header = parse_header(record.data)
+                if header is None:
+                    ch.no_header += 1
+                else:
+                    src = ch.sources.get(header.source)
+                    if src is None:
+                        src = ch.sources[header.source] = SeqStats()
+                    src.see(header.seq)
+            if with_payloads is not None:
+                with_payloads(result.channel_records[record.channel_id], record)
+        elif isinstance(record, Schema):
+            result.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            if record.id not in result.channels:
+                schema = result.schemas.get(record.schema_id)
+                result.channels[record.id] = ChannelScan(
+                    topic=record.topic,
+                    schema=schema.name if schema else "",
+                    encoding=record.message_encoding,
+                )
+                result.channel_records[record.id] = record
+        elif isinstance(record, Metadata):
+            if record not in result.metadata:
+                result.metadata.append(record)
+        elif isinstance(record, Attachment):
+            result.attachments.append(record)
+        elif isinstance(record, McapHeader):
+            result.library, result.profile = record.library, record.profile
+        elif isinstance(record, Statistics):
+            result.statistics = record
+            result.has_summary = True
+        elif isinstance(record, Footer):
+            result.complete = not errors
+            result.has_summary = result.has_summary or record.summary_start != 0
+    if errors:
+        result.error = errors[0]
+        result.complete = False
+    # Summary repeats of metadata are not read back (they are indexes), attachments either.
+    return result
+
+
+def recover(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan]:
+    """Rewrite every readable message of a (damaged) recording into a complete file.
+
+    Schemas, channels, metadata and attachments are kept; a ``tethertwin.recovered``
+    metadata record says where the data came from and why the source ended. Returns the new
+    file's path and the scan of the source.
+    """
+    path = Path(path)
+    out = Path(out) if out is not None else path.with_name(f"{path.stem}.recovered.mcap")
+    if out.resolve() == path.resolve():
+        raise ValueError("recover writes a new file: give -o a different path")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "wb") as stream:
+        writer = Writer(stream, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+        schema_ids: dict[int, int] = {}
+        channel_ids: dict[int, int] = {}
+        schemas: dict[int, Schema] = {}
+        header_written = False
+        pending_meta: list[Metadata] = []
+        errors: list[str] = []
+        messages = 0
+        for record in iter_records(path, errors):
+            if isinstance(record, McapHeader) and not header_written:
+                writer.start(profile=record.profile, library=record.library)
+                header_written = True
+                continue
+            if not header_written:
+                writer.start(profile=PROFILE, library=f"tethertwin/{__version__}")
+                header_written = True
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel) and record.id not in channel_ids:
+                sid = 0
+                if record.schema_id:
+                    s = schemas.get(record.schema_id)
+                    if s is None:
+                        continue
+                    if record.schema_id not in schema_ids:
+                        schema_ids[record.schema_id] = writer.register_schema(
+                            s.name, s.encoding, s.data
+                        )
+                    sid = schema_ids[record.schema_id]
+                channel_ids[record.id] = writer.register_channel(
+                    record.topic, record.message_encoding, sid, dict(record.metadata)
+                )
+            elif isinstance(record, McapMessage):
+                cid = channel_ids.get(record.channel_id)
+                if cid is not None:
+                    writer.add_message(
+                        cid, record.log_time, record.data, record.publish_time, record.sequence
+                    )
+                    messages += 1
+            elif isinstance(record, Metadata):
+                if record not in pending_meta:
+                    pending_meta.append(record)
+                    writer.add_metadata(record.name, dict(record.metadata))
+            elif isinstance(record, Attachment):
+                writer.add_attachment(
+                    record.create_time,
+                    record.log_time,
+                    record.name,
+                    record.media_type,
+                    record.data,
+                )
+        if not header_written:
+            writer.start(profile=PROFILE, library=f"tethertwin/{__version__}")
+        writer.add_metadata(
+            RECOVERED_METADATA,
+            {
+                "source": str(path),
+                "messages": str(messages),
+                "source_error": errors[0] if errors else "",
+                "recovered_utc": datetime.now(UTC).isoformat(),
+            },
+        )
+        writer.finish()
+    return out, scan(path)
+
+
+# -- checks used by twin launch -------------------------------------------------------------
+
+
+def check(first: str | Path, health: dict[str, dict[str, float]] | None = None) -> dict[str, Any]:
+    """A recording's figures for the run summary: files, counts, gaps, and losses vs health.
+
+    ``health`` is the launcher's last ``health/<service>`` per service. A service's recorded
+    output (its keys and events, by the header's source, without acks and health) is compared
+    with the ``published`` count it reports; ``missing`` is the sum of what is short.
+    """
+    files = recording_files(first)
+    per_source: dict[str, int] = {}
+    keys: dict[str, dict[str, int]] = {}
+    complete = True
+    errors = []
+    messages = derived = gaps = 0
+    for f in files:
+        s = scan(f)
+        complete = complete and s.complete
+        if s.error:
+            errors.append(f"{f.name}: {s.error}")
+        for ch in s.channels.values():
+            if ch.topic.startswith(FOXGLOVE_PREFIX):
+                derived += ch.messages
+                continue
+            messages += ch.messages
+            k = keys.setdefault(ch.topic, {"messages": 0, "gaps": 0, "repeats": 0})
+            k["messages"] += ch.messages
+            k["gaps"] += ch.gaps
+            k["repeats"] += ch.repeats
+            gaps += ch.gaps
+            if ch.topic in ("clock",) or ch.topic.startswith(("ack/", "health/")):
+                continue
+            for source, st in ch.sources.items():
+                per_source[source] = per_source.get(source, 0) + st.messages
+    services = {}
+    missing = 0
+    for name, h in sorted((health or {}).items()):
+        if name == "recorder":
+            continue
+        published = int(h.get("published", 0))
+        recorded = per_source.get(name, 0)
+        services[name] = {"published": published, "recorded": recorded}
+        missing += max(published - recorded, 0)
+    return {
+        "path": str(files[0]) if files else str(first),
+        "files": [str(f) for f in files],
+        "bytes": sum(f.stat().st_size for f in files),
+        "complete": complete and bool(files),
+        "errors": errors,
+        "messages": messages,
+        "derived": derived,
+        "gaps": gaps,
+        "missing": missing,
+        "services": services,
+        "keys": keys,
+    }
+
+
+# -- a synthetic run, for benchmarks and tests ----------------------------------------------
+
+
+def synthetic_messages(
+    duration_s: float, rate_hz: float = 50.0, *, shape_points: int = 24, seed: int = 1
+) -> Iterator[tuple[str, bytes]]:
+    """(key, payload) of a plausible lockstep run, in the order a recorder receives them.
+
+    Per tick: clock, then what each service publishes (disturbance: usv/state, env/wind;
+    winch: winch/state, tether/state with its shape; uav: uav/state; planner:
+    planner/reference, winch/command, uav/setpoint), and one ack per service; health once a
+    second per service, an event now and then. The physics is simple motion, not the twin's
+    models (the shape is a true catenary at the plant length, so the numbers look right).
+    """
+    from twin.physics import catenary
+
+    rng = np.random.default_rng(seed)
+    n = round(duration_s * rate_hz) + 1
+    dt = 1.0 / rate_hz
+    t = np.arange(n) * dt
+    heave = 0.6 * np.sin(2 * np.pi * t / 8.0) + 0.25 * np.sin(2 * np.pi * t / 5.3 + 1.0)
+    a = np.stack([0.3 * np.sin(t / 90.0), 0.2 * np.cos(t / 70.0), 0.8 + heave], axis=-1)
+    b = np.stack(
+        [23.0 + 0.3 * np.sin(t / 11.0), 0.1 * np.sin(t / 13.0), 50.0 + 0.2 * np.sin(t / 7.0)],
+        axis=-1,
+    )
+    d = b - a
+    dx = np.hypot(d[:, 0], d[:, 1])
+    dy = d[:, 2]
+    taut = np.hypot(dx, dy)
+    length_ref = taut * 1.02
+    length = length_ref + 0.05 * np.sin(t / 3.0)
+    pts, low = catenary.shape(dx, dy, length, n=shape_points)
+    st = catenary.solve(dx, dy, length)
+    ux, uy = d[:, 0] / dx, d[:, 1] / dx
+    wind = np.stack([6.0 + rng.normal(0, 0.8, n), rng.normal(0, 0.5, n), np.zeros(n)], axis=-1)
+    services = ("disturbance", "winch", "uav", "planner")
+    seqs: dict[tuple[str, str], int] = {}
+    v3 = msgs.Vector3
+
+    def hdr(key: str, source: str, k: int) -> msgs.Header:
+        s = seqs.get((key, source), 0)
+        seqs[(key, source)] = s + 1
+        return msgs.Header(seq=s, tick=k, sim_time_s=float(t[k]), source=source)
+
+    every = max(round(rate_hz), 1)
+    for k in range(n):
+        tk = float(t[k])
+        clock = msgs.Clock(
+            header=hdr("clock", "supervisor", k),
+            tick=k,
+            sim_time_s=tk,
+            dt_s=dt,
+            mode=msgs.CLOCK_MODE_LOCKSTEP,
+            stop=k == n - 1,
+        )
+        yield "clock", clock.SerializeToString()
+        ak, bk = a[k], b[k]
+        yield (
+            "usv/state",
+            msgs.UsvState(
+                header=hdr("usv/state", "disturbance", k),
+                winch_point=v3(x=ak[0], y=ak[1], z=ak[2]),
+                heave_m=float(heave[k]),
+                sea_surface_z_m=float(heave[k]),
+                hs_m=1.8,
+                tp_s=8.0,
+            ).SerializeToString(),
+        )
+        wk = wind[k]
+        yield (
+            "env/wind",
+            msgs.WindState(
+                header=hdr("env/wind", "disturbance", k),
+                velocity=v3(x=wk[0], y=wk[1], z=wk[2]),
+                mean_speed=6.0,
+                height_m=50.0,
+            ).SerializeToString(),
+        )
+        yield (
+            "winch/state",
+            msgs.WinchState(
+                header=hdr("winch/state", "winch", k),
+                length_m=float(length[k]),
+                rate_mps=0.05 * math.cos(tk / 3.0) / 3.0,
+                tension_n=float(st.tension_a[k]),
+                motor_power_w=20.0 + 5.0 * math.sin(tk),
+                length_ref_m=float(length_ref[k]),
+                mode=msgs.WINCH_MODE_TRACK,
+            ).SerializeToString(),
+        )
+        px, pz = pts[k, :, 0], pts[k, :, 1]
+        shape = [
+            v3(x=ak[0] + x * ux[k], y=ak[1] + x * uy[k], z=ak[2] + z)
+            for x, z in zip(px.tolist(), pz.tolist(), strict=True)
+        ]
+        lk = low[k]
+        low_z = ak[2] + lk[1]
+        yield (
+            "tether/state",
+            msgs.TetherState(
+                header=hdr("tether/state", "winch", k),
+                dx_m=float(dx[k]),
+                dy_m=float(dy[k]),
+                length_m=float(length[k]),
+                a_m=float(st.a[k]),
+                tension_a_n=float(st.tension_a[k]),
+                tension_b_n=float(st.tension_b[k]),
+                alpha_rad=float(st.alpha[k]),
+                beta_rad=float(st.beta[k]),
+                clearance_m=float(low_z - heave[k]),
+                regime=msgs.TETHER_REGIME_SEMI_SLACK,
+                shape=shape,
+                lowest_point=v3(x=ak[0] + lk[0] * ux[k], y=ak[1] + lk[0] * uy[k], z=low_z),
+            ).SerializeToString(),
+        )
+        yield (
+            "uav/state",
+            msgs.UavState(
+                header=hdr("uav/state", "uav", k),
+                position=v3(x=bk[0], y=bk[1], z=bk[2]),
+                thrust_n=60.0,
+                electrical_power_w=1000.0 + 30.0 * math.sin(tk / 2.0),
+                energy_j=1000.0 * tk,
+            ).SerializeToString(),
+        )
+        yield (
+            "planner/reference",
+            msgs.PlannerReference(
+                header=hdr("planner/reference", "planner", k),
+                dx_m=float(dx[k]),
+                dy_m=float(dy[k]),
+                r=float(dx[k] / dy[k]),
+                length_ref_m=float(length_ref[k]),
+                length_slack_m=float(length_ref[k] * 1.01),
+                length_min_m=float(length_ref[k] * 1.005),
+                length_taut_m=float(taut[k]),
+                tension_a_pred_n=float(st.tension_a[k]),
+                tension_b_pred_n=float(st.tension_b[k]),
+                heave_tol_up_m=0.6,
+                heave_tol_down_m=0.7,
+                method=msgs.LENGTH_METHOD_ROBUST,
+                tension_limit=0.05,
+            ).SerializeToString(),
+        )
+        yield (
+            "winch/command",
+            msgs.WinchCommand(
+                header=hdr("winch/command", "planner", k),
+                mode=msgs.WINCH_MODE_TRACK,
+                length_ref_m=float(length_ref[k]),
+            ).SerializeToString(),
+        )
+        yield (
+            "uav/setpoint",
+            msgs.UavSetpoint(
+                header=hdr("uav/setpoint", "planner", k), position=v3(x=23.0, y=0.0, z=50.0)
+            ).SerializeToString(),
+        )
+        if k % 997 == 500:
+            yield (
+                "events",
+                msgs.Event(
+                    header=hdr("events", "winch", k),
+                    severity=msgs.SEVERITY_WARNING,
+                    kind="synthetic",
+                    service="winch",
+                    text=f"synthetic event at tick {k}",
+                ).SerializeToString(),
+            )
+        for name in services:
+            ack = msgs.Ack(header=hdr(f"ack/{name}", name, k), tick=k, service=name)
+            yield f"ack/{name}", ack.SerializeToString()
+        if k % every == 0:
+            for name in services:
+                health = msgs.Health(
+                    header=hdr(f"health/{name}", name, k),
+                    service=name,
+                    received=k * 2,
+                    published=k * 2,
+                    loop_time_mean_ms=0.4,
+                )
+                yield f"health/{name}", health.SerializeToString()
+
+
+def write_synthetic(
+    path: str | Path,
+    duration_s: float,
+    rate_hz: float = 50.0,
+    *,
+    rotate_s: float | None = None,
+    foxglove: bool = True,
+) -> Recorder:
+    """Record :func:`synthetic_messages` through :class:`Recorder` (the recorder's own path)."""
+    info = run_metadata(
+        scenario_name="synthetic",
+        seed=1,
+        mode="lockstep",
+        rate_hz=rate_hz,
+        duration_s=duration_s,
+        start_epoch_ns=time.time_ns(),
+    )
+    rec = Recorder(path, info, rotate_s=rotate_s, foxglove=foxglove, scenario_text=None)
+    try:
+        for suffix, payload in synthetic_messages(duration_s, rate_hz):
+            rec.write(suffix, payload)
+            if rec.written % 20000 == 0:
+                rec.flush()
+    finally:
+        rec.close("synthetic")
+    return rec
+
+
+__all__ = [
+    "FOXGLOVE_PREFIX",
+    "RECORDER_METADATA",
+    "RUN_METADATA",
+    "Foxglove3D",
+    "KeyStats",
+    "Recorder",
+    "Scan",
+    "SeqStats",
+    "check",
+    "default_file",
+    "git_revision",
+    "parse_header",
+    "recording_files",
+    "recover",
+    "resolve_output",
+    "run_metadata",
+    "scan",
+    "segment_path",
+    "synthetic_messages",
+    "write_synthetic",
+]
