@@ -68,6 +68,21 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--summary-json", metavar="PATH", help="also write the summary as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rec = p.add_mutually_exclusive_group()
+    rec.add_argument(
+        "--record",
+        default="recordings",
+        metavar="PATH",
+        help="record the run to MCAP: a .mcap file, or a directory for "
+        "<scenario>-<twin>-<UTC time>.mcap (default: recordings/)",
+    )
+    rec.add_argument("--no-record", action="store_true", help="do not record the run")
+    p.add_argument(
+        "--rotate-s",
+        type=float,
+        metavar="S",
+        help="start a new recording file every S seconds of sim time (e.g. 3600)",
+    )
     p.set_defaults(func=_launch)
 
 
@@ -91,6 +106,8 @@ def _launch(args: argparse.Namespace) -> int:
         without=args.without,
         summary_json=args.summary_json,
         progress=not args.no_progress,
+        record=None if args.no_record else args.record,
+        rotate_s=args.rotate_s,
     )
     result = launch(sc, opts, console)
     return 0 if result.completed else 1

@@ -23,6 +23,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from twin import msgs, scenario
+from twin import record as recording
 from twin.bus import Bus, BusConfig, StopFlag, free_port, start_router
 from twin.summary import RunRecord, report
 from twin.validate import InvalidMessage, decode
@@ -42,6 +43,9 @@ class LaunchOptions:
     summary_json: str | None = None
     start_timeout_s: float = 60.0
     progress: bool = True
+    #: ``--record PATH``: a .mcap file or a directory for a new one; None (--no-record): off.
+    record: str | None = "recordings"
+    rotate_s: float | None = None
 
 
 @dataclass
@@ -70,6 +74,9 @@ class Supervisor:
         self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._lost: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._clock_seq = 0
+        self.recording_path = (
+            recording.resolve_output(opts.record, sc.name, opts.twin_id) if opts.record else None
+        )
 
     # -- processes -----------------------------------------------------------------------
 
@@ -95,6 +102,11 @@ class Supervisor:
     def start_children(self) -> None:
         """Start each simulated service as a fresh Python process."""
         env = dict(os.environ, PYTHONUNBUFFERED="1")
+        if self.recording_path is not None:  # first: up before anything is published
+            cmd = [*self._command("recorder"), "--record", str(self.recording_path)]
+            if self.opts.rotate_s:
+                cmd += ["--rotate-s", repr(self.opts.rotate_s)]
+            self.children["recorder"] = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
         for name in self.simulated():
             self.children[name] = subprocess.Popen(
                 self._command(name), env=env, stdin=subprocess.DEVNULL
@@ -288,6 +300,8 @@ class Supervisor:
             try:
                 self.start_children()
                 wanted = [f"alive/{s}" for s in self.clocked()]
+                if self.recording_path is not None:  # nothing is missed: it is up at tick 0
+                    wanted.append("alive/recorder")
                 self.console.print(
                     f"twin [bold]{self.opts.twin_id}[/] on {self.endpoint}: waiting for "
                     f"{', '.join(self.clocked())}"
@@ -311,6 +325,8 @@ class Supervisor:
             supervisor_cpu_time_s=time.process_time(),
             wall_time_s=time.monotonic() - self._started,
         )
+        if self.recording_path is not None:
+            summary["recording"] = recording.check(self.recording_path, summary["services"])
         return LaunchResult(summary=summary, completed=completed, exit_codes=codes)
 
 
@@ -370,6 +386,8 @@ def print_summary(summary: dict[str, object], console: Console) -> None:
             f"{h['loop_time_mean_ms']:.2f} / {h['loop_time_max_ms']:.1f}",
         )
     console.print(m)
+    if summary.get("recording"):
+        console.print(recording.describe_check(summary["recording"]))
 
 
 def launch(

@@ -70,6 +70,9 @@ TOPIC_SCENE = "foxglove/scene"
 TOPIC_TETHER_POINTS = "foxglove/tether_points"
 TOPIC_LOG = "foxglove/log"
 FLUSH_S = 0.2
+#: Default rate (sim time) of the derived Foxglove scene and tether point cloud: a scene is
+#: ~1.5 kB, at 50 Hz it would outweigh the twin's own data.
+SCENE_HZ = 10.0
 CHUNK_BYTES = 512 * 1024
 
 
@@ -391,9 +394,10 @@ class Foxglove3D:
             if suffix == "tether/state":
                 tether = msgs.TetherState.FromString(payload)
                 t = tether.header.sim_time_s
-                if t < self._next_scene_s:
+                if t + 1e-6 < self._next_scene_s:
                     return []
-                self._next_scene_s = t + self.period_s if self.period_s > 0 else -math.inf
+                if self.period_s > 0:  # on a grid of the period, robust to rounding of t
+                    self._next_scene_s = (math.floor(t / self.period_s + 1e-6) + 1) * self.period_s
                 return self._scene(tether, log_time_ns)
             if suffix == "events":
                 ev = msgs.Event.FromString(payload)
@@ -522,7 +526,7 @@ class Recorder:
         flush_s: float = FLUSH_S,
         chunk_size: int = CHUNK_BYTES,
         foxglove: bool = True,
-        scene_period_s: float = 0.0,
+        scene_period_s: float = 1.0 / SCENE_HZ,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if rotate_s is not None and not rotate_s > 0:
@@ -996,6 +1000,22 @@ def check(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
         "services": services,
         "keys": keys,
     }
+
+
+def describe_check(rec: dict[str, Any]) -> str:
+    """One line (rich markup) about :func:`check`'s result, for the run summary."""
+    files = rec["files"]
+    where = rec["path"] + (f" (+{len(files) - 1} rotated)" if len(files) > 1 else "")
+    published = sum(s["published"] for s in rec["services"].values())
+    recorded = sum(s["recorded"] for s in rec["services"].values())
+    ok = rec["complete"] and rec["missing"] == 0 and rec["gaps"] == 0
+    state = "complete" if rec["complete"] else "[red]INCOMPLETE[/]"
+    return (
+        f"[{'green' if ok else 'red'}]recording[/] {where}: {rec['messages']} messages "
+        f"(+{rec['derived']} Foxglove), {rec['bytes'] / 1e6:.1f} MB, {state}; services "
+        f"published {published}, recorded {recorded}, missing {rec['missing']}; "
+        f"sequence gaps {rec['gaps']}"
+    )
 
 
 # -- a synthetic run, for benchmarks and tests ----------------------------------------------

@@ -39,6 +39,7 @@ log = logging.getLogger(__name__)
 STALE_S = 0.5
 """Real time: an input older than this (sim seconds) when used is counted stale."""
 _QUEUE_POLL_S = 0.05
+_MAX_SOURCES = 256  # distinct (key, source) pairs tracked; more is a flood, not a twin
 
 
 class Service:
@@ -103,7 +104,8 @@ class ServiceRunner:
         self.counters = Counters()
         self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._types = {s: msgs.message_type_for(s) for s in service.inputs}
-        self._trackers = {s: SeqTracker() for s in service.inputs}
+        # Per key and source: a stranger's stamps must not poison the real provider's.
+        self._trackers: dict[tuple[str, str], SeqTracker] = {}
         # Newest valid message per input, and (lockstep) the one stamped with each tick.
         self._latest: dict[str, Message] = {}
         # Lockstep waits only for inputs whose provider takes part in this run.
@@ -112,7 +114,6 @@ class ServiceRunner:
             s: {} for s in service.inputs if s not in gone
         }
         self._seq: dict[str, int] = {}
-        self._clock_tracker = SeqTracker()
         self._pubs = {s: bus.publisher(s) for s in (*service.outputs, "events")}
         self._health_pub = bus.publisher(f"health/{service.name}")
         self._ack_pub = bus.publisher(f"ack/{service.name}")
@@ -141,7 +142,12 @@ class ServiceRunner:
             return None
         try:
             msg = decode(cls, payload)
-            (self._clock_tracker if suffix == "clock" else self._trackers[suffix]).check(msg.header)
+            tracker = self._trackers.get((suffix, msg.header.source))
+            if tracker is None:
+                if len(self._trackers) >= _MAX_SOURCES:
+                    raise InvalidMessage("too-many-sources", f"source {msg.header.source!r}")
+                tracker = self._trackers[(suffix, msg.header.source)] = SeqTracker()
+            tracker.check(msg.header)
         except InvalidMessage as err:
             self._reject(suffix, err)
             return None
@@ -239,7 +245,7 @@ class ServiceRunner:
         health = msgs.Health(
             service=self.service.name,
             received=c.received,
-            dropped=sum(t.dropped for t in self._trackers.values()) + self._clock_tracker.dropped,
+            dropped=sum(t.dropped for t in self._trackers.values()),
             rejected=c.rejected,
             stale=c.stale,
             published=c.published,

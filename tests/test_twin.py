@@ -1,0 +1,261 @@
+"""The whole twin: real processes on real Zenoh (loopback), started by ``twin launch``."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from twin import msgs
+from twin.bus import Bus, BusConfig, loopback_endpoint
+
+pytestmark = pytest.mark.timeout(180)
+
+
+def _launch_cmd(twin_id: str, *args: str) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "twin.cli",
+        "launch",
+        "--twin-id",
+        twin_id,
+        "--no-progress",
+        *args,
+    ]
+
+
+def _run(twin_id: str, tmp_path: Path, *args: str, timeout: float = 150) -> dict:
+    out = tmp_path / f"summary-{time.monotonic_ns()}.json"
+    proc = subprocess.run(
+        [*_launch_cmd(twin_id, *args), "--summary-json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return json.loads(out.read_text())
+
+
+def _connect(endpoint: str, twin_id: str, timeout_s: float = 30.0) -> Bus:
+    """A client of the launcher's router, retried while the launcher starts it."""
+    import zenoh
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return Bus(BusConfig(twin_id=twin_id, connect=[endpoint]))
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+
+
+def _twin_processes(twin_id: str) -> list[int]:
+    """PIDs whose command line names this twin (the launcher and its services)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if twin_id.encode() in cmdline:
+                pids.append(int(entry.name))
+    return pids
+
+
+def test_calm_run_stays_semi_slack(twin_id: str, tmp_path: Path) -> None:
+    summary = _run(twin_id, tmp_path, "--scenario", "calm", "--duration", "20")
+    assert summary["completed"] and summary["ticks"] == 1000
+    # Calm water with the heave-robust reference: never taut, never in the water, no dip.
+    assert summary["time_taut_s"] == 0.0 and summary["time_fouled_s"] == 0.0
+    assert summary["time_slack_s"] == 0.0
+    assert summary["length_error_max_m"] < 0.05
+    # Tension near the static prediction for dy = 50 m at r = 0.46 (about 24.6 N).
+    assert 20.0 < summary["tension_b_mean_n"] < 30.0
+    assert summary["uav_energy_wh"] > 0
+    for name in ("disturbance", "winch", "uav", "planner"):
+        health = summary["services"][name]
+        assert health["dropped"] == 0 and health["rejected"] == 0 and health["stale"] == 0
+        assert health["published"] > 0
+    assert summary["events"] == {}
+
+
+def test_slow_winch_fouls(twin_id: str, tmp_path: Path) -> None:
+    summary = _run(twin_id, tmp_path, "--scenario", "slow-winch", "--duration", "60")
+    assert summary["completed"]
+    assert summary["events"].get("fouled", 0) + summary["events"].get("taut", 0) >= 1
+    assert summary["time_fouled_s"] + summary["time_taut_s"] > 0
+    assert summary["length_error_max_m"] > 1.0  # the winch cannot follow the heave
+
+
+def _capture(endpoint: str, twin_id: str, into: list[tuple[str, bytes]]) -> Bus:
+    bus = Bus(BusConfig(twin_id=twin_id, connect=[endpoint]))
+    keys = ("usv/state", "env/wind", "winch/state", "tether/state", "uav/state")
+    keys += ("planner/reference", "winch/command", "uav/setpoint", "events")
+    for key in keys:
+        bus.subscribe(key, lambda s, p: into.append((s, p)))
+    return bus
+
+
+def test_lockstep_runs_are_reproducible(router, twin_id: str, tmp_path: Path) -> None:
+    _, endpoint = router
+    runs = []
+    for _ in range(2):
+        got: list[tuple[str, bytes]] = []
+        with _capture(endpoint, twin_id, got):
+            time.sleep(0.3)  # subscriptions reach the router before the launch starts
+            _run(twin_id, tmp_path, "--connect", endpoint, "--duration", "10", "--seed", "7")
+            time.sleep(0.3)
+        by_key: dict[str, list[bytes]] = {}
+        for suffix, payload in got:
+            by_key.setdefault(suffix, []).append(payload)
+        runs.append(by_key)
+    first, second = runs
+    assert set(first) >= {"usv/state", "tether/state", "winch/command"}
+    for key in first:
+        assert len(first[key]) == len(second[key]), key
+        assert first[key] == second[key], f"{key} differs between seeded runs"
+    assert len(first["tether/state"]) == 501
+    # A different seed gives a different sea.
+    got = []
+    with _capture(endpoint, twin_id, got):
+        time.sleep(0.3)
+        _run(twin_id, tmp_path, "--connect", endpoint, "--duration", "10", "--seed", "8")
+        time.sleep(0.3)
+    assert [p for s, p in got if s == "usv/state"] != first["usv/state"]
+
+
+def test_sigint_stops_everything(twin_id: str) -> None:
+    endpoint = loopback_endpoint()
+    proc = subprocess.Popen(
+        _launch_cmd(twin_id, "--listen", endpoint, "--duration", "3600"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        with _connect(endpoint, twin_id) as bus:
+            names = [f"alive/{s}" for s in ("disturbance", "winch", "uav", "planner")]
+            assert bus.wait_alive(names, timeout_s=60), "services did not come up"
+            time.sleep(1.0)
+            proc.send_signal(signal.SIGINT)
+            out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, out  # stopped before the end: not completed
+    assert "run summary" in out
+    deadline = time.monotonic() + 5
+    while _twin_processes(twin_id) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _twin_processes(twin_id) == []
+
+
+def test_sigkilled_launcher_leaves_no_orphans(twin_id: str) -> None:
+    endpoint = loopback_endpoint()
+    proc = subprocess.Popen(
+        _launch_cmd(twin_id, "--listen", endpoint, "--duration", "3600"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        with _connect(endpoint, twin_id) as bus:
+            assert bus.wait_alive(["alive/winch", "alive/uav"], timeout_s=60)
+        assert len(_twin_processes(twin_id)) >= 5
+        proc.kill()
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    deadline = time.monotonic() + 10
+    while _twin_processes(twin_id) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _twin_processes(twin_id) == []
+
+
+def _bad_commands() -> list[bytes]:
+    """Invalid winch commands, one of each kind the winch must reject."""
+
+    def command(seq: int, length: float, source: str = "rogue") -> bytes:
+        m = msgs.WinchCommand(mode=msgs.WINCH_MODE_TRACK, length_ref_m=length)
+        m.header.seq, m.header.source, m.header.sim_time_s = seq, source, 1e6
+        return m.SerializeToString()
+
+    no_header = msgs.WinchCommand(length_ref_m=10.0).SerializeToString()
+    return [
+        b"\xff\xff\xff\xff not protobuf",  # malformed
+        no_header,  # no header
+        command(1, math.nan),  # NaN
+        command(2, math.inf),  # infinity
+        command(3, -5.0),  # out of physical range
+        command(4, 1e9),  # out of physical range
+        msgs.TetherState(length_m=1.0).SerializeToString(),  # wrong type on the key
+    ]
+
+
+def test_invalid_inputs_are_rejected_and_counted(router, twin_id: str, tmp_path: Path) -> None:
+    _, endpoint = router
+    with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as rogue:
+        out = tmp_path / "summary.json"
+        proc = subprocess.Popen(
+            [
+                *_launch_cmd(twin_id, "--connect", endpoint, "--duration", "20"),
+                "--summary-json",
+                str(out),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        assert rogue.wait_alive(["alive/winch"], timeout_s=60)
+        bad = _bad_commands()
+        for payload in bad:
+            rogue.put("winch/command", payload)
+        out_text, _ = proc.communicate(timeout=150)
+    assert proc.returncode == 0, out_text
+    summary = json.loads(out.read_text())
+    assert summary["completed"]
+    # Every bad message was rejected, none crashed the winch, and the physics is unharmed.
+    assert summary["services"]["winch"]["rejected"] == len(bad)
+    assert summary["events"].get("rejected-input", 0) >= 1
+    assert summary["time_taut_s"] == 0.0 and summary["length_error_max_m"] < 0.5
+
+
+@pytest.mark.parametrize("name", ["calm", "sea-state-4", "slow-winch"])
+def test_packaged_scenarios_load(name: str) -> None:
+    from twin import scenario
+
+    sc = scenario.load(name)
+    assert sc.run.rate_hz > 0 and sc.name == name
+
+
+def test_bad_scenario_is_a_clear_error(tmp_path: Path, twin_id: str) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sea]\nhs_mm = 2.0\n")
+    proc = subprocess.run(
+        _launch_cmd(twin_id, "--scenario", str(bad)), capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 2
+    assert "sea.hs_mm" in proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stdout + proc.stderr
+
+
+def test_service_help_explains_itself() -> None:
+    env = dict(os.environ)
+    out = subprocess.run(
+        [sys.executable, "-m", "twin.cli", "service", "winch", "--help"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
+    assert out.returncode == 0 and "--connect" in out.stdout and "winch" in out.stdout

@@ -1,0 +1,202 @@
+"""``twin info`` and ``twin recover``: what is in a recording, and making a damaged one whole.
+
+Both read the file from start to end with a streaming reader, so they work on a recording
+whose recorder was killed (no summary, no index, a chunk cut off at the end): everything up
+to the break is read, and ``info`` says where and why it broke.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+from twin import record
+
+
+def _sim_s(ns: int, epoch_ns: int) -> float:
+    return (ns - epoch_ns) / 1e9
+
+
+def describe(path: str | Path) -> dict[str, Any]:
+    """Everything ``twin info`` shows, as plain data (what ``--json`` prints)."""
+    s = record.scan(path)
+    run = s.meta(record.RUN_METADATA)
+    end = s.meta(record.RECORDER_METADATA)
+    epoch = int(run.get("start_epoch_ns") or 0) or s.first_ns
+    channels = []
+    for ch in sorted(s.channels.values(), key=lambda c: c.topic):
+        span = (ch.last_ns - ch.first_ns) / 1e9
+        channels.append(
+            {
+                "topic": ch.topic,
+                "schema": ch.schema,
+                "messages": ch.messages,
+                "rate_hz": (ch.messages - 1) / span if span > 0 else 0.0,
+                "first_s": _sim_s(ch.first_ns, epoch) if ch.messages else None,
+                "last_s": _sim_s(ch.last_ns, epoch) if ch.messages else None,
+                "gaps": ch.gaps,
+                "repeats": ch.repeats,
+                "no_header": ch.no_header,
+                "first_seq": {k: v.first_seq for k, v in sorted(ch.sources.items())},
+                "derived": ch.topic.startswith(record.FOXGLOVE_PREFIX),
+            }
+        )
+    twin = [c for c in channels if not c["derived"]]
+    files = record.recording_files(path)
+    return {
+        "path": str(path),
+        "bytes": s.size,
+        "library": s.library,
+        "complete": s.complete,
+        "has_summary": s.has_summary,
+        "error": s.error,
+        "messages": sum(c["messages"] for c in twin),
+        "derived_messages": sum(c["messages"] for c in channels if c["derived"]),
+        "gaps": sum(c["gaps"] for c in twin),
+        "start_s": _sim_s(s.first_ns, epoch) if s.messages else None,
+        "end_s": _sim_s(s.last_ns, epoch) if s.messages else None,
+        "duration_s": (s.last_ns - s.first_ns) / 1e9 if s.messages else 0.0,
+        "channels": channels,
+        "run": run,
+        "recorder": {k: v for k, v in end.items() if k != "keys"},
+        "recovered": s.meta(record.RECOVERED_METADATA),
+        "attachments": [
+            {"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
+            for a in s.attachments
+        ],
+        "segments": [str(f) for f in files] if len(files) > 1 else [],
+    }
+
+
+def print_info(d: dict[str, Any], console: Console) -> None:
+    """The human form of :func:`describe`."""
+    state = (
+        "[green]complete[/] (summary and index present)"
+        if d["complete"]
+        else f"[red]incomplete[/]: read up to where it breaks ({d['error'] or 'no footer'}); "
+        "`twin recover` makes it whole"
+    )
+    run = d["run"]
+    console.print(f"[bold]{d['path']}[/]  {d['bytes'] / 1e6:.2f} MB  {state}")
+    if run:
+        console.print(
+            f"scenario {run.get('scenario', '?')} (seed {run.get('seed', '?')}, "
+            f"{run.get('mode', '?')}, {run.get('rate_hz', '?')} Hz), twin "
+            f"{run.get('twin_id', '?')}, started {run.get('started_utc', '?')}, tethertwin "
+            f"{run.get('tethertwin_version', '?')} ({run.get('git_revision') or 'no git'}), "
+            f"zenoh {run.get('zenoh_version', '?')}, mcap {run.get('mcap_version', '?')}"
+        )
+    if d["start_s"] is not None:
+        console.print(
+            f"sim time {d['start_s']:.2f} .. {d['end_s']:.2f} s ({d['duration_s']:.2f} s); "
+            f"{d['messages']} messages (+{d['derived_messages']} derived Foxglove); "
+            f"sequence gaps {d['gaps']}"
+        )
+    if d["recorder"]:
+        r = d["recorder"]
+        console.print(
+            f"recorder ended: {r.get('reason', '?')} (received {r.get('received', '?')}, "
+            f"written {r.get('written', '?')}, lost by sequence gaps {r.get('dropped', '?')})"
+        )
+    if d["recovered"]:
+        console.print(
+            f"recovered from {d['recovered'].get('source')}: "
+            f"{d['recovered'].get('source_error') or 'source was complete'}"
+        )
+    if d["segments"]:
+        console.print(f"rotated recording: {len(d['segments'])} files")
+    t = Table()
+    for col in ("topic", "schema", "messages", "rate Hz", "sim time s", "gaps", "first seq"):
+        t.add_column(col, justify="left" if col in ("topic", "schema") else "right")
+    for c in d["channels"]:
+        first = ", ".join(f"{k}:{v}" for k, v in c["first_seq"].items() if v) or "0"
+        span = "" if c["first_s"] is None else f"{c['first_s']:.2f} .. {c['last_s']:.2f}"
+        gaps = str(c["gaps"]) if not c["gaps"] else f"[red]{c['gaps']}[/]"
+        t.add_row(
+            c["topic"], c["schema"], str(c["messages"]), f"{c['rate_hz']:.1f}", span, gaps, first
+        )
+    console.print(t)
+    for a in d["attachments"]:
+        console.print(f"attachment {a['name']} ({a['media_type']}, {a['bytes']} bytes)")
+
+
+def _info(args: argparse.Namespace) -> int:
+    console = Console()
+    status = 0
+    for path in args.files:
+        try:
+            d = describe(path)
+        except (OSError, ValueError) as exc:
+            console.print(f"[red]twin info: {path}: {exc}")
+            status = 2
+            continue
+        if args.json:
+            print(json.dumps(d, indent=2))
+        else:
+            print_info(d, console)
+        if d["error"] and not d["messages"]:
+            status = 2
+    return status
+
+
+def _recover(args: argparse.Namespace) -> int:
+    console = Console()
+    try:
+        out, source = record.recover(args.file, args.output)
+    except (OSError, ValueError) as exc:
+        console.print(f"[red]twin recover: {exc}")
+        return 2
+    d = describe(out)
+    console.print(
+        f"{args.file}: read {source.messages} messages "
+        f"({'complete' if source.complete else 'broken: ' + (source.error or 'no footer')}); "
+        f"wrote {out}: {d['messages'] + d['derived_messages']} messages, "
+        f"{'complete' if d['complete'] else '[red]still incomplete'}"
+    )
+    return 0 if d["complete"] else 1
+
+
+def add_info_cli(sub: argparse._SubParsersAction) -> None:
+    """``twin info`` and ``twin recover``."""
+    p = sub.add_parser(
+        "info",
+        help="what is in a recording: channels, counts, rates, gaps, completeness",
+        description=(
+            "Read MCAP recordings from start to end and show, per channel, the schema, "
+            "message count, rate, sim-time span and sequence gaps (per publisher, from each "
+            "message's header), the run's metadata (scenario, seed, versions, git revision), "
+            "attachments, and whether the file is complete (summary and index present). A "
+            "recording whose recorder was killed is read up to where it breaks off."
+        ),
+    )
+    p.add_argument("files", nargs="+", metavar="FILE.mcap", help="recording(s) to describe")
+    p.add_argument("--json", action="store_true", help="print the description as JSON")
+    p.set_defaults(func=_info)
+    r = sub.add_parser(
+        "recover",
+        help="rewrite a damaged recording's readable messages into a complete file",
+        description=(
+            "Read a recording up to where it breaks off (a recorder killed mid-run leaves no "
+            "summary or index, and perhaps half a chunk) and write every readable message, "
+            "schema, channel, metadata record and attachment into a new, complete file, "
+            "with a tethertwin.recovered metadata record saying where it came from."
+        ),
+    )
+    r.add_argument("file", metavar="FILE.mcap", help="the damaged recording")
+    r.add_argument(
+        "-o", "--output", metavar="OUT.mcap", help="where to write (default FILE.recovered.mcap)"
+    )
+    r.set_defaults(func=_recover)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _p = argparse.ArgumentParser(prog="twin")
+    add_info_cli(_p.add_subparsers(dest="command", required=True))
+    _a = _p.parse_args()
+    sys.exit(_a.func(_a))
