@@ -1,0 +1,123 @@
+"""The running twin: lockstep real-time factor vs exchange rate, real-time jitter and latency.
+
+    python bench/bench_twin.py [--repeats 3] [--json out.json]
+
+Lockstep: each rate runs twice (short and long) and the difference cancels start-up, so the
+figure is the steady real-time factor. Real time: a client on the launcher's router stamps
+the arrival of every ``clock``, ``usv/state`` and ``winch/command``; tick jitter is a clock's
+arrival minus its ideal wall time, and the boat-to-winch latency is the arrival of the winch
+command of tick k minus that of the boat state of tick k-1 (the sample the planner used).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from twin import msgs
+from twin.bus import loopback_endpoint, start_router
+
+
+def _launch(twin_id: str, args: list[str]) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "summary.json"
+        cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id]
+        cmd += ["--no-progress", "--summary-json", str(out), *args]
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return json.loads(out.read_text())
+
+
+def lockstep_rtf(rate_hz: float, short_s: float, long_s: float) -> float:
+    """Steady real-time factor at ``rate_hz``: sim seconds per wall second, start-up removed."""
+    twin_id = f"bench-{uuid.uuid4().hex[:6]}"
+    args = ["--scenario", "sea-state-4", "--rate", str(rate_hz), "--no-record"]
+    a = _launch(twin_id, [*args, "--duration", str(short_s)])
+    b = _launch(twin_id, [*args, "--duration", str(long_s)])
+    return (long_s - short_s) / (b["wall_time_s"] - a["wall_time_s"])
+
+
+def realtime_latency(duration_s: float) -> dict[str, float]:
+    """Tick jitter and boat-to-winch latency (ms) of a real-time run."""
+    twin_id = f"bench-{uuid.uuid4().hex[:6]}"
+    endpoint = loopback_endpoint()
+    arrivals: dict[str, dict[int, float]] = {"clock": {}, "usv/state": {}, "winch/command": {}}
+    with start_router([endpoint], twin_id=twin_id) as bus:
+        for key, table in arrivals.items():
+            cls = msgs.message_type_for(key)
+
+            def on(_s: str, p: bytes, table=table, cls=cls) -> None:
+                table[cls.FromString(p).header.tick] = time.monotonic()
+
+            bus.subscribe(key, on)
+        time.sleep(0.3)
+        _launch(
+            twin_id,
+            ["--connect", endpoint, "--realtime", "--duration", str(duration_s), "--no-record"],
+        )
+    clock = arrivals["clock"]
+    ticks = sorted(clock)
+    t0 = clock[ticks[0]]
+    dt = 1.0 / 50.0
+    jitter = [1e3 * abs(clock[k] - (t0 + (k - ticks[0]) * dt)) for k in ticks]
+    usv, cmd = arrivals["usv/state"], arrivals["winch/command"]
+    latency = [1e3 * (cmd[k] - usv[k - 1]) for k in cmd if k - 1 in usv]
+    q = statistics.quantiles
+    return {
+        "jitter_p50_ms": q(jitter, n=100)[49],
+        "jitter_p99_ms": q(jitter, n=100)[98],
+        "latency_p50_ms": q(latency, n=100)[49],
+        "latency_p99_ms": q(latency, n=100)[98],
+        "samples": len(latency),
+    }
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--repeats", type=int, default=3, help="lockstep runs per rate (median)")
+    p.add_argument("--rates", type=float, nargs="+", default=[10.0, 25.0, 50.0, 100.0])
+    p.add_argument("--realtime-s", type=float, default=30.0, help="real-time run length")
+    p.add_argument("--json", metavar="PATH", help="write the figures as JSON")
+    args = p.parse_args()
+    console = Console()
+    results: dict[str, object] = {"lockstep": {}}
+    t = Table(title="lockstep real-time factor (sea-state-4, no recorder)")
+    for col in ("rate Hz", "RTF median", "RTF runs", "ticks/s"):
+        t.add_column(col, justify="right")
+    for rate in args.rates:
+        # Enough ticks for a steady figure at every rate: ~3000 ticks between the two runs.
+        long_s = 20.0 + 3000.0 / rate
+        runs = [lockstep_rtf(rate, 20.0, long_s) for _ in range(args.repeats)]
+        med = statistics.median(runs)
+        results["lockstep"][str(rate)] = {"rtf_median": med, "rtf_runs": runs}
+        t.add_row(
+            f"{rate:g}", f"{med:.1f}", " ".join(f"{r:.1f}" for r in runs), f"{med * rate:.0f}"
+        )
+    console.print(t)
+    rt = realtime_latency(args.realtime_s)
+    results["realtime"] = rt
+    r = Table(title=f"real time, 50 Hz, {args.realtime_s:g} s")
+    for col in ("tick jitter p50/p99 ms", "boat->winch command p50/p99 ms", "samples"):
+        r.add_column(col, justify="right")
+    r.add_row(
+        f"{rt['jitter_p50_ms']:.2f} / {rt['jitter_p99_ms']:.2f}",
+        f"{rt['latency_p50_ms']:.2f} / {rt['latency_p99_ms']:.2f}",
+        str(rt["samples"]),
+    )
+    console.print(r)
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
