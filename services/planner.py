@@ -76,7 +76,7 @@ class Planner(Service):
             heave_tol_down_m=ref.heave_tol_down_m,
             method=_METHODS[p.method],
             tension_limit=p.tension_limit,
-            from_polynomial=False,
+            from_polynomial=ref.from_polynomial,
         )
         command = msgs.WinchCommand(
             mode=msgs.WINCH_MODE_TRACK, length_ref_m=ref.length_ref_m, rate_ff_mps=rate

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin.physics import catenary
+from twin.physics import catenary, polynomials
 
 METHODS = ("robust", "slack", "min_tension", "fixed")
 
@@ -27,7 +27,10 @@ class PlannerParams:
     "slack", "min_tension" or "fixed" (fixed_length_m); tension_limit: fraction for the
     robust length and the heave tolerance (0.05 = 5 %); offset_ratio: station r = dx/dy (the
     paper's 0.46); height_m: station height of B above the winch point's mean height (dy);
-    station_filter_s: time constant of the low-pass on the boat's position that the UAV's
+    use_polynomial: take the length from the paper's Table II fit where it is valid (its r
+    range, above taut), the exact table elsewhere; predicted tensions and angles are then
+    solved at that length each tick; station_filter_s: time constant of the low-pass on the
+    boat's position that the UAV's
     station follows (the UAV ignores heave and follows only slow drift); r_table_max: the
     largest r tabulated (beyond it the exact solver runs each tick); min_dy_m: below this
     height of B over A the catenary reference is meaningless (landing): the reference is the
@@ -43,11 +46,17 @@ class PlannerParams:
     r_table_max: float = 3.0
     min_dy_m: float = 1.0
     slack_margin_m: float = 1.0
+    use_polynomial: bool = False
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
         if self.method not in METHODS:
             raise ValueError(f"method={self.method!r} must be one of {list(METHODS)}")
+        if self.use_polynomial and polynomial_fit(self) is None:
+            raise ValueError(
+                f"use_polynomial: the paper has no length fit for method={self.method!r} with "
+                f"tension_limit={self.tension_limit} (robust fits: 0.05, 0.1, 0.2)"
+            )
         for name, lo, hi in (
             ("tension_limit", 1e-4, 10.0),
             ("offset_ratio", 0.0, 10.0),
@@ -61,6 +70,19 @@ class PlannerParams:
             value = getattr(self, name)
             if not (lo <= value <= hi):
                 raise ValueError(f"{name}={value!r} must be in [{lo}, {hi}]")
+
+
+def polynomial_fit(params: PlannerParams) -> polynomials.Fit | None:
+    """The paper's length fit for the planner's method, if it published one."""
+    if params.method == "slack":
+        return polynomials.PAPER_FITS["L_slack"]
+    if params.method == "min_tension":
+        return polynomials.PAPER_FITS["L_min"]
+    if params.method == "robust":
+        for fit in polynomials.PAPER_FITS.values():
+            if fit.quantity == "length" and fit.limit == params.tension_limit:
+                return fit
+    return None
 
 
 @dataclass(frozen=True)
@@ -82,6 +104,8 @@ class Reference:
     heave_tol_down_m: float
     exact: bool
     """True when computed by the solver this tick (outside the table, or the fixed method)."""
+    from_polynomial: bool = False
+    """True when the length came from the paper's polynomial fit."""
 
 
 def _columns(dx, dy, method: str, limit: float, fixed_length_m: float, lam: float, g: float):
@@ -172,7 +196,23 @@ class ReferenceTable:
                 for k, v in self._cols.items()
             }
             exact = False
+        from_polynomial = False
+        if p.use_polynomial and not exact:
+            fit = polynomial_fit(p)
+            lo, hi = fit.r_range
+            length = float(fit.raw(r)) * dy_m
+            if lo <= r <= hi and length > taut:
+                state = catenary.solve(dx_m, dy_m, length, self.lam, self.g)
+                cols.update(
+                    length_ref=length,
+                    tension_a=float(state.tension_a),
+                    tension_b=float(state.tension_b),
+                    alpha=float(state.alpha),
+                    beta=float(state.beta),
+                )
+                from_polynomial = True
         return Reference(
+            from_polynomial=from_polynomial,
             dx_m=dx_m,
             dy_m=dy_m,
             r=r,

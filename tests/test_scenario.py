@@ -1,0 +1,93 @@
+"""Scenario files: every key validated, every error names the file and the key."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from twin import scenario
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
+
+
+@pytest.mark.parametrize(
+    "text,fragment",
+    [
+        ("[sea]\nhs_mm = 2.0\n", "sea.hs_mm: unknown key"),
+        ("[seas]\nhs_m = 2.0\n", "unknown table [seas]"),
+        ('[sea]\nhs_m = "two"\n', "sea.hs_m: expected float"),
+        ("[sea]\nhs_m = 99.0\n", "hs_m"),
+        ("[run]\nrate_hz = 0.0\n", "rate_hz"),
+        ('[run]\nmode = "fast"\n', "mode"),
+        ("[run]\nseed = 1.5\n", "run.seed: expected int"),
+        ("[winch]\nmax_speed_mps = true\n", "winch.max_speed_mps: expected float"),
+        ('[services]\nexternal = ["radar"]\n', "unknown service 'radar'"),
+        ('[planner]\nmethod = "best"\n', "method"),
+        ("[tether]\nea_n = -1.0\n", "ea_n"),
+        ("sea = 3\n", "sea must be a table"),
+        ("[sea\n", "not valid TOML"),
+    ],
+)
+def test_errors_name_the_key(text: str, fragment: str) -> None:
+    with pytest.raises(scenario.ScenarioError, match=r"custom\.toml") as info:
+        scenario.loads(text, "custom.toml")
+    assert fragment in str(info.value)
+
+
+def test_packaged_and_overrides() -> None:
+    assert set(scenario.packaged()) >= {"sea-state-4", "calm", "slow-winch"}
+    sc = scenario.load("sea-state-4")
+    assert sc.planner.offset_ratio == 0.46 and sc.run.rate_hz == 50.0
+    fast = sc.with_run(duration_s=12.0, seed=None)
+    assert fast.run.duration_s == 12.0 and fast.run.seed == sc.run.seed
+    with pytest.raises(scenario.ScenarioError, match="duration_s"):
+        sc.with_run(duration_s=-1.0)
+    assert sc.with_external(["uav"]).services.external == ("uav",)
+    with pytest.raises(scenario.ScenarioError, match="no scenario named"):
+        scenario.load("sea-state-9")
+
+
+def test_docs_list_every_key() -> None:
+    text = DOC.read_text()
+    for section, cls in scenario.SECTIONS.items():
+        assert f"[{section}]" in text, section
+        for f in dataclasses.fields(cls):
+            assert f"`{f.name}`" in text, f"docs/scenarios.md misses {section}.{f.name}"
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.dictionaries(
+        st.sampled_from(list(scenario.SECTIONS)),
+        st.dictionaries(
+            st.text(min_size=1, max_size=12),
+            st.one_of(st.floats(), st.integers(), st.booleans(), st.text(max_size=5)),
+            max_size=4,
+        ),
+        max_size=3,
+    )
+)
+def test_fuzzed_scenarios_load_or_fail_clearly(tables: dict) -> None:
+    lines = []
+    for section, table in tables.items():
+        lines.append(f"[{section}]")
+        for key, value in table.items():
+            if isinstance(value, bool):
+                literal = "true" if value else "false"
+            elif isinstance(value, str):
+                literal = '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+            elif isinstance(value, float) and value != value:
+                literal = "nan"
+            elif isinstance(value, float) and value in (float("inf"), float("-inf")):
+                literal = "inf" if value > 0 else "-inf"
+            else:
+                literal = repr(value)
+            lines.append(f'"{key}" = {literal}')
+    try:
+        scenario.loads("\n".join(lines), "fuzz.toml")
+    except scenario.ScenarioError as exc:
+        assert "fuzz.toml" in str(exc)

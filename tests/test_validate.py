@@ -1,0 +1,71 @@
+"""Message validation: every decoder and check, fuzzed; nothing but InvalidMessage escapes."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from twin import msgs
+from twin.validate import InvalidMessage, SeqTracker, decode
+
+TYPES = sorted({cls for cls in msgs.KEYS.values()}, key=lambda c: c.__name__)
+
+
+def _stamped(msg):
+    msg.header.seq, msg.header.source = 1, "test"
+    return msg
+
+
+@settings(max_examples=400, deadline=None)
+@given(cls=st.sampled_from(TYPES), payload=st.binary(max_size=200))
+def test_random_bytes_never_escape(cls, payload: bytes) -> None:
+    try:
+        decode(cls, payload)
+    except InvalidMessage as err:
+        assert err.kind in {"malformed", "no-header", "non-finite", "out-of-range"}
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    value=st.floats(allow_nan=True, allow_infinity=True),
+    field=st.sampled_from(["length_ref_m", "rate_ff_mps"]),
+)
+def test_winch_command_values(value: float, field: str) -> None:
+    msg = _stamped(msgs.WinchCommand())
+    setattr(msg, field, value)
+    lo, hi = {"length_ref_m": (0.0, 1e4), "rate_ff_mps": (-50.0, 50.0)}[field]
+    if math.isfinite(value) and lo <= value <= hi:
+        assert getattr(decode(msgs.WinchCommand, msg.SerializeToString()), field) == value
+    else:
+        with pytest.raises(InvalidMessage):
+            decode(msgs.WinchCommand, msg.SerializeToString())
+
+
+def test_nested_and_repeated_non_finite() -> None:
+    msg = _stamped(msgs.TetherState(shape=[msgs.Vector3(x=1.0)] * 5))
+    msg.shape[3].z = math.nan
+    with pytest.raises(InvalidMessage, match=r"shape\[3\]\.z"):
+        decode(msgs.TetherState, msg.SerializeToString())
+    health = _stamped(msgs.Health())
+    health.stats["energy_j"] = math.inf
+    with pytest.raises(InvalidMessage, match="stats"):
+        decode(msgs.Health, health.SerializeToString())
+
+
+def test_sequence_checks() -> None:
+    t = SeqTracker()
+    for seq in (0, 1, 2, 5):
+        t.check(msgs.Header(seq=seq, sim_time_s=float(seq)))
+    assert t.dropped == 2
+    with pytest.raises(InvalidMessage, match="seq") as dup:
+        t.check(msgs.Header(seq=5, sim_time_s=5.0))
+    assert dup.value.kind == "duplicate"
+    with pytest.raises(InvalidMessage) as old:
+        t.check(msgs.Header(seq=3, sim_time_s=3.0))
+    assert old.value.kind == "out-of-order"
+    with pytest.raises(InvalidMessage) as rewind:
+        t.check(msgs.Header(seq=6, sim_time_s=1.0))
+    assert rewind.value.kind == "time-rewind"
