@@ -8,7 +8,8 @@ from collections.abc import Mapping
 from google.protobuf.message import Message
 
 from twin import msgs, scenario
-from twin.physics.reference import station
+from twin.physics.reference import nominal_length, station
+from twin.physics.tether import PlantTether
 from twin.physics.uav import Uav as UavModel
 from twin.service import Service, main, vec3, xyz
 
@@ -23,8 +24,12 @@ class Uav(Service):
 
     def __init__(self, sc: scenario.Scenario) -> None:
         super().__init__(sc)
-        self.station = station(sc.planner, (0.0, 0.0, sc.tether.freeboard_m))
+        a0 = (0.0, 0.0, sc.tether.freeboard_m)
+        self.station = station(sc.planner, a0)
         self.model = UavModel(sc.uav, position=self.station)
+        # Start trimmed for the tether's pull at the nominal state, as the winch starts there.
+        length = sc.tether.initial_length_m or nominal_length(sc.planner, sc.tether.lam_kg_m)
+        self.model.trim(PlantTether(sc.tether).solve(a0, self.station, length, 0.0).force_on_uav)
         self.power_max_w = 0.0
 
     def stats(self) -> dict[str, float]:

@@ -195,3 +195,21 @@ def test_bad_step_inputs_are_rejected() -> None:
         u.step(0.01, HOME, ZERO, [np.nan, 0.0, 0.0], ZERO)
     with pytest.raises(ValueError, match="dt"):
         u.step(-0.01, HOME, ZERO, ZERO, ZERO)
+
+
+def test_trim_starts_in_equilibrium_under_a_steady_load() -> None:
+    from twin.physics.uav import Uav
+
+    force = np.array([-3.8, 0.0, -24.1])  # the tether's pull at the nominal station
+    uav = Uav(position=(23.0, 0.0, 50.8))
+    uav.trim(force)
+    for _ in range(100):
+        state = uav.step(0.02, (23.0, 0.0, 50.8), (0, 0, 0), (0, 0, 0), force)
+    assert np.allclose(state.position, (23.0, 0.0, 50.8), atol=1e-6)
+    assert state.thrust_n == pytest.approx(
+        float(np.linalg.norm(7.5 * 9.81 * np.array([0, 0, 1]) - force))
+    )
+    untrimmed = Uav(position=(23.0, 0.0, 50.8))
+    for _ in range(10):
+        moved = untrimmed.step(0.02, (23.0, 0.0, 50.8), (0, 0, 0), (0, 0, 0), force)
+    assert np.linalg.norm(moved.position - (23.0, 0.0, 50.8)) > 1e-3

@@ -253,6 +253,15 @@ class Uav:
             self._substep(dt / n, sp_pos, sp_vel, wind, f_ext)
         return self.state()
 
+    def trim(self, external_force_n: npt.ArrayLike) -> None:
+        """Start in equilibrium under a steady external force (N, world), e.g. the tether's:
+        thrust balances weight and force, and the disturbance observer already knows it."""
+        f = _vec3("Uav.trim", "external_force_n", external_force_n)
+        p = self.params
+        self.thrust_vector_n, _ = self._limit_thrust(p.mass_kg * G * _E_Z - f)
+        if p.observer_time_constant_s is not None:
+            self._dist_hat_mps2 = f / p.mass_kg
+
     def state(self) -> UavState:
         """The present state (arrays are copies)."""
         t = self.thrust_vector_n
