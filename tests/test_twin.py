@@ -259,3 +259,46 @@ def test_service_help_explains_itself() -> None:
         timeout=60,
     )
     assert out.returncode == 0 and "--connect" in out.stdout and "winch" in out.stdout
+
+
+def test_external_service_joins_the_lockstep_clock(router, twin_id: str, tmp_path: Path) -> None:
+    """A uav started by hand (as on another machine) replaces the launched one, bit for bit."""
+    _, endpoint = router
+    common = ["--connect", endpoint, "--duration", "10", "--seed", "3", "--no-record"]
+    normal = _run(twin_id, tmp_path, *common)
+    device = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "services.uav",
+            "--connect",
+            endpoint,
+            "--twin-id",
+            twin_id,
+            "--seed",
+            "3",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        external = _run(twin_id, tmp_path, *common, "--external", "uav")
+        device.wait(timeout=30)  # the clock's stop ends it too
+    finally:
+        if device.poll() is None:
+            device.kill()
+    assert device.returncode == 0
+    assert external["completed"]
+    for key in ("tension_b_max_n", "tension_b_mean_n", "length_error_max_m", "uav_energy_wh"):
+        assert external[key] == normal[key], key
+
+
+def test_missing_external_provider_is_named(twin_id: str) -> None:
+    proc = subprocess.run(
+        _launch_cmd(twin_id, "--duration", "5", "--external", "uav", "--start-timeout", "2"),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 1
+    assert "alive/uav" in proc.stdout and "uav/state" in proc.stdout

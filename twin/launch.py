@@ -70,6 +70,7 @@ class Supervisor:
         self._clocked: set[str] = set()
         self._stopping = False
         self._started = 0.0
+        self.lockstep = sc.run.mode == "lockstep"
         self._acks: queue.SimpleQueue[bytes] = queue.SimpleQueue()
         self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._lost: queue.SimpleQueue[str] = queue.SimpleQueue()
@@ -266,17 +267,45 @@ class Supervisor:
         return False
 
     def _wait_started(self, bus: Bus, wanted: list[str], stop: StopFlag) -> bool:
-        """Wait for every token; give up early when a child exits or on Ctrl-C."""
+        """Wait for every service; give up early when a child exits or on Ctrl-C.
+
+        A simulated service is up when its liveliness token is. An external one (a device,
+        another machine) likewise; in real time its first message on one of its keys will do.
+        """
+        external = [s for s in self.clocked() if s in self.sc.services.external]
+        heard: set[str] = set()
+        if not self.lockstep:
+            for name in external:
+                for key in scenario.PROVIDES[name]:
+                    bus.subscribe(key, lambda _s, _p, name=name: heard.add(name))
+        for name in external:
+            keys = ", ".join(scenario.PROVIDES[name])
+            how = (
+                "and acknowledge granted ticks on ack/" + name
+                if self.lockstep
+                else (f"or publish one of {keys}")
+            )
+            self.console.print(
+                f"waiting for external [bold]{name}[/]: declare liveliness alive/{name} {how}"
+            )
         deadline = time.monotonic() + self.opts.start_timeout_s
         while not stop and time.monotonic() < deadline:
-            if bus.wait_alive(wanted, timeout_s=0.5):
+            pending = [w for w in wanted if w.split("/")[-1] not in heard]
+            if bus.wait_alive(pending, timeout_s=0.5):
                 return True
             dead = [n for n, p in self.children.items() if p.poll() is not None]
             if dead:
                 self.console.print(f"[red]{', '.join(dead)} exited during start-up (see above)")
                 return False
-        missing = sorted(set(wanted) - set(bus.alive("alive/*")))
+        alive = set(bus.alive("alive/*"))
+        missing = sorted(w for w in wanted if w not in alive and w.split("/")[-1] not in heard)
         self.console.print(f"[red]not up after {self.opts.start_timeout_s} s: {', '.join(missing)}")
+        for name in (m.split("/")[-1] for m in missing):
+            if name in external:
+                self.console.print(
+                    f"[red]  external {name} publishes {', '.join(scenario.PROVIDES[name])}; "
+                    f"check it with: twin check {name} --connect {self.endpoint}"
+                )
         return False
 
     def _alive(self, name: str) -> bool:
