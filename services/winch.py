@@ -28,6 +28,10 @@ _REGIMES = {
 }
 
 
+COMMAND_TIMEOUT_S = 0.5
+"""Sim seconds without a fresh winch command before the winch holds its length."""
+
+
 class Winch(Service):
     """Tracks ``winch/command`` under speed/acceleration/torque limits, loaded by the tether.
 
@@ -50,6 +54,7 @@ class Winch(Service):
         self.b0 = station(sc.planner, self.a0)
         self.tension_a_n = 0.0
         self.regime = ""
+        self._in_failsafe = False
         self.time_in = {"slack": 0.0, "semi-slack": 0.0, "taut": 0.0, "fouled": 0.0}
         self.tension_b = Mean()
         self.length_error = Mean()
@@ -66,6 +71,31 @@ class Winch(Service):
             "energy_j": self.model.energy_j,
         }
 
+    def _failsafe(self, tick: int, t_s: float, cmd, uav) -> int:
+        """The mode to run: the command's, or a fail-safe (each change is an event).
+
+        No command for COMMAND_TIMEOUT_S of sim time (the planner died, hung or lost its
+        inputs): hold the present length rather than act on a stale reference. The UAV
+        reports it has landed: reel in, whatever the planner says.
+        """
+        if tick == 0:
+            return msgs.WINCH_MODE_HOLD  # nothing to follow yet at the initial state
+        if uav is not None and uav.landed:
+            mode, why = msgs.WINCH_MODE_REEL_IN, "the UAV reports it has landed: reeling in"
+        elif cmd is None or t_s - cmd.header.sim_time_s > COMMAND_TIMEOUT_S:
+            held = self.model.length_m
+            mode = msgs.WINCH_MODE_HOLD
+            why = f"no winch command for {COMMAND_TIMEOUT_S} s: holding {held:.2f} m"
+        else:
+            if self._in_failsafe:
+                self._in_failsafe = False
+                self.event("failsafe-clear", "fresh commands again", msgs.SEVERITY_INFO)
+            return cmd.mode if cmd.mode in _MODES else msgs.WINCH_MODE_HOLD
+        if not self._in_failsafe:
+            self._in_failsafe = True
+            self.event("failsafe", why, msgs.SEVERITY_ERROR)
+        return mode
+
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
     ) -> dict[str, Message]:
@@ -76,25 +106,15 @@ class Winch(Service):
         b = xyz(uav.position) if uav else self.b0
         sea_z = usv.sea_surface_z_m if usv else 0.0
         m = self.model
-        if cmd is not None and tick > 0:
-            mode = _MODES.get(cmd.mode, WinchMode.HOLD)
-            st = m.step(dt_s, cmd.length_ref_m, cmd.rate_ff_mps, self.tension_a_n, mode)
-            ref, mode_msg, saturated, power = (
-                st.length_ref_m,
-                cmd.mode,
-                st.saturated,
-                st.electrical_power_w,
-            )
-        elif tick > 0:
-            st = m.step(dt_s, m.length_m, 0.0, self.tension_a_n, WinchMode.HOLD)
-            ref, mode_msg, saturated, power = (
-                m.length_m,
-                msgs.WINCH_MODE_HOLD,
-                st.saturated,
-                st.electrical_power_w,
-            )
+        mode_msg = self._failsafe(tick, t_s, cmd, uav)
+        if tick > 0:
+            if mode_msg == msgs.WINCH_MODE_TRACK:
+                st = m.step(dt_s, cmd.length_ref_m, cmd.rate_ff_mps, self.tension_a_n)
+            else:
+                st = m.step(dt_s, m.length_m, 0.0, self.tension_a_n, _MODES[mode_msg])
+            ref, saturated, power = st.length_ref_m, st.saturated, st.electrical_power_w
         else:
-            ref, mode_msg, saturated, power = m.length_m, msgs.WINCH_MODE_HOLD, False, 0.0
+            ref, saturated, power = m.length_m, False, 0.0
         sample = self.tether.solve(a, b, m.length_m, sea_z)
         self.tension_a_n = sample.tension_a_n
         if tick > 0:

@@ -70,6 +70,9 @@ class Supervisor:
         self._clocked: set[str] = set()
         self._stopping = False
         self._started = 0.0
+        self._granted = 0
+        self._event_seq = 0
+        self.bus: Bus | None = None
         self.lockstep = sc.run.mode == "lockstep"
         self._acks: queue.SimpleQueue[bytes] = queue.SimpleQueue()
         self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
@@ -161,14 +164,28 @@ class Supervisor:
                         f"[yellow]t={msg.header.sim_time_s:8.2f} s {msg.service}: "
                         f"{msg.kind}: {msg.text} (#{n})"
                     )
+        self._handle_lost()
+
+    def _handle_lost(self) -> None:
+        """A service whose token vanished leaves the clock set at once, and says so."""
         while True:
             try:
                 name = self._lost.get_nowait()
             except queue.Empty:
-                break
-            if not self._stopping:
-                self.record.add_event("service-lost")
-                self.console.print(f"[red]service {name} went away")
+                return
+            if self._stopping or self.bus is None or name not in scenario.SERVICES:
+                continue
+            self._clocked.discard(name)
+            text = f"{name} went away (liveliness lost); the run goes on without it"
+            self.console.print(f"[red]{text}")
+            ev = msgs.Event(
+                severity=msgs.SEVERITY_ERROR, kind="service-lost", service=name, text=text
+            )
+            h = ev.header
+            h.seq, h.source = self._event_seq, "supervisor"
+            h.tick, h.sim_time_s = self._granted, self._granted * self.sc.run.dt_s
+            self._event_seq += 1
+            self.bus.put("events", ev)  # counted when it comes back, like everyone's events
 
     def _put_clock(self, bus: Bus, tick: int, stop: bool) -> None:
         run = self.sc.run
@@ -190,6 +207,7 @@ class Supervisor:
         timeout_s = 2.0 * self.sc.run.input_timeout_s + 1.0
         deadline = time.monotonic() + timeout_s
         while not stop and any(acked[s] < until_tick for s in self._clocked):
+            self._handle_lost()
             try:
                 payload = self._acks.get(timeout=0.05)
             except queue.Empty:
@@ -248,7 +266,8 @@ class Supervisor:
                     while not stop and time.monotonic() < wall:
                         time.sleep(min(0.002, max(wall - time.monotonic(), 0.0)))
                 self._put_clock(bus, tick, last)
-                granted = tick
+                granted = self._granted = tick
+                self._stopping |= last
                 now = time.monotonic()
                 if now - last_update > 0.2 or last:
                     self._observe()
@@ -324,6 +343,7 @@ class Supervisor:
             bus = start_router(listen, twin_id=self.opts.twin_id)
             self.endpoint = listen[0]
         completed = False
+        self.bus = bus
         with bus:
             self._subscribe(bus)
             try:

@@ -39,6 +39,7 @@ log = logging.getLogger(__name__)
 STALE_S = 0.5
 """Real time: an input older than this (sim seconds) when used is counted stale."""
 _QUEUE_POLL_S = 0.05
+_LIVELINESS = "@alive/"  # queue items for liveliness changes (never a key: keys have no @)
 _MAX_SOURCES = 256  # distinct (key, source) pairs tracked; more is a flood, not a twin
 
 
@@ -108,22 +109,48 @@ class ServiceRunner:
         self._trackers: dict[tuple[str, str], SeqTracker] = {}
         # Newest valid message per input, and (lockstep) the one stamped with each tick.
         self._latest: dict[str, Message] = {}
-        # Lockstep waits only for inputs whose provider takes part in this run.
+        self._by_tick: dict[str, dict[int, Message]] = {s: {} for s in service.inputs}
+        # Lockstep waits only for inputs whose provider takes part in this run and is alive:
+        # a provider whose liveliness token vanishes is not waited for until it is back.
+        self._provider = {k: name for name, keys in scenario.PROVIDES.items() for k in keys}
         gone = {key for name in absent for key in scenario.PROVIDES.get(name, ())}
-        self._by_tick: dict[str, dict[int, Message]] = {
-            s: {} for s in service.inputs if s not in gone
-        }
+        self._waited = {s for s in service.inputs if s not in gone}
+        self._expected = set(self._waited)
+        self._lost: set[str] = set()
+        self._finishing = False
         self._seq: dict[str, int] = {}
         self._pubs = {s: bus.publisher(s) for s in (*service.outputs, "events")}
         self._health_pub = bus.publisher(f"health/{service.name}")
         self._ack_pub = bus.publisher(f"ack/{service.name}")
         for suffix in ("clock", *service.inputs):
             bus.subscribe(suffix, self._on_sample)
+        bus.watch_liveliness("alive/*", self._on_liveliness)
         # Declared after the subscriptions: whoever sees the token can rely on them.
         bus.declare_token(f"alive/{service.name}")
 
     def _on_sample(self, suffix: str, payload: bytes) -> None:
         self._queue.put((suffix, payload))  # Zenoh thread: no work, no Zenoh calls here
+
+    def _on_liveliness(self, suffix: str, alive: bool) -> None:
+        self._queue.put((_LIVELINESS + suffix.split("/")[-1], b"1" if alive else b""))
+
+    def _provider_changed(self, name: str, alive: bool) -> None:
+        keys = {k for k in self._expected if self._provider.get(k) == name}
+        if not keys or self._finishing:
+            return
+        if not alive:
+            self._lost.add(name)
+            self._waited -= keys
+            self.service.event(
+                "provider-lost",
+                f"{name} went away: not waiting for {', '.join(sorted(keys))}; "
+                "using its last values",
+                msgs.SEVERITY_ERROR,
+            )
+        elif name in self._lost:
+            self._lost.discard(name)
+            self._waited |= keys
+            self.service.event("provider-back", f"{name} is back", msgs.SEVERITY_INFO)
 
     # -- input handling ------------------------------------------------------------------
 
@@ -137,6 +164,9 @@ class ServiceRunner:
 
     def _accept(self, suffix: str, payload: bytes) -> msgs.Clock | None:
         """Validate one received payload; returns it if it is a clock message."""
+        if suffix.startswith(_LIVELINESS):
+            self._provider_changed(suffix[len(_LIVELINESS) :], bool(payload))
+            return None
         cls = msgs.Clock if suffix == "clock" else self._types.get(suffix)
         if cls is None:
             return None
@@ -153,6 +183,8 @@ class ServiceRunner:
             return None
         self.counters.received += 1
         if suffix == "clock":
+            # Once the last tick is granted, services leaving is the end of the run, not a fault.
+            self._finishing |= msg.stop
             return msg
         self._latest[suffix] = msg
         if self.lockstep and suffix in self._by_tick:
@@ -180,15 +212,16 @@ class ServiceRunner:
         if tick == 0:
             return {}
         chosen = {}
-        for suffix, by_tick in self._by_tick.items():
-            msg = by_tick.get(tick - 1)
+        for suffix in self._waited:
+            msg = self._by_tick[suffix].get(tick - 1)
             if msg is None:
                 return None
             chosen[suffix] = msg
-        return chosen
+        # Inputs not waited for (absent or lost providers): their newest value, if any.
+        return {**self._latest, **chosen}
 
     def _stale_inputs(self, tick: int) -> dict[str, Message]:
-        missing = [s for s, by_tick in self._by_tick.items() if tick - 1 not in by_tick]
+        missing = sorted(s for s in self._waited if tick - 1 not in self._by_tick[s])
         self.counters.stale += len(missing)
         self.service.event(
             "input-timeout",

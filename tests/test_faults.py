@@ -1,0 +1,59 @@
+"""Faults: a service killed mid-run is reported, the others carry on, the winch goes safe."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from twin.bus import Bus, BusConfig
+
+pytestmark = pytest.mark.timeout(180)
+
+
+def _pid_of(service: str, twin_id: str) -> int | None:
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if f"services.{service}".encode() in cmd and twin_id.encode() in cmd:
+            return int(entry.name)
+    return None
+
+
+def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_path) -> None:
+    _, endpoint = router
+    out = tmp_path / "summary.json"
+    cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--connect"]
+    cmd += [endpoint, "--duration", "40", "--no-progress", "--no-record"]
+    cmd += ["--summary-json", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus:
+        assert bus.wait_alive(["alive/planner", "alive/winch"], timeout_s=60)
+        time.sleep(0.5)  # well into the run
+        pid = _pid_of("planner", twin_id)
+        assert pid is not None
+        killed_at = time.monotonic()
+        os.kill(pid, signal.SIGKILL)
+        text, _ = proc.communicate(timeout=150)
+    elapsed = time.monotonic() - killed_at
+    assert proc.returncode == 0, text
+    summary = json.loads(out.read_text())
+    assert summary["completed"]
+    events = summary["events"]
+    assert events.get("service-lost") == 1
+    assert events.get("provider-lost", 0) >= 2  # the winch and the UAV both noticed
+    assert events.get("failsafe") == 1  # the winch held its length instead of going stale
+    assert "planner went away" in text
+    # Nobody waited out input timeouts tick after tick: the rest ran at full speed.
+    assert elapsed < 30
+    assert summary["services"]["winch"]["stale"] < 5
