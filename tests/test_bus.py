@@ -133,8 +133,10 @@ def test_make_config() -> None:
         make_config(BusConfig(mode="router"))
     with pytest.raises(ValueError, match="mode"):
         make_config(BusConfig(mode="server", connect=[ep]))
-    with pytest.raises(NotImplementedError):
+    with pytest.raises(ValueError, match="identity"):
         make_config(BusConfig(connect=[ep], tls_dir="/nowhere"))
+    with pytest.raises(FileNotFoundError, match="twin secure init"):
+        make_config(BusConfig(connect=[ep], tls_dir="/nowhere", identity="uav"))
 
 
 def test_client_without_router_fails_fast() -> None:

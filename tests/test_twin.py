@@ -302,3 +302,16 @@ def test_missing_external_provider_is_named(twin_id: str) -> None:
     )
     assert proc.returncode == 1
     assert "alive/uav" in proc.stdout and "uav/state" in proc.stdout
+
+
+def test_secure_twin_runs_normally(twin_id: str, tmp_path: Path) -> None:
+    """Mutual TLS and the ACL (twin secure init) around a whole run: nothing is refused."""
+    certs = tmp_path / "certs"
+    subprocess.run(
+        [sys.executable, "-m", "twin.cli", "secure", "init", str(certs)], check=True, timeout=60
+    )
+    summary = _run(twin_id, tmp_path, "--secure", str(certs), "--duration", "5", "--no-record")
+    assert summary["completed"] and summary["events"] == {}
+    for name in ("disturbance", "winch", "uav", "planner"):
+        assert summary["services"][name]["rejected"] == 0
+        assert summary["services"][name]["dropped"] == 0

@@ -40,6 +40,7 @@ import weakref
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import FrameType, TracebackType
 from typing import Any
 
@@ -83,7 +84,16 @@ class BusConfig:
     connect:  endpoints to connect to, e.g. ``["tcp/127.0.0.1:7447"]``.
     listen:   endpoints to listen on (router); empty means none, never Zenoh's 0.0.0.0 default.
     lease_ms: link lease (ms); a hung peer is declared dead after about one lease.
-    tls_dir:  reserved for TLS/mTLS certificates; not supported yet (raises if set).
+    tls_dir:  directory written by ``twin secure init`` (twin/secure.py): mutual TLS and, on
+              a router, the access control in ``acl.json5``. ``tcp/`` endpoints become
+              ``tls/`` (same host and port); other protocols are refused, and only TLS links
+              are accepted. A router presents ``router.pem`` and requires a client
+              certificate from the twin's CA; a client presents ``<identity>.pem`` and checks
+              the router's certificate against ``ca.pem`` and the endpoint's host name or IP.
+              Client and router modes only (a peer could link to peers past the router's ACL).
+    identity: whose certificate a client presents (the service name: the ACL knows it by its
+              common name); required for a client with tls_dir. A router uses ``router``
+              unless told otherwise.
     """
 
     twin_id: str = "default"
@@ -92,6 +102,7 @@ class BusConfig:
     listen: list[str] = field(default_factory=list)
     lease_ms: int = 1000
     tls_dir: str | None = None
+    identity: str | None = None
 
 
 def _validate(cfg: BusConfig) -> None:
@@ -105,8 +116,10 @@ def _validate(cfg: BusConfig) -> None:
     if cfg.lease_ms < 100:
         raise ValueError(f"lease_ms must be >= 100, got {cfg.lease_ms}")
     if cfg.tls_dir is not None:
-        # Failing loudly beats silently running in clear text when TLS was asked for.
-        raise NotImplementedError("TLS (BusConfig.tls_dir) is not supported yet")
+        if cfg.mode == "peer":
+            raise ValueError("TLS (tls_dir) supports client and router modes, not peer")
+        if cfg.mode == "client" and not cfg.identity:
+            raise ValueError("a TLS client needs an identity (the service whose certificate)")
 
 
 def make_config(cfg: BusConfig) -> zenoh.Config:
@@ -117,10 +130,11 @@ def make_config(cfg: BusConfig) -> zenoh.Config:
     def put(path: str, value: Any) -> None:
         zc.insert_json5(path, json.dumps(value))
 
+    tls = cfg.tls_dir is not None
     put("mode", cfg.mode)
-    put("connect/endpoints", list(cfg.connect))
+    put("connect/endpoints", [tls_endpoint(e) for e in cfg.connect] if tls else list(cfg.connect))
     # Explicit, even when empty: a router's default listens on tcp/[::]:7447 (all interfaces).
-    put("listen/endpoints", list(cfg.listen))
+    put("listen/endpoints", [tls_endpoint(e) for e in cfg.listen] if tls else list(cfg.listen))
     put("scouting/multicast/enabled", False)
     # Without multicast nothing is scouted, and the default delay makes a router's or peer's
     # open() wait 500 ms for nothing.
@@ -130,7 +144,76 @@ def make_config(cfg: BusConfig) -> zenoh.Config:
     put("scouting/gossip/enabled", cfg.mode != "client")
     put("transport/link/tx/lease", cfg.lease_ms)
     put("transport/link/tx/keep_alive", KEEP_ALIVE)
+    if tls:
+        _configure_tls(cfg, zc, put)
     return zc
+
+
+# -- TLS and access control (files written by ``twin secure init``, twin/secure.py) ----------
+
+#: Base name of the CA's files in a tls_dir (``ca.pem``; ``ca.key`` never leaves the operator).
+CA_NAME = "ca"
+#: Identity (file base name) of the router's certificate.
+ROUTER_IDENTITY = "router"
+#: The router's access_control section (JSON5) in a tls_dir.
+ACL_FILE = "acl.json5"
+
+
+def tls_files(tls_dir: str | Path, identity: str) -> dict[str, Path]:
+    """Paths of ``identity``'s files in ``tls_dir``: {"ca", "cert", "key"} (may not exist)."""
+    root = Path(tls_dir)
+    return {
+        "ca": root / f"{CA_NAME}.pem",
+        "cert": root / f"{identity}.pem",
+        "key": root / f"{identity}.key",
+    }
+
+
+def tls_endpoint(endpoint: str) -> str:
+    """``tcp/host:port`` -> ``tls/host:port``; a ``tls/`` endpoint is kept; others raise."""
+    proto, sep, rest = endpoint.partition("/")
+    if not sep or not rest:
+        raise ValueError(f"endpoint must be <protocol>/<address>, got {endpoint!r}")
+    if proto in ("tcp", "tls"):
+        return f"tls/{rest}"
+    raise ValueError(f"with TLS an endpoint must be tcp/ or tls/, got {endpoint!r}")
+
+
+def _configure_tls(cfg: BusConfig, zc: zenoh.Config, put: Callable[[str, Any], None]) -> None:
+    assert cfg.tls_dir is not None
+    root = Path(cfg.tls_dir).expanduser().resolve()
+    if not root.is_dir():
+        raise FileNotFoundError(
+            f"TLS directory {cfg.tls_dir!r} does not exist (make one with: twin secure init DIR)"
+        )
+    identity = cfg.identity or ROUTER_IDENTITY
+    files = tls_files(root, identity)
+    needed = dict(files)
+    if cfg.mode == "router":
+        needed["acl"] = root / ACL_FILE
+    missing = [str(p) for p in needed.values() if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"TLS files missing for {identity!r}: {', '.join(missing)} "
+            "(twin secure init DIR --services ... makes them)"
+        )
+    if files["key"].stat().st_mode & 0o077:
+        log.warning("%s is readable by other users: chmod 600 it", files["key"])
+    # Only TLS links, in and out: a plain tcp/ endpoint or listener cannot slip in.
+    put("transport/link/protocols", ["tls"])
+    put("transport/link/tls/root_ca_certificate", str(files["ca"]))
+    # Mutual TLS: the router requires a certificate from the CA, a client presents its own.
+    put("transport/link/tls/enable_mtls", True)
+    put("transport/link/tls/verify_name_on_connect", True)
+    if cfg.mode == "router":
+        put("transport/link/tls/listen_certificate", str(files["cert"]))
+        put("transport/link/tls/listen_private_key", str(files["key"]))
+    # A client's certificate; also a router's when it links to another router.
+    put("transport/link/tls/connect_certificate", str(files["cert"]))
+    put("transport/link/tls/connect_private_key", str(files["key"]))
+    if cfg.mode == "router":
+        # JSON5 (comments allowed), parsed by Zenoh itself; a broken file fails open() loudly.
+        zc.insert_json5("access_control", needed["acl"].read_text())
 
 
 def check_twin_id(twin_id: str) -> str:
@@ -468,13 +551,21 @@ class Bus:
         return True
 
 
-def start_router(listen: list[str], twin_id: str = "default", lease_ms: int = 1000) -> Bus:
+def start_router(
+    listen: list[str], twin_id: str = "default", lease_ms: int = 1000, tls_dir: str | None = None
+) -> Bus:
     """Open an embedded Zenoh router in this process, listening on ``listen``.
 
     Clients join with ``BusConfig(mode="client", connect=[<one of listen>])``. The router's
-    own session is a full Bus too (the launcher publishes ``clock`` through it).
+    own session is a full Bus too (the launcher publishes ``clock`` through it). With
+    ``tls_dir`` it listens on TLS only, requires client certificates and enforces the ACL;
+    its own session is inside the router and not subject to the ACL.
     """
-    return Bus(BusConfig(twin_id=twin_id, mode="router", listen=list(listen), lease_ms=lease_ms))
+    return Bus(
+        BusConfig(
+            twin_id=twin_id, mode="router", listen=list(listen), lease_ms=lease_ms, tls_dir=tls_dir
+        )
+    )
 
 
 class StopFlag:

@@ -46,6 +46,8 @@ class LaunchOptions:
     #: ``--record PATH``: a .mcap file or a directory for a new one; None (--no-record): off.
     record: str | None = "recordings"
     rotate_s: float | None = None
+    #: ``--secure DIR``: mutual TLS and the ACL made by ``twin secure init DIR``.
+    secure: str | None = None
 
 
 @dataclass
@@ -99,6 +101,8 @@ class Supervisor:
         cmd += ["--connect", self.endpoint, "--scenario", self.sc.path]
         cmd += ["--seed", str(run.seed), "--clock", run.mode, "--rate", repr(run.rate_hz)]
         cmd += ["--parent-pid", str(os.getpid())]
+        if self.opts.secure:
+            cmd += ["--secure", os.path.abspath(self.opts.secure)]
         for absent in self.opts.without:
             cmd += ["--without", absent]
         return cmd
@@ -336,11 +340,19 @@ class Supervisor:
         stop = StopFlag()
         self._started = time.monotonic()
         if self.opts.connect:
-            bus = Bus(BusConfig(twin_id=self.opts.twin_id, connect=self.opts.connect))
+            secure = self.opts.secure
+            bus = Bus(
+                BusConfig(
+                    twin_id=self.opts.twin_id,
+                    connect=self.opts.connect,
+                    tls_dir=secure,
+                    identity="supervisor" if secure else None,
+                )
+            )
             self.endpoint = self.opts.connect[0]
         else:
             listen = self.opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
-            bus = start_router(listen, twin_id=self.opts.twin_id)
+            bus = start_router(listen, twin_id=self.opts.twin_id, tls_dir=self.opts.secure)
             self.endpoint = listen[0]
         completed = False
         self.bus = bus

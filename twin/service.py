@@ -380,6 +380,9 @@ def parser(service_name: str) -> argparse.ArgumentParser:
         help="a service absent from this run: its outputs are not waited for",
     )
     p.add_argument(
+        "--secure", metavar="DIR", help="mutual TLS with the certificates in DIR (twin secure init)"
+    )
+    p.add_argument(
         "--parent-pid",
         type=int,
         help="exit when this process (the launcher) dies (Linux PR_SET_PDEATHSIG)",
@@ -415,7 +418,14 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
     stop = StopFlag()
     if args.parent_pid:
         _die_with_parent(args.parent_pid)
-    cfg = BusConfig(twin_id=args.twin_id, mode=args.mode, connect=args.connect, listen=args.listen)
+    cfg = BusConfig(
+        twin_id=args.twin_id,
+        mode=args.mode,
+        connect=args.connect,
+        listen=args.listen,
+        tls_dir=args.secure,
+        identity=service_cls.name if args.secure else None,
+    )
     profile_dir = os.environ.get("TETHERTWIN_PROFILE")
     with Bus(cfg) as bus:
         runner = ServiceRunner(service_cls(sc), bus, sc.run, absent=args.without)
