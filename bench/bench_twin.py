@@ -2,11 +2,14 @@
 
     python bench/bench_twin.py [--repeats 3] [--json out.json]
 
-Lockstep: each rate runs twice (short and long) and the difference cancels start-up, so the
-figure is the steady real-time factor. Real time: a client on the launcher's router stamps
-the arrival of every ``clock``, ``usv/state`` and ``winch/command``; tick jitter is a clock's
-arrival minus its ideal wall time, and the boat-to-winch latency is the arrival of the winch
-command of tick k minus that of the boat state of tick k-1 (the sample the planner used).
+Lockstep: 4000 ticks at each rate; the supervisor times its clock loop (tick 0 granted to
+the last acknowledgement), so start-up is not in the real-time factor.
+
+Real time: a client on the launcher's router stamps the arrival of every ``clock``,
+``usv/state`` and ``winch/command``. Tick jitter is a clock's arrival minus its ideal wall
+time. Boat-to-command latency is the arrival of the winch command of tick k minus that of the
+boat state of tick k-1, the sample the planner used (about one tick: the planner steps on
+the next clock). Tick-to-command is the command's arrival minus its own tick's clock.
 """
 
 from __future__ import annotations
@@ -37,13 +40,15 @@ def _launch(twin_id: str, args: list[str]) -> dict:
         return json.loads(out.read_text())
 
 
-def lockstep_rtf(rate_hz: float, short_s: float, long_s: float) -> float:
-    """Steady real-time factor at ``rate_hz``: sim seconds per wall second, start-up removed."""
+def lockstep_rtf(rate_hz: float, duration_s: float) -> float:
+    """Real-time factor at ``rate_hz``: sim seconds per wall second of the clock loop.
+
+    Measured by the supervisor from granting tick 0 to the last acknowledgement, so process
+    start-up is not in it.
+    """
     twin_id = f"bench-{uuid.uuid4().hex[:6]}"
     args = ["--scenario", "sea-state-4", "--rate", str(rate_hz), "--no-record"]
-    a = _launch(twin_id, [*args, "--duration", str(short_s)])
-    b = _launch(twin_id, [*args, "--duration", str(long_s)])
-    return (long_s - short_s) / (b["wall_time_s"] - a["wall_time_s"])
+    return _launch(twin_id, [*args, "--duration", str(duration_s)])["real_time_factor"]
 
 
 def realtime_latency(duration_s: float) -> dict[str, float]:
@@ -71,12 +76,16 @@ def realtime_latency(duration_s: float) -> dict[str, float]:
     jitter = [1e3 * abs(clock[k] - (t0 + (k - ticks[0]) * dt)) for k in ticks]
     usv, cmd = arrivals["usv/state"], arrivals["winch/command"]
     latency = [1e3 * (cmd[k] - usv[k - 1]) for k in cmd if k - 1 in usv]
+    # The planner steps on the clock: from the tick's clock to the command it publishes.
+    reaction = [1e3 * (cmd[k] - clock[k]) for k in cmd if k in clock]
     q = statistics.quantiles
     return {
         "jitter_p50_ms": q(jitter, n=100)[49],
         "jitter_p99_ms": q(jitter, n=100)[98],
         "latency_p50_ms": q(latency, n=100)[49],
         "latency_p99_ms": q(latency, n=100)[98],
+        "tick_to_command_p50_ms": q(reaction, n=100)[49],
+        "tick_to_command_p99_ms": q(reaction, n=100)[98],
         "samples": len(latency),
     }
 
@@ -94,9 +103,8 @@ def main() -> int:
     for col in ("rate Hz", "RTF median", "RTF runs", "ticks/s"):
         t.add_column(col, justify="right")
     for rate in args.rates:
-        # Enough ticks for a steady figure at every rate: ~3000 ticks between the two runs.
-        long_s = 20.0 + 3000.0 / rate
-        runs = [lockstep_rtf(rate, 20.0, long_s) for _ in range(args.repeats)]
+        # The same number of ticks at every rate: a steady figure, comparable across rates.
+        runs = [lockstep_rtf(rate, 4000.0 / rate) for _ in range(args.repeats)]
         med = statistics.median(runs)
         results["lockstep"][str(rate)] = {"rtf_median": med, "rtf_runs": runs}
         t.add_row(
@@ -106,12 +114,12 @@ def main() -> int:
     rt = realtime_latency(args.realtime_s)
     results["realtime"] = rt
     r = Table(title=f"real time, 50 Hz, {args.realtime_s:g} s")
-    for col in ("tick jitter p50/p99 ms", "boat->winch command p50/p99 ms", "samples"):
+    for col in ("tick jitter p50/p99 ms", "boat->command p50/p99 ms", "tick->command p50/p99 ms"):
         r.add_column(col, justify="right")
     r.add_row(
         f"{rt['jitter_p50_ms']:.2f} / {rt['jitter_p99_ms']:.2f}",
         f"{rt['latency_p50_ms']:.2f} / {rt['latency_p99_ms']:.2f}",
-        str(rt["samples"]),
+        f"{rt['tick_to_command_p50_ms']:.2f} / {rt['tick_to_command_p99_ms']:.2f}",
     )
     console.print(r)
     if args.json:

@@ -124,7 +124,14 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         start_epoch_ns=time.time_ns(),
     )
     samples: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
-    cfg = BusConfig(twin_id=args.twin_id, mode=args.mode, connect=args.connect, listen=args.listen)
+    cfg = BusConfig(
+        twin_id=args.twin_id,
+        mode=args.mode,
+        connect=args.connect,
+        listen=args.listen,
+        tls_dir=args.secure,
+        identity=NAME if args.secure else None,
+    )
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
         bus.subscribe("**", lambda suffix, payload: samples.put((suffix, payload)))

@@ -19,23 +19,18 @@ from twin.bus import Bus, BusConfig, loopback_endpoint
 pytestmark = pytest.mark.timeout(180)
 
 
-def _launch_cmd(twin_id: str, *args: str) -> list[str]:
-    return [
-        sys.executable,
-        "-m",
-        "twin.cli",
-        "launch",
-        "--twin-id",
-        twin_id,
-        "--no-progress",
-        *args,
-    ]
+def _launch_cmd(twin_id: str, *args: str, record_to: Path | None = None) -> list[str]:
+    """``twin launch`` for this twin; not recorded unless ``record_to`` (or --no-record given)."""
+    cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--no-progress"]
+    if "--no-record" not in args:
+        cmd += ["--record", str(record_to)] if record_to else ["--no-record"]
+    return [*cmd, *args]
 
 
 def _run(twin_id: str, tmp_path: Path, *args: str, timeout: float = 150) -> dict:
     out = tmp_path / f"summary-{time.monotonic_ns()}.json"
     proc = subprocess.run(
-        [*_launch_cmd(twin_id, *args), "--summary-json", str(out)],
+        [*_launch_cmd(twin_id, *args, record_to=tmp_path / "rec"), "--summary-json", str(out)],
         capture_output=True,
         text=True,
         timeout=timeout,

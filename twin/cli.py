@@ -8,7 +8,17 @@ import sys
 
 from rich.console import Console
 
-from twin import __version__, analysis, catenary_cli, scenario
+from twin import (
+    __version__,
+    analysis,
+    catenary_cli,
+    check,
+    info,
+    mavlink_bridge,
+    replay,
+    scenario,
+    secure,
+)
 from twin.launch import LaunchOptions, launch
 
 
@@ -66,6 +76,28 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         metavar="SERVICE",
         help="run without this service (its inputs are not waited for)",
     )
+    p.add_argument(
+        "--external",
+        action="append",
+        default=[],
+        choices=scenario.SERVICES,
+        metavar="SERVICE",
+        help="do not start this service: wait for a provider (a device or another machine) "
+        "to declare alive/SERVICE, then carry on with it (repeatable)",
+    )
+    p.add_argument(
+        "--start-timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="wall time to wait for every service and external provider (default 60)",
+    )
+    p.add_argument(
+        "--secure",
+        metavar="DIR",
+        help="mutual TLS + access control with the files of `twin secure init DIR` "
+        "(docs/security.md)",
+    )
     p.add_argument("--summary-json", metavar="PATH", help="also write the summary as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     rec = p.add_mutually_exclusive_group()
@@ -89,12 +121,16 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
 def _launch(args: argparse.Namespace) -> int:
     console = Console()
     try:
-        sc = scenario.load(args.scenario).with_run(
-            duration_s=args.duration,
-            mode=args.mode,
-            speed=args.speed,
-            rate_hz=args.rate,
-            seed=args.seed,
+        sc = (
+            scenario.load(args.scenario)
+            .with_external(args.external)
+            .with_run(
+                duration_s=args.duration,
+                mode=args.mode,
+                speed=args.speed,
+                rate_hz=args.rate,
+                seed=args.seed,
+            )
         )
     except scenario.ScenarioError as exc:
         console.print(f"[red]twin launch: {exc}")
@@ -105,6 +141,8 @@ def _launch(args: argparse.Namespace) -> int:
         listen=args.listen,
         without=args.without,
         summary_json=args.summary_json,
+        start_timeout_s=args.start_timeout,
+        secure=args.secure,
         progress=not args.no_progress,
         record=None if args.no_record else args.record,
         rotate_s=args.rotate_s,
@@ -143,6 +181,12 @@ def main(argv: list[str] | None = None) -> int:
     _add_service(sub)
     analysis.add_cli(sub)
     catenary_cli.add_catenary_cli(sub)
+    info.add_info_cli(sub)
+    replay.add_replay_cli(sub)
+    replay.add_play_cli(sub)
+    secure.add_secure_cli(sub)
+    check.add_check_cli(sub)
+    mavlink_bridge.add_mavlink_cli(sub)
     args = p.parse_args(argv)
     if args.func is None:
         p.parse_args([args.command, "--help"])

@@ -119,7 +119,13 @@ def print_info(d: dict[str, Any], console: Console) -> None:
         span = "" if c["first_s"] is None else f"{c['first_s']:.2f} .. {c['last_s']:.2f}"
         gaps = str(c["gaps"]) if not c["gaps"] else f"[red]{c['gaps']}[/]"
         t.add_row(
-            c["topic"], c["schema"], str(c["messages"]), f"{c['rate_hz']:.1f}", span, gaps, first
+            c["topic"],
+            c["schema"].removeprefix("tethertwin.v1."),
+            str(c["messages"]),
+            f"{c['rate_hz']:.1f}",
+            span,
+            gaps,
+            first,
         )
     console.print(t)
     for a in d["attachments"]:

@@ -74,6 +74,7 @@ class Supervisor:
         self._started = 0.0
         self._granted = 0
         self._event_seq = 0
+        self.clock_wall_s = 0.0
         self.bus: Bus | None = None
         self.lockstep = sc.run.mode == "lockstep"
         self._acks: queue.SimpleQueue[bytes] = queue.SimpleQueue()
@@ -284,6 +285,7 @@ class Supervisor:
                 if last:
                     if lockstep:
                         self._collect_acks(acked, tick, stop)
+                    self.clock_wall_s = time.monotonic() - started
                     self.record.ticks = tick
                     progress.update(task, completed=tick, sim=tick * run.dt_s)
                     return tick == n
@@ -385,6 +387,10 @@ class Supervisor:
             exit_codes=codes,
             supervisor_cpu_time_s=time.process_time(),
             wall_time_s=time.monotonic() - self._started,
+            clock_wall_s=self.clock_wall_s,
+            real_time_factor=self.record.ticks * self.sc.run.dt_s / self.clock_wall_s
+            if self.clock_wall_s
+            else None,
         )
         if self.recording_path is not None:
             summary["recording"] = recording.check(self.recording_path, summary["services"])

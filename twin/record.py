@@ -24,11 +24,14 @@ but reads with :func:`scan` (``twin info``) and is made whole by :func:`recover`
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import platform
+import struct
 import subprocess
 import time
+import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
@@ -37,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import zstandard
 from foxglove_schemas_protobuf.ArrowPrimitive_pb2 import ArrowPrimitive
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
@@ -50,7 +54,8 @@ from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
 from google.protobuf.message import DecodeError, Message
-from mcap.records import Attachment, Channel, Footer, Metadata, Schema, Statistics
+from mcap.data_stream import ReadDataStream
+from mcap.records import Attachment, Channel, Chunk, Footer, Metadata, Schema, Statistics
 from mcap.records import Header as McapHeader
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
@@ -344,7 +349,7 @@ _SEVERITY_LEVEL = {
     msgs.SEVERITY_WARNING: Log.WARNING,
     msgs.SEVERITY_ERROR: Log.ERROR,
 }
-SEA_PATCH_M = 120.0
+SEA_PATCH_M = 80.0
 """Side of the square sea-surface patch drawn around the boat and the UAV (m)."""
 
 
@@ -720,6 +725,7 @@ class ChannelScan:
     last_ns: int = 0
     no_header: int = 0
     sources: dict[str, SeqStats] = field(default_factory=dict)
+    check_seq: bool = False
 
     @property
     def gaps(self) -> int:
@@ -783,10 +789,10 @@ class Scan:
 
 
 def iter_records(path: str | Path, errors: list[str]) -> Iterator[Any]:
-    """Every record of an MCAP file in file order, stopping quietly where the file breaks.
+    """Every record of an MCAP file in file order (chunks broken up), stopping at a break.
 
-    The reason reading stopped early is appended to ``errors``. Chunks come out as their
-    records (a damaged chunk ends the iteration: nothing after it can be trusted to parse).
+    The reason reading stopped early is appended to ``errors``. For bulk message reading use
+    :class:`FastReader`, which is several times faster.
     """
     with open(path, "rb") as f:
         reader = StreamReader(f, validate_crcs=True, record_size_limit=1 << 31)
@@ -797,70 +803,199 @@ def iter_records(path: str | Path, errors: list[str]) -> Iterator[Any]:
             except StopIteration:
                 return
             except Exception as exc:  # EOF mid-record, bad CRC, zstd error, bad magic, ...
-                errors.append(f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__)
+                errors.append(_describe(exc))
                 return
             yield record
 
 
-def scan(path: str | Path, *, with_payloads: Callable[[Any, Any], None] | None = None) -> Scan:
+def _describe(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+
+def _decompress(chunk: Chunk) -> bytes:
+    if chunk.compression == "zstd":
+        data = zstandard.ZstdDecompressor().decompress(
+            chunk.data, max_output_size=chunk.uncompressed_size
+        )
+    elif chunk.compression == "lz4":
+        import lz4.frame  # only for files from other writers
+
+        data = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise ValueError(f"unknown chunk compression {chunk.compression!r}")
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise ValueError("chunk CRC mismatch")
+    return data
+
+
+_RECORD = struct.Struct("<BQ")
+_MESSAGE = struct.Struct("<HIQQ")
+
+
+class FastReader:
+    """Streams one MCAP file: messages as plain tuples, everything else kept as records.
+
+    :meth:`messages` parses chunks in bulk (a fraction of the cost of building a record
+    object per message) and stops quietly where the file breaks off; :attr:`error` then says
+    why. Channels, schemas, metadata, attachments, statistics and the footer met on the way
+    are collected on the reader.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.header: McapHeader | None = None
+        self.channels: dict[int, Channel] = {}
+        self.schemas: dict[int, Schema] = {}
+        self.metadata: list[Metadata] = []
+        self.attachments: list[Attachment] = []
+        self.statistics: Statistics | None = None
+        self.footer: Footer | None = None
+        self.chunks = 0
+        self.error = ""
+
+    def _inner(self, data: bytes, wanted: set[int] | None, topics: set[str] | None) -> Any:
+        view = memoryview(data)
+        off, n = 0, len(data)
+        rec_unpack, msg_unpack = _RECORD.unpack_from, _MESSAGE.unpack_from
+        while off + 9 <= n:
+            op, length = rec_unpack(data, off)
+            body, end = off + 9, off + 9 + length
+            if end > n:
+                raise ValueError("record runs past the end of its chunk")
+            if op == 0x05:
+                cid, seq, log_time, pub_time = msg_unpack(data, body)
+                if wanted is None or cid in wanted:
+                    yield cid, log_time, pub_time, seq, bytes(view[body + 22 : end])
+            elif op in (0x03, 0x04):
+                stream = ReadDataStream(io.BytesIO(data[body:end]))
+                if op == 0x04:
+                    self._channel(Channel.read(stream), wanted, topics)
+                else:
+                    sch = Schema.read(stream)
+                    self.schemas.setdefault(sch.id, sch)
+            off = end
+
+    def _channel(self, ch: Channel, wanted: set[int] | None, topics: set[str] | None) -> None:
+        self.channels.setdefault(ch.id, ch)
+        if wanted is not None and topics is not None and ch.topic in topics:
+            wanted.add(ch.id)
+
+    def messages(
+        self, topics: Iterable[str] | None = None
+    ) -> Iterator[tuple[int, int, int, int, bytes]]:
+        """(channel id, log_time, publish_time, sequence, data) in file order.
+
+        ``topics`` keeps only those channels (the others are skipped without copying).
+        """
+        topic_set = set(topics) if topics is not None else None
+        wanted: set[int] | None = set() if topic_set is not None else None
+        with open(self.path, "rb") as f:
+            reader = StreamReader(f, emit_chunks=True, record_size_limit=1 << 31)
+            it = reader.records
+            while True:
+                try:
+                    rec = next(it)
+                    if isinstance(rec, Chunk):
+                        yield from self._inner(_decompress(rec), wanted, topic_set)
+                        self.chunks += 1
+                    elif isinstance(rec, McapMessage):
+                        if wanted is None or rec.channel_id in wanted:
+                            yield (
+                                rec.channel_id,
+                                rec.log_time,
+                                rec.publish_time,
+                                rec.sequence,
+                                rec.data,
+                            )
+                    elif isinstance(rec, Channel):
+                        self._channel(rec, wanted, topic_set)
+                    elif isinstance(rec, Schema):
+                        self.schemas.setdefault(rec.id, rec)
+                    elif isinstance(rec, Metadata):
+                        if rec not in self.metadata:
+                            self.metadata.append(rec)
+                    elif isinstance(rec, Attachment):
+                        self.attachments.append(rec)
+                    elif isinstance(rec, McapHeader):
+                        self.header = rec
+                    elif isinstance(rec, Statistics):
+                        self.statistics = rec
+                    elif isinstance(rec, Footer):
+                        self.footer = rec
+                except StopIteration:
+                    return
+                except Exception as exc:  # EOF mid-record, bad CRC, zstd error, bad magic...
+                    self.error = _describe(exc)
+                    return
+
+    @property
+    def complete(self) -> bool:
+        """True once a footer and the closing magic were read without an error."""
+        return self.footer is not None and not self.error
+
+
+def scan(path: str | Path) -> Scan:
     """Read a recording through to its end or its break: channels, counts, gaps, completeness.
 
-    Works on truncated files (no summary, a chunk cut off mid-way). ``with_payloads``, if
-    given, is called with (channel record, message record) for every message read.
+    Works on truncated files (no summary, a chunk cut off mid-way).
     """
     path = Path(path)
     result = Scan(path=path, size=path.stat().st_size)
-    errors: list[str] = []
-    for record in iter_records(path, errors):
-        if isinstance(record, McapMessage):
-            ch = result.channels.get(record.channel_id)
-            if ch is None:
+    reader = FastReader(path)
+    chans = result.channels
+    for cid, log_time, _pub, _seq, data in reader.messages():
+        ch = chans.get(cid)
+        if ch is None:
+            rec = reader.channels.get(cid)
+            if rec is None:
                 continue  # a message without its channel record cannot be read
-            result.messages += 1
-            if ch.messages == 0:
-                ch.first_ns = record.log_time
-            ch.messages += 1
-            ch.first_ns = min(ch.first_ns, record.log_time)
-            ch.last_ns = max(ch.last_ns, record.log_time)
-            if ch.encoding == "protobuf" and not ch.topic.startswith(FOXGLOVE_PREFIX):
-                header = parse_header(record.data)
-                if header is None:
-                    ch.no_header += 1
-                else:
-                    src = ch.sources.get(header.source)
-                    if src is None:
-                        src = ch.sources[header.source] = SeqStats()
-                    src.see(header.seq)
-            if with_payloads is not None:
-                with_payloads(result.channel_records[record.channel_id], record)
-        elif isinstance(record, Schema):
-            result.schemas[record.id] = record
-        elif isinstance(record, Channel):
-            if record.id not in result.channels:
-                schema = result.schemas.get(record.schema_id)
-                result.channels[record.id] = ChannelScan(
-                    topic=record.topic,
-                    schema=schema.name if schema else "",
-                    encoding=record.message_encoding,
-                )
-                result.channel_records[record.id] = record
-        elif isinstance(record, Metadata):
-            if record not in result.metadata:
-                result.metadata.append(record)
-        elif isinstance(record, Attachment):
-            result.attachments.append(record)
-        elif isinstance(record, McapHeader):
-            result.library, result.profile = record.library, record.profile
-        elif isinstance(record, Statistics):
-            result.statistics = record
-            result.has_summary = True
-        elif isinstance(record, Footer):
-            result.complete = not errors
-            result.has_summary = result.has_summary or record.summary_start != 0
-    if errors:
-        result.error = errors[0]
-        result.complete = False
-    # Summary repeats of metadata are not read back (they are indexes), attachments either.
+            schema = reader.schemas.get(rec.schema_id)
+            ch = chans[cid] = ChannelScan(
+                topic=rec.topic,
+                schema=schema.name if schema else "",
+                encoding=rec.message_encoding,
+                first_ns=log_time,
+                last_ns=log_time,
+            )
+            ch.check_seq = rec.message_encoding == "protobuf" and not rec.topic.startswith(
+                FOXGLOVE_PREFIX
+            )
+        result.messages += 1
+        ch.messages += 1
+        if log_time < ch.first_ns:
+            ch.first_ns = log_time
+        if log_time > ch.last_ns:
+            ch.last_ns = log_time
+        if ch.check_seq:
+            header = parse_header(data)
+            if header is None:
+                ch.no_header += 1
+            else:
+                src = ch.sources.get(header.source)
+                if src is None:
+                    src = ch.sources[header.source] = SeqStats()
+                src.see(header.seq)
+    for cid, rec in reader.channels.items():  # channels without messages
+        if cid not in chans:
+            schema = reader.schemas.get(rec.schema_id)
+            chans[cid] = ChannelScan(
+                topic=rec.topic, schema=schema.name if schema else "", encoding=rec.message_encoding
+            )
+    result.schemas = dict(reader.schemas)
+    result.channel_records = dict(reader.channels)
+    result.metadata = reader.metadata
+    result.attachments = reader.attachments
+    result.statistics = reader.statistics
+    result.chunks_ok = reader.chunks
+    if reader.header is not None:
+        result.library, result.profile = reader.header.library, reader.header.profile
+    result.error = reader.error
+    result.complete = reader.complete
+    result.has_summary = reader.statistics is not None or (
+        reader.footer is not None and reader.footer.summary_start != 0
+    )
     return result
 
 
@@ -876,66 +1011,58 @@ def recover(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan
     if out.resolve() == path.resolve():
         raise ValueError("recover writes a new file: give -o a different path")
     out.parent.mkdir(parents=True, exist_ok=True)
+    reader = FastReader(path)
+    messages = 0
     with open(out, "wb") as stream:
         writer = Writer(stream, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
         schema_ids: dict[int, int] = {}
         channel_ids: dict[int, int] = {}
-        schemas: dict[int, Schema] = {}
-        header_written = False
-        pending_meta: list[Metadata] = []
-        errors: list[str] = []
-        messages = 0
-        for record in iter_records(path, errors):
-            if isinstance(record, McapHeader) and not header_written:
-                writer.start(profile=record.profile, library=record.library)
-                header_written = True
-                continue
-            if not header_written:
-                writer.start(profile=PROFILE, library=f"tethertwin/{__version__}")
-                header_written = True
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel) and record.id not in channel_ids:
+        started = False
+        for cid, log_time, pub_time, seq, data in reader.messages():
+            if not started:
+                h = reader.header
+                writer.start(
+                    profile=h.profile if h else PROFILE,
+                    library=h.library if h else f"tethertwin/{__version__}",
+                )
+                started = True
+            new = channel_ids.get(cid)
+            if new is None:
+                ch = reader.channels.get(cid)
+                if ch is None:
+                    continue
                 sid = 0
-                if record.schema_id:
-                    s = schemas.get(record.schema_id)
-                    if s is None:
+                if ch.schema_id:
+                    sch = reader.schemas.get(ch.schema_id)
+                    if sch is None:
                         continue
-                    if record.schema_id not in schema_ids:
-                        schema_ids[record.schema_id] = writer.register_schema(
-                            s.name, s.encoding, s.data
+                    if ch.schema_id not in schema_ids:
+                        schema_ids[ch.schema_id] = writer.register_schema(
+                            sch.name, sch.encoding, sch.data
                         )
-                    sid = schema_ids[record.schema_id]
-                channel_ids[record.id] = writer.register_channel(
-                    record.topic, record.message_encoding, sid, dict(record.metadata)
+                    sid = schema_ids[ch.schema_id]
+                new = channel_ids[cid] = writer.register_channel(
+                    ch.topic, ch.message_encoding, sid, dict(ch.metadata)
                 )
-            elif isinstance(record, McapMessage):
-                cid = channel_ids.get(record.channel_id)
-                if cid is not None:
-                    writer.add_message(
-                        cid, record.log_time, record.data, record.publish_time, record.sequence
-                    )
-                    messages += 1
-            elif isinstance(record, Metadata):
-                if record not in pending_meta:
-                    pending_meta.append(record)
-                    writer.add_metadata(record.name, dict(record.metadata))
-            elif isinstance(record, Attachment):
-                writer.add_attachment(
-                    record.create_time,
-                    record.log_time,
-                    record.name,
-                    record.media_type,
-                    record.data,
-                )
-        if not header_written:
-            writer.start(profile=PROFILE, library=f"tethertwin/{__version__}")
+            writer.add_message(new, log_time, data, pub_time, seq)
+            messages += 1
+        if not started:
+            h = reader.header
+            writer.start(
+                profile=h.profile if h else PROFILE,
+                library=h.library if h else f"tethertwin/{__version__}",
+            )
+        for m in reader.metadata:
+            writer.add_metadata(m.name, dict(m.metadata))
+        for a in reader.attachments:
+            writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
         writer.add_metadata(
             RECOVERED_METADATA,
             {
                 "source": str(path),
                 "messages": str(messages),
-                "source_error": errors[0] if errors else "",
+                "source_complete": str(reader.complete).lower(),
+                "source_error": reader.error,
                 "recovered_utc": datetime.now(UTC).isoformat(),
             },
         )
@@ -946,38 +1073,81 @@ def recover(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan
 # -- checks used by twin launch -------------------------------------------------------------
 
 
+def _recorder_figures(files: list[Path]) -> dict[str, Any] | None:
+    """The recorder's own end-of-run figures, if every file is complete (no full read)."""
+    from mcap.reader import make_reader
+
+    last: dict[str, str] = {}
+    for f in files:
+        try:
+            with open(f, "rb") as stream:
+                reader = make_reader(stream)
+                if reader.get_summary() is None:
+                    return None
+                if f == files[-1]:
+                    for m in reader.iter_metadata():
+                        if m.name == RECORDER_METADATA:
+                            last = dict(m.metadata)
+        except Exception:  # truncated or damaged: the caller scans
+            return None
+    if not last.get("keys"):
+        return None
+    return {"keys": json.loads(last["keys"]), "derived": int(last.get("derived", 0))}
+
+
 def check(first: str | Path, health: dict[str, dict[str, float]] | None = None) -> dict[str, Any]:
     """A recording's figures for the run summary: files, counts, gaps, and losses vs health.
 
     ``health`` is the launcher's last ``health/<service>`` per service. A service's recorded
     output (its keys and events, by the header's source, without acks and health) is compared
     with the ``published`` count it reports; ``missing`` is the sum of what is short.
+
+    A complete recording is judged from its summaries and the recorder's end-of-run figures
+    (per key and publisher: messages, sequence gaps), without reading it; an incomplete one
+    is scanned message by message.
     """
     files = recording_files(first)
     per_source: dict[str, int] = {}
     keys: dict[str, dict[str, int]] = {}
-    complete = True
     errors = []
     messages = derived = gaps = 0
-    for f in files:
-        s = scan(f)
-        complete = complete and s.complete
-        if s.error:
-            errors.append(f"{f.name}: {s.error}")
-        for ch in s.channels.values():
-            if ch.topic.startswith(FOXGLOVE_PREFIX):
-                derived += ch.messages
-                continue
-            messages += ch.messages
-            k = keys.setdefault(ch.topic, {"messages": 0, "gaps": 0, "repeats": 0})
-            k["messages"] += ch.messages
-            k["gaps"] += ch.gaps
-            k["repeats"] += ch.repeats
-            gaps += ch.gaps
-            if ch.topic in ("clock",) or ch.topic.startswith(("ack/", "health/")):
-                continue
-            for source, st in ch.sources.items():
-                per_source[source] = per_source.get(source, 0) + st.messages
+
+    def account(topic: str, sources: dict[str, tuple[int, int, int]]) -> None:
+        nonlocal messages, gaps
+        k = keys.setdefault(topic, {"messages": 0, "gaps": 0, "repeats": 0})
+        for source, (n, g, r) in sources.items():
+            k["messages"] += n
+            k["gaps"] += g
+            k["repeats"] += r
+            messages += n
+            gaps += g
+            if topic != "clock" and not topic.startswith(("ack/", "health/")):
+                per_source[source] = per_source.get(source, 0) + n
+
+    figures = _recorder_figures(files) if files else None
+    complete = figures is not None
+    if figures is not None:
+        derived = figures["derived"]
+        for topic, k in figures["keys"].items():
+            srcs = {s: (v["messages"], v["gaps"], v["repeats"]) for s, v in k["sources"].items()}
+            if k.get("no_header"):
+                srcs[""] = (k["no_header"], 0, 0)
+            account(topic, srcs)
+    else:
+        complete = bool(files)
+        for f in files:
+            sc = scan(f)
+            complete = complete and sc.complete
+            if sc.error:
+                errors.append(f"{f.name}: {sc.error}")
+            for ch in sc.channels.values():
+                if ch.topic.startswith(FOXGLOVE_PREFIX):
+                    derived += ch.messages
+                    continue
+                srcs = {s: (v.messages, v.gaps, v.repeats) for s, v in ch.sources.items()}
+                if ch.no_header:
+                    srcs[""] = (ch.no_header, 0, 0)
+                account(ch.topic, srcs)
     services = {}
     missing = 0
     for name, h in sorted((health or {}).items()):
@@ -991,7 +1161,7 @@ def check(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
         "path": str(files[0]) if files else str(first),
         "files": [str(f) for f in files],
         "bytes": sum(f.stat().st_size for f in files),
-        "complete": complete and bool(files),
+        "complete": complete,
         "errors": errors,
         "messages": messages,
         "derived": derived,
@@ -1144,17 +1314,18 @@ def synthetic_messages(
                 energy_j=1000.0 * tk,
             ).SerializeToString(),
         )
+        p = max(k - 1, 0)  # the planner steps tick k on inputs stamped k - 1
         yield (
             "planner/reference",
             msgs.PlannerReference(
                 header=hdr("planner/reference", "planner", k),
-                dx_m=float(dx[k]),
-                dy_m=float(dy[k]),
-                r=float(dx[k] / dy[k]),
-                length_ref_m=float(length_ref[k]),
-                length_slack_m=float(length_ref[k] * 1.01),
-                length_min_m=float(length_ref[k] * 1.005),
-                length_taut_m=float(taut[k]),
+                dx_m=float(dx[p]),
+                dy_m=float(dy[p]),
+                r=float(dx[p] / dy[p]),
+                length_ref_m=float(length_ref[p]),
+                length_slack_m=float(length_ref[p] * 1.01),
+                length_min_m=float(length_ref[p] * 1.005),
+                length_taut_m=float(taut[p]),
                 tension_a_pred_n=float(st.tension_a[k]),
                 tension_b_pred_n=float(st.tension_b[k]),
                 heave_tol_up_m=0.6,

@@ -1,0 +1,71 @@
+"""Helpers shared by the recording tests: real ``twin launch`` runs, recorded to a tmp dir."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def twin_cmd(*args: str) -> list[str]:
+    """``twin ARGS`` run with this interpreter from this checkout."""
+    return [sys.executable, "-m", "twin.cli", *args]
+
+
+def run_twin(
+    *args: str, timeout: float = 120, cwd: Path | None = None
+) -> subprocess.CompletedProcess:
+    """Run ``twin ARGS``; asserts it exits 0 and returns the completed process."""
+    proc = subprocess.run(
+        twin_cmd(*args),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd or ROOT,
+        env=dict(os.environ, COLUMNS="200"),
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return proc
+
+
+def launch_recorded(
+    twin_id: str, out: Path, *extra: str, duration: float = 5.0, scenario: str = "calm"
+) -> dict:
+    """``twin launch`` a short run recorded to ``out``; returns its JSON summary."""
+    summary = out.with_suffix(f".summary-{time.monotonic_ns()}.json")
+    run_twin(
+        "launch",
+        "--scenario",
+        scenario,
+        "--duration",
+        str(duration),
+        "--twin-id",
+        twin_id,
+        "--no-progress",
+        "--record",
+        str(out),
+        "--summary-json",
+        str(summary),
+        *extra,
+    )
+    return json.loads(summary.read_text())
+
+
+def pids_matching(*needles: str) -> list[int]:
+    """PIDs whose command line contains every needle."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if all(any(n.encode() in part for part in cmdline) for n in needles):
+            found.append(int(entry.name))
+    return found

@@ -1,0 +1,102 @@
+"""`twin play`: a recording back onto Zenoh, with its timing, and with a service replaced."""
+
+from __future__ import annotations
+
+import queue
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _recording import launch_recorded, run_twin
+
+from twin import record, replay, scenario
+
+pytestmark = pytest.mark.timeout(120)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("play") / "orig.mcap"
+    launch_recorded("test-play", out)
+    return out
+
+
+def _payloads(path: Path, topics: set[str]) -> dict[str, list[bytes]]:
+    got: dict[str, list[bytes]] = {t: [] for t in topics}
+    for topic, _t, data in replay.iter_payloads([path], time_order=False, topics=topics):
+        got[topic].append(data)
+    return got
+
+
+def test_fresh_planner_reproduces_the_recorded_one(recorded: Path, tmp_path: Path) -> None:
+    again = tmp_path / "replayed.mcap"
+    run_twin(
+        "play",
+        str(recorded),
+        "--replace",
+        "planner",
+        "--rate",
+        "0",
+        "--twin-id",
+        "test-play-replace",
+        "--record",
+        str(again),
+    )
+    planner = set(scenario.PROVIDES["planner"])
+    inputs = {"usv/state", "uav/state", "tether/state", "winch/state", "env/wind"}
+    before = _payloads(recorded, planner | inputs)
+    after = _payloads(again, planner | inputs)
+    for key in sorted(planner):
+        assert len(before[key]) == 251
+        # A fresh process on the recorded inputs: bit-identical payloads, headers included.
+        assert after[key] == before[key], key
+    for key in sorted(inputs):
+        assert after[key] == before[key], key  # the rest went out as recorded
+    s = record.scan(again)
+    assert s.complete and "ack/planner" in s.by_topic
+    assert s.meta(record.RUN_METADATA)["twin_id"] == "test-play-replace"
+
+
+def test_play_keeps_the_timing_and_filters_keys(recorded: Path, router, twin_id: str) -> None:
+    _bus, endpoint = router
+    got: queue.SimpleQueue[tuple[float, str, float]] = queue.SimpleQueue()
+
+    def on_sample(suffix: str, payload: bytes) -> None:
+        h = record.parse_header(payload)
+        got.put((time.monotonic(), suffix, h.sim_time_s))
+
+    _bus.subscribe("**", on_sample)
+    rate = 4.0
+    run_twin(
+        "play",
+        str(recorded),
+        "--rate",
+        str(rate),
+        "--only",
+        "usv/state,health/*",
+        "--connect",
+        endpoint,
+        "--twin-id",
+        twin_id,
+    )
+    time.sleep(0.2)
+    seen = []
+    while not got.empty():
+        seen.append(got.get())
+    keys = {k for _, k, _ in seen}
+    assert "usv/state" in keys
+    assert all(k == "usv/state" or k.startswith("health/") for k in keys), keys
+    usv = [(w, t) for w, k, t in seen if k == "usv/state"]
+    assert len(usv) == 251
+    wall = np.array([w for w, _ in usv])
+    sim = np.array([t for _, t in usv])
+    # Sim time runs `rate` times faster than the wall clock, steadily.
+    slope = np.polyfit(wall - wall[0], sim, 1)[0]
+    assert slope == pytest.approx(rate, rel=0.05)
+    assert np.max(np.abs((wall - wall[0]) - (sim - sim[0]) / rate)) < 0.1
+
+
+def test_play_rejects_unknown_service(recorded: Path) -> None:
+    with pytest.raises(ValueError, match="unknown service"):
+        replay.Player(recorded, replay.PlayOptions(replace=["nope"]))

@@ -1,0 +1,186 @@
+"""Recording: a real ``twin launch`` run recorded to MCAP, read back with the mcap library."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from _recording import launch_recorded
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from twin import msgs, record, scenario
+
+pytestmark = pytest.mark.timeout(120)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """One 5-s calm run recorded by ``twin launch``: (file, summary)."""
+    out = tmp_path_factory.mktemp("rec") / "run.mcap"
+    summary = launch_recorded("test-record", out)
+    return out, summary
+
+
+def test_launch_summary_reports_a_complete_lossless_recording(recorded) -> None:
+    path, summary = recorded
+    rec = summary["recording"]
+    assert summary["completed"]
+    assert rec["path"] == str(path) and rec["files"] == [str(path)]
+    assert rec["complete"] and rec["missing"] == 0 and rec["gaps"] == 0, rec
+    for name in scenario.SERVICES:
+        assert rec["services"][name]["published"] == rec["services"][name]["recorded"] > 0
+
+
+def test_channels_schemas_and_counts_match_the_run(recorded) -> None:
+    path, summary = recorded
+    ticks = summary["ticks"]
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        s = reader.get_summary()
+        assert s is not None and s.statistics is not None and s.chunk_indexes
+        counts = {
+            s.channels[cid].topic: n for cid, n in s.statistics.channel_message_counts.items()
+        }
+        fds = msgs.file_descriptor_set()
+        for ch in s.channels.values():
+            schema = s.schemas[ch.schema_id]
+            assert ch.message_encoding == "protobuf" and schema.encoding == "protobuf"
+            if ch.topic.startswith(record.FOXGLOVE_PREFIX):
+                assert schema.name.startswith("foxglove.")
+                continue
+            cls = msgs.message_type_for(ch.topic)
+            assert cls is not None, ch.topic
+            assert schema.name == cls.DESCRIPTOR.full_name
+            assert schema.data == fds  # the full FileDescriptorSet
+        # Every key of every simulated service, the clock and the acks are there.
+        for name, keys in scenario.PROVIDES.items():
+            for key in keys:
+                assert counts[key] == ticks + 1, key  # ticks 0..N
+            assert counts[f"ack/{name}"] >= 1 and counts[f"health/{name}"] >= 1
+        assert counts["clock"] >= 1 and counts["health/recorder"] >= 1
+        # Decode everything back; sequences per (key, source) have no gaps nor repeats.
+        seqs: dict[tuple[str, str], list[int]] = {}
+        epoch = None
+        twin_messages = 0
+        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            assert type(decoded).DESCRIPTOR.full_name == schema.name
+            if channel.topic.startswith(record.FOXGLOVE_PREFIX):
+                continue
+            twin_messages += 1
+            h = decoded.header
+            seqs.setdefault((channel.topic, h.source), []).append(h.seq)
+            assert message.sequence == h.seq
+            assert message.publish_time == message.log_time
+            offset = message.log_time - round(h.sim_time_s * 1e9)
+            epoch = offset if epoch is None else epoch
+            assert abs(offset - epoch) <= 1, channel.topic  # log_time = epoch + sim time
+        for (topic, source), seq in seqs.items():
+            assert seq == list(range(seq[0], seq[0] + len(seq))), (topic, source)
+            if not topic.startswith("health/"):
+                assert seq[0] == 0, (topic, source)  # nothing missed before tick 0
+        # What the services say they published is what the file holds, by source.
+        by_source: dict[str, int] = {}
+        for (topic, source), seq in seqs.items():
+            if topic != "clock" and not topic.startswith(("ack/", "health/")):
+                by_source[source] = by_source.get(source, 0) + len(seq)
+        for name in scenario.SERVICES:
+            assert by_source[name] == summary["services"][name]["published"], name
+        # The recorder's own last health: everything it received was written.
+        assert summary["services"]["recorder"]["published"] == twin_messages
+        assert summary["services"]["recorder"]["dropped"] == 0
+        run = {m.name: m.metadata for m in reader.iter_metadata()}
+    meta = run[record.RUN_METADATA]
+    assert meta["scenario"] == "calm" and meta["seed"] == "1" and meta["mode"] == "lockstep"
+    assert meta["twin_id"] == "test-record" and int(meta["start_epoch_ns"]) == epoch
+    for key in ("tethertwin_version", "zenoh_version", "mcap_version", "git_revision"):
+        assert key in meta
+    assert run[record.RECORDER_METADATA]["reason"] == "clock-stop"
+
+
+def test_scenario_is_attached(recorded) -> None:
+    path, _ = recorded
+    with open(path, "rb") as f:
+        attachments = list(make_reader(f).iter_attachments())
+    assert [a.name for a in attachments] == ["calm.toml"]
+    assert attachments[0].media_type == "application/toml"
+    assert attachments[0].data.decode() == scenario.load("calm").text
+
+
+def test_foxglove_channels_decode_and_match_the_twin(recorded) -> None:
+    path, summary = recorded
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        topics = {
+            record.TOPIC_TRANSFORMS: [],
+            record.TOPIC_SCENE: [],
+            record.TOPIC_TETHER_POINTS: [],
+        }
+        shapes = {}
+        for _schema, channel, message in reader.iter_messages(log_time_order=False):
+            if channel.topic in topics:
+                topics[channel.topic].append(message)
+            elif channel.topic == "tether/state":
+                shapes[message.log_time] = msgs.TetherState.FromString(message.data)
+    frames = set()
+    for m in topics[record.TOPIC_TRANSFORMS]:
+        tfs = FrameTransforms.FromString(m.data)
+        for tf in tfs.transforms:
+            assert tf.parent_frame_id == "world"
+            assert tf.timestamp.seconds * 10**9 + tf.timestamp.nanos == m.log_time
+            frames.add(tf.child_frame_id)
+    assert frames == {"winch", "uav"}
+    assert len(topics[record.TOPIC_TRANSFORMS]) == 2 * (summary["ticks"] + 1)
+    # The scene and point cloud come at 10 Hz of sim time: 5 s -> 51 of them.
+    duration = summary["ticks"] * 0.02
+    assert len(topics[record.TOPIC_SCENE]) == math.floor(duration * record.SCENE_HZ + 1e-6) + 1
+    without_wind = 0
+    for m in topics[record.TOPIC_SCENE]:
+        update = SceneUpdate.FromString(m.data)
+        ents = {e.id: e for e in update.entities}
+        assert {"tether", "sea_surface", "boat", "uav", "lowest_point"} <= set(ents)
+        without_wind += "wind" not in ents  # only before the first env/wind arrived
+        tether = shapes[m.log_time]
+        line = ents["tether"].lines[0]
+        assert [(p.x, p.y, p.z) for p in line.points] == [(p.x, p.y, p.z) for p in tether.shape]
+    assert without_wind <= 1
+    for m in topics[record.TOPIC_TETHER_POINTS]:
+        cloud = PointCloud.FromString(m.data)
+        n = len(shapes[m.log_time].shape)
+        assert cloud.frame_id == "world" and cloud.point_stride == 12
+        assert [f.name for f in cloud.fields] == ["x", "y", "z"]
+        assert len(cloud.data) == 12 * n
+
+
+def test_rotation_splits_into_complete_files(tmp_path: Path) -> None:
+    first = tmp_path / "long.mcap"
+    rec = record.write_synthetic(first, duration_s=25.0, rate_hz=20.0, rotate_s=10.0)
+    files = record.recording_files(first)
+    assert [f.name for f in files] == ["long.mcap", "long.001.mcap", "long.002.mcap"]
+    assert rec.files == files
+    total = 0
+    for i, f in enumerate(files):
+        s = record.scan(f)
+        assert s.complete and not s.error
+        assert s.meta(record.RUN_METADATA)["segment"] == str(i)
+        clock = s.by_topic["clock"]
+        epoch = int(s.meta(record.RUN_METADATA)["start_epoch_ns"])
+        assert 10.0 * i <= (clock.first_ns - epoch) / 1e9 < 10.0 * (i + 1)
+        total += sum(c.messages for c in s.channels.values() if not c.topic.startswith("fox"))
+    assert total == rec.written
+    assert record.check(first)["gaps"] == 0  # sequences continue across the files
+
+
+def test_header_is_found_wherever_it_is() -> None:
+    h = msgs.Header(seq=300, tick=7, sim_time_s=0.14, source="winch")
+    msg = msgs.WinchState(header=h, length_m=55.0)
+    assert record.parse_header(msg.SerializeToString()) == h
+    # A foreign encoder may put the header after other fields: the slow path finds it.
+    other = msgs.WinchState(length_m=55.0).SerializeToString()
+    assert record.parse_header(other + msgs.WinchState(header=h).SerializeToString()) == h
+    assert record.parse_header(b"\xff\xff") is None
+    assert record.parse_header(msgs.WinchState(length_m=1.0).SerializeToString()) is None
