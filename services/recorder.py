@@ -24,8 +24,8 @@ import time
 from pathlib import Path
 
 from twin import msgs, record, scenario
-from twin.bus import Bus, BusConfig, StopFlag
-from twin.service import _die_with_parent, parser
+from twin.bus import Bus, StopFlag
+from twin.service import bus_config, die_with_parent, parser
 
 log = logging.getLogger("recorder")
 
@@ -124,14 +124,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         start_epoch_ns=time.time_ns(),
     )
     samples: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
-    cfg = BusConfig(
-        twin_id=args.twin_id,
-        mode=args.mode,
-        connect=args.connect,
-        listen=args.listen,
-        tls_dir=args.secure,
-        identity=NAME if args.secure else None,
-    )
+    cfg = bus_config(args, NAME)
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
         bus.subscribe("**", lambda suffix, payload: samples.put((suffix, payload)))
@@ -230,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     stop = StopFlag()
     if args.parent_pid:
-        _die_with_parent(args.parent_pid)
+        die_with_parent(args.parent_pid)
     return run(args, stop)
 
 

@@ -19,7 +19,9 @@ from twin import (
     scenario,
     secure,
 )
+from twin.bus import BusConfig
 from twin.launch import LaunchOptions, launch
+from twin.service import lease_ms
 
 
 def _add_launch(sub: argparse._SubParsersAction) -> None:
@@ -98,6 +100,16 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         help="mutual TLS + access control with the files of `twin secure init DIR` "
         "(docs/security.md)",
     )
+    p.add_argument(
+        "--lease-ms",
+        type=lease_ms,
+        default=BusConfig.lease_ms,
+        metavar="MS",
+        help="Zenoh link lease of the router and the services it starts: a link silent this "
+        "long is closed (default %(default)s; across machines use more than the longest "
+        "outage to ride out, e.g. 10000, and the same on every remote service; "
+        "docs/deployment.md)",
+    )
     p.add_argument("--summary-json", metavar="PATH", help="also write the summary as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     rec = p.add_mutually_exclusive_group()
@@ -143,6 +155,7 @@ def _launch(args: argparse.Namespace) -> int:
         summary_json=args.summary_json,
         start_timeout_s=args.start_timeout,
         secure=args.secure,
+        lease_ms=args.lease_ms,
         progress=not args.no_progress,
         record=None if args.no_record else args.record,
         rotate_s=args.rotate_s,

@@ -32,6 +32,23 @@ GRACE_S = 5.0
 """Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
 
 
+def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float) -> dict[str, int | None]:
+    """Wait up to ``grace_s`` for the processes to exit, then SIGTERM, then SIGKILL."""
+    deadline = time.monotonic() + grace_s
+    for proc in procs.values():
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+    for proc in procs.values():
+        try:
+            proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return {name: proc.returncode for name, proc in procs.items()}
+
+
 @dataclass
 class LaunchOptions:
     """What ``twin launch`` was asked for, beyond the scenario."""
@@ -48,6 +65,8 @@ class LaunchOptions:
     rotate_s: float | None = None
     #: ``--secure DIR``: mutual TLS and the ACL made by ``twin secure init DIR``.
     secure: str | None = None
+    #: ``--lease-ms``: Zenoh link lease of the router, the supervisor and the children.
+    lease_ms: int = BusConfig.lease_ms
 
 
 @dataclass
@@ -101,7 +120,7 @@ class Supervisor:
         cmd = [sys.executable, "-m", f"services.{name}", "--twin-id", self.opts.twin_id]
         cmd += ["--connect", self.endpoint, "--scenario", self.sc.path]
         cmd += ["--seed", str(run.seed), "--clock", run.mode, "--rate", repr(run.rate_hz)]
-        cmd += ["--parent-pid", str(os.getpid())]
+        cmd += ["--parent-pid", str(os.getpid()), "--lease-ms", str(self.opts.lease_ms)]
         if self.opts.secure:
             cmd += ["--secure", os.path.abspath(self.opts.secure)]
         for absent in self.opts.without:
@@ -123,19 +142,7 @@ class Supervisor:
 
     def stop_children(self) -> dict[str, int | None]:
         """Wait GRACE_S for the children to exit, then SIGTERM, then SIGKILL."""
-        deadline = time.monotonic() + GRACE_S
-        for proc in self.children.values():
-            try:
-                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.terminate()
-        for proc in self.children.values():
-            try:
-                proc.wait(timeout=2.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        return {name: proc.returncode for name, proc in self.children.items()}
+        return stop_processes(self.children, GRACE_S)
 
     # -- bus -----------------------------------------------------------------------------
 
@@ -347,6 +354,7 @@ class Supervisor:
                 BusConfig(
                     twin_id=self.opts.twin_id,
                     connect=self.opts.connect,
+                    lease_ms=self.opts.lease_ms,
                     tls_dir=secure,
                     identity="supervisor" if secure else None,
                 )
@@ -354,7 +362,12 @@ class Supervisor:
             self.endpoint = self.opts.connect[0]
         else:
             listen = self.opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
-            bus = start_router(listen, twin_id=self.opts.twin_id, tls_dir=self.opts.secure)
+            bus = start_router(
+                listen,
+                twin_id=self.opts.twin_id,
+                lease_ms=self.opts.lease_ms,
+                tls_dir=self.opts.secure,
+            )
             self.endpoint = listen[0]
         completed = False
         self.bus = bus

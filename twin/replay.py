@@ -800,24 +800,10 @@ class Player:
             wanted.append(f"alive/{name}")
         return wanted
 
-    def _stop_children(self, grace_s: float = 5.0) -> dict[str, int | None]:
-        deadline = time.monotonic() + grace_s
-        for proc in self.children.values():
-            try:
-                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.terminate()
-        for proc in self.children.values():
-            try:
-                proc.wait(timeout=2.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        return {n: p.returncode for n, p in self.children.items()}
-
     def play(self) -> PlayResult:
         """Publish the recording; returns what was done."""
         from twin.bus import Bus, BusConfig, StopFlag, free_port, start_router
+        from twin.launch import stop_processes
         from twin.validate import InvalidMessage, decode
 
         stop = StopFlag()
@@ -903,7 +889,7 @@ class Player:
                     take_acks(last_tick)
                 result.completed = not stop or self.opts.loop  # Ctrl-C ends a loop
             finally:
-                result.exit_codes = self._stop_children()
+                result.exit_codes = stop_processes(self.children, 5.0)
                 result.wall_s = time.monotonic() - started
         shutil.rmtree(self._tmp, ignore_errors=True)
         result.recording = str(self.recording_path) if self.recording_path else None

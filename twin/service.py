@@ -347,6 +347,17 @@ class ServiceRunner:
         self.publish_health(max(next_tick - 1, 0), max(next_tick - 1, 0) * dt_s)
 
 
+def lease_ms(text: str) -> int:
+    """argparse type of ``--lease-ms``: an integer of at least 100 ms."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 100:
+        raise argparse.ArgumentTypeError(f"must be at least 100 ms, got {value}")
+    return value
+
+
 def parser(service_name: str) -> argparse.ArgumentParser:
     """Command-line options every service takes."""
     p = argparse.ArgumentParser(
@@ -383,6 +394,14 @@ def parser(service_name: str) -> argparse.ArgumentParser:
         "--secure", metavar="DIR", help="mutual TLS with the certificates in DIR (twin secure init)"
     )
     p.add_argument(
+        "--lease-ms",
+        type=lease_ms,
+        default=BusConfig.lease_ms,
+        metavar="MS",
+        help="Zenoh link lease: a link silent this long is closed (default %(default)s; "
+        "across machines use more than the longest network outage to ride out, e.g. 10000)",
+    )
+    p.add_argument(
         "--parent-pid",
         type=int,
         help="exit when this process (the launcher) dies (Linux PR_SET_PDEATHSIG)",
@@ -390,7 +409,20 @@ def parser(service_name: str) -> argparse.ArgumentParser:
     return p
 
 
-def _die_with_parent(parent_pid: int) -> None:
+def bus_config(args: argparse.Namespace, identity: str) -> BusConfig:
+    """The bus of a process started with :func:`parser`'s options (TLS as ``identity``)."""
+    return BusConfig(
+        twin_id=args.twin_id,
+        mode=args.mode,
+        connect=args.connect,
+        listen=args.listen,
+        lease_ms=args.lease_ms,
+        tls_dir=args.secure,
+        identity=identity if args.secure else None,
+    )
+
+
+def die_with_parent(parent_pid: int) -> None:
     """Ask the kernel for SIGTERM when the launcher dies, so a SIGKILLed one leaves no orphan."""
     import ctypes
     import signal
@@ -417,15 +449,8 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
         return 2
     stop = StopFlag()
     if args.parent_pid:
-        _die_with_parent(args.parent_pid)
-    cfg = BusConfig(
-        twin_id=args.twin_id,
-        mode=args.mode,
-        connect=args.connect,
-        listen=args.listen,
-        tls_dir=args.secure,
-        identity=service_cls.name if args.secure else None,
-    )
+        die_with_parent(args.parent_pid)
+    cfg = bus_config(args, service_cls.name)
     profile_dir = os.environ.get("TETHERTWIN_PROFILE")
     with Bus(cfg) as bus:
         runner = ServiceRunner(service_cls(sc), bus, sc.run, absent=args.without)

@@ -16,6 +16,9 @@ import numpy as np
 import numpy.typing as npt
 from scipy import integrate, linalg
 
+from twin.physics.checks import check_int as _check_int
+from twin.physics.checks import check_range as _check
+
 G = 9.81  # m/s^2, the project's g (ARCHITECTURE.md)
 KNOT_MPS = 1852.0 / 3600.0  # m/s per knot
 
@@ -27,22 +30,6 @@ def _rng(seed: Seed) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
     return np.random.default_rng(seed)
-
-
-def _check(owner: str, name: str, value: float, lo: float, hi: float) -> None:
-    """Raise ValueError naming ``owner.name`` unless lo <= value <= hi (and finite)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = math.nan
-    if not (math.isfinite(v) and lo <= v <= hi):
-        raise ValueError(f"{owner}.{name}={value!r} is outside the allowed range [{lo}, {hi}]")
-
-
-def _check_int(owner: str, name: str, value: int, lo: int, hi: int) -> None:
-    """Raise ValueError naming ``owner.name`` unless value is an int in [lo, hi]."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not lo <= value <= hi:
-        raise ValueError(f"{owner}.{name}={value!r} must be an integer in [{lo}, {hi}]")
 
 
 # --------------------------------------------------------------------------------------

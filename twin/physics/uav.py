@@ -13,18 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from twin.physics.checks import check_range as _check
+
 G = 9.81  # m/s^2, the project's g (ARCHITECTURE.md)
 _E_Z = np.array([0.0, 0.0, 1.0])
-
-
-def _check(owner: str, name: str, value: float, lo: float, hi: float) -> None:
-    """Raise ValueError naming ``owner.name`` unless lo <= value <= hi (and finite)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = math.nan
-    if not (math.isfinite(v) and lo <= v <= hi):
-        raise ValueError(f"{owner}.{name}={value!r} is outside the allowed range [{lo}, {hi}]")
 
 
 def _vec3(owner: str, name: str, value: npt.ArrayLike) -> np.ndarray:

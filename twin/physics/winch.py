@@ -12,15 +12,7 @@ import math
 from dataclasses import dataclass, replace
 from enum import StrEnum
 
-
-def _check(owner: str, name: str, value: float, lo: float, hi: float) -> None:
-    """Raise ValueError naming ``owner.name`` unless lo <= value <= hi (and finite)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = math.nan
-    if not (math.isfinite(v) and lo <= v <= hi):
-        raise ValueError(f"{owner}.{name}={value!r} is outside the allowed range [{lo}, {hi}]")
+from twin.physics.checks import check_range as _check
 
 
 class WinchMode(StrEnum):
