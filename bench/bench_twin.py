@@ -40,15 +40,17 @@ def _launch(twin_id: str, args: list[str]) -> dict:
         return json.loads(out.read_text())
 
 
-def lockstep_rtf(rate_hz: float, duration_s: float) -> float:
+def lockstep_rtf(rate_hz: float, duration_s: float, record: bool = False) -> float:
     """Real-time factor at ``rate_hz``: sim seconds per wall second of the clock loop.
 
     Measured by the supervisor from granting tick 0 to the last acknowledgement, so process
     start-up is not in it.
     """
     twin_id = f"bench-{uuid.uuid4().hex[:6]}"
-    args = ["--scenario", "sea-state-4", "--rate", str(rate_hz), "--no-record"]
-    return _launch(twin_id, [*args, "--duration", str(duration_s)])["real_time_factor"]
+    args = ["--scenario", "sea-state-4", "--rate", str(rate_hz), "--duration", str(duration_s)]
+    with tempfile.TemporaryDirectory() as tmp:
+        args += ["--record", tmp] if record else ["--no-record"]
+        return _launch(twin_id, args)["real_time_factor"]
 
 
 def realtime_latency(duration_s: float) -> dict[str, float]:
@@ -99,7 +101,7 @@ def main() -> int:
     args = p.parse_args()
     console = Console()
     results: dict[str, object] = {"lockstep": {}}
-    t = Table(title="lockstep real-time factor (sea-state-4, no recorder)")
+    t = Table(title="lockstep real-time factor (sea-state-4)")
     for col in ("rate Hz", "RTF median", "RTF runs", "ticks/s"):
         t.add_column(col, justify="right")
     for rate in args.rates:
@@ -110,6 +112,17 @@ def main() -> int:
         t.add_row(
             f"{rate:g}", f"{med:.1f}", " ".join(f"{r:.1f}" for r in runs), f"{med * rate:.0f}"
         )
+    recorded = [lockstep_rtf(50.0, 80.0, record=True) for _ in range(args.repeats)]
+    results["lockstep_recorded_50hz"] = {
+        "rtf_median": statistics.median(recorded),
+        "rtf_runs": recorded,
+    }
+    t.add_row(
+        "50 + recorder",
+        f"{statistics.median(recorded):.1f}",
+        " ".join(f"{r:.1f}" for r in recorded),
+        f"{statistics.median(recorded) * 50:.0f}",
+    )
     console.print(t)
     rt = realtime_latency(args.realtime_s)
     results["realtime"] = rt
