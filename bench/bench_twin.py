@@ -7,9 +7,10 @@ the last acknowledgement), so start-up is not in the real-time factor.
 
 Real time: a client on the launcher's router stamps the arrival of every ``clock``,
 ``usv/state`` and ``winch/command``. Tick jitter is a clock's arrival minus its ideal wall
-time. Boat-to-command latency is the arrival of the winch command of tick k minus that of the
-boat state of tick k-1, the sample the planner used (about one tick: the planner steps on
-the next clock). Tick-to-command is the command's arrival minus its own tick's clock.
+time (on the best-fitting schedule). Boat-to-command latency is the arrival of the winch
+command of tick k minus that of the boat state of tick k-1, the sample the planner used
+(about one tick: the planner steps on the next clock). Tick-to-command is the command's
+arrival minus its own tick's clock.
 """
 
 from __future__ import annotations
@@ -73,9 +74,11 @@ def realtime_latency(duration_s: float) -> dict[str, float]:
         )
     clock = arrivals["clock"]
     ticks = sorted(clock)
-    t0 = clock[ticks[0]]
     dt = 1.0 / 50.0
-    jitter = [1e3 * abs(clock[k] - (t0 + (k - ticks[0]) * dt)) for k in ticks]
+    # Against the schedule that fits best (the median offset), not the first tick's arrival.
+    offsets = [clock[k] - k * dt for k in ticks]
+    t0 = statistics.median(offsets)
+    jitter = [1e3 * abs(o - t0) for o in offsets]
     usv, cmd = arrivals["usv/state"], arrivals["winch/command"]
     latency = [1e3 * (cmd[k] - usv[k - 1]) for k in cmd if k - 1 in usv]
     # The planner steps on the clock: from the tick's clock to the command it publishes.
