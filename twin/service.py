@@ -39,6 +39,8 @@ log = logging.getLogger(__name__)
 STALE_S = 0.5
 """Real time: an input older than this (sim seconds) when used is counted stale."""
 _QUEUE_POLL_S = 0.05
+LOSS_GRACE_S = 0.5
+"""Wall time a provider's token must stay gone before its inputs are no longer waited for."""
 _LIVELINESS = "@alive/"  # queue items for liveliness changes (never a key: keys have no @)
 _MAX_SOURCES = 256  # distinct (key, source) pairs tracked; more is a flood, not a twin
 
@@ -117,6 +119,7 @@ class ServiceRunner:
         self._waited = {s for s in service.inputs if s not in gone}
         self._expected = set(self._waited)
         self._lost: set[str] = set()
+        self._leaving: dict[str, float] = {}  # provider -> when its token vanished
         self._finishing = False
         self._seq: dict[str, int] = {}
         self._pubs = {s: bus.publisher(s) for s in (*service.outputs, "events")}
@@ -135,10 +138,33 @@ class ServiceRunner:
         self._queue.put((_LIVELINESS + suffix.split("/")[-1], b"1" if alive else b""))
 
     def _provider_changed(self, name: str, alive: bool) -> None:
-        keys = {k for k in self._expected if self._provider.get(k) == name}
-        if not keys or self._finishing:
+        """Note a provider's token coming or going; a loss takes effect after a grace period.
+
+        The grace covers a provider that finished the run and left: its token may vanish
+        before this service has taken the clock's stop (they arrive on different threads).
+        """
+        if not any(self._provider.get(k) == name for k in self._expected):
             return
         if not alive:
+            self._leaving.setdefault(name, time.monotonic())
+            return
+        self._leaving.pop(name, None)
+        if name in self._lost:
+            self._lost.discard(name)
+            self._waited |= {k for k in self._expected if self._provider.get(k) == name}
+            self.service.event("provider-back", f"{name} is back", msgs.SEVERITY_INFO)
+
+    def _apply_losses(self) -> None:
+        """Stop waiting for providers gone for longer than LOSS_GRACE_S (not at the end)."""
+        now = time.monotonic()
+        for name, since in list(self._leaving.items()):
+            if self._finishing:
+                self._leaving.clear()
+                return
+            if now - since < LOSS_GRACE_S:
+                continue
+            del self._leaving[name]
+            keys = {k for k in self._expected if self._provider.get(k) == name}
             self._lost.add(name)
             self._waited -= keys
             self.service.event(
@@ -147,10 +173,6 @@ class ServiceRunner:
                 "using its last values",
                 msgs.SEVERITY_ERROR,
             )
-        elif name in self._lost:
-            self._lost.discard(name)
-            self._waited |= keys
-            self.service.event("provider-back", f"{name} is back", msgs.SEVERITY_INFO)
 
     # -- input handling ------------------------------------------------------------------
 
@@ -308,6 +330,8 @@ class ServiceRunner:
         finished = False
         while not (stop or finished):
             grants.extend(self._drain(_QUEUE_POLL_S if not grants else 0.001))
+            if self._leaving:
+                self._apply_losses()
             while grants and not finished:
                 grant = grants[0]
                 dt_s = grant.dt_s
