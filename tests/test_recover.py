@@ -12,11 +12,12 @@ import time
 from pathlib import Path
 
 import pytest
+from _net import connect_when_up
 from _recording import ROOT, pids_matching, run_twin, twin_cmd
 from mcap.reader import make_reader
 
 from twin import msgs, record
-from twin.bus import Bus, BusConfig, loopback_endpoint
+from twin.bus import loopback_endpoint
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -41,19 +42,6 @@ def _start(twin_id: str, out: Path, endpoint: str, duration: float = 60.0) -> su
     )
 
 
-def _connect(endpoint: str, twin_id: str, timeout_s: float = 30.0) -> Bus:
-    import zenoh
-
-    deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            return Bus(BusConfig(twin_id=twin_id, connect=[endpoint]))
-        except zenoh.ZError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.1)
-
-
 def _recorder_pid(twin_id: str) -> int:
     pids = pids_matching("services.recorder", twin_id)
     assert len(pids) == 1, pids
@@ -73,7 +61,7 @@ def test_sigkilled_recorder_loses_at_most_a_second(tmp_path: Path) -> None:
     proc = _start(twin_id, out, endpoint)
     clocks: queue.SimpleQueue[tuple[float, float]] = queue.SimpleQueue()
     try:
-        with _connect(endpoint, twin_id) as bus:
+        with connect_when_up(endpoint, twin_id) as bus:
             bus.subscribe(
                 "clock",
                 lambda _s, p: clocks.put((time.monotonic(), msgs.Clock.FromString(p).sim_time_s)),
@@ -131,7 +119,7 @@ def test_sigterm_finishes_the_file(tmp_path: Path) -> None:
     endpoint = loopback_endpoint()
     proc = _start(twin_id, out, endpoint)
     try:
-        with _connect(endpoint, twin_id) as bus:
+        with connect_when_up(endpoint, twin_id) as bus:
             got: queue.SimpleQueue[bytes] = queue.SimpleQueue()
             bus.subscribe("tether/state", lambda _s, p: got.put(p))
             got.get(timeout=60)  # running

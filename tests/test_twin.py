@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from _net import connect_when_up
 
 from twin import msgs
 from twin.bus import Bus, BusConfig, loopback_endpoint
@@ -37,20 +38,6 @@ def _run(twin_id: str, tmp_path: Path, *args: str, timeout: float = 150) -> dict
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return json.loads(out.read_text())
-
-
-def _connect(endpoint: str, twin_id: str, timeout_s: float = 30.0) -> Bus:
-    """A client of the launcher's router, retried while the launcher starts it."""
-    import zenoh
-
-    deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            return Bus(BusConfig(twin_id=twin_id, connect=[endpoint]))
-        except zenoh.ZError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.1)
 
 
 def _twin_processes(twin_id: str) -> list[int]:
@@ -138,7 +125,7 @@ def test_sigint_stops_everything(twin_id: str) -> None:
         text=True,
     )
     try:
-        with _connect(endpoint, twin_id) as bus:
+        with connect_when_up(endpoint, twin_id) as bus:
             names = [f"alive/{s}" for s in ("disturbance", "winch", "uav", "planner")]
             assert bus.wait_alive(names, timeout_s=60), "services did not come up"
             time.sleep(1.0)
@@ -163,7 +150,7 @@ def test_sigkilled_launcher_leaves_no_orphans(twin_id: str) -> None:
         stderr=subprocess.DEVNULL,
     )
     try:
-        with _connect(endpoint, twin_id) as bus:
+        with connect_when_up(endpoint, twin_id) as bus:
             assert bus.wait_alive(["alive/winch", "alive/uav"], timeout_s=60)
         assert len(_twin_processes(twin_id)) >= 5
         proc.kill()
