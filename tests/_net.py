@@ -1,8 +1,9 @@
-"""Helpers for tests that join a launcher's router."""
+"""Helpers for tests that run twins: joining a launcher's router, finding its processes."""
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import zenoh
 
@@ -19,3 +20,18 @@ def connect_when_up(endpoint: str, twin_id: str, timeout_s: float = 30.0) -> Bus
             if time.monotonic() > deadline:
                 raise
             time.sleep(0.1)
+
+
+def pids_matching(*needles: str) -> list[int]:
+    """PIDs whose command line contains every needle."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if all(any(n.encode() in part for part in cmdline) for n in needles):
+            found.append(int(entry.name))
+    return found

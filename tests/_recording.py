@@ -54,18 +54,3 @@ def launch_recorded(
         *extra,
     )
     return json.loads(summary.read_text())
-
-
-def pids_matching(*needles: str) -> list[int]:
-    """PIDs whose command line contains every needle."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if all(any(n.encode() in part for part in cmdline) for n in needles):
-            found.append(int(entry.name))
-    return found

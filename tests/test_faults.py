@@ -8,26 +8,13 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
+from _net import pids_matching
 
 from twin.bus import Bus, BusConfig
 
 pytestmark = pytest.mark.timeout(180)
-
-
-def _pid_of(service: str, twin_id: str) -> int | None:
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmd = (entry / "cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if f"services.{service}".encode() in cmd and twin_id.encode() in cmd:
-            return int(entry.name)
-    return None
 
 
 def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_path) -> None:
@@ -40,8 +27,9 @@ def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_pat
     with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus:
         assert bus.wait_alive(["alive/planner", "alive/winch"], timeout_s=60)
         time.sleep(0.5)  # well into the run
-        pid = _pid_of("planner", twin_id)
-        assert pid is not None
+        pids = pids_matching("services.planner", twin_id)
+        assert len(pids) == 1
+        pid = pids[0]
         killed_at = time.monotonic()
         os.kill(pid, signal.SIGKILL)
         text, _ = proc.communicate(timeout=150)

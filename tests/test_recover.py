@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
-from _net import connect_when_up
-from _recording import ROOT, pids_matching, run_twin, twin_cmd
+from _net import connect_when_up, pids_matching
+from _recording import ROOT, run_twin, twin_cmd
 from mcap.reader import make_reader
 
 from twin import msgs, record

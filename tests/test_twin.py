@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from _net import connect_when_up
+from _net import connect_when_up, pids_matching
 
 from twin import msgs
 from twin.bus import Bus, BusConfig, loopback_endpoint
@@ -38,20 +38,6 @@ def _run(twin_id: str, tmp_path: Path, *args: str, timeout: float = 150) -> dict
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return json.loads(out.read_text())
-
-
-def _twin_processes(twin_id: str) -> list[int]:
-    """PIDs whose command line names this twin (the launcher and its services)."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmdline = (entry / "cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if twin_id.encode() in cmdline:
-                pids.append(int(entry.name))
-    return pids
 
 
 def test_calm_run_stays_semi_slack(twin_id: str, tmp_path: Path) -> None:
@@ -137,9 +123,9 @@ def test_sigint_stops_everything(twin_id: str) -> None:
     assert proc.returncode == 1, out  # stopped before the end: not completed
     assert "run summary" in out
     deadline = time.monotonic() + 5
-    while _twin_processes(twin_id) and time.monotonic() < deadline:
+    while pids_matching(twin_id) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert _twin_processes(twin_id) == []
+    assert pids_matching(twin_id) == []
 
 
 def test_sigkilled_launcher_leaves_no_orphans(twin_id: str) -> None:
@@ -152,16 +138,16 @@ def test_sigkilled_launcher_leaves_no_orphans(twin_id: str) -> None:
     try:
         with connect_when_up(endpoint, twin_id) as bus:
             assert bus.wait_alive(["alive/winch", "alive/uav"], timeout_s=60)
-        assert len(_twin_processes(twin_id)) >= 5
+        assert len(pids_matching(twin_id)) >= 5
         proc.kill()
         proc.wait(timeout=10)
     finally:
         if proc.poll() is None:
             proc.kill()
     deadline = time.monotonic() + 10
-    while _twin_processes(twin_id) and time.monotonic() < deadline:
+    while pids_matching(twin_id) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert _twin_processes(twin_id) == []
+    assert pids_matching(twin_id) == []
 
 
 def _bad_commands() -> list[bytes]:
