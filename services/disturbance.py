@@ -10,8 +10,9 @@ import numpy as np
 from google.protobuf.message import Message
 
 from twin import msgs, scenario
+from twin.checkpoint import flatten, unflatten
 from twin.physics.sea import BoatDrift, BoatHeave, WaveField, WindModel
-from twin.service import Service, main, vec3
+from twin.service import Service, main
 
 
 class Disturbance(Service):
@@ -40,26 +41,45 @@ class Disturbance(Service):
     def stats(self) -> dict[str, float]:
         return {"heave_max_m": self.heave_max_m, "wind_max_mps": self.wind_max_mps}
 
+    def checkpoint(self) -> dict[str, float]:
+        # The waves need nothing: a fixed sum of seeded components, a function of time.
+        return flatten(
+            {"drift": self.drift.snapshot(), "wind": self.wind.snapshot(), **self.stats()}
+        )
+
+    def restore(self, values: Mapping[str, float]) -> None:
+        snap = unflatten(values)
+        self.drift.restore(snap["drift"])
+        self.wind.restore(snap["wind"])
+        self.heave_max_m, self.wind_max_mps = snap["heave_max_m"], snap["wind_max_mps"]
+
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
     ) -> dict[str, Message]:
-        (px, py), (vx, vy) = self.drift.step(dt_s) if tick > 0 else ((0.0, 0.0), (0.0, 0.0))
+        if tick > self.first_tick:
+            (px, py), (vx, vy) = self.drift.step(dt_s)
+        else:  # the initial step: the drift as it stands (at rest at the origin at tick 0)
+            (px, py), (vx, vy) = self.drift.position.tolist(), self.drift.velocity.tolist()
         surface = float(self.heave.heave(t_s, px, py))
         rate = float(self.heave.heave_rate(t_s, px, py))
         freeboard = self.scenario.tether.freeboard_m
         usv = msgs.UsvState(
-            winch_point=vec3((px, py, freeboard + surface)),
-            winch_velocity=vec3((vx, vy, rate)),
+            winch_point=msgs.Vector3(x=px, y=py, z=freeboard + surface),
+            winch_velocity=msgs.Vector3(x=vx, y=vy, z=rate),
             heave_m=surface,
             sea_surface_z_m=surface,
             hs_m=self.scenario.sea.hs_m,
             tp_s=self.scenario.sea.tp_s,
         )
         velocity, mean, gust = self.wind.step(dt_s, self.wind_height_m)
+        wx, wy, wz = velocity.tolist()
         self.heave_max_m = max(self.heave_max_m, abs(surface))
-        self.wind_max_mps = max(self.wind_max_mps, float(np.linalg.norm(velocity)))
+        self.wind_max_mps = max(self.wind_max_mps, math.hypot(wx, wy, wz))
         wind = msgs.WindState(
-            velocity=vec3(velocity), mean_speed=mean, height_m=self.wind_height_m, gust=gust
+            velocity=msgs.Vector3(x=wx, y=wy, z=wz),
+            mean_speed=mean,
+            height_m=self.wind_height_m,
+            gust=gust,
         )
         if not math.isfinite(surface):
             raise ArithmeticError(f"heave is {surface} at t={t_s}")

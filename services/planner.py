@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from google.protobuf.message import Message
 
 from twin import msgs, scenario
+from twin.checkpoint import flatten, unflatten
 from twin.physics.reference import LowPass, ReferenceTable, station
 from twin.service import Service, main, vec3, xyz
 from twin.summary import Mean
@@ -35,26 +36,46 @@ class Planner(Service):
         super().__init__(sc)
         p = sc.planner
         self.table = ReferenceTable(p, sc.tether.lam_kg_m)
-        self.a0 = (0.0, 0.0, sc.tether.freeboard_m)
-        self.b0 = station(p, self.a0)
-        self.boat_filter = LowPass(p.station_filter_s, self.a0)
+        self.a = (0.0, 0.0, sc.tether.freeboard_m)
+        self.b = station(p, self.a)
+        self.boat_filter = LowPass(p.station_filter_s, self.a)
         self.previous_length: float | None = None
         self.heave_tol = Mean()
 
     def stats(self) -> dict[str, float]:
         return {"heave_tol_mean_m": self.heave_tol.mean}
 
+    def checkpoint(self) -> dict[str, float]:
+        return flatten(
+            {
+                "a": self.a,
+                "b": self.b,
+                "boat": self.boat_filter.value,
+                # None only before the first step, and checkpoints follow steps.
+                "previous_length_m": self.previous_length or 0.0,
+                "heave_tol": self.heave_tol.snapshot(),
+            }
+        )
+
+    def restore(self, values: Mapping[str, float]) -> None:
+        snap = unflatten(values)
+        self.a, self.b = tuple(snap["a"]), tuple(snap["b"])
+        self.boat_filter.value = tuple(snap["boat"])
+        self.previous_length = snap["previous_length_m"]
+        self.heave_tol.restore(snap["heave_tol"])
+
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
     ) -> dict[str, Message]:
         usv, uav = inputs.get("usv/state"), inputs.get("uav/state")
-        a = xyz(usv.winch_point) if usv else self.a0
-        b = xyz(uav.position) if uav else self.b0
+        # Before any input (the initial step): where the boat and UAV were last seen.
+        a = self.a = xyz(usv.winch_point) if usv else self.a
+        b = self.b = xyz(uav.position) if uav else self.b
         dx = ((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2) ** 0.5
         ref = self.table.lookup(dx, b[2] - a[2])
         rate = (
             0.0
-            if self.previous_length is None
+            if self.previous_length is None or tick == self.first_tick
             else (ref.length_ref_m - self.previous_length) / dt_s
         )
         self.previous_length = ref.length_ref_m
@@ -81,7 +102,8 @@ class Planner(Service):
         command = msgs.WinchCommand(
             mode=msgs.WINCH_MODE_TRACK, length_ref_m=ref.length_ref_m, rate_ff_mps=rate
         )
-        boat = self.boat_filter.step(dt_s, a) if tick > 0 else self.boat_filter.value
+        first = tick == self.first_tick
+        boat = self.boat_filter.value if first else self.boat_filter.step(dt_s, a)
         setpoint = msgs.UavSetpoint(position=vec3(station(p, boat)), velocity_ff=vec3((0, 0, 0)))
         return {"planner/reference": reference, "winch/command": command, "uav/setpoint": setpoint}
 

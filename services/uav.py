@@ -8,10 +8,11 @@ from collections.abc import Mapping
 from google.protobuf.message import Message
 
 from twin import msgs, scenario
+from twin.checkpoint import flatten, unflatten
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether
 from twin.physics.uav import Uav as UavModel
-from twin.service import Service, main, vec3, xyz
+from twin.service import Service, main, xyz
 
 
 class Uav(Service):
@@ -35,10 +36,18 @@ class Uav(Service):
     def stats(self) -> dict[str, float]:
         return {"energy_j": self.model.energy_j, "power_max_w": self.power_max_w}
 
+    def checkpoint(self) -> dict[str, float]:
+        return flatten({"model": self.model.snapshot(), "power_max_w": self.power_max_w})
+
+    def restore(self, values: Mapping[str, float]) -> None:
+        snap = unflatten(values)
+        self.model.restore(snap["model"])
+        self.power_max_w = snap["power_max_w"]
+
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
     ) -> dict[str, Message]:
-        if tick > 0:
+        if tick > self.first_tick:
             sp = inputs.get("uav/setpoint")
             wind = inputs.get("env/wind")
             tether = inputs.get("tether/state")
@@ -53,11 +62,12 @@ class Uav(Service):
             self.power_max_w = max(self.power_max_w, state.electrical_power_w)
         else:
             state = self.model.state()
+        (px, py, pz), (vx, vy, vz) = state.position.tolist(), state.velocity.tolist()
         return {
             "uav/state": msgs.UavState(
-                position=vec3(state.position),
-                velocity=vec3(state.velocity),
-                attitude_rpy=vec3((state.roll_rad, state.pitch_rad, state.yaw_rad)),
+                position=msgs.Vector3(x=px, y=py, z=pz),
+                velocity=msgs.Vector3(x=vx, y=vy, z=vz),
+                attitude_rpy=msgs.Vector3(x=state.roll_rad, y=state.pitch_rad, z=state.yaw_rad),
                 thrust_n=state.thrust_n,
                 electrical_power_w=state.electrical_power_w,
                 energy_j=state.energy_j,

@@ -8,11 +8,12 @@ from collections.abc import Mapping
 from google.protobuf.message import Message
 
 from twin import msgs, scenario
+from twin.checkpoint import flatten, unflatten
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether
 from twin.physics.winch import Winch as WinchModel
 from twin.physics.winch import WinchMode
-from twin.service import Service, main, vec3, xyz
+from twin.service import Service, main, xyz
 from twin.summary import Mean
 
 _MODES = {
@@ -50,8 +51,12 @@ class Winch(Service):
         length = sc.tether.initial_length_m or nominal_length(sc.planner, sc.tether.lam_kg_m)
         self.model = WinchModel(sc.winch, initial_length_m=length)
         self.tether = PlantTether(sc.tether)
-        self.a0 = (0.0, 0.0, sc.tether.freeboard_m)
-        self.b0 = station(sc.planner, self.a0)
+        rate = sc.tether.shape_rate_hz
+        self.shape_every = max(1, round(sc.run.rate_hz / rate)) if rate > 0 else 0
+        # Where the boat, the UAV and the sea were last seen (the nominal state at first).
+        self.a = (0.0, 0.0, sc.tether.freeboard_m)
+        self.b = station(sc.planner, self.a)
+        self.sea_z = 0.0
         self.tension_a_n = 0.0
         self.regime = ""
         self._in_failsafe = False
@@ -71,6 +76,36 @@ class Winch(Service):
             "energy_j": self.model.energy_j,
         }
 
+    def checkpoint(self) -> dict[str, float]:
+        return flatten(
+            {
+                "model": self.model.snapshot(),
+                "tether": self.tether.snapshot(),
+                "tension_a_n": self.tension_a_n,
+                "regime": list(_REGIMES).index(self.regime) if self.regime else -1,
+                "in_failsafe": self._in_failsafe,
+                "time_in": {k.replace("-", "_"): v for k, v in self.time_in.items()},
+                "tension_b": self.tension_b.snapshot(),
+                "length_error": self.length_error.snapshot(),
+                "a": self.a,
+                "b": self.b,
+                "sea_z": self.sea_z,
+            }
+        )
+
+    def restore(self, values: Mapping[str, float]) -> None:
+        snap = unflatten(values)
+        self.model.restore(snap["model"])
+        self.tether.restore(snap["tether"])
+        self.tension_a_n = snap["tension_a_n"]
+        regime = int(snap["regime"])
+        self.regime = list(_REGIMES)[regime] if regime >= 0 else ""
+        self._in_failsafe = bool(snap["in_failsafe"])
+        self.time_in = {k: snap["time_in"][k.replace("-", "_")] for k in self.time_in}
+        self.tension_b.restore(snap["tension_b"])
+        self.length_error.restore(snap["length_error"])
+        self.a, self.b, self.sea_z = tuple(snap["a"]), tuple(snap["b"]), snap["sea_z"]
+
     def _failsafe(self, tick: int, t_s: float, cmd, uav) -> int:
         """The mode to run: the command's, or a fail-safe (each change is an event).
 
@@ -78,7 +113,7 @@ class Winch(Service):
         inputs): hold the present length rather than act on a stale reference. The UAV
         reports it has landed: reel in, whatever the planner says.
         """
-        if tick == 0:
+        if tick == self.first_tick:
             return msgs.WINCH_MODE_HOLD  # nothing to follow yet at the initial state
         if uav is not None and uav.landed:
             mode, why = msgs.WINCH_MODE_REEL_IN, "the UAV reports it has landed: reeling in"
@@ -102,12 +137,12 @@ class Winch(Service):
         usv = inputs.get("usv/state")
         uav = inputs.get("uav/state")
         cmd = inputs.get("winch/command")
-        a = xyz(usv.winch_point) if usv else self.a0
-        b = xyz(uav.position) if uav else self.b0
-        sea_z = usv.sea_surface_z_m if usv else 0.0
+        a = self.a = xyz(usv.winch_point) if usv else self.a
+        b = self.b = xyz(uav.position) if uav else self.b
+        sea_z = self.sea_z = usv.sea_surface_z_m if usv else self.sea_z
         m = self.model
         mode_msg = self._failsafe(tick, t_s, cmd, uav)
-        if tick > 0:
+        if tick > self.first_tick:
             if mode_msg == msgs.WINCH_MODE_TRACK:
                 st = m.step(dt_s, cmd.length_ref_m, cmd.rate_ff_mps, self.tension_a_n)
             else:
@@ -115,9 +150,12 @@ class Winch(Service):
             ref, saturated, power = st.length_ref_m, st.saturated, st.electrical_power_w
         else:
             ref, saturated, power = m.length_m, False, 0.0
-        sample = self.tether.solve(a, b, m.length_m, sea_z)
+        with_shape = bool(self.shape_every) and (
+            tick % self.shape_every == 0 or tick == self.first_tick
+        )
+        sample = self.tether.solve(a, b, m.length_m, sea_z, with_shape)
         self.tension_a_n = sample.tension_a_n
-        if tick > 0:
+        if tick > self.first_tick:
             self.time_in[sample.regime] += dt_s
             self.tension_b.add(sample.tension_b_n)
             if cmd is not None:
@@ -141,6 +179,7 @@ class Winch(Service):
             mode=mode_msg,
             saturated=saturated,
         )
+        (fx, fy, fz), (lx, ly, lz) = sample.force_on_uav, sample.lowest_point
         tether = msgs.TetherState(
             dx_m=sample.dx_m,
             dy_m=sample.dy_m,
@@ -152,9 +191,11 @@ class Winch(Service):
             beta_rad=sample.beta_rad,
             clearance_m=sample.clearance_m,
             regime=_REGIMES[sample.regime],
-            force_on_uav=vec3(sample.force_on_uav),
-            shape=[vec3(p) for p in sample.shape],
-            lowest_point=vec3(sample.lowest_point),
+            force_on_uav=msgs.Vector3(x=fx, y=fy, z=fz),
+            # Dicts: protobuf fills the repeated field in place instead of copying 24
+            # messages built first (half the cost).
+            shape=[{"x": x, "y": y, "z": z} for x, y, z in sample.shape],
+            lowest_point=msgs.Vector3(x=lx, y=ly, z=lz),
             stretch_m=sample.stretch_m,
         )
         return {"winch/state": winch, "tether/state": tether}

@@ -1,4 +1,5 @@
-"""Faults: a service killed mid-run is reported, the others carry on, the winch goes safe."""
+"""Faults: services killed or stopped mid-run are reported, restarted or not per policy, the
+others carry on, the winch goes safe, and the recording stays whole."""
 
 from __future__ import annotations
 
@@ -10,8 +11,11 @@ import sys
 import time
 
 import pytest
+from _faults import TwinUnderTest
 from _net import pids_matching
+from mcap.reader import make_reader
 
+from twin import msgs
 from twin.bus import Bus, BusConfig
 
 pytestmark = pytest.mark.timeout(180)
@@ -21,7 +25,7 @@ def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_pat
     _, endpoint = router
     out = tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--connect"]
-    cmd += [endpoint, "--duration", "40", "--no-progress", "--no-record"]
+    cmd += [endpoint, "--duration", "40", "--no-progress", "--no-record", "--on-loss", "continue"]
     cmd += ["--summary-json", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus:
@@ -73,3 +77,96 @@ def test_a_flood_of_bad_messages_is_counted_and_survived(router, twin_id, tmp_pa
     assert summary["events"]["rejected-input"] <= 2 * (flood.bit_length() + 1)
     # The physics did not notice.
     assert summary["time_taut_s"] == 0.0 and summary["length_error_max_m"] < 0.5
+
+
+def _recorded(path, topic: str, cls):
+    """(source, message) of every recorded message on ``topic``, in log order."""
+    with open(path, "rb") as f:
+        return [
+            (m.header.source, m)
+            for m in (
+                cls.FromString(rec.data)
+                for _, _, rec in make_reader(f).iter_messages(topics=[topic])
+            )
+        ]
+
+
+def test_each_service_killed_is_restarted_from_its_checkpoint(router, twin_id, tmp_path):
+    """SIGKILL every service in turn: each is reported, restarted where it was, nothing lost."""
+    _, endpoint = router
+    rec = tmp_path / "run.mcap"
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "50", "--record", str(rec))
+    victims = ("winch", "uav", "planner", "disturbance")
+    for i, name in enumerate(victims):
+        twin.wait_sim(8.0 + 9.0 * i)
+        pid, at = twin.signal(name, signal.SIGKILL)
+        twin.wait_lost_and_back(name, at)
+        assert twin.pid(name) != pid
+    code, out, summary = twin.finish()
+    assert code == 0, out
+    assert summary["completed"] and summary["ticks"] == 2500
+    faults = summary["faults"]
+    assert [f["service"] for f in faults] == list(victims)
+    every = 25  # checkpoint_s 0.5 s at 50 Hz
+    for f in faults:
+        assert f["action"] == "restarted" and f["restarts"] == 1
+        # It resumed just after the granted ticks, from a checkpoint at most one period older
+        # than what the others had done (plus the lockstep window it may have lagged).
+        assert f["checkpoint_tick"] >= 0 and f["checkpoint_tick"] % every == 0
+        assert 0 < f["resumed_tick"] - f["checkpoint_tick"] <= every + 16 + 1
+    assert summary["events"]["service-lost"] == 4 == summary["events"]["service-restarted"]
+    # The recording is whole, shows each fault, and the restarted processes under new names.
+    check = summary["recording"]
+    assert check["complete"] and check["gaps"] == 0 and check["missing"] == 0
+    kinds = [(m.kind, m.service) for _, m in _recorded(rec, "events", msgs.Event)]
+    for name in victims:
+        assert ("service-lost", name) in kinds and ("service-restarted", name) in kinds
+    uav = _recorded(rec, "uav/state", msgs.UavState)
+    assert {s for s, _ in uav} == {"uav", "uav#1"}
+    # Restored, not restarted from scratch: the UAV carries on from where it was.
+    last_old = next(m for s, m in reversed(uav) if s == "uav")
+    first_new = next(m for s, m in uav if s == "uav#1")
+    jump = [getattr(first_new.position, c) - getattr(last_old.position, c) for c in "xyz"]
+    assert max(abs(j) for j in jump) < 0.5, jump
+    winch = _recorded(rec, "winch/state", msgs.WinchState)
+    old_len = next(m.length_m for s, m in reversed(winch) if s == "winch")
+    new_len = next(m.length_m for s, m in winch if s == "winch#1")
+    assert abs(new_len - old_len) < 0.5
+    # Physics went on: no taut or fouled tether from the faults.
+    assert summary["time_fouled_s"] == 0.0 and summary["time_taut_s"] == 0.0
+    assert not pids_matching("services.", twin_id)
+
+
+def test_a_stopped_service_is_reported_within_a_second_and_replaced(router, twin_id, tmp_path):
+    """SIGSTOP (a hang of the whole process): lost after the 1 s link lease, killed, replaced."""
+    _, endpoint = router
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "30", "--no-record")
+    twin.wait_sim(5.0)
+    pid, at = twin.stop_for("uav", 3.0)
+    reported_after = twin.wait_lost_and_back("uav", at)
+    code, out, summary = twin.finish()
+    assert code == 0, out
+    # The lease is 1 s: the router drops the silent link within it, and the supervisor
+    # reports at once (the bound leaves room for a loaded machine).
+    assert reported_after < 2.0, reported_after
+    assert not os.path.exists(f"/proc/{pid}")  # killed, not let back in stale
+    assert summary["completed"]
+    assert [(f["service"], f["action"]) for f in summary["faults"]] == [("uav", "restarted")]
+
+
+def test_the_stop_policy_ends_the_run(router, twin_id, tmp_path):
+    _, endpoint = router
+    twin = TwinUnderTest(
+        endpoint, twin_id, tmp_path, "--duration", "60", "--no-record", "--on-loss", "stop"
+    )
+    twin.wait_sim(5.0)
+    twin.signal("winch", signal.SIGKILL)
+    code, out, summary = twin.finish()
+    assert code == 1, out
+    assert not summary["completed"] and summary["stopped_by"] == "winch lost"
+    assert summary["ticks"] < 3000
+    assert [(f["service"], f["action"]) for f in summary["faults"]] == [
+        ("winch", "stopped the run")
+    ]
+    assert "run stopped early: winch lost" in out
+    assert not pids_matching("services.", twin_id)

@@ -56,6 +56,8 @@ EXAMPLES = {
     "planner/reference": msgs.PlannerReference,
     "health/planner": msgs.Health,
     "health/*": msgs.Health,
+    "state/winch": msgs.Checkpoint,
+    "state/*": msgs.Checkpoint,
     "events": msgs.Event,
 }
 

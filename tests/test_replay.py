@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _recording import launch_recorded, run_twin
+from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
-from twin import record, replay
+from twin import msgs, record, replay
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -81,9 +82,17 @@ def test_replay_of_a_real_rotated_run(tmp_path: Path) -> None:
     out = tmp_path / "real.rrd"
     replay.convert(src, save=out)
     rows, _ = _rows(out)
+    # The flown tether is drawn where tether/state carries its shape (10 Hz, not every tick).
+    shaped = 0
+    for f in record.recording_files(src):
+        with f.open("rb") as fh:
+            for _, _, m in make_reader(fh).iter_messages(topics=["tether/state"]):
+                shaped += len(msgs.TetherState.FromString(m.data).shape) > 0
+    assert shaped == summary["ticks"] // 5 + 1
     for entity, key in ENTITIES_PER_TICK.items():
+        expected = shaped if entity == "/world/tether/flown" else summary["ticks"] + 1
         if key != "events":
-            assert rows.get(entity) == summary["ticks"] + 1, entity
+            assert rows.get(entity) == expected, entity
 
 
 def test_reference_tether_ends_at_the_measured_uav(tmp_path: Path) -> None:

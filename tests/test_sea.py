@@ -147,6 +147,17 @@ def test_boat_follows_surface_by_default() -> None:
     np.testing.assert_array_equal(BoatHeave(wf).heave(t), wf.elevation(t))
 
 
+def test_one_point_is_the_array_evaluation() -> None:
+    # The per-tick path (plain floats) and the vectorised one give the same bits.
+    wf = WaveField(SeaParams(heading_rad=0.4), seed=2)
+    boat = BoatHeave(WaveField(SeaParams(heave_natural_period_s=2.0), seed=2))
+    for t, x, y in ((0.0, 0.0, 0.0), (123.4, 3.0, -1.5), (599.98, -5.2, 4.0)):
+        for f in (wf.elevation, wf.elevation_rate, wf.elevation_accel, boat.heave, boat.heave_rate):
+            one = f(t, x, y)
+            assert np.ndim(one) == 0
+            assert one == f(np.array([t]), np.array([x]), np.array([y]))[0]
+
+
 # ---------------------------------------------------------------- drift
 
 
@@ -174,6 +185,27 @@ def test_drift_is_bounded_and_deterministic() -> None:
         assert np.all(np.abs(pa) <= 2.0)
         np.testing.assert_array_equal(pa, pb)
         np.testing.assert_array_equal(va, vb)
+
+
+def test_drift_without_noise_is_the_damped_oscillator() -> None:
+    # amplitude 0: no forcing, so the exact discretisation must follow the closed form of a
+    # critically damped oscillator, x = (x0 + (v0 + w0 x0) t) exp(-w0 t), from any state.
+    d = BoatDrift(DriftParams(amplitude_m=0.0, time_constant_s=20.0, max_offset_m=100.0))
+    x0, v0, w0 = np.array([3.0, -1.0]), np.array([0.2, 0.4]), 1.0 / 20.0
+    d.position, d.velocity = x0.copy(), v0.copy()
+    for k in range(1, 101):
+        pos, vel = d.step(0.7)
+        t, b = 0.7 * k, v0 + w0 * x0
+        np.testing.assert_allclose(pos, (x0 + b * t) * math.exp(-w0 * t), rtol=1e-12)
+        np.testing.assert_allclose(vel, (v0 - w0 * b * t) * math.exp(-w0 * t), rtol=1e-11)
+
+
+def test_drift_bound_clips_and_stops_the_outward_motion() -> None:
+    d = BoatDrift(DriftParams(amplitude_m=0.0, max_offset_m=1.0))
+    d.position, d.velocity = np.array([0.99, -0.99]), np.array([0.5, 0.5])
+    pos, vel = d.step(1.0)
+    assert pos[0] == 1.0 and vel[0] == 0.0  # pushed past the bound: held at it
+    assert pos[1] > -0.99 and vel[1] > 0.0  # moving inward: untouched
 
 
 # ---------------------------------------------------------------- wind
@@ -285,6 +317,24 @@ def test_wind_direction() -> None:
     np.testing.assert_allclose(v, [0.0, 9.35, 0.0], atol=1e-12)
     assert u == pytest.approx(9.35)
     assert not gust
+
+
+def test_wind_follows_the_dryden_recursion_as_height_and_dt_change() -> None:
+    # The first-order Dryden step written out from the spec's scales; with a Generator as
+    # seed (shared by turbulence and gusts, and gusts off) its draws can be replayed.
+    p = WindParams(beaufort=5, turbulence_intensity=0.15, gust_rate_per_s=0.0, shear_exponent=0.1)
+    wm, rng = WindModel(p, seed=np.random.default_rng(21)), np.random.default_rng(21)
+    n = rng.standard_normal(3)
+    for k in range(60):
+        dt, height = (0.02, 0.5)[k // 3 % 2], (50.0, 10.0, 120.0)[k // 2 % 3]
+        vel, u_mean, gust = wm.step(dt, height)
+        u = 9.35 * (height / 10.0) ** 0.1
+        lengths, ratios = dryden_length_scales_m(height), dryden_sigma_ratios(height)
+        phi = np.exp(-dt * u / np.array(lengths))
+        n = phi * n + np.sqrt(1.0 - phi**2) * rng.standard_normal(3)
+        turb = np.array(ratios) * 0.15 * u * n
+        assert u_mean == pytest.approx(u, rel=1e-14) and not gust
+        np.testing.assert_allclose(vel, [u + turb[0], turb[1], turb[2]], rtol=1e-12, atol=1e-14)
 
 
 # ---------------------------------------------------------------- validation

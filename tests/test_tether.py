@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from twin.physics import catenary
@@ -58,3 +59,16 @@ def test_bad_params() -> None:
         TetherParams(ea_n=0.0).validate()
     with pytest.raises(ValueError, match="shape_points"):
         TetherParams(shape_points=1).validate()
+
+
+def test_per_tick_shape_and_stretch_match_the_vectorised_library() -> None:
+    # The plant's plain-float path and catenary's numpy path share one set of equations.
+    a = (0.0, 0.0, 0.8)
+    for dx, dy, length in ((23.0, 50.0, 58.0), (23.0, 50.0, 54.9), (40.0, 10.0, 60.0)):
+        s = PlantTether(TetherParams(shape_points=24)).solve(a, (dx, 0.0, 0.8 + dy), length, 0.0)
+        points, lowest = catenary.shape(dx, dy, length, n=24, ea=2e5)
+        np.testing.assert_allclose([(x, z - 0.8) for x, _, z in s.shape], points, atol=1e-10)
+        assert s.lowest_point[0] == pytest.approx(float(lowest[0]), abs=1e-10)
+        assert s.lowest_point[2] - 0.8 == pytest.approx(float(lowest[1]), abs=1e-10)
+        want = catenary.solve_elastic(dx, dy, length, 2e5)
+        assert s.stretch_m == pytest.approx(float(want.stretch), rel=1e-9)

@@ -69,3 +69,37 @@ def test_sequence_checks() -> None:
     with pytest.raises(InvalidMessage) as rewind:
         t.check(msgs.Header(seq=6, sim_time_s=1.0))
     assert rewind.value.kind == "time-rewind"
+
+
+def _all_floats(msg):
+    """Every float of a message by protobuf reflection: an independent walk for the oracle."""
+    for fd, value in msg.ListFields():
+        if fd.message_type is not None and fd.message_type.GetOptions().map_entry:
+            yield from (v for v in value.values() if isinstance(v, float))
+        elif fd.message_type is not None:
+            for item in value if fd.is_repeated else (value,):
+                yield from _all_floats(item)
+        elif isinstance(value, float):
+            yield value
+
+
+_EXTREME = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([1e308, -1e308, math.inf, -math.inf, math.nan]),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(shape=st.lists(st.tuples(_EXTREME, _EXTREME, _EXTREME), max_size=6), a_m=_EXTREME)
+def test_non_finite_check_matches_a_full_walk(shape, a_m) -> None:
+    # Fields without a range: only non-finite values reject, even when the sum overflows.
+    msg = _stamped(msgs.TetherState(a_m=a_m))
+    for x, y, z in shape:
+        msg.shape.add(x=x, y=y, z=z)
+    finite = all(math.isfinite(v) for v in _all_floats(msg))
+    if finite:
+        decode(msgs.TetherState, msg.SerializeToString())
+    else:
+        with pytest.raises(InvalidMessage) as err:
+            decode(msgs.TetherState, msg.SerializeToString())
+        assert err.value.kind == "non-finite"

@@ -199,3 +199,22 @@ def test_bad_step_inputs_are_rejected() -> None:
         w.step(0.01, 50.0, 0.0, 10.0, "spin")
     with pytest.raises(ValueError, match="initial_length_m"):
         Winch(initial_length_m=0.1)
+
+
+def test_one_step_is_its_substeps_taken_one_at_a_time() -> None:
+    # 0.02 s is ten substeps of DT; stepping DT at a time must give the same state bit for
+    # bit (the state goes back to the attributes exactly), through the limits and end stop.
+    one, many = Winch(initial_length_m=3.0), Winch(initial_length_m=3.0)
+    for k in range(400):
+        ref, ff, tension = (0.2 if k < 200 else 30.0), 0.3 * math.sin(0.1 * k), 20.0 + k % 7
+        a = one.step(10 * DT, ref, ff, tension)
+        for _ in range(10):
+            b = many.step(DT, ref, ff, tension)
+        assert (a.length_m, a.rate_mps, a.accel_mps2, a.motor_torque_nm) == (
+            b.length_m,
+            b.rate_mps,
+            b.accel_mps2,
+            b.motor_torque_nm,
+        )
+        assert one._integral_mps2 == many._integral_mps2
+    assert one.energy_j == pytest.approx(many.energy_j, rel=1e-12)

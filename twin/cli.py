@@ -110,6 +110,13 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         "outage to ride out, e.g. 10000, and the same on every remote service; "
         "docs/deployment.md)",
     )
+    p.add_argument(
+        "--on-loss",
+        choices=scenario.LOSS_POLICIES,
+        help="when a service dies or hangs: restart it from its checkpoint (with back-off), "
+        "continue without it, or stop the run (default: the scenario's supervision.on_loss, "
+        "restart)",
+    )
     p.add_argument("--summary-json", metavar="PATH", help="also write the summary as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     rec = p.add_mutually_exclusive_group()
@@ -143,6 +150,7 @@ def _launch(args: argparse.Namespace) -> int:
                 rate_hz=args.rate,
                 seed=args.seed,
             )
+            .with_changes("supervision", on_loss=args.on_loss)
         )
     except scenario.ScenarioError as exc:
         console.print(f"[red]twin launch: {exc}")

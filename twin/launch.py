@@ -14,6 +14,7 @@ import os
 import queue
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +26,8 @@ from rich.table import Table
 from twin import msgs, scenario
 from twin import record as recording
 from twin.bus import Bus, BusConfig, StopFlag, free_port, start_router
-from twin.summary import RunRecord, report
+from twin.service import Resume
+from twin.summary import Fault, RunRecord, report
 from twin.validate import InvalidMessage, decode
 
 GRACE_S = 5.0
@@ -100,6 +102,11 @@ class Supervisor:
         self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._lost: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._clock_seq = 0
+        self.checkpoints: dict[str, msgs.Checkpoint] = {}
+        self._restarts: dict[str, int] = {}
+        self._to_restart: list[Fault] = []
+        self._stop_reason: str | None = None
+        self._resume_dir = ""
         self.recording_path = (
             recording.resolve_output(opts.record, sc.name, opts.twin_id) if opts.record else None
         )
@@ -150,7 +157,7 @@ class Supervisor:
         # Only low-rate keys: the summary comes from the services' health reports, so the
         # supervisor stays off the per-tick data path.
         bus.subscribe("ack/*", lambda _s, payload: self._acks.put(payload))
-        for pattern in ("events", "health/*"):
+        for pattern in ("events", "health/*", "state/*"):
             bus.subscribe(pattern, lambda s, payload: self._observed.put((s, payload)))
         bus.watch_liveliness(
             "alive/*", lambda s, alive: None if alive else self._lost.put(s.split("/")[-1])
@@ -169,6 +176,8 @@ class Supervisor:
                 continue  # the services count what they reject; the summary skips it
             if isinstance(msg, msgs.Health):
                 self.record.health[msg.service] = msg
+            elif isinstance(msg, msgs.Checkpoint):
+                self.checkpoints[msg.service] = msg
             elif isinstance(msg, msgs.Event):
                 n = self.record.add_event(msg.kind)
                 if msg.severity >= msgs.SEVERITY_WARNING and n & (n - 1) == 0:
@@ -179,25 +188,113 @@ class Supervisor:
         self._handle_lost()
 
     def _handle_lost(self) -> None:
-        """A service whose token vanished leaves the clock set at once, and says so."""
+        """A service whose token vanished leaves the clock set at once, and says so.
+
+        Its process is killed (a stopped one must not come back stale), then the scenario's
+        ``supervision.on_loss`` decides: queue a restart, go on without it, or end the run.
+        """
         while True:
             try:
                 name = self._lost.get_nowait()
             except queue.Empty:
                 return
-            if self._stopping or self.bus is None or name not in scenario.SERVICES:
+            if self._stopping or self.bus is None or name not in self._clocked:
                 continue
             self._clocked.discard(name)
-            text = f"{name} went away (liveliness lost); the run goes on without it"
-            self.console.print(f"[red]{text}")
-            ev = msgs.Event(
-                severity=msgs.SEVERITY_ERROR, kind="service-lost", service=name, text=text
+            proc = self.children.get(name)
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            sup = self.sc.supervision
+            fault = Fault(
+                service=name,
+                tick=self._granted,
+                sim_time_s=self._granted * self.sc.run.dt_s,
+                wall_s=time.monotonic() - self._started,
+                action="continued",
+                restarts=self._restarts.get(name, 0),
             )
-            h = ev.header
-            h.seq, h.source = self._event_seq, "supervisor"
-            h.tick, h.sim_time_s = self._granted, self._granted * self.sc.run.dt_s
-            self._event_seq += 1
-            self.bus.put("events", ev)  # counted when it comes back, like everyone's events
+            if proc is None:
+                fault.action = "continued (external: not restarted)"
+            elif sup.on_loss == "stop":
+                fault.action = "stopped the run"
+                self._stop_reason = f"{name} lost"
+            elif sup.on_loss == "restart" and fault.restarts < sup.max_restarts:
+                fault.action = "restarting"
+                self._to_restart.append(fault)
+            elif sup.on_loss == "restart":
+                fault.action = f"continued ({sup.max_restarts} restarts used up)"
+            self.record.faults.append(fault)
+            text = f"{name} went away (liveliness lost); {fault.action}"
+            self.console.print(f"[red]{text}")
+            self._put_event("service-lost", name, text, msgs.SEVERITY_ERROR)
+
+    def _put_event(self, kind: str, service: str, text: str, severity: int) -> None:
+        """Publish a supervisor event (counted when it comes back, like everyone's)."""
+        ev = msgs.Event(severity=severity, kind=kind, service=service, text=text)
+        h = ev.header
+        h.seq, h.source = self._event_seq, "supervisor"
+        h.tick, h.sim_time_s = self._granted, self._granted * self.sc.run.dt_s
+        self._event_seq += 1
+        self.bus.put("events", ev)
+
+    def _restart_lost(self, acked: dict[str, int], stop: StopFlag) -> None:
+        """Restart the services queued by :meth:`_handle_lost`, resuming after ``_granted``.
+
+        Lockstep holds the clock until the others have done every granted tick (without
+        the lost one, after their loss grace); the new process makes its initial step at
+        the next tick from the lost one's newest checkpoint and is granted from there on.
+        """
+        if self.lockstep:
+            self._collect_acks(acked, self._granted, stop)
+        self._observe()  # the last health of the lost process, before it is retired
+        pending, self._to_restart = self._to_restart, []
+        for fault in pending:
+            name = fault.service
+            n = self._restarts[name] = self._restarts.get(name, 0) + 1
+            fault.restarts = n
+            if stop.wait(self.sc.supervision.restart_backoff_s * 2 ** (n - 1)):
+                return
+            cp = self.checkpoints.get(name)
+            resume = Resume(
+                tick=self._granted + 1,
+                incarnation=n,
+                checkpoint_tick=cp.header.tick if cp is not None else -1,
+                values=dict(cp.values) if cp is not None else {},
+            )
+            path = Path(self._resume_dir) / f"{name}-{n}.json"
+            resume.save(path)
+            self.record.retire(name)
+            cmd = [*self._command(name), "--resume", str(path)]
+            self.children[name] = subprocess.Popen(
+                cmd, env=dict(os.environ, PYTHONUNBUFFERED="1"), stdin=subprocess.DEVNULL
+            )
+            fault.resumed_tick, fault.checkpoint_tick = resume.tick, resume.checkpoint_tick
+            if not self._wait_up(name, stop):
+                fault.action = "restart failed"
+                self.children[name].kill()
+                self.console.print(f"[red]{name} did not come back: the run goes on without it")
+                continue
+            self._clocked.add(name)
+            acked[name] = self._granted
+            fault.action = "restarted"
+            fault.recovered_after_s = time.monotonic() - self._started - fault.wall_s
+            text = (
+                f"{name} restarted (#{n}) at tick {resume.tick} from its checkpoint of tick "
+                f"{resume.checkpoint_tick}, {fault.recovered_after_s:.2f} s after the loss"
+            )
+            self.console.print(f"[green]{text}")
+            self._put_event("service-restarted", name, text, msgs.SEVERITY_WARNING)
+
+    def _wait_up(self, name: str, stop: StopFlag) -> bool:
+        """Wait for a (re)started child's token; False if it exits or takes too long."""
+        deadline = time.monotonic() + self.opts.start_timeout_s
+        while not stop and time.monotonic() < deadline:
+            if self.bus.wait_alive([f"alive/{name}"], timeout_s=0.5):
+                return True
+            if self.children[name].poll() is not None:
+                return False
+        return False
 
     def _put_clock(self, bus: Bus, tick: int, stop: bool) -> None:
         run = self.sc.run
@@ -270,13 +367,16 @@ class Supervisor:
             task = progress.add_task(self.sc.name, total=n, sim=0.0, rtf=0.0)
             while granted < n:
                 tick = min(granted + step, n)
-                last = tick == n or bool(stop)
                 if lockstep:
                     self._collect_acks(acked, tick - run.window, stop)
                 else:
                     wall = started + tick * run.dt_s / run.speed
                     while not stop and time.monotonic() < wall:
                         time.sleep(min(0.002, max(wall - time.monotonic(), 0.0)))
+                    self._handle_lost()
+                if self._to_restart:
+                    self._restart_lost(acked, stop)
+                last = tick == n or bool(stop) or self._stop_reason is not None
                 self._put_clock(bus, tick, last)
                 granted = self._granted = tick
                 self._stopping |= last
@@ -371,7 +471,8 @@ class Supervisor:
             self.endpoint = listen[0]
         completed = False
         self.bus = bus
-        with bus:
+        with bus, tempfile.TemporaryDirectory(prefix="tethertwin-resume-") as resume_dir:
+            self._resume_dir = resume_dir
             self._subscribe(bus)
             try:
                 self.start_children()
@@ -404,6 +505,7 @@ class Supervisor:
             real_time_factor=self.record.ticks * self.sc.run.dt_s / self.clock_wall_s
             if self.clock_wall_s
             else None,
+            stopped_by=self._stop_reason,
         )
         if self.recording_path is not None:
             summary["recording"] = recording.check(self.recording_path, summary["services"])
@@ -466,6 +568,23 @@ def print_summary(summary: dict[str, object], console: Console) -> None:
             f"{h['loop_time_mean_ms']:.2f} / {h['loop_time_max_ms']:.1f}",
         )
     console.print(m)
+    if summary.get("faults"):
+        f = Table(title="faults and recoveries")
+        for col in ("service", "lost at", "action", "resumed at tick", "from checkpoint", "after"):
+            f.add_column(col, justify="right")
+        for fault in summary["faults"]:
+            after = fault["recovered_after_s"]
+            f.add_row(
+                fault["service"],
+                f"{fault['sim_time_s']:.2f} s (tick {fault['tick']})",
+                fault["action"],
+                str(fault["resumed_tick"] if fault["resumed_tick"] is not None else "-"),
+                str(fault["checkpoint_tick"] if fault["checkpoint_tick"] is not None else "-"),
+                f"{after:.2f} s" if after is not None else "-",
+            )
+        console.print(f)
+    if summary.get("stopped_by"):
+        console.print(f"[red]run stopped early: {summary['stopped_by']}")
     if summary.get("recording"):
         console.print(recording.describe_check(summary["recording"]))
 

@@ -1122,7 +1122,8 @@ def check(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
             messages += n
             gaps += g
             if topic != "clock" and not topic.startswith(("ack/", "health/")):
-                per_source[source] = per_source.get(source, 0) + n
+                service = source.split("#")[0]  # a restarted process: <name>#<n>
+                per_source[service] = per_source.get(service, 0) + n
 
     figures = _recorder_figures(files) if files else None
     complete = figures is not None

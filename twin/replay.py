@@ -484,12 +484,14 @@ def send(
             rr.LineStrips3D.from_fields(colors=[[255, 140, 0]], radii=[0.05]),
             static=True,
         )
-        if len(set(counts.tolist())) == 1 and counts[0] > 0:
-            strips = tether["shape"].reshape(len(t), int(counts[0]), 3)
-        else:
-            splits = np.cumsum(counts)[:-1]
-            strips = np.split(tether["shape"], splits)
-        columns("world/tether/flown", t, k, rr.LineStrips3D.columns(strips=strips))
+        has = counts > 0  # the shape comes with some ticks only (tether.shape_rate_hz)
+        if has.any():
+            n_pts = counts[has]
+            if len(set(n_pts.tolist())) == 1:
+                strips = tether["shape"].reshape(int(has.sum()), int(n_pts[0]), 3)
+            else:
+                strips = np.split(tether["shape"], np.cumsum(n_pts)[:-1])
+            columns("world/tether/flown", t[has], k[has], rr.LineStrips3D.columns(strips=strips))
         rec.log(
             "world/tether/lowest_point",
             rr.Points3D.from_fields(radii=[0.2], colors=[[255, 140, 0]]),
@@ -508,7 +510,7 @@ def send(
         series("plots/length/taut", t, k, ref["length_taut_m"])
         series("plots/heave/tolerance_up", t, k, ref["heave_tol_up_m"])
         series("plots/heave/tolerance_down", t, k, -ref["heave_tol_down_m"])
-        n = int(tether["shape_n"][0]) if tether and tether["shape_n"][0] > 1 else 24
+        n = int(tether["shape_n"].max()) if tether and tether["shape_n"].max() > 1 else 24
         rt, rk, shapes = reference_shapes(cols, n=n, before=before, after=after)
         rec.log(
             "world/tether/reference",

@@ -102,6 +102,36 @@ class ServicesParams:
                 raise ValueError(f"external: unknown service {name!r} (known: {list(SERVICES)})")
 
 
+LOSS_POLICIES = ("restart", "continue", "stop")
+
+
+@dataclass(frozen=True)
+class SupervisionParams:
+    """What ``twin launch`` does when a service dies or hangs (its liveliness token goes).
+
+    on_loss: "restart" (a fresh process resumes from the service's newest checkpoint, after
+    restart_backoff_s of wall time, doubled with each restart of the same service, at most
+    max_restarts times; then as "continue"), "continue" (the run goes on without it, its
+    last values standing) or "stop" (the run ends there). A lost process is killed in any
+    case, so a stopped one cannot come back stale. checkpoint_s: sim time between the
+    checkpoints each service publishes on ``state/<name>``; a restart loses at most this much
+    of the service's history. Services provided from outside are never restarted.
+    """
+
+    on_loss: str = "restart"
+    max_restarts: int = 3
+    restart_backoff_s: float = 0.5
+    checkpoint_s: float = 0.5
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad field."""
+        if self.on_loss not in LOSS_POLICIES:
+            raise ValueError(f"on_loss={self.on_loss!r} must be one of {list(LOSS_POLICIES)}")
+        _range("max_restarts", self.max_restarts, 0, 1000)
+        _range("restart_backoff_s", self.restart_backoff_s, 0.0, 600.0)
+        _range("checkpoint_s", self.checkpoint_s, 0.001, 3600.0)
+
+
 def _range(name: str, value: float, lo: float, hi: float) -> None:
     if not (lo <= value <= hi):  # also catches NaN
         raise ValueError(f"{name}={value!r} must be in [{lo}, {hi}]")
@@ -117,6 +147,7 @@ SECTIONS: dict[str, type] = {
     "uav": UavParams,
     "planner": PlannerParams,
     "services": ServicesParams,
+    "supervision": SupervisionParams,
 }
 """TOML table name -> parameter dataclass."""
 
@@ -137,12 +168,19 @@ class Scenario:
     uav: UavParams = field(default_factory=UavParams)
     planner: PlannerParams = field(default_factory=PlannerParams)
     services: ServicesParams = field(default_factory=ServicesParams)
+    supervision: SupervisionParams = field(default_factory=SupervisionParams)
+
+    def with_changes(self, section: str, **changes: Any) -> Scenario:
+        """A copy with keys of one scalar table overridden (None: kept), validated."""
+        changes = {k: v for k, v in changes.items() if v is not None}
+        table = {**dataclasses.asdict(getattr(self, section)), **changes}
+        return dataclasses.replace(
+            self, **{section: _build(SECTIONS[section], table, self.path, section)}
+        )
 
     def with_run(self, **changes: Any) -> Scenario:
         """A copy with run parameters overridden (from the command line), validated."""
-        changes = {k: v for k, v in changes.items() if v is not None}
-        run = _build(RunParams, {**dataclasses.asdict(self.run), **changes}, self.path, "run")
-        return dataclasses.replace(self, run=run)
+        return self.with_changes("run", **changes)
 
     def with_external(self, names: list[str]) -> Scenario:
         """A copy with more services marked external."""

@@ -19,6 +19,8 @@ A service is a :class:`Service` subclass naming its input and output keys and im
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import logging
 import os
 import queue
@@ -26,6 +28,7 @@ import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import ClassVar
 
 from google.protobuf.message import Message
@@ -54,6 +57,9 @@ class Service:
 
     def __init__(self, sc: scenario.Scenario) -> None:
         self.scenario = sc
+        #: The tick this process starts at: 0, or where a restart resumes. Its step is the
+        #: initial one: publish the (restored) state, advance nothing, use no inputs.
+        self.first_tick = 0
         self._events: list[msgs.Event] = []
 
     def step(
@@ -69,6 +75,13 @@ class Service:
     def stats(self) -> dict[str, float]:
         """The service's running figures, reported in ``health/<name>`` (README lists them)."""
         return {}
+
+    def checkpoint(self) -> dict[str, float]:
+        """Everything a restarted process needs to carry on: model state, running figures."""
+        return {}
+
+    def restore(self, values: Mapping[str, float]) -> None:
+        """Take up a :meth:`checkpoint` of an earlier process of this service."""
 
     def event(self, kind: str, text: str, severity: int = msgs.SEVERITY_WARNING) -> None:
         """Queue an event for the bus and the recording (published after this step)."""
@@ -94,16 +107,64 @@ class Counters:
     last_error: str = ""
 
 
+@dataclass(frozen=True)
+class Resume:
+    """Where a restarted process takes over (the ``--resume`` file, written by the launcher).
+
+    tick: the first tick it steps (its initial step, see :attr:`Service.first_tick`);
+    incarnation: restarts so far (it publishes as ``<name>#<incarnation>``); values: the
+    newest checkpoint of the previous process, taken at checkpoint_tick (-1: none).
+    """
+
+    tick: int
+    incarnation: int
+    checkpoint_tick: int = -1
+    values: Mapping[str, float] = dataclasses.field(default_factory=dict)
+
+    @staticmethod
+    def load(path: str) -> Resume:
+        """Read a resume file; ValueError says what is wrong with it."""
+        try:
+            data = json.loads(Path(path).read_text())
+            resume = Resume(
+                tick=int(data["tick"]),
+                incarnation=int(data["incarnation"]),
+                checkpoint_tick=int(data.get("checkpoint_tick", -1)),
+                values={str(k): float(v) for k, v in data.get("values", {}).items()},
+            )
+        except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
+            raise ValueError(f"resume file {path}: {type(exc).__name__}: {exc}") from None
+        if resume.tick < 0 or resume.incarnation < 1:
+            raise ValueError(f"resume file {path}: tick and incarnation must be positive")
+        return resume
+
+    def save(self, path: str | Path) -> None:
+        """Write the resume file."""
+        Path(path).write_text(json.dumps(dataclasses.asdict(self) | {"values": dict(self.values)}))
+
+
 class ServiceRunner:
     """Runs one :class:`Service` on a bus until the clock says stop or a signal arrives."""
 
     def __init__(
-        self, service: Service, bus: Bus, run: scenario.RunParams, absent: list[str] = ()
+        self,
+        service: Service,
+        bus: Bus,
+        run: scenario.RunParams,
+        absent: list[str] = (),
+        checkpoint_every: int = 0,
+        resume: Resume | None = None,
     ) -> None:
         self.service = service
         self.bus = bus
         self.run_params = run
         self.lockstep = run.mode == "lockstep"
+        self.checkpoint_every = checkpoint_every
+        self.source = service.name
+        if resume is not None:
+            service.restore(resume.values)
+            service.first_tick = resume.tick
+            self.source = f"{service.name}#{resume.incarnation}"
         self.counters = Counters()
         self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._types = {s: msgs.message_type_for(s) for s in service.inputs}
@@ -120,9 +181,15 @@ class ServiceRunner:
         self._expected = set(self._waited)
         self._lost: set[str] = set()
         self._leaving: dict[str, float] = {}  # provider -> when its token vanished
+        # A provider back after a loss (restarted) is waited for from the first tick it
+        # stamps again: its earlier ticks will never come.
+        self._rejoining: set[str] = set()
+        self._joined_at: dict[str, int] = {}
         self._finishing = False
         self._seq: dict[str, int] = {}
-        self._pubs = {s: bus.publisher(s) for s in (*service.outputs, "events")}
+        self._pubs = {
+            s: bus.publisher(s) for s in (*service.outputs, "events", f"state/{service.name}")
+        }
         self._health_pub = bus.publisher(f"health/{service.name}")
         self._ack_pub = bus.publisher(f"ack/{service.name}")
         for suffix in ("clock", *service.inputs):
@@ -151,7 +218,7 @@ class ServiceRunner:
         self._leaving.pop(name, None)
         if name in self._lost:
             self._lost.discard(name)
-            self._waited |= {k for k in self._expected if self._provider.get(k) == name}
+            self._rejoining |= {k for k in self._expected if self._provider.get(k) == name}
             self.service.event("provider-back", f"{name} is back", msgs.SEVERITY_INFO)
 
     def _apply_losses(self) -> None:
@@ -209,6 +276,10 @@ class ServiceRunner:
             self._finishing |= msg.stop
             return msg
         self._latest[suffix] = msg
+        if suffix in self._rejoining:
+            self._rejoining.discard(suffix)
+            self._joined_at[suffix] = msg.header.tick
+            self._waited.add(suffix)
         if self.lockstep and suffix in self._by_tick:
             self._by_tick[suffix][msg.header.tick] = msg
         return None
@@ -231,10 +302,12 @@ class ServiceRunner:
 
     def _inputs_for(self, tick: int) -> dict[str, Message] | None:
         """Lockstep inputs for ``tick`` (stamped tick - 1), or None while some are missing."""
-        if tick == 0:
+        if tick == self.service.first_tick:
             return {}
         chosen = {}
         for suffix in self._waited:
+            if tick - 1 < self._joined_at.get(suffix, 0):
+                continue  # stamped before its provider came back: the newest value stands
             msg = self._by_tick[suffix].get(tick - 1)
             if msg is None:
                 return None
@@ -263,7 +336,7 @@ class ServiceRunner:
         seq = self._seq.get(suffix, 0)
         self._seq[suffix] = seq + 1
         h = msg.header
-        h.seq, h.tick, h.sim_time_s, h.source = seq, tick, t_s, self.service.name
+        h.seq, h.tick, h.sim_time_s, h.source = seq, tick, t_s, self.source
 
     def _publish(self, suffix: str, msg: Message, tick: int, t_s: float) -> None:
         self._stamp(suffix, msg, tick, t_s)
@@ -284,6 +357,9 @@ class ServiceRunner:
             self._publish(suffix, msg, tick, t_s)
         for ev in self.service.take_events():
             self._publish("events", ev, tick, t_s)
+        if self.checkpoint_every and tick % self.checkpoint_every == 0:
+            cp = msgs.Checkpoint(service=self.service.name, values=self.service.checkpoint())
+            self._publish(f"state/{self.service.name}", cp, tick, t_s)
         if ack:
             msg = msgs.Ack(tick=tick, service=self.service.name)
             self._stamp(f"ack/{self.service.name}", msg, tick, t_s)
@@ -323,7 +399,7 @@ class ServiceRunner:
         at a time, so clocks and acks cost a fraction of a message per tick).
         """
         grants: list[msgs.Clock] = []  # granted, not yet acknowledged, oldest first
-        next_tick = 0
+        next_tick = self.service.first_tick
         dt_s = self.run_params.dt_s
         waiting_since: float | None = None
         next_health = time.monotonic()
@@ -348,7 +424,10 @@ class ServiceRunner:
                         inputs = self._stale_inputs(next_tick)
                     waiting_since = None
                 else:
-                    # Real time: the newest inputs; a service that fell behind jumps ahead.
+                    # Real time: the newest inputs; a service that fell behind jumps ahead,
+                    # and one just started makes its initial step at the newest grant.
+                    if next_tick == self.service.first_tick:
+                        self.service.first_tick = max(next_tick, grants[-1].tick)
                     next_tick = max(next_tick, grants[-1].tick)
                     grants[:] = grants[-1:]
                     grant = grants[0]
@@ -426,6 +505,12 @@ def parser(service_name: str) -> argparse.ArgumentParser:
         "across machines use more than the longest network outage to ride out, e.g. 10000)",
     )
     p.add_argument(
+        "--resume",
+        metavar="FILE",
+        help="take over from a previous process of this service (written by twin launch "
+        "when it restarts a lost service: start tick and checkpoint)",
+    )
+    p.add_argument(
         "--parent-pid",
         type=int,
         help="exit when this process (the launcher) dies (Linux PR_SET_PDEATHSIG)",
@@ -468,7 +553,8 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
         sc = scenario.load(args.scenario).with_run(
             seed=args.seed, mode=args.clock, rate_hz=args.rate
         )
-    except scenario.ScenarioError as exc:
+        resume = Resume.load(args.resume) if args.resume else None
+    except (scenario.ScenarioError, ValueError) as exc:
         print(f"{service_cls.name}: {exc}", file=sys.stderr)
         return 2
     stop = StopFlag()
@@ -477,7 +563,10 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
     cfg = bus_config(args, service_cls.name)
     profile_dir = os.environ.get("TETHERTWIN_PROFILE")
     with Bus(cfg) as bus:
-        runner = ServiceRunner(service_cls(sc), bus, sc.run, absent=args.without)
+        every = max(1, round(sc.supervision.checkpoint_s * sc.run.rate_hz))
+        runner = ServiceRunner(
+            service_cls(sc), bus, sc.run, args.without, checkpoint_every=every, resume=resume
+        )
         if profile_dir:  # developer aid: cProfile stats per service, for bench/ and tuning
             import cProfile
 

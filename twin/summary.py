@@ -8,7 +8,9 @@ the lockstep critical path. :func:`report` joins them into what ``twin launch`` 
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from twin import msgs
@@ -40,20 +42,77 @@ class Mean:
         """Root mean square of the samples."""
         return math.sqrt(self.total_sq / self.n) if self.n else 0.0
 
+    def snapshot(self) -> dict[str, float]:
+        """The running sums, for a checkpoint."""
+        return {"count": self.n, "total": self.total, "total_sq": self.total_sq, "max": self.max}
+
+    def restore(self, snap: Mapping[str, float]) -> None:
+        """Take up a :meth:`snapshot`."""
+        self.n = int(snap["count"])
+        self.total, self.total_sq, self.max = snap["total"], snap["total_sq"], snap["max"]
+
+
+@dataclass
+class Fault:
+    """A service lost during a run and what the supervisor did (the summary's ``faults``).
+
+    tick, sim_time_s: the newest tick granted when the loss was seen; wall_s: wall time
+    since the launch; action: "restarted", "continued", "stopped the run", ...; restarts:
+    of this service so far; resumed_tick / checkpoint_tick: where a restart took over and
+    the checkpoint it resumed from (-1: none); recovered_after_s: wall time from the loss
+    to the new process's liveliness token.
+    """
+
+    service: str
+    tick: int
+    sim_time_s: float
+    wall_s: float
+    action: str
+    restarts: int = 0
+    resumed_tick: int | None = None
+    checkpoint_tick: int | None = None
+    recovered_after_s: float | None = None
+
+
+_COUNTERS = ("received", "published", "dropped", "rejected", "stale", "cpu_time_s")
+
 
 @dataclass
 class RunRecord:
-    """What the supervisor collects during a run."""
+    """What the supervisor collects during a run.
+
+    ``health`` holds each service's newest report; ``retired`` the last reports of its
+    earlier processes (before restarts), whose counters the summary adds in.
+    """
 
     dt_s: float
     ticks: int = 0
     health: dict[str, msgs.Health] = field(default_factory=dict)
+    retired: dict[str, list[msgs.Health]] = field(default_factory=dict)
     events: dict[str, int] = field(default_factory=dict)
+    faults: list[Fault] = field(default_factory=list)
 
     def add_event(self, kind: str) -> int:
         """Count an event of ``kind``; returns how many of that kind so far."""
         self.events[kind] = self.events.get(kind, 0) + 1
         return self.events[kind]
+
+    def retire(self, service: str) -> None:
+        """Keep the newest report of a process about to be replaced."""
+        h = self.health.pop(service, None)
+        if h is not None:
+            self.retired.setdefault(service, []).append(h)
+
+    def counters(self, service: str) -> dict[str, float]:
+        """A service's counters over all its processes; loop times of the newest."""
+        now = self.health.get(service)
+        reports = [*self.retired.get(service, ()), *([now] if now is not None else [])]
+        totals = {k: sum(getattr(h, k) for h in reports) for k in _COUNTERS}
+        h = reports[-1]
+        return totals | {
+            "loop_time_mean_ms": h.loop_time_mean_ms,
+            "loop_time_max_ms": max(r.loop_time_max_ms for r in reports),
+        }
 
 
 def _stat(record: RunRecord, service: str, name: str) -> float:
@@ -84,16 +143,7 @@ def report(record: RunRecord) -> dict[str, object]:
         "winch_energy_wh": _stat(record, "winch", "energy_j") / 3600.0,
         "events": dict(sorted(record.events.items())),
         "services": {
-            name: {
-                "received": h.received,
-                "published": h.published,
-                "dropped": h.dropped,
-                "rejected": h.rejected,
-                "stale": h.stale,
-                "loop_time_mean_ms": h.loop_time_mean_ms,
-                "loop_time_max_ms": h.loop_time_max_ms,
-                "cpu_time_s": h.cpu_time_s,
-            }
-            for name, h in sorted(record.health.items())
+            name: record.counters(name) for name in sorted({*record.health, *record.retired})
         },
+        "faults": [dataclasses.asdict(f) for f in record.faults],
     }

@@ -8,6 +8,8 @@ range. Sequence and time checks need per-key state and live in :class:`SeqTracke
 from __future__ import annotations
 
 import math
+import operator
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from google.protobuf.descriptor import FieldDescriptor
@@ -70,22 +72,29 @@ def _is_map(fd: FieldDescriptor) -> bool:
 
 @dataclass(frozen=True)
 class _Plan:
-    """Where the floats of one message type are: precomputed so a check costs ~1 us/field."""
+    """Where the floats of one message type are: precomputed so a check is a few C calls.
 
-    scalars: tuple[str, ...]
-    messages: tuple[tuple[str, bool, _Plan], ...]
+    ``flat`` gets every float outside repeated fields and maps (dotted paths into nested
+    messages) in one ``attrgetter`` call.
+    """
+
+    paths: tuple[str, ...]
+    flat: Callable[[Message], tuple[float, ...]]
+    repeated: tuple[tuple[str, _Plan], ...]
     maps: tuple[str, ...]
 
     @staticmethod
     def of(descriptor) -> _Plan:
         plan = _PLANS.get(descriptor)
         if plan is None:
+            paths = tuple(_flat_paths(descriptor))
             plan = _PLANS[descriptor] = _Plan(
-                scalars=tuple(f.name for f in descriptor.fields if f.type in _FLOAT_TYPES),
-                messages=tuple(
-                    (f.name, f.is_repeated, _Plan.of(f.message_type))
+                paths=paths,
+                flat=_getter(paths),
+                repeated=tuple(
+                    (f.name, _Plan.of(f.message_type))
                     for f in descriptor.fields
-                    if f.type == FieldDescriptor.TYPE_MESSAGE and not _is_map(f)
+                    if f.type == FieldDescriptor.TYPE_MESSAGE and f.is_repeated and not _is_map(f)
                 ),
                 maps=tuple(f.name for f in descriptor.fields if _is_map(f)),
             )
@@ -93,35 +102,45 @@ class _Plan:
 
     def values(self, msg: Message):
         """Every float in ``msg`` with its path, lazily (the slow, error-reporting path)."""
-        for name in self.scalars:
-            yield name, getattr(msg, name)
-        for name, repeated, sub in self.messages:
-            items = getattr(msg, name) if repeated else (getattr(msg, name),)
-            for i, item in enumerate(items):
-                prefix = f"{name}[{i}]." if repeated else f"{name}."
+        yield from zip(self.paths, self.flat(msg), strict=True)
+        for name, sub in self.repeated:
+            for i, item in enumerate(getattr(msg, name)):
                 for path, v in sub.values(item):
-                    yield prefix + path, v
+                    yield f"{name}[{i}].{path}", v
         for name in self.maps:
             for k, v in getattr(msg, name).items():
                 if isinstance(v, float):
                     yield f"{name}[{k}]", v
 
-    def finite(self, msg: Message) -> bool:
-        """True when every float is finite (the fast path)."""
-        isfinite = math.isfinite
-        for name in self.scalars:
-            if not isfinite(getattr(msg, name)):
-                return False
-        for name, repeated, sub in self.messages:
-            if repeated:
-                if not all(sub.finite(item) for item in getattr(msg, name)):
-                    return False
-            elif not sub.finite(getattr(msg, name)):
-                return False
+    def total(self, msg: Message) -> float:
+        """The sum of every float: finite if every float is (NaN and inf propagate)."""
+        s = sum(self.flat(msg))
+        for name, sub in self.repeated:
+            s += sum(map(sub.total, getattr(msg, name)))
         for name in self.maps:
-            if not all(isfinite(v) for v in getattr(msg, name).values() if isinstance(v, float)):
-                return False
-        return True
+            s += sum(v for v in getattr(msg, name).values() if isinstance(v, float))
+        return s
+
+
+def _getter(paths: tuple[str, ...]) -> Callable[[Message], tuple[float, ...]]:
+    """A function returning the values at dotted ``paths`` as a tuple, in one C call."""
+    if len(paths) > 1:
+        return operator.attrgetter(*paths)
+    one = operator.attrgetter(*paths) if paths else None  # of one path: the bare value
+
+    def get(msg: Message) -> tuple[float, ...]:
+        return (one(msg),) if one else ()
+
+    return get
+
+
+def _flat_paths(descriptor, prefix: str = ""):
+    """Dotted paths of the float fields of ``descriptor``, through singular sub-messages."""
+    for f in descriptor.fields:
+        if f.type in _FLOAT_TYPES and not f.is_repeated:
+            yield prefix + f.name
+        elif f.type == FieldDescriptor.TYPE_MESSAGE and not f.is_repeated:
+            yield from _flat_paths(f.message_type, f"{prefix}{f.name}.")
 
 
 _PLANS: dict[object, _Plan] = {}
@@ -130,20 +149,43 @@ _PLANS: dict[object, _Plan] = {}
 def _check_finite(msg: Message) -> None:
     """Every float in ``msg`` (nested, repeated and map values included) is finite."""
     plan = _Plan.of(msg.DESCRIPTOR)
-    if not plan.finite(msg):
-        path, v = next((p, v) for p, v in plan.values(msg) if not math.isfinite(v))
-        raise InvalidMessage("non-finite", f"{path} is {v}")
+    if not math.isfinite(plan.total(msg)):
+        # The sum can also overflow with every term finite: only a non-finite term rejects.
+        bad = next(((p, v) for p, v in plan.values(msg) if not math.isfinite(v)), None)
+        if bad is not None:
+            raise InvalidMessage("non-finite", f"{bad[0]} is {bad[1]}")
+
+
+@dataclass(frozen=True)
+class _Range:
+    """One RANGES entry compiled: ``values`` gets the field (all components of a Vector3)."""
+
+    name: str
+    lo: float
+    hi: float
+    values: Callable[[Message], tuple[float, ...]]
+
+
+def _compile_ranges(cls: type[Message]) -> tuple[_Range, ...]:
+    compiled = []
+    for name, lo, hi in RANGES.get(cls, ()):
+        vector = cls.DESCRIPTOR.fields_by_name[name].type == FieldDescriptor.TYPE_MESSAGE
+        paths = tuple(f"{name}.{c}" for c in "xyz") if vector else (name,)
+        compiled.append(_Range(name, lo, hi, _getter(paths)))
+    return tuple(compiled)
+
+
+_RANGES = {cls: _compile_ranges(cls) for cls in RANGES}
 
 
 def _check_ranges(msg: Message) -> None:
-    for name, lo, hi in RANGES.get(type(msg), ()):
-        value = getattr(msg, name)
-        components = (value.x, value.y, value.z) if isinstance(value, msgs.Vector3) else (value,)
-        for v in components:
-            if not (lo <= v <= hi):
-                raise InvalidMessage(
-                    "out-of-range", f"{type(msg).__name__}.{name}={v!r} outside [{lo}, {hi}]"
-                )
+    for r in _RANGES.get(type(msg), ()):
+        values = r.values(msg)
+        if min(values) < r.lo or max(values) > r.hi:
+            v = next(v for v in values if not (r.lo <= v <= r.hi))
+            raise InvalidMessage(
+                "out-of-range", f"{type(msg).__name__}.{r.name}={v!r} outside [{r.lo}, {r.hi}]"
+            )
 
 
 def decode(cls: type[Message], payload: bytes) -> Message:

@@ -14,6 +14,7 @@ from google.protobuf.message import Message
 from twin.msgs import tethertwin_pb2
 from twin.msgs.tethertwin_pb2 import (
     Ack,
+    Checkpoint,
     Clock,
     ClockMode,
     Event,
@@ -37,6 +38,7 @@ from twin.msgs.tethertwin_pb2 import (
 __all__ = [
     "KEYS",
     "Ack",
+    "Checkpoint",
     "Clock",
     "ClockMode",
     "Event",
@@ -74,6 +76,7 @@ KEYS: dict[str, type[Message]] = {
     "uav/setpoint": UavSetpoint,
     "planner/reference": PlannerReference,
     "health/*": Health,
+    "state/*": Checkpoint,
     "events": Event,
 }
 

@@ -319,6 +319,23 @@ class Health(_message.Message):
     stats: _containers.ScalarMap[str, float]
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., service: _Optional[str] = ..., received: _Optional[int] = ..., dropped: _Optional[int] = ..., rejected: _Optional[int] = ..., stale: _Optional[int] = ..., published: _Optional[int] = ..., loop_time_mean_ms: _Optional[float] = ..., loop_time_max_ms: _Optional[float] = ..., last_error: _Optional[str] = ..., cpu_time_s: _Optional[float] = ..., stats: _Optional[_Mapping[str, float]] = ...) -> None: ...
 
+class Checkpoint(_message.Message):
+    __slots__ = ("header", "service", "values")
+    class ValuesEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: float
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[float] = ...) -> None: ...
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    SERVICE_FIELD_NUMBER: _ClassVar[int]
+    VALUES_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    service: str
+    values: _containers.ScalarMap[str, float]
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., service: _Optional[str] = ..., values: _Optional[_Mapping[str, float]] = ...) -> None: ...
+
 class Event(_message.Message):
     __slots__ = ("header", "severity", "kind", "service", "text")
     HEADER_FIELD_NUMBER: _ClassVar[int]

@@ -583,25 +583,29 @@ SCALAR = _MATH
 """Pass as ``ops`` to evaluate on plain floats (per-tick paths)."""
 
 
-def _asinh_diff(q, p, ops: _Ops = _NP):
-    """asinh(q) - asinh(p) without cancellation when q and p are close and of one sign."""
-    hq, hp = ops.hypot(1.0, q), ops.hypot(1.0, p)
+def _asinh_diff(q, p, hq, hp, ops: _Ops = _NP):
+    """asinh(q) - asinh(p) without cancellation when q and p are close and of one sign.
+
+    hq, hp = hypot(1, q), hypot(1, p): every caller needs them too, so it passes them.
+    """
     den = q * hp + p * hq
     same = ops.asinh((q - p) * (q + p) / ops.select(den != 0.0, den, 1.0))
     return ops.select(p * q > 0.0, same, ops.asinh(q) - ops.asinh(p))
 
 
-def _sqrt_diff(q, p, ops: _Ops = _NP):
-    """sqrt(1 + q^2) - sqrt(1 + p^2), divided by (q - p): (q + p) / (hypot(1,q) + hypot(1,p))."""
-    return (q + p) / (ops.hypot(1.0, q) + ops.hypot(1.0, p))
+def _sqrt_diff(q, p, hq, hp):
+    """sqrt(1 + q^2) - sqrt(1 + p^2), divided by (q - p): (q + p) / (hq + hp), with
+    hq, hp = hypot(1, q), hypot(1, p)."""
+    return (q + p) / (hq + hp)
 
 
 def _elastic_point(s, h, v, w, ea, ops: _Ops = _NP):
     """Position (x, z) relative to A at unstretched arc length s (Irvine's elastic catenary)."""
     p = v / h
     q = (v + w * s) / h
-    x = h * s / ea + (h / w) * _asinh_diff(q, p, ops)
-    z = (v * s + 0.5 * w * s * s) / ea + s * _sqrt_diff(q, p, ops)
+    hq, hp = ops.hypot(1.0, q), ops.hypot(1.0, p)
+    x = h * s / ea + (h / w) * _asinh_diff(q, p, hq, hp, ops)
+    z = (v * s + 0.5 * w * s * s) / ea + s * _sqrt_diff(q, p, hq, hp)
     return x, z
 
 
@@ -610,9 +614,9 @@ def _elastic_newton(h, v, dx, dy, length, ea, w, ops: _Ops):
     big_w = w * length
     p, q = v / h, (v + big_w) / h
     hp, hq = ops.hypot(1.0, p), ops.hypot(1.0, q)
-    d_asinh = _asinh_diff(q, p, ops)
+    d_asinh = _asinh_diff(q, p, hq, hp, ops)
     f1 = h * length / ea + (h / w) * d_asinh - dx
-    f2 = (v * length + 0.5 * big_w * length) / ea + length * _sqrt_diff(q, p, ops) - dy
+    f2 = (v * length + 0.5 * big_w * length) / ea + length * _sqrt_diff(q, p, hq, hp) - dy
     j11 = length / ea + (d_asinh - q / hq + p / hp) / w
     j12 = (1.0 / hq - 1.0 / hp) / w
     j22 = (q / hq - p / hp) / w + length / ea
@@ -677,7 +681,9 @@ def elastic_stretch(h, v, length, ea, w, ops: _Ops = _NP):
     """
     vb = v + w * length
     t_a, t_b = ops.hypot(h, v), ops.hypot(h, vb)
-    return (vb * t_b - v * t_a + h * h * _asinh_diff(vb / h, v / h, ops)) / (2.0 * w) / ea
+    q, p = vb / h, v / h
+    d_asinh = _asinh_diff(q, p, ops.hypot(1.0, q), ops.hypot(1.0, p), ops)
+    return (vb * t_b - v * t_a + h * h * d_asinh) / (2.0 * w) / ea
 
 
 def solve_elastic(

@@ -9,6 +9,7 @@ given it.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -16,6 +17,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import integrate, linalg
 
+from twin.checkpoint import attrs_snapshot, restore_attrs, rng_state, set_rng_state
 from twin.physics.checks import check_int as _check_int
 from twin.physics.checks import check_range as _check
 
@@ -148,6 +150,14 @@ class SeaParams:
         _check(o, "heave_damping_ratio", self.heave_damping_ratio, 0.05, 2.0)
 
 
+def _derivative_terms(
+    amp: np.ndarray, omega: np.ndarray
+) -> tuple[tuple[np.ndarray, np.ufunc], ...]:
+    """(coef, fn) of sum coef_i fn(w_i t + c_i) for d^n/dt^n of sum amp_i cos(w_i t + c_i),
+    n = 0, 1, 2: d/dt cos(wt + c) = -w sin(wt + c); d2/dt2 = -w^2 cos(wt + c)."""
+    return ((amp, np.cos), (-amp * omega, np.sin), (-amp * omega**2, np.cos))
+
+
 class WaveField:
     """Sea surface elevation as a sum of random-phase components of a JONSWAP spectrum.
 
@@ -178,6 +188,7 @@ class WaveField:
         self.wavenumber = self.omega**2 / G  # rad/m, deep water
         self._cos_h = math.cos(p.heading_rad)
         self._sin_h = math.sin(p.heading_rad)
+        self._terms = _derivative_terms(self.amplitude, self.omega)
 
     @property
     def variance(self) -> float:
@@ -189,50 +200,50 @@ class WaveField:
         t: npt.ArrayLike,
         x: npt.ArrayLike,
         y: npt.ArrayLike,
-        amp: np.ndarray,
+        term: tuple[np.ndarray, np.ufunc],
         phase: np.ndarray,
-        derivative: int,
     ) -> np.ndarray:
-        """sum_i amp_i * d^n/dt^n cos(w_i t - k_i d + phase_i), broadcast over t, x, y."""
+        """sum_i coef_i * fn(w_i t - k_i d + phase_i) for term = (coef, fn), broadcast over
+        t, x, y; d = x cos h + y sin h is the distance along the heading."""
+        coef, fn = term
+        if isinstance(t, float | int) and isinstance(x, float | int) and isinstance(y, float | int):
+            # One point (the per-tick case): one row, without the broadcasting and chunking,
+            # which would cost twice the sum itself at this size.
+            d = x * self._cos_h + y * self._sin_h
+            return np.asarray(fn(self._phase(t, d, phase)) @ coef)
         tb, xb, yb = np.broadcast_arrays(
             np.asarray(t, dtype=float), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         )
         shape = tb.shape
         tf, df = tb.ravel(), (xb * self._cos_h + yb * self._sin_h).ravel()
-        # d/dt cos(wt + c) = -w sin(wt + c); d2/dt2 = -w^2 cos(wt + c).
-        if derivative == 0:
-            coef, fn = amp, np.cos
-        elif derivative == 1:
-            coef, fn = -amp * self.omega, np.sin
-        else:
-            coef, fn = -amp * self.omega**2, np.cos
         out = np.empty(tf.size)
         for i in range(0, tf.size, self._CHUNK):
-            arg = (
-                np.outer(tf[i : i + self._CHUNK], self.omega)
-                - np.outer(df[i : i + self._CHUNK], self.wavenumber)
-                + phase
-            )
-            out[i : i + self._CHUNK] = fn(arg) @ coef
+            rows = slice(i, i + self._CHUNK)
+            out[rows] = fn(self._phase(tf[rows, None], df[rows, None], phase)) @ coef
         return out.reshape(shape)
+
+    def _phase(self, t: float | np.ndarray, d: float | np.ndarray, phase: np.ndarray) -> np.ndarray:
+        """w_i t - k_i d + phase_i (rad): t (s) and d (m) scalars, or columns for a
+        (rows x components) result."""
+        return t * self.omega - d * self.wavenumber + phase
 
     def elevation(
         self, t: npt.ArrayLike, x: npt.ArrayLike = 0.0, y: npt.ArrayLike = 0.0
     ) -> np.ndarray:
         """Surface elevation eta (m, world z) at times t (s) and points (x, y) (m)."""
-        return self._sum(t, x, y, self.amplitude, self.phase, 0)
+        return self._sum(t, x, y, self._terms[0], self.phase)
 
     def elevation_rate(
         self, t: npt.ArrayLike, x: npt.ArrayLike = 0.0, y: npt.ArrayLike = 0.0
     ) -> np.ndarray:
         """d eta / dt (m/s) at times t (s) and points (x, y) (m)."""
-        return self._sum(t, x, y, self.amplitude, self.phase, 1)
+        return self._sum(t, x, y, self._terms[1], self.phase)
 
     def elevation_accel(
         self, t: npt.ArrayLike, x: npt.ArrayLike = 0.0, y: npt.ArrayLike = 0.0
     ) -> np.ndarray:
         """d^2 eta / dt^2 (m/s^2) at times t (s) and points (x, y) (m)."""
-        return self._sum(t, x, y, self.amplitude, self.phase, 2)
+        return self._sum(t, x, y, self._terms[2], self.phase)
 
 
 class BoatHeave:
@@ -256,16 +267,17 @@ class BoatHeave:
             h = wn**2 / (wn**2 - w**2 + 2j * p.heave_damping_ratio * wn * w)
             self.amplitude = waves.amplitude * np.abs(h)
             self.phase = waves.phase + np.angle(h)
+        self._terms = _derivative_terms(self.amplitude, waves.omega)
 
     def heave(self, t: npt.ArrayLike, x: npt.ArrayLike = 0.0, y: npt.ArrayLike = 0.0) -> np.ndarray:
         """Boat heave z (m) at times t (s), boat at (x, y) (m)."""
-        return self.waves._sum(t, x, y, self.amplitude, self.phase, 0)
+        return self.waves._sum(t, x, y, self._terms[0], self.phase)
 
     def heave_rate(
         self, t: npt.ArrayLike, x: npt.ArrayLike = 0.0, y: npt.ArrayLike = 0.0
     ) -> np.ndarray:
         """Boat heave rate dz/dt (m/s) at times t (s), boat at (x, y) (m)."""
-        return self.waves._sum(t, x, y, self.amplitude, self.phase, 1)
+        return self.waves._sum(t, x, y, self._terms[1], self.phase)
 
 
 # --------------------------------------------------------------------------------------
@@ -316,6 +328,15 @@ class BoatDrift:
         self._f = np.eye(2)
         self._l = np.zeros((2, 2))
 
+    def snapshot(self) -> dict:
+        """Position, velocity and the random stream, for a checkpoint."""
+        return attrs_snapshot(self, ("position", "velocity")) | {"rng": rng_state(self._rng)}
+
+    def restore(self, snap: Mapping) -> None:
+        """Carry on from a :meth:`snapshot`."""
+        restore_attrs(self, ("position", "velocity"), snap)
+        set_rng_state(self._rng, snap["rng"])
+
     def _discretise(self, dt: float) -> None:
         p = self.params
         w0 = 1.0 / p.time_constant_s
@@ -338,15 +359,37 @@ class BoatDrift:
         _check("BoatDrift.step", "dt", dt, 1e-6, 3600.0)
         if dt != self._dt_cached:
             self._discretise(dt)
-        state = np.stack([self.position, self.velocity], axis=1)  # (axis, [x, v])
-        state = state @ self._f.T + self._rng.standard_normal((2, 2)) @ self._l.T
-        pos, vel = state[:, 0], state[:, 1]
+        # Plain floats: numpy's per-call overhead on these 2x2 products is ~10x the arithmetic.
+        f, l = self._f.tolist(), self._l.tolist()
         bound = self.params.max_offset_m
-        hit = np.abs(pos) > bound
-        vel = np.where(hit & (pos * vel > 0.0), 0.0, vel)
-        self.position = np.clip(pos, -bound, bound)
-        self.velocity = vel
+        (x0, v0), (x1, v1) = (
+            _bounded(*_transition(x, v, z, f, l), bound)
+            for x, v, z in zip(
+                np.asarray(self.position, dtype=float).tolist(),
+                np.asarray(self.velocity, dtype=float).tolist(),
+                self._rng.standard_normal((2, 2)).tolist(),  # two unit normals per axis
+                strict=True,
+            )
+        )
+        self.position, self.velocity = np.array([x0, x1]), np.array([v0, v1])
         return self.position.copy(), self.velocity.copy()
+
+
+def _transition(
+    x: float, v: float, z: list[float], f: list[list[float]], l: list[list[float]]
+) -> tuple[float, float]:
+    """F (x, v) + L z: one axis's exact step from (x (m), v (m/s)), z two unit normals."""
+    (f00, f01), (f10, f11) = f
+    (l00, l01), (l10, l11) = l
+    z0, z1 = z
+    return x * f00 + v * f01 + (z0 * l00 + z1 * l01), x * f10 + v * f11 + (z0 * l10 + z1 * l11)
+
+
+def _bounded(x: float, v: float, bound: float) -> tuple[float, float]:
+    """(x, v) clipped to |x| <= bound (m), the outward velocity (m/s) zeroed at the bound."""
+    if abs(x) > bound and x * v > 0.0:
+        v = 0.0
+    return min(max(x, -bound), bound), v
 
 
 # --------------------------------------------------------------------------------------
@@ -489,10 +532,30 @@ class WindModel:
         self.time_s = 0.0
         self._n = self._rng_turb.standard_normal(3)  # stationary start, unit variance
         c, s = math.cos(p.direction_rad), math.sin(p.direction_rad)
-        self._e_u = np.array([c, s, 0.0])
-        self._e_v = np.array([-s, c, 0.0])
-        self._e_w = np.array([0.0, 0.0, 1.0])
+        self._e_u = (c, s, 0.0)
+        self._e_v = (-s, c, 0.0)
+        self._e_w = (0.0, 0.0, 1.0)
         self._gust_start = self._next_gust_start(0.0)
+        self._step_key: tuple[float, float] | None = None
+        self._step_coefs: tuple[float, list[float], list[float], list[float]] = (0.0, [], [], [])
+
+    def snapshot(self) -> dict:
+        """Turbulence states, gust schedule and random streams, for a checkpoint."""
+        # No gusts at all is an infinite start; checkpoints carry finite numbers: -1 then.
+        start = self._gust_start if math.isfinite(self._gust_start) else -1.0
+        return attrs_snapshot(self, ("time_s", "_n")) | {
+            "gust_start_s": start,
+            "rng_turb": rng_state(self._rng_turb),
+            "rng_gust": rng_state(self._rng_gust),
+        }
+
+    def restore(self, snap: Mapping) -> None:
+        """Carry on from a :meth:`snapshot`."""
+        restore_attrs(self, ("time_s", "_n"), snap)
+        start = float(snap["gust_start_s"])
+        self._gust_start = start if start >= 0.0 else math.inf
+        set_rng_state(self._rng_turb, snap["rng_turb"])
+        set_rng_state(self._rng_gust, snap["rng_gust"])
 
     def _next_gust_start(self, after_s: float) -> float:
         rate = self.params.gust_rate_per_s
@@ -517,6 +580,22 @@ class WindModel:
         phase = (t - self._gust_start) / p.gust_duration_s
         return 0.5 * p.gust_amplitude_mps * (1.0 - math.cos(2.0 * math.pi * phase)), True
 
+    def _coefficients(
+        self, dt: float, height_m: float
+    ) -> tuple[float, list[float], list[float], list[float]]:
+        """(mean speed U (m/s), [phi_i], [sqrt(1 - phi_i^2)], [sigma_i] (m/s)) of the exact
+        step x_i <- phi_i x_i + sqrt(1 - phi_i^2) z_i of each unit-variance component, over
+        dt (s) at height_m (m); turbulence component i is sigma_i x_i."""
+        p = self.params
+        u_mean = self.mean_speed(height_m)
+        lengths = dryden_length_scales_m(height_m)
+        ratios = dryden_sigma_ratios(height_m)
+        v_tau = max(u_mean, self._MIN_SPEED_FOR_TAU)
+        phis = [math.exp(-dt * v_tau / length) for length in lengths]
+        gains = [math.sqrt(1.0 - phi * phi) for phi in phis]
+        sigmas = [ratio * p.turbulence_intensity * u_mean for ratio in ratios]
+        return u_mean, phis, gains, sigmas
+
     def step(self, dt: float, height_m: float) -> tuple[np.ndarray, float, bool]:
         """Advance dt (s); return (wind velocity (3,) m/s world, mean speed m/s, gust active).
 
@@ -524,18 +603,26 @@ class WindModel:
         """
         _check("WindModel.step", "dt", dt, 1e-6, 3600.0)
         _check("WindModel.step", "height_m", height_m, -100.0, 1000.0)
-        p = self.params
         self.time_s += dt
-        u_mean = self.mean_speed(height_m)
-        lengths = dryden_length_scales_m(height_m)
-        ratios = dryden_sigma_ratios(height_m)
-        v_tau = max(u_mean, self._MIN_SPEED_FOR_TAU)
-        z = self._rng_turb.standard_normal(3)
-        turb = [0.0, 0.0, 0.0]
-        for i in range(3):
-            phi = math.exp(-dt * v_tau / lengths[i])
-            self._n[i] = phi * self._n[i] + math.sqrt(1.0 - phi * phi) * z[i]
-            turb[i] = ratios[i] * p.turbulence_intensity * u_mean * self._n[i]
+        # The coefficients depend on (dt, height) only, which rarely change: computed once.
+        if (dt, height_m) != self._step_key:
+            self._step_coefs = self._coefficients(dt, height_m)
+            self._step_key = (dt, height_m)
+        u_mean, phis, gains, sigmas = self._step_coefs
+        # Plain floats: numpy's per-call overhead on 3-vectors is ~10x the arithmetic.
+        z = self._rng_turb.standard_normal(3).tolist()
+        n = [
+            phi * n_i + gain * z_i
+            for phi, n_i, gain, z_i in zip(
+                phis, np.asarray(self._n, dtype=float).tolist(), gains, z, strict=True
+            )
+        ]
+        self._n = np.array(n)
+        tu, tv, tw = (sigma * n_i for sigma, n_i in zip(sigmas, n, strict=True))
         gust, active = self._gust(self.time_s)
-        vel = (u_mean + turb[0] + gust) * self._e_u + turb[1] * self._e_v + turb[2] * self._e_w
-        return vel, u_mean, active
+        a = u_mean + tu + gust
+        vel = [
+            a * eu + tv * ev + tw * ew
+            for eu, ev, ew in zip(self._e_u, self._e_v, self._e_w, strict=True)
+        ]
+        return np.array(vel), u_mean, active

@@ -9,6 +9,7 @@ Wind drag on the tether itself is neglected (the paper's quasi-static assumption
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from twin.physics import catenary
@@ -23,7 +24,9 @@ class TetherParams:
     lam_kg_m: linear density (the paper's 0.042 kg/m); ea_n: axial stiffness (a ~5 mm
     aramid-braided power tether is 1e5–5e5 N); freeboard_m: height of the winch point above
     the sea surface when the boat floats level; shape_points: points in each published
-    shape; initial_length_m: paid-out length at t = 0 (None: the planner's reference at the
+    shape; shape_rate_hz: how often ``tether/state`` carries the shape (sim time; 0: never;
+    at most every tick): it is for viewers, and half of a recording at every tick;
+    initial_length_m: paid-out length at t = 0 (None: the planner's reference at the
     station, so the run starts in equilibrium).
     """
 
@@ -31,6 +34,7 @@ class TetherParams:
     ea_n: float = 2.0e5
     freeboard_m: float = 0.8
     shape_points: int = 24
+    shape_rate_hz: float = 10.0
     initial_length_m: float | None = None
 
     def validate(self) -> None:
@@ -39,6 +43,7 @@ class TetherParams:
             ("lam_kg_m", 1e-4, 10.0),
             ("ea_n", 1.0, 1e12),
             ("freeboard_m", 0.0, 20.0),
+            ("shape_rate_hz", 0.0, 1000.0),
         ):
             value = getattr(self, name)
             if not (lo <= value <= hi):
@@ -93,6 +98,15 @@ class PlantTether:
         self.w = params.lam_kg_m * g
         self._guess: tuple[float, float] | None = None
 
+    def snapshot(self) -> dict:
+        """The warm start (H, V_A in N; empty before the first solve), for a checkpoint."""
+        return {"guess": list(self._guess or ())}
+
+    def restore(self, snap: Mapping) -> None:
+        """Carry on from a :meth:`snapshot`: the next solve starts where the last one ended."""
+        guess = [float(v) for v in snap["guess"]]
+        self._guess = (guess[0], guess[1]) if len(guess) == 2 else None
+
     def _solve_hv(self, dx: float, dy: float, length_m: float) -> tuple[float, float]:
         p = self.params
         if self._guess is not None:
@@ -130,8 +144,11 @@ class PlantTether:
         clearance = lowest[2] - sea_surface_z_m
         shape: list[tuple[float, float, float]] = []
         if with_shape:
-            for x, z in catenary.elastic_points(h, v, length_m, p.ea_n, self.w, p.shape_points):
-                shape.append((a_world[0] + x * ux, a_world[1] + x * uy, a_world[2] + z))
+            ax, ay, az = a_world
+            shape = [
+                (ax + x * ux, ay + x * uy, az + z)
+                for x, z in catenary.elastic_points(h, v, length_m, p.ea_n, self.w, p.shape_points)
+            ]
         # The tether pulls B back along its tangent: horizontally toward A, down by V_B.
         force = (-h * ux, -h * uy, -vb)
         return TetherSample(

@@ -8,23 +8,30 @@ B, N, world frame). Electrical power from momentum theory.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
+from twin.checkpoint import attrs_snapshot, restore_attrs
 from twin.physics.checks import check_range as _check
 
 G = 9.81  # m/s^2, the project's g (ARCHITECTURE.md)
-_E_Z = np.array([0.0, 0.0, 1.0])
+
+_Vec3 = tuple[float, float, float]
+"""A 3-vector as plain floats, as ``Uav.step`` integrates it."""
 
 
-def _vec3(owner: str, name: str, value: npt.ArrayLike) -> np.ndarray:
-    """value as a finite float array of shape (3,), else ValueError naming it."""
+def _vec3(owner: str, name: str, value: npt.ArrayLike) -> _Vec3:
+    """value as three finite floats if it has shape (3,), else ValueError naming it."""
     a = np.asarray(value, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{owner}.{name} must be a finite vector of shape (3,), got {value!r}")
-    return a
+    if a.shape == (3,):
+        x, y, z = a.tolist()
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+            return x, y, z
+    raise ValueError(f"{owner}.{name} must be a finite vector of shape (3,), got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -132,9 +139,117 @@ class UavState:
         return math.atan2(math.hypot(t[0], t[1]), t[2])
 
 
+class _Motion(NamedTuple):
+    """What ``Uav.step`` integrates, on plain floats: world-frame vectors (m, m/s, N,
+    m s, m/s^2), yaw (rad), energy (J), time (s)."""
+
+    pos: _Vec3
+    vel: _Vec3
+    thrust: _Vec3
+    integral: _Vec3
+    dist_hat: _Vec3
+    yaw: float
+    energy: float
+    time: float
+
+
+def _floats(value: npt.ArrayLike) -> _Vec3:
+    """A 3-vector attribute (an array, or any sequence it was set to) as plain floats."""
+    x, y, z = np.asarray(value, dtype=float).tolist()
+    return x, y, z
+
+
+def _limit_thrust(p: UavParams, f_des: _Vec3) -> tuple[_Vec3, bool]:
+    """Project a desired thrust vector (N) into the feasible set (vertical first).
+
+    The set {f_z >= min_thrust, |f_h| <= f_z tan(max_tilt), |f| <= max_thrust} is
+    convex, so the first-order lag (a convex blend) never leaves it either.
+    """
+    fx, fy, fz_des = f_des
+    fz = min(max(fz_des, p.min_thrust_n), p.max_thrust_n)
+    h_max = min(fz * math.tan(p.max_tilt_rad), math.sqrt(max(p.max_thrust_n**2 - fz**2, 0.0)))
+    h = math.hypot(fx, fy)
+    limited = fz != fz_des
+    if h > h_max:
+        scale = h_max / h
+        fx, fy = fx * scale, fy * scale
+        limited = True
+    return (fx, fy, fz), limited
+
+
+def _substep(
+    p: UavParams,
+    h: float,
+    s: _Motion,
+    sp_pos: _Vec3,
+    sp_vel: _Vec3,
+    wind: _Vec3,
+    f_ext: _Vec3,
+    yaw_sp: float,
+) -> _Motion:
+    """The motion after h (s) of semi-implicit Euler, component by component on floats."""
+    m = p.mass_kg
+    px, py, pz = s.pos
+    vx, vy, vz = s.vel
+    ix, iy, iz = s.integral
+    dx, dy, dz = s.dist_hat
+    ex, ey, ez = sp_pos[0] - px, sp_pos[1] - py, sp_pos[2] - pz
+    kp = p.pos_gain_per_s
+    vpx, vpy, vpz = kp * ex, kp * ey, kp * ez
+    n = math.hypot(vpx, vpy, vpz)
+    if n > p.max_speed_cmd_mps:
+        scale = p.max_speed_cmd_mps / n
+        vpx, vpy, vpz = vpx * scale, vpy * scale, vpz * scale
+    vcx, vcy, vcz = sp_vel[0] + vpx, sp_vel[1] + vpy, sp_vel[2] + vpz
+    kv, ki = p.vel_gain_per_s, p.pos_integral_gain_per_s3
+    ax = kv * (vcx - vx) + ki * ix - dx
+    ay = kv * (vcy - vy) + ki * iy - dy
+    az = kv * (vcz - vz) + ki * iz - dz
+    (fx, fy, fz), limited = _limit_thrust(p, (m * ax, m * ay, m * (az + G)))
+    integral = s.integral
+    # Conditional integration with a cap: no wind-up while the thrust is limited.
+    if not limited:
+        nix, niy, niz = ix + ex * h, iy + ey * h, iz + ez * h
+        if ki * math.hypot(nix, niy, niz) <= p.max_integral_accel_mps2:
+            integral = (nix, niy, niz)
+    tau = p.thrust_time_constant_s
+    blend = 1.0 if tau == 0.0 else -math.expm1(-h / tau)
+    tx, ty, tz = s.thrust
+    tx, ty, tz = tx + blend * (fx - tx), ty + blend * (fy - ty), tz + blend * (fz - tz)
+    rx, ry, rz = wind[0] - vx, wind[1] - vy, wind[2] - vz
+    drag = 0.5 * p.air_density_kgm3 * p.drag_area_m2 * math.hypot(rx, ry, rz)
+    aex = (drag * rx + f_ext[0]) / m
+    aey = (drag * ry + f_ext[1]) / m
+    aez = (drag * rz + f_ext[2]) / m
+    dist_hat = s.dist_hat
+    if p.observer_time_constant_s is not None:
+        # What an IMU minus the known thrust would show: the external acceleration.
+        ob = -math.expm1(-h / p.observer_time_constant_s)
+        dist_hat = (dx + ob * (aex - dx), dy + ob * (aey - dy), dz + ob * (aez - dz))
+    vx, vy, vz = vx + (tx / m + aex) * h, vy + (ty / m + aey) * h, vz + (tz / m + aez - G) * h
+    tau_yaw = p.yaw_time_constant_s
+    yb = 1.0 if tau_yaw == 0.0 else -math.expm1(-h / tau_yaw)
+    # Shortest way round to the yaw setpoint.
+    dyaw = math.remainder(yaw_sp - s.yaw, 2 * math.pi)
+    return _Motion(
+        pos=(px + vx * h, py + vy * h, pz + vz * h),
+        vel=(vx, vy, vz),
+        thrust=(tx, ty, tz),
+        integral=integral,
+        dist_hat=dist_hat,
+        yaw=math.remainder(s.yaw + yb * dyaw, 2 * math.pi),
+        energy=s.energy + induced_power_w(math.hypot(tx, ty, tz), p) * h,
+        time=s.time + h,
+    )
+
+
 class Uav:
     """Point-mass multirotor with a position controller; ``step`` sub-steps at
-    <= max_substep_s (semi-implicit Euler)."""
+    <= max_substep_s (semi-implicit Euler).
+
+    The vectors are (3,) arrays between steps; ``step`` integrates them as plain floats,
+    as numpy's per-call overhead on 3-vectors is ~10x the arithmetic of a substep.
+    """
 
     def __init__(
         self,
@@ -147,78 +262,36 @@ class Uav:
         self.params.validate()
         p = self.params
         self.time_s = 0.0
-        self.position = _vec3("Uav", "position", position).copy()
-        self.velocity = _vec3("Uav", "velocity", velocity).copy()
+        self.position = np.array(_vec3("Uav", "position", position))
+        self.velocity = np.array(_vec3("Uav", "velocity", velocity))
         _check("Uav", "yaw_rad", yaw_rad, -4 * math.pi, 4 * math.pi)
         self.yaw_rad = float(yaw_rad)
         self._yaw_sp = self.yaw_rad
         # Start trimmed for hover without external load.
-        self.thrust_vector_n = p.mass_kg * G * _E_Z
+        self.thrust_vector_n = np.array([0.0, 0.0, p.mass_kg * G])
         self._integral_ms = np.zeros(3)  # integral of position error, m s
         self._dist_hat_mps2 = np.zeros(3)  # observer estimate of external acceleration
         self.energy_j = 0.0
 
-    def _limit_thrust(self, f_des: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Project a desired thrust vector into the feasible set (vertical first).
+    def _motion(self) -> _Motion:
+        """The state attributes as plain floats, for ``step`` to integrate."""
+        return _Motion(
+            pos=_floats(self.position),
+            vel=_floats(self.velocity),
+            thrust=_floats(self.thrust_vector_n),
+            integral=_floats(self._integral_ms),
+            dist_hat=_floats(self._dist_hat_mps2),
+            yaw=self.yaw_rad,
+            energy=self.energy_j,
+            time=self.time_s,
+        )
 
-        The set {f_z >= min_thrust, |f_h| <= f_z tan(max_tilt), |f| <= max_thrust} is
-        convex, so the first-order lag (a convex blend) never leaves it either.
-        """
-        p = self.params
-        fz = min(max(f_des[2], p.min_thrust_n), p.max_thrust_n)
-        h_max = min(fz * math.tan(p.max_tilt_rad), math.sqrt(max(p.max_thrust_n**2 - fz**2, 0.0)))
-        fh = f_des[:2]
-        h = math.hypot(fh[0], fh[1])
-        limited = fz != f_des[2]
-        if h > h_max:
-            fh = fh * (h_max / h)
-            limited = True
-        return np.array([fh[0], fh[1], fz]), limited
-
-    def _substep(
-        self,
-        h: float,
-        sp_pos: np.ndarray,
-        sp_vel: np.ndarray,
-        wind: np.ndarray,
-        f_ext: np.ndarray,
-    ) -> None:
-        p = self.params
-        e = sp_pos - self.position
-        v_p = p.pos_gain_per_s * e
-        n = float(np.linalg.norm(v_p))
-        if n > p.max_speed_cmd_mps:
-            v_p *= p.max_speed_cmd_mps / n
-        v_cmd = sp_vel + v_p
-        a_int = p.pos_integral_gain_per_s3 * self._integral_ms
-        a_des = p.vel_gain_per_s * (v_cmd - self.velocity) + a_int - self._dist_hat_mps2
-        f_cmd, limited = self._limit_thrust(p.mass_kg * (a_des + G * _E_Z))
-        # Conditional integration with a cap: no wind-up while the thrust is limited.
-        if not limited:
-            new_int = self._integral_ms + e * h
-            a_new = p.pos_integral_gain_per_s3 * float(np.linalg.norm(new_int))
-            if a_new <= p.max_integral_accel_mps2:
-                self._integral_ms = new_int
-        tau = p.thrust_time_constant_s
-        blend = 1.0 if tau == 0.0 else -math.expm1(-h / tau)
-        self.thrust_vector_n = self.thrust_vector_n + blend * (f_cmd - self.thrust_vector_n)
-        v_rel = wind - self.velocity
-        f_drag = 0.5 * p.air_density_kgm3 * p.drag_area_m2 * float(np.linalg.norm(v_rel)) * v_rel
-        a_ext = (f_drag + f_ext) / p.mass_kg
-        acc = self.thrust_vector_n / p.mass_kg + a_ext - G * _E_Z
-        if p.observer_time_constant_s is not None:
-            # What an IMU minus the known thrust would show: the external acceleration.
-            ob = -math.expm1(-h / p.observer_time_constant_s)
-            self._dist_hat_mps2 = self._dist_hat_mps2 + ob * (a_ext - self._dist_hat_mps2)
-        self.velocity = self.velocity + acc * h
-        self.position = self.position + self.velocity * h
-        ty = p.yaw_time_constant_s
-        yb = 1.0 if ty == 0.0 else -math.expm1(-h / ty)
-        # Shortest way round to the yaw setpoint.
-        dyaw = math.remainder(self._yaw_sp - self.yaw_rad, 2 * math.pi)
-        self.yaw_rad = math.remainder(self.yaw_rad + yb * dyaw, 2 * math.pi)
-        self.energy_j += induced_power_w(float(np.linalg.norm(self.thrust_vector_n)), p) * h
-        self.time_s += h
+    def _set_motion(self, s: _Motion) -> None:
+        """Put an integrated state back into the attributes (vectors as new arrays)."""
+        self.position, self.velocity = np.array(s.pos), np.array(s.vel)
+        self.thrust_vector_n = np.array(s.thrust)
+        self._integral_ms, self._dist_hat_mps2 = np.array(s.integral), np.array(s.dist_hat)
+        self.yaw_rad, self.energy_j, self.time_s = s.yaw, s.energy, s.time
 
     def step(
         self,
@@ -240,40 +313,65 @@ class Uav:
         if yaw_sp_rad is not None:
             _check("Uav.step", "yaw_sp_rad", yaw_sp_rad, -4 * math.pi, 4 * math.pi)
             self._yaw_sp = float(yaw_sp_rad)
-        n = max(1, math.ceil(dt / self.params.max_substep_s - 1e-9))
+        p = self.params
+        n = max(1, math.ceil(dt / p.max_substep_s - 1e-9))
+        s = self._motion()
         for _ in range(n):
-            self._substep(dt / n, sp_pos, sp_vel, wind, f_ext)
+            s = _substep(p, dt / n, s, sp_pos, sp_vel, wind, f_ext, self._yaw_sp)
+        self._set_motion(s)
         return self.state()
+
+    _STATE = (
+        "time_s",
+        "position",
+        "velocity",
+        "yaw_rad",
+        "_yaw_sp",
+        "thrust_vector_n",
+        "_integral_ms",
+        "_dist_hat_mps2",
+        "energy_j",
+    )
+
+    def snapshot(self) -> dict:
+        """The integrator's whole state (SI, world), for a checkpoint."""
+        return attrs_snapshot(self, self._STATE)
+
+    def restore(self, snap: Mapping) -> None:
+        """Carry on from a :meth:`snapshot`."""
+        restore_attrs(self, self._STATE, snap)
 
     def trim(self, external_force_n: npt.ArrayLike) -> None:
         """Start in equilibrium under a steady external force (N, world), e.g. the tether's:
         thrust balances weight and force, and the disturbance observer already knows it."""
-        f = _vec3("Uav.trim", "external_force_n", external_force_n)
+        fx, fy, fz = _vec3("Uav.trim", "external_force_n", external_force_n)
         p = self.params
-        self.thrust_vector_n, _ = self._limit_thrust(p.mass_kg * G * _E_Z - f)
+        m = p.mass_kg
+        thrust, _ = _limit_thrust(p, (-fx, -fy, m * G - fz))
+        self.thrust_vector_n = np.array(thrust)
         if p.observer_time_constant_s is not None:
-            self._dist_hat_mps2 = f / p.mass_kg
+            self._dist_hat_mps2 = np.array([fx / m, fy / m, fz / m])
 
     def state(self) -> UavState:
         """The present state (arrays are copies)."""
-        t = self.thrust_vector_n
-        thrust = float(np.linalg.norm(t))
-        b3 = t / thrust
+        tx, ty, tz = _floats(self.thrust_vector_n)
+        thrust = math.hypot(tx, ty, tz)
+        b3x, b3y, b3z = tx / thrust, ty / thrust, tz / thrust
         # Thrust axis b3 = Rz(yaw) Ry(pitch) Rx(roll) e_z; undo yaw, then read pitch, roll.
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        bx = c * b3[0] + s * b3[1]
-        by = -s * b3[0] + c * b3[1]
-        roll = math.atan2(-by, math.hypot(bx, b3[2]))
-        pitch = math.atan2(bx, b3[2])
+        bx = c * b3x + s * b3y
+        by = -s * b3x + c * b3y
+        roll = math.atan2(-by, math.hypot(bx, b3z))
+        pitch = math.atan2(bx, b3z)
         return UavState(
             time_s=self.time_s,
-            position=self.position.copy(),
-            velocity=self.velocity.copy(),
+            position=np.array(self.position, dtype=float),
+            velocity=np.array(self.velocity, dtype=float),
             roll_rad=roll,
             pitch_rad=pitch,
             yaw_rad=self.yaw_rad,
             thrust_n=thrust,
-            thrust_vector_n=t.copy(),
+            thrust_vector_n=np.array(self.thrust_vector_n, dtype=float),
             electrical_power_w=induced_power_w(thrust, self.params),
             energy_j=self.energy_j,
         )

@@ -9,10 +9,18 @@ off the drum, i.e. acts as a pay-out torque T * r.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from enum import StrEnum
 
+from twin.checkpoint import attrs_snapshot, restore_attrs
 from twin.physics.checks import check_range as _check
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    """x limited to [lo, hi] (lo <= hi), as min(max(x, lo), hi) but ~5x faster: builtin
+    min and max are slow on two floats, and a substep clamps four times."""
+    return lo if x < lo else hi if x > hi else x
 
 
 class WinchMode(StrEnum):
@@ -119,6 +127,25 @@ class Winch:
         self._mode = WinchMode.TRACK
         self._hold_length_m = self.length_m
 
+    _STATE = (
+        "length_m",
+        "rate_mps",
+        "accel_mps2",
+        "motor_torque_nm",
+        "energy_j",
+        "_integral_mps2",
+        "_hold_length_m",
+    )
+
+    def snapshot(self) -> dict:
+        """Drum, motor and controller state (SI), for a checkpoint."""
+        return attrs_snapshot(self, self._STATE) | {"mode": list(WinchMode).index(self._mode)}
+
+    def restore(self, snap: Mapping) -> None:
+        """Carry on from a :meth:`snapshot`."""
+        restore_attrs(self, self._STATE, snap)
+        self._mode = list(WinchMode)[int(snap["mode"])]
+
     def _friction_nm(self, omega: float) -> float:
         """Friction torque opposing drum rotation (N m, sign of omega)."""
         p = self.params
@@ -162,49 +189,61 @@ class Winch:
         h = dt / n
         r, j = p.drum_radius_m, p.inertia_kgm2
         a_dec = 0.5 * p.max_accel_mps2
+        tau_tension = tension_n * r  # the tension's pay-out torque, constant over the step
+        # Parameters and state in locals: a substep is a few dozen float operations, so
+        # attribute look-ups would be a good part of its cost.
+        v_max, a_max, tau_max = p.max_speed_mps, p.max_accel_mps2, p.max_torque_nm
+        kp_pos, kp, ki = p.pos_gain_per_s, p.speed_kp_per_s, p.speed_ki_per_s2
+        l_min, l_cap = p.min_length_m, p.capacity_m
+        eff, k_cu = p.efficiency, p.copper_loss_w_per_nm2
+        friction_nm = self._friction_nm
+        length, rate, a, tau = self.length_m, self.rate_mps, self.accel_mps2, self.motor_torque_nm
+        integral = self._integral_mps2
         saturated = False
         energy = 0.0
         for _ in range(n):
             # Position loop: P near the target, sqrt (constant-deceleration) law far away.
-            e = l_ref - self.length_m
-            v_pos = math.copysign(min(p.pos_gain_per_s * abs(e), math.sqrt(2 * a_dec * abs(e))), e)
+            e = l_ref - length
+            v_pos = math.copysign(min(kp_pos * abs(e), math.sqrt(2 * a_dec * abs(e))), e)
             v_ref = v_ff + v_pos
-            if abs(v_ref) > p.max_speed_mps:
-                v_ref = math.copysign(p.max_speed_mps, v_ref)
+            if abs(v_ref) > v_max:
+                v_ref = math.copysign(v_max, v_ref)
                 saturated = True
             # Speed loop: PI -> acceleration, kept inside the accel limit and so that the
             # next speed stays inside the speed limit.
-            v = self.rate_mps
+            v = rate
             ev = v_ref - v
-            a_des = p.speed_kp_per_s * ev + self._integral_mps2
-            a_hi = min(p.max_accel_mps2, max(-p.max_accel_mps2, (p.max_speed_mps - v) / h))
-            a_lo = max(-p.max_accel_mps2, min(p.max_accel_mps2, (-p.max_speed_mps - v) / h))
-            a_cmd = min(max(a_des, a_lo), a_hi)
+            a_des = kp * ev + integral
+            a_hi = _clamp((v_max - v) / h, -a_max, a_max)
+            a_lo = _clamp((-v_max - v) / h, -a_max, a_max)
+            a_cmd = _clamp(a_des, a_lo, a_hi)
             # Inverse drum model: torque that gives a_cmd against tension and friction.
             omega = v / r
-            tau_load = tension_n * r - self._friction_nm(omega)
+            tau_load = tau_tension - friction_nm(omega)
             tau_cmd = j * a_cmd / r - tau_load
-            tau = min(max(tau_cmd, -p.max_torque_nm), p.max_torque_nm)
+            tau = _clamp(tau_cmd, -tau_max, tau_max)
             clipped = a_cmd != a_des or tau != tau_cmd
             saturated |= clipped
             if not clipped:  # conditional integration: no wind-up while limited
-                self._integral_mps2 += p.speed_ki_per_s2 * ev * h
+                integral += ki * ev * h
             a = (tau + tau_load) * r / j
             v_new = v + a * h
-            l_new = self.length_m + 0.5 * (v + v_new) * h
+            l_new = length + 0.5 * (v + v_new) * h
             # End stops: the line cannot go below the minimum nor past the drum capacity.
-            if l_new < p.min_length_m or l_new > p.capacity_m:
-                l_new = min(max(l_new, p.min_length_m), p.capacity_m)
+            if l_new < l_min or l_new > l_cap:
+                l_new = _clamp(l_new, l_min, l_cap)
                 v_new = 0.0
                 a = (v_new - v) / h
                 saturated = True
             # Electrical power: drive efficiency on mechanical power, plus copper loss.
             p_mech = tau * omega
-            p_el = p_mech / p.efficiency if p_mech >= 0 else p_mech * p.efficiency
-            p_el += p.copper_loss_w_per_nm2 * tau * tau
+            p_el = p_mech / eff if p_mech >= 0 else p_mech * eff
+            p_el += k_cu * tau * tau
             energy += p_el * h
-            self.length_m, self.rate_mps, self.accel_mps2 = l_new, v_new, a
-            self.motor_torque_nm = tau
+            length, rate = l_new, v_new
+        self.length_m, self.rate_mps, self.accel_mps2 = length, rate, a
+        self.motor_torque_nm = tau
+        self._integral_mps2 = integral
         self.energy_j += energy
         return WinchStep(
             length_m=self.length_m,

@@ -1,0 +1,103 @@
+"""Checkpoint encoding: nested state <-> flat named doubles, and generator states, exactly."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from twin.checkpoint import flatten, rng_state, set_rng_state, unflatten
+from twin.summary import Mean
+
+_NAMES = st.text("abcxyz_", min_size=1, max_size=6).filter(lambda s: s != "n")
+_FLOATS = st.floats(allow_nan=False, allow_infinity=False)
+_TREES = st.recursive(
+    st.one_of(_FLOATS, st.lists(_FLOATS, max_size=4)),
+    lambda children: st.dictionaries(_NAMES, children, min_size=1, max_size=4),
+    max_leaves=12,
+).filter(lambda t: isinstance(t, dict))
+
+
+@given(_TREES)
+def test_flatten_round_trips(tree) -> None:
+    flat = flatten(tree)
+    assert all(isinstance(v, float) for v in flat.values())
+    assert unflatten(flat) == tree
+
+
+def test_bad_names_and_inexact_integers_are_refused() -> None:
+    with pytest.raises(ValueError, match=r"'a\.b'"):
+        flatten({"a.b": 1.0})
+    with pytest.raises(ValueError, match="exactly"):
+        flatten({"big": 2**60})
+
+
+@pytest.mark.parametrize("draws", [0, 1, 7])
+def test_a_generator_continues_exactly(draws: int) -> None:
+    rng = np.random.default_rng(12345)
+    rng.standard_normal(draws)
+    rng.integers(0, 2**32, 3, dtype=np.uint32) if draws % 2 else None  # half-used word
+    words = flatten({"rng": rng_state(rng)})
+    other = np.random.default_rng(1)
+    set_rng_state(other, unflatten(words)["rng"])
+    assert np.array_equal(rng.standard_normal(50), other.standard_normal(50))
+
+
+def test_mean_resumes() -> None:
+    a, b = Mean(), Mean()
+    for v in (1.0, 5.0, 2.0):
+        a.add(v)
+    b.restore(unflatten(flatten({"m": a.snapshot()}))["m"])
+    a.add(9.0)
+    b.add(9.0)
+    assert (a.mean, a.rms, a.max, a.n) == (b.mean, b.rms, b.max, b.n)
+
+
+def _run(services, ticks, latest, first=0):
+    """Step services in-process like the lockstep runner: inputs stamped k - 1."""
+    dt = 0.02
+    out_log = []
+    for k in range(first, first + ticks):
+        new = {}
+        for s in services:
+            ins = {} if k == s.first_tick else {i: latest[i] for i in s.inputs if i in latest}
+            for key, m in s.step(k, k * dt, dt, ins).items():
+                m.header.tick, m.header.sim_time_s = k, k * dt
+                new[key] = m
+        latest.update(new)
+        out_log.append({key: m.SerializeToString() for key, m in new.items()})
+    return out_log
+
+
+@pytest.mark.parametrize("victim", ["disturbance", "winch", "uav", "planner"])
+def test_a_restored_service_continues_exactly(victim: str) -> None:
+    """Checkpoint a service, restore it into a fresh instance: from then on it publishes
+    exactly what the original would have, given the same inputs (a restart at tick c + 1
+    whose initial step republishes the state at c)."""
+    from services.disturbance import Disturbance
+    from services.planner import Planner
+    from services.uav import Uav
+    from services.winch import Winch
+    from twin import msgs, scenario
+
+    classes = {"disturbance": Disturbance, "winch": Winch, "uav": Uav, "planner": Planner}
+    sc = scenario.load("slow-winch")  # gusts, taut and fouled spells: every state matters
+    services = [cls(sc) for cls in classes.values()]
+    latest: dict = {}
+    _run(services, 300, latest)
+    original = next(s for s in services if s.name == victim)
+    values = flatten(unflatten(original.checkpoint()))  # what the supervisor would pass on
+    assert all(isinstance(v, float) for v in values.values())
+    cp = msgs.Checkpoint(service=victim, values=values)  # and it fits the message
+    fresh = classes[victim](sc)
+    fresh.restore(msgs.Checkpoint.FromString(cp.SerializeToString()).values)
+    # Two twins from here: the original, and one where the victim was replaced.
+    twin_b = [fresh if s is original else copy.deepcopy(s) for s in services]
+    latest_b = copy.deepcopy(latest)
+    a = _run(services, 200, latest, first=300)
+    b = _run(twin_b, 200, latest_b, first=300)
+    assert a == b
+    assert original.stats() == fresh.stats()
