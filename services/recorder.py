@@ -1,7 +1,8 @@
 """The recorder: every message of the twin into MCAP (see ``twin/record.py`` for the format).
 
-Subscribes to ``**`` of the twin, hands each sample from the Zenoh callback to its own thread
-through a queue (no work in the callback), and writes the payload bytes as received. It is a
+Subscribes to ``**`` of the twin into a queue inside Zenoh (:meth:`twin.bus.Bus.inbox`: no
+Python thread or wake-up per sample), takes it in batches and writes the payload bytes as
+received. It is a
 normal service for the launcher: the same common options, the liveliness token
 ``alive/recorder`` declared after its subscription (whoever sees it can rely on the
 subscription), ``health/recorder`` about once a second (received, written as ``published``,
@@ -18,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import queue
 import sys
 import time
 from pathlib import Path
@@ -30,6 +30,8 @@ from twin.service import bus_config, die_with_parent, parser
 log = logging.getLogger("recorder")
 
 NAME = "recorder"
+POLL_S = 0.002
+"""Sleep when nothing is queued: a batch then holds ~20 messages at full lockstep speed."""
 LINGER_MAX_S = 5.0
 """After the clock's stop, exit at the latest this long (wall) even if messages keep coming."""
 
@@ -123,11 +125,10 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         without=args.without,
         start_epoch_ns=time.time_ns(),
     )
-    samples: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
     cfg = bus_config(args, NAME)
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
-        bus.subscribe("**", lambda suffix, payload: samples.put((suffix, payload)))
+        inbox = bus.inbox("**")
         rec = record.Recorder(
             path,
             info,
@@ -152,16 +153,13 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         batches = 0
         try:
             while not stop:
-                try:
-                    item = samples.get(timeout=0.05)
-                except queue.Empty:
-                    item = None
+                # At most 5000 at a time: flushing and health go on under a flood.
+                batch = inbox.take(5000)
+                if not batch:
+                    time.sleep(POLL_S)
                 started = time.perf_counter()
-                n = 0
-                while item is not None:
-                    suffix, payload = item
+                for suffix, payload in batch:
                     rec.write(suffix, payload)
-                    n += 1
                     if suffix != f"health/{NAME}":
                         last_input = time.monotonic()
                     if suffix == "clock":
@@ -169,13 +167,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
                         tick, t_s = clock.tick, clock.sim_time_s
                         if clock.stop and stopped_at is None:
                             stopped_at = time.monotonic()
-                    if n >= 5000:  # keep flushing and health going under a flood
-                        break
-                    try:
-                        item = samples.get_nowait()
-                    except queue.Empty:
-                        item = None
-                if n:
+                if batch:
                     elapsed = time.perf_counter() - started
                     loop_total += elapsed
                     loop_max = max(loop_max, elapsed)
@@ -196,11 +188,9 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
             else:
                 reason = f"signal {stop.signum}" if stop.signum else "stopped"
             # What is already queued belongs to the run.
-            while True:
-                try:
-                    rec.write(*samples.get_nowait())
-                except queue.Empty:
-                    break
+            while batch := inbox.take():
+                for item in batch:
+                    rec.write(*item)
             health_pub.put(_health(rec, health_seq, t_s, tick, (loop_total, loop_max, batches)))
         finally:
             files = rec.close(reason)

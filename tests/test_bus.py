@@ -10,6 +10,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -240,6 +241,38 @@ def test_block_loses_nothing_to_a_slow_subscriber(client: Client, wait_until: Wa
         pub.put(Ack(header=Header(seq=i, source="bench"), tick=i, service="bench"))
     assert wait_until(lambda: len(seqs) >= n, timeout_s=15.0), f"got {len(seqs)} of {n}"
     assert seqs == list(range(n))
+
+
+def test_inbox_keeps_everything_in_order_past_its_capacity(
+    client: Client, wait_until: WaitUntil
+) -> None:
+    """A queue of 64 inside Zenoh, 5000 puts, taken in batches: the link is held back while
+    it is full, nothing is dropped, order and keys are kept."""
+    n = 5000
+    a, b = client(), client()
+    inbox = b.inbox("ack/*", capacity=64)
+    ready(b, a)
+    pubs = [a.publisher("ack/one"), a.publisher("ack/two")]
+    done = threading.Event()
+
+    def publish() -> None:
+        for i in range(n):
+            pubs[i % 2].put(Ack(header=Header(seq=i, source="bench"), tick=i))
+        done.set()
+
+    threading.Thread(target=publish, daemon=True).start()
+    got: list[tuple[str, int]] = []
+    deadline = time.monotonic() + 30
+    while len(got) < n and time.monotonic() < deadline:
+        batch = inbox.take(100)
+        assert len(batch) <= 100
+        got += [(suffix, Ack.FromString(p).tick) for suffix, p in batch]
+        if not batch:
+            time.sleep(0.001)
+    assert [t for _, t in got] == list(range(n))
+    assert all(suffix == ("ack/one", "ack/two")[t % 2] for suffix, t in got)
+    assert done.wait(10)
+    assert inbox.take() == []
 
 
 def test_close_is_idempotent(client: Client) -> None:

@@ -303,6 +303,25 @@ def _close_open_sessions() -> None:
 getattr(threading, "_register_atexit", atexit.register)(_close_open_sessions)
 
 
+class Inbox:
+    """A subscription whose samples wait in Zenoh's queue (:meth:`Bus.inbox`)."""
+
+    def __init__(self, sub: zenoh.Subscriber, suffix_of: Callable[[str], str]) -> None:
+        self._sub = sub
+        self._suffix_of = suffix_of
+
+    def take(self, max_n: int = 5000) -> list[tuple[str, bytes]]:
+        """Up to ``max_n`` queued (suffix, payload) pairs, oldest first; [] when empty."""
+        out = []
+        while len(out) < max_n:
+            sample = self._sub.try_recv()
+            if sample is None:
+                break
+            if sample.kind == zenoh.SampleKind.PUT:  # a delete carries no message
+                out.append((self._suffix_of(str(sample.key_expr)), sample.payload.to_bytes()))
+        return out
+
+
 class Publisher:
     """A declared publisher on one key: reliable, congestion control BLOCK.
 
@@ -460,6 +479,19 @@ class Bus:
         with _signals_blocked():  # the callback's Python thread is spawned here
             sub = self._session.declare_subscriber(self.key(pattern_suffix), on_sample)
         return self._keep(sub)
+
+    def inbox(self, pattern_suffix: str, capacity: int = 65536) -> Inbox:
+        """Samples on ``pattern_suffix`` queued inside Zenoh, taken in batches by polling.
+
+        No Python thread and no wake-up per sample, unlike :meth:`subscribe`: for a consumer
+        of everything (the recorder), where those cost more than the work. A full queue
+        holds the link back (nothing is dropped).
+        """
+        self._check_open()
+        sub = self._session.declare_subscriber(
+            self.key(pattern_suffix), zenoh.handlers.FifoChannel(capacity)
+        )
+        return Inbox(self._keep(sub), self._suffix)
 
     # -- liveliness ----------------------------------------------------------------------
 
