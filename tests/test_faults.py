@@ -138,7 +138,7 @@ def test_each_service_killed_is_restarted_from_its_checkpoint(router, twin_id, t
 
 
 def test_a_stopped_service_is_reported_within_a_second_and_replaced(router, twin_id, tmp_path):
-    """SIGSTOP (a hang of the whole process): lost after the 1 s link lease, killed, replaced."""
+    """SIGSTOP (a hang of the whole process): lost after the 0.8 s lease, killed, replaced."""
     _, endpoint = router
     twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "30", "--no-record")
     twin.wait_sim(5.0)
@@ -146,7 +146,7 @@ def test_a_stopped_service_is_reported_within_a_second_and_replaced(router, twin
     reported_after = twin.wait_lost_and_back("uav", at)
     code, out, summary = twin.finish()
     assert code == 0, out
-    # The lease is 1 s: the router drops the silent link within it, and the supervisor
+    # The lease is 0.8 s: the router drops the silent link after it, and the supervisor
     # reports at once (the bound leaves room for a loaded machine).
     assert reported_after < 2.0, reported_after
     assert not os.path.exists(f"/proc/{pid}")  # killed, not let back in stale

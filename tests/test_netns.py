@@ -12,7 +12,7 @@ services that ``--connect`` to A. No multicast, no other router: one TCP link pe
   is in flight, the lockstep run stalls, the services report the stall as ``input-timeout``
   (using their older inputs for the tick that timed out) and the run resumes and completes
   with every message delivered and recorded.
-- With the default 1 s lease the same cut closes the remote sessions: the supervisor reports
+- With the default 0.8 s lease the same cut closes the remote sessions: the supervisor reports
   ``service-lost`` for both and finishes the run without them (their figures stop at the cut).
 
 The test skips only when the kernel refuses network namespaces (``ip netns add`` fails). Every

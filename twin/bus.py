@@ -83,7 +83,8 @@ class BusConfig:
     mode:     "client" (services), "router" (the launcher), or "peer".
     connect:  endpoints to connect to, e.g. ``["tcp/127.0.0.1:7447"]``.
     listen:   endpoints to listen on (router); empty means none, never Zenoh's 0.0.0.0 default.
-    lease_ms: link lease (ms); a hung peer is declared dead after about one lease.
+    lease_ms: link lease (ms); a hung peer is declared dead after about one lease. 800 ms by
+              default, so a hung service is reported within a second.
     tls_dir:  directory written by ``twin secure init`` (twin/secure.py): mutual TLS and, on
               a router, the access control in ``acl.json5``. ``tcp/`` endpoints become
               ``tls/`` (same host and port); other protocols are refused, and only TLS links
@@ -100,7 +101,7 @@ class BusConfig:
     mode: str = "client"
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
-    lease_ms: int = 1000
+    lease_ms: int = 800
     tls_dir: str | None = None
     identity: str | None = None
 
@@ -123,7 +124,7 @@ def _validate(cfg: BusConfig) -> None:
 
 
 def make_config(cfg: BusConfig) -> zenoh.Config:
-    """The Zenoh config for ``cfg``: explicit endpoints, no multicast, ~1 s failure detection."""
+    """The Zenoh config for ``cfg``: explicit endpoints, no multicast, < 1 s failure detection."""
     _validate(cfg)
     zc = zenoh.Config()
 
@@ -584,7 +585,7 @@ class Bus:
 
 
 def start_router(
-    listen: list[str], twin_id: str = "default", lease_ms: int = 1000, tls_dir: str | None = None
+    listen: list[str], twin_id: str = "default", lease_ms: int = 800, tls_dir: str | None = None
 ) -> Bus:
     """Open an embedded Zenoh router in this process, listening on ``listen``.
 
