@@ -24,7 +24,14 @@ class TwinUnderTest:
     Event) for every event of the twin.
     """
 
-    def __init__(self, endpoint: str, twin_id: str, tmp_path: Path, *args: str) -> None:
+    def __init__(
+        self,
+        endpoint: str,
+        twin_id: str,
+        tmp_path: Path,
+        *args: str,
+        env: dict[str, str] | None = None,
+    ) -> None:
         self.twin_id = twin_id
         self.summary_path = tmp_path / "summary.json"
         self.log_path = tmp_path / "launch.log"  # a file, not a pipe nobody reads while it runs
@@ -37,7 +44,9 @@ class TwinUnderTest:
         cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--connect"]
         cmd += [endpoint, "--no-progress", "--summary-json", str(self.summary_path), *args]
         with self.log_path.open("w") as log:
-            self.proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+            self.proc = subprocess.Popen(
+                cmd, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})}
+            )
 
     def _on_clock(self, _suffix: str, payload: bytes) -> None:
         clock = msgs.Clock.FromString(payload)

@@ -154,6 +154,29 @@ def test_a_stopped_service_is_reported_within_a_second_and_replaced(router, twin
     assert [(f["service"], f["action"]) for f in summary["faults"]] == [("uav", "restarted")]
 
 
+def test_a_hung_model_is_ended_by_its_watchdog_and_replaced(router, twin_id, tmp_path):
+    """The UAV's step never returns at t = 5 s; its process and token live on. The watchdog
+    ends it after hang_timeout_s (0.9 s), so it is reported and restarted like a crash."""
+    _, endpoint = router
+    twin = TwinUnderTest(
+        endpoint,
+        twin_id,
+        tmp_path,
+        *("--duration", "20", "--no-record"),
+        env={"TETHERTWIN_HANG": "uav@5.0"},
+    )
+    twin.wait_sim(5.0)
+    hung_at = time.monotonic()
+    reported_after = twin.wait_lost_and_back("uav", hung_at)
+    code, out, summary = twin.finish()
+    assert code == 0, out
+    assert "main loop stuck" in out and "hanging at t=5.00 s" in out
+    # The hang started when tick 250 was granted; the watchdog waits 0.9 s of it.
+    assert 0.5 < reported_after < 2.5, reported_after
+    assert summary["completed"]
+    assert [(f["service"], f["action"]) for f in summary["faults"]] == [("uav", "restarted")]
+
+
 def test_the_stop_policy_ends_the_run(router, twin_id, tmp_path):
     _, endpoint = router
     twin = TwinUnderTest(

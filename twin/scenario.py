@@ -115,13 +115,16 @@ class SupervisionParams:
     last values standing) or "stop" (the run ends there). A lost process is killed in any
     case, so a stopped one cannot come back stale. checkpoint_s: sim time between the
     checkpoints each service publishes on ``state/<name>``; a restart loses at most this much
-    of the service's history. Services provided from outside are never restarted.
+    of the service's history. hang_timeout_s: wall time a service's main loop may be stuck
+    (a model that never returns) before its watchdog ends the process, so it is lost and
+    handled as above (0: no watchdog). Services provided from outside are never restarted.
     """
 
     on_loss: str = "restart"
     max_restarts: int = 3
     restart_backoff_s: float = 0.5
     checkpoint_s: float = 0.5
+    hang_timeout_s: float = 0.9
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
@@ -130,6 +133,8 @@ class SupervisionParams:
         _range("max_restarts", self.max_restarts, 0, 1000)
         _range("restart_backoff_s", self.restart_backoff_s, 0.0, 600.0)
         _range("checkpoint_s", self.checkpoint_s, 0.001, 3600.0)
+        if self.hang_timeout_s != 0.0:
+            _range("hang_timeout_s", self.hang_timeout_s, 0.2, 3600.0)
 
 
 def _range(name: str, value: float, lo: float, hi: float) -> None:

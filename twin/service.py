@@ -25,6 +25,7 @@ import logging
 import os
 import queue
 import sys
+import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -46,6 +47,48 @@ LOSS_GRACE_S = 0.5
 """Wall time a provider's token must stay gone before its inputs are no longer waited for."""
 _LIVELINESS = "@alive/"  # queue items for liveliness changes (never a key: keys have no @)
 _MAX_SOURCES = 256  # distinct (key, source) pairs tracked; more is a flood, not a twin
+EXIT_HUNG = 3
+"""Exit code of a service whose watchdog found its main loop stuck."""
+HANG_ENV = "TETHERTWIN_HANG"
+"""Rehearsal aid: ``<service>@<sim s>`` makes that service's main loop hang at that time
+(the first process only, not one restarted after it)."""
+
+
+class Watchdog:
+    """Ends the process when its main loop has not beaten for ``timeout_s`` (wall).
+
+    A model stuck in a step leaves the process, its Zenoh session and its liveliness token
+    alive, so nobody would see it. Exiting turns the hang into what the supervisor handles:
+    a lost service (reported, then restarted per the scenario's policy).
+    """
+
+    def __init__(self, name: str, timeout_s: float) -> None:
+        self.name = name
+        self.timeout_s = timeout_s
+        self._last = time.monotonic()
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name="watchdog", daemon=True)
+
+    def start(self) -> None:
+        """Start watching (from now on, :meth:`beat` at least every ``timeout_s``)."""
+        self._last = time.monotonic()
+        self._thread.start()
+
+    def beat(self) -> None:
+        """The main loop is alive."""
+        self._last = time.monotonic()
+
+    def stop(self) -> None:
+        """Stop watching (the loop is done)."""
+        self._done.set()
+
+    def _watch(self) -> None:
+        while not self._done.wait(min(0.1, self.timeout_s / 4)):
+            stuck = time.monotonic() - self._last
+            if stuck > self.timeout_s:
+                log.error("%s: main loop stuck for %.2f s: exiting", self.name, stuck)
+                logging.shutdown()
+                os._exit(EXIT_HUNG)  # the kernel closes the session's socket: token gone
 
 
 class Service:
@@ -154,13 +197,16 @@ class ServiceRunner:
         absent: list[str] = (),
         checkpoint_every: int = 0,
         resume: Resume | None = None,
+        hang_timeout_s: float = 0.0,
     ) -> None:
         self.service = service
         self.bus = bus
         self.run_params = run
         self.lockstep = run.mode == "lockstep"
         self.checkpoint_every = checkpoint_every
+        self.watchdog = Watchdog(service.name, hang_timeout_s) if hang_timeout_s > 0 else None
         self.source = service.name
+        self._hang_at_s = _hang_at(service.name) if resume is None else None
         if resume is not None:
             service.restore(resume.values)
             service.first_tick = resume.tick
@@ -346,6 +392,10 @@ class ServiceRunner:
     def _step(self, tick: int, dt_s: float, inputs: dict[str, Message], ack: bool) -> None:
         started = time.perf_counter()
         t_s = tick * dt_s
+        if self._hang_at_s is not None and t_s >= self._hang_at_s:
+            log.warning("%s: hanging at t=%.2f s (%s)", self.service.name, t_s, HANG_ENV)
+            while True:  # a model that never returns
+                time.sleep(1.0)
         try:
             outputs = self.service.step(tick, t_s, dt_s, inputs)
         except Exception as exc:  # a model bug must not take the twin down: report it
@@ -404,7 +454,11 @@ class ServiceRunner:
         waiting_since: float | None = None
         next_health = time.monotonic()
         finished = False
+        if self.watchdog:
+            self.watchdog.start()
         while not (stop or finished):
+            if self.watchdog:
+                self.watchdog.beat()
             grants.extend(self._drain(_QUEUE_POLL_S if not grants else 0.001))
             if self._leaving:
                 self._apply_losses()
@@ -447,7 +501,21 @@ class ServiceRunner:
             if time.monotonic() >= next_health:
                 self.publish_health(max(next_tick - 1, 0), max(next_tick - 1, 0) * dt_s)
                 next_health = time.monotonic() + self.run_params.health_period_s
+        if self.watchdog:
+            self.watchdog.stop()
         self.publish_health(max(next_tick - 1, 0), max(next_tick - 1, 0) * dt_s)
+
+
+def _hang_at(name: str) -> float | None:
+    """The sim time :data:`HANG_ENV` asks this service to hang at, if any."""
+    target, _, at = os.environ.get(HANG_ENV, "").partition("@")
+    if target != name:
+        return None
+    try:
+        return float(at)
+    except ValueError:
+        log.warning("%s=%r: expected <service>@<sim seconds>", HANG_ENV, os.environ[HANG_ENV])
+        return None
 
 
 def lease_ms(text: str) -> int:
@@ -565,7 +633,13 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
     with Bus(cfg) as bus:
         every = max(1, round(sc.supervision.checkpoint_s * sc.run.rate_hz))
         runner = ServiceRunner(
-            service_cls(sc), bus, sc.run, args.without, checkpoint_every=every, resume=resume
+            service_cls(sc),
+            bus,
+            sc.run,
+            args.without,
+            checkpoint_every=every,
+            resume=resume,
+            hang_timeout_s=sc.supervision.hang_timeout_s,
         )
         if profile_dir:  # developer aid: cProfile stats per service, for bench/ and tuning
             import cProfile
