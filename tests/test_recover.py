@@ -76,12 +76,18 @@ def test_sigkilled_recorder_loses_at_most_a_second(tmp_path: Path) -> None:
                 if seen and seen[-1][0] - seen[0][0] > 3.0:
                     break
             assert seen, "the run did not start"
+            lost: queue.SimpleQueue[str] = queue.SimpleQueue()
+            bus.subscribe("events", lambda _s, p: lost.put(msgs.Event.FromString(p).service))
             os.kill(_recorder_pid(twin_id), signal.SIGKILL)
             killed_at = time.monotonic()
+            assert lost.get(timeout=10) == "recorder"  # reported on the bus (not recorded)
         launcher_out = _stop(proc)
     finally:
         if proc.poll() is None:
             proc.kill()
+    # The loss is reported; the run went on unrecorded rather than in a second file.
+    flat = " ".join(launcher_out.split())  # the console wraps long lines
+    assert "recorder went away (liveliness lost); continued unrecorded" in flat
     # What was published a second before the kill must be in the file.
     sim_1s_before = max(t for w, t in seen if w <= killed_at - 1.0)
     s = record.scan(out)

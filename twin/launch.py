@@ -110,6 +110,7 @@ class Supervisor:
         self.recording_path = (
             recording.resolve_output(opts.record, sc.name, opts.twin_id) if opts.record else None
         )
+        self._recording_live = self.recording_path is not None
 
     # -- processes -----------------------------------------------------------------------
 
@@ -198,9 +199,11 @@ class Supervisor:
                 name = self._lost.get_nowait()
             except queue.Empty:
                 return
-            if self._stopping or self.bus is None or name not in self._clocked:
+            recorder = name == "recorder" and self._recording_live
+            if self._stopping or self.bus is None or not (name in self._clocked or recorder):
                 continue
             self._clocked.discard(name)
+            self._recording_live &= not recorder
             proc = self.children.get(name)
             if proc is not None and proc.poll() is None:
                 proc.kill()
@@ -214,7 +217,9 @@ class Supervisor:
                 action="continued",
                 restarts=self._restarts.get(name, 0),
             )
-            if proc is None:
+            if recorder:  # a new recorder would start a new file: keep this one whole instead
+                fault.action = "continued unrecorded (twin recover completes the file)"
+            elif proc is None:
                 fault.action = "continued (external: not restarted)"
             elif sup.on_loss == "stop":
                 fault.action = "stopped the run"
