@@ -181,7 +181,8 @@ class Supervisor:
                 self.checkpoints[msg.service] = msg
             elif isinstance(msg, msgs.Event):
                 n = self.record.add_event(msg.kind)
-                if msg.severity >= msgs.SEVERITY_WARNING and n & (n - 1) == 0:
+                mine = msg.header.source == "supervisor"  # printed when it was published
+                if msg.severity >= msgs.SEVERITY_WARNING and n & (n - 1) == 0 and not mine:
                     self.console.print(  # the 1st, 2nd, 4th, ... of each kind
                         f"[yellow]t={msg.header.sim_time_s:8.2f} s {msg.service}: "
                         f"{msg.kind}: {msg.text} (#{n})"
