@@ -105,7 +105,8 @@ class Planner(Service):
         first = tick == self.first_tick
         boat = self.boat_filter.value if first else self.boat_filter.step(dt_s, a)
         setpoint = msgs.UavSetpoint(position=vec3(station(p, boat)), velocity_ff=vec3((0, 0, 0)))
-        return {"planner/reference": reference, "winch/command": command, "uav/setpoint": setpoint}
+        # Published in this order: what the winch and the UAV wait for first.
+        return {"winch/command": command, "uav/setpoint": setpoint, "planner/reference": reference}
 
 
 if __name__ == "__main__":

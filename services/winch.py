@@ -198,7 +198,8 @@ class Winch(Service):
             lowest_point=msgs.Vector3(x=lx, y=ly, z=lz),
             stretch_m=sample.stretch_m,
         )
-        return {"winch/state": winch, "tether/state": tether}
+        # Published in this order: the UAV waits for the tether, nobody for the winch state.
+        return {"tether/state": tether, "winch/state": winch}
 
 
 if __name__ == "__main__":
