@@ -20,8 +20,8 @@ from twin.bus import Bus, BusConfig
 class TwinUnderTest:
     """Runs ``twin launch --connect endpoint`` and follows its clock and events on the bus.
 
-    ``sim_time_s`` is the newest granted sim time; ``events`` holds (wall time received,
-    Event) for every event of the twin.
+    ``sim_time_s`` is the newest granted sim time; ``clock_walls`` the wall time each clock
+    message arrived; ``events`` holds (wall time received, Event) for every event of the twin.
     """
 
     def __init__(
@@ -36,6 +36,7 @@ class TwinUnderTest:
         self.summary_path = tmp_path / "summary.json"
         self.log_path = tmp_path / "launch.log"  # a file, not a pipe nobody reads while it runs
         self.sim_time_s = 0.0
+        self.clock_walls: list[float] = []
         self.events: list[tuple[float, msgs.Event]] = []
         self._lock = threading.Lock()
         self.bus = Bus(BusConfig(twin_id=twin_id, connect=[endpoint]))
@@ -50,6 +51,7 @@ class TwinUnderTest:
 
     def _on_clock(self, _suffix: str, payload: bytes) -> None:
         clock = msgs.Clock.FromString(payload)
+        self.clock_walls.append(time.monotonic())
         self.sim_time_s = max(self.sim_time_s, clock.sim_time_s)
 
     def _on_event(self, _suffix: str, payload: bytes) -> None:

@@ -3,6 +3,7 @@ others carry on, the winch goes safe, and the recording stays whole."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import signal
@@ -175,6 +176,27 @@ def test_a_hung_model_is_ended_by_its_watchdog_and_replaced(router, twin_id, tmp
     assert 0.5 < reported_after < 2.5, reported_after
     assert summary["completed"]
     assert [(f["service"], f["action"]) for f in summary["faults"]] == [("uav", "restarted")]
+
+
+def test_in_real_time_the_clock_does_not_wait_for_a_restart(router, twin_id, tmp_path):
+    """Devices in the loop cannot wait: the winch is restarted while the clock runs on."""
+    _, endpoint = router
+    twin = TwinUnderTest(
+        endpoint, twin_id, tmp_path, "--realtime", "--duration", "12", "--no-record"
+    )
+    twin.wait_sim(4.0)
+    _, at = twin.signal("winch", signal.SIGKILL)
+    twin.wait_lost_and_back("winch", at)
+    code, out, summary = twin.finish()
+    assert code == 0, out
+    assert summary["completed"]
+    [fault] = summary["faults"]
+    assert fault["action"] == "restarted" and fault["recovered_after_s"] > 0.5  # the back-off
+    # Clocks kept coming every tick (20 ms) through the back-off and the start-up.
+    during = [t for t in twin.clock_walls if at <= t <= at + fault["recovered_after_s"]]
+    gaps = [b - a for a, b in itertools.pairwise(during)]
+    assert len(during) > 20 and max(gaps) < 0.5, max(gaps)
+    assert abs(summary["clock_wall_s"] - 12.0) < 1.0
 
 
 def test_the_stop_policy_ends_the_run(router, twin_id, tmp_path):

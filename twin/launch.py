@@ -72,6 +72,16 @@ class LaunchOptions:
 
 
 @dataclass
+class _Restart:
+    """A lost service on its way back: due (monotonic s) to start, then its new process."""
+
+    fault: Fault
+    due: float
+    resume: Resume | None = None
+    deadline: float = 0.0
+
+
+@dataclass
 class LaunchResult:
     """How a launch ended: the summary, and whether it ran to the end."""
 
@@ -104,7 +114,8 @@ class Supervisor:
         self._clock_seq = 0
         self.checkpoints: dict[str, msgs.Checkpoint] = {}
         self._restarts: dict[str, int] = {}
-        self._to_restart: list[Fault] = []
+        self._restarting: list[_Restart] = []
+        self._arrived: set[str] = set()  # services whose token appeared (the Zenoh thread adds)
         self._stop_reason: str | None = None
         self._resume_dir = ""
         self.recording_path = (
@@ -161,7 +172,8 @@ class Supervisor:
         for pattern in ("events", "health/*", "state/*"):
             bus.subscribe(pattern, lambda s, payload: self._observed.put((s, payload)))
         bus.watch_liveliness(
-            "alive/*", lambda s, alive: None if alive else self._lost.put(s.split("/")[-1])
+            "alive/*",
+            lambda s, alive: (self._arrived.add if alive else self._lost.put)(s.split("/")[-1]),
         )
 
     def _observe(self) -> None:
@@ -227,7 +239,9 @@ class Supervisor:
                 self._stop_reason = f"{name} lost"
             elif sup.on_loss == "restart" and fault.restarts < sup.max_restarts:
                 fault.action = "restarting"
-                self._to_restart.append(fault)
+                fault.restarts = self._restarts[name] = fault.restarts + 1
+                backoff = sup.restart_backoff_s * 2 ** (fault.restarts - 1)
+                self._restarting.append(_Restart(fault, due=time.monotonic() + backoff))
             elif sup.on_loss == "restart":
                 fault.action = f"continued ({sup.max_restarts} restarts used up)"
             self.record.faults.append(fault)
@@ -245,62 +259,70 @@ class Supervisor:
         self.bus.put("events", ev)
 
     def _restart_lost(self, acked: dict[str, int], stop: StopFlag) -> None:
-        """Restart the services queued by :meth:`_handle_lost`, resuming after ``_granted``.
+        """Lockstep: hold the clock until the queued restarts are done.
 
-        Lockstep holds the clock until the others have done every granted tick (without
-        the lost one, after their loss grace); the new process makes its initial step at
-        the next tick from the lost one's newest checkpoint and is granted from there on.
+        The others first do every granted tick (without the lost one, after their loss
+        grace); each new process then makes its initial step at the next tick from the lost
+        one's newest checkpoint and is granted from there on.
         """
-        if self.lockstep:
-            self._collect_acks(acked, self._granted, stop)
-        self._observe()  # the last health of the lost process, before it is retired
-        pending, self._to_restart = self._to_restart, []
-        for fault in pending:
-            name = fault.service
-            n = self._restarts[name] = self._restarts.get(name, 0) + 1
-            fault.restarts = n
-            if stop.wait(self.sc.supervision.restart_backoff_s * 2 ** (n - 1)):
-                return
-            cp = self.checkpoints.get(name)
-            resume = Resume(
-                tick=self._granted + 1,
-                incarnation=n,
-                checkpoint_tick=cp.header.tick if cp is not None else -1,
-                values=dict(cp.values) if cp is not None else {},
-            )
-            path = Path(self._resume_dir) / f"{name}-{n}.json"
-            resume.save(path)
-            self.record.retire(name)
-            cmd = [*self._command(name), "--resume", str(path)]
-            self.children[name] = subprocess.Popen(
-                cmd, env=dict(os.environ, PYTHONUNBUFFERED="1"), stdin=subprocess.DEVNULL
-            )
-            fault.resumed_tick, fault.checkpoint_tick = resume.tick, resume.checkpoint_tick
-            if not self._wait_up(name, stop):
+        self._collect_acks(acked, self._granted, stop)
+        while self._restarting and not stop:
+            self._advance_restarts(acked)
+            self._handle_lost()  # one lost meanwhile joins the queue
+            stop.wait(0.01)
+
+    def _advance_restarts(self, acked: dict[str, int]) -> None:
+        """Move each queued restart on without blocking: start it once its back-off is over,
+        take it into the clock set once its token is up, give up if it exits or times out.
+        (Real time calls this every tick, so the clock never waits for a restart.)"""
+        now = time.monotonic()
+        for r in list(self._restarting):
+            fault, name = r.fault, r.fault.service
+            if r.resume is None:
+                if now >= r.due:
+                    self._spawn(r)
+                continue
+            if name in self._arrived:
+                self._restarting.remove(r)
+                self._clocked.add(name)
+                acked[name] = self._granted
+                fault.action = "restarted"
+                fault.recovered_after_s = now - self._started - fault.wall_s
+                text = (
+                    f"{name} restarted (#{fault.restarts}) at tick {r.resume.tick} from its "
+                    f"checkpoint of tick {r.resume.checkpoint_tick}, "
+                    f"{fault.recovered_after_s:.2f} s after the loss"
+                )
+                self.console.print(f"[green]{text}")
+                self._put_event("service-restarted", name, text, msgs.SEVERITY_WARNING)
+            elif self.children[name].poll() is not None or now > r.deadline:
+                self._restarting.remove(r)
                 fault.action = "restart failed"
                 self.children[name].kill()
                 self.console.print(f"[red]{name} did not come back: the run goes on without it")
-                continue
-            self._clocked.add(name)
-            acked[name] = self._granted
-            fault.action = "restarted"
-            fault.recovered_after_s = time.monotonic() - self._started - fault.wall_s
-            text = (
-                f"{name} restarted (#{n}) at tick {resume.tick} from its checkpoint of tick "
-                f"{resume.checkpoint_tick}, {fault.recovered_after_s:.2f} s after the loss"
-            )
-            self.console.print(f"[green]{text}")
-            self._put_event("service-restarted", name, text, msgs.SEVERITY_WARNING)
 
-    def _wait_up(self, name: str, stop: StopFlag) -> bool:
-        """Wait for a (re)started child's token; False if it exits or takes too long."""
-        deadline = time.monotonic() + self.opts.start_timeout_s
-        while not stop and time.monotonic() < deadline:
-            if self.bus.wait_alive([f"alive/{name}"], timeout_s=0.5):
-                return True
-            if self.children[name].poll() is not None:
-                return False
-        return False
+    def _spawn(self, r: _Restart) -> None:
+        """Start the new process of a lost service, resuming after the granted ticks."""
+        name = r.fault.service
+        self._observe()  # the last health of the lost process, before it is retired
+        cp = self.checkpoints.get(name)
+        r.resume = Resume(
+            tick=self._granted + 1,
+            incarnation=r.fault.restarts,
+            checkpoint_tick=cp.header.tick if cp is not None else -1,
+            values=dict(cp.values) if cp is not None else {},
+        )
+        path = Path(self._resume_dir) / f"{name}-{r.fault.restarts}.json"
+        r.resume.save(path)
+        self.record.retire(name)
+        self._arrived.discard(name)
+        self.children[name] = subprocess.Popen(
+            [*self._command(name), "--resume", str(path)],
+            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+            stdin=subprocess.DEVNULL,
+        )
+        r.deadline = time.monotonic() + self.opts.start_timeout_s
+        r.fault.resumed_tick, r.fault.checkpoint_tick = r.resume.tick, r.resume.checkpoint_tick
 
     def _put_clock(self, bus: Bus, tick: int, stop: bool) -> None:
         run = self.sc.run
@@ -380,8 +402,10 @@ class Supervisor:
                     while not stop and time.monotonic() < wall:
                         time.sleep(min(0.002, max(wall - time.monotonic(), 0.0)))
                     self._handle_lost()
-                if self._to_restart:
+                if self._restarting and lockstep:
                     self._restart_lost(acked, stop)
+                elif self._restarting:
+                    self._advance_restarts(acked)
                 last = tick == n or bool(stop) or self._stop_reason is not None
                 self._put_clock(bus, tick, last)
                 granted = self._granted = tick
