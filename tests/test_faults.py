@@ -155,27 +155,34 @@ def test_a_stopped_service_is_reported_within_a_second_and_replaced(router, twin
     assert [(f["service"], f["action"]) for f in summary["faults"]] == [("uav", "restarted")]
 
 
-def test_a_hung_model_is_ended_by_its_watchdog_and_replaced(router, twin_id, tmp_path):
-    """The UAV's step never returns at t = 5 s; its process and token live on. The watchdog
-    ends it after hang_timeout_s (0.9 s), so it is reported and restarted like a crash."""
+def test_drills_kill_hang_and_flood_from_the_command_line(router, twin_id, tmp_path):
+    """--inject drills: a kill, a hung model (its step stops returning; process and token
+    live on, so the watchdog ends it after 0.9 s) and a flood. Each is an event, each loss is
+    reported and restarted like a crash, the flood is rejected and counted."""
     _, endpoint = router
-    twin = TwinUnderTest(
-        endpoint,
-        twin_id,
-        tmp_path,
-        *("--duration", "20", "--no-record"),
-        env={"TETHERTWIN_HANG": "uav@5.0"},
-    )
-    twin.wait_sim(5.0)
+    drills = ("3 kill winch", "6 hang uav", "9 flood tether/state 500")
+    args = [a for d in drills for a in ("--inject", d)]
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "20", "--no-record", *args)
+    twin.wait_sim(6.0)
     hung_at = time.monotonic()
     reported_after = twin.wait_lost_and_back("uav", hung_at)
     code, out, summary = twin.finish()
     assert code == 0, out
-    assert "main loop stuck" in out and "hanging at t=5.00 s" in out
-    # The hang started when tick 250 was granted; the watchdog waits 0.9 s of it.
+    assert "main loop stuck" in out and "hanging at t=" in out
+    # The watchdog waits 0.9 s of it; the bound leaves room for a loaded machine.
     assert 0.5 < reported_after < 2.5, reported_after
     assert summary["completed"]
-    assert [(f["service"], f["action"]) for f in summary["faults"]] == [("uav", "restarted")]
+    assert [(f["service"], f["action"]) for f in summary["faults"]] == [
+        ("winch", "restarted"),
+        ("uav", "restarted"),
+    ]
+    assert [(d["at_s"], d["kind"], d["target"]) for d in summary["injected"]] == [
+        (3.0, "kill", "winch"),
+        (6.0, "hang", "uav"),
+        (9.0, "flood", "tether/state"),
+    ]
+    assert summary["events"]["fault-injected"] == 3
+    assert summary["services"]["uav"]["rejected"] == 500
 
 
 def test_in_real_time_the_clock_does_not_wait_for_a_restart(router, twin_id, tmp_path):

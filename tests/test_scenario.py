@@ -91,3 +91,31 @@ def test_fuzzed_scenarios_load_or_fail_clearly(tables: dict) -> None:
         scenario.loads("\n".join(lines), "fuzz.toml")
     except scenario.ScenarioError as exc:
         assert "fuzz.toml" in str(exc)
+
+
+@pytest.mark.parametrize(
+    ("entry", "why"),
+    [
+        ("x kill winch", "must be numbers"),
+        ("60 explode winch", "kind must be one of"),
+        ("60 kill boat", "target must be one of"),
+        ("60 flood boat/state", "flood a data key"),
+        ("60 stop uav -1", "stop seconds"),
+        ("60 hang recorder", "only a service"),
+        ("nan kill winch", "at_s"),
+        ("60 kill", "AT_S KIND TARGET"),
+    ],
+)
+def test_bad_drills_are_refused_by_entry(entry: str, why: str) -> None:
+    with pytest.raises(scenario.ScenarioError, match=why):
+        scenario.loads(f"[faults]\nschedule = [{entry!r}]\n")
+
+
+def test_drills_come_in_time_order() -> None:
+    entries = '"120 stop uav", "60 kill winch", "90 flood uav/state 5"'
+    sc = scenario.loads(f"[faults]\nschedule = [{entries}]\n")
+    assert [(d.at_s, d.kind, d.target, d.arg) for d in sc.faults.drills] == [
+        (60.0, "kill", "winch", 1000.0),
+        (90.0, "flood", "uav/state", 5.0),
+        (120.0, "stop", "uav", 3.0),
+    ]

@@ -117,6 +117,15 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         "continue without it, or stop the run (default: the scenario's supervision.on_loss, "
         "restart)",
     )
+    p.add_argument(
+        "--inject",
+        action="append",
+        default=[],
+        metavar='"AT_S KIND TARGET [ARG]"',
+        help="a fault drill, added to the scenario's [faults] schedule (repeatable): "
+        '"60 kill winch", "120 stop uav 3" (SIGSTOP for 3 s), "180 hang planner" (its model '
+        'stops returning), "240 flood winch/command 5000" (malformed messages)',
+    )
     p.add_argument("--summary-json", metavar="PATH", help="also write the summary as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     rec = p.add_mutually_exclusive_group()
@@ -152,6 +161,8 @@ def _launch(args: argparse.Namespace) -> int:
             )
             .with_changes("supervision", on_loss=args.on_loss)
         )
+        if args.inject:
+            sc = sc.with_changes("faults", schedule=[*sc.faults.schedule, *args.inject])
     except scenario.ScenarioError as exc:
         console.print(f"[red]twin launch: {exc}")
         return 2

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import queue
+import signal
 import subprocess
 import sys
 import tempfile
@@ -115,6 +116,8 @@ class Supervisor:
         self.checkpoints: dict[str, msgs.Checkpoint] = {}
         self._restarts: dict[str, int] = {}
         self._restarting: list[_Restart] = []
+        self._drills = sc.faults.drills
+        self._to_continue: list[tuple[float, subprocess.Popen]] = []  # (when, stopped drill)
         self._arrived: set[str] = set()  # services whose token appeared (the Zenoh thread adds)
         self._stop_reason: str | None = None
         self._resume_dir = ""
@@ -199,7 +202,39 @@ class Supervisor:
                         f"[yellow]t={msg.header.sim_time_s:8.2f} s {msg.service}: "
                         f"{msg.kind}: {msg.text} (#{n})"
                     )
+        self._supervise()
+
+    def _supervise(self) -> None:
+        """What the clock loop does while it waits: losses, and stopped drills to resume."""
         self._handle_lost()
+        now = time.monotonic()
+        for due, proc in [c for c in self._to_continue if c[0] <= now]:
+            self._to_continue.remove((due, proc))
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGCONT)
+
+    def _drill(self, bus: Bus) -> None:
+        """Inject the scenario's faults (``[faults]``, ``--inject``) due by the granted time."""
+        t_s = self._granted * self.sc.run.dt_s
+        while self._drills and self._drills[0].at_s <= t_s + 1e-9:
+            d = self._drills.pop(0)
+            proc = self.children.get(d.target)
+            if d.kind == "flood":
+                pub = bus.publisher(d.target)
+                for i in range(int(d.arg)):
+                    pub.put(b"\x08" + bytes([i % 256]) * (i % 7))  # no header: malformed
+                what = f"{int(d.arg)} malformed messages on {d.target}"
+            elif proc is None or proc.poll() is not None:
+                what = f"{d.kind} {d.target}: not running here, skipped"
+            else:
+                sig = {"kill": signal.SIGKILL, "stop": signal.SIGSTOP, "hang": signal.SIGUSR1}
+                proc.send_signal(sig[d.kind])
+                what = f"{d.kind} {d.target}" + (f" for {d.arg:g} s" if d.kind == "stop" else "")
+                if d.kind == "stop":
+                    self._to_continue.append((time.monotonic() + d.arg, proc))
+            self.record.injected.append({"at_s": d.at_s, "kind": d.kind, "target": d.target})
+            self.console.print(f"[magenta]drill at t={t_s:.2f} s: {what}")
+            self._put_event("fault-injected", d.target, f"drill: {what}", msgs.SEVERITY_WARNING)
 
     def _handle_lost(self) -> None:
         """A service whose token vanished leaves the clock set at once, and says so.
@@ -268,7 +303,7 @@ class Supervisor:
         self._collect_acks(acked, self._granted, stop)
         while self._restarting and not stop:
             self._advance_restarts(acked)
-            self._handle_lost()  # one lost meanwhile joins the queue
+            self._supervise()  # one lost meanwhile joins the queue
             stop.wait(0.01)
 
     def _advance_restarts(self, acked: dict[str, int]) -> None:
@@ -344,7 +379,7 @@ class Supervisor:
         timeout_s = 2.0 * self.sc.run.input_timeout_s + 1.0
         deadline = time.monotonic() + timeout_s
         while not stop and any(acked[s] < until_tick for s in self._clocked):
-            self._handle_lost()
+            self._supervise()
             try:
                 payload = self._acks.get(timeout=0.05)
             except queue.Empty:
@@ -401,7 +436,7 @@ class Supervisor:
                     wall = started + tick * run.dt_s / run.speed
                     while not stop and time.monotonic() < wall:
                         time.sleep(min(0.002, max(wall - time.monotonic(), 0.0)))
-                    self._handle_lost()
+                    self._supervise()
                 if self._restarting and lockstep:
                     self._restart_lost(acked, stop)
                 elif self._restarting:
@@ -409,6 +444,8 @@ class Supervisor:
                 last = tick == n or bool(stop) or self._stop_reason is not None
                 self._put_clock(bus, tick, last)
                 granted = self._granted = tick
+                if self._drills and not last:
+                    self._drill(bus)
                 self._stopping |= last
                 now = time.monotonic()
                 if now - last_update > 0.2 or last:

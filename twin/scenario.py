@@ -36,6 +36,7 @@ PROVIDES: dict[str, tuple[str, ...]] = {
     "planner": ("planner/reference", "winch/command", "uav/setpoint"),
 }
 """The keys each service publishes (besides health, events and acks)."""
+PROVIDES_KEYS = tuple(k for keys in PROVIDES.values() for k in keys)
 
 
 class ScenarioError(ValueError):
@@ -137,6 +138,71 @@ class SupervisionParams:
             _range("hang_timeout_s", self.hang_timeout_s, 0.2, 3600.0)
 
 
+FAULT_KINDS = ("kill", "stop", "hang", "flood")
+
+
+@dataclass(frozen=True)
+class Drill:
+    """One fault to inject: at sim time at_s, of kind on target; arg: the seconds a "stop"
+    lasts (default 3) or the number of messages a "flood" sends (default 1000)."""
+
+    at_s: float
+    kind: str
+    target: str
+    arg: float
+
+    @staticmethod
+    def parse(text: str) -> Drill:
+        """``"AT_S KIND TARGET [ARG]"``, e.g. ``"60 kill winch"``, ``"120 stop uav 3"``,
+        ``"180 hang planner"``, ``"240 flood winch/command 5000"``; ValueError says why."""
+        parts = text.split()
+        if len(parts) not in (3, 4):
+            raise ValueError(f"{text!r}: expected 'AT_S KIND TARGET [ARG]'")
+        try:
+            at_s = float(parts[0])
+            arg = float(parts[3]) if len(parts) == 4 else (3.0 if parts[1] == "stop" else 1e3)
+        except ValueError:
+            raise ValueError(f"{text!r}: AT_S and ARG must be numbers") from None
+        drill = Drill(at_s, parts[1], parts[2], arg)
+        if drill.kind not in FAULT_KINDS:
+            raise ValueError(f"{text!r}: kind must be one of {list(FAULT_KINDS)}")
+        if drill.kind == "flood":
+            if drill.target not in PROVIDES_KEYS:
+                raise ValueError(f"{text!r}: flood a data key: {', '.join(PROVIDES_KEYS)}")
+            _range("flood count", drill.arg, 1, 1e6)
+        elif drill.target not in (*SERVICES, "recorder"):
+            raise ValueError(f"{text!r}: target must be one of {[*SERVICES, 'recorder']}")
+        elif drill.kind == "hang" and drill.target == "recorder":
+            raise ValueError(f"{text!r}: only a service's model can hang, not the recorder")
+        _range("at_s", drill.at_s, 0.0, 7 * 24 * 3600.0)
+        if drill.kind == "stop":
+            _range("stop seconds", drill.arg, 0.01, 3600.0)
+        return drill
+
+
+@dataclass(frozen=True)
+class FaultsParams:
+    """Fault drills: what ``twin launch`` does to its own twin, to rehearse failures.
+
+    schedule: entries "AT_S KIND TARGET [ARG]" (sim seconds): "kill" (SIGKILL) or "stop"
+    (SIGSTOP for ARG wall seconds, 3 by default) a process it started, "hang" a service's
+    model (it stops returning from its step; the watchdog finds it), "flood" a data key with
+    ARG malformed messages (1000). Each is a ``fault-injected`` event. Also ``--inject``.
+    """
+
+    schedule: tuple[str, ...] = ()
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad entry."""
+        for entry in self.schedule:
+            Drill.parse(entry)
+
+    @property
+    def drills(self) -> list[Drill]:
+        """The schedule, parsed, in time order."""
+        return sorted((Drill.parse(e) for e in self.schedule), key=lambda d: d.at_s)
+
+
 def _range(name: str, value: float, lo: float, hi: float) -> None:
     if not (lo <= value <= hi):  # also catches NaN
         raise ValueError(f"{name}={value!r} must be in [{lo}, {hi}]")
@@ -153,6 +219,7 @@ SECTIONS: dict[str, type] = {
     "planner": PlannerParams,
     "services": ServicesParams,
     "supervision": SupervisionParams,
+    "faults": FaultsParams,
 }
 """TOML table name -> parameter dataclass."""
 
@@ -174,6 +241,7 @@ class Scenario:
     planner: PlannerParams = field(default_factory=PlannerParams)
     services: ServicesParams = field(default_factory=ServicesParams)
     supervision: SupervisionParams = field(default_factory=SupervisionParams)
+    faults: FaultsParams = field(default_factory=FaultsParams)
 
     def with_changes(self, section: str, **changes: Any) -> Scenario:
         """A copy with keys of one scalar table overridden (None: kept), validated."""

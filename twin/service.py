@@ -24,6 +24,7 @@ import json
 import logging
 import os
 import queue
+import signal
 import sys
 import threading
 import time
@@ -49,9 +50,9 @@ _LIVELINESS = "@alive/"  # queue items for liveliness changes (never a key: keys
 _MAX_SOURCES = 256  # distinct (key, source) pairs tracked; more is a flood, not a twin
 EXIT_HUNG = 3
 """Exit code of a service whose watchdog found its main loop stuck."""
-HANG_ENV = "TETHERTWIN_HANG"
-"""Rehearsal aid: ``<service>@<sim s>`` makes that service's main loop hang at that time
-(the first process only, not one restarted after it)."""
+HANG_SIGNAL = "SIGUSR1"
+"""Rehearsal aid: this signal makes a service's main loop hang at its next step (a model that
+never returns), for the watchdog to find: ``twin launch --inject "60 hang uav"``."""
 
 
 class Watchdog:
@@ -62,8 +63,7 @@ class Watchdog:
     a lost service (reported, then restarted per the scenario's policy).
     """
 
-    def __init__(self, name: str, timeout_s: float) -> None:
-        self.name = name
+    def __init__(self, timeout_s: float) -> None:
         self.timeout_s = timeout_s
         self._last = time.monotonic()
         self._done = threading.Event()
@@ -86,7 +86,7 @@ class Watchdog:
         while not self._done.wait(min(0.1, self.timeout_s / 4)):
             stuck = time.monotonic() - self._last
             if stuck > self.timeout_s:
-                log.error("%s: main loop stuck for %.2f s: exiting", self.name, stuck)
+                log.error("main loop stuck for %.2f s: exiting", stuck)
                 logging.shutdown()
                 os._exit(EXIT_HUNG)  # the kernel closes the session's socket: token gone
 
@@ -204,9 +204,9 @@ class ServiceRunner:
         self.run_params = run
         self.lockstep = run.mode == "lockstep"
         self.checkpoint_every = checkpoint_every
-        self.watchdog = Watchdog(service.name, hang_timeout_s) if hang_timeout_s > 0 else None
+        self.watchdog = Watchdog(hang_timeout_s) if hang_timeout_s > 0 else None
         self.source = service.name
-        self._hang_at_s = _hang_at(service.name) if resume is None else None
+        self.hang_requested = False  # set by HANG_SIGNAL (main)
         if resume is not None:
             service.restore(resume.values)
             service.first_tick = resume.tick
@@ -392,8 +392,8 @@ class ServiceRunner:
     def _step(self, tick: int, dt_s: float, inputs: dict[str, Message], ack: bool) -> None:
         started = time.perf_counter()
         t_s = tick * dt_s
-        if self._hang_at_s is not None and t_s >= self._hang_at_s:
-            log.warning("%s: hanging at t=%.2f s (%s)", self.service.name, t_s, HANG_ENV)
+        if self.hang_requested:
+            log.warning("hanging at t=%.2f s (%s)", t_s, HANG_SIGNAL)
             while True:  # a model that never returns
                 time.sleep(1.0)
         try:
@@ -506,18 +506,6 @@ class ServiceRunner:
         self.publish_health(max(next_tick - 1, 0), max(next_tick - 1, 0) * dt_s)
 
 
-def _hang_at(name: str) -> float | None:
-    """The sim time :data:`HANG_ENV` asks this service to hang at, if any."""
-    target, _, at = os.environ.get(HANG_ENV, "").partition("@")
-    if target != name:
-        return None
-    try:
-        return float(at)
-    except ValueError:
-        log.warning("%s=%r: expected <service>@<sim seconds>", HANG_ENV, os.environ[HANG_ENV])
-        return None
-
-
 def lease_ms(text: str) -> int:
     """argparse type of ``--lease-ms``: an integer of at least 100 ms."""
     try:
@@ -602,7 +590,6 @@ def bus_config(args: argparse.Namespace, identity: str) -> BusConfig:
 def die_with_parent(parent_pid: int) -> None:
     """Ask the kernel for SIGTERM when the launcher dies, so a SIGKILLed one leaves no orphan."""
     import ctypes
-    import signal
 
     try:
         libc = ctypes.CDLL(None, use_errno=True)
@@ -640,6 +627,9 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
             checkpoint_every=every,
             resume=resume,
             hang_timeout_s=sc.supervision.hang_timeout_s,
+        )
+        signal.signal(
+            getattr(signal, HANG_SIGNAL), lambda *_: setattr(runner, "hang_requested", True)
         )
         if profile_dir:  # developer aid: cProfile stats per service, for bench/ and tuning
             import cProfile

@@ -82,7 +82,8 @@ class RunRecord:
     """What the supervisor collects during a run.
 
     ``health`` holds each service's newest report; ``retired`` the last reports of its
-    earlier processes (before restarts), whose counters the summary adds in.
+    earlier processes (before restarts), whose counters the summary adds in; ``injected``
+    the drills the supervisor carried out (at_s, kind, target).
     """
 
     dt_s: float
@@ -91,6 +92,7 @@ class RunRecord:
     retired: dict[str, list[msgs.Health]] = field(default_factory=dict)
     events: dict[str, int] = field(default_factory=dict)
     faults: list[Fault] = field(default_factory=list)
+    injected: list[dict[str, object]] = field(default_factory=list)
 
     def add_event(self, kind: str) -> int:
         """Count an event of ``kind``; returns how many of that kind so far."""
@@ -146,4 +148,5 @@ def report(record: RunRecord) -> dict[str, object]:
             name: record.counters(name) for name in sorted({*record.health, *record.retired})
         },
         "faults": [dataclasses.asdict(f) for f in record.faults],
+        "injected": record.injected,
     }
