@@ -12,7 +12,7 @@ from google.protobuf.message import Message
 from twin import msgs, scenario
 from twin.checkpoint import flatten, unflatten
 from twin.physics.sea import BoatDrift, BoatHeave, WaveField, WindModel
-from twin.service import Service, main
+from twin.service import Service, main, vec3
 
 
 class Disturbance(Service):
@@ -64,19 +64,18 @@ class Disturbance(Service):
         rate = float(self.heave.heave_rate(t_s, px, py))
         freeboard = self.scenario.tether.freeboard_m
         usv = msgs.UsvState(
-            winch_point=msgs.Vector3(x=px, y=py, z=freeboard + surface),
-            winch_velocity=msgs.Vector3(x=vx, y=vy, z=rate),
+            winch_point=vec3((px, py, freeboard + surface)),
+            winch_velocity=vec3((vx, vy, rate)),
             heave_m=surface,
             sea_surface_z_m=surface,
             hs_m=self.scenario.sea.hs_m,
             tp_s=self.scenario.sea.tp_s,
         )
         velocity, mean, gust = self.wind.step(dt_s, self.wind_height_m)
-        wx, wy, wz = velocity.tolist()
         self.heave_max_m = max(self.heave_max_m, abs(surface))
-        self.wind_max_mps = max(self.wind_max_mps, math.hypot(wx, wy, wz))
+        self.wind_max_mps = max(self.wind_max_mps, math.hypot(*velocity))
         wind = msgs.WindState(
-            velocity=msgs.Vector3(x=wx, y=wy, z=wz),
+            velocity=vec3(velocity),
             mean_speed=mean,
             height_m=self.wind_height_m,
             gust=gust,

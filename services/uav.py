@@ -12,7 +12,7 @@ from twin.checkpoint import flatten, unflatten
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether
 from twin.physics.uav import Uav as UavModel
-from twin.service import Service, main, xyz
+from twin.service import Service, main, vec3, xyz
 
 
 class Uav(Service):
@@ -62,12 +62,11 @@ class Uav(Service):
             self.power_max_w = max(self.power_max_w, state.electrical_power_w)
         else:
             state = self.model.state()
-        (px, py, pz), (vx, vy, vz) = state.position.tolist(), state.velocity.tolist()
         return {
             "uav/state": msgs.UavState(
-                position=msgs.Vector3(x=px, y=py, z=pz),
-                velocity=msgs.Vector3(x=vx, y=vy, z=vz),
-                attitude_rpy=msgs.Vector3(x=state.roll_rad, y=state.pitch_rad, z=state.yaw_rad),
+                position=vec3(state.position),
+                velocity=vec3(state.velocity),
+                attitude_rpy=vec3((state.roll_rad, state.pitch_rad, state.yaw_rad)),
                 thrust_n=state.thrust_n,
                 electrical_power_w=state.electrical_power_w,
                 energy_j=state.energy_j,

@@ -13,7 +13,7 @@ from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether
 from twin.physics.winch import Winch as WinchModel
 from twin.physics.winch import WinchMode
-from twin.service import Service, main, xyz
+from twin.service import Service, main, vec3, xyz
 from twin.summary import Mean
 
 _MODES = {
@@ -84,7 +84,7 @@ class Winch(Service):
                 "tension_a_n": self.tension_a_n,
                 "regime": list(_REGIMES).index(self.regime) if self.regime else -1,
                 "in_failsafe": self._in_failsafe,
-                "time_in": {k.replace("-", "_"): v for k, v in self.time_in.items()},
+                "time_in": self.time_in,
                 "tension_b": self.tension_b.snapshot(),
                 "length_error": self.length_error.snapshot(),
                 "a": self.a,
@@ -101,7 +101,7 @@ class Winch(Service):
         regime = int(snap["regime"])
         self.regime = list(_REGIMES)[regime] if regime >= 0 else ""
         self._in_failsafe = bool(snap["in_failsafe"])
-        self.time_in = {k: snap["time_in"][k.replace("-", "_")] for k in self.time_in}
+        self.time_in = {k: snap["time_in"][k] for k in self.time_in}
         self.tension_b.restore(snap["tension_b"])
         self.length_error.restore(snap["length_error"])
         self.a, self.b, self.sea_z = tuple(snap["a"]), tuple(snap["b"]), snap["sea_z"]
@@ -179,7 +179,6 @@ class Winch(Service):
             mode=mode_msg,
             saturated=saturated,
         )
-        (fx, fy, fz), (lx, ly, lz) = sample.force_on_uav, sample.lowest_point
         tether = msgs.TetherState(
             dx_m=sample.dx_m,
             dy_m=sample.dy_m,
@@ -191,11 +190,11 @@ class Winch(Service):
             beta_rad=sample.beta_rad,
             clearance_m=sample.clearance_m,
             regime=_REGIMES[sample.regime],
-            force_on_uav=msgs.Vector3(x=fx, y=fy, z=fz),
+            force_on_uav=vec3(sample.force_on_uav),
             # Dicts: protobuf fills the repeated field in place instead of copying 24
             # messages built first (half the cost).
             shape=[{"x": x, "y": y, "z": z} for x, y, z in sample.shape],
-            lowest_point=msgs.Vector3(x=lx, y=ly, z=lz),
+            lowest_point=vec3(sample.lowest_point),
             stretch_m=sample.stretch_m,
         )
         # Published in this order: the UAV waits for the tether, nobody for the winch state.

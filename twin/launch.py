@@ -149,18 +149,23 @@ class Supervisor:
             cmd += ["--without", absent]
         return cmd
 
+    def _start(self, name: str, *extra: str) -> None:
+        """Start (or restart) one child as a fresh Python process."""
+        self.children[name] = subprocess.Popen(
+            [*self._command(name), *extra],
+            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+            stdin=subprocess.DEVNULL,
+        )
+
     def start_children(self) -> None:
         """Start each simulated service as a fresh Python process."""
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
         if self.recording_path is not None:  # first: up before anything is published
-            cmd = [*self._command("recorder"), "--record", str(self.recording_path)]
+            extra = ["--record", str(self.recording_path)]
             if self.opts.rotate_s:
-                cmd += ["--rotate-s", repr(self.opts.rotate_s)]
-            self.children["recorder"] = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
+                extra += ["--rotate-s", repr(self.opts.rotate_s)]
+            self._start("recorder", *extra)
         for name in self.simulated():
-            self.children[name] = subprocess.Popen(
-                self._command(name), env=env, stdin=subprocess.DEVNULL
-            )
+            self._start(name)
 
     def stop_children(self) -> dict[str, int | None]:
         """Wait GRACE_S for the children to exit, then SIGTERM, then SIGKILL."""
@@ -204,6 +209,11 @@ class Supervisor:
                     )
         self._supervise()
 
+    @property
+    def _granted_s(self) -> float:
+        """Sim time of the newest granted tick (s)."""
+        return self._granted * self.sc.run.dt_s
+
     def _supervise(self) -> None:
         """What the clock loop does while it waits: losses, and stopped drills to resume."""
         self._handle_lost()
@@ -215,7 +225,7 @@ class Supervisor:
 
     def _drill(self, bus: Bus) -> None:
         """Inject the scenario's faults (``[faults]``, ``--inject``) due by the granted time."""
-        t_s = self._granted * self.sc.run.dt_s
+        t_s = self._granted_s
         while self._drills and self._drills[0].at_s <= t_s + 1e-9:
             d = self._drills.pop(0)
             proc = self.children.get(d.target)
@@ -260,7 +270,7 @@ class Supervisor:
             fault = Fault(
                 service=name,
                 tick=self._granted,
-                sim_time_s=self._granted * self.sc.run.dt_s,
+                sim_time_s=self._granted_s,
                 wall_s=time.monotonic() - self._started,
                 action="continued",
                 restarts=self._restarts.get(name, 0),
@@ -289,7 +299,7 @@ class Supervisor:
         ev = msgs.Event(severity=severity, kind=kind, service=service, text=text)
         h = ev.header
         h.seq, h.source = self._event_seq, "supervisor"
-        h.tick, h.sim_time_s = self._granted, self._granted * self.sc.run.dt_s
+        h.tick, h.sim_time_s = self._granted, self._granted_s
         self._event_seq += 1
         self.bus.put("events", ev)
 
@@ -351,11 +361,7 @@ class Supervisor:
         r.resume.save(path)
         self.record.retire(name)
         self._arrived.discard(name)
-        self.children[name] = subprocess.Popen(
-            [*self._command(name), "--resume", str(path)],
-            env=dict(os.environ, PYTHONUNBUFFERED="1"),
-            stdin=subprocess.DEVNULL,
-        )
+        self._start(name, "--resume", str(path))
         r.deadline = time.monotonic() + self.opts.start_timeout_s
         r.fault.resumed_tick, r.fault.checkpoint_tick = r.resume.tick, r.resume.checkpoint_tick
 

@@ -644,8 +644,8 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
 
 def vec3(v: object) -> msgs.Vector3:
     """A Vector3 message from any 3-sequence (m, m/s, N...)."""
-    x, y, z = (float(c) for c in v)  # type: ignore[attr-defined]
-    return msgs.Vector3(x=x, y=y, z=z)
+    x, y, z = v  # type: ignore[misc]
+    return msgs.Vector3(x=float(x), y=float(y), z=float(z))
 
 
 def xyz(v: msgs.Vector3) -> tuple[float, float, float]:

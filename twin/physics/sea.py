@@ -328,13 +328,15 @@ class BoatDrift:
         self._f = np.eye(2)
         self._l = np.zeros((2, 2))
 
+    _STATE = ("position", "velocity")
+
     def snapshot(self) -> dict:
         """Position, velocity and the random stream, for a checkpoint."""
-        return attrs_snapshot(self, ("position", "velocity")) | {"rng": rng_state(self._rng)}
+        return attrs_snapshot(self, self._STATE) | {"rng": rng_state(self._rng)}
 
     def restore(self, snap: Mapping) -> None:
         """Carry on from a :meth:`snapshot`."""
-        restore_attrs(self, ("position", "velocity"), snap)
+        restore_attrs(self, self._STATE, snap)
         set_rng_state(self._rng, snap["rng"])
 
     def _discretise(self, dt: float) -> None:
@@ -539,11 +541,13 @@ class WindModel:
         self._step_key: tuple[float, float] | None = None
         self._step_coefs: tuple[float, list[float], list[float], list[float]] = (0.0, [], [], [])
 
+    _STATE = ("time_s", "_n")
+
     def snapshot(self) -> dict:
         """Turbulence states, gust schedule and random streams, for a checkpoint."""
         # No gusts at all is an infinite start; checkpoints carry finite numbers: -1 then.
         start = self._gust_start if math.isfinite(self._gust_start) else -1.0
-        return attrs_snapshot(self, ("time_s", "_n")) | {
+        return attrs_snapshot(self, self._STATE) | {
             "gust_start_s": start,
             "rng_turb": rng_state(self._rng_turb),
             "rng_gust": rng_state(self._rng_gust),
@@ -551,7 +555,7 @@ class WindModel:
 
     def restore(self, snap: Mapping) -> None:
         """Carry on from a :meth:`snapshot`."""
-        restore_attrs(self, ("time_s", "_n"), snap)
+        restore_attrs(self, self._STATE, snap)
         start = float(snap["gust_start_s"])
         self._gust_start = start if start >= 0.0 else math.inf
         set_rng_state(self._rng_turb, snap["rng_turb"])
