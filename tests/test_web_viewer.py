@@ -109,5 +109,12 @@ def test_web_viewer_shows_the_scene(tmp_path: Path) -> None:
                 try:
                     proc.wait(timeout=10)
                 except subprocess.TimeoutExpired:
+                    pass
+            if proc is not None:
+                # The whole group, whatever the leader did: a rerun viewer or Chromium child
+                # left behind was once found still spinning a core 20 minutes later.
+                try:
                     os.killpg(proc.pid, signal.SIGKILL)
-                    proc.wait()
+                except ProcessLookupError:
+                    pass
+                proc.wait()
