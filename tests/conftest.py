@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -68,3 +71,44 @@ def _wait_until(cond: Callable[[], bool], timeout_s: float = 2.0, poll_s: float 
 def wait_until() -> WaitUntil:
     """``wait_until(cond, timeout_s=2.0, poll_s=0.005) -> bool``: poll ``cond`` until true."""
     return _wait_until
+
+
+# -- a busy machine --------------------------------------------------------------------------
+
+#: Burners per core for :func:`busy_machine`: 2 gives a load average of about 2x the cores plus
+#: the twin itself, the busy laptop or CI runner of issue 11.
+BURNERS_PER_CORE = int(os.environ.get("TETHERTWIN_BURNERS_PER_CORE", "2"))
+#: A burner exits by itself after this long (wall s), should its fixture never stop it.
+BURNER_MAX_S = 900.0
+
+_BURNER = """
+import os, sys, time
+parent, end = os.getppid(), time.monotonic() + float(sys.argv[1])
+while time.monotonic() < end and os.getppid() == parent:
+    for _ in range(200_000):
+        pass
+"""
+
+
+@pytest.fixture
+def busy_machine() -> Iterator[int]:
+    """Keep every core busy while the test runs: yields the number of CPU burners.
+
+    Burners are plain busy loops at normal priority, so the twin competes for the CPU as it
+    would beside a compiler. Each exits when the fixture stops it, when pytest dies, or after
+    BURNER_MAX_S. TETHERTWIN_BURNERS_PER_CORE=0 turns them off.
+    """
+    n = BURNERS_PER_CORE * (os.cpu_count() or 1)
+    burners = [
+        subprocess.Popen(
+            [sys.executable, "-c", _BURNER, repr(BURNER_MAX_S)], stdin=subprocess.DEVNULL
+        )
+        for _ in range(n)
+    ]
+    try:
+        yield n
+    finally:
+        for proc in burners:
+            proc.kill()
+        for proc in burners:
+            proc.wait()
