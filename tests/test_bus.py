@@ -20,12 +20,15 @@ import pytest
 import zenoh
 
 from twin.bus import (
+    PIN_WAIT_S,
     Bus,
     BusConfig,
     free_port,
     key,
     loopback_endpoint,
     make_config,
+    provider_of,
+    split_token,
     suffix_of,
 )
 from twin.msgs import Ack, Event, Header, Health, UavState, UsvState, Vector3, WindState
@@ -192,6 +195,8 @@ def test_wildcard_subscriptions_and_twin_isolation(
     # Same router, another twin: must never reach our subscribers.
     other = Bus(BusConfig(twin_id=f"{twin_id}-other", connect=[router[1]]))
     try:
+        for name in ("winch", "uav"):  # a provides these keys; events need some token
+            a.declare_token(f"alive/{name}")
         ready(b, a)
         other.put("health/winch", Health(service="other"))
         a.put("health/winch", Health(service="winch"))
@@ -326,3 +331,133 @@ def test_subprocess_exits_cleanly_without_close(
         except subprocess.TimeoutExpired:
             pytest.fail(f"child ({mode}) hung at exit")
         assert events.get(timeout=2.0) == ("svc/child", False)
+
+
+# -- pinning: each key to the session holding its provider's token ---------------------------
+
+
+def _collect(bus: Bus, pattern: str) -> queue.SimpleQueue[tuple[str, bytes]]:
+    got: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    bus.subscribe(pattern, lambda suffix, payload: got.put((suffix, payload)))
+    return got
+
+
+def test_tokens_carry_the_zid_and_samples_their_source(client: Client, wait_until) -> None:
+    """Callers see ``alive/<name>``; the network sees ``alive/<name>/<zid>``."""
+    a, b = client(), client()
+    seen: queue.SimpleQueue[tuple[str, bool, str | None]] = queue.SimpleQueue()
+    b.watch_liveliness("alive/*", lambda s, alive, zid: seen.put((s, alive, zid)), with_zid=True)
+    a.declare_token("alive/uav")
+    assert seen.get(timeout=3.0) == ("alive/uav", True, a.zid)
+    raw = b.session.liveliness().get(b.key("alive/**"), timeout=1.0)
+    assert [str(r.ok.key_expr) for r in raw if r.ok] == [b.key(f"alive/uav/{a.zid}")]
+    assert split_token(f"alive/uav/{a.zid}") == ("alive/uav", a.zid)
+    assert split_token("alive/uav") == ("alive/uav", None)
+    assert provider_of("uav/state") == "alive/uav" and provider_of("clock") == "alive/supervisor"
+    assert provider_of("state/winch") == "alive/winch" and provider_of("bench/x") is None
+
+
+def test_a_stranger_cannot_put_on_a_pinned_key(client: Client, wait_until) -> None:
+    winch, uav, stranger = client(), client(), client()
+    got = _collect(uav, "tether/state")
+    events = _collect(uav, "events")
+    uav.declare_token("alive/uav")
+    winch.declare_token("alive/winch")
+    assert stranger.wait_alive(["alive/uav", "alive/winch"], timeout_s=3.0)
+    assert wait_until(lambda: "alive/winch" in uav.alive("alive/*", timeout_s=0.2))
+    stranger.put("tether/state", b"forged")
+    stranger.put("events", b"forged-event")
+    winch.put("tether/state", b"real")
+    winch.put("events", b"real-event")
+    assert got.get(timeout=3.0) == ("tether/state", b"real")
+    assert events.get(timeout=3.0) == ("events", b"real-event")
+    assert wait_until(lambda: uav.foreign() == {"tether/state": 1, "events": 1}, timeout_s=3.0)
+    assert "no token of this twin" in uav.trust.last_foreign  # events came last
+    assert got.empty() and events.empty()
+
+
+def test_an_impostor_is_reported_and_cannot_hide_a_loss(client: Client, wait_until) -> None:
+    watcher, real, impostor = client(), client(), client()
+    changes: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
+    impostors: queue.SimpleQueue[tuple[str, str | None]] = queue.SimpleQueue()
+    watcher.watch_liveliness("alive/*", lambda s, alive: changes.put((s, alive)))
+    watcher.watch_impostors(lambda s, zid: impostors.put((s, zid)))
+    got = _collect(watcher, "winch/state")
+    real.declare_token("alive/winch")
+    assert changes.get(timeout=3.0) == ("alive/winch", True)
+    impostor.declare_token("alive/winch")
+    assert impostors.get(timeout=3.0) == ("alive/winch", impostor.zid)
+    impostor.put("winch/state", b"impostor")
+    real.put("winch/state", b"real")
+    assert got.get(timeout=3.0) == ("winch/state", b"real")
+    real.close()  # the real holder goes: reported although the impostor still holds a token
+    assert changes.get(timeout=3.0) == ("alive/winch", False)
+    assert watcher.alive("alive/*", timeout_s=0.5) == []
+    impostor.put("winch/state", b"impostor-again")
+    # The restarted provider (a new session) is trusted at once.
+    restarted = client()
+    restarted.declare_token("alive/winch")
+    assert changes.get(timeout=3.0) == ("alive/winch", True)
+    restarted.put("winch/state", b"restarted")
+    assert got.get(timeout=3.0) == ("winch/state", b"restarted")
+    assert watcher.foreign()["winch/state"] == 2
+    assert got.empty() and changes.empty() and impostors.empty()
+
+
+def test_a_sample_ahead_of_its_token_waits_for_it(client: Client) -> None:
+    """Held while its provider is unknown, delivered once the token names its session."""
+    sub = client()
+    got = _collect(sub, "uav/state")
+    sub.declare_token("alive/recorder")  # some token: the twin is pinned from now on
+    early = zenoh.open(_raw_config(sub))
+    try:
+        pub = early.declare_publisher(sub.key("uav/state"))
+        pub.put(b"early", source_info=zenoh.SourceInfo(pub.id, 1))
+        time.sleep(0.3)
+        assert got.empty()
+        token = early.liveliness().declare_token(sub.key(f"alive/uav/{early.zid()}"))
+        assert got.get(timeout=3.0) == ("uav/state", b"early")
+        token.undeclare()
+    finally:
+        early.close()
+
+
+def test_a_legacy_provider_without_zid_still_works(client: Client) -> None:
+    """A token without a zid chunk pins "no source info": raw puts pass, stamped ones do not."""
+    sub, stamped = client(), client()
+    got = _collect(sub, "uav/state")
+    legacy = zenoh.open(_raw_config(sub))
+    try:
+        token = legacy.liveliness().declare_token(sub.key("alive/uav"))
+        assert sub.wait_alive(["alive/uav"], timeout_s=3.0)
+        stamped.put("uav/state", b"stamped")
+        legacy.put(sub.key("uav/state"), b"legacy")
+        assert got.get(timeout=3.0) == ("uav/state", b"legacy")
+        token.undeclare()
+    finally:
+        legacy.close()
+    time.sleep(0.2)
+    assert got.empty() and sub.foreign() == {"uav/state": 1}
+
+
+def test_an_unknown_provider_is_let_in_after_the_wait(client: Client) -> None:
+    """No token ever (a legacy twin): samples wait PIN_WAIT_S, then pass in order."""
+    a, b = client(), client()
+    got = _collect(b, "usv/state")
+    ready(b, a)
+    start = time.monotonic()
+    for i in range(50):
+        a.put("usv/state", str(i).encode())
+    first = got.get(timeout=PIN_WAIT_S + 3.0)
+    assert time.monotonic() - start >= PIN_WAIT_S * 0.9
+    rest = [got.get(timeout=3.0) for _ in range(49)]
+    assert [int(p) for _, p in [first, *rest]] == list(range(50))
+
+
+def _raw_config(bus: Bus) -> zenoh.Config:
+    """A raw zenoh client config joining ``bus``'s router."""
+    zc = zenoh.Config()
+    zc.insert_json5("mode", json.dumps("client"))
+    zc.insert_json5("connect/endpoints", json.dumps(bus.cfg.connect))
+    zc.insert_json5("scouting/multicast/enabled", "false")
+    return zc

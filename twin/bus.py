@@ -25,18 +25,29 @@ Rules baked in here (see docs "Pitfalls" in ARCHITECTURE.md):
   Python's threads; handle them with :class:`StopFlag` (set a flag, poll it with short sleeps).
 - Open sessions only in the process that uses them: a process forked after opening a session
   hangs. Start services with ``subprocess`` (or multiprocessing's ``spawn``).
+
+Pinning (docs/security.md): each key has a provider (:func:`provider_of`), and only the
+session holding that provider's liveliness token may put on it. Tokens are declared as
+``<suffix>/<zid>`` and every publisher stamps its samples' source info, so a subscriber can
+tell who sent a sample; a sample from any other session is dropped before any callback or
+inbox and counted (:meth:`Bus.foreign`). Callers keep using ``alive/<name>``: the zid chunk
+is added and removed here. The first session seen holding a token is pinned; a second one is
+an impostor (:meth:`Bus.watch_impostors`), never trusted, and cannot hide the pinned one's loss.
 """
 
 from __future__ import annotations
 
 import atexit
+import itertools
 import json
 import logging
+import re
 import signal
 import socket
 import threading
 import time
 import weakref
+from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -45,9 +56,11 @@ from types import FrameType, TracebackType
 from typing import Any
 
 import zenoh
+import zenoh.ext
 from google.protobuf.message import Message
 
 from twin.msgs import message_type_for
+from twin.scenario import PROVIDES
 
 log = logging.getLogger(__name__)
 
@@ -56,9 +69,28 @@ MODES = ("client", "peer", "router")
 #: Missed keep-alives per lease before a link is declared dead (lease / 4 between messages).
 KEEP_ALIVE = 4
 
+#: Samples an advanced publisher keeps for late or restarted subscribers: 10 s at 50 Hz.
+CACHE_SAMPLES = 500
+#: Period (s) of an advanced publisher's heartbeat: subscribers detect a lost last sample.
+HEARTBEAT_S = 0.5
+#: Wall time (s) a sample waits for its provider's token before it is judged without one.
+PIN_WAIT_S = 1.0
+#: Samples one subscription holds while their providers' tokens are unknown (memory bound);
+#: beyond it the oldest is judged at once, as if it had waited PIN_WAIT_S.
+HOLD_MAX = 65536
+#: Provider of ``events``: any session holding a pinned token of the twin.
+ANY = "*"
+SUPERVISOR = "supervisor"
+
 Payload = Message | bytes | bytearray | memoryview
 DataCallback = Callable[[str, bytes], None]
-LivelinessCallback = Callable[[str, bool], None]
+LivelinessCallback = Callable[..., None]  # (suffix, alive) or, with_zid, (suffix, alive, zid)
+ImpostorCallback = Callable[[str, str | None], None]
+
+_DATA_PROVIDER = {k: name for name, keys in PROVIDES.items() for k in keys}
+_OWN_KEYS = ("ack", "health", "state")  # <kind>/<service> keys, put by that service
+_ZID = re.compile(r"^[0-9a-f]{1,32}$")
+_PASS, _DROP, _HOLD = range(3)
 
 _FORBIDDEN_IN_ID = set("/*$?#") | set(" \t\n")
 
@@ -95,6 +127,10 @@ class BusConfig:
     identity: whose certificate a client presents (the service name: the ACL knows it by its
               common name); required for a client with tls_dir. A router uses ``router``
               unless told otherwise.
+    cache_samples: publishers are zenoh.ext advanced publishers keeping this many samples
+              per key for subscribers that missed them (a restarted recorder), with publisher
+              detection and a heartbeat; 0 makes plain publishers (source info stamped
+              explicitly, nothing cached).
     """
 
     twin_id: str = "default"
@@ -104,6 +140,7 @@ class BusConfig:
     lease_ms: int = 800
     tls_dir: str | None = None
     identity: str | None = None
+    cache_samples: int = CACHE_SAMPLES
 
 
 def _validate(cfg: BusConfig) -> None:
@@ -116,6 +153,8 @@ def _validate(cfg: BusConfig) -> None:
         raise ValueError("a router needs listen endpoints")
     if cfg.lease_ms < 100:
         raise ValueError(f"lease_ms must be >= 100, got {cfg.lease_ms}")
+    if cfg.cache_samples < 0:
+        raise ValueError(f"cache_samples must be >= 0, got {cfg.cache_samples}")
     if cfg.tls_dir is not None:
         if cfg.mode == "peer":
             raise ValueError("TLS (tls_dir) supports client and router modes, not peer")
@@ -304,27 +343,314 @@ def _close_open_sessions() -> None:
 getattr(threading, "_register_atexit", atexit.register)(_close_open_sessions)
 
 
+def provider_of(suffix: str) -> str | None:
+    """Whose liveliness token entitles a session to put on ``suffix``.
+
+    ``alive/<service>`` for a service's data keys (:data:`twin.scenario.PROVIDES`) and its
+    own ``ack/``, ``health/`` and ``state/<service>``; ``alive/supervisor`` for ``clock``;
+    :data:`ANY` for ``events`` (any pinned holder of a token); None for other keys (not pinned).
+    """
+    if suffix == "events":
+        return ANY
+    if suffix == "clock":
+        return f"alive/{SUPERVISOR}"
+    name = _DATA_PROVIDER.get(suffix)
+    if name is None:
+        kind, _, rest = suffix.partition("/")
+        name = rest if kind in _OWN_KEYS and rest and "/" not in rest else None
+    return None if name is None else f"alive/{name}"
+
+
+def split_token(suffix: str) -> tuple[str, str | None]:
+    """``alive/winch/<zid>`` -> (``alive/winch``, zid); a legacy ``alive/winch`` -> (it, None).
+
+    A zid chunk follows at least two chunks (tokens are ``<kind>/<name>``).
+    """
+    head, _, last = suffix.rpartition("/")
+    if "/" in head and _ZID.match(last):
+        return head, last
+    return suffix, None
+
+
+def sample_zid(sample: zenoh.Sample) -> str | None:
+    """The session (zid) that published ``sample``, or None when it set no source info."""
+    info = sample.source_info
+    return None if info is None else str(info.source_id.zid)
+
+
+class Trust:
+    """Who holds which liveliness token, and so which session may put on which key.
+
+    The first holder seen of a token is pinned; later holders are impostors (reported once,
+    never trusted, not even after the pinned one leaves). When the pinned holder's token
+    goes, the token is free for the next new holder: the provider's restarted process.
+    Tokens without a zid chunk (legacy providers) pin "no source info" (zid None).
+
+    Before a provider's token is known, its samples are held (:data:`PIN_WAIT_S`): a sample
+    may overtake its sender's token. A provider never pinned in this session is then taken
+    on trust (legacy, unverified) until a token comes; one pinned before is not (its held
+    samples are dropped and counted).
+    """
+
+    def __init__(self, prefix: str) -> None:
+        self.lock = threading.RLock()
+        self._prefix = prefix
+        self._keys: dict[str, zenoh.KeyExpr] = {}
+        self._holders: dict[str, set[str | None]] = {}
+        self._pinned: dict[str, str | None] = {}
+        self._ever: set[str] = set()
+        self._open: set[str] = set()
+        self._impostors: dict[str, set[str | None]] = {}
+        self._watchers: list[tuple[zenoh.KeyExpr, LivelinessCallback, bool]] = []
+        self._impostor_watchers: list[ImpostorCallback] = []
+        self._provider_cache: dict[str, str | None] = {}
+        self._foreign: dict[str, int] = {}
+        #: Samples dropped so far as foreign (read without the lock: one int).
+        self.foreign_total = 0
+        #: Why the newest foreign sample was dropped.
+        self.last_foreign = ""
+        #: Bumped on every change of who is trusted (gates then judge held samples again).
+        self.version = 0
+
+    # -- tokens --------------------------------------------------------------------------
+
+    def token(self, token_suffix: str, alive: bool) -> bool:
+        """A token appeared or went; True if that changed anything."""
+        name, zid = split_token(token_suffix)
+        with self.lock:
+            holders = self._holders.setdefault(name, set())
+            if alive == (zid in holders):
+                return False  # Zenoh may report a token twice (history and live racing)
+            (holders.add if alive else holders.discard)(zid)
+            if alive and name not in self._pinned and zid not in self._impostors.get(name, ()):
+                self._pin(name, zid)
+            elif alive and self._pinned.get(name, ...) != zid:
+                self._impostors.setdefault(name, set()).add(zid)
+                for cb in list(self._impostor_watchers):
+                    _safely(cb, name, zid)
+            elif not alive and name in self._pinned and self._pinned[name] == zid:
+                del self._pinned[name]
+                self._notify(name, False, zid)
+            self.version += 1
+            return True
+
+    def _pin(self, name: str, zid: str | None) -> None:
+        self._pinned[name] = zid
+        self._ever.add(name)
+        self._open -= {name, ANY}
+        self._notify(name, True, zid)
+
+    def _notify(self, name: str, alive: bool, zid: str | None) -> None:
+        for pattern, cb, with_zid in list(self._watchers):
+            if pattern.intersects(self._key(name)):
+                _safely(cb, name, alive, zid) if with_zid else _safely(cb, name, alive)
+
+    def _key(self, name: str) -> zenoh.KeyExpr:
+        ke = self._keys.get(name)
+        if ke is None:
+            ke = self._keys[name] = zenoh.KeyExpr(self._prefix + name)
+        return ke
+
+    def watch(self, pattern: zenoh.KeyExpr, cb: LivelinessCallback, with_zid: bool) -> Callable:
+        """Register a watcher; the pinned tokens alive now are reported first. Returns undo."""
+        entry = (pattern, cb, with_zid)
+        with self.lock:
+            self._watchers.append(entry)
+            for name, zid in list(self._pinned.items()):
+                if pattern.intersects(self._key(name)):
+                    _safely(cb, name, True, zid) if with_zid else _safely(cb, name, True)
+        return lambda: self._watchers.remove(entry) if entry in self._watchers else None
+
+    def watch_impostors(self, cb: ImpostorCallback) -> None:
+        """``cb(token suffix, zid)`` once per impostor, the ones known now first."""
+        with self.lock:
+            self._impostor_watchers.append(cb)
+            for name, zids in self._impostors.items():
+                for zid in zids:
+                    _safely(cb, name, zid)
+
+    def alive(self) -> dict[str, str | None]:
+        """Pinned tokens alive now: {token suffix: holder zid}."""
+        with self.lock:
+            return dict(self._pinned)
+
+    def known(self, name: str) -> bool:
+        """True once any holder of ``name`` was seen."""
+        with self.lock:
+            return name in self._holders
+
+    # -- samples -------------------------------------------------------------------------
+
+    def _provider(self, suffix: str) -> str | None:
+        try:
+            return self._provider_cache[suffix]
+        except KeyError:
+            who = self._provider_cache[suffix] = provider_of(suffix)
+            return who
+
+    def verdict(self, suffix: str, zid: str | None) -> int:
+        """_PASS, _DROP or _HOLD (provider unknown yet) for a sample from session ``zid``."""
+        who = self._provider(suffix)
+        if who is None:
+            return _PASS
+        with self.lock:
+            if who == ANY:
+                if self._pinned:
+                    return _PASS if zid in self._pinned.values() else _HOLD
+                return _PASS if ANY in self._open else _HOLD
+            if who in self._pinned:
+                return _PASS if self._pinned[who] == zid else _DROP
+            return _PASS if who in self._open else _HOLD
+
+    def expire(self, suffix: str) -> int:
+        """A sample held PIN_WAIT_S: dropped if its provider was ever pinned, else let in."""
+        who = self._provider(suffix)
+        with self.lock:
+            if (self._ever if who == ANY else who in self._ever) or who is None:
+                return _DROP
+            if who not in self._open:
+                self._open.add(who)  # a provider without a token (legacy): unverified from now on
+                self.version += 1
+            return _PASS
+
+    def drop(self, suffix: str, zid: str | None, why: str) -> None:
+        """Count a sample dropped as foreign."""
+        with self.lock:
+            self._foreign[suffix] = self._foreign.get(suffix, 0) + 1
+            self.foreign_total += 1
+            sender = f"session {zid}" if zid else "a session without source info"
+            self.last_foreign = f"{suffix}: from {sender}: {why}"
+
+    def why(self, suffix: str) -> str:
+        """Why a sample on ``suffix`` from another session is not trusted."""
+        who = self._provider(suffix)
+        with self.lock:
+            holder = self._pinned.get(who, ...) if who != ANY else ...
+        if who == ANY:
+            return "it holds no token of this twin"
+        if holder is ...:
+            return f"{who} is held by no session now"
+        return f"{who} is held by session {holder or '(legacy, no source info)'}"
+
+    def foreign(self) -> dict[str, int]:
+        """Samples dropped so far per key."""
+        with self.lock:
+            return dict(self._foreign)
+
+
+def _safely(cb: Callable[..., None], *args: object) -> None:
+    try:
+        cb(*args)
+    except Exception:
+        log.exception("liveliness callback failed on %s", args[0])
+
+
+class _Gate:
+    """One subscription's filter: passes trusted samples in order, holds unknown ones.
+
+    Held samples are judged again when the trust table changes (a token came or went) and
+    once they have waited PIN_WAIT_S; a key's later samples wait behind its held ones.
+    """
+
+    def __init__(self, trust: Trust, deliver: DataCallback) -> None:
+        self._trust = trust
+        self._deliver = deliver
+        self.lock = threading.Lock()  # taken before the trust's lock, never after
+        self._held: deque[tuple[float, str, str | None, bytes]] = deque()
+        self._held_keys: dict[str, int] = {}
+        self._version = -1  # of the trust table, when the held samples were last judged
+
+    @property
+    def holding(self) -> bool:
+        """True while samples wait for their providers' tokens."""
+        return bool(self._held)
+
+    def offer(self, suffix: str, zid: str | None, payload: bytes) -> None:
+        """A received sample: delivered, dropped (counted) or held."""
+        with self.lock:
+            if suffix not in self._held_keys:
+                verdict = self._trust.verdict(suffix, zid)
+                if verdict != _HOLD:
+                    self._settle(verdict, suffix, zid, payload)
+                    return
+            self._held.append((time.monotonic(), suffix, zid, payload))
+            self._held_keys[suffix] = self._held_keys.get(suffix, 0) + 1
+            if len(self._held) > HOLD_MAX:  # the oldest is judged early, as if expired
+                self._expire_oldest()
+            self._flush()
+
+    def flush(self) -> None:
+        """Settle what the tokens known now (or the time held) decide."""
+        with self.lock:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._version != self._trust.version:
+            self._version = self._trust.version
+            self._rejudge()
+        deadline = time.monotonic() - PIN_WAIT_S
+        while self._held and self._held[0][0] <= deadline:
+            self._expire_oldest()
+
+    def _rejudge(self) -> None:
+        held, self._held, self._held_keys = self._held, deque(), {}
+        for item in held:
+            _, suffix, zid, payload = item
+            verdict = _HOLD if suffix in self._held_keys else self._trust.verdict(suffix, zid)
+            if verdict == _HOLD:
+                self._held.append(item)
+                self._held_keys[suffix] = self._held_keys.get(suffix, 0) + 1
+            else:
+                self._settle(verdict, suffix, zid, payload)
+
+    def _expire_oldest(self) -> None:
+        _, suffix, zid, payload = self._held.popleft()
+        left = self._held_keys.pop(suffix) - 1
+        if left:
+            self._held_keys[suffix] = left
+        verdict = self._trust.verdict(suffix, zid)
+        if verdict == _HOLD:
+            verdict = self._trust.expire(suffix)
+        self._settle(verdict, suffix, zid, payload)
+
+    def _settle(self, verdict: int, suffix: str, zid: str | None, payload: bytes) -> None:
+        if verdict == _PASS:
+            try:
+                self._deliver(suffix, payload)
+            except Exception:
+                log.exception("subscriber callback failed on %s", suffix)
+        else:
+            self._trust.drop(suffix, zid, self._trust.why(suffix))
+
+
 class Inbox:
     """A subscription whose samples wait in Zenoh's queue (:meth:`Bus.inbox`)."""
 
-    def __init__(self, sub: zenoh.Subscriber, suffix_of: Callable[[str], str]) -> None:
+    def __init__(
+        self, sub: zenoh.Subscriber, suffix_of: Callable[[str], str], gate: Callable
+    ) -> None:
         self._sub = sub
         self._suffix_of = suffix_of
+        self._ready: list[tuple[str, bytes]] = []
+        self.gate = gate(lambda s, p: self._ready.append((s, p)))
 
     def take(self, max_n: int = 5000) -> list[tuple[str, bytes]]:
-        """Up to ``max_n`` queued (suffix, payload) pairs, oldest first; [] when empty."""
-        out = []
-        while len(out) < max_n:
+        """Up to ``max_n`` queued trusted (suffix, payload) pairs, oldest first; [] when empty."""
+        self.gate.flush()
+        while len(self._ready) < max_n:
             sample = self._sub.try_recv()
             if sample is None:
                 break
             if sample.kind == zenoh.SampleKind.PUT:  # a delete carries no message
-                out.append((self._suffix_of(str(sample.key_expr)), sample.payload.to_bytes()))
+                suffix = self._suffix_of(str(sample.key_expr))
+                self.gate.offer(suffix, sample_zid(sample), sample.payload.to_bytes())
+        with self.gate.lock:
+            out, self._ready = self._ready[:max_n], self._ready[max_n:]
         return out
 
 
 class Publisher:
-    """A declared publisher on one key: reliable, congestion control BLOCK.
+    """A declared publisher on one key: reliable, congestion control BLOCK, source info set.
 
     ``put`` blocks when the network queues towards a subscriber are full, instead of dropping.
     A subscriber declared elsewhere only receives puts made after its declaration reached the
@@ -332,9 +658,12 @@ class Publisher:
     own matching status cannot tell: a client's publisher reports "matched" from the start.
     """
 
-    def __init__(self, zpub: zenoh.Publisher, suffix: str) -> None:
+    def __init__(self, zpub: zenoh.Publisher | zenoh.ext.AdvancedPublisher, suffix: str) -> None:
         self._pub = zpub
         self.suffix = suffix
+        # An advanced publisher stamps its source info itself; a plain one is told to.
+        self._id = None if isinstance(zpub, zenoh.ext.AdvancedPublisher) else zpub.id
+        self._sn = itertools.count(1)
 
     @property
     def key_expr(self) -> str:
@@ -343,7 +672,11 @@ class Publisher:
 
     def put(self, msg: Payload) -> None:
         """Publish a protobuf message (serialised here) or pre-serialised bytes."""
-        self._pub.put(_serialise(self.suffix, msg))
+        data = _serialise(self.suffix, msg)
+        if self._id is None:
+            self._pub.put(data)
+        else:
+            self._pub.put(data, source_info=zenoh.SourceInfo(self._id, next(self._sn)))
 
     def undeclare(self) -> None:
         """Stop publishing on this key."""
@@ -355,6 +688,8 @@ class Bus:
 
     Entities declared through the bus (subscribers, tokens, publishers) live until the bus is
     closed; each declare method also returns the Zenoh object so it can be undeclared earlier.
+    Every subscription passes only samples its keys' providers sent (see the module's
+    "Pinning"); :meth:`foreign` counts the others.
     """
 
     def __init__(self, cfg: BusConfig | None = None) -> None:
@@ -368,12 +703,16 @@ class Bus:
         # forgot, because an open session with callbacks hangs the interpreter at exit.
         self._finalizer = weakref.finalize(self, _close_session, self._session)
         _open_sessions.add(self._finalizer)
+        #: This session's Zenoh id: the zid chunk of its tokens, the source of its samples.
+        self.zid = str(self._session.zid())
         self._lock = threading.Lock()
         # Zenoh undeclares an entity when its Python object is dropped: hold them all.
         self._entities: list[Any] = []
         self._publishers: dict[str, Publisher] = {}
-        # Per liveliness watcher: its full key pattern and the suffixes it sees alive now.
-        self._watched: dict[int, tuple[zenoh.KeyExpr, set[str]]] = {}
+        self.trust = Trust(self._prefix)
+        self._gates: list[_Gate] = []
+        self._flushing = threading.Event()
+        self._watch_tokens()
 
     # -- lifecycle -----------------------------------------------------------------------
 
@@ -384,11 +723,13 @@ class Bus:
 
     def close(self) -> None:
         """Close the session (undeclares everything). Idempotent."""
+        self._flushing.set()
         self._finalizer()
         _open_sessions.discard(self._finalizer)
         with self._lock:
             self._entities.clear()
             self._publishers.clear()
+            self._gates.clear()
 
     def __enter__(self) -> Bus:
         return self
@@ -429,17 +770,32 @@ class Bus:
     def publisher(self, suffix: str, *, express: bool = False) -> Publisher:
         """Declare a publisher on ``suffix`` (reliable, BLOCK, protobuf encoding with schema).
 
-        ``express`` sends each message at once instead of letting Zenoh batch under load:
-        lower latency, lower throughput.
+        An advanced publisher with a cache of ``cfg.cache_samples`` (see :class:`BusConfig`),
+        or a plain one when that is 0; both set the samples' source info. ``express`` sends
+        each message at once instead of letting Zenoh batch under load: lower latency, lower
+        throughput.
         """
         self._check_open()
-        zpub = self._session.declare_publisher(
-            self.key(suffix),
+        qos: dict[str, Any] = dict(
             encoding=_encoding_for(suffix),
             congestion_control=zenoh.CongestionControl.BLOCK,
             reliability=zenoh.Reliability.RELIABLE,
             express=express,
         )
+        n = self.cfg.cache_samples
+        if n:
+            zpub = zenoh.ext.declare_advanced_publisher(
+                self._session,
+                self.key(suffix),
+                cache=zenoh.ext.CacheConfig(n),
+                sample_miss_detection=zenoh.ext.MissDetectionConfig(
+                    heartbeat=HEARTBEAT_S, sporadic_heartbeat=None
+                ),
+                publisher_detection=True,
+                **qos,
+            )
+        else:
+            zpub = self._session.declare_publisher(self.key(suffix), **qos)
         pub = Publisher(zpub, suffix)
         self._keep(pub)
         return pub
@@ -456,26 +812,44 @@ class Bus:
 
     # -- subscribe -----------------------------------------------------------------------
 
+    def _gate(self, deliver: DataCallback) -> _Gate:
+        gate = _Gate(self.trust, deliver)
+        with self._lock:
+            self._gates.append(gate)
+            first = len(self._gates) == 1
+        if first:  # held samples also expire when nothing else happens
+            threading.Thread(target=self._expire_held, name="bus-held", daemon=True).start()
+        return gate
+
+    def _flush_gates(self) -> None:
+        with self._lock:
+            gates = [g for g in self._gates if g.holding]
+        for gate in gates:
+            gate.flush()
+
+    def _expire_held(self) -> None:
+        while not self._flushing.wait(PIN_WAIT_S / 4):
+            self._flush_gates()
+
     def subscribe(self, pattern_suffix: str, callback: DataCallback) -> zenoh.Subscriber:
-        """Call ``callback(suffix, payload)`` for every sample on ``pattern_suffix``.
+        """Call ``callback(suffix, payload)`` for every trusted sample on ``pattern_suffix``.
 
         ``pattern_suffix`` may use Zenoh wildcards (``health/*``, ``**``). The callback runs on
         a Zenoh thread: it must not block or call Zenoh; push into a queue instead. Exceptions
-        it raises are logged and swallowed so one bad message cannot kill the link.
+        it raises are logged and swallowed so one bad message cannot kill the link. Samples
+        from a session other than their key's provider never reach it (:meth:`foreign`).
 
         Samples wait in socket buffers and Zenoh queues (tens of MB) before BLOCK throttles the
         publisher, so a slow callback first shows as latency: compare the header's sim time.
         """
         self._check_open()
+        gate = self._gate(callback)
 
         def on_sample(sample: zenoh.Sample) -> None:
             if sample.kind != zenoh.SampleKind.PUT:
                 return  # a delete carries no message
             suffix = self._suffix(str(sample.key_expr))
-            try:
-                callback(suffix, sample.payload.to_bytes())
-            except Exception:
-                log.exception("subscriber callback failed on %s", suffix)
+            gate.offer(suffix, sample_zid(sample), sample.payload.to_bytes())
 
         with _signals_blocked():  # the callback's Python thread is spawned here
             sub = self._session.declare_subscriber(self.key(pattern_suffix), on_sample)
@@ -486,89 +860,81 @@ class Bus:
 
         No Python thread and no wake-up per sample, unlike :meth:`subscribe`: for a consumer
         of everything (the recorder), where those cost more than the work. A full queue
-        holds the link back (nothing is dropped).
+        holds the link back (nothing is dropped). Filtered as :meth:`subscribe` is.
         """
         self._check_open()
         sub = self._session.declare_subscriber(
             self.key(pattern_suffix), zenoh.handlers.FifoChannel(capacity)
         )
-        return Inbox(self._keep(sub), self._suffix)
+        return Inbox(self._keep(sub), self._suffix, self._gate)
+
+    def foreign(self) -> dict[str, int]:
+        """Samples dropped per key because their session is not the key's provider."""
+        return self.trust.foreign()
 
     # -- liveliness ----------------------------------------------------------------------
 
+    def _watch_tokens(self) -> None:
+        """Follow every token of the twin: the trust table behind pinning and watchers."""
+
+        def on_token(sample: zenoh.Sample) -> None:
+            suffix = self._suffix(str(sample.key_expr))
+            if self.trust.token(suffix, sample.kind == zenoh.SampleKind.PUT):
+                self._flush_gates()
+
+        with _signals_blocked():
+            sub = self._session.liveliness().declare_subscriber(
+                self.key("**"), on_token, history=True
+            )
+        self._keep(sub)
+
     def declare_token(self, suffix: str) -> zenoh.LivelinessToken:
-        """Declare a liveliness token on ``suffix``; it vanishes when the session ends.
+        """Declare the liveliness token ``suffix`` (as ``<suffix>/<zid>``) while the session lives.
 
         Declare it AFTER the subscriptions: declarations reach the router in order, so whoever
-        sees the token can rely on those subscriptions receiving its next put.
+        sees the token can rely on those subscriptions receiving its next put. This bus pins
+        itself as the holder at once.
         """
         self._check_open()
-        return self._keep(self._session.liveliness().declare_token(self.key(suffix)))
+        full = f"{suffix}/{self.zid}"
+        token = self._session.liveliness().declare_token(self.key(full))
+        if self.trust.token(full, True):
+            self._flush_gates()
+        return self._keep(token)
 
     def watch_liveliness(
-        self, pattern_suffix: str, callback: LivelinessCallback
-    ) -> zenoh.Subscriber:
+        self, pattern_suffix: str, callback: LivelinessCallback, *, with_zid: bool = False
+    ) -> Callable[[], None]:
         """Call ``callback(suffix, alive)`` when a token matching the pattern appears or goes.
 
-        Changes only: each token is reported alive once, then gone once. Tokens already alive
-        are reported first. A killed process is reported
-        within milliseconds (its socket closes), a hung one after about one lease. Same
-        threading rules as :meth:`subscribe`.
+        ``suffix`` is the token as declared (``alive/<name>``, without the zid chunk); with
+        ``with_zid`` the callback also gets the holder's zid (None: a legacy token). Only the
+        pinned holder counts: an impostor's token is never reported (see
+        :meth:`watch_impostors`) and cannot hide the pinned holder's loss. Changes only; tokens
+        alive now are reported first. A killed process is reported within milliseconds (its
+        socket closes), a hung one after about one lease. Same threading rules as
+        :meth:`subscribe`. Returns a function that stops the watching.
         """
         self._check_open()
-        pattern = self.key(pattern_suffix)
-        seen: set[str] = set()
-        watch_id = id(seen)
-        with self._lock:
-            self._watched[watch_id] = (zenoh.KeyExpr(pattern), seen)
+        return self.trust.watch(zenoh.KeyExpr(self.key(pattern_suffix)), callback, with_zid)
 
-        def on_sample(sample: zenoh.Sample) -> None:
-            suffix = self._suffix(str(sample.key_expr))
-            is_alive = sample.kind == zenoh.SampleKind.PUT
-            with self._lock:
-                # Zenoh may report a token alive twice (history and live declaration racing):
-                # pass on changes only.
-                if is_alive == (suffix in seen):
-                    return
-                (seen.add if is_alive else seen.discard)(suffix)
-            try:
-                callback(suffix, is_alive)
-            except Exception:
-                log.exception("liveliness callback failed on %s", suffix)
-
-        def on_undeclared() -> None:
-            with self._lock:
-                self._watched.pop(watch_id, None)
-
-        handler = zenoh.handlers.Callback(on_sample, on_undeclared)
-        with _signals_blocked():
-            sub = self._session.liveliness().declare_subscriber(pattern, handler, history=True)
-        return self._keep(sub)
+    def watch_impostors(self, callback: ImpostorCallback) -> None:
+        """``callback(token suffix, zid)`` once per session holding a token pinned to another."""
+        self.trust.watch_impostors(callback)
 
     def alive(self, pattern_suffix: str, timeout_s: float = 1.0) -> list[str]:
-        """Suffixes of the tokens alive now matching the pattern (sorted; waits <= timeout_s)."""
+        """Token suffixes alive now matching the pattern (sorted; waits <= timeout_s).
+
+        Pinned holders only; a token in a liveliness query's answer not yet seen by this bus's
+        watcher counts too (the watcher's history may still be on its way).
+        """
         self._check_open()
         pattern = zenoh.KeyExpr(self.key(pattern_suffix))
-        with self._lock:
-            watched = [
-                (w_pattern, set(seen))
-                for w_pattern, seen in self._watched.values()
-                if w_pattern.intersects(pattern)
-            ]
-        # zenoh 1.10.2: when this session also has a liveliness subscriber intersecting the
-        # query, a get sometimes completes at once with no reply (~1-3 % in trials, often a
-        # few in a row). Retry an empty answer, and add what our own watchers see alive.
-        found: set[str] = set()
-        for attempt in range(3 if watched else 1):
-            if attempt:
-                time.sleep(0.002)
-            replies = self._session.liveliness().get(pattern, timeout=timeout_s)
-            found = {self._suffix(str(r.ok.key_expr)) for r in replies if r.ok is not None}
-            if found:
-                break
-        for _, seen in watched:
-            found.update(s for s in seen if pattern.includes(self.key(s)))
-        return sorted(found)
+        query = zenoh.KeyExpr.autocanonize(self.key(f"{pattern_suffix}/**"))
+        replies = self._session.liveliness().get(query, timeout=timeout_s)
+        queried = {split_token(self._suffix(str(r.ok.key_expr)))[0] for r in replies if r.ok}
+        found = {n for n in queried if not self.trust.known(n)} | set(self.trust.alive())
+        return sorted(n for n in found if pattern.intersects(zenoh.KeyExpr(self.key(n))))
 
     def wait_alive(self, suffixes: list[str], timeout_s: float = 5.0) -> bool:
         """Wait until every token in ``suffixes`` is alive; False after ``timeout_s`` seconds."""
