@@ -101,3 +101,22 @@ def test_a_restored_service_continues_exactly(victim: str) -> None:
     b = _run(twin_b, 200, latest_b, first=300)
     assert a == b
     assert original.stats() == fresh.stats()
+
+
+@pytest.mark.parametrize("name", ["disturbance", "winch", "uav", "planner"])
+def test_a_restart_without_a_usable_checkpoint_starts_fresh(name: str) -> None:
+    """Lost before its first checkpoint (or with a broken one): the initial state, an event."""
+    import importlib
+
+    from twin import scenario
+    from twin.service import Resume, resumed
+
+    cls = getattr(importlib.import_module(f"services.{name}"), name.capitalize())
+    sc = scenario.load("sea-state-4")
+    fresh = cls(sc)
+    for values in ({}, {"model.x": 1.0}):
+        svc = resumed(cls(sc), Resume(tick=40, incarnation=1, values=values))
+        assert svc.first_tick == 40
+        (event,) = svc.take_events()
+        assert event.kind == "restart-fresh" and "initial state" in event.text
+        assert svc.checkpoint() == fresh.checkpoint()

@@ -7,7 +7,10 @@ import argparse
 import json
 import queue
 import stat
+import subprocess
+import sys
 import time
+import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -18,6 +21,7 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from twin import secure
 from twin.bus import Bus, BusConfig, free_port, make_config, start_router, tls_endpoint
+from twin.scenario import PROVIDES
 
 Router = tuple[Bus, str]
 Connect = Callable[..., Bus]
@@ -168,7 +172,8 @@ def test_acl_table() -> None:
         return {k.removeprefix("tethertwin/*/") for k in rules[f"put-{name}"]["key_exprs"]}
 
     def own(name: str) -> set[str]:
-        return {f"health/{name}", f"ack/{name}", "events"}
+        state = {f"state/{name}"} if name in secure.CHECKPOINTED else set()
+        return {f"health/{name}", f"ack/{name}", "events"} | state
 
     assert puts("disturbance") == {"usv/state", "env/wind"} | own("disturbance")
     assert puts("winch") == {"winch/state", "tether/state"} | own("winch")
@@ -180,7 +185,13 @@ def test_acl_table() -> None:
     assert puts("recorder") == {"health/recorder"}
     for name in secure.DEFAULT_SERVICES:
         assert rules[f"put-{name}"]["flows"] == ["ingress"]
-        assert rules[f"alive-{name}"]["key_exprs"] == [f"tethertwin/*/alive/{name}"]
+        assert rules[f"alive-{name}"]["key_exprs"] == [
+            f"tethertwin/*/alive/{name}",
+            f"tethertwin/*/alive/{name}/*",
+        ]
+    # Every key a service publishes is allowed (checkpoints included: restarts need them).
+    for name, keys in PROVIDES.items():
+        assert puts(name) >= {*keys, f"state/{name}", f"health/{name}", f"ack/{name}"}
     assert {s["id"]: s["cert_common_names"] for s in acl["subjects"]} == {
         n: [n] for n in secure.DEFAULT_SERVICES
     }
@@ -392,6 +403,7 @@ def test_a_certificate_unknown_to_the_acl_gets_nothing(
     heard_by_stranger = collect(stranger, "events")
     heard_by_winch = collect(winch, "events")
     ready(winch, "winch", planner)
+    ready(planner, "planner", winch)  # events pass from a holder of a token of the twin
     stranger.put("events", b"from-stranger")
     planner.put("events", b"from-planner")
     assert heard_by_winch.get(timeout=3.0) == ("events", b"from-planner")
@@ -399,3 +411,21 @@ def test_a_certificate_unknown_to_the_acl_gets_nothing(
     assert heard_by_winch.empty()
     # Nothing through the router; at most its own put, delivered inside its own session.
     assert set(drain(heard_by_stranger)) <= {("events", b"from-stranger")}
+
+
+def test_a_secured_twin_restarts_a_killed_service(tmp_path: Path, tls_dir: Path) -> None:
+    """Checkpoints pass the ACL (state/<name>), so the killed winch resumes from one."""
+    out = tmp_path / "summary.json"
+    cmd = [sys.executable, "-m", "twin.cli", "launch", "--secure", str(tls_dir)]
+    cmd += ["--twin-id", f"sec-{uuid.uuid4().hex[:8]}", "--duration", "16", "--seed", "7"]
+    cmd += ["--inject", "8 kill winch", "--no-record", "--no-progress", "--start-timeout", "240"]
+    proc = subprocess.run(
+        [*cmd, "--summary-json", str(out)], capture_output=True, text=True, timeout=600
+    )
+    summary = json.loads(out.read_text())
+    assert summary["completed"], proc.stdout[-3000:]
+    (fault,) = summary["faults"]
+    assert fault["service"] == "winch" and fault["action"] == "restarted", fault
+    assert fault["checkpoint_tick"] >= 0  # resumed from a checkpoint, not from scratch
+    assert summary["tension_b_max_n"] > 1.0
+    assert "Traceback" not in proc.stdout + proc.stderr

@@ -38,6 +38,7 @@ from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from twin.bus import ACL_FILE, CA_NAME, ROOT, ROUTER_IDENTITY, check_twin_id, tls_files
+from twin.scenario import PROVIDES
 
 #: Services ``twin secure init`` makes certificates for by default.
 DEFAULT_SERVICES = ("disturbance", "winch", "uav", "planner", "recorder", "supervisor")
@@ -47,17 +48,16 @@ CA_DAYS = 3650
 CERT_DAYS = 825
 
 #: Data keys (suffixes under ``tethertwin/<twin>/``) each service may put, beyond its own
-#: ``health/<name>``, ``ack/<name>`` and ``events`` (see :func:`allowed_puts`).
-PUTS: dict[str, tuple[str, ...]] = {
-    "disturbance": ("usv/state", "env/wind"),
-    "winch": ("winch/state", "tether/state"),
-    "uav": ("uav/state",),
-    "planner": ("planner/reference", "winch/command", "uav/setpoint"),
-    "supervisor": ("clock", "events"),
-    "recorder": (),
-}
+#: ``health/<name>``, ``ack/<name>``, ``events`` and ``state/<name>`` (see :func:`allowed_puts`):
+#: the services' table is :data:`twin.scenario.PROVIDES`, the one the twin runs on.
+PUTS: dict[str, tuple[str, ...]] = {**PROVIDES, "supervisor": ("clock", "events"), "recorder": ()}
 #: Services that only listen: they put nothing but their own health report.
 LISTEN_ONLY = frozenset({"recorder"})
+#: Services that checkpoint their state on ``state/<name>`` (every simulated one).
+CHECKPOINTED = frozenset(PROVIDES)
+#: Where a zenoh.ext advanced publisher of key K keeps its machinery (cache queryable,
+#: publisher token, heartbeat): ``K/@adv/...``; subscribers' queries go there too.
+ADV = "@adv/**"
 
 _NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,62}$")
 _RESERVED = frozenset({CA_NAME, ROUTER_IDENTITY, "acl"})
@@ -223,6 +223,8 @@ def allowed_puts(service: str) -> list[str]:
     own = [f"health/{service}"]
     if service not in LISTEN_ONLY:
         own += [f"ack/{service}", "events"]
+    if service in CHECKPOINTED:
+        own.append(f"state/{service}")
     return list(dict.fromkeys([*PUTS.get(service, ()), *own]))
 
 
@@ -231,7 +233,9 @@ def acl_config(services: Sequence[str] = DEFAULT_SERVICES, twin_id: str = "*") -
 
     Default deny. Every subject (a client certificate's common name) may declare subscribers
     and liveliness subscribers, query liveliness and receive puts and tokens on every key of
-    the twin; each may put only :func:`allowed_puts` and declare only ``alive/<name>``.
+    the twin, and query advanced publishers' caches; each may put only :func:`allowed_puts`
+    (with their advanced publishers' machinery under ``<key>/@adv/``) and declare only
+    ``alive/<name>`` (with its zid chunk, ``alive/<name>/<zid>``, twin.bus).
     ``twin_id`` "*" matches every twin on the router; a twin id restricts the ACL to it.
     """
     if twin_id != "*":
@@ -240,7 +244,8 @@ def acl_config(services: Sequence[str] = DEFAULT_SERVICES, twin_id: str = "*") -
     if not services:
         raise ValueError("no services")
     prefix = f"{ROOT}/{twin_id}"
-    everything = [f"{prefix}/**"]
+    # "**" matches no "@adv" chunk: advanced publishers' keys are named explicitly.
+    everything = [f"{prefix}/**", f"{prefix}/**/{ADV}"]
     rules: list[dict[str, Any]] = [
         {
             "id": "read",
@@ -250,28 +255,40 @@ def acl_config(services: Sequence[str] = DEFAULT_SERVICES, twin_id: str = "*") -
                 "declare_subscriber",
                 "declare_liveliness_subscriber",
                 "liveliness_query",
+                "query",
             ],
             "key_exprs": everything,
         },
         {
-            # What the router forwards to a subscriber, and liveliness replies.
+            # What the router forwards to a subscriber, liveliness and cache replies.
             "id": "deliver",
             "permission": "allow",
             "flows": ["egress"],
-            "messages": ["put", "liveliness_token"],
+            "messages": ["put", "liveliness_token", "reply", "declare_queryable"],
             "key_exprs": everything,
         },
     ]
     subjects: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
     for name in services:
+        puts = [f"{prefix}/{s}" for s in allowed_puts(name)]
         rules.append(
             {
                 "id": f"put-{name}",
                 "permission": "allow",
                 "flows": ["ingress"],
                 "messages": ["put"],
-                "key_exprs": [f"{prefix}/{s}" for s in allowed_puts(name)],
+                "key_exprs": puts,
+            }
+        )
+        rules.append(
+            {
+                # An advanced publisher's cache queryable, replies, token and heartbeat.
+                "id": f"cache-{name}",
+                "permission": "allow",
+                "flows": ["ingress"],
+                "messages": ["put", "reply", "declare_queryable", "liveliness_token"],
+                "key_exprs": [*puts, *(f"{k}/{ADV}" for k in puts)],
             }
         )
         rules.append(
@@ -280,14 +297,14 @@ def acl_config(services: Sequence[str] = DEFAULT_SERVICES, twin_id: str = "*") -
                 "permission": "allow",
                 "flows": ["ingress"],
                 "messages": ["liveliness_token"],
-                "key_exprs": [f"{prefix}/alive/{name}"],
+                "key_exprs": [f"{prefix}/alive/{name}", f"{prefix}/alive/{name}/*"],
             }
         )
         subjects.append({"id": name, "cert_common_names": [name]})
         policies.append(
             {
                 "id": f"policy-{name}",
-                "rules": ["read", "deliver", f"put-{name}", f"alive-{name}"],
+                "rules": ["read", "deliver", f"put-{name}", f"cache-{name}", f"alive-{name}"],
                 "subjects": [name],
             }
         )

@@ -22,6 +22,7 @@ import argparse
 import dataclasses
 import json
 import logging
+import math
 import os
 import queue
 import signal
@@ -36,7 +37,7 @@ from typing import ClassVar
 from google.protobuf.message import Message
 
 from twin import msgs, scenario
-from twin.bus import Bus, BusConfig, StopFlag
+from twin.bus import SUPERVISOR, Bus, BusConfig, StopFlag
 from twin.validate import InvalidMessage, SeqTracker, decode
 
 log = logging.getLogger(__name__)
@@ -47,6 +48,7 @@ _QUEUE_POLL_S = 0.05
 LOSS_GRACE_S = 0.5
 """Wall time a provider's token must stay gone before its inputs are no longer waited for."""
 _LIVELINESS = "@alive/"  # queue items for liveliness changes (never a key: keys have no @)
+_IMPOSTOR = "@impostor/"  # queue items for a second holder of a token
 _MAX_SOURCES = 256  # distinct (key, source) pairs tracked; more is a flood, not a twin
 EXIT_HUNG = 3
 """Exit code of a service whose watchdog found its main loop stuck."""
@@ -208,14 +210,16 @@ class ServiceRunner:
         self.source = service.name
         self.hang_requested = False  # set by HANG_SIGNAL (main)
         if resume is not None:
-            service.restore(resume.values)
-            service.first_tick = resume.tick
+            service = self.service = resumed(service, resume)
             self.source = f"{service.name}#{resume.incarnation}"
         self.counters = Counters()
         self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._types = {s: msgs.message_type_for(s) for s in service.inputs}
         # Per key and source: a stranger's stamps must not poison the real provider's.
         self._trackers: dict[tuple[str, str], SeqTracker] = {}
+        self._evicted_dropped = 0  # gaps counted by trackers of providers since lost
+        self._foreign_seen = 0  # of bus.trust.foreign_total, already counted as rejected
+        self._impostors: set[tuple[str, str | None]] = set()
         # Newest valid message per input, and (lockstep) the one stamped with each tick.
         self._latest: dict[str, Message] = {}
         self._by_tick: dict[str, dict[int, Message]] = {s: {} for s in service.inputs}
@@ -241,6 +245,7 @@ class ServiceRunner:
         for suffix in ("clock", *service.inputs):
             bus.subscribe(suffix, self._on_sample)
         bus.watch_liveliness("alive/*", self._on_liveliness)
+        bus.watch_impostors(self._on_impostor)
         # Declared after the subscriptions: whoever sees the token can rely on them.
         bus.declare_token(f"alive/{service.name}")
 
@@ -250,12 +255,46 @@ class ServiceRunner:
     def _on_liveliness(self, suffix: str, alive: bool) -> None:
         self._queue.put((_LIVELINESS + suffix.split("/")[-1], b"1" if alive else b""))
 
+    def _on_impostor(self, suffix: str, zid: str | None) -> None:
+        self._queue.put((_IMPOSTOR + suffix, (zid or "").encode()))
+
+    def _impostor(self, token: str, zid: str) -> None:
+        """Report a second holder of a token, once: it is never trusted (twin.bus)."""
+        if (token, zid) in self._impostors:
+            return
+        self._impostors.add((token, zid))
+        self.service.event(
+            "impostor",
+            f"session {zid or '(no zid)'} also holds {token}: an impostor, ignored",
+            msgs.SEVERITY_ERROR,
+        )
+
+    def _count_foreign(self) -> None:
+        """Samples the bus dropped as foreign count as rejected, with the reason."""
+        total = self.bus.trust.foreign_total
+        if total == self._foreign_seen:
+            return
+        new, self._foreign_seen = total - self._foreign_seen, total
+        for _ in range(new):  # one rejection each: events at powers of two, as for others
+            self._reject("", InvalidMessage("foreign", self.bus.trust.last_foreign))
+
+    def _evict(self, name: str) -> None:
+        """Forget a lost provider's sequence trackers: its restart starts afresh, the table
+        keeps room (what they counted as dropped stays counted)."""
+        keys = {k for k, p in self._provider.items() if p == name}
+        if name == SUPERVISOR:
+            keys.add("clock")
+        for tk in [tk for tk in self._trackers if tk[0] in keys]:
+            self._evicted_dropped += self._trackers.pop(tk).dropped
+
     def _provider_changed(self, name: str, alive: bool) -> None:
         """Note a provider's token coming or going; a loss takes effect after a grace period.
 
         The grace covers a provider that finished the run and left: its token may vanish
         before this service has taken the clock's stop (they arrive on different threads).
         """
+        if not alive:
+            self._evict(name)
         if not any(self._provider.get(k) == name for k in self._expected):
             return
         if not alive:
@@ -292,7 +331,7 @@ class ServiceRunner:
     def _reject(self, suffix: str, err: InvalidMessage) -> None:
         c = self.counters
         c.rejected += 1
-        c.last_error = f"{suffix}: {err.kind}: {err}"
+        c.last_error = f"{suffix}: {err.kind}: {err}" if suffix else f"{err.kind}: {err}"
         # One event per power of two keeps a flood visible without flooding the log itself.
         if c.rejected & (c.rejected - 1) == 0:
             self.service.event("rejected-input", f"{c.last_error} (rejected so far: {c.rejected})")
@@ -301,6 +340,9 @@ class ServiceRunner:
         """Validate one received payload; returns it if it is a clock message."""
         if suffix.startswith(_LIVELINESS):
             self._provider_changed(suffix[len(_LIVELINESS) :], bool(payload))
+            return None
+        if suffix.startswith(_IMPOSTOR):
+            self._impostor(suffix[len(_IMPOSTOR) :], payload.decode())
             return None
         cls = msgs.Clock if suffix == "clock" else self._types.get(suffix)
         if cls is None:
@@ -313,6 +355,8 @@ class ServiceRunner:
                     raise InvalidMessage("too-many-sources", f"source {msg.header.source!r}")
                 tracker = self._trackers[(suffix, msg.header.source)] = SeqTracker()
             tracker.check(msg.header)
+            if suffix == "clock":
+                self._check_clock(msg)
         except InvalidMessage as err:
             self._reject(suffix, err)
             return None
@@ -329,6 +373,16 @@ class ServiceRunner:
         if self.lockstep and suffix in self._by_tick:
             self._by_tick[suffix][msg.header.tick] = msg
         return None
+
+    def _check_clock(self, clock: msgs.Clock) -> None:
+        """A clock must step this service's scenario: its dt_s, within a rounding error."""
+        dt_s = self.run_params.dt_s
+        if not math.isclose(clock.dt_s, dt_s, rel_tol=1e-9):
+            raise InvalidMessage(
+                "wrong-dt",
+                f"clock dt_s {clock.dt_s!r} is not this scenario's {dt_s!r} "
+                f"({self.run_params.rate_hz} Hz): refused",
+            )
 
     def _drain(self, timeout_s: float) -> list[msgs.Clock]:
         """Handle everything queued (waiting up to timeout_s for the first); return clocks."""
@@ -426,7 +480,7 @@ class ServiceRunner:
         health = msgs.Health(
             service=self.service.name,
             received=c.received,
-            dropped=sum(t.dropped for t in self._trackers.values()),
+            dropped=self._evicted_dropped + sum(t.dropped for t in self._trackers.values()),
             rejected=c.rejected,
             stale=c.stale,
             published=c.published,
@@ -460,6 +514,7 @@ class ServiceRunner:
             if self.watchdog:
                 self.watchdog.beat()
             grants.extend(self._drain(_QUEUE_POLL_S if not grants else 0.001))
+            self._count_foreign()
             if self._leaving:
                 self._apply_losses()
             while grants and not finished:
@@ -503,7 +558,28 @@ class ServiceRunner:
                 next_health = time.monotonic() + self.run_params.health_period_s
         if self.watchdog:
             self.watchdog.stop()
+        self._count_foreign()
         self.publish_health(max(next_tick - 1, 0), max(next_tick - 1, 0) * dt_s)
+
+
+def resumed(service: Service, resume: Resume) -> Service:
+    """``service`` taking over at ``resume.tick``: from the checkpoint, or from its initial
+    state (an event says so) when there is none or it cannot be restored."""
+    why = "" if resume.values else "no checkpoint (lost before its first one)"
+    if resume.values:
+        try:
+            service.restore(resume.values)
+        except (KeyError, ValueError, TypeError, IndexError) as exc:
+            why = f"its checkpoint of tick {resume.checkpoint_tick} is unusable ({exc!r})"
+            service = type(service)(service.scenario)  # a half-restored model is no model
+    service.first_tick = resume.tick
+    if why:
+        service.event(
+            "restart-fresh",
+            f"restarted at tick {resume.tick} from its initial state: {why}",
+            msgs.SEVERITY_WARNING,
+        )
+    return service
 
 
 def lease_ms(text: str) -> int:
