@@ -240,6 +240,7 @@ def test_block_loses_nothing_to_a_slow_subscriber(client: Client, wait_until: Wa
             time.sleep(0.001)  # lag behind the publisher on purpose
 
     b.subscribe("ack/bench", slow)
+    a.declare_token("alive/bench")  # its provider: nothing waits for a token
     ready(b, a)
     pub = a.publisher("ack/bench")
     for i in range(n):
@@ -256,6 +257,8 @@ def test_inbox_keeps_everything_in_order_past_its_capacity(
     n = 5000
     a, b = client(), client()
     inbox = b.inbox("ack/*", capacity=64)
+    for name in ("one", "two"):
+        a.declare_token(f"alive/{name}")
     ready(b, a)
     pubs = [a.publisher("ack/one"), a.publisher("ack/two")]
     done = threading.Event()

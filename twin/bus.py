@@ -397,6 +397,7 @@ class Trust:
         self._prefix = prefix
         self._keys: dict[str, zenoh.KeyExpr] = {}
         self._holders: dict[str, set[str | None]] = {}
+        self._seen: set[tuple[str, str | None]] = set()  # (token, zid) the watcher reported
         self._pinned: dict[str, str | None] = {}
         self._ever: set[str] = set()
         self._open: set[str] = set()
@@ -414,11 +415,24 @@ class Trust:
 
     # -- tokens --------------------------------------------------------------------------
 
-    def token(self, token_suffix: str, alive: bool) -> bool:
-        """A token appeared or went; True if that changed anything."""
+    def token(
+        self, token_suffix: str, alive: bool, mine: bool = False, queried: bool = False
+    ) -> bool:
+        """A token appeared or went; True if that changed anything.
+
+        ``mine``: this session declared it, so it holds the token whoever was seen first.
+        ``queried``: found by a liveliness query, which cannot say when a token went: taken
+        only for a token the watcher never reported (else a stale answer could revive it).
+        """
         name, zid = split_token(token_suffix)
         with self.lock:
+            if queried and (name, zid) in self._seen:
+                return False
             holders = self._holders.setdefault(name, set())
+            if mine and self._pinned.get(name, zid) != zid:
+                self._impostors.setdefault(name, set()).add(self._pinned.pop(name))
+            if not queried:
+                self._seen.add((name, zid))
             if alive == (zid in holders):
                 return False  # Zenoh may report a token twice (history and live racing)
             (holders.add if alive else holders.discard)(zid)
@@ -481,7 +495,8 @@ class Trust:
 
     # -- samples -------------------------------------------------------------------------
 
-    def _provider(self, suffix: str) -> str | None:
+    def provider(self, suffix: str) -> str | None:
+        """:func:`provider_of`, cached."""
         try:
             return self._provider_cache[suffix]
         except KeyError:
@@ -490,7 +505,7 @@ class Trust:
 
     def verdict(self, suffix: str, zid: str | None) -> int:
         """_PASS, _DROP or _HOLD (provider unknown yet) for a sample from session ``zid``."""
-        who = self._provider(suffix)
+        who = self.provider(suffix)
         if who is None:
             return _PASS
         with self.lock:
@@ -504,7 +519,7 @@ class Trust:
 
     def expire(self, suffix: str) -> int:
         """A sample held PIN_WAIT_S: dropped if its provider was ever pinned, else let in."""
-        who = self._provider(suffix)
+        who = self.provider(suffix)
         with self.lock:
             if (self._ever if who == ANY else who in self._ever) or who is None:
                 return _DROP
@@ -523,7 +538,7 @@ class Trust:
 
     def why(self, suffix: str) -> str:
         """Why a sample on ``suffix`` from another session is not trusted."""
-        who = self._provider(suffix)
+        who = self.provider(suffix)
         with self.lock:
             holder = self._pinned.get(who, ...) if who != ANY else ...
         if who == ANY:
@@ -565,6 +580,11 @@ class _Gate:
         """True while samples wait for their providers' tokens."""
         return bool(self._held)
 
+    def waiting_for(self) -> set[str]:
+        """Providers (token suffixes, or ANY) whose tokens held samples wait for."""
+        with self.lock:
+            return {self._trust.provider(s) or "" for s in self._held_keys} - {""}
+
     def offer(self, suffix: str, zid: str | None, payload: bytes) -> None:
         """A received sample: delivered, dropped (counted) or held."""
         with self.lock:
@@ -577,17 +597,19 @@ class _Gate:
             self._held_keys[suffix] = self._held_keys.get(suffix, 0) + 1
             if len(self._held) > HOLD_MAX:  # the oldest is judged early, as if expired
                 self._expire_oldest()
-            self._flush()
+            self._flush(expire=False)
 
-    def flush(self) -> None:
-        """Settle what the tokens known now (or the time held) decide."""
+    def flush(self, expire: bool = False) -> None:
+        """Settle what the tokens known now decide; with ``expire`` also what waited too long."""
         with self.lock:
-            self._flush()
+            self._flush(expire)
 
-    def _flush(self) -> None:
+    def _flush(self, expire: bool) -> None:
         if self._version != self._trust.version:
             self._version = self._trust.version
             self._rejudge()
+        if not expire:
+            return
         deadline = time.monotonic() - PIN_WAIT_S
         while self._held and self._held[0][0] <= deadline:
             self._expire_oldest()
@@ -828,8 +850,25 @@ class Bus:
             gate.flush()
 
     def _expire_held(self) -> None:
+        """Judge held samples that waited PIN_WAIT_S, after asking for their providers' tokens
+        (the watcher's history may lag or, rarely, miss a token declared as it started)."""
         while not self._flushing.wait(PIN_WAIT_S / 4):
-            self._flush_gates()
+            with self._lock:
+                gates = [g for g in self._gates if g.holding]
+            waiting = set().union(*(g.waiting_for() for g in gates))
+            for name in sorted(waiting):
+                self._query_token("**" if name == ANY else f"{name}/**")
+            for gate in gates:
+                gate.flush(expire=True)
+
+    def _query_token(self, pattern_suffix: str) -> None:
+        try:
+            replies = self._session.liveliness().get(self.key(pattern_suffix), timeout=0.5)
+            for reply in replies:
+                if reply.ok is not None:
+                    self.trust.token(self._suffix(str(reply.ok.key_expr)), True, queried=True)
+        except zenoh.ZError:  # closing: nothing left to judge
+            return
 
     def subscribe(self, pattern_suffix: str, callback: DataCallback) -> zenoh.Subscriber:
         """Call ``callback(suffix, payload)`` for every trusted sample on ``pattern_suffix``.
@@ -898,7 +937,7 @@ class Bus:
         self._check_open()
         full = f"{suffix}/{self.zid}"
         token = self._session.liveliness().declare_token(self.key(full))
-        if self.trust.token(full, True):
+        if self.trust.token(full, True, mine=True):
             self._flush_gates()
         return self._keep(token)
 
