@@ -1,30 +1,46 @@
 """The recorder: every message of the twin into MCAP (see ``twin/record.py`` for the format).
 
-Subscribes to ``**`` of the twin into a queue inside Zenoh (:meth:`twin.bus.Bus.inbox`: no
-Python thread or wake-up per sample), takes it in batches and writes the payload bytes as
-received. It is a
-normal service for the launcher: the same common options, the liveliness token
+Subscribes to ``**`` of the twin with a Zenoh advanced subscriber into a queue inside Zenoh
+(no Python thread or wake-up per sample), takes it in batches and writes the payload bytes
+as received. The subscriber asks every advanced publisher with a cache for its history
+(also publishers that appear later) and recovers samples it missed: so a recorder started
+late, or restarted with ``--continue-recording`` after it was killed, still records what
+was published while it was not there, as far as the publishers' caches reach.
+
+It is a normal service for the launcher: the same common options, the liveliness token
 ``alive/recorder`` declared after its subscription (whoever sees it can rely on the
 subscription), ``health/recorder`` about once a second (received, written as ``published``,
-sequence gaps as ``dropped``, headerless payloads as ``rejected``). It does not step on the
-clock and never acknowledges it.
+sequence gaps as ``dropped``, messages without a usable header or time, or with numbers no
+scene can be made of, as ``rejected``; if writing failed, ``last_error`` and the stat
+``recording_failed_at_s``). It does not step on the clock and never acknowledges it. No
+single message stops it: each is written raw, whatever it holds.
 
 It ends the file cleanly (summary, index, per-key figures) after the clock's ``stop`` once
 the twin has been quiet for ``--quiet-s`` (0.5 s), on SIGINT/SIGTERM, or when its launcher
 dies (``--parent-pid``). The open chunk is written out every ``--flush-s`` (0.2 s), so a
-SIGKILL loses at most that much (``twin recover`` completes such a file).
+SIGKILL loses at most that much (``twin recover`` completes such a file). If the disk fills
+up, the file is cut back to its last whole record and closed, the error is logged and
+reported, and it goes on counting until the run ends (exit code 1).
+
+Exit codes: 0 recorded to the end, 1 the recording failed on the way (disk full, I/O
+error), 2 it could not start (bad scenario, a target that cannot be written).
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
 import logging
 import sys
 import time
 from pathlib import Path
 
+import zenoh
+import zenoh.ext
+from google.protobuf.message import DecodeError
+
 from twin import msgs, record, scenario
-from twin.bus import Bus, StopFlag
+from twin.bus import Bus, Inbox, StopFlag, suffix_of
 from twin.service import bus_config, die_with_parent, parser
 
 log = logging.getLogger("recorder")
@@ -34,6 +50,10 @@ POLL_S = 0.002
 """Sleep when nothing is queued: a batch then holds ~20 messages at full lockstep speed."""
 LINGER_MAX_S = 5.0
 """After the clock's stop, exit at the latest this long (wall) even if messages keep coming."""
+INBOX_CAPACITY = 65536
+RECOVERY_QUERY_S = 1.0
+"""Period of the subscriber's queries for samples it may have missed last (s): only matters
+for a sample lost at the very end; gaps before a newer sample are recovered at once."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,6 +96,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-foxglove", action="store_true", help="do not write the derived Foxglove channels"
     )
     p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing --record FILE.mcap (and its later segments)",
+    )
+    p.add_argument(
+        "--continue-recording",
+        action="store_true",
+        help="a restarted recorder: write the next segment file of the --record FILE.mcap "
+        "recording (FILE.001.mcap, ...), on the same time base, and recover from the "
+        "publishers' caches what was published while no recorder ran",
+    )
+    p.add_argument(
+        "--duration-s",
+        type=float,
+        metavar="S",
+        help="the run's duration (sim s) for the tethertwin.run metadata (default: the scenario's)",
+    )
+    p.add_argument(
         "--quiet-s",
         type=float,
         default=0.5,
@@ -89,18 +127,87 @@ def _health(
     rec: record.Recorder, seq: int, t_s: float, tick: int, loop: tuple[float, float, int]
 ) -> msgs.Health:
     total_s, max_s, batches = loop
-    return msgs.Health(
+    health = msgs.Health(
         header=msgs.Header(seq=seq, tick=tick, sim_time_s=t_s, source=NAME),
         service=NAME,
         received=sum(k.received for k in rec.keys.values()),
         dropped=rec.dropped,
-        rejected=sum(k.no_header for k in rec.keys.values()),
+        rejected=rec.rejected,
         published=rec.written,
         loop_time_mean_ms=1e3 * total_s / max(batches, 1),
         loop_time_max_ms=1e3 * max_s,
-        last_error="",
+        last_error=rec.failure,
         cpu_time_s=time.process_time(),
     )
+    health.stats["segment"] = float(rec.segment_index)
+    health.stats["recovered"] = float(rec.recovered)
+    if rec.failed_at_s is not None:
+        health.stats["recording_failed_at_s"] = rec.failed_at_s
+    return health
+
+
+def subscribe_history(bus: Bus, twin_id: str) -> Inbox:
+    """Everything of the twin through an advanced subscriber: history and recovery from the
+    advanced publishers' caches (``detect_late_publishers``: also from a publisher that
+    appears later, e.g. a restarted service).
+
+    It is the second subscription, for what the live one missed, not the only one: zenoh-ext
+    1.10 drops a sample without source info whose timestamp is not newer than the last from
+    the same clock, and a router stamps all it forwards with its one clock, so samples of
+    plain publishers arriving interleaved would be lost (measured: a few in 2,000).
+    """
+    sub = zenoh.ext.declare_advanced_subscriber(
+        bus.session,
+        bus.key("**"),
+        zenoh.handlers.FifoChannel(INBOX_CAPACITY),
+        history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+        recovery=zenoh.ext.RecoveryConfig(
+            periodic_queries=datetime.timedelta(seconds=RECOVERY_QUERY_S)
+        ),
+        subscriber_detection=True,
+    )
+    return Inbox(sub, lambda key: suffix_of(twin_id, key))
+
+
+def _record_queued(
+    rec: record.Recorder, inbox: Inbox, history: Inbox
+) -> tuple[list[tuple[str, bytes]], int]:
+    """Write what is queued: live samples first, then those from the publishers' caches
+    (written only if not met yet). Returns the live samples and how many came from caches.
+
+    At most 5000 of each at a time: flushing and health go on under a flood.
+    """
+    batch = inbox.take(5000)
+    for suffix, payload in batch:
+        rec.write(suffix, payload)
+    cached = history.take(5000)
+    for suffix, payload in cached:
+        rec.write(suffix, payload, recovered=True)
+    return batch, len(cached)
+
+
+def _clock(payload: bytes) -> msgs.Clock | None:
+    """The clock in a payload, or None if it does not parse (it is recorded all the same)."""
+    try:
+        return msgs.Clock.FromString(payload)
+    except DecodeError:
+        return None
+
+
+def _target(args: argparse.Namespace, name: str) -> tuple[Path, int]:
+    """Where to write and the first segment index (RecordingTargetError if it cannot be)."""
+    if args.continue_recording:
+        first = Path(args.record)
+        if first.suffix != ".mcap":
+            raise record.RecordingTargetError(
+                f"--continue-recording needs the recording's first file, not {first}"
+            )
+        return first, record.next_segment(first)
+    record.check_target(args.record, overwrite=args.overwrite)
+    path = record.resolve_output(args.record, name, args.twin_id)
+    if args.overwrite:
+        record.remove_segments(path)
+    return path, 0
 
 
 def run(args: argparse.Namespace, stop: StopFlag) -> int:
@@ -112,7 +219,13 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     except scenario.ScenarioError as exc:
         print(f"{NAME}: {exc}", file=sys.stderr)
         return 2
-    path = record.resolve_output(args.record, sc.name, args.twin_id)
+    try:
+        path, first_segment = _target(args, sc.name)
+    except record.RecordingTargetError as exc:
+        print(f"{NAME}: {exc}", file=sys.stderr)
+        return 2
+    # A continued recording keeps the first segment's time base: log times line up.
+    epoch_ns = record.recording_epoch_ns(path) if first_segment else None
     info = record.run_metadata(
         scenario_name=sc.name,
         scenario_path=sc.path,
@@ -120,15 +233,16 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         seed=sc.run.seed,
         mode=sc.run.mode,
         rate_hz=sc.run.rate_hz,
-        duration_s=sc.run.duration_s,
+        duration_s=args.duration_s if args.duration_s is not None else sc.run.duration_s,
         twin_id=args.twin_id,
         without=args.without,
-        start_epoch_ns=time.time_ns(),
+        start_epoch_ns=epoch_ns or time.time_ns(),
     )
     cfg = bus_config(args, NAME)
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
-        inbox = bus.inbox("**")
+        inbox = bus.inbox("**", INBOX_CAPACITY)
+        history = subscribe_history(bus, args.twin_id)
         rec = record.Recorder(
             path,
             info,
@@ -138,11 +252,15 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
             flush_s=args.flush_s,
             foxglove=not args.no_foxglove,
             scene_period_s=scene_period,
+            first_segment=first_segment,
         )
+        if rec.failure:
+            log.error("%s", rec.failure)
         health_pub = bus.publisher(f"health/{NAME}")
         # After the subscription: whoever sees the token can rely on it.
         bus.declare_token(f"alive/{NAME}")
-        log.info("recording to %s", path)
+        log.info("recording to %s", rec.files[0])
+        reported_failure = bool(rec.failure)
         reason = "interrupted"
         health_seq = 0
         next_health = time.monotonic()
@@ -153,17 +271,14 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         batches = 0
         try:
             while not stop:
-                # At most 5000 at a time: flushing and health go on under a flood.
-                batch = inbox.take(5000)
-                if not batch:
-                    time.sleep(POLL_S)
                 started = time.perf_counter()
+                batch, recovered = _record_queued(rec, inbox, history)
+                if not batch and not recovered:
+                    time.sleep(POLL_S)
                 for suffix, payload in batch:
-                    rec.write(suffix, payload)
                     if suffix != f"health/{NAME}":
                         last_input = time.monotonic()
-                    if suffix == "clock":
-                        clock = msgs.Clock.FromString(payload)
+                    if suffix == "clock" and (clock := _clock(payload)) is not None:
                         tick, t_s = clock.tick, clock.sim_time_s
                         if clock.stop and stopped_at is None:
                             stopped_at = time.monotonic()
@@ -174,6 +289,9 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
                     batches += 1
                 now = time.monotonic()
                 rec.tick(now)
+                if rec.failure and not reported_failure:
+                    reported_failure = True
+                    _report_failure(bus, rec, tick)
                 if now >= next_health:
                     health_pub.put(
                         _health(rec, health_seq, t_s, tick, (loop_total, loop_max, batches))
@@ -188,12 +306,13 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
             else:
                 reason = f"signal {stop.signum}" if stop.signum else "stopped"
             # What is already queued belongs to the run.
-            while batch := inbox.take():
-                for item in batch:
-                    rec.write(*item)
+            while any(_record_queued(rec, inbox, history)):
+                pass
             health_pub.put(_health(rec, health_seq, t_s, tick, (loop_total, loop_max, batches)))
         finally:
             files = rec.close(reason)
+            if rec.failure and not reported_failure:
+                _report_failure(bus, rec, tick)
     total = sum(k.received for k in rec.keys.values())
     log.info(
         "%s: %d messages received, %d written, %d lost by sequence gaps, %d file(s): %s",
@@ -204,7 +323,26 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         len(files),
         files[0],
     )
+    if rec.failure:
+        log.error("%s", rec.failure)
+        return 1
     return 0
+
+
+def _report_failure(bus: Bus, rec: record.Recorder, tick: int) -> None:
+    """Log a failed recording and tell the twin (an error event)."""
+    log.error("%s", rec.failure)
+    t_s = rec.failed_at_s or 0.0
+    bus.put(
+        "events",
+        msgs.Event(
+            header=msgs.Header(seq=0, tick=tick, sim_time_s=t_s, source=NAME),
+            severity=msgs.SEVERITY_ERROR,
+            kind="recording-failed",
+            service=NAME,
+            text=rec.failure,
+        ),
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,8 +1,16 @@
 """``twin info`` and ``twin recover``: what is in a recording, and making a damaged one whole.
 
-Both read the file from start to end with a streaming reader, so they work on a recording
-whose recorder was killed (no summary, no index, a chunk cut off at the end): everything up
-to the break is read, and ``info`` says where and why it broke.
+Both read the file from start to end past any damage (:class:`twin.record.FastReader`), so
+they work on a recording whose recorder was killed (no summary, no index, a chunk cut off
+at the end) and on one with bad bytes in it: every intact chunk is read, and ``info`` says
+what could not be. ``info`` on the first file of a recording with several segments (rotated,
+or written by a restarted recorder) also gives the totals over all of them, a message in
+two segments counted once, and exactly which sequence numbers no segment holds.
+
+Exit codes, both commands: 0 everything is there (info: complete, nothing missing;
+recover: nothing was lost), 1 readable but something is missing or damaged (recover: the
+new file was written without it), 2 not readable at all (no such file, not an MCAP file,
+the output cannot be written).
 """
 
 from __future__ import annotations
@@ -23,9 +31,39 @@ def _sim_s(ns: int, epoch_ns: int) -> float:
     return (ns - epoch_ns) / 1e9
 
 
+def _recording(rs: record.RecordingScan) -> dict[str, Any]:
+    """The recording as a set of segments: totals, what is missing, every loss."""
+    return {
+        "segments": [
+            {
+                "path": str(s.path),
+                "messages": s.messages,
+                "complete": s.complete,
+                "finished": s.finished,
+                "error": s.error,
+            }
+            for s in rs.scans
+        ],
+        "messages": rs.messages,
+        "derived_messages": rs.derived,
+        "duplicates": rs.duplicates,
+        "missing": {
+            topic: {src: [list(r) for r in ranges] for src, ranges in srcs.items()}
+            for topic, srcs in rs.missing().items()
+        },
+        "gaps": rs.gaps,
+        "losses": rs.losses(),
+    }
+
+
 def describe(path: str | Path) -> dict[str, Any]:
-    """Everything ``twin info`` shows, as plain data (what ``--json`` prints)."""
-    s = record.scan(path)
+    """Everything ``twin info`` shows, as plain data (what ``--json`` prints).
+
+    Raises :class:`twin.record.NotMcapError` (a ValueError) for a file that is not MCAP.
+    """
+    record.require_mcap(path)
+    rs = record.scan_recording(path)
+    s = rs.scans[0]
     run = s.meta(record.RUN_METADATA)
     end = s.meta(record.RECORDER_METADATA)
     epoch = int(run.get("start_epoch_ns") or 0) or s.first_ns
@@ -48,7 +86,7 @@ def describe(path: str | Path) -> dict[str, Any]:
             }
         )
     twin = [c for c in channels if not c["derived"]]
-    files = record.recording_files(path)
+    files = rs.files
     return {
         "path": str(path),
         "bytes": s.size,
@@ -56,6 +94,8 @@ def describe(path: str | Path) -> dict[str, Any]:
         "complete": s.complete,
         "has_summary": s.has_summary,
         "error": s.error,
+        "chunks": s.chunks_seen,
+        "damage": [d.describe(epoch) for d in s.damage],
         "messages": sum(c["messages"] for c in twin),
         "derived_messages": sum(c["messages"] for c in channels if c["derived"]),
         "gaps": sum(c["gaps"] for c in twin),
@@ -71,17 +111,21 @@ def describe(path: str | Path) -> dict[str, Any]:
             for a in s.attachments
         ],
         "segments": [str(f) for f in files] if len(files) > 1 else [],
+        "recording": _recording(rs),
     }
 
 
 def print_info(d: dict[str, Any], console: Console) -> None:
     """The human form of :func:`describe`."""
-    state = (
-        "[green]complete[/] (summary and index present)"
-        if d["complete"]
-        else f"[red]incomplete[/]: read up to where it breaks ({d['error'] or 'no footer'}); "
-        "`twin recover` makes it whole"
-    )
+    if d["complete"]:
+        state = "[green]complete[/] (summary and index present)"
+    elif d["damage"]:
+        state = (
+            f"[red]damaged[/]: {len(d['damage'])} unreadable part(s), read past them; "
+            "`twin recover` writes what is intact into a new file"
+        )
+    else:
+        state = "[red]unfinished[/] (no footer: its recorder was stopped); `twin recover` ends it"
     run = d["run"]
     console.print(f"[bold]{d['path']}[/]  {d['bytes'] / 1e6:.2f} MB  {state}")
     if run:
@@ -109,8 +153,8 @@ def print_info(d: dict[str, Any], console: Console) -> None:
             f"recovered from {d['recovered'].get('source')}: "
             f"{d['recovered'].get('source_error') or 'source was complete'}"
         )
-    if d["segments"]:
-        console.print(f"rotated recording: {len(d['segments'])} files")
+    for line in d["damage"]:
+        console.print(f"[red]unreadable:[/] {line}")
     t = Table()
     for col in ("topic", "schema", "messages", "rate Hz", "sim time s", "gaps", "first seq"):
         t.add_column(col, justify="left" if col in ("topic", "schema") else "right")
@@ -130,42 +174,75 @@ def print_info(d: dict[str, Any], console: Console) -> None:
     console.print(t)
     for a in d["attachments"]:
         console.print(f"attachment {a['name']} ({a['media_type']}, {a['bytes']} bytes)")
+    _print_recording(d["recording"], console)
+
+
+def _print_recording(r: dict[str, Any], console: Console) -> None:
+    """Totals over the segments and every loss."""
+    if len(r["segments"]) > 1:
+        console.print(
+            f"[bold]recording of {len(r['segments'])} segments[/]: {r['messages']} messages "
+            f"(+{r['derived_messages']} derived), {r['duplicates']} duplicate(s) counted once"
+        )
+        for seg in r["segments"]:
+            state = "complete" if seg["complete"] else seg["error"] or "no footer"
+            console.print(f"  {seg['path']}: {seg['messages']} messages, {state}")
+    if not r["losses"]:
+        console.print("[green]nothing missing[/]: every sequence from 0, on every key and source")
+        return
+    console.print(f"[red]missing[/] ({r['gaps']} by sequence numbers):")
+    for line in r["losses"]:
+        console.print(f"  {line}")
+
+
+def exit_code(d: dict[str, Any]) -> int:
+    """``twin info``'s exit code for one description: 0 complete and nothing missing, else 1."""
+    r = d["recording"]
+    last_finished = r["segments"][-1]["finished"]
+    damaged = any(seg["error"] for seg in r["segments"])
+    return 0 if last_finished and not damaged and not r["losses"] else 1
 
 
 def _info(args: argparse.Namespace) -> int:
-    console = Console()
+    console = Console(highlight=False)
     status = 0
     for path in args.files:
         try:
             d = describe(path)
-        except (OSError, ValueError) as exc:
-            console.print(f"[red]twin info: {path}: {exc}")
+        except (OSError, ValueError) as exc:  # no such file, not MCAP
+            console.print(f"[red]twin info: {exc}", markup=True)
             status = 2
             continue
         if args.json:
             print(json.dumps(d, indent=2))
         else:
             print_info(d, console)
-        if d["error"] and not d["messages"]:
-            status = 2
+        status = max(status, exit_code(d))
     return status
 
 
-def _recover(args: argparse.Namespace) -> int:
-    console = Console()
+def recover_cli(path: str | Path, output: str | Path | None, console: Console) -> int:
+    """``twin recover``: write the intact part; 0 nothing lost, 1 losses, 2 unreadable."""
     try:
-        out, source = record.recover(args.file, args.output)
-    except (OSError, ValueError) as exc:
+        out, source = record.recover(path, output)
+    except (OSError, ValueError) as exc:  # no such file, not MCAP, cannot write
         console.print(f"[red]twin recover: {exc}")
         return 2
-    d = describe(out)
+    written = record.scan(out)
+    epoch = int(source.meta(record.RUN_METADATA).get("start_epoch_ns") or 0)
+    lost = source.lost
     console.print(
-        f"{args.file}: read {source.messages} messages "
-        f"({'complete' if source.complete else 'broken: ' + (source.error or 'no footer')}); "
-        f"wrote {out}: {d['messages'] + d['derived_messages']} messages, "
-        f"{'complete' if d['complete'] else '[red]still incomplete'}"
+        f"{path}: read {source.messages} messages from {source.chunks_ok} of "
+        f"{source.chunks_seen} chunk(s); wrote {out}: {written.messages} messages, "
+        + ("[green]nothing lost[/]" if not lost else f"[red]{len(lost)} part(s) LOST[/]:")
     )
-    return 0 if d["complete"] else 1
+    for d in lost:
+        console.print(f"  [red]lost:[/] {d.describe(epoch)}")
+    return 1 if lost or not written.complete else 0
+
+
+def _recover(args: argparse.Namespace) -> int:
+    return recover_cli(args.file, args.output, Console(highlight=False))
 
 
 def add_info_cli(sub: argparse._SubParsersAction) -> None:

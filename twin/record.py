@@ -24,12 +24,16 @@ but reads with :func:`scan` (``twin info``) and is made whole by :func:`recover`
 
 from __future__ import annotations
 
+import bisect
+import contextlib
 import io
 import json
 import math
+import os
 import platform
 import struct
 import subprocess
+import tempfile
 import time
 import zlib
 from collections.abc import Callable, Iterable, Iterator
@@ -54,11 +58,19 @@ from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
 from google.protobuf.message import DecodeError, Message
-from mcap.data_stream import ReadDataStream
-from mcap.records import Attachment, Channel, Chunk, Footer, Metadata, Schema, Statistics
+from mcap.data_stream import ReadDataStream, RecordBuilder
+from mcap.records import (
+    Attachment,
+    Channel,
+    Chunk,
+    Footer,
+    MessageIndex,
+    Metadata,
+    Schema,
+    Statistics,
+)
 from mcap.records import Header as McapHeader
 from mcap.records import Message as McapMessage
-from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
@@ -71,6 +83,8 @@ PROFILE = ""  # protobuf has no MCAP profile of its own
 #: Prefix of the derived (non-twin) topics; ``twin play`` never publishes them.
 FOXGLOVE_PREFIX = "foxglove/"
 TOPIC_TRANSFORMS = "foxglove/transforms"
+"""Prefix of the transform channels: one a child frame (``foxglove/transforms/uav``), so each
+channel's log times only go forward (one publisher feeds each)."""
 TOPIC_SCENE = "foxglove/scene"
 TOPIC_TETHER_POINTS = "foxglove/tether_points"
 TOPIC_LOG = "foxglove/log"
@@ -79,6 +93,9 @@ FLUSH_S = 0.2
 #: ~1.5 kB, at 50 Hz it would outweigh the twin's own data.
 SCENE_HZ = 10.0
 CHUNK_BYTES = 512 * 1024
+MAX_SIM_S = 1e9
+"""Largest header sim time taken as a time (s, ~32 years): a log time stays in uint64 and a
+forged far-future stamp cannot move the recording's clock."""
 
 
 # -- headers without decoding the message ---------------------------------------------------
@@ -138,6 +155,11 @@ def parse_header(payload: bytes) -> msgs.Header | None:
         return msgs.Header.FromString(payload[start:end])
     except (IndexError, ValueError, DecodeError):
         return None
+
+
+def plausible_time(sim_time_s: float) -> bool:
+    """Whether a header's sim time can stamp a message (finite, >= 0, <= MAX_SIM_S)."""
+    return 0.0 <= sim_time_s <= MAX_SIM_S  # False for NaN
 
 
 # -- run description ------------------------------------------------------------------------
@@ -247,6 +269,87 @@ def recording_files(first: str | Path) -> list[Path]:
     return files
 
 
+def recording_epoch_ns(first: str | Path) -> int | None:
+    """The ``start_epoch_ns`` of a recording's first file (None if it has none or is unreadable)."""
+    try:
+        reader = FastReader(first)
+        next(reader.messages(), None)
+    except (OSError, ValueError):
+        return None
+    for m in reader.metadata:
+        if m.name == RUN_METADATA and m.metadata.get("start_epoch_ns", "").isdigit():
+            return int(m.metadata["start_epoch_ns"])
+    return None
+
+
+def next_segment(first: str | Path) -> int:
+    """The index of the first segment file of the recording that does not exist yet."""
+    index = 0
+    while segment_path(first, index).exists():
+        index += 1
+    return index
+
+
+def remove_segments(first: str | Path, start: int = 1) -> list[Path]:
+    """Delete segment files ``start``, ``start + 1``, ... of a recording (before overwriting
+    it, so an old run's later segments are not read as part of the new one)."""
+    removed = []
+    index = start
+    while (path := segment_path(first, index)).exists():
+        path.unlink()
+        removed.append(path)
+        index += 1
+    return removed
+
+
+class RecordingTargetError(ValueError):
+    """A recording cannot be written where it was asked for (the message is one line)."""
+
+
+def _check_writable(directory: Path) -> None:
+    """Raise RecordingTargetError unless a file can be created in ``directory`` (or in the
+    nearest existing parent, when it is yet to be made)."""
+    probe = directory
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise RecordingTargetError(f"cannot record in {directory}: {probe} is not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        raise RecordingTargetError(f"cannot record in {directory}: {exc.strerror or exc}") from None
+
+
+def check_target(path: str | Path, overwrite: bool = False) -> None:
+    """Check, before a run starts, that a recording can be written at ``path``.
+
+    ``path`` is what ``--record`` takes: a ``.mcap`` file, or a directory (made if missing)
+    for a fresh file. Raises :class:`RecordingTargetError` with a one-line reason for a
+    directory that cannot be written (read-only, no permission), a path that is neither a
+    directory nor a regular ``.mcap`` file (``/dev/null``, ``/etc/passwd``, a directory
+    named ``X.mcap``), and a ``.mcap`` file that exists unless ``overwrite``.
+    """
+    path = Path(path)
+    if path.suffix != ".mcap":
+        if path.exists() and not path.is_dir():
+            raise RecordingTargetError(
+                f"cannot record to {path}: it is neither a directory nor a .mcap file"
+            )
+        _check_writable(path)
+        return
+    if path.is_dir():
+        raise RecordingTargetError(f"cannot record to {path}: it is a directory")
+    if path.exists() or path.is_symlink():
+        if not path.is_file():
+            raise RecordingTargetError(f"cannot record to {path}: not a regular file")
+        if not overwrite:
+            raise RecordingTargetError(
+                f"cannot record to {path}: the file exists (--overwrite replaces it)"
+            )
+    _check_writable(path.parent)
+
+
 # -- per-key bookkeeping --------------------------------------------------------------------
 
 
@@ -282,6 +385,7 @@ class KeyStats:
     received: int = 0
     written: int = 0
     no_header: int = 0
+    bad_time: int = 0
     sources: dict[str, SeqStats] = field(default_factory=dict)
 
     @property
@@ -296,6 +400,7 @@ class KeyStats:
             "written": self.written,
             "dropped": self.dropped,
             "no_header": self.no_header,
+            "bad_time": self.bad_time,
             "sources": {k: asdict(v) for k, v in sorted(self.sources.items())},
         }
 
@@ -331,6 +436,14 @@ def _quat_x_to(vx: float, vy: float, vz: float) -> tuple[float, float, float, fl
     return (qx / s, qy / s, qz / s, w / s)
 
 
+def _require_finite(*values: msgs.Vector3 | float) -> None:
+    """Raise ValueError if any of the vectors or numbers holds a NaN or an infinity."""
+    for v in values:
+        xs = (v,) if isinstance(v, float) else (v.x, v.y, v.z)
+        if not all(math.isfinite(x) for x in xs):
+            raise ValueError("not finite")
+
+
 def _stamp(ts: Any, log_time_ns: int) -> None:
     ts.seconds, ts.nanos = divmod(log_time_ns, 1_000_000_000)
 
@@ -356,9 +469,10 @@ SEA_PATCH_M = 80.0
 class Foxglove3D:
     """Foxglove well-known messages derived from the twin's own, for 3-D viewers.
 
-    - ``foxglove/transforms`` (``foxglove.FrameTransforms``): ``world`` -> ``winch`` on each
-      ``usv/state`` (winch point A), ``world`` -> ``uav`` on each ``uav/state`` (B, with the
-      UAV's attitude);
+    - ``foxglove/transforms/winch`` and ``foxglove/transforms/uav``
+      (``foxglove.FrameTransforms``): ``world`` -> ``winch`` on each ``usv/state`` (winch
+      point A), ``world`` -> ``uav`` on each ``uav/state`` (B, with the UAV's attitude); one
+      channel per child frame, so each channel's log times only go forward;
     - ``foxglove/scene`` (``foxglove.SceneUpdate``) on each ``tether/state``: the tether as a
       line strip, a sea-surface patch at the boat's surface level, the boat, the UAV, its
       lowest point and the wind at the UAV as an arrow, all in ``world``;
@@ -367,10 +481,13 @@ class Foxglove3D:
     - ``foxglove/log`` (``foxglove.Log``) from ``events``.
 
     ``period_s`` (sim time) thins the scene and point cloud out (0: every tether/state).
+    A message that does not decode or holds a NaN or infinity where the scene needs a number
+    derives nothing and is counted in ``skipped``.
     """
 
     def __init__(self, period_s: float = 0.0) -> None:
         self.period_s = period_s
+        self.skipped = 0
         self._next_scene_s = -math.inf
         self.usv: msgs.UsvState | None = None
         self.uav: msgs.UavState | None = None
@@ -379,42 +496,47 @@ class Foxglove3D:
     def feed(self, suffix: str, payload: bytes, log_time_ns: int) -> list[tuple[str, Message]]:
         """The derived messages for one received message (often none)."""
         try:
-            if suffix == "usv/state":
-                self.usv = msgs.UsvState.FromString(payload)
-                a = self.usv.winch_point
-                return [(TOPIC_TRANSFORMS, self._transform("winch", a, None, log_time_ns))]
-            if suffix == "uav/state":
-                self.uav = msgs.UavState.FromString(payload)
-                return [
-                    (
-                        TOPIC_TRANSFORMS,
-                        self._transform(
-                            "uav", self.uav.position, self.uav.attitude_rpy, log_time_ns
-                        ),
-                    )
-                ]
-            if suffix == "env/wind":
-                self.wind = msgs.WindState.FromString(payload)
-                return []
-            if suffix == "tether/state":
-                tether = msgs.TetherState.FromString(payload)
-                t = tether.header.sim_time_s
-                if t + 1e-6 < self._next_scene_s:
-                    return []
-                if self.period_s > 0:  # on a grid of the period, robust to rounding of t
-                    self._next_scene_s = (math.floor(t / self.period_s + 1e-6) + 1) * self.period_s
-                return self._scene(tether, log_time_ns)
-            if suffix == "events":
-                ev = msgs.Event.FromString(payload)
-                log = Log(
-                    level=_SEVERITY_LEVEL.get(ev.severity, Log.UNKNOWN),
-                    message=f"{ev.kind}: {ev.text}",
-                    name=ev.service or ev.header.source,
-                )
-                _stamp(log.timestamp, log_time_ns)
-                return [(TOPIC_LOG, log)]
-        except DecodeError:
+            return self._derive(suffix, payload, log_time_ns)
+        except (DecodeError, ValueError, OverflowError):  # bad input derives nothing
+            self.skipped += 1
             return []
+
+    def _derive(self, suffix: str, payload: bytes, log_time_ns: int) -> list[tuple[str, Message]]:
+        if suffix == "usv/state":
+            usv = msgs.UsvState.FromString(payload)
+            _require_finite(usv.winch_point, usv.sea_surface_z_m)
+            self.usv = usv
+            tf = self._transform("winch", usv.winch_point, None, log_time_ns)
+            return [(f"{TOPIC_TRANSFORMS}/winch", tf)]
+        if suffix == "uav/state":
+            uav = msgs.UavState.FromString(payload)
+            _require_finite(uav.position, uav.attitude_rpy)
+            self.uav = uav
+            tf = self._transform("uav", uav.position, uav.attitude_rpy, log_time_ns)
+            return [(f"{TOPIC_TRANSFORMS}/uav", tf)]
+        if suffix == "env/wind":
+            wind = msgs.WindState.FromString(payload)
+            _require_finite(wind.velocity)
+            self.wind = wind
+            return []
+        if suffix == "tether/state":
+            tether = msgs.TetherState.FromString(payload)
+            t = tether.header.sim_time_s
+            if t + 1e-6 < self._next_scene_s:
+                return []
+            _require_finite(tether.lowest_point, *tether.shape)
+            if self.period_s > 0:  # on a grid of the period, robust to rounding of t
+                self._next_scene_s = (math.floor(t / self.period_s + 1e-6) + 1) * self.period_s
+            return self._scene(tether, log_time_ns)
+        if suffix == "events":
+            ev = msgs.Event.FromString(payload)
+            log = Log(
+                level=_SEVERITY_LEVEL.get(ev.severity, Log.UNKNOWN),
+                message=f"{ev.kind}: {ev.text}",
+                name=ev.service or ev.header.source,
+            )
+            _stamp(log.timestamp, log_time_ns)
+            return [(TOPIC_LOG, log)]
         return []
 
     @staticmethod
@@ -508,6 +630,49 @@ class Foxglove3D:
 # -- the writer -----------------------------------------------------------------------------
 
 
+class _File:
+    """An unbuffered file for the MCAP writer that knows how much of it is whole on disk.
+
+    Each ``write`` from the writer holds whole records; ``good`` is the size after the last
+    one written completely, so a failed write (disk full) can be cut back to a record
+    boundary.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.good = 0
+
+    def write(self, data: bytes) -> int:
+        view = memoryview(data)
+        done = 0
+        while done < len(view):
+            done += os.write(self._fd, view[done:])
+        self.good += done
+        return done
+
+    def tell(self) -> int:
+        return self.good
+
+    def flush(self) -> None:
+        """Nothing is buffered here."""
+
+    def cut_back(self) -> None:
+        """Drop whatever a failed write left after the last whole record."""
+        os.ftruncate(self._fd, self.good)
+        os.lseek(self._fd, self.good, os.SEEK_SET)
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
+def _metadata_record(name: str, data: dict[str, str]) -> bytes:
+    builder = RecordBuilder()
+    Metadata(name=name, metadata=data).write(builder)
+    return builder.end()
+
+
 class Recorder:
     """Writes received payloads into an MCAP recording (rotated, crash-safe).
 
@@ -517,7 +682,14 @@ class Recorder:
 
     ``run_info`` is the ``tethertwin.run`` metadata (see :func:`run_metadata`); its
     ``start_epoch_ns`` is the epoch log times count from. ``rotate_s`` starts a new file
-    every that many seconds of sim time (see :func:`segment_path`).
+    every that many seconds of sim time (see :func:`segment_path`); ``first_segment`` is the
+    index of the first file written (a restarted recorder continues with the next one).
+
+    A message whose header is missing or whose sim time is not plausible (NaN, negative,
+    beyond :data:`MAX_SIM_S`) is still written, at the last good log time, and counted
+    (``no_header``, ``bad_time``). If writing fails (disk full, I/O error) the file is cut
+    back to its last whole record and closed; :attr:`failure` says why and
+    :attr:`failed_at_s` up to which sim time the file holds; messages are still counted.
     """
 
     def __init__(
@@ -532,6 +704,7 @@ class Recorder:
         chunk_size: int = CHUNK_BYTES,
         foxglove: bool = True,
         scene_period_s: float = 1.0 / SCENE_HZ,
+        first_segment: int = 0,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if rotate_s is not None and not rotate_s > 0:
@@ -554,27 +727,36 @@ class Recorder:
         self.files: list[Path] = []
         self.written = 0
         self.derived = 0
+        self.derived_late = 0
         self.finished = False
+        self.failure = ""
+        self.failed_at_s: float | None = None
         self._last_log_ns = self.epoch_ns
-        self._segment = 0
+        self._flushed_log_ns = self.epoch_ns
+        self._derived_ns: dict[str, int] = {}
+        self._seen: dict[tuple[str, str], SeqRanges] = {}
+        # Written from the cache subscription and not (yet) met live: crc32 of the bytes.
+        self._via_cache: dict[tuple[str, str, int], int] = {}
+        self.duplicates = 0
+        self._segment = -1  # the rotate_s slot of the open file: set by its first message
         self._dirty = False
         self._last_flush = clock()
         self._fd_set = msgs.file_descriptor_set()
-        self._open(0)
+        self._guarded(self._open, first_segment)
 
     # -- files ---------------------------------------------------------------------------
 
     def _open(self, index: int) -> None:
         path = segment_path(self.first_path, index)
-        self._stream = open(path, "wb")  # closed in _finish_file
+        self._file_index = index
+        self.files.append(path)
+        self._stream = _File(path)  # closed in _finish_file or _fail
         self._writer = Writer(
             self._stream, chunk_size=self.chunk_size, compression=CompressionType.ZSTD
         )
         self._writer.start(profile=PROFILE, library=f"tethertwin/{__version__}")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self._file_index = index
-        self.files.append(path)
         info = dict(self.run_info, segment=str(index))
         if self.rotate_s:
             info["rotate_s"] = repr(self.rotate_s)
@@ -587,21 +769,25 @@ class Recorder:
                 media_type="application/toml",
                 data=self.scenario_text.encode("utf-8"),
             )
-        self._stream.flush()
 
-    def _finish_file(self, reason: str) -> None:
-        stats = {
+    def _stats(self, reason: str) -> dict[str, str]:
+        return {
             "reason": reason,
             "segment": str(self._file_index),
             "files": json.dumps([str(p) for p in self.files]),
             "received": str(sum(k.received for k in self.keys.values())),
             "written": str(self.written),
-            "dropped": str(sum(k.dropped for k in self.keys.values())),
+            "dropped": str(self.dropped),
+            "rejected": str(self.rejected),
             "derived": str(self.derived),
+            "derived_late": str(self.derived_late),
+            "recovered": str(self.recovered),
             "keys": json.dumps({k: v.as_dict() for k, v in sorted(self.keys.items())}),
             "finished_utc": datetime.now(UTC).isoformat(),
         }
-        self._writer.add_metadata(RECORDER_METADATA, stats)
+
+    def _finish_file(self, reason: str) -> None:
+        self._writer.add_metadata(RECORDER_METADATA, self._stats(reason))
         self._writer.finish()
         self._stream.close()
 
@@ -609,6 +795,36 @@ class Recorder:
         self._finish_file("rotated")
         self._segment = segment
         self._open(self._file_index + 1)
+
+    def _guarded(self, action: Callable[..., Any], *args: Any) -> None:
+        """Run a writing step; a failure (disk full, ...) ends the file instead of raising."""
+        if self.failure:
+            return
+        try:
+            action(*args)
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        """Cut the file back to its last whole record, note why there, close it."""
+        self.failed_at_s = (self._flushed_log_ns - self.epoch_ns) / 1e9
+        reason = os.strerror(exc.errno) if exc.errno else str(exc)
+        self.failure = (
+            f"recording failed: {reason} ({self.files[-1]}); the file holds sim time up to "
+            f"{self.failed_at_s:.2f} s"
+        )
+        stream = getattr(self, "_stream", None)
+        if stream is None:
+            return
+        with contextlib.suppress(OSError):
+            stream.cut_back()
+            # The reason, where the file ends, if the disk takes that much (no footer: the
+            # file reads as unfinished, which it is).
+            try:
+                stream.write(_metadata_record(RECORDER_METADATA, self._stats(self.failure)))
+            except OSError:
+                stream.cut_back()
+        stream.close()
 
     # -- channels ------------------------------------------------------------------------
 
@@ -639,43 +855,89 @@ class Recorder:
 
     # -- writing -------------------------------------------------------------------------
 
-    def write(self, suffix: str, payload: bytes) -> None:
-        """Record one payload received on key ``suffix`` (bytes stored as they are)."""
+    def _stamp(self, stats: KeyStats, header: msgs.Header | None) -> int | None:
+        """The log time of a message (None if its header cannot give one), counting it."""
+        if header is None:
+            stats.no_header += 1
+            return None
+        t = header.sim_time_s
+        if not plausible_time(t):
+            stats.bad_time += 1
+            return None
+        src = stats.sources.get(header.source)
+        if src is None:
+            src = stats.sources[header.source] = SeqStats()
+        src.see(header.seq)
+        if self.rotate_s is not None:
+            segment = int(t // self.rotate_s)
+            if self._segment < 0:
+                self._segment = segment
+            elif segment > self._segment:
+                self._guarded(self._rotate, segment)
+        log_ns = self.epoch_ns + round(t * 1e9)
+        self._last_log_ns = max(self._last_log_ns, log_ns)
+        return log_ns
+
+    def _first_time(self, suffix: str, header: msgs.Header) -> bool:
+        """Note (key, source, seq); False if it was met before."""
+        r = self._seen.get((suffix, header.source))
+        if r is None:
+            r = self._seen[(suffix, header.source)] = SeqRanges()
+        return r.add(header.seq)
+
+    def write(self, suffix: str, payload: bytes, *, recovered: bool = False) -> None:
+        """Record one payload received on key ``suffix`` (bytes stored as they are).
+
+        ``recovered``: it came through the subscription to the publishers' caches (history,
+        recovery of a missed sample, and every live sample too), so it is written only if no
+        message with its key, source and seq was met yet, and only with a usable header. A
+        live message is always written, unless it is the same bytes as one written so.
+        """
+        header = parse_header(payload)
+        usable = header is not None and plausible_time(header.sim_time_s)
+        if recovered:
+            if not usable or not self._first_time(suffix, header):
+                self.duplicates += 1
+                return
+            self._via_cache[(suffix, header.source, header.seq)] = zlib.crc32(payload)
+        elif usable and not self._first_time(suffix, header) and self._via_cache:
+            crc = self._via_cache.pop((suffix, header.source, header.seq), None)
+            if crc == zlib.crc32(payload):
+                self.duplicates += 1
+                return
         stats = self.keys.get(suffix)
         if stats is None:
             stats = self.keys[suffix] = KeyStats()
         stats.received += 1
-        header = parse_header(payload)
-        if header is None:
-            stats.no_header += 1
-            seq = 0
-            log_ns = self._last_log_ns
-        else:
-            seq = header.seq
-            src = stats.sources.get(header.source)
-            if src is None:
-                src = stats.sources[header.source] = SeqStats()
-            src.see(seq)
-            t = header.sim_time_s
-            log_ns = self.epoch_ns + round(t * 1e9) if t >= 0 and math.isfinite(t) else 0
-            log_ns = log_ns or self._last_log_ns
-            if self.rotate_s is not None:
-                segment = int(t // self.rotate_s) if math.isfinite(t) else self._segment
-                if segment > self._segment:
-                    self._rotate(segment)
-            self._last_log_ns = max(self._last_log_ns, log_ns)
+        log_ns = self._stamp(stats, header)
+        if self.failure:
+            return
+        try:
+            self._add(suffix, payload, header, log_ns)
+        except OSError as exc:
+            self._fail(exc)
+            return
+        stats.written += 1
+
+    def _add(self, suffix: str, payload: bytes, header: msgs.Header | None, log_ns: int | None):
+        seq = header.seq if header is not None else 0
+        at = self._last_log_ns if log_ns is None else log_ns
         cid = self._channels.get(suffix)
         if cid is None:
             cid = self._channel_id(suffix, msgs.message_type_for(suffix))
-        self._writer.add_message(cid, log_ns, payload, log_ns, seq & 0xFFFFFFFF)
-        stats.written += 1
+        self._writer.add_message(cid, at, payload, at, seq & 0xFFFFFFFF)
         self.written += 1
         self._dirty = True
-        if self.foxglove is not None and header is not None:
-            for topic, derived in self.foxglove.feed(suffix, payload, log_ns):
-                dcid = self._channels.get(topic) or self._channel_id(topic, type(derived))
-                self._writer.add_message(dcid, log_ns, derived.SerializeToString(), log_ns, 0)
-                self.derived += 1
+        if self.foxglove is None or log_ns is None:
+            return  # nothing is derived from a message without a time of its own
+        for topic, derived in self.foxglove.feed(suffix, payload, log_ns):
+            if log_ns < self._derived_ns.get(topic, 0):
+                self.derived_late += 1  # a derived channel's log times only go forward
+                continue
+            self._derived_ns[topic] = log_ns
+            dcid = self._channels.get(topic) or self._channel_id(topic, type(derived))
+            self._writer.add_message(dcid, log_ns, derived.SerializeToString(), log_ns, 0)
+            self.derived += 1
 
     def tick(self, now: float | None = None) -> bool:
         """Flush if ``flush_s`` passed since the last flush; returns True when it flushed."""
@@ -688,20 +950,40 @@ class Recorder:
 
     def flush(self) -> None:
         """Close the open chunk and write everything out (survives a SIGKILL after this)."""
-        self._writer.flush()
+        log_ns = self._last_log_ns
+        self._guarded(self._writer.flush)
+        if not self.failure:
+            self._flushed_log_ns = log_ns
         self._dirty = False
 
     def close(self, reason: str = "stopped") -> list[Path]:
         """Write the summary and index of the current file; returns every file written."""
         if not self.finished:
-            self._finish_file(reason)
+            self._guarded(self._finish_file, reason)
             self.finished = True
         return list(self.files)
 
     @property
     def dropped(self) -> int:
-        """Sequence gaps over every key and publisher so far."""
-        return sum(k.dropped for k in self.keys.values())
+        """Sequence numbers not met between the first and last met, over every key and
+        publisher so far (what was lost in transit and not recovered)."""
+        return sum(r.interior_gaps for r in self._seen.values())
+
+    @property
+    def recovered(self) -> int:
+        """Messages written that only the publishers' caches gave (never met live)."""
+        return len(self._via_cache)
+
+    @property
+    def segment_index(self) -> int:
+        """The index of the file being written (see :func:`segment_path`)."""
+        return self._file_index
+
+    @property
+    def rejected(self) -> int:
+        """Messages without a usable header or time, and those no scene could be made of."""
+        bad = sum(k.no_header + k.bad_time for k in self.keys.values())
+        return bad + (self.foxglove.skipped if self.foxglove is not None else 0)
 
     def __enter__(self) -> Recorder:
         return self
@@ -710,7 +992,329 @@ class Recorder:
         self.close("closed" if exc[0] is None else f"error: {exc[0].__name__}")
 
 
-# -- reading any recording, whole or truncated ----------------------------------------------
+# -- reading any recording, whole, truncated or damaged -------------------------------------
+
+MAGIC = b"\x89MCAP0\r\n"
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x03, 0x04, 0x05, 0x06
+_OP_FOOTER, _OP_MESSAGE_INDEX = 0x02, 0x07
+_RECORD_TYPES: dict[int, Any] = {
+    0x01: McapHeader,
+    0x02: Footer,
+    0x03: Schema,
+    0x04: Channel,
+    0x05: McapMessage,
+    0x06: Chunk,
+    0x07: MessageIndex,
+    0x08: None,  # chunk index, attachment index, ...: rebuilt by any writer, not needed here
+    0x09: Attachment,
+    0x0A: None,
+    0x0B: Statistics,
+    0x0C: Metadata,
+    0x0D: None,
+    0x0E: None,
+    0x0F: None,
+}
+#: The compression name after a chunk's fixed fields; a resync looks for it to find a chunk.
+_ZSTD_NAME = struct.pack("<I", 4) + b"zstd"
+_CHUNK_HEAD = 9 + 8 + 8 + 8 + 4  # opcode, length, start, end, uncompressed size, CRC
+_RECORD = struct.Struct("<BQ")
+_MESSAGE = struct.Struct("<HIQQ")
+
+
+class NotMcapError(ValueError):
+    """The file does not start with the MCAP magic: empty, text, or another format."""
+
+
+@dataclass
+class Damage:
+    """A part of a file that could not be read.
+
+    ``kind``: ``chunk`` (a chunk whose CRC, size or compression is bad), ``bytes`` (framing
+    broken: skipped up to the next intact chunk), ``tail`` (the file ends mid-record, as a
+    killed writer leaves it), ``index`` (a message index that does not match its chunk;
+    nothing lost, ``twin recover`` rebuilds indexes), ``summary`` (summary CRC mismatch).
+    ``messages``: how many it held as the message index after it says (-1: unknown);
+    ``start_ns``/``end_ns``: its log-time range when known (0: unknown).
+    """
+
+    kind: str
+    offset: int
+    end: int
+    error: str
+    chunk: int = -1
+    messages: int = -1
+    start_ns: int = 0
+    end_ns: int = 0
+
+    @property
+    def loses_data(self) -> bool:
+        """Whether messages were lost with it (a bad index or summary loses none)."""
+        return self.kind in ("chunk", "bytes", "tail") and self.messages != 0
+
+    def describe(self, epoch_ns: int = 0) -> str:
+        """One line: what, where, how many messages, when in sim time (from ``epoch_ns``)."""
+        what = {
+            "chunk": f"chunk {self.chunk}",
+            "bytes": "unreadable bytes",
+            "tail": "cut-off end",
+            "index": f"message index after chunk {self.chunk}",
+            "summary": "summary",
+        }[self.kind]
+        text = f"{what} at bytes {self.offset}..{self.end}"
+        if self.messages >= 0 and self.kind != "index":
+            text += f", {self.messages} messages"
+        if epoch_ns <= self.start_ns <= self.end_ns and self.start_ns:
+            t0, t1 = (self.start_ns - epoch_ns) / 1e9, (self.end_ns - epoch_ns) / 1e9
+            text += f", sim time {t0:.2f}..{t1:.2f} s"
+        return f"{text}: {self.error}"
+
+
+def _describe(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+
+def _decompress(chunk: Chunk) -> bytes:
+    if chunk.compression == "zstd":
+        data = zstandard.ZstdDecompressor().decompress(
+            chunk.data, max_output_size=chunk.uncompressed_size
+        )
+    elif chunk.compression == "lz4":
+        import lz4.frame  # only for files from other writers
+
+        data = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise ValueError(f"unknown chunk compression {chunk.compression!r}")
+    if len(data) != chunk.uncompressed_size:
+        raise ValueError("chunk size mismatch")
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise ValueError("chunk CRC mismatch")
+    return data
+
+
+def _parse(op: int, body: bytes | memoryview) -> Any:
+    """The record of opcode ``op`` from its body (None for records not needed to read)."""
+    cls = _RECORD_TYPES[op]
+    if cls is None:
+        return None
+    stream = ReadDataStream(io.BytesIO(body))
+    rec = cls.read(stream)
+    if op != _OP_MESSAGE and stream.count != len(body):
+        raise ValueError(f"{len(body) - stream.count} stray bytes in a {cls.__name__} record")
+    return rec
+
+
+def _index_matches(index: MessageIndex, chunk: dict[int, dict[int, int]]) -> bool:
+    """Whether a message index lists exactly its channel's messages of the chunk before it."""
+    have = chunk.get(index.channel_id, {})
+    return len(index.records) == len(have) and all(have.get(o) == t for t, o in index.records)
+
+
+class FastReader:
+    """Reads one MCAP file, whole, cut off or damaged: messages as plain tuples.
+
+    It walks the records itself rather than through a reader that gives up at the first
+    bad byte:
+
+    - a chunk whose CRC, size or compression is bad is skipped (its message index says
+      how many messages it held);
+    - a record whose framing is broken (unknown opcode, fields that do not parse, a length
+      past the end) makes it resync on the next chunk that frames;
+    - message indexes, which have no CRC, are checked against the chunk before them;
+    - a file cut off mid-record (a killed recorder) ends there;
+    - the summary (checked against its CRC) supplies channels and schemas that only a lost
+      chunk held.
+
+    Each problem is a :class:`Damage` in :attr:`damage`. A file without the MCAP magic
+    raises :class:`NotMcapError`. Channels, schemas, metadata, attachments, statistics and
+    the footer met on the way are collected on the reader.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.header: McapHeader | None = None
+        self.channels: dict[int, Channel] = {}
+        self.schemas: dict[int, Schema] = {}
+        self.metadata: list[Metadata] = []
+        self.attachments: list[Attachment] = []
+        self.statistics: Statistics | None = None
+        self.footer: Footer | None = None
+        self.chunks = 0
+        self.chunks_seen = 0
+        self.damage: list[Damage] = []
+        self._wanted: set[int] | None = None
+        self._topics: set[str] | None = None
+
+    @property
+    def error(self) -> str:
+        """The first problem met, as one line ("" when none)."""
+        if not self.damage:
+            return ""
+        more = f" (+{len(self.damage) - 1} more)" if len(self.damage) > 1 else ""
+        return self.damage[0].describe() + more
+
+    @property
+    def complete(self) -> bool:
+        """True once a footer and the closing magic were read without any damage."""
+        return self.footer is not None and not self.damage
+
+    def _keep(self, rec: Any) -> None:
+        """Collect a record that is not a message."""
+        if isinstance(rec, Channel):
+            self.channels.setdefault(rec.id, rec)
+            if self._wanted is not None and rec.topic in self._topics:
+                self._wanted.add(rec.id)
+        elif isinstance(rec, Schema):
+            self.schemas.setdefault(rec.id, rec)
+        elif isinstance(rec, Metadata):
+            if rec not in self.metadata:
+                self.metadata.append(rec)
+        elif isinstance(rec, Attachment):
+            self.attachments.append(rec)
+        elif isinstance(rec, McapHeader):
+            self.header = rec
+        elif isinstance(rec, Statistics):
+            self.statistics = rec
+        elif isinstance(rec, Footer):
+            self.footer = rec
+
+    def _chunk(self, data: bytes) -> tuple[list[tuple[int, int, int, int, bytes]], dict]:
+        """The wanted messages of a decompressed chunk, and its messages' offsets by channel."""
+        view = memoryview(data)
+        off, n = 0, len(data)
+        rec_unpack, msg_unpack = _RECORD.unpack_from, _MESSAGE.unpack_from
+        out = []
+        offsets: dict[int, dict[int, int]] = {}
+        while off < n:
+            op, length = rec_unpack(data, off)
+            body, end = off + 9, off + 9 + length
+            if end > n:
+                raise ValueError("record runs past the end of its chunk")
+            if op == _OP_MESSAGE:
+                cid, seq, log_time, pub_time = msg_unpack(data, body)
+                offsets.setdefault(cid, {})[off] = log_time
+                if self._wanted is None or cid in self._wanted:
+                    out.append((cid, log_time, pub_time, seq, view[body + 22 : end]))
+            elif op in (_OP_CHANNEL, _OP_SCHEMA):
+                self._keep(_parse(op, view[body:end]))
+            off = end
+        return [(c, lt, pt, s, bytes(d)) for c, lt, pt, s, d in out], offsets
+
+    def _summary(self, raw: bytes) -> None:
+        """Channels and schemas from the summary section, if the footer and its CRC hold."""
+        foot = len(raw) - len(MAGIC) - 29  # the footer record: 9 + 8 + 8 + 4 bytes
+        if foot < len(MAGIC) or not raw.endswith(MAGIC) or raw[foot] != _OP_FOOTER:
+            return
+        footer = _parse(_OP_FOOTER, raw[foot + 9 : foot + 29])
+        start = footer.summary_start
+        if not len(MAGIC) <= start < foot:
+            return
+        # The CRC covers the summary and the footer up to its own CRC field.
+        if footer.summary_crc and zlib.crc32(raw[start : foot + 25]) != footer.summary_crc:
+            self.damage.append(Damage("summary", start, foot, "summary CRC mismatch"))
+            return
+        off = start
+        while off + 9 <= foot:
+            op, length = _RECORD.unpack_from(raw, off)
+            end = off + 9 + length
+            if end > foot or op not in _RECORD_TYPES:
+                return
+            if op in (_OP_CHANNEL, _OP_SCHEMA):
+                self._keep(_parse(op, raw[off + 9 : end]))
+            off = end
+
+    @staticmethod
+    def _next_chunk(raw: bytes, start: int) -> int:
+        """Offset of the next chunk record at or after ``start`` that fits the file, or -1."""
+        pos = start + _CHUNK_HEAD
+        while (pos := raw.find(_ZSTD_NAME, pos)) >= 0:
+            off = pos - _CHUNK_HEAD
+            if raw[off] == _OP_CHUNK and off + 9 + _RECORD.unpack_from(raw, off)[1] <= len(raw):
+                return off
+            pos += 1
+        return -1
+
+    def messages(
+        self, topics: Iterable[str] | None = None
+    ) -> Iterator[tuple[int, int, int, int, bytes]]:
+        """(channel id, log_time, publish_time, sequence, data) in file order.
+
+        ``topics`` keeps only those channels.
+        """
+        self._topics = set(topics) if topics is not None else None
+        self._wanted = set() if topics is not None else None
+        raw = self.path.read_bytes()
+        if not raw.startswith(MAGIC):
+            raise NotMcapError(f"{self.path}: not an MCAP file")
+        self._summary(raw)
+        n, off = len(raw), len(MAGIC)
+        chunk: dict[int, dict[int, int]] | None = None  # the last good chunk's messages
+        lost: Damage | None = None  # the last bad chunk
+        while off < n:
+            op, length = _RECORD.unpack_from(raw, off) if off + 9 <= n else (0, n)
+            end = off + 9 + length
+            try:
+                if op not in _RECORD_TYPES:
+                    raise ValueError(f"unknown record opcode 0x{op:02x}")
+                if end > n:
+                    raise ValueError("file ends mid-record")
+                rec = _parse(op, raw[off + 9 : end])
+            except Exception as exc:  # framing broken: resync on the next chunk
+                nxt = self._next_chunk(raw, off + 1)
+                kind = "tail" if nxt < 0 and end > n else "bytes"
+                self.damage.append(Damage(kind, off, nxt if nxt >= 0 else n, _describe(exc)))
+                if nxt < 0:
+                    return
+                off, chunk, lost = nxt, None, None
+                continue
+            if op == _OP_CHUNK:
+                self.chunks_seen += 1
+                chunk = lost = None
+                try:
+                    batch, chunk = self._chunk(_decompress(rec))
+                except Exception as exc:  # CRC, zstd, framing inside the chunk
+                    lost = Damage(
+                        "chunk",
+                        off,
+                        end,
+                        _describe(exc),
+                        chunk=self.chunks_seen - 1,
+                        start_ns=rec.message_start_time,
+                        end_ns=rec.message_end_time,
+                    )
+                    self.damage.append(lost)
+                else:
+                    self.chunks += 1
+                    yield from batch
+            elif op == _OP_MESSAGE_INDEX:
+                if lost is not None:
+                    lost.messages = max(lost.messages, 0) + len(rec.records)
+                elif chunk is not None and not _index_matches(rec, chunk):
+                    self.damage.append(
+                        Damage(
+                            "index", off, end, "does not match its chunk", self.chunks_seen - 1, 0
+                        )
+                    )
+            else:
+                chunk = lost = None
+                self._keep(rec)
+                if op == _OP_MESSAGE and (self._wanted is None or rec.channel_id in self._wanted):
+                    yield rec.channel_id, rec.log_time, rec.publish_time, rec.sequence, rec.data
+                if op == _OP_FOOTER:
+                    if raw[end:] != MAGIC:
+                        self.damage.append(Damage("tail", end, n, "no closing magic", messages=0))
+                    return
+            off = end
+
+
+def require_mcap(path: str | Path) -> Path:
+    """``path`` if it is an MCAP file (by its magic); :class:`NotMcapError` if not."""
+    path = Path(path)
+    with open(path, "rb") as f:
+        if f.read(len(MAGIC)) != MAGIC:
+            raise NotMcapError(f"{path}: not an MCAP file")
+    return path
 
 
 @dataclass
@@ -724,6 +1328,7 @@ class ChannelScan:
     first_ns: int = 0
     last_ns: int = 0
     no_header: int = 0
+    bad_time: int = 0
     sources: dict[str, SeqStats] = field(default_factory=dict)
     check_seq: bool = False
 
@@ -740,10 +1345,11 @@ class ChannelScan:
 
 @dataclass
 class Scan:
-    """A recording file read from start to end (or to where it breaks off).
+    """A recording file read from start to end, past any damage.
 
-    ``complete`` is True when the file ends with its summary, footer and closing magic.
-    ``error`` tells where and why reading stopped early (``""`` when it did not).
+    ``complete`` is True when the file ends with its footer and closing magic and nothing in
+    it is damaged. ``damage`` lists what could not be read; ``error`` is the first of it as
+    one line (``""`` when none).
     """
 
     path: Path
@@ -751,10 +1357,13 @@ class Scan:
     library: str = ""
     profile: str = ""
     complete: bool = False
+    finished: bool = False
     has_summary: bool = False
     error: str = ""
     messages: int = 0
     chunks_ok: int = 0
+    chunks_seen: int = 0
+    damage: list[Damage] = field(default_factory=list)
     channels: dict[int, ChannelScan] = field(default_factory=dict)
     schemas: dict[int, Schema] = field(default_factory=dict)
     channel_records: dict[int, Channel] = field(default_factory=dict)
@@ -763,7 +1372,7 @@ class Scan:
     statistics: Statistics | None = None
 
     def meta(self, name: str) -> dict[str, str]:
-        """The first metadata record called ``name`` (merged over several), or {}."""
+        """The metadata records called ``name``, merged in file order, or {}."""
         merged: dict[str, str] = {}
         for m in self.metadata:
             if m.name == name:
@@ -787,159 +1396,33 @@ class Scan:
         times = [c.last_ns for c in self.channels.values() if c.messages]
         return max(times) if times else 0
 
-
-def iter_records(path: str | Path, errors: list[str]) -> Iterator[Any]:
-    """Every record of an MCAP file in file order (chunks broken up), stopping at a break.
-
-    The reason reading stopped early is appended to ``errors``. For bulk message reading use
-    :class:`FastReader`, which is several times faster.
-    """
-    with open(path, "rb") as f:
-        reader = StreamReader(f, validate_crcs=True, record_size_limit=1 << 31)
-        it = reader.records
-        while True:
-            try:
-                record = next(it)
-            except StopIteration:
-                return
-            except Exception as exc:  # EOF mid-record, bad CRC, zstd error, bad magic, ...
-                errors.append(_describe(exc))
-                return
-            yield record
-
-
-def _describe(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-
-
-def _decompress(chunk: Chunk) -> bytes:
-    if chunk.compression == "zstd":
-        data = zstandard.ZstdDecompressor().decompress(
-            chunk.data, max_output_size=chunk.uncompressed_size
-        )
-    elif chunk.compression == "lz4":
-        import lz4.frame  # only for files from other writers
-
-        data = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        data = chunk.data
-    else:
-        raise ValueError(f"unknown chunk compression {chunk.compression!r}")
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise ValueError("chunk CRC mismatch")
-    return data
-
-
-_RECORD = struct.Struct("<BQ")
-_MESSAGE = struct.Struct("<HIQQ")
-
-
-class FastReader:
-    """Streams one MCAP file: messages as plain tuples, everything else kept as records.
-
-    :meth:`messages` parses chunks in bulk (a fraction of the cost of building a record
-    object per message) and stops quietly where the file breaks off; :attr:`error` then says
-    why. Channels, schemas, metadata, attachments, statistics and the footer met on the way
-    are collected on the reader.
-    """
-
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self.header: McapHeader | None = None
-        self.channels: dict[int, Channel] = {}
-        self.schemas: dict[int, Schema] = {}
-        self.metadata: list[Metadata] = []
-        self.attachments: list[Attachment] = []
-        self.statistics: Statistics | None = None
-        self.footer: Footer | None = None
-        self.chunks = 0
-        self.error = ""
-
-    def _inner(self, data: bytes, wanted: set[int] | None, topics: set[str] | None) -> Any:
-        view = memoryview(data)
-        off, n = 0, len(data)
-        rec_unpack, msg_unpack = _RECORD.unpack_from, _MESSAGE.unpack_from
-        while off + 9 <= n:
-            op, length = rec_unpack(data, off)
-            body, end = off + 9, off + 9 + length
-            if end > n:
-                raise ValueError("record runs past the end of its chunk")
-            if op == 0x05:
-                cid, seq, log_time, pub_time = msg_unpack(data, body)
-                if wanted is None or cid in wanted:
-                    yield cid, log_time, pub_time, seq, bytes(view[body + 22 : end])
-            elif op in (0x03, 0x04):
-                stream = ReadDataStream(io.BytesIO(data[body:end]))
-                if op == 0x04:
-                    self._channel(Channel.read(stream), wanted, topics)
-                else:
-                    sch = Schema.read(stream)
-                    self.schemas.setdefault(sch.id, sch)
-            off = end
-
-    def _channel(self, ch: Channel, wanted: set[int] | None, topics: set[str] | None) -> None:
-        self.channels.setdefault(ch.id, ch)
-        if wanted is not None and topics is not None and ch.topic in topics:
-            wanted.add(ch.id)
-
-    def messages(
-        self, topics: Iterable[str] | None = None
-    ) -> Iterator[tuple[int, int, int, int, bytes]]:
-        """(channel id, log_time, publish_time, sequence, data) in file order.
-
-        ``topics`` keeps only those channels (the others are skipped without copying).
-        """
-        topic_set = set(topics) if topics is not None else None
-        wanted: set[int] | None = set() if topic_set is not None else None
-        with open(self.path, "rb") as f:
-            reader = StreamReader(f, emit_chunks=True, record_size_limit=1 << 31)
-            it = reader.records
-            while True:
-                try:
-                    rec = next(it)
-                    if isinstance(rec, Chunk):
-                        yield from self._inner(_decompress(rec), wanted, topic_set)
-                        self.chunks += 1
-                    elif isinstance(rec, McapMessage):
-                        if wanted is None or rec.channel_id in wanted:
-                            yield (
-                                rec.channel_id,
-                                rec.log_time,
-                                rec.publish_time,
-                                rec.sequence,
-                                rec.data,
-                            )
-                    elif isinstance(rec, Channel):
-                        self._channel(rec, wanted, topic_set)
-                    elif isinstance(rec, Schema):
-                        self.schemas.setdefault(rec.id, rec)
-                    elif isinstance(rec, Metadata):
-                        if rec not in self.metadata:
-                            self.metadata.append(rec)
-                    elif isinstance(rec, Attachment):
-                        self.attachments.append(rec)
-                    elif isinstance(rec, McapHeader):
-                        self.header = rec
-                    elif isinstance(rec, Statistics):
-                        self.statistics = rec
-                    elif isinstance(rec, Footer):
-                        self.footer = rec
-                except StopIteration:
-                    return
-                except Exception as exc:  # EOF mid-record, bad CRC, zstd error, bad magic...
-                    self.error = _describe(exc)
-                    return
-
     @property
-    def complete(self) -> bool:
-        """True once a footer and the closing magic were read without an error."""
-        return self.footer is not None and not self.error
+    def lost(self) -> list[Damage]:
+        """The damage that lost messages (not a bad index or summary, which lose none)."""
+        return [d for d in self.damage if d.loses_data]
 
 
-def scan(path: str | Path) -> Scan:
-    """Read a recording through to its end or its break: channels, counts, gaps, completeness.
+def _channel_scan(reader: FastReader, cid: int, log_time: int) -> ChannelScan | None:
+    rec = reader.channels.get(cid)
+    if rec is None:
+        return None  # a message without its channel record cannot be read
+    schema = reader.schemas.get(rec.schema_id)
+    ch = ChannelScan(
+        topic=rec.topic,
+        schema=schema.name if schema else "",
+        encoding=rec.message_encoding,
+        first_ns=log_time,
+        last_ns=log_time,
+    )
+    ch.check_seq = rec.message_encoding == "protobuf" and not rec.topic.startswith(FOXGLOVE_PREFIX)
+    return ch
 
-    Works on truncated files (no summary, a chunk cut off mid-way).
+
+def scan(path: str | Path, on_message: Callable[[str, msgs.Header], None] | None = None) -> Scan:
+    """Read a recording through to its end, past damage: channels, counts, gaps, damage.
+
+    Works on truncated and damaged files. ``on_message(topic, header)`` is called for every
+    twin message whose header is usable (what :func:`scan_recording` builds its sets from).
     """
     path = Path(path)
     result = Scan(path=path, size=path.stat().st_size)
@@ -948,35 +1431,27 @@ def scan(path: str | Path) -> Scan:
     for cid, log_time, _pub, _seq, data in reader.messages():
         ch = chans.get(cid)
         if ch is None:
-            rec = reader.channels.get(cid)
-            if rec is None:
-                continue  # a message without its channel record cannot be read
-            schema = reader.schemas.get(rec.schema_id)
-            ch = chans[cid] = ChannelScan(
-                topic=rec.topic,
-                schema=schema.name if schema else "",
-                encoding=rec.message_encoding,
-                first_ns=log_time,
-                last_ns=log_time,
-            )
-            ch.check_seq = rec.message_encoding == "protobuf" and not rec.topic.startswith(
-                FOXGLOVE_PREFIX
-            )
+            ch = _channel_scan(reader, cid, log_time)
+            if ch is None:
+                continue
+            chans[cid] = ch
         result.messages += 1
         ch.messages += 1
-        if log_time < ch.first_ns:
-            ch.first_ns = log_time
-        if log_time > ch.last_ns:
-            ch.last_ns = log_time
+        ch.first_ns = min(ch.first_ns, log_time)
+        ch.last_ns = max(ch.last_ns, log_time)
         if ch.check_seq:
             header = parse_header(data)
             if header is None:
                 ch.no_header += 1
+            elif not plausible_time(header.sim_time_s):
+                ch.bad_time += 1
             else:
                 src = ch.sources.get(header.source)
                 if src is None:
                     src = ch.sources[header.source] = SeqStats()
                 src.see(header.seq)
+                if on_message is not None:
+                    on_message(ch.topic, header)
     for cid, rec in reader.channels.items():  # channels without messages
         if cid not in chans:
             schema = reader.schemas.get(rec.schema_id)
@@ -989,10 +1464,13 @@ def scan(path: str | Path) -> Scan:
     result.attachments = reader.attachments
     result.statistics = reader.statistics
     result.chunks_ok = reader.chunks
+    result.chunks_seen = reader.chunks_seen
+    result.damage = reader.damage
     if reader.header is not None:
         result.library, result.profile = reader.header.library, reader.header.profile
     result.error = reader.error
     result.complete = reader.complete
+    result.finished = reader.footer is not None
     result.has_summary = reader.statistics is not None or (
         reader.footer is not None and reader.footer.summary_start != 0
     )
@@ -1002,14 +1480,18 @@ def scan(path: str | Path) -> Scan:
 def recover(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan]:
     """Rewrite every readable message of a (damaged) recording into a complete file.
 
-    Schemas, channels, metadata and attachments are kept; a ``tethertwin.recovered``
-    metadata record says where the data came from and why the source ended. Returns the new
-    file's path and the scan of the source.
+    Bad chunks are skipped and reading resyncs after broken bytes (see :class:`FastReader`),
+    so everything intact is kept. Schemas, channels, metadata and attachments are kept; a
+    ``tethertwin.recovered`` metadata record says where the data came from and what was lost
+    (``lost_chunks``, ``lost_messages``, ``lost``: one line per damage). Returns the new
+    file's path and the scan of the source (its ``lost`` is what the new file lacks).
     """
-    path = Path(path)
+    path = require_mcap(path)
     out = Path(out) if out is not None else path.with_name(f"{path.stem}.recovered.mcap")
     if out.resolve() == path.resolve():
         raise ValueError("recover writes a new file: give -o a different path")
+    source = scan(path)
+    epoch = int(source.meta(RUN_METADATA).get("start_epoch_ns") or 0)
     out.parent.mkdir(parents=True, exist_ok=True)
     reader = FastReader(path)
     messages = 0
@@ -1056,117 +1538,241 @@ def recover(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan
             writer.add_metadata(m.name, dict(m.metadata))
         for a in reader.attachments:
             writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+        lost = source.lost
         writer.add_metadata(
             RECOVERED_METADATA,
             {
                 "source": str(path),
                 "messages": str(messages),
-                "source_complete": str(reader.complete).lower(),
-                "source_error": reader.error,
+                "source_complete": str(source.complete).lower(),
+                "source_error": source.error,
+                "lost_chunks": str(sum(d.kind == "chunk" for d in lost)),
+                "lost_messages": str(sum(max(d.messages, 0) for d in lost)),
+                "lost_unknown": str(sum(d.messages < 0 for d in lost)),
+                "lost": json.dumps([d.describe(epoch) for d in lost]),
                 "recovered_utc": datetime.now(UTC).isoformat(),
             },
         )
         writer.finish()
-    return out, scan(path)
+    return out, source
+
+
+# -- a recording as a set: every segment, duplicates once ------------------------------------
+
+
+class SeqRanges:
+    """The sequence numbers seen from one publisher on one key, as disjoint sorted ranges."""
+
+    def __init__(self) -> None:
+        self.ranges: list[list[int]] = []
+
+    def add(self, seq: int) -> bool:
+        """Count ``seq``; False if it was seen before (a duplicate)."""
+        r = self.ranges
+        if r and r[-1][1] + 1 == seq:  # the usual case: the next one
+            r[-1][1] = seq
+            return True
+        i = bisect.bisect_right(r, [seq, math.inf])
+        if i and r[i - 1][1] >= seq:
+            return False
+        join_left = bool(i) and r[i - 1][1] + 1 == seq
+        join_right = i < len(r) and r[i][0] - 1 == seq
+        if join_left and join_right:
+            r[i - 1][1] = r[i][1]
+            del r[i]
+        elif join_left:
+            r[i - 1][1] = seq
+        elif join_right:
+            r[i][0] = seq
+        else:
+            r.insert(i, [seq, seq])
+        return True
+
+    @property
+    def count(self) -> int:
+        """How many distinct sequence numbers were seen."""
+        return sum(b - a + 1 for a, b in self.ranges)
+
+    @property
+    def interior_gaps(self) -> int:
+        """How many are missing between the first and the last seen."""
+        r = self.ranges
+        return (r[-1][1] - r[0][0] + 1 - self.count) if r else 0
+
+    def missing(self) -> list[tuple[int, int]]:
+        """The ranges not seen, from seq 0 up to the last one seen (inclusive bounds)."""
+        out, nxt = [], 0
+        for a, b in self.ranges:
+            if a > nxt:
+                out.append((nxt, a - 1))
+            nxt = b + 1
+        return out
+
+
+@dataclass
+class RecordingScan:
+    """Every segment of a recording read as one set of messages.
+
+    ``seqs`` holds, per (topic, source), the sequence numbers recorded; a message in two
+    segments (a restarted recorder recovers what publishers cached, some of which the old
+    one had written) counts once, and ``duplicates`` says how many were dropped so.
+    """
+
+    files: list[Path]
+    scans: list[Scan]
+    seqs: dict[tuple[str, str], SeqRanges]
+    duplicates: int = 0
+    derived: int = 0
+    no_header: int = 0
+
+    @property
+    def messages(self) -> int:
+        """Distinct twin messages with a usable header, plus those without one."""
+        return sum(r.count for r in self.seqs.values()) + self.no_header
+
+    def missing(self) -> dict[str, dict[str, list[tuple[int, int]]]]:
+        """Per topic and source, the sequence ranges no segment holds."""
+        out: dict[str, dict[str, list[tuple[int, int]]]] = {}
+        for (topic, source), r in sorted(self.seqs.items()):
+            if gaps := r.missing():
+                out.setdefault(topic, {})[source] = gaps
+        return out
+
+    @property
+    def gaps(self) -> int:
+        """How many sequence numbers are missing over every topic and source."""
+        return sum(
+            b - a + 1 for srcs in self.missing().values() for rs in srcs.values() for a, b in rs
+        )
+
+    def losses(self) -> list[str]:
+        """Every loss as one line: missing sequence ranges, unreadable parts of a file."""
+        lines = []
+        for topic, srcs in self.missing().items():
+            for source, ranges in srcs.items():
+                text = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in ranges)
+                n = sum(b - a + 1 for a, b in ranges)
+                lines.append(f"{topic} from {source or '?'}: seq {text} missing ({n})")
+        last = len(self.scans) - 1
+        for i, s in enumerate(self.scans):
+            epoch = int(s.meta(RUN_METADATA).get("start_epoch_ns") or 0)
+            for d in s.lost:
+                if d.kind == "tail" and i < last:
+                    continue  # a killed segment's cut-off end: what it held shows as seqs
+                lines.append(f"{s.path.name}: {d.describe(epoch)}")
+        if self.scans and not self.scans[-1].finished and not self.scans[-1].lost:
+            lines.append(f"{self.scans[-1].path.name}: ends without a footer (recorder killed?)")
+        return lines
+
+
+class Dedup:
+    """Drops the second copy of a message met while reading a recording's segments.
+
+    A twin message counts once by (topic, source, seq); a derived one is dropped when its
+    log time is not after what earlier files held on its topic. Call :meth:`next_file`
+    between files.
+    """
+
+    def __init__(self) -> None:
+        self._seqs: dict[tuple[str, str], SeqRanges] = {}
+        self._derived: dict[str, int] = {}
+        self._derived_before: dict[str, int] = {}
+        self.dropped = 0
+
+    def next_file(self) -> None:
+        """The messages from now on come from the next file."""
+        self._derived_before = dict(self._derived)
+
+    def fresh(self, topic: str, log_time: int, payload: bytes) -> bool:
+        """Whether this message was not met before (and count it)."""
+        if topic.startswith(FOXGLOVE_PREFIX):
+            new = log_time > self._derived_before.get(topic, -1)
+            if new:
+                self._derived[topic] = max(self._derived.get(topic, -1), log_time)
+        else:
+            header = parse_header(payload)
+            if header is None:
+                return True
+            r = self._seqs.get((topic, header.source))
+            if r is None:
+                r = self._seqs[(topic, header.source)] = SeqRanges()
+            new = r.add(header.seq)
+        self.dropped += not new
+        return new
+
+
+def scan_recording(first: str | Path) -> RecordingScan:
+    """Scan every segment of the recording that starts at ``first``, as one set."""
+    files = recording_files(first)
+    seqs: dict[tuple[str, str], SeqRanges] = {}
+    result = RecordingScan(files=files, scans=[], seqs=seqs)
+
+    def count(topic: str, header: msgs.Header) -> None:
+        r = seqs.get((topic, header.source))
+        if r is None:
+            r = seqs[(topic, header.source)] = SeqRanges()
+        if not r.add(header.seq):
+            result.duplicates += 1
+
+    for f in files:
+        s = scan(f, on_message=count)
+        result.scans.append(s)
+        for ch in s.channels.values():
+            if ch.topic.startswith(FOXGLOVE_PREFIX):
+                result.derived += ch.messages
+            result.no_header += ch.no_header + ch.bad_time
+    return result
 
 
 # -- checks used by twin launch -------------------------------------------------------------
 
 
-def _recorder_figures(files: list[Path]) -> dict[str, Any] | None:
-    """The recorder's own end-of-run figures, if every file is complete (no full read)."""
-    from mcap.reader import make_reader
-
-    last: dict[str, str] = {}
-    for f in files:
-        try:
-            with open(f, "rb") as stream:
-                reader = make_reader(stream)
-                if reader.get_summary() is None:
-                    return None
-                if f == files[-1]:
-                    for m in reader.iter_metadata():
-                        if m.name == RECORDER_METADATA:
-                            last = dict(m.metadata)
-        except Exception:  # truncated or damaged: the caller scans
-            return None
-    if not last.get("keys"):
-        return None
-    return {"keys": json.loads(last["keys"]), "derived": int(last.get("derived", 0))}
-
-
 def check(first: str | Path, health: dict[str, dict[str, float]] | None = None) -> dict[str, Any]:
-    """A recording's figures for the run summary: files, counts, gaps, and losses vs health.
+    """A recording's figures for the run summary, over every segment, and what it lacks.
 
     ``health`` is the launcher's last ``health/<service>`` per service. A service's recorded
-    output (its keys and events, by the header's source, without acks and health) is compared
-    with the ``published`` count it reports; ``missing`` is the sum of what is short.
-
-    A complete recording is judged from its summaries and the recorder's end-of-run figures
-    (per key and publisher: messages, sequence gaps), without reading it; an incomplete one
-    is scanned message by message.
+    output (its keys and events, by the header's source, without acks and health; a sample in
+    two segments once) is compared with the ``published`` count it reports; ``missing`` is
+    the sum of what is short. ``complete`` is True only when nothing is missing: no sequence
+    gap on any key (from seq 0), no unreadable part of a file, the last file finished, and
+    every service's output all there. ``losses`` names each loss in one line.
     """
-    files = recording_files(first)
+    rs = scan_recording(first)
     per_source: dict[str, int] = {}
     keys: dict[str, dict[str, int]] = {}
-    errors = []
-    messages = derived = gaps = 0
-
-    def account(topic: str, sources: dict[str, tuple[int, int, int]]) -> None:
-        nonlocal messages, gaps
-        k = keys.setdefault(topic, {"messages": 0, "gaps": 0, "repeats": 0})
-        for source, (n, g, r) in sources.items():
-            k["messages"] += n
-            k["gaps"] += g
-            k["repeats"] += r
-            messages += n
-            gaps += g
-            if topic != "clock" and not topic.startswith(("ack/", "health/")):
-                service = source.split("#")[0]  # a restarted process: <name>#<n>
-                per_source[service] = per_source.get(service, 0) + n
-
-    figures = _recorder_figures(files) if files else None
-    complete = figures is not None
-    if figures is not None:
-        derived = figures["derived"]
-        for topic, k in figures["keys"].items():
-            srcs = {s: (v["messages"], v["gaps"], v["repeats"]) for s, v in k["sources"].items()}
-            if k.get("no_header"):
-                srcs[""] = (k["no_header"], 0, 0)
-            account(topic, srcs)
-    else:
-        complete = bool(files)
-        for f in files:
-            sc = scan(f)
-            complete = complete and sc.complete
-            if sc.error:
-                errors.append(f"{f.name}: {sc.error}")
-            for ch in sc.channels.values():
-                if ch.topic.startswith(FOXGLOVE_PREFIX):
-                    derived += ch.messages
-                    continue
-                srcs = {s: (v.messages, v.gaps, v.repeats) for s, v in ch.sources.items()}
-                if ch.no_header:
-                    srcs[""] = (ch.no_header, 0, 0)
-                account(ch.topic, srcs)
+    missing_seq = rs.missing()
+    for (topic, source), r in rs.seqs.items():
+        k = keys.setdefault(topic, {"messages": 0, "gaps": 0})
+        k["messages"] += r.count
+        k["gaps"] += sum(b - a + 1 for a, b in missing_seq.get(topic, {}).get(source, []))
+        if topic != "clock" and not topic.startswith(("ack/", "health/", "state/")):
+            service = source.split("#")[0]  # a restarted process: <name>#<n>
+            per_source[service] = per_source.get(service, 0) + r.count
     services = {}
     missing = 0
+    losses = rs.losses()
     for name, h in sorted((health or {}).items()):
         if name == "recorder":
             continue
         published = int(h.get("published", 0))
         recorded = per_source.get(name, 0)
         services[name] = {"published": published, "recorded": recorded}
-        missing += max(published - recorded, 0)
+        if published > recorded:
+            missing += published - recorded
+            losses.append(f"{name}: published {published}, recorded {recorded}")
+    files = rs.files
     return {
         "path": str(files[0]) if files else str(first),
         "files": [str(f) for f in files],
         "bytes": sum(f.stat().st_size for f in files),
-        "complete": complete,
-        "errors": errors,
-        "messages": messages,
-        "derived": derived,
-        "gaps": gaps,
+        "complete": bool(files) and not losses,
+        "errors": [f"{s.path.name}: {s.error}" for s in rs.scans if s.error],
+        "losses": losses if files else [f"{first}: no recording"],
+        "missing_seq": missing_seq,
+        "messages": rs.messages,
+        "duplicates": rs.duplicates,
+        "derived": rs.derived,
+        "gaps": rs.gaps,
         "missing": missing,
         "services": services,
         "keys": keys,
@@ -1174,19 +1780,25 @@ def check(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
 
 
 def describe_check(rec: dict[str, Any]) -> str:
-    """One line (rich markup) about :func:`check`'s result, for the run summary."""
+    """One line (rich markup) about :func:`check`'s result, for the run summary, and the
+    losses below it (the first few)."""
     files = rec["files"]
-    where = rec["path"] + (f" (+{len(files) - 1} rotated)" if len(files) > 1 else "")
+    where = rec["path"] + (f" (+{len(files) - 1} more segment(s))" if len(files) > 1 else "")
     published = sum(s["published"] for s in rec["services"].values())
     recorded = sum(s["recorded"] for s in rec["services"].values())
-    ok = rec["complete"] and rec["missing"] == 0 and rec["gaps"] == 0
     state = "complete" if rec["complete"] else "[red]INCOMPLETE[/]"
-    return (
-        f"[{'green' if ok else 'red'}]recording[/] {where}: {rec['messages']} messages "
-        f"(+{rec['derived']} Foxglove), {rec['bytes'] / 1e6:.1f} MB, {state}; services "
+    text = (
+        f"[{'green' if rec['complete'] else 'red'}]recording[/] {where}: {rec['messages']} "
+        f"messages (+{rec['derived']} Foxglove), {rec['bytes'] / 1e6:.1f} MB, {state}; services "
         f"published {published}, recorded {recorded}, missing {rec['missing']}; "
         f"sequence gaps {rec['gaps']}"
     )
+    losses = rec.get("losses", [])
+    for line in losses[:8]:
+        text += f"\n  [red]lost:[/] {line}"
+    if len(losses) > 8:
+        text += f"\n  [red]... and {len(losses) - 8} more[/] (twin info {rec['path']})"
+    return text
 
 
 # -- a synthetic run, for benchmarks and tests ----------------------------------------------
@@ -1407,20 +2019,31 @@ __all__ = [
     "FOXGLOVE_PREFIX",
     "RECORDER_METADATA",
     "RUN_METADATA",
+    "Damage",
+    "Dedup",
+    "FastReader",
     "Foxglove3D",
     "KeyStats",
+    "NotMcapError",
     "Recorder",
+    "RecordingScan",
+    "RecordingTargetError",
     "Scan",
     "SeqStats",
     "check",
+    "check_target",
     "default_file",
     "git_revision",
+    "next_segment",
     "parse_header",
     "recording_files",
     "recover",
+    "remove_segments",
+    "require_mcap",
     "resolve_output",
     "run_metadata",
     "scan",
+    "scan_recording",
     "segment_path",
     "synthetic_messages",
     "write_synthetic",

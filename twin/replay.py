@@ -22,6 +22,7 @@ import contextlib
 import os
 import queue
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -32,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from google.protobuf.message import DecodeError
 
 from twin import msgs, record, scenario
 
@@ -46,56 +48,46 @@ WIND_ARROW_S = 1.0
 def run_info(path: str | Path) -> tuple[dict[str, str], str | None]:
     """The ``tethertwin.run`` metadata and the scenario TOML of a recording's file.
 
-    The recorder writes both before the first message, so only the file's head is read.
+    The recorder writes both before the first message, so reading stops at the first one.
+    Raises :class:`twin.record.NotMcapError` for a file that is not MCAP.
     """
+    reader = record.FastReader(path)
+    next(reader.messages(), None)
     run: dict[str, str] = {}
-    text = None
-    errors: list[str] = []
-    for rec in record.iter_records(path, errors):
-        name = type(rec).__name__
-        if name == "Metadata" and rec.name == record.RUN_METADATA:
-            run.update(rec.metadata)
-        elif name == "Attachment" and rec.media_type == "application/toml" and text is None:
-            text = rec.data.decode("utf-8", errors="replace")
-        elif name in ("Message", "Chunk"):
-            break
-    return run, text
+    for m in reader.metadata:
+        if m.name == record.RUN_METADATA:
+            run.update(m.metadata)
+    tomls = [a for a in reader.attachments if a.media_type == "application/toml"]
+    return run, tomls[0].data.decode("utf-8", errors="replace") if tomls else None
 
 
 def iter_payloads(
-    files: list[Path], *, time_order: bool = True, topics: set[str] | None = None
+    files: list[Path],
+    *,
+    time_order: bool = True,
+    topics: set[str] | None = None,
+    dedup: record.Dedup | None = None,
 ) -> Iterator[tuple[str, int, bytes]]:
     """(topic, log_time ns, payload) of the messages of the files, file after file.
 
-    ``time_order``: in log-time order within each file (ties in file order), else as stored
-    (much faster). ``topics`` keeps only those. A file without a summary (recorder killed) is
-    read to where it breaks off.
+    ``time_order``: in log-time order within each file (ties in file order; sorted in
+    memory, one file at a time), else as stored. ``topics`` keeps only those. Every file is
+    read past damage (see :class:`twin.record.FastReader`); a message in two segments comes
+    once (``dedup``, a fresh one if not given).
     """
-    from mcap.reader import make_reader
-
+    dedup = dedup if dedup is not None else record.Dedup()
     for f in files:
-        if time_order:
-            with open(f, "rb") as stream:
-                try:
-                    reader = make_reader(stream)
-                    summary = reader.get_summary()
-                except Exception:  # no summary or a broken tail: read it as a stream
-                    summary = None
-                if summary is not None and summary.chunk_indexes:
-                    for _schema, channel, message in reader.iter_messages(
-                        topics=topics, log_time_order=True
-                    ):
-                        yield channel.topic, message.log_time, message.data
-                    continue
         fast = record.FastReader(f)
         items = (
-            (log_time, fast.channels[cid].topic, data)
+            (log_time, ch.topic, data)
             for cid, log_time, _pub, _seq, data in fast.messages(topics)
+            if (ch := fast.channels.get(cid)) is not None  # a message needs its channel
+            and dedup.fresh(ch.topic, log_time, data)
         )
-        if time_order:  # a broken file: sort it in memory
-            yield from ((t, lt, d) for lt, t, d in sorted(items, key=lambda it: it[0]))
-        else:
-            yield from ((t, lt, d) for lt, t, d in items)
+        if time_order:
+            items = iter(sorted(items, key=lambda it: it[0]))
+        yield from ((t, lt, d) for lt, t, d in items)
+        dedup.next_file()
 
 
 @dataclass
@@ -147,17 +139,37 @@ def load(path: str | Path) -> Columns:
     return load_files(files)
 
 
-def load_files(files: list[Path]) -> Columns:
+def _decoded(cls: type, payloads: list[bytes]) -> list[Any]:
+    """The payloads that decode as ``cls`` with a usable header, in (sim time, tick) order.
+
+    A damaged or forged message (does not parse, no header, sim time not finite) is left
+    out: it cannot be placed on the timeline.
+    """
+    out = []
+    for b in payloads:
+        try:
+            m = cls.FromString(b)
+        except DecodeError:
+            continue
+        if m.HasField("header") and record.plausible_time(m.header.sim_time_s):
+            out.append(m)
+    return _sorted_by_tick(out)
+
+
+def load_files(files: list[Path], dedup: record.Dedup | None = None) -> Columns:
     """Decode the keys ``twin replay`` shows from these files (one segment at a time is
-    what :func:`convert` does, which bounds memory for long rotated recordings)."""
+    what :func:`convert` does, which bounds memory for long rotated recordings); ``dedup``
+    carries what earlier segments held, so a message in two of them is shown once."""
     raw: dict[str, list[bytes]] = {k: [] for k in _WANTED}
     n = 0
-    for topic, _log_time, data in iter_payloads(files, time_order=False, topics=set(_WANTED)):
+    for topic, _log_time, data in iter_payloads(
+        files, time_order=False, topics=set(_WANTED), dedup=dedup
+    ):
         raw[topic].append(data)
         n += 1
     decoded = {}
     for k, cls in _WANTED.items():
-        decoded[k] = _sorted_by_tick([cls.FromString(b) for b in raw[k]])
+        decoded[k] = _decoded(cls, raw[k])
         raw[k] = []
     cols = Columns(run=run_info(files[0])[0], messages=n)
 
@@ -569,7 +581,9 @@ def convert(
     files = record.recording_files(path)
     if not files:
         raise FileNotFoundError(path)
-    cols = load_files(files[:1])
+    record.require_mcap(files[0])
+    dedup = record.Dedup()
+    cols = load_files(files[:1], dedup)
     rid = recording_id or f"{Path(path).stem}"
     rec = rr.RecordingStream(APP_ID, recording_id=rid, send_properties=False)
     bp = blueprint(cols)
@@ -593,7 +607,7 @@ def convert(
     messages = 0
     before: Columns | None = None
     for i in range(len(files)):
-        after = load_files([files[i + 1]]) if i + 1 < len(files) else None
+        after = load_files([files[i + 1]], dedup) if i + 1 < len(files) else None
         messages += cols.messages
         for entity, rows in send(cols, rec, before, after).items():
             sent[entity] = sent.get(entity, 0) + rows
@@ -610,6 +624,38 @@ def web_url(web_port: int, grpc_port: int) -> str:
     return f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
 
 
+def _interrupt(_signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def serve_web(rrd: Path, web_port: int, grpc_port: int) -> int:
+    """Serve ``rrd`` with Rerun's web viewer on loopback until Ctrl-C or SIGTERM.
+
+    ``--serve-web`` only serves (``--web-viewer`` would also open a browser on this host).
+    Either signal stops the Rerun server's whole process group, so no port stays bound.
+    Returns the server's exit code, or 0 when stopped by a signal.
+    """
+    cmd = [rerun_binary(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port)]
+    cmd += ["--web-viewer-port", str(web_port), str(rrd)]
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    proc = subprocess.Popen(cmd, start_new_session=True, stdin=subprocess.DEVNULL)
+    try:
+        print(f"serving the web viewer (loopback only): {web_url(web_port, grpc_port)}")
+        print("Ctrl-C to stop", flush=True)
+        return proc.wait()
+    except KeyboardInterrupt:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _replay(args: argparse.Namespace) -> int:
     src = Path(args.file)
     if not src.exists():
@@ -618,7 +664,11 @@ def _replay(args: argparse.Namespace) -> int:
     out: Path | None = Path(args.save) if args.save else src.with_suffix(".rrd")
     if args.connect and not args.save:
         out = None
-    cols, sent, wall = convert(src, save=out, connect=args.connect)
+    try:
+        cols, sent, wall = convert(src, save=out, connect=args.connect)
+    except (OSError, ValueError) as exc:  # not MCAP, unreadable, cannot write the .rrd
+        print(f"twin replay: {exc}", file=sys.stderr)
+        return 2
     rows = sum(sent.values())
     print(
         f"{src}: {cols.messages} messages -> {rows} rows on {len(sent)} entities "
@@ -629,18 +679,7 @@ def _replay(args: argparse.Namespace) -> int:
         return 0
     binary = rerun_binary()
     if args.web:
-        cmd = [binary, "--web-viewer", "--bind", "127.0.0.1", "--port", str(args.grpc_port)]
-        cmd += ["--web-viewer-port", str(args.web_port), str(out)]
-        print(f"serving the web viewer (loopback only): {web_url(args.web_port, args.grpc_port)}")
-        print("Ctrl-C to stop", flush=True)
-        proc = subprocess.Popen(cmd, start_new_session=True)
-        try:
-            return proc.wait()
-        except KeyboardInterrupt:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, 15)
-            proc.wait()
-            return 0
+        return serve_web(out, args.web_port, args.grpc_port)
     if args.spawn or (not args.save and _has_display()):
         subprocess.Popen([binary, str(out)], start_new_session=True)
         print(f"opened {out} in the Rerun viewer")
@@ -734,6 +773,7 @@ class Player:
         self.files = record.recording_files(path)
         if not self.files:
             raise FileNotFoundError(path)
+        record.require_mcap(self.files[0])
         self.opts = opts
         self.run, text = run_info(self.files[0])
         self.twin_id = opts.twin_id or self.run.get("twin_id") or "default"
