@@ -123,12 +123,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _source(rec: record.Recorder) -> str:
+    """The header source of what this process publishes: ``recorder``, and for a restarted
+    one ``recorder#<segment>``, so its health is not taken for a repeat of the first's."""
+    return NAME if rec.first_segment == 0 else f"{NAME}#{rec.first_segment}"
+
+
 def _health(
     rec: record.Recorder, seq: int, t_s: float, tick: int, loop: tuple[float, float, int]
 ) -> msgs.Health:
     total_s, max_s, batches = loop
     health = msgs.Health(
-        header=msgs.Header(seq=seq, tick=tick, sim_time_s=t_s, source=NAME),
+        header=msgs.Header(seq=seq, tick=tick, sim_time_s=t_s, source=_source(rec)),
         service=NAME,
         received=sum(k.received for k in rec.keys.values()),
         dropped=rec.dropped,
@@ -336,7 +342,7 @@ def _report_failure(bus: Bus, rec: record.Recorder, tick: int) -> None:
     bus.put(
         "events",
         msgs.Event(
-            header=msgs.Header(seq=0, tick=tick, sim_time_s=t_s, source=NAME),
+            header=msgs.Header(seq=0, tick=tick, sim_time_s=t_s, source=_source(rec)),
             severity=msgs.SEVERITY_ERROR,
             kind="recording-failed",
             service=NAME,

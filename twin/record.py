@@ -742,6 +742,7 @@ class Recorder:
         self._dirty = False
         self._last_flush = clock()
         self._fd_set = msgs.file_descriptor_set()
+        self.first_segment = first_segment
         self._guarded(self._open, first_segment)
 
     # -- files ---------------------------------------------------------------------------

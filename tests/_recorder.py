@@ -1,0 +1,106 @@
+"""Helpers for tests of the recorder process itself: start it on a test router, feed it, stop it.
+
+The recorder runs as a real process (``python -m services.recorder``) on the ``router``
+fixture's endpoint; tests publish through their own client sessions (the twin's publishers, or
+an attacker) and read the file back.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from _recording import ROOT
+
+from twin import msgs
+from twin.bus import Bus
+
+START_TIMEOUT_S = 120.0
+"""Wall time for a recorder to come up (a busy machine imports slowly)."""
+
+
+def recorder_cmd(endpoint: str, twin_id: str, out: Path, *extra: str) -> list[str]:
+    """The recorder's command line, as the launcher builds it."""
+    return [
+        sys.executable,
+        "-m",
+        "services.recorder",
+        "--twin-id",
+        twin_id,
+        "--connect",
+        endpoint,
+        "--scenario",
+        "calm",
+        "--record",
+        str(out),
+        "--parent-pid",
+        str(os.getpid()),
+        *extra,
+    ]
+
+
+def start_recorder(
+    bus: Bus, endpoint: str, twin_id: str, out: Path, *extra: str
+) -> subprocess.Popen:
+    """Start a recorder and wait until its subscription is up (its liveliness token)."""
+    proc = subprocess.Popen(
+        recorder_cmd(endpoint, twin_id, out, *extra),
+        cwd=ROOT,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while not bus.alive("alive/recorder", timeout_s=1.0):
+        if proc.poll() is not None:
+            raise AssertionError(f"recorder exited {proc.returncode}: {proc.stdout.read()}")
+        assert time.monotonic() < deadline, "recorder not up"
+    return proc
+
+
+def stop_recorder(proc: subprocess.Popen) -> tuple[int, str]:
+    """SIGTERM (the file is finished cleanly); returns the exit code and its output."""
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=60)
+    return proc.returncode, out
+
+
+class HealthWatch:
+    """The recorder's ``health/recorder`` reports, as they come."""
+
+    def __init__(self, bus: Bus) -> None:
+        self._q: queue.SimpleQueue[msgs.Health] = queue.SimpleQueue()
+        self.last: msgs.Health | None = None
+        bus.subscribe("health/recorder", lambda _s, p: self._q.put(msgs.Health.FromString(p)))
+
+    def wait(self, cond: Callable[[msgs.Health], bool], timeout_s: float = 120.0) -> msgs.Health:
+        """The first report (from now on, or the last one seen) that satisfies ``cond``."""
+        deadline = time.monotonic() + timeout_s
+        if self.last is not None and cond(self.last):
+            return self.last
+        while time.monotonic() < deadline:
+            try:
+                self.last = self._q.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if cond(self.last):
+                return self.last
+        raise AssertionError(f"no such health/recorder in {timeout_s} s; last: {self.last}")
+
+
+def uav_state(seq: int, *, source: str = "uav", t_s: float | None = None) -> msgs.UavState:
+    """A plausible ``uav/state`` stamped tick ``seq`` (50 Hz)."""
+    t = seq * 0.02 if t_s is None else t_s
+    return msgs.UavState(
+        header=msgs.Header(seq=seq, tick=seq, sim_time_s=t, source=source),
+        position=msgs.Vector3(x=23.0, y=0.0, z=50.0 + 0.01 * seq),
+        attitude_rpy=msgs.Vector3(x=0.01, y=0.02, z=0.0),
+        thrust_n=60.0,
+    )

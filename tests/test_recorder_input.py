@@ -1,0 +1,217 @@
+"""The recorder survives any single message and a full disk, and checks its target first.
+
+Real router, real recorder process, an attacker session putting the message (issue 10,
+defects 1 and 6); the file is read back.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from _recorder import HealthWatch, recorder_cmd, start_recorder, stop_recorder, uav_state
+from _recording import ROOT
+
+from twin import msgs, record
+
+pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
+
+N = 100
+"""Good uav/state messages before and after the bad one."""
+
+
+def _event(t_s: float) -> bytes:
+    return msgs.Event(
+        header=msgs.Header(seq=0, sim_time_s=t_s, source="attacker"),
+        severity=msgs.SEVERITY_WARNING,
+        kind="forged",
+        text="a forged event",
+    ).SerializeToString()
+
+
+def _uav_attitude(x: float) -> bytes:
+    m = uav_state(N, source="attacker")
+    m.attitude_rpy.x = x
+    return m.SerializeToString()
+
+
+BAD = {
+    "clock-ff": ("clock", b"\xff"),
+    "event-1e11": ("events", _event(1e11)),
+    "event-negative": ("events", _event(-5.0)),
+    "event-nan": ("events", _event(math.nan)),
+    "attitude-inf": ("uav/state", _uav_attitude(math.inf)),
+    "attitude-nan": ("uav/state", _uav_attitude(math.nan)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_one_message_never_stops_the_recorder(name: str, router, client, twin_id, tmp_path):
+    _router, endpoint = router
+    bus, attacker = client(), client()
+    health = HealthWatch(bus)
+    out = tmp_path / "run.mcap"
+    proc = start_recorder(bus, endpoint, twin_id, out)
+    key, bad = BAD[name]
+    pub = bus.publisher("uav/state")
+    for seq in range(N):
+        pub.put(uav_state(seq))
+    attacker.put(key, bad)
+    for seq in range(N, 2 * N):
+        pub.put(uav_state(seq))
+    h = health.wait(lambda h: h.received >= 2 * N + 1)
+    assert h.rejected >= 1 and not h.last_error
+    rc, log = stop_recorder(proc)
+    assert rc == 0, log
+    assert "Traceback" not in log
+    s = record.scan(out)
+    assert s.complete and not s.damage
+    uav = s.by_topic["uav/state"]
+    assert uav.sources["uav"].messages == 2 * N and uav.sources["uav"].gaps == 0
+    # The bad message is in the file, as it came, at a sane log time.
+    found = [
+        (lt, data)
+        for cid, lt, _p, _s, data in record.FastReader(out).messages()
+        if s.channels[cid].topic == key and data == bad
+    ]
+    assert len(found) == 1, name
+    epoch = int(s.meta(record.RUN_METADATA)["start_epoch_ns"])
+    assert epoch <= found[0][0] <= epoch + round(2 * N * 0.02 * 1e9)
+    # The scene is made of the good messages only.
+    assert s.by_topic["foxglove/transforms/uav"].messages == 2 * N
+
+
+@pytest.fixture
+def tiny_disk(tmp_path: Path) -> Iterator[Path]:
+    """A 256 kB tmpfs: a disk that fills up for real (needs root; skipped without)."""
+    mount = tmp_path / "tiny"
+    mount.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mount)], capture_output=True
+    )
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs: {done.stderr.decode().strip()}")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def _noise_state(seq: int, size: int = 2000) -> msgs.TetherState:
+    """A tether/state that zstd cannot shrink much (random shape points)."""
+    rnd = uuid.uuid4().int
+    shape = [
+        msgs.Vector3(x=(rnd >> i) % 997 / 7.0, y=i * 0.37, z=seq * 0.1) for i in range(size // 27)
+    ]
+    return msgs.TetherState(
+        header=msgs.Header(seq=seq, tick=seq, sim_time_s=seq * 0.02, source="winch"),
+        shape=shape,
+        length_m=float(seq),
+    )
+
+
+def test_disk_full_is_reported_and_survived(router, client, twin_id, tiny_disk):
+    _router, endpoint = router
+    bus = client()
+    health = HealthWatch(bus)
+    out = tiny_disk / "full.mcap"
+    proc = start_recorder(bus, endpoint, twin_id, out, "--flush-s", "0.05")
+    pub = bus.publisher("tether/state")
+    seq = 0
+    # Until the recorder says the disk is full (bounded: 256 kB is ~150 such messages).
+    while seq < 5000:
+        pub.put(_noise_state(seq))
+        seq += 1
+        if seq % 50 == 0:
+            h = health.wait(lambda h, n=seq: h.received >= n)
+            if h.last_error:
+                break
+    h = health.wait(lambda h: bool(h.last_error))
+    assert "No space left on device" in h.last_error
+    failed_at = h.stats["recording_failed_at_s"]
+    # It goes on counting after the failure.
+    for more in range(seq, seq + 20):
+        pub.put(_noise_state(more))
+    h = health.wait(lambda h: h.received >= seq + 20)
+    assert h.published < h.received
+    assert proc.poll() is None
+    rc, log = stop_recorder(proc)
+    assert rc == 1, log
+    assert "No space left on device" in log and "Traceback" not in log
+    s = record.scan(out)
+    assert not s.finished  # no room for a footer: it reads as unfinished
+    assert not s.lost, s.damage  # cut back to a whole record
+    tether = s.by_topic["tether/state"]
+    assert tether.messages > 0 and tether.gaps == 0
+    epoch = int(s.meta(record.RUN_METADATA)["start_epoch_ns"])
+    assert (tether.last_ns - epoch) / 1e9 >= failed_at - 1e-9
+    assert "No space left on device" in s.meta(record.RECORDER_METADATA).get("reason", "")
+    assert not record.check(out)["complete"]
+
+
+@pytest.fixture
+def read_only_dir(tmp_path: Path) -> Iterator[Path]:
+    """A read-only file system (root ignores permission bits, not a read-only mount)."""
+    mount = tmp_path / "ro"
+    mount.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(mount)], capture_output=True
+    )
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs: {done.stderr.decode().strip()}")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def test_check_target_refuses_what_cannot_be_a_recording(tmp_path: Path, read_only_dir: Path):
+    existing = tmp_path / "old.mcap"
+    existing.write_bytes(b"x")
+    (tmp_path / "dir.mcap").mkdir()
+    bad = {
+        read_only_dir / "run.mcap": "Read-only file system",
+        read_only_dir: "Read-only file system",
+        read_only_dir / "sub" / "dir": "Read-only file system",
+        Path("/dev/null"): "neither a directory nor a .mcap file",
+        Path("/etc/passwd"): "neither a directory nor a .mcap file",
+        tmp_path / "dir.mcap": "is a directory",
+        existing: "the file exists",
+    }
+    for path, why in bad.items():
+        with pytest.raises(record.RecordingTargetError, match=why) as exc:
+            record.check_target(path)
+        assert "\n" not in str(exc.value)
+    record.check_target(existing, overwrite=True)
+    record.check_target(tmp_path / "new" / "run.mcap")
+    record.check_target(tmp_path / "recordings")
+
+
+def test_recorder_refuses_an_existing_file_and_overwrites_when_asked(
+    router, client, twin_id, tmp_path
+):
+    _router, endpoint = router
+    out = tmp_path / "run.mcap"
+    out.write_bytes(b"keep me")
+    stale = record.segment_path(out, 1)
+    stale.write_bytes(b"an old run's second segment")
+    done = subprocess.run(
+        recorder_cmd(endpoint, twin_id, out), cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 2
+    assert "the file exists" in done.stderr and "Traceback" not in done.stderr
+    assert out.read_bytes() == b"keep me"
+    bus = client()
+    proc = start_recorder(bus, endpoint, twin_id, out, "--overwrite", "--duration-s", "7")
+    bus.put("uav/state", uav_state(0))
+    HealthWatch(bus).wait(lambda h: h.received >= 1)
+    rc, log = stop_recorder(proc)
+    assert rc == 0, log
+    assert record.recording_files(out) == [out]  # the stale segment went with the old file
+    s = record.scan(out)
+    assert s.complete and s.by_topic["uav/state"].messages == 1
+    assert s.meta(record.RUN_METADATA)["duration_s"] == "7.0"
