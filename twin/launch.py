@@ -5,6 +5,11 @@ every service as a fresh process (never forked from a process with a session), w
 their liveliness tokens, drives the clock, and on the end or Ctrl-C stops every child:
 clock ``stop`` first, SIGTERM after a grace period, SIGKILL last. Children also get
 PR_SET_PDEATHSIG, so a SIGKILLed launcher leaves no orphans.
+
+Liveness: for a child it started, the process is the authority (:mod:`twin.liveness`): an
+exit is seen at once, a stop or a hang within seconds, and a vanished token of a process
+that runs on is a link problem, waited out rather than killed. A provider from outside has
+only its token: lost when it goes, taken back into the clock set when it returns.
 """
 
 from __future__ import annotations
@@ -18,21 +23,39 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from twin import msgs, scenario
 from twin import record as recording
 from twin.bus import Bus, BusConfig, StopFlag, free_port, start_router
+from twin.liveness import HUNG_AFTER_S, ProcessWatch, exit_reason
 from twin.service import Resume
-from twin.summary import Fault, RunRecord, report
+from twin.summary import Fault, RunRecord, outcome, recording_complete, report
 from twin.validate import InvalidMessage, decode
 
 GRACE_S = 5.0
 """Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
+LINK_LEASE_MS = 5000
+"""Default link lease: long enough that a busy machine does not drop a link (issue 11); a
+death is seen from the process (or its closed socket), not from the lease."""
+LINK_GRACE_S = 0.5
+"""A child's token gone while its process runs is reported (``link-lost``) after this."""
+RELINK_S = 10.0
+"""... and, still gone this long, the child is killed and handled as lost."""
+RECORDER_MAX_RESTARTS = 10
+"""The recorder is restarted at once, every time, up to this many times (no endless loop)."""
+EVENT_LINES_PER_S = 10
+"""Event lines printed per second at most; the rest are counted and said in one line."""
+TEXT_CHARS = 200
+"""Longest event text printed (the recording keeps it whole)."""
+SUPERVISOR_TOKEN = "alive/supervisor"
+"""The supervisor's liveliness token: services take clocks only from the session holding it."""
 
 
 def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float) -> dict[str, int | None]:
@@ -52,6 +75,19 @@ def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float) -> dict[s
     return {name: proc.returncode for name, proc in procs.items()}
 
 
+@cache
+def _recorder_accepts(flag: str) -> bool:
+    """Whether services/recorder.py takes ``flag`` (its issue-11 flags come with its branch)."""
+    from services.recorder import build_parser
+
+    _, unknown = build_parser().parse_known_args([flag, "1"])
+    return flag not in unknown
+
+
+def _if_recorder_accepts(flag: str, *values: str) -> list[str]:
+    return [flag, *values] if _recorder_accepts(flag) else []
+
+
 @dataclass
 class LaunchOptions:
     """What ``twin launch`` was asked for, beyond the scenario."""
@@ -66,10 +102,12 @@ class LaunchOptions:
     #: ``--record PATH``: a .mcap file or a directory for a new one; None (--no-record): off.
     record: str | None = "recordings"
     rotate_s: float | None = None
+    #: ``--overwrite``: an existing ``--record X.mcap`` may be replaced.
+    overwrite: bool = False
     #: ``--secure DIR``: mutual TLS and the ACL made by ``twin secure init DIR``.
     secure: str | None = None
     #: ``--lease-ms``: Zenoh link lease of the router, the supervisor and the children.
-    lease_ms: int = BusConfig.lease_ms
+    lease_ms: int = LINK_LEASE_MS
 
 
 @dataclass
@@ -78,17 +116,56 @@ class _Restart:
 
     fault: Fault
     due: float
+    spawned: bool = False
     resume: Resume | None = None
     deadline: float = 0.0
 
 
 @dataclass
 class LaunchResult:
-    """How a launch ended: the summary, and whether it ran to the end."""
+    """How a launch ended: the summary, whether it was complete, and the exit code.
+
+    exit_code: 0 complete, 1 failed to start or ended early, 3 degraded (a service or the
+    recorder lost and not recovered), 4 recording incomplete (``summary["outcome"]``).
+    """
 
     summary: dict[str, object]
     completed: bool
     exit_codes: dict[str, int | None]
+    exit_code: int
+
+
+class EventLines:
+    """Event lines for the console, at most ``per_s`` a second: a flood of (forged) events
+    must not flood the terminal. What is held back is counted and said in one line."""
+
+    def __init__(self, console: Console, per_s: int = EVENT_LINES_PER_S) -> None:
+        self.console = console
+        self.per_s = per_s
+        self._second = time.monotonic()
+        self._shown = 0
+        self._held = 0
+
+    def show(self, line: str) -> None:
+        """Print ``line`` (rich markup, already escaped) unless this second's lines are used."""
+        self.flush()
+        if self._shown < self.per_s:
+            self._shown += 1
+            self.console.print(line)
+        else:
+            self._held += 1
+
+    def flush(self, final: bool = False) -> None:
+        """Once the second is over (or at the end), say how many lines were held back."""
+        now = time.monotonic()
+        if not final and now - self._second < 1.0:
+            return
+        if self._held:
+            self.console.print(
+                f"[yellow]... {self._held} more events not shown (all are counted in the "
+                "summary and kept in the recording)"
+            )
+        self._second, self._shown, self._held = now, 0, 0
 
 
 class Supervisor:
@@ -102,29 +179,38 @@ class Supervisor:
         self.endpoint = ""
         self.record = RunRecord(dt_s=sc.run.dt_s)
         self._clocked: set[str] = set()
+        self._acked: dict[str, int] = {}
         self._stopping = False
         self._started = 0.0
         self._granted = 0
+        self._stop_sent = False
         self._event_seq = 0
+        self._sent_events: dict[int, bytes] = {}  # seq -> payload, to tell ours from forgeries
         self.clock_wall_s = 0.0
         self.bus: Bus | None = None
         self.lockstep = sc.run.mode == "lockstep"
-        self._acks: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        self._acks: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
-        self._lost: queue.SimpleQueue[str] = queue.SimpleQueue()
+        self._tokens: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
         self._clock_seq = 0
         self.checkpoints: dict[str, msgs.Checkpoint] = {}
         self._restarts: dict[str, int] = {}
         self._restarting: list[_Restart] = []
         self._drills = sc.faults.drills
         self._to_continue: list[tuple[float, subprocess.Popen]] = []  # (when, stopped drill)
-        self._arrived: set[str] = set()  # services whose token appeared (the Zenoh thread adds)
+        self._names = {*scenario.SERVICES, "recorder"}
+        self._tokens_up: set[str] = set()  # whose liveliness token is alive now
+        self._watches: dict[str, ProcessWatch] = {}  # children from their first token on
+        self._link_gone: dict[str, float] = {}  # child -> when its token went, process running
+        self._link_told: set[str] = set()
+        self._away: dict[str, Fault] = {}  # external providers lost, until they are back
+        self._hung_after_s = max(HUNG_AFTER_S, 2.0 * sc.run.health_period_s)
+        self._lines = EventLines(console)
         self._stop_reason: str | None = None
         self._resume_dir = ""
         self.recording_path = (
             recording.resolve_output(opts.record, sc.name, opts.twin_id) if opts.record else None
         )
-        self._recording_live = self.recording_path is not None
 
     # -- processes -----------------------------------------------------------------------
 
@@ -149,6 +235,18 @@ class Supervisor:
             cmd += ["--without", absent]
         return cmd
 
+    def _recorder_args(self, continued: bool) -> list[str]:
+        """The recorder's own options; a restarted one writes the next segment of the file."""
+        args = ["--record", str(self.recording_path)]
+        if self.opts.rotate_s:
+            args += ["--rotate-s", repr(self.opts.rotate_s)]
+        args += _if_recorder_accepts("--duration-s", repr(self.sc.run.duration_s))
+        if self.opts.overwrite:
+            args += _if_recorder_accepts("--overwrite")
+        if continued:
+            args += _if_recorder_accepts("--continue-recording")
+        return args
+
     def _start(self, name: str, *extra: str) -> None:
         """Start (or restart) one child as a fresh Python process."""
         self.children[name] = subprocess.Popen(
@@ -160,10 +258,7 @@ class Supervisor:
     def start_children(self) -> None:
         """Start each simulated service as a fresh Python process."""
         if self.recording_path is not None:  # first: up before anything is published
-            extra = ["--record", str(self.recording_path)]
-            if self.opts.rotate_s:
-                extra += ["--rotate-s", repr(self.opts.rotate_s)]
-            self._start("recorder", *extra)
+            self._start("recorder", *self._recorder_args(continued=False))
         for name in self.simulated():
             self._start(name)
 
@@ -171,43 +266,82 @@ class Supervisor:
         """Wait GRACE_S for the children to exit, then SIGTERM, then SIGKILL."""
         return stop_processes(self.children, GRACE_S)
 
+    def _check_recording_target(self) -> str | None:
+        """Why the recording target is unusable (checked before anything starts), or None."""
+        check_target = getattr(recording, "check_target", None)  # with the recorder's branch
+        if self.recording_path is None or check_target is None:
+            return None
+        try:
+            check_target(self.recording_path, self.opts.overwrite)
+        except ValueError as exc:  # RecordingTargetError
+            return f"cannot record: {exc}"
+        return None
+
     # -- bus -----------------------------------------------------------------------------
 
     def _subscribe(self, bus: Bus) -> None:
         # Only low-rate keys: the summary comes from the services' health reports, so the
         # supervisor stays off the per-tick data path.
-        bus.subscribe("ack/*", lambda _s, payload: self._acks.put(payload))
+        bus.subscribe("ack/*", lambda s, payload: self._acks.put((s, payload)))
         for pattern in ("events", "health/*", "state/*"):
             bus.subscribe(pattern, lambda s, payload: self._observed.put((s, payload)))
-        bus.watch_liveliness(
-            "alive/*",
-            lambda s, alive: (self._arrived.add if alive else self._lost.put)(s.split("/")[-1]),
-        )
+        bus.watch_liveliness("alive/*", lambda s, up: self._tokens.put((s.split("/")[-1], up)))
+        # After the subscriptions, like every token: services take clocks from its session.
+        bus.declare_token(SUPERVISOR_TOKEN)
 
-    def _observe(self) -> None:
-        """Keep the last health of each service; show warnings and errors as they come."""
+    def _reject(self, why: str, detail: str) -> None:
+        """Count a refused supervision message; show the 1st, 2nd, 4th ... of each reason."""
+        n = self.record.reject(why)
+        if n & (n - 1) == 0:
+            self._lines.show(f"[yellow]supervisor: rejected {escape(detail)}: {why} (#{n})")
+
+    def _named_by_key(self, suffix: str, claimed: str) -> str | None:
+        """The service a Health/Ack/Checkpoint is from: the key's, never the payload's."""
+        name = suffix.partition("/")[2]
+        if name not in self._names:
+            self._reject("unknown service", suffix)
+            return None
+        if claimed != name:
+            self._reject("names another service than its key", f"{suffix} naming {claimed!r}")
+            return None
+        return name
+
+    def _take_observed(self) -> None:
+        """Keep the last health and checkpoint of each service; show events as they come."""
         while True:
             try:
                 suffix, payload = self._observed.get_nowait()
             except queue.Empty:
-                break
+                return
             try:
                 msg = decode(msgs.message_type_for(suffix), payload)
             except InvalidMessage:
                 continue  # the services count what they reject; the summary skips it
+            if isinstance(msg, msgs.Event):
+                self._on_event(msg, payload)
+                continue
+            name = self._named_by_key(suffix, msg.service)
+            if name is None:
+                continue
             if isinstance(msg, msgs.Health):
-                self.record.health[msg.service] = msg
-            elif isinstance(msg, msgs.Checkpoint):
-                self.checkpoints[msg.service] = msg
-            elif isinstance(msg, msgs.Event):
-                n = self.record.add_event(msg.kind)
-                mine = msg.header.source == "supervisor"  # printed when it was published
-                if msg.severity >= msgs.SEVERITY_WARNING and n & (n - 1) == 0 and not mine:
-                    self.console.print(  # the 1st, 2nd, 4th, ... of each kind
-                        f"[yellow]t={msg.header.sim_time_s:8.2f} s {msg.service}: "
-                        f"{msg.kind}: {msg.text} (#{n})"
-                    )
-        self._supervise()
+                self.record.health[name] = msg
+                if name in self._watches:
+                    self._watches[name].progress()
+            else:
+                self.checkpoints[name] = msg
+
+    def _on_event(self, ev: msgs.Event, payload: bytes) -> None:
+        """Count an event; print warnings and errors (the 1st, 2nd, 4th ... of each kind)."""
+        if ev.header.source == "supervisor":  # ours were counted and printed when published
+            if self._sent_events.pop(ev.header.seq, None) != payload:
+                self._reject("event posing as the supervisor's", f"event {ev.kind[:40]!r}")
+            return
+        n = self.record.add_event(ev.kind)
+        if ev.severity >= msgs.SEVERITY_WARNING and n & (n - 1) == 0:
+            self._lines.show(
+                f"[yellow]t={ev.header.sim_time_s:8.2f} s {escape(ev.service[:40])}: "
+                f"{escape(ev.kind[:40])}: {escape(ev.text[:TEXT_CHARS])} (#{n})"
+            )
 
     @property
     def _granted_s(self) -> float:
@@ -215,13 +349,17 @@ class Supervisor:
         return self._granted * self.sc.run.dt_s
 
     def _supervise(self) -> None:
-        """What the clock loop does while it waits: losses, and stopped drills to resume."""
-        self._handle_lost()
+        """What the clock loop does while it waits: reports, tokens, the children's health,
+        stopped drills to resume."""
+        self._take_observed()
+        self._take_tokens()
         now = time.monotonic()
+        self._check_children(now)
         for due, proc in [c for c in self._to_continue if c[0] <= now]:
             self._to_continue.remove((due, proc))
             if proc.poll() is None:
                 proc.send_signal(signal.SIGCONT)
+        self._lines.flush()
 
     def _drill(self, bus: Bus) -> None:
         """Inject the scenario's faults (``[faults]``, ``--inject``) due by the granted time."""
@@ -246,110 +384,223 @@ class Supervisor:
             self.console.print(f"[magenta]drill at t={t_s:.2f} s: {what}")
             self._put_event("fault-injected", d.target, f"drill: {what}", msgs.SEVERITY_WARNING)
 
-    def _handle_lost(self) -> None:
-        """A service whose token vanished leaves the clock set at once, and says so.
+    # -- liveness ------------------------------------------------------------------------
 
-        Its process is killed (a stopped one must not come back stale), then the scenario's
-        ``supervision.on_loss`` decides: queue a restart, go on without it, or end the run.
-        """
+    def _restarting_names(self) -> set[str]:
+        return {r.fault.service for r in self._restarting}
+
+    def _take_tokens(self) -> None:
+        """Apply the liveliness changes the Zenoh thread queued."""
         while True:
             try:
-                name = self._lost.get_nowait()
+                name, up = self._tokens.get_nowait()
             except queue.Empty:
                 return
-            recorder = name == "recorder" and self._recording_live
-            if self._stopping or self.bus is None or not (name in self._clocked or recorder):
-                continue
-            self._clocked.discard(name)
-            self._recording_live &= not recorder
-            proc = self.children.get(name)
-            if proc is not None and proc.poll() is None:
-                proc.kill()
-                proc.wait()
-            sup = self.sc.supervision
-            fault = Fault(
-                service=name,
-                tick=self._granted,
-                sim_time_s=self._granted_s,
-                wall_s=time.monotonic() - self._started,
-                action="continued",
-                restarts=self._restarts.get(name, 0),
+            if name not in self._names:
+                continue  # the supervisor's own token, or a stranger's
+            if up:
+                self._tokens_up.add(name)
+                self._token_up(name)
+            else:
+                self._tokens_up.discard(name)
+                self._token_down(name)
+
+    def _token_up(self, name: str) -> None:
+        """A token appeared: a child is watched from now on, a lost link or provider is back."""
+        if name in self._restarting_names():
+            return  # the restart takes it up (_advance_restarts)
+        now = time.monotonic()
+        proc = self.children.get(name)
+        if proc is not None and name not in self._watches and proc.poll() is None:
+            self._watches[name] = ProcessWatch(proc, self._hung_after_s)
+        since = self._link_gone.pop(name, None)
+        if since is not None and name in self._link_told:
+            self._link_told.discard(name)
+            self._back(name, f"{name} is back after {now - since:.1f} s, same process: kept")
+        fault = self._away.pop(name, None)
+        if fault is not None:
+            fault.action = "came back"
+            fault.recovered_after_s = now - self._started - fault.wall_s
+            self._clocked.add(name)
+            self._acked[name] = self._granted
+            self._back(
+                name,
+                f"{name} (external) is back {fault.recovered_after_s:.2f} s after the loss: "
+                f"in the clock set again from tick {self._granted}",
             )
-            if recorder:  # a new recorder would start a new file: keep this one whole instead
-                fault.action = "continued unrecorded (twin recover completes the file)"
-            elif proc is None:
-                fault.action = "continued (external: not restarted)"
-            elif sup.on_loss == "stop":
-                fault.action = "stopped the run"
-                self._stop_reason = f"{name} lost"
-            elif sup.on_loss == "restart" and fault.restarts < sup.max_restarts:
-                fault.action = "restarting"
-                fault.restarts = self._restarts[name] = fault.restarts + 1
-                backoff = sup.restart_backoff_s * 2 ** (fault.restarts - 1)
-                self._restarting.append(_Restart(fault, due=time.monotonic() + backoff))
-            elif sup.on_loss == "restart":
-                fault.action = f"continued ({sup.max_restarts} restarts used up)"
-            self.record.faults.append(fault)
-            text = f"{name} went away (liveliness lost); {fault.action}"
-            self.console.print(f"[red]{text}")
-            self._put_event("service-lost", name, text, msgs.SEVERITY_ERROR)
+
+    def _back(self, name: str, text: str) -> None:
+        """Say a service is back; re-send the clock, which it may have missed meanwhile."""
+        self.console.print(f"[green]{text}")
+        self._put_event("service-back", name, text, msgs.SEVERITY_INFO)
+        if self._clock_seq and not self._stop_sent:
+            self._put_clock(self.bus, self._granted, False)
+
+    def _token_down(self, name: str) -> None:
+        """A token vanished: an external provider is lost; a child's process is asked first."""
+        if self._stopping or name in self._restarting_names():
+            return
+        if name in self._watches:
+            self._link_gone.setdefault(name, time.monotonic())  # _check_children decides
+        elif name not in self.children and name in self._clocked:
+            self._lost(name, "its liveliness token is gone (external: no process here to ask)")
+
+    def _check_children(self, now: float) -> None:
+        """Declare lost each child that exited, stayed stopped, hung, or lost its link."""
+        if self._stopping:  # children leave at the end: take them out of the wait only
+            self._clocked -= {n for n, w in self._watches.items() if w.proc.poll() is not None}
+            return
+        for name, watch in list(self._watches.items()):
+            reason = watch.verdict(now)
+            if reason is None and name in self._link_gone:
+                reason = self._link_verdict(name, watch, now)
+            if reason is not None:
+                self._lost(name, reason)
+
+    def _link_verdict(self, name: str, watch: ProcessWatch, now: float) -> str | None:
+        """A child whose token is gone while its process runs: waited for, then let go."""
+        gone_s = now - self._link_gone[name]
+        if gone_s >= RELINK_S:
+            return f"its liveliness token stayed gone for {gone_s:.1f} s while its process ran"
+        if gone_s >= LINK_GRACE_S and name not in self._link_told:
+            self._link_told.add(name)
+            text = (
+                f"{name}: liveliness token gone, but its process {watch.proc.pid} is "
+                f"{watch.describe(now)}: a link problem or a busy machine, not a death; "
+                f"waiting up to {RELINK_S:.0f} s for it to come back"
+            )
+            self.console.print(f"[yellow]{text}")
+            self._put_event("link-lost", name, text, msgs.SEVERITY_WARNING)
+        return None
+
+    def _lost(self, name: str, reason: str) -> None:
+        """A service is lost: out of the clock set, killed if it still runs, then the policy
+        (``supervision.on_loss``; the recorder is always restarted at once)."""
+        self._clocked.discard(name)
+        self._watches.pop(name, None)
+        self._link_gone.pop(name, None)
+        self._link_told.discard(name)
+        proc = self.children.get(name)
+        killed = proc is not None and proc.poll() is None
+        if killed:  # stopped, hung or unreachable: it must not come back stale
+            proc.kill()
+            proc.wait()
+        fault = Fault(
+            service=name,
+            tick=self._granted,
+            sim_time_s=self._granted_s,
+            wall_s=time.monotonic() - self._started,
+            action="",
+            reason=reason,
+            restarts=self._restarts.get(name, 0),
+        )
+        fault.action = self._loss_action(fault, external=proc is None)
+        self.record.faults.append(fault)
+        text = f"{name} lost: {reason}{'; killed it' if killed else ''}; {fault.action}"
+        self.console.print(f"[red]{text}")
+        self._put_event("service-lost", name, text, msgs.SEVERITY_ERROR)
+
+    def _loss_action(self, fault: Fault, external: bool) -> str:
+        """Apply the loss policy to ``fault``; returns what was done."""
+        name, sup = fault.service, self.sc.supervision
+        if external:
+            self._away[name] = fault
+            return "continued without it until it is back (external: not restarted)"
+        if name == "recorder":
+            limit, backoff_s = RECORDER_MAX_RESTARTS, 0.0
+        elif sup.on_loss == "stop":
+            self._stop_reason = f"{name} lost"
+            return "stopped the run"
+        elif sup.on_loss == "continue":
+            return "continued without it"
+        else:
+            limit, backoff_s = sup.max_restarts, sup.restart_backoff_s * 2**fault.restarts
+        if fault.restarts >= limit:
+            return f"continued without it ({limit} restarts used up)"
+        fault.restarts = self._restarts[name] = fault.restarts + 1
+        self._restarting.append(_Restart(fault, due=time.monotonic() + backoff_s))
+        return "restarting"
 
     def _put_event(self, kind: str, service: str, text: str, severity: int) -> None:
-        """Publish a supervisor event (counted when it comes back, like everyone's)."""
+        """Publish a supervisor event (on the bus, so it is in the recording) and count it."""
         ev = msgs.Event(severity=severity, kind=kind, service=service, text=text)
         h = ev.header
         h.seq, h.source = self._event_seq, "supervisor"
         h.tick, h.sim_time_s = self._granted, self._granted_s
+        payload = ev.SerializeToString()
+        self._sent_events[h.seq] = payload
         self._event_seq += 1
-        self.bus.put("events", ev)
+        self.record.add_event(kind)
+        self.bus.put("events", payload)
 
-    def _restart_lost(self, acked: dict[str, int], stop: StopFlag) -> None:
+    # -- restarts ------------------------------------------------------------------------
+
+    def _restart_lost(self, stop: StopFlag) -> None:
         """Lockstep: hold the clock until the queued restarts are done.
 
         The others first do every granted tick (without the lost one, after their loss
         grace); each new process then makes its initial step at the next tick from the lost
-        one's newest checkpoint and is granted from there on.
+        one's newest checkpoint and is granted from there on. A lost recorder is waited for
+        too, so that it misses as little as possible.
         """
-        self._collect_acks(acked, self._granted, stop)
+        self._collect_acks(self._granted, stop)
         while self._restarting and not stop:
-            self._advance_restarts(acked)
+            self._advance_restarts()
             self._supervise()  # one lost meanwhile joins the queue
             stop.wait(0.01)
 
-    def _advance_restarts(self, acked: dict[str, int]) -> None:
+    def _advance_restarts(self) -> None:
         """Move each queued restart on without blocking: start it once its back-off is over,
         take it into the clock set once its token is up, give up if it exits or times out.
         (Real time calls this every tick, so the clock never waits for a restart.)"""
         now = time.monotonic()
         for r in list(self._restarting):
             fault, name = r.fault, r.fault.service
-            if r.resume is None:
+            if not r.spawned:
                 if now >= r.due:
                     self._spawn(r)
                 continue
-            if name in self._arrived:
+            proc = self.children[name]
+            if name in self._tokens_up:
                 self._restarting.remove(r)
-                self._clocked.add(name)
-                acked[name] = self._granted
+                self._watches[name] = ProcessWatch(proc, self._hung_after_s)
                 fault.action = "restarted"
                 fault.recovered_after_s = now - self._started - fault.wall_s
-                text = (
-                    f"{name} restarted (#{fault.restarts}) at tick {r.resume.tick} from its "
-                    f"checkpoint of tick {r.resume.checkpoint_tick}, "
-                    f"{fault.recovered_after_s:.2f} s after the loss"
-                )
+                after = f"{fault.recovered_after_s:.2f} s after the loss"
+                if r.resume is None:  # the recorder
+                    text = f"{name} restarted (#{fault.restarts}), {after}: the next segment"
+                else:
+                    self._clocked.add(name)
+                    self._acked[name] = self._granted
+                    text = (
+                        f"{name} restarted (#{fault.restarts}) at tick {r.resume.tick} from its "
+                        f"checkpoint of tick {r.resume.checkpoint_tick}, {after}"
+                    )
                 self.console.print(f"[green]{text}")
                 self._put_event("service-restarted", name, text, msgs.SEVERITY_WARNING)
-            elif self.children[name].poll() is not None or now > r.deadline:
+            elif proc.poll() is not None or now > r.deadline:
                 self._restarting.remove(r)
-                fault.action = "restart failed"
-                self.children[name].kill()
-                self.console.print(f"[red]{name} did not come back: the run goes on without it")
+                code = proc.poll()
+                why = exit_reason(code) if code is not None else "not up in time"
+                fault.action = f"restart failed: {why}"
+                if code is None:
+                    proc.kill()
+                    proc.wait()
+                text = f"{name} did not come back ({why}): the run goes on without it"
+                self.console.print(f"[red]{text}")
+                self._put_event("restart-failed", name, text, msgs.SEVERITY_ERROR)
 
     def _spawn(self, r: _Restart) -> None:
         """Start the new process of a lost service, resuming after the granted ticks."""
         name = r.fault.service
-        self._observe()  # the last health of the lost process, before it is retired
+        self._take_observed()  # the last health of the lost process, before it is retired
+        self.record.retire(name)
+        self._tokens_up.discard(name)
+        r.spawned = True
+        r.deadline = time.monotonic() + self.opts.start_timeout_s
+        if name == "recorder":
+            self._start(name, *self._recorder_args(continued=True))
+            return
         cp = self.checkpoints.get(name)
         r.resume = Resume(
             tick=self._granted + 1,
@@ -359,11 +610,10 @@ class Supervisor:
         )
         path = Path(self._resume_dir) / f"{name}-{r.fault.restarts}.json"
         r.resume.save(path)
-        self.record.retire(name)
-        self._arrived.discard(name)
         self._start(name, "--resume", str(path))
-        r.deadline = time.monotonic() + self.opts.start_timeout_s
         r.fault.resumed_tick, r.fault.checkpoint_tick = r.resume.tick, r.resume.checkpoint_tick
+
+    # -- clock ---------------------------------------------------------------------------
 
     def _put_clock(self, bus: Bus, tick: int, stop: bool) -> None:
         run = self.sc.run
@@ -373,36 +623,68 @@ class Supervisor:
         h = clock.header
         h.seq, h.tick, h.sim_time_s, h.source = self._clock_seq, tick, t, "supervisor"
         self._clock_seq += 1
+        self._stop_sent |= stop
         bus.put("clock", clock)
 
-    def _collect_acks(self, acked: dict[str, int], until_tick: int, stop: StopFlag) -> None:
+    def _abort_tick(self) -> int:
+        """Where the stop clock of a run that ends before its last tick goes.
+
+        A service finishes on the first stop grant it steps, so the stop goes one tick past
+        the grant (tick 0 before any): each steps it on the inputs of the granted ticks, which
+        are all there, instead of stepping on to tick N on input timeouts.
+        """
+        return min(self._granted + 1, self.sc.run.ticks) if self._clock_seq else 0
+
+    def _state_of(self, name: str, now: float) -> str:
+        """A late service's state, for the ack-timeout message."""
+        if name in self._link_gone:
+            return "liveliness token gone"
+        watch = self._watches.get(name)
+        return watch.describe(now) if watch is not None else "external"
+
+    def _take_ack(self, suffix: str, payload: bytes) -> None:
+        """An ack counts for the service of its key, and only for a tick granted."""
+        try:
+            ack = decode(msgs.Ack, payload)
+        except InvalidMessage:
+            return
+        name = self._named_by_key(suffix, ack.service)
+        if name is None:
+            return
+        if name not in self._acked:
+            self._reject("ack from a service not clocked", suffix)
+        elif ack.tick > self._granted:
+            self._reject("ack beyond the grant", f"{suffix} of tick {ack.tick}")
+        else:
+            self._acked[name] = max(self._acked[name], ack.tick)
+            if name in self._watches:
+                self._watches[name].progress()
+
+    def _collect_acks(self, until_tick: int, stop: StopFlag) -> None:
         """Take acks until every clocked service has acknowledged ``until_tick``.
 
-        A service silent past twice the input timeout raises an ``ack-timeout`` event; one
-        that died leaves the clock set so the run goes on without it, one that is alive
-        but slow is waited for again.
+        The clock only waits: a slow service is never dropped for being slow. A death,
+        stop or hang takes it out of the clock set (:meth:`_check_children`); a silence
+        longer than twice the input timeout is said (``ack-timeout``), with what the late
+        ones are doing.
         """
         timeout_s = 2.0 * self.sc.run.input_timeout_s + 1.0
         deadline = time.monotonic() + timeout_s
-        while not stop and any(acked[s] < until_tick for s in self._clocked):
+        while not stop and any(self._acked[s] < until_tick for s in self._clocked):
             self._supervise()
             try:
-                payload = self._acks.get(timeout=0.05)
+                suffix, payload = self._acks.get(timeout=0.05)
             except queue.Empty:
-                if time.monotonic() < deadline:
+                now = time.monotonic()
+                if now < deadline:
                     continue
-                late = sorted(s for s in self._clocked if acked[s] < until_tick)
+                late = sorted(s for s in self._clocked if self._acked[s] < until_tick)
                 self.record.add_event("ack-timeout")
-                self.console.print(f"[red]tick {until_tick}: no ack from {', '.join(late)}")
-                self._clocked -= {s for s in late if not self._alive(s)}
-                deadline = time.monotonic() + timeout_s
+                states = ", ".join(f"{s} ({self._state_of(s, now)})" for s in late)
+                self.console.print(f"[yellow]tick {until_tick}: still waiting for {states}")
+                deadline = now + timeout_s
                 continue
-            try:
-                ack = decode(msgs.Ack, payload)
-            except InvalidMessage:
-                continue
-            if ack.service in acked:
-                acked[ack.service] = max(acked[ack.service], ack.tick)
+            self._take_ack(suffix, payload)
 
     def run_clock(self, bus: Bus, stop: StopFlag) -> bool:
         """Drive ticks 0..N; returns True when the run reached its end.
@@ -417,7 +699,7 @@ class Supervisor:
         n = run.ticks
         lockstep = run.mode == "lockstep"
         self._clocked = set(self.clocked())
-        acked = {s: -1 for s in self._clocked}
+        self._acked = {s: -1 for s in self._clocked}
         step = max(1, min(run.grant, run.window)) if lockstep else 1
         progress = Progress(
             TextColumn("[bold]{task.description}"),
@@ -437,16 +719,16 @@ class Supervisor:
             while granted < n:
                 tick = min(granted + step, n)
                 if lockstep:
-                    self._collect_acks(acked, tick - run.window, stop)
+                    self._collect_acks(tick - run.window, stop)
                 else:
                     wall = started + tick * run.dt_s / run.speed
                     while not stop and time.monotonic() < wall:
                         time.sleep(min(0.002, max(wall - time.monotonic(), 0.0)))
                     self._supervise()
                 if self._restarting and lockstep:
-                    self._restart_lost(acked, stop)
+                    self._restart_lost(stop)
                 elif self._restarting:
-                    self._advance_restarts(acked)
+                    self._advance_restarts()
                 last = tick == n or bool(stop) or self._stop_reason is not None
                 self._put_clock(bus, tick, last)
                 granted = self._granted = tick
@@ -455,8 +737,7 @@ class Supervisor:
                 self._stopping |= last
                 now = time.monotonic()
                 if now - last_update > 0.2 or last:
-                    self._observe()
-                    done = min(acked.values(), default=tick) if lockstep else tick
+                    done = min(self._acked.values(), default=tick) if lockstep else tick
                     sim = max(done, 0) * run.dt_s
                     progress.update(
                         task, completed=done, sim=sim, rtf=sim / max(now - started, 1e-9)
@@ -464,18 +745,19 @@ class Supervisor:
                     last_update = now
                 if last:
                     if lockstep:
-                        self._collect_acks(acked, tick, stop)
+                        self._collect_acks(tick, stop)
                     self.clock_wall_s = time.monotonic() - started
                     self.record.ticks = tick
                     progress.update(task, completed=tick, sim=tick * run.dt_s)
-                    return tick == n
+                    return tick == n and self._stop_reason is None
         return False
 
-    def _wait_started(self, bus: Bus, wanted: list[str], stop: StopFlag) -> bool:
+    def _wait_started(self, bus: Bus, wanted: list[str], stop: StopFlag) -> str | None:
         """Wait for every service; give up early when a child exits or on Ctrl-C.
 
         A simulated service is up when its liveliness token is. An external one (a device,
         another machine) likewise; in real time its first message on one of its keys will do.
+        Returns None once all are up, else why not.
         """
         external = [s for s in self.clocked() if s in self.sc.services.external]
         heard: set[str] = set()
@@ -497,33 +779,32 @@ class Supervisor:
         while not stop and time.monotonic() < deadline:
             pending = [w for w in wanted if w.split("/")[-1] not in heard]
             if bus.wait_alive(pending, timeout_s=0.5):
-                return True
+                return None
             dead = [n for n, p in self.children.items() if p.poll() is not None]
             if dead:
-                self.console.print(f"[red]{', '.join(dead)} exited during start-up (see above)")
-                return False
+                why = f"{', '.join(dead)} exited during start-up (see above)"
+                self.console.print(f"[red]{why}")
+                return why
+        if stop:
+            return "interrupted during start-up"
         alive = set(bus.alive("alive/*"))
         missing = sorted(w for w in wanted if w not in alive and w.split("/")[-1] not in heard)
-        self.console.print(f"[red]not up after {self.opts.start_timeout_s} s: {', '.join(missing)}")
+        why = f"not up after {self.opts.start_timeout_s} s: {', '.join(missing)}"
+        self.console.print(f"[red]{why}")
         for name in (m.split("/")[-1] for m in missing):
             if name in external:
                 self.console.print(
                     f"[red]  external {name} publishes {', '.join(scenario.PROVIDES[name])}; "
                     f"check it with: twin check {name} --connect {self.endpoint}"
                 )
-        return False
+        return why
 
-    def _alive(self, name: str) -> bool:
-        proc = self.children.get(name)
-        return proc is None or proc.poll() is None
-
-    def run(self) -> LaunchResult:
-        """The whole launch, from router to summary."""
-        stop = StopFlag()
-        self._started = time.monotonic()
+    def _open_bus(self) -> Bus:
+        """The router (or, with --connect, a client session) the supervisor runs on."""
         if self.opts.connect:
             secure = self.opts.secure
-            bus = Bus(
+            self.endpoint = self.opts.connect[0]
+            return Bus(
                 BusConfig(
                     twin_id=self.opts.twin_id,
                     connect=self.opts.connect,
@@ -532,45 +813,65 @@ class Supervisor:
                     identity="supervisor" if secure else None,
                 )
             )
-            self.endpoint = self.opts.connect[0]
-        else:
-            listen = self.opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
-            bus = start_router(
-                listen,
-                twin_id=self.opts.twin_id,
-                lease_ms=self.opts.lease_ms,
-                tls_dir=self.opts.secure,
-            )
-            self.endpoint = listen[0]
-        completed = False
-        self.bus = bus
+        listen = self.opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
+        self.endpoint = listen[0]
+        return start_router(
+            listen, twin_id=self.opts.twin_id, lease_ms=self.opts.lease_ms, tls_dir=self.opts.secure
+        )
+
+    def _run_twin(self, bus: Bus, stop: StopFlag) -> str | None:
+        """Start the children, wait for them, drive the clock; None if it reached the end,
+        else why the run failed or ended early."""
+        refused = self._check_recording_target()
+        if refused is not None:
+            self.console.print(f"[red]{escape(refused)}")
+            return refused
+        self.start_children()
+        wanted = [f"alive/{s}" for s in self.clocked()]
+        if self.recording_path is not None:  # nothing is missed: it is up at tick 0
+            wanted.append("alive/recorder")
+        self.console.print(
+            f"twin [bold]{self.opts.twin_id}[/] on {self.endpoint}: waiting for "
+            f"{', '.join(self.clocked())}"
+        )
+        not_started = self._wait_started(bus, wanted, stop)
+        if not_started is not None:
+            return f"failed to start: {not_started}"
+        if self.run_clock(bus, stop):
+            return None
+        if self._stop_reason is not None:
+            return f"ended early: {self._stop_reason}"
+        signame = signal.Signals(stop.signum).name if stop.signum else "a stop request"
+        return f"ended early: interrupted by {signame}"
+
+    def run(self) -> LaunchResult:
+        """The whole launch, from router to summary."""
+        stop = StopFlag()
+        self._started = time.monotonic()
+        bus = self.bus = self._open_bus()
         with bus, tempfile.TemporaryDirectory(prefix="tethertwin-resume-") as resume_dir:
             self._resume_dir = resume_dir
             self._subscribe(bus)
             try:
-                self.start_children()
-                wanted = [f"alive/{s}" for s in self.clocked()]
-                if self.recording_path is not None:  # nothing is missed: it is up at tick 0
-                    wanted.append("alive/recorder")
-                self.console.print(
-                    f"twin [bold]{self.opts.twin_id}[/] on {self.endpoint}: waiting for "
-                    f"{', '.join(self.clocked())}"
-                )
-                if self._wait_started(bus, wanted, stop):
-                    completed = self.run_clock(bus, stop)
+                failure = self._run_twin(bus, stop)
             finally:
                 self._stopping = True
-                if not completed:
-                    self._put_clock(bus, self.sc.run.ticks, True)
+                if not self._stop_sent:
+                    self._put_clock(bus, self._abort_tick(), True)
                 codes = self.stop_children()
                 time.sleep(0.2)  # the children's last health reports
-                self._observe()
+                self._take_observed()
+                self._lines.flush(final=True)
+        return self._result(failure, codes)
+
+    def _result(self, failure: str | None, codes: dict[str, int | None]) -> LaunchResult:
+        """The summary, the outcome and the exit code of the run."""
         summary = report(self.record)
         summary.update(
             scenario=self.sc.name,
             seed=self.sc.run.seed,
             mode=self.sc.run.mode,
-            completed=completed,
+            clock_completed=failure is None,
             exit_codes=codes,
             supervisor_cpu_time_s=time.process_time(),
             wall_time_s=time.monotonic() - self._started,
@@ -580,9 +881,18 @@ class Supervisor:
             else None,
             stopped_by=self._stop_reason,
         )
-        if self.recording_path is not None:
-            summary["recording"] = recording.check(self.recording_path, summary["services"])
-        return LaunchResult(summary=summary, completed=completed, exit_codes=codes)
+        check = None
+        if self.recording_path is not None and "recorder" in self.children:
+            check = summary["recording"] = recording.check(self.recording_path, summary["services"])
+        result = outcome(failure=failure, faults=self.record.faults, recording=check)
+        summary["outcome"] = result
+        summary["completed"] = result["status"] == "complete"
+        return LaunchResult(
+            summary=summary,
+            completed=summary["completed"],
+            exit_codes=codes,
+            exit_code=int(result["exit_code"]),
+        )
 
 
 def print_summary(summary: dict[str, object], console: Console) -> None:
@@ -643,13 +953,15 @@ def print_summary(summary: dict[str, object], console: Console) -> None:
     console.print(m)
     if summary.get("faults"):
         f = Table(title="faults and recoveries")
-        for col in ("service", "lost at", "action", "resumed at tick", "from checkpoint", "after"):
+        columns = ("service", "lost at", "why", "action", "resumed at tick", "from checkpoint")
+        for col in (*columns, "after"):
             f.add_column(col, justify="right")
         for fault in summary["faults"]:
             after = fault["recovered_after_s"]
             f.add_row(
                 fault["service"],
                 f"{fault['sim_time_s']:.2f} s (tick {fault['tick']})",
+                fault["reason"],
                 fault["action"],
                 str(fault["resumed_tick"] if fault["resumed_tick"] is not None else "-"),
                 str(fault["checkpoint_tick"] if fault["checkpoint_tick"] is not None else "-"),
@@ -658,8 +970,23 @@ def print_summary(summary: dict[str, object], console: Console) -> None:
         console.print(f)
     if summary.get("stopped_by"):
         console.print(f"[red]run stopped early: {summary['stopped_by']}")
+    rejected = summary.get("supervisor_rejected")
+    if rejected:
+        what = ", ".join(f"{why} x{n}" for why, n in rejected.items())
+        console.print(f"[yellow]supervisor rejected: {what}")
     if summary.get("recording"):
         console.print(recording.describe_check(summary["recording"]))
+        if not recording_complete(summary["recording"]):
+            console.print("[bold red]the recording is INCOMPLETE (twin info FILE says what)")
+    _print_outcome(summary["outcome"], console)
+
+
+def _print_outcome(result: dict[str, object], console: Console) -> None:
+    """The run's status and exit code, and each reason, in red unless complete."""
+    color = "green" if result["status"] == "complete" else "red"
+    console.print(f"[bold {color}]run {result['status']} (exit code {result['exit_code']})")
+    for reason in result["reasons"]:
+        console.print(f"[{color}]  {escape(reason)}")
 
 
 def launch(

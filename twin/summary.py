@@ -57,10 +57,12 @@ class Fault:
     """A service lost during a run and what the supervisor did (the summary's ``faults``).
 
     tick, sim_time_s: the newest tick granted when the loss was seen; wall_s: wall time
-    since the launch; action: "restarted", "continued", "stopped the run", ...; restarts:
-    of this service so far; resumed_tick / checkpoint_tick: where a restart took over and
-    the checkpoint it resumed from (-1: none); recovered_after_s: wall time from the loss
-    to the new process's liveliness token.
+    since the launch; reason: why it was declared lost ("killed by SIGKILL", "stopped
+    (state T) for 2.0 s", ...); action: "restarted", "came back", "continued", "stopped
+    the run", ...; restarts: of this service so far; resumed_tick / checkpoint_tick: where a
+    restart took over and the checkpoint it resumed from (-1: none); recovered_after_s:
+    wall time from the loss to the new process's (or the returning provider's) liveliness
+    token, None while it is not back.
     """
 
     service: str
@@ -68,13 +70,23 @@ class Fault:
     sim_time_s: float
     wall_s: float
     action: str
+    reason: str = ""
     restarts: int = 0
     resumed_tick: int | None = None
     checkpoint_tick: int | None = None
     recovered_after_s: float | None = None
 
+    @property
+    def recovered(self) -> bool:
+        """The service is back (restarted, or the provider returned)."""
+        return self.recovered_after_s is not None
+
 
 _COUNTERS = ("received", "published", "dropped", "rejected", "stale", "cpu_time_s")
+MAX_EVENT_KINDS = 64
+"""Distinct event kinds counted by name; more (a forger inventing kinds) go under OTHER_KINDS."""
+OTHER_KINDS = "(other kinds)"
+_KIND_CHARS = 48  # a kind is a short word: longer ones are cut, so a forger cannot bloat it
 
 
 @dataclass
@@ -83,7 +95,9 @@ class RunRecord:
 
     ``health`` holds each service's newest report; ``retired`` the last reports of its
     earlier processes (before restarts), whose counters the summary adds in; ``injected``
-    the drills the supervisor carried out (at_s, kind, target).
+    the drills the supervisor carried out (at_s, kind, target); ``rejected`` the
+    supervision messages it refused, by reason (a payload naming another service than its
+    key, an ack beyond the grant, ...).
     """
 
     dt_s: float
@@ -93,11 +107,20 @@ class RunRecord:
     events: dict[str, int] = field(default_factory=dict)
     faults: list[Fault] = field(default_factory=list)
     injected: list[dict[str, object]] = field(default_factory=list)
+    rejected: dict[str, int] = field(default_factory=dict)
 
     def add_event(self, kind: str) -> int:
         """Count an event of ``kind``; returns how many of that kind so far."""
+        kind = kind[:_KIND_CHARS]
+        if kind not in self.events and len(self.events) >= MAX_EVENT_KINDS:
+            kind = OTHER_KINDS
         self.events[kind] = self.events.get(kind, 0) + 1
         return self.events[kind]
+
+    def reject(self, why: str) -> int:
+        """Count a refused supervision message; returns how many for that reason so far."""
+        self.rejected[why] = self.rejected.get(why, 0) + 1
+        return self.rejected[why]
 
     def retire(self, service: str) -> None:
         """Keep the newest report of a process about to be replaced."""
@@ -149,4 +172,63 @@ def report(record: RunRecord) -> dict[str, object]:
         },
         "faults": [dataclasses.asdict(f) for f in record.faults],
         "injected": record.injected,
+        "supervisor_rejected": dict(sorted(record.rejected.items())),
     }
+
+
+# -- outcome and exit code ------------------------------------------------------------------
+
+EXIT_COMPLETE = 0
+"""The clock reached the end with every service, and the recording (if any) is complete."""
+EXIT_FAILED = 1
+"""The run failed to start or ended early (Ctrl-C, ``on_loss = "stop"``, ...)."""
+EXIT_DEGRADED = 3
+"""The clock reached the end, but a service (or the recorder) was lost and not recovered."""
+EXIT_RECORDING_INCOMPLETE = 4
+"""Everything else went well, but the recording misses messages or is damaged."""
+
+_STATUS = {
+    EXIT_COMPLETE: "complete",
+    EXIT_FAILED: "failed",
+    EXIT_DEGRADED: "degraded",
+    EXIT_RECORDING_INCOMPLETE: "recording-incomplete",
+}
+
+
+def recording_complete(check: Mapping[str, object]) -> bool:
+    """A recording check (``twin.record.check``) with nothing missing, no gap, no damage."""
+    return bool(check["complete"]) and check["missing"] == 0 and check["gaps"] == 0
+
+
+def _recording_reason(check: Mapping[str, object]) -> str:
+    what = [] if check["complete"] else ["not closed cleanly"]
+    what += [f"{check['missing']} messages missing"] if check["missing"] else []
+    what += [f"{check['gaps']} sequence gaps"] if check["gaps"] else []
+    return f"recording {check['path']} incomplete: {', '.join(what)}"
+
+
+def outcome(
+    *,
+    failure: str | None,
+    faults: list[Fault],
+    recording: Mapping[str, object] | None,
+) -> dict[str, object]:
+    """The run's status, exit code and reasons; the most severe wins (1 > 3 > 4 > 0).
+
+    failure: why the run failed to start or ended early (None: the clock reached the end);
+    faults: every loss, each either recovered or not; recording: the recording check, or
+    None when the run was not recorded.
+    """
+    reasons: list[tuple[int, str]] = []
+    if failure is not None:
+        reasons.append((EXIT_FAILED, failure))
+    for f in faults:
+        if not f.recovered:
+            reasons.append((EXIT_DEGRADED, f"{f.service} lost ({f.reason}): {f.action}"))
+    if recording is not None and not recording_complete(recording):
+        reasons.append((EXIT_RECORDING_INCOMPLETE, _recording_reason(recording)))
+    # The codes' severity is not their numeric order: 1 > 3 > 4 > 0.
+    severity = [EXIT_COMPLETE, EXIT_RECORDING_INCOMPLETE, EXIT_DEGRADED, EXIT_FAILED]
+    code = max((c for c, _ in reasons), key=severity.index, default=EXIT_COMPLETE)
+    ordered = sorted(reasons, key=lambda r: -severity.index(r[0]))
+    return {"status": _STATUS[code], "exit_code": code, "reasons": [r for _, r in ordered]}
