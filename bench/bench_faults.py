@@ -31,6 +31,7 @@ from rich.console import Console
 from rich.table import Table
 
 from twin.bus import loopback_endpoint, start_router
+from twin.liveness import STOPPED_AFTER_S
 from twin.scenario import SERVICES
 
 FLOOD = 5000
@@ -40,9 +41,16 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--minutes", type=float, default=10.0, help="simulated minutes")
     ap.add_argument("--every", type=float, default=60.0, help="sim seconds between faults")
-    ap.add_argument("--stop-s", type=float, default=3.0, help="how long a SIGSTOP lasts")
+    ap.add_argument(
+        "--stop-s",
+        type=float,
+        default=3.0,
+        help=f"how long a SIGSTOP lasts (more than the {STOPPED_AFTER_S:g} s that make a loss)",
+    )
     ap.add_argument("--json", metavar="PATH", help="write the figures as JSON")
     args = ap.parse_args()
+    if args.stop_s <= STOPPED_AFTER_S:
+        ap.error(f"--stop-s must exceed {STOPPED_AFTER_S:g} s: a shorter stop is only slowness")
     schedule = [(sig, name) for sig in ("kill", "stop") for name in SERVICES] + [("flood", "")]
     n_faults = int(args.minutes * 60 / args.every) - 1
     if n_faults < 1:
@@ -79,7 +87,9 @@ def main() -> int:
         console.print(out[-4000:])
         return 1
     for row, fault in zip(rows, summary["faults"], strict=True):
-        row.update(action=fault["action"], recovered_s=fault["recovered_after_s"])
+        row.update(
+            action=fault["action"], reason=fault["reason"], recovered_s=fault["recovered_after_s"]
+        )
     check = summary["recording"]
     services = summary["services"]
     floods = sum(schedule[i % len(schedule)][0] == "flood" for i in range(n_faults))
@@ -89,7 +99,7 @@ def main() -> int:
         "faults_injected": n_faults,
         "losses": len(rows),
         "restarted": sum(r["action"] == "restarted" for r in rows),
-        "completed": summary["completed"],
+        "outcome": summary["outcome"]["status"],
         "bad_inputs_sent": 2 * FLOOD * floods,
         "bad_inputs_rejected": services["winch"]["rejected"] + services["uav"]["rejected"],
         "sequence_gaps": check["gaps"],
@@ -100,11 +110,11 @@ def main() -> int:
         "faults": rows,
     }
     t = Table(title=f"faults over {args.minutes:g} simulated minutes")
-    for col in ("fault", "service", "reported (s)", "recovered (s)", "action"):
+    for col in ("fault", "service", "reported (s)", "recovered (s)", "why", "action"):
         t.add_column(col)
     for r in rows:
         reported, recovered = f"{r['reported_s']:.3f}", f"{r['recovered_s']:.2f}"
-        t.add_row(r["fault"], r["service"], reported, recovered, r["action"])
+        t.add_row(r["fault"], r["service"], reported, recovered, r["reason"], r["action"])
     console.print(t)
     for kind in ("kill", "stop"):
         rep = [r["reported_s"] for r in rows if r["fault"] == kind]

@@ -43,7 +43,9 @@ class TwinUnderTest:
         self.bus.subscribe("clock", self._on_clock)
         self.bus.subscribe("events", self._on_event)
         cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--connect"]
-        cmd += [endpoint, "--no-progress", "--summary-json", str(self.summary_path), *args]
+        cmd += [endpoint, "--no-progress", "--summary-json", str(self.summary_path)]
+        # Starting five Python processes on a loaded machine can take minutes.
+        cmd += ["--start-timeout", "240", *args]
         with self.log_path.open("w") as log:
             self.proc = subprocess.Popen(
                 cmd, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})}
@@ -63,7 +65,7 @@ class TwinUnderTest:
         with self._lock:
             return [(t, ev) for t, ev in self.events if ev.kind == kind and t >= since]
 
-    def wait_sim(self, t_s: float, timeout_s: float = 120.0) -> None:
+    def wait_sim(self, t_s: float, timeout_s: float = 300.0) -> None:
         """Wait until the clock has granted sim time ``t_s``."""
         deadline = time.monotonic() + timeout_s
         while self.sim_time_s < t_s:
@@ -107,6 +109,17 @@ class TwinUnderTest:
             assert time.monotonic() < deadline, f"{service}: lost {lost}, restarted {back}"
             time.sleep(0.02)
 
+    def wait_event(self, kind: str, service: str, since: float, timeout_s: float = 60.0) -> float:
+        """Wait for an event of ``kind`` about ``service`` after ``since``; returns its wall
+        time after ``since``."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            times = [t for t, ev in self.events_of(kind, since) if ev.service == service]
+            if times:
+                return times[0] - since
+            assert time.monotonic() < deadline, f"no {kind} of {service}"
+            time.sleep(0.02)
+
     def finish(self, timeout_s: float = 300.0) -> tuple[int, str, dict]:
         """Wait for the launcher; returns its exit code, its output and the summary."""
         try:
@@ -115,3 +128,17 @@ class TwinUnderTest:
             self.bus.close()
         summary = json.loads(self.summary_path.read_text())
         return self.proc.returncode, self.log_path.read_text(), summary
+
+
+def assert_outcome(code: int, out: str, summary: dict, status: str) -> None:
+    """The launcher's exit code is the summary's outcome, and the outcome is ``status``."""
+    result = summary["outcome"]
+    assert result["status"] == status, (result, out[-3000:])
+    assert code == result["exit_code"], (code, result, out[-3000:])
+    assert summary["completed"] == (status == "complete")
+
+
+def assert_faults(summary: dict, services: list[str]) -> None:
+    """Each fault is reported exactly once, in order, and no service is lost without one."""
+    assert [f["service"] for f in summary["faults"]] == services, summary["faults"]
+    assert summary["events"].get("service-lost", 0) == len(services), summary["events"]

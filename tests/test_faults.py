@@ -1,5 +1,7 @@
 """Faults: services killed or stopped mid-run are reported, restarted or not per policy, the
-others carry on, the winch goes safe, and the recording stays whole."""
+others carry on, the winch goes safe, and the recording stays whole. On a busy machine (CPU
+burners on every core): each fault is reported exactly once, nothing live is taken for lost,
+and the exit code is the outcome."""
 
 from __future__ import annotations
 
@@ -12,14 +14,15 @@ import sys
 import time
 
 import pytest
-from _faults import TwinUnderTest
+from _faults import TwinUnderTest, assert_faults, assert_outcome
 from _net import pids_matching
 from mcap.reader import make_reader
 
 from twin import msgs
 from twin.bus import Bus, BusConfig
+from twin.liveness import STOPPED_AFTER_S, ProcessWatch, exit_reason, read_stat
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.timeout(240), pytest.mark.usefixtures("busy_machine")]
 
 
 def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_path) -> None:
@@ -34,21 +37,20 @@ def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_pat
         time.sleep(0.5)  # well into the run
         pids = pids_matching("services.planner", twin_id)
         assert len(pids) == 1
-        pid = pids[0]
-        killed_at = time.monotonic()
-        os.kill(pid, signal.SIGKILL)
+        os.kill(pids[0], signal.SIGKILL)
         text, _ = proc.communicate(timeout=150)
-    elapsed = time.monotonic() - killed_at
-    assert proc.returncode == 0, text
     summary = json.loads(out.read_text())
-    assert summary["completed"]
+    # The clock reached the end, but without the planner: degraded, not complete.
+    assert_outcome(proc.returncode, text, summary, "degraded")
+    assert summary["clock_completed"] and summary["ticks"] == 2000
+    assert_faults(summary, ["planner"])
+    assert summary["faults"][0]["reason"] == "killed by SIGKILL"
+    assert "planner lost (killed by SIGKILL)" in summary["outcome"]["reasons"][0]
     events = summary["events"]
-    assert events.get("service-lost") == 1
     assert events.get("provider-lost", 0) >= 2  # the winch and the UAV both noticed
     assert events.get("failsafe") == 1  # the winch held its length instead of going stale
-    assert "planner went away" in text
-    # Nobody waited out input timeouts tick after tick: the rest ran at full speed.
-    assert elapsed < 30
+    assert "planner lost: killed by SIGKILL" in text
+    # Nobody waited out input timeouts tick after tick.
     assert summary["services"]["winch"]["stale"] < 5
 
 
@@ -68,9 +70,9 @@ def test_a_flood_of_bad_messages_is_counted_and_survived(router, twin_id, tmp_pa
             command.put(b"\x08" + bytes([i % 256]) * 7)  # not a WinchCommand with a header
             tether.put(b"\xff" * (i % 64 + 1))  # not protobuf at all
         text, _ = proc.communicate(timeout=150)
-    assert proc.returncode == 0, text
     summary = json.loads(out.read_text())
-    assert summary["completed"]
+    assert_outcome(proc.returncode, text, summary, "complete")
+    assert_faults(summary, [])
     services = summary["services"]
     assert services["winch"]["rejected"] == flood
     assert services["uav"]["rejected"] == flood
@@ -104,13 +106,14 @@ def test_each_service_killed_is_restarted_from_its_checkpoint(router, twin_id, t
         twin.wait_lost_and_back(name, at)
         assert twin.pid(name) != pid
     code, out, summary = twin.finish()
-    assert code == 0, out
-    assert summary["completed"] and summary["ticks"] == 2500
+    assert_outcome(code, out, summary, "complete")
+    assert summary["ticks"] == 2500
+    assert_faults(summary, list(victims))
     faults = summary["faults"]
-    assert [f["service"] for f in faults] == list(victims)
     every = 25  # checkpoint_s 0.5 s at 50 Hz
     for f in faults:
         assert f["action"] == "restarted" and f["restarts"] == 1
+        assert f["reason"] == "killed by SIGKILL"
         # It resumed just after the granted ticks, from a checkpoint at most one period older
         # than what the others had done (plus the lockstep window it may have lagged).
         assert f["checkpoint_tick"] >= 0 and f["checkpoint_tick"] % every == 0
@@ -138,21 +141,21 @@ def test_each_service_killed_is_restarted_from_its_checkpoint(router, twin_id, t
     assert not pids_matching("services.", twin_id)
 
 
-def test_a_stopped_service_is_reported_within_a_second_and_replaced(router, twin_id, tmp_path):
-    """SIGSTOP (a hang of the whole process): lost after the 0.8 s lease, killed, replaced."""
+def test_a_stopped_service_is_reported_within_5_s_once_and_replaced(router, twin_id, tmp_path):
+    """SIGSTOP on a busy machine: seen in /proc (state T), lost after 2 s stopped, killed
+    and replaced; reported once, however long it stays stopped."""
     _, endpoint = router
     twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "30", "--no-record")
     twin.wait_sim(5.0)
-    pid, at = twin.stop_for("uav", 3.0)
+    pid, at = twin.stop_for("uav", 6.0)
     reported_after = twin.wait_lost_and_back("uav", at)
     code, out, summary = twin.finish()
-    assert code == 0, out
-    # The lease is 0.8 s: the router drops the silent link after it, and the supervisor
-    # reports at once (the bound leaves room for a loaded machine).
-    assert reported_after < 2.0, reported_after
+    assert_outcome(code, out, summary, "complete")
+    assert STOPPED_AFTER_S <= reported_after < 5.0, reported_after
     assert not os.path.exists(f"/proc/{pid}")  # killed, not let back in stale
-    assert summary["completed"]
-    assert [(f["service"], f["action"]) for f in summary["faults"]] == [("uav", "restarted")]
+    assert_faults(summary, ["uav"])
+    [fault] = summary["faults"]
+    assert fault["action"] == "restarted" and fault["reason"].startswith("stopped (state T)")
 
 
 def test_drills_kill_hang_and_flood_from_the_command_line(router, twin_id, tmp_path):
@@ -167,14 +170,14 @@ def test_drills_kill_hang_and_flood_from_the_command_line(router, twin_id, tmp_p
     hung_at = time.monotonic()
     reported_after = twin.wait_lost_and_back("uav", hung_at)
     code, out, summary = twin.finish()
-    assert code == 0, out
+    assert_outcome(code, out, summary, "complete")
     assert "main loop stuck" in out and "hanging at t=" in out
-    # The watchdog waits 0.9 s of it; the bound leaves room for a loaded machine.
-    assert 0.5 < reported_after < 2.5, reported_after
-    assert summary["completed"]
-    assert [(f["service"], f["action"]) for f in summary["faults"]] == [
-        ("winch", "restarted"),
-        ("uav", "restarted"),
+    # The watchdog waits 0.9 s of it, then exits; the exit is seen at once.
+    assert reported_after < 5.0, reported_after
+    assert_faults(summary, ["winch", "uav"])
+    assert [(f["service"], f["action"], f["reason"]) for f in summary["faults"]] == [
+        ("winch", "restarted", "killed by SIGKILL"),
+        ("uav", "restarted", exit_reason(3)),
     ]
     assert [(d["at_s"], d["kind"], d["target"]) for d in summary["injected"]] == [
         (3.0, "kill", "winch"),
@@ -195,15 +198,17 @@ def test_in_real_time_the_clock_does_not_wait_for_a_restart(router, twin_id, tmp
     _, at = twin.signal("winch", signal.SIGKILL)
     twin.wait_lost_and_back("winch", at)
     code, out, summary = twin.finish()
-    assert code == 0, out
-    assert summary["completed"]
+    assert_outcome(code, out, summary, "complete")
+    assert_faults(summary, ["winch"])
     [fault] = summary["faults"]
     assert fault["action"] == "restarted" and fault["recovered_after_s"] > 0.5  # the back-off
-    # Clocks kept coming every tick (20 ms) through the back-off and the start-up.
-    during = [t for t in twin.clock_walls if at <= t <= at + fault["recovered_after_s"]]
+    # Clocks kept coming every tick (20 ms) through the back-off and the start-up: never
+    # a pause of even a quarter of the time the restart took.
+    recovery_s = fault["recovered_after_s"]
+    during = [t for t in twin.clock_walls if at <= t <= at + recovery_s]
     gaps = [b - a for a, b in itertools.pairwise(during)]
-    assert len(during) > 20 and max(gaps) < 0.5, max(gaps)
-    assert abs(summary["clock_wall_s"] - 12.0) < 1.0
+    assert len(during) > 20 and max(gaps) < recovery_s / 4, (max(gaps), recovery_s)
+    assert abs(summary["clock_wall_s"] - 12.0) < 1.5
 
 
 def test_the_stop_policy_ends_the_run(router, twin_id, tmp_path):
@@ -214,11 +219,123 @@ def test_the_stop_policy_ends_the_run(router, twin_id, tmp_path):
     twin.wait_sim(5.0)
     twin.signal("winch", signal.SIGKILL)
     code, out, summary = twin.finish()
-    assert code == 1, out
-    assert not summary["completed"] and summary["stopped_by"] == "winch lost"
+    assert_outcome(code, out, summary, "failed")
+    assert not summary["clock_completed"] and summary["stopped_by"] == "winch lost"
+    assert summary["outcome"]["reasons"][0] == "ended early: winch lost"
     assert summary["ticks"] < 3000
-    assert [(f["service"], f["action"]) for f in summary["faults"]] == [
-        ("winch", "stopped the run")
-    ]
+    assert_faults(summary, ["winch"])
+    assert summary["faults"][0]["action"] == "stopped the run"
     assert "run stopped early: winch lost" in out
     assert not pids_matching("services.", twin_id)
+
+
+def _child(code: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL)
+
+
+def test_liveness_tells_stopped_hung_starved_and_exited_apart() -> None:
+    """Real processes on a busy machine: a stopped one (state T), one spinning without
+    progress (hung), and one asleep without progress (a starved or waiting one: never lost)."""
+    procs = {
+        "stopped": _child("import time; time.sleep(60)"),
+        "spinning": _child("while True: pass"),
+        "asleep": _child("import time; time.sleep(60)"),
+    }
+    try:
+        watches = {name: ProcessWatch(p, hung_after_s=1.0) for name, p in procs.items()}
+        os.kill(procs["stopped"].pid, signal.SIGSTOP)
+        verdicts: dict[str, str] = {}
+        deadline = time.monotonic() + 30
+        while len(verdicts) < 2 and time.monotonic() < deadline:
+            for name, watch in watches.items():
+                verdict = watch.verdict(time.monotonic())
+                if verdict is not None:
+                    verdicts.setdefault(name, verdict)
+            time.sleep(0.05)
+        assert set(verdicts) == {"stopped", "spinning"}, verdicts
+        assert verdicts["stopped"].startswith("stopped (state T) for")
+        assert verdicts["spinning"].startswith("hung: its main thread used")
+        assert read_stat(procs["asleep"].pid).state == "S"
+        assert "starved" in watches["asleep"].describe(time.monotonic())
+        procs["asleep"].kill()
+        procs["asleep"].wait()
+        assert watches["asleep"].verdict(time.monotonic()) == "killed by SIGKILL"
+    finally:
+        for p in procs.values():
+            p.kill()
+            p.wait()
+    assert read_stat(procs["asleep"].pid) is None
+    assert exit_reason(1) == "exited with code 1" and "watchdog" in exit_reason(3)
+
+
+def test_a_busy_machine_run_has_no_false_losses(router, twin_id, tmp_path, busy_machine):
+    """60 s of sim time, recorded, with every core busy: no service lost, nothing missing."""
+    assert busy_machine >= 2
+    _, endpoint = router
+    rec = tmp_path / "busy.mcap"
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "60", "--record", str(rec))
+    code, out, summary = twin.finish()
+    assert_outcome(code, out, summary, "complete")
+    assert_faults(summary, [])
+    assert summary["ticks"] == 3000 and summary["recording"]["missing"] == 0
+
+
+def test_a_killed_recorder_is_restarted_at_once(router, twin_id, tmp_path):
+    """The recorder is never let go: a SIGKILL mid-run gives a new one at once (no back-off)."""
+    _, endpoint = router
+    rec = tmp_path / "run.mcap"
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "20", "--record", str(rec))
+    twin.wait_sim(5.0)
+    pid, at = twin.signal("recorder", signal.SIGKILL)
+    twin.wait_lost_and_back("recorder", at)
+    assert twin.pid("recorder") != pid
+    code, out, summary = twin.finish()
+    assert_faults(summary, ["recorder"])
+    [fault] = summary["faults"]
+    assert (fault["action"], fault["reason"]) == ("restarted", "killed by SIGKILL")
+    assert summary["clock_completed"] and summary["ticks"] == 1000
+    # What it missed while down decides between complete and incomplete, never degraded.
+    status = summary["outcome"]["status"]
+    assert status in ("complete", "recording-incomplete"), summary["outcome"]
+    assert_outcome(code, out, summary, status)
+
+
+def test_forged_supervision_messages_are_rejected_and_counted(router, twin_id, tmp_path):
+    """The supervisor goes by the key: a Health or Ack naming another service than its key,
+    an ack of a tick never granted, and an event posing as the supervisor's are refused and
+    counted; 3,000 forged events give a few console lines, not thousands."""
+    _, endpoint = router
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "10", "--no-record")
+    twin.wait_sim(2.0)
+    forger = twin.bus
+
+    def header(seq: int) -> msgs.Header:
+        return msgs.Header(seq=seq, tick=1, sim_time_s=0.02, source="uav")
+
+    for i in range(5):  # the uav's key, the winch's name: a fake tension max of 1 N
+        h = msgs.Health(header=header(10**6 + i), service="winch", published=1)
+        h.stats["tension_b_max_n"] = 1.0
+        forger.put("health/uav", h)
+    forger.put("ack/uav", msgs.Ack(header=header(10**6), service="winch", tick=10**9))
+    forger.put("ack/uav", msgs.Ack(header=header(10**6 + 1), service="uav", tick=10**9))
+    fake = msgs.Event(header=header(10**6), kind="service-lost", service="winch", text="x")
+    fake.header.source = "supervisor"
+    forger.put("events", fake)
+    for i in range(3000):
+        ev = msgs.Event(header=header(i), kind=f"forged-{i}", service="winch")
+        ev.severity, ev.text = msgs.SEVERITY_ERROR, "[red]not markup[/" + "x" * 500
+        forger.put("events", ev)
+    code, out, summary = twin.finish()
+    assert_outcome(code, out, summary, "complete")
+    assert summary["supervisor_rejected"] == {
+        "ack beyond the grant": 1,
+        "event posing as the supervisor's": 1,
+        "names another service than its key": 6,
+    }
+    assert_faults(summary, [])
+    assert summary["tension_b_max_n"] > 10.0  # the winch's own figure, not the forged 1 N
+    assert summary["ticks"] == 500
+    # Forged kinds are counted, under one name past the first 64.
+    assert summary["events"]["(other kinds)"] == 3000 - 64
+    assert len(out.splitlines()) < 300, len(out.splitlines())
+    assert "more events not shown" in out

@@ -12,23 +12,28 @@ import time
 from pathlib import Path
 
 import pytest
+from _faults import assert_faults, assert_outcome
 from _net import connect_when_up, pids_matching
 
 from twin import msgs
 from twin.bus import Bus, BusConfig, loopback_endpoint
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = pytest.mark.timeout(600)
+#: The tests that start a twin run with every core busy (issue 11): they must hold there.
+busy = pytest.mark.usefixtures("busy_machine")
 
 
 def _launch_cmd(twin_id: str, *args: str, record_to: Path | None = None) -> list[str]:
     """``twin launch`` for this twin; not recorded unless ``record_to`` (or --no-record given)."""
     cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--no-progress"]
+    cmd += ["--start-timeout", "240"]  # five Python processes starting on a loaded machine
     if "--no-record" not in args:
         cmd += ["--record", str(record_to)] if record_to else ["--no-record"]
     return [*cmd, *args]
 
 
-def _run(twin_id: str, tmp_path: Path, *args: str, timeout: float = 150) -> dict:
+def _run(twin_id: str, tmp_path: Path, *args: str, timeout: float = 400) -> dict:
+    """A whole launch that must be complete (exit code 0); returns its summary."""
     out = tmp_path / f"summary-{time.monotonic_ns()}.json"
     proc = subprocess.run(
         [*_launch_cmd(twin_id, *args, record_to=tmp_path / "rec"), "--summary-json", str(out)],
@@ -36,13 +41,16 @@ def _run(twin_id: str, tmp_path: Path, *args: str, timeout: float = 150) -> dict
         text=True,
         timeout=timeout,
     )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return json.loads(out.read_text())
+    summary = json.loads(out.read_text())
+    assert_outcome(proc.returncode, proc.stdout + proc.stderr, summary, "complete")
+    assert_faults(summary, [])
+    return summary
 
 
+@busy
 def test_calm_run_stays_semi_slack(twin_id: str, tmp_path: Path) -> None:
     summary = _run(twin_id, tmp_path, "--scenario", "calm", "--duration", "20")
-    assert summary["completed"] and summary["ticks"] == 1000
+    assert summary["ticks"] == 1000
     # Calm water with the heave-robust reference: never taut, never in the water, no dip.
     assert summary["time_taut_s"] == 0.0 and summary["time_fouled_s"] == 0.0
     assert summary["time_slack_s"] == 0.0
@@ -59,7 +67,6 @@ def test_calm_run_stays_semi_slack(twin_id: str, tmp_path: Path) -> None:
 
 def test_slow_winch_fouls(twin_id: str, tmp_path: Path) -> None:
     summary = _run(twin_id, tmp_path, "--scenario", "slow-winch", "--duration", "60")
-    assert summary["completed"]
     assert summary["events"].get("fouled", 0) + summary["events"].get("taut", 0) >= 1
     assert summary["time_fouled_s"] + summary["time_taut_s"] > 0
     assert summary["length_error_max_m"] > 1.0  # the winch cannot follow the heave
@@ -74,6 +81,7 @@ def _capture(endpoint: str, twin_id: str, into: list[tuple[str, bytes]]) -> Bus:
     return bus
 
 
+@busy
 def test_lockstep_runs_are_reproducible(router, twin_id: str, tmp_path: Path) -> None:
     _, endpoint = router
     runs = []
@@ -102,6 +110,7 @@ def test_lockstep_runs_are_reproducible(router, twin_id: str, tmp_path: Path) ->
     assert [p for s, p in got if s == "usv/state"] != first["usv/state"]
 
 
+@busy
 def test_sigint_stops_everything(twin_id: str) -> None:
     endpoint = loopback_endpoint()
     proc = subprocess.Popen(
@@ -111,9 +120,9 @@ def test_sigint_stops_everything(twin_id: str) -> None:
         text=True,
     )
     try:
-        with connect_when_up(endpoint, twin_id) as bus:
+        with connect_when_up(endpoint, twin_id, timeout_s=120) as bus:
             names = [f"alive/{s}" for s in ("disturbance", "winch", "uav", "planner")]
-            assert bus.wait_alive(names, timeout_s=60), "services did not come up"
+            assert bus.wait_alive(names, timeout_s=240), "services did not come up"
             time.sleep(1.0)
             proc.send_signal(signal.SIGINT)
             out, _ = proc.communicate(timeout=30)
@@ -128,6 +137,7 @@ def test_sigint_stops_everything(twin_id: str) -> None:
     assert pids_matching(twin_id) == []
 
 
+@busy
 def test_sigkilled_launcher_leaves_no_orphans(twin_id: str) -> None:
     endpoint = loopback_endpoint()
     proc = subprocess.Popen(
@@ -136,8 +146,8 @@ def test_sigkilled_launcher_leaves_no_orphans(twin_id: str) -> None:
         stderr=subprocess.DEVNULL,
     )
     try:
-        with connect_when_up(endpoint, twin_id) as bus:
-            assert bus.wait_alive(["alive/winch", "alive/uav"], timeout_s=60)
+        with connect_when_up(endpoint, twin_id, timeout_s=120) as bus:
+            assert bus.wait_alive(["alive/winch", "alive/uav"], timeout_s=240)
         assert len(pids_matching(twin_id)) >= 5
         proc.kill()
         proc.wait(timeout=10)
@@ -170,6 +180,7 @@ def _bad_commands() -> list[bytes]:
     ]
 
 
+@busy
 def test_invalid_inputs_are_rejected_and_counted(router, twin_id: str, tmp_path: Path) -> None:
     _, endpoint = router
     with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as rogue:
@@ -184,14 +195,13 @@ def test_invalid_inputs_are_rejected_and_counted(router, twin_id: str, tmp_path:
             stderr=subprocess.STDOUT,
             text=True,
         )
-        assert rogue.wait_alive(["alive/winch"], timeout_s=60)
+        assert rogue.wait_alive(["alive/winch"], timeout_s=240)
         bad = _bad_commands()
         for payload in bad:
             rogue.put("winch/command", payload)
-        out_text, _ = proc.communicate(timeout=150)
-    assert proc.returncode == 0, out_text
+        out_text, _ = proc.communicate(timeout=400)
     summary = json.loads(out.read_text())
-    assert summary["completed"]
+    assert_outcome(proc.returncode, out_text, summary, "complete")
     # Every bad message was rejected, none crashed the winch, and the physics is unharmed.
     assert summary["services"]["winch"]["rejected"] == len(bad)
     assert summary["events"].get("rejected-input", 0) >= 1
@@ -229,6 +239,7 @@ def test_service_help_explains_itself() -> None:
     assert out.returncode == 0 and "--connect" in out.stdout and "winch" in out.stdout
 
 
+@busy
 def test_external_service_joins_the_lockstep_clock(router, twin_id: str, tmp_path: Path) -> None:
     """A uav started by hand (as on another machine) replaces the launched one, bit for bit."""
     _, endpoint = router
@@ -256,22 +267,34 @@ def test_external_service_joins_the_lockstep_clock(router, twin_id: str, tmp_pat
         if device.poll() is None:
             device.kill()
     assert device.returncode == 0
-    assert external["completed"]
     for key in ("tension_b_max_n", "tension_b_mean_n", "length_error_max_m", "uav_energy_wh"):
         assert external[key] == normal[key], key
 
 
-def test_missing_external_provider_is_named(twin_id: str) -> None:
+@busy
+def test_missing_external_provider_is_named(twin_id: str, tmp_path: Path) -> None:
+    """A start that gives up names what is missing, and stops the services it started with
+    a stop clock at tick 0: they step their initial tick and exit, instead of stepping on to
+    the last tick on input timeouts."""
+    out = tmp_path / "summary.json"
+    args = ("--duration", "5", "--external", "uav", "--start-timeout", "20")
     proc = subprocess.run(
-        _launch_cmd(twin_id, "--duration", "5", "--external", "uav", "--start-timeout", "2"),
+        [*_launch_cmd(twin_id, *args), "--summary-json", str(out)],
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=300,
     )
-    assert proc.returncode == 1
     assert "alive/uav" in proc.stdout and "uav/state" in proc.stdout
+    summary = json.loads(out.read_text())
+    assert_outcome(proc.returncode, proc.stdout, summary, "failed")
+    assert summary["outcome"]["reasons"][0].startswith("failed to start: not up after 20")
+    assert not summary["clock_completed"] and summary["ticks"] == 0
+    assert summary["exit_codes"] == {"disturbance": 0, "winch": 0, "planner": 0}
+    assert summary["services"]["winch"]["published"] > 0  # it stepped tick 0, the stop
+    assert "input-timeout" not in summary["events"], summary["events"]
 
 
+@busy
 def test_secure_twin_runs_normally(twin_id: str, tmp_path: Path) -> None:
     """Mutual TLS and the ACL (twin secure init) around a whole run: nothing is refused."""
     certs = tmp_path / "certs"
@@ -279,7 +302,7 @@ def test_secure_twin_runs_normally(twin_id: str, tmp_path: Path) -> None:
         [sys.executable, "-m", "twin.cli", "secure", "init", str(certs)], check=True, timeout=60
     )
     summary = _run(twin_id, tmp_path, "--secure", str(certs), "--duration", "5", "--no-record")
-    assert summary["completed"] and summary["events"] == {}
+    assert summary["events"] == {}
     for name in ("disturbance", "winch", "uav", "planner"):
         assert summary["services"][name]["rejected"] == 0
         assert summary["services"][name]["dropped"] == 0
