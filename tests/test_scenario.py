@@ -119,3 +119,31 @@ def test_drills_come_in_time_order() -> None:
         (90.0, "flood", "uav/state", 5.0),
         (120.0, "stop", "uav", 3.0),
     ]
+
+
+@pytest.mark.parametrize(
+    ("content", "fragment"),
+    [
+        (b"\xff\xfe[run]\n", "not UTF-8 text (byte 0)"),
+        (b"x = " + b"[" * 100_000 + b"]" * 100_000, "nested too deep"),
+        (b'name = "' + b"x" * scenario.MAX_SCENARIO_BYTES + b'"', "more than a scenario's"),
+        (b'name = "../../etc/cron.d/x"', "name must be 1-64 letters"),
+        (b"name = 3", "name must be 1-64 letters"),
+    ],
+)
+def test_hostile_files_are_refused_clearly(content: bytes, fragment: str, tmp_path: Path) -> None:
+    path = tmp_path / "hostile.toml"
+    path.write_bytes(content)
+    with pytest.raises(scenario.ScenarioError, match=r"hostile\.toml") as info:
+        scenario.load(str(path))
+    assert fragment in str(info.value)
+
+
+def test_text_beyond_the_size_limit_is_refused_unparsed() -> None:
+    with pytest.raises(scenario.ScenarioError, match="more than a scenario's"):
+        scenario.loads("#" * (scenario.MAX_SCENARIO_BYTES + 1))
+
+
+def test_a_directory_is_no_scenario(tmp_path: Path) -> None:
+    with pytest.raises(scenario.ScenarioError, match="is not a regular file"):
+        scenario.load(str(tmp_path))

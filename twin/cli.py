@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import math
+import re
 import runpy
 import sys
+from collections.abc import Callable
 
+import zenoh
 from rich.console import Console
 
 from twin import (
@@ -15,19 +19,66 @@ from twin import (
     check,
     info,
     mavlink_bridge,
+    record,
     replay,
     scenario,
     secure,
 )
-from twin.bus import BusConfig
+from twin.bus import BusConfig, make_config
 from twin.launch import LaunchOptions, launch
 from twin.service import lease_ms
+
+USAGE_ERROR = 2
+"""Exit code of a command refused before it started: bad arguments, scenario or target."""
+LAUNCH_EXIT_CODES = """\
+exit codes:
+  0  the run completed with every service, and its recording (if any) is complete
+  1  the run failed or ended early (Ctrl-C, --on-loss stop, services not up)
+  2  refused before the start: bad arguments, scenario, endpoint, --secure or --record
+  3  degraded: it ran to the end, but a service was lost and not brought back
+  4  it ran to the end, but the recording is incomplete (the summary says what is missing)
+"""
+_IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+_PATH_PROTOCOLS = ("unixsock-stream",)
+_HOST_PORT = re.compile(r"(?P<host>\[[0-9A-Fa-f:.]+\]|[^\s\[\]:/]+):(?P<port>[^?#]*)")
+
+
+def endpoint(text: str) -> str:
+    """argparse type of ``--listen``/``--connect``: ``PROTOCOL/HOST:PORT`` (numeric port),
+    or ``unixsock-stream/PATH``; Zenoh's ``?metadata`` and ``#config`` tails pass."""
+    proto, sep, address = text.partition("/")
+    if proto in _PATH_PROTOCOLS and address:
+        return text
+    if proto not in _IP_PROTOCOLS or not sep:
+        known = "/HOST:PORT, ".join(_IP_PROTOCOLS) + "/HOST:PORT or unixsock-stream/PATH"
+        raise argparse.ArgumentTypeError(f"{text!r}: an endpoint is {known}")
+    m = _HOST_PORT.match(address)
+    port = m["port"] if m else ""
+    if not (port.isdigit() and 1 <= int(port) <= 65535):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected {proto}/HOST:PORT with a port number 1-65535, "
+            "e.g. tcp/127.0.0.1:7447"
+        )
+    return text
+
+
+def seconds(text: str) -> float:
+    """argparse type of a wall or sim duration option: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text!r}")
+    return value
 
 
 def _add_launch(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "launch",
         help="run the whole twin: router, services, clock, summary",
+        epilog=LAUNCH_EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
             "Start an embedded Zenoh router on a free loopback port (or join --connect), "
             "every service as its own process and the clock; show progress; at the end or "
@@ -60,6 +111,7 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         "--connect",
         action="append",
         default=[],
+        type=endpoint,
         metavar="ENDPOINT",
         help="join an existing Zenoh network instead of hosting a router",
     )
@@ -67,6 +119,7 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         "--listen",
         action="append",
         default=[],
+        type=endpoint,
         metavar="ENDPOINT",
         help="endpoint for the embedded router (default tcp/127.0.0.1:<free port>)",
     )
@@ -89,7 +142,7 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--start-timeout",
-        type=float,
+        type=seconds,
         default=60.0,
         metavar="S",
         help="wall time to wait for every service and external provider (default 60)",
@@ -138,8 +191,13 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
     )
     rec.add_argument("--no-record", action="store_true", help="do not record the run")
     p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="let an explicit --record FILE.mcap replace an existing file (refused otherwise)",
+    )
+    p.add_argument(
         "--rotate-s",
-        type=float,
+        type=seconds,
         metavar="S",
         help="start a new recording file every S seconds of sim time (e.g. 3600)",
     )
@@ -147,25 +205,12 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
 
 
 def _launch(args: argparse.Namespace) -> int:
-    console = Console()
     try:
-        sc = (
-            scenario.load(args.scenario)
-            .with_external(args.external)
-            .with_run(
-                duration_s=args.duration,
-                mode=args.mode,
-                speed=args.speed,
-                rate_hz=args.rate,
-                seed=args.seed,
-            )
-            .with_changes("supervision", on_loss=args.on_loss)
-        )
-        if args.inject:
-            sc = sc.with_changes("faults", schedule=[*sc.faults.schedule, *args.inject])
-    except scenario.ScenarioError as exc:
-        console.print(f"[red]twin launch: {exc}")
-        return 2
+        sc = _launch_scenario(args)
+        _check_network(args)
+        _check_record(args)
+    except ValueError as exc:  # ScenarioError, RecordingTargetError, a bad twin id
+        return _refuse("launch", exc)
     opts = LaunchOptions(
         twin_id=args.twin_id,
         connect=args.connect,
@@ -177,10 +222,58 @@ def _launch(args: argparse.Namespace) -> int:
         lease_ms=args.lease_ms,
         progress=not args.no_progress,
         record=None if args.no_record else args.record,
+        overwrite=args.overwrite,
         rotate_s=args.rotate_s,
     )
-    result = launch(sc, opts, console)
-    return 0 if result.completed else 1
+    result = launch(sc, opts, Console())
+    # LaunchResult.exit_code (0 complete, 1 failed, 3 degraded, 4 recording incomplete) is
+    # the supervisor's; before it has one, completed or not is all there is.
+    return getattr(result, "exit_code", 0 if result.completed else 1)
+
+
+def _refuse(command: str, exc: BaseException) -> int:
+    """One line on stderr, argparse style, for a command refused before it started."""
+    print(f"twin {command}: error: {exc}", file=sys.stderr)
+    return USAGE_ERROR
+
+
+def _launch_scenario(args: argparse.Namespace) -> scenario.Scenario:
+    """The scenario with the command line's overrides, validated (ScenarioError)."""
+    sc = (
+        scenario.load(args.scenario)
+        .with_external(args.external)
+        .with_run(
+            duration_s=args.duration,
+            mode=args.mode,
+            speed=args.speed,
+            rate_hz=args.rate,
+            seed=args.seed,
+        )
+        .with_changes("supervision", on_loss=args.on_loss)
+    )
+    if args.inject:
+        sc = sc.with_changes("faults", schedule=[*sc.faults.schedule, *args.inject])
+    return sc
+
+
+def _check_network(args: argparse.Namespace) -> None:
+    """Build the supervisor's Zenoh config up front: a bad twin id or --secure directory
+    (missing, or without its certificates and ACL) raises before anything starts."""
+    secure = args.secure
+    if args.connect:
+        cfg = BusConfig(twin_id=args.twin_id, connect=args.connect, tls_dir=secure)
+        cfg.identity = "supervisor" if secure else None
+    else:
+        listen = args.listen or ["tcp/127.0.0.1:7447"]  # the port is not bound here
+        cfg = BusConfig(twin_id=args.twin_id, mode="router", listen=listen, tls_dir=secure)
+    make_config(cfg)
+
+
+def _check_record(args: argparse.Namespace) -> None:
+    """Refuse a --record target that cannot be written, or an existing file without
+    --overwrite: ``twin.record.check_target`` raises RecordingTargetError (a ValueError)."""
+    if not args.no_record and hasattr(record, "check_target"):  # until the recorder has it
+        record.check_target(args.record, overwrite=args.overwrite)
 
 
 def _add_service(sub: argparse._SubParsersAction) -> None:
@@ -199,10 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``twin`` console script."""
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) >= 2 and argv[0] == "service" and argv[1] in scenario.SERVICES:
-        # Hand the rest of the line to the service's own parser.
-        sys.argv = [f"twin service {argv[1]}", *argv[2:]]
-        runpy.run_module(f"services.{argv[1]}", run_name="__main__")
-        return 0
+        return _guarded("service", lambda: _run_service(argv[1], argv[2:]))
     p = argparse.ArgumentParser(
         prog="twin",
         description="tethertwin: a digital twin of a tethered UAV above a heaving boat.",
@@ -222,7 +312,24 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.func is None:
         p.parse_args([args.command, "--help"])
-    return args.func(args)
+    return _guarded(args.command, lambda: args.func(args))
+
+
+def _run_service(name: str, rest: list[str]) -> int:
+    """Hand the rest of the line to the service's own parser; it exits with its code."""
+    sys.argv = [f"twin service {name}", *rest]
+    runpy.run_module(f"services.{name}", run_name="__main__")
+    return 0
+
+
+def _guarded(command: str, run: Callable[[], int]) -> int:
+    """Run a sub-command; what the environment refuses is one line on stderr, not a
+    traceback: a path or device it cannot use, a port taken, an endpoint that cannot be
+    parsed or reached (OSError, zenoh.ZError)."""
+    try:
+        return run()
+    except (OSError, zenoh.ZError) as exc:
+        return _refuse(command, exc)
 
 
 if __name__ == "__main__":

@@ -65,6 +65,8 @@ class LaunchOptions:
     progress: bool = True
     #: ``--record PATH``: a .mcap file or a directory for a new one; None (--no-record): off.
     record: str | None = "recordings"
+    #: ``--overwrite``: an explicit ``--record FILE.mcap`` that exists may be replaced.
+    overwrite: bool = False
     rotate_s: float | None = None
     #: ``--secure DIR``: mutual TLS and the ACL made by ``twin secure init DIR``.
     secure: str | None = None

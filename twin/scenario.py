@@ -4,7 +4,9 @@ A scenario fixes everything a run depends on: the sea, drift and wind, the tethe
 UAV parameters, the planner's method, the run's rate, duration, seed and clock mode, and which
 services are provided from outside. Packaged scenarios live in ``twin/scenarios/`` and are
 named without their ``.toml``; any other file is given by path. Every table and key is
-optional: a missing key takes the model's documented default.
+optional: a missing key takes the model's documented default. A file is at most
+MAX_SCENARIO_BYTES of UTF-8 text (checked before it is read: TOML parsing of a huge value
+takes minutes).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import re
 import tomllib
 import types
 import typing
@@ -37,6 +40,12 @@ PROVIDES: dict[str, tuple[str, ...]] = {
 }
 """The keys each service publishes (besides health, events and acks)."""
 PROVIDES_KEYS = tuple(k for keys in PROVIDES.values() for k in keys)
+
+
+MAX_SCENARIO_BYTES = 1_000_000
+"""The largest scenario accepted (bytes): the packaged ones are ~2 kB."""
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+"""A scenario's name: it becomes part of recording file names."""
 
 
 class ScenarioError(ValueError):
@@ -277,8 +286,10 @@ def resolve(name_or_path: str) -> Path:
     """Path of a packaged scenario name, or the given file path."""
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
+        if not path.exists():
             raise ScenarioError(f"scenario file {path} does not exist")
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {path} is not a regular file")
         return path
     candidate = resources.files("twin.scenarios") / f"{name_or_path}.toml"
     if not candidate.is_file():
@@ -292,15 +303,30 @@ def resolve(name_or_path: str) -> Path:
 def load(name_or_path: str = "sea-state-4") -> Scenario:
     """Load and validate a scenario by packaged name or path."""
     path = resolve(name_or_path)
-    return loads(path.read_text(encoding="utf-8"), str(path), name=path.stem)
+    try:
+        size = path.stat().st_size
+        if size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(
+                f"{path}: {size} bytes, more than a scenario's {MAX_SCENARIO_BYTES} bytes"
+            )
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start}): not a TOML file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot be read: {exc.strerror}") from None
+    return loads(text, str(path), name=path.stem)
 
 
 def loads(text: str, path: str = "<string>", name: str = "custom") -> Scenario:
     """Parse and validate scenario TOML text; errors name ``path`` and the key."""
+    if len(text) > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"{path}: more than a scenario's {MAX_SCENARIO_BYTES} bytes")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: not valid TOML: arrays or tables nested too deep") from None
     built: dict[str, Any] = {}
     for section, table in data.items():
         if section == "name":
@@ -312,8 +338,11 @@ def loads(text: str, path: str = "<string>", name: str = "custom") -> Scenario:
             raise ScenarioError(f"{path}: {section} must be a table, like [{section}]")
         built[section] = _build(cls, table, path, section)
     scenario_name = data.get("name", name)
-    if not isinstance(scenario_name, str):
-        raise ScenarioError(f"{path}: name must be a string")
+    if "name" in data and not (isinstance(scenario_name, str) and _NAME.fullmatch(scenario_name)):
+        raise ScenarioError(
+            f"{path}: name must be 1-64 letters, digits, '.', '_' or '-' (it names the "
+            f"recording files), got {scenario_name!r:.80}"
+        )
     return Scenario(name=scenario_name, path=path, text=text, **built)
 
 
