@@ -24,6 +24,7 @@ import argparse
 import contextlib
 import json
 import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -166,6 +167,20 @@ def launch_command(run: Run, args: argparse.Namespace, rec: Path, out: Path, ep:
     return cmd
 
 
+def finish(proc: subprocess.Popen, timeout_s: float) -> int:
+    """Wait for a launch; past ``timeout_s`` stop it as Ctrl-C does (it still writes its
+    summary), and kill it if that does not end it within a minute."""
+    try:
+        return proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=60.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
 def execute(run: Run, args: argparse.Namespace, tmp: Path) -> Run:
     """Run one launch to its end and take its figures; its recording is deleted after."""
     rec, out, log = tmp / "run.mcap", tmp / "summary.json", tmp / "launch.log"
@@ -184,14 +199,15 @@ def execute(run: Run, args: argparse.Namespace, tmp: Path) -> Run:
         joining = threading.Thread(target=watch.join, args=(endpoint, proc), daemon=True)
         if run.kind == "stop":
             joining.start()
-        run.exit_code = proc.wait()
+        run.exit_code = finish(proc, args.run_timeout)
     run.wall_s = time.monotonic() - started
     if joining.is_alive():
         joining.join()
     watch.close()
     run.stop_reported_after_s = watch.reported_after_s
+    if run.exit_code != 0 or not out.exists():
+        run.error = _last_lines(log)
     if not out.exists():
-        run.error = log.read_text()[-400:].strip()
         return run
     summary = json.loads(out.read_text())
     recording = summary.get("recording") or {}
@@ -208,6 +224,12 @@ def execute(run: Run, args: argparse.Namespace, tmp: Path) -> Run:
     for path in rec.parent.glob("run*.mcap"):  # the first file and any rotated segments
         path.unlink()
     return run
+
+
+def _last_lines(log: Path, n: int = 6) -> str:
+    """The end of a launch's output, minus the tables' frames: why it failed."""
+    lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln[:1] not in "┃│┏┡└━"]
+    return "\n".join(lines[-n:])
 
 
 def planned(args: argparse.Namespace) -> list[Run]:
@@ -244,7 +266,7 @@ def aggregate(runs: list[Run]) -> list[dict[str, object]]:
             recordings_complete=sum(r.recording_complete for r in mine),
             recordings_missing=sum(max(r.recording_missing, 0) for r in mine),
             exit_codes=sorted(r.exit_code for r in mine),
-            failed_runs=sum(bool(r.error) for r in mine),
+            runs_not_exit_0=sum(r.exit_code != 0 for r in mine),
             stop_reported_median_s=_median(stops),
             stop_reported_max_s=max(stops) if stops else None,
             stop_runs_reported=f"{len(stops)}/{sum(r.kind == 'stop' for r in mine)}",
@@ -294,6 +316,13 @@ def parse_args() -> argparse.Namespace:
     ap.add_argument("--realtime-duration", type=float, default=30.0, metavar="S")
     ap.add_argument("--stop-at", type=float, default=20.0, metavar="S", help="drill sim time")
     ap.add_argument("--loads", type=int, nargs="+", default=[2, 4], metavar="PER_CORE")
+    ap.add_argument(
+        "--run-timeout",
+        type=float,
+        default=900.0,
+        metavar="S",
+        help="wall time after which a run is stopped (Ctrl-C) and counted as it stands",
+    )
     ap.add_argument("--scenario", default="sea-state-4")
     ap.add_argument("--json", metavar="PATH", default="bench_load.json", help="figures as JSON")
     args = ap.parse_args()
@@ -307,6 +336,7 @@ def parse_args() -> argparse.Namespace:
 def main() -> int:
     args = parse_args()
     console = Console()
+    console.width = max(console.width, 132)  # the table's columns, also in a log file
     runs = planned(args)
     progress = Progress(
         TextColumn("[bold]{task.description}"),
