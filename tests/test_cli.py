@@ -98,6 +98,14 @@ def test_launch_refuses_an_empty_secure_directory(tmp_path: Path, capsys) -> Non
     )
 
 
+def test_a_secure_directory_from_secure_init_passes_the_check(tmp_path: Path) -> None:
+    tls_dir = str(tmp_path / "tls")
+    assert cli.main(["secure", "init", tls_dir]) == 0
+    for connect in ([], ["tcp/127.0.0.1:7447"]):  # hosting the router, or joining one
+        args = argparse.Namespace(secure=tls_dir, connect=connect, listen=[], twin_id="x")
+        cli._check_network(args)  # raises on a refusal
+
+
 def test_launch_refuses_a_port_in_use(tmp_path: Path) -> None:
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
