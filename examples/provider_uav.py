@@ -4,8 +4,12 @@ It replaces the simulated UAV (``services/uav.py``) on a running twin and needs 
 tethertwin but the generated protobuf module ``twin/msgs/tethertwin_pb2.py`` (copy that one
 file next to a device's code, or point ``--pb2`` at it) and ``eclipse-zenoh``:
 
-* declares the liveliness token ``alive/uav`` after its subscriptions, so whoever sees the
-  token can rely on them (the launcher waits for it before it starts the clock);
+* declares the liveliness token ``alive/uav/<zid>`` (its session's Zenoh id as the last
+  chunk) after its subscriptions, so whoever sees the token can rely on them (the launcher
+  waits for it before it starts the clock);
+* sets the source info of every sample it publishes (its publisher's id, whose zid is the
+  session's, and a sequence number): the twin takes ``uav/state`` and ``health/uav`` only
+  from the session holding ``alive/uav`` (docs/interfaces.md, "Who may publish a key");
 * publishes ``uav/state`` at ``--rate`` (50 Hz) in real time, stamped with a proper header:
   ``seq`` 0, 1, 2 ..., ``tick`` and ``sim_time_s`` of the twin's newest real-time clock (0
   before the first), ``source`` (``--source``);
@@ -178,6 +182,18 @@ class Inputs:
         return None
 
 
+class StampedPublisher:
+    """A Zenoh publisher whose samples carry their source info (publisher id, sequence)."""
+
+    def __init__(self, pub: zenoh.Publisher) -> None:
+        self._pub = pub
+        self._sn = 0
+
+    def put(self, payload: bytes) -> None:
+        self._sn += 1
+        self._pub.put(payload, source_info=zenoh.SourceInfo(self._pub.id, self._sn))
+
+
 def zenoh_config(connect: list[str]) -> zenoh.Config:
     """A client session to the twin's router: explicit endpoints, no multicast scouting."""
     conf = zenoh.Config()
@@ -213,12 +229,14 @@ def main(argv: list[str] | None = None) -> int:
         # Zenoh's thread: no work and no Zenoh call here, just hand the bytes over.
         inbox.put((str(sample.key_expr)[len(prefix) :], sample.payload.to_bytes()))
 
-    def publisher(suffix: str, cls):
-        return session.declare_publisher(
-            prefix + suffix,
-            encoding=zenoh.Encoding.APPLICATION_PROTOBUF.with_schema(cls.DESCRIPTOR.full_name),
-            congestion_control=zenoh.CongestionControl.BLOCK,
-            reliability=zenoh.Reliability.RELIABLE,
+    def publisher(suffix: str, cls) -> StampedPublisher:
+        return StampedPublisher(
+            session.declare_publisher(
+                prefix + suffix,
+                encoding=zenoh.Encoding.APPLICATION_PROTOBUF.with_schema(cls.DESCRIPTOR.full_name),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                reliability=zenoh.Reliability.RELIABLE,
+            )
         )
 
     connect = args.connect or ["tcp/127.0.0.1:7447"]
@@ -248,7 +266,8 @@ def main(argv: list[str] | None = None) -> int:
         state_pub = publisher("uav/state", pb.UavState)
         health_pub = publisher(f"health/{SERVICE}", pb.Health)
         # After the subscriptions: whoever sees the token can rely on them.
-        token = session.liveliness().declare_token(prefix + f"alive/{SERVICE}")
+        # The zid chunk binds the uav's keys to this session (what the source info says).
+        token = session.liveliness().declare_token(prefix + f"alive/{SERVICE}/{session.zid()}")
         run(args, pb, stop, inbox, state_pub, health_pub, start)
         token.undeclare()
         for sub in subs:

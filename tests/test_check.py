@@ -166,6 +166,7 @@ def test_observe_a_lockstep_provider_on_the_bus(router, client, twin_id) -> None
     """The test plays supervisor (lockstep clock, 8 ticks a grant) and provider at once."""
     bus = client()
     bus.declare_token("alive/uav")
+    bus.declare_token("alive/supervisor")  # clocks count only from the supervisor's session
     pub = bus.publisher("uav/state")
     running = True
 
@@ -221,6 +222,7 @@ def test_the_simulated_uav_service_passes_in_lockstep(router, client, twin_id) -
         stderr=subprocess.DEVNULL,
     )
     bus = client()
+    bus.declare_token("alive/supervisor")  # the uav takes clocks from this session only
     running = True
 
     def grant() -> None:  # 8 ticks per clock message, ~400 ticks per wall second

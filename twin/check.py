@@ -173,6 +173,10 @@ class Observation:
     alive_at_end: bool = False
     alive_seen: bool = False
     alive_lost: int = 0
+    #: The token's holder: its zid chunk, or None for a legacy token without one.
+    holder_zid: str | None = None
+    #: Samples on the service's keys from a session other than the token's holder.
+    foreign: int = 0
 
     @property
     def duration_s(self) -> float:
@@ -197,7 +201,12 @@ def observe(bus: Bus, service: str, duration_s: float, stop: StopFlag | None = N
 
     for suffix in ("clock", *keys):
         bus.subscribe(suffix, on_sample)
-    bus.watch_liveliness(f"alive/{service}", lambda _s, alive: tokens.put(alive))
+
+    def on_token(_suffix: str, alive: bool, zid: str | None) -> None:
+        tokens.put(alive)
+        obs.holder_zid = zid if alive else obs.holder_zid
+
+    bus.watch_liveliness(f"alive/{service}", on_token, with_zid=True)
     clock: msgs.Clock | None = None
     obs.started = time.monotonic()
     deadline = obs.started + duration_s
@@ -231,6 +240,7 @@ def observe(bus: Bus, service: str, duration_s: float, stop: StopFlag | None = N
         obs.alive_lost += not alive
     obs.alive_at_end = bool(bus.alive(f"alive/{service}", timeout_s=1.0))
     obs.alive_seen |= obs.alive_at_end
+    obs.foreign = sum(n for k, n in bus.foreign().items() if k in keys)
     return obs
 
 
@@ -369,6 +379,7 @@ def assess(
         verdicts.append(Verdict(token, "liveliness", FAIL, "token lost during the check"))
     else:
         verdicts.append(Verdict(token, "liveliness", PASS, "token present"))
+    verdicts.append(_pinning_verdict(obs, token))
     mode = {
         msgs.CLOCK_MODE_LOCKSTEP: "lockstep",
         msgs.CLOCK_MODE_REALTIME: "realtime",
@@ -386,11 +397,35 @@ def assess(
             "token": token,
             "present": obs.alive_at_end,
             "lost": obs.alive_lost,
+            "holder_zid": obs.holder_zid,
+            "foreign": obs.foreign,
         },
         "checks": [v.as_dict() for v in verdicts],
         "problems": problems,
         "conformant": not problems,
     }
+
+
+def _pinning_verdict(obs: Observation, token: str) -> Verdict:
+    """Are the keys bound to the token's holder (its zid chunk, its samples' source info)?"""
+    if obs.foreign:
+        return Verdict(
+            token,
+            "pinning",
+            FAIL,
+            f"{obs.foreign} samples from a session other than the token's holder were dropped: "
+            "set each sample's source info and declare the token as alive/<name>/<zid> "
+            "from the same session (docs/interfaces.md)",
+        )
+    if obs.alive_seen and obs.holder_zid is None:
+        return Verdict(
+            token,
+            "pinning",
+            WARN,
+            "legacy token without the zid chunk: its keys cannot be bound to this session "
+            "(declare alive/<name>/<zid>, docs/interfaces.md)",
+        )
+    return Verdict(token, "pinning", PASS, "keys bound to the token holder's session")
 
 
 def check(
