@@ -8,7 +8,10 @@ a fresh subprocess runs an echo service (a client). Nothing is mocked; loopback 
   each ping from its Zenoh callback to its main thread through a queue, as every service
   must (no Zenoh calls in callbacks), so the figure includes that hop.
 - Throughput: a burst of small messages with congestion control BLOCK, counted by the echo's
-  callback; rate = messages / (first put -> echo received the last one).
+  callback; rate = messages / (first put -> echo received the last one). Once through plain
+  publishers (``cache_samples=0``: explicit source info) and once through zenoh.ext advanced
+  publishers (the default: cache, publisher detection, heartbeat), with the CPU time per
+  message on each side: this process (router + publisher) and the echo (subscriber).
 
 Usage: python bench/bench_bus.py [--pings 5000] [--flood 200000]
 """
@@ -32,22 +35,23 @@ from twin.msgs import Ack, Clock, Header
 def echo_main(endpoint: str, twin_id: str, flood: int) -> int:
     """The echo service: returns pings as pongs, counts the flood, reports when complete."""
     stop = StopFlag()
-    pings: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
-    count = 0
-    first = last = 0.0
+    pings: queue.SimpleQueue[bytes | Ack] = queue.SimpleQueue()
+    counts: dict[str, int] = {}
+    started: dict[str, tuple[float, float]] = {}  # flood key -> (wall, CPU) at its first
 
     def on_flood(suffix: str, payload: bytes) -> None:
-        nonlocal count, first, last
-        if count == 0:
-            first = time.perf_counter()
-        count += 1
-        if count == flood:
-            last = time.perf_counter()
-            pings.put(None)  # wake the main thread: it reports (no Zenoh call here)
+        n = counts[suffix] = counts.get(suffix, 0) + 1
+        if n == 1:
+            started[suffix] = (time.perf_counter(), time.process_time())
+        if n == flood:
+            wall, cpu = started[suffix]
+            done = Ack(header=Header(seq=n, sim_time_s=time.perf_counter() - wall), service=suffix)
+            done.tick = round(1e6 * (time.process_time() - cpu))  # CPU µs of the echo
+            pings.put(done)  # wake the main thread: it reports (no Zenoh call here)
 
     with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus:
         bus.subscribe("bench/ping", lambda suffix, payload: pings.put(payload))
-        bus.subscribe("bench/flood", on_flood)
+        bus.subscribe("bench/flood/*", on_flood)
         pong = bus.publisher("bench/pong")
         bus.declare_token("bench/echo")  # after the subscriptions: they are in place
         while not stop:
@@ -55,9 +59,8 @@ def echo_main(endpoint: str, twin_id: str, flood: int) -> int:
                 item = pings.get(timeout=0.05)
             except queue.Empty:
                 continue
-            if item is None:
-                done = Ack(header=Header(seq=count, sim_time_s=last - first), service="echo")
-                bus.put("bench/done", done.SerializeToString())
+            if isinstance(item, Ack):
+                bus.put("bench/done", item.SerializeToString())
             else:
                 pong.put(item)
     return 0
@@ -93,23 +96,28 @@ def measure_latency(bus: Bus, n: int, express: bool) -> list[float]:
     return rtts
 
 
-def measure_throughput(bus: Bus, n: int) -> tuple[float, float, int]:
-    """(publisher-side msgs/s, delivered msgs/s, messages the echo counted)."""
-    done: queue.SimpleQueue[bytes] = queue.SimpleQueue()
-    bus.subscribe("bench/done", lambda suffix, payload: done.put(payload))
-    time.sleep(0.05)  # let the subscription reach the echo's side of the router
-    pub = bus.publisher("bench/flood")
+def measure_throughput(bus: Bus, done: queue.SimpleQueue[bytes], n: int, mode: str) -> dict:
+    """Flood ``n`` messages through ``bus``'s publisher kind: rates and CPU per message."""
+    pub = bus.publisher(f"bench/flood/{mode}")
+    time.sleep(0.2)  # an advanced publisher's token and queryable reach the router
     payloads = [
         Ack(header=Header(seq=i, source="bench"), tick=i, service="bench").SerializeToString()
         for i in range(n)
     ]
-    t0 = time.perf_counter()
+    cpu0, t0 = time.process_time(), time.perf_counter()
     for p in payloads:
         pub.put(p)
     t_put = time.perf_counter() - t0
-    report = Ack.FromString(done.get(timeout=60.0))
-    t_all = time.perf_counter() - t0
-    return n / t_put, n / t_all, report.header.seq
+    report = Ack.FromString(done.get(timeout=120.0))
+    t_all, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+    pub.undeclare()
+    return {
+        "put_rate": n / t_put,
+        "rate": n / t_all,
+        "counted": report.header.seq,
+        "cpu_us": 1e6 * cpu / n,  # this process: publisher and router
+        "echo_cpu_us": report.tick / n,
+    }
 
 
 def main() -> int:
@@ -126,6 +134,7 @@ def main() -> int:
     with (
         start_router([endpoint], twin_id=twin_id),
         Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus,
+        Bus(BusConfig(twin_id=twin_id, connect=[endpoint], cache_samples=0)) as plain,
     ):
         echo = subprocess.Popen(
             [sys.executable, __file__, "--echo", endpoint, twin_id, "--flood", str(args.flood)]
@@ -147,12 +156,20 @@ def main() -> int:
                     f"p99 {percentile(us, 99):6.0f} us  max {us[-1]:7.0f} us  "
                     f"mean {statistics.fmean(us):6.0f} us"
                 )
-            put_rate, rate, counted = measure_throughput(bus, args.flood)
-            print(
-                f"throughput (BLOCK, {args.flood} msgs of ~16 B, Python -> Python): "
-                f"{rate / 1e3:6.0f} k msg/s delivered ({put_rate / 1e3:.0f} k msg/s put), "
-                f"{counted} of {args.flood} received"
-            )
+            done: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+            bus.subscribe("bench/done", lambda suffix, payload: done.put(payload))
+            time.sleep(0.05)  # let the subscription reach the echo's side of the router
+            figures = {}
+            for mode, pub_bus in (("plain", plain), ("advanced", bus)):
+                f = figures[mode] = measure_throughput(pub_bus, done, args.flood, mode)
+                print(
+                    f"throughput {mode:8} (BLOCK, {args.flood} msgs of ~16 B, Python -> Python): "
+                    f"{f['rate'] / 1e3:5.0f} k msg/s delivered ({f['put_rate'] / 1e3:.0f} k put), "
+                    f"CPU {f['cpu_us']:5.1f} us/msg here + {f['echo_cpu_us']:4.1f} in the echo, "
+                    f"{f['counted']} of {args.flood} received"
+                )
+            ratio = figures["advanced"]["cpu_us"] / figures["plain"]["cpu_us"]
+            print(f"advanced / plain publisher-side CPU per message: {ratio:.2f}x")
         finally:
             echo.send_signal(signal.SIGTERM)
             try:
