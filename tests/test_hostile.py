@@ -16,6 +16,7 @@ import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import pytest
@@ -61,12 +62,22 @@ class Run:
         return summary
 
 
+def patient_scenario(tmp_path: Path) -> Path:
+    """sea-state-4 whose lockstep waits up to 120 s for an input: on a busy machine an input
+    timeout would change the physics, and the comparison is about the attack."""
+    path = tmp_path / "patient.toml"
+    text = resources.files("twin.scenarios").joinpath("sea-state-4.toml").read_text()
+    path.write_text(text.replace("[run]\n", "[run]\ninput_timeout_s = 120.0\n", 1))
+    return path
+
+
 def launch(tmp_path: Path, *args: str) -> Run:
     """``twin launch`` (lockstep, seed 7, 6 s, no recording) on a free port."""
     endpoint, twin_id = loopback_endpoint(), f"hostile-{uuid.uuid4().hex[:8]}"
     out = tmp_path / f"summary-{twin_id}.json"
     log = tmp_path / f"launch-{twin_id}.log"
     cmd = [sys.executable, str(HERE / "_supervised.py"), "launch", "--twin-id", twin_id]
+    cmd += ["--scenario", str(patient_scenario(tmp_path))]
     cmd += ["--listen", endpoint, "--duration", DURATION_S, "--seed", SEED, "--no-record"]
     cmd += ["--no-progress", "--start-timeout", "240", "--summary-json", str(out), *args]
     with log.open("w") as f:
@@ -119,9 +130,9 @@ def forged_command() -> bytes:
     return header(cmd, seq=2**62, tick=100, source="planner").SerializeToString()
 
 
-def forged_clock(tick: int, *, stop: bool = False, dt_s: float = 0.02) -> bytes:
+def forged_clock(tick: int, *, stop: bool = False, dt_s: float = 0.02, seq: int = 10**6) -> bytes:
     clock = msgs.Clock(tick=tick, sim_time_s=tick * dt_s, dt_s=dt_s, stop=stop)
-    return header(clock, seq=10**6, tick=tick, source="supervisor").SerializeToString()
+    return header(clock, seq=seq, tick=tick, source="supervisor").SerializeToString()
 
 
 def tether_from(source: str) -> bytes:
@@ -182,7 +193,7 @@ def test_a_stranger_changes_nothing(name: str, clean: dict, tmp_path: Path) -> N
     with attacker(run) as bus:
         attack(bus)
         summary = run.finish()
-    assert physics(summary) == physics(clean), summary["services"]
+    assert physics(summary) == physics(clean), (summary["services"], summary["events"])
     assert summary["ticks"] == clean["ticks"]
     if victim:
         assert summary["services"][victim]["rejected"] >= at_least, summary["services"]
@@ -220,10 +231,10 @@ def test_a_clock_with_another_dt_is_refused(tmp_path: Path) -> None:
         proc = subprocess.Popen([*cmd, "--connect", endpoint], stdout=subprocess.DEVNULL)
         try:
             assert router.wait_alive(["alive/disturbance"], timeout_s=240)
-            router.put("clock", forged_clock(5, dt_s=10.0))
+            router.put("clock", forged_clock(5, dt_s=10.0, seq=0))
             time.sleep(1.5)
             assert acks == []
-            router.put("clock", forged_clock(5))
+            router.put("clock", forged_clock(5, seq=1))
             deadline = time.monotonic() + 60
             while 5 not in acks or not any(h.rejected for h in health):
                 assert time.monotonic() < deadline, (acks, health[-1:])
@@ -248,7 +259,7 @@ def forged(draw: st.DrawFn) -> tuple[str, bytes, bool]:
     suffix = pattern.replace("*", draw(st.sampled_from(_NAMES)))  # ack/*: ack/<a service>
     msg = msgs.KEYS[pattern]()
     for field in msg.DESCRIPTOR.fields:
-        if field.type == field.TYPE_DOUBLE and field.label != field.LABEL_REPEATED:
+        if field.type == field.TYPE_DOUBLE and not field.is_repeated:
             setattr(msg, field.name, draw(_FINITE))
     if isinstance(msg, msgs.Clock):
         msg.dt_s = draw(st.sampled_from([0.02, 10.0, 1e-6]))

@@ -349,14 +349,14 @@ class ServiceRunner:
             return None
         try:
             msg = decode(cls, payload)
+            if suffix == "clock":  # before the tracker: a refused clock takes no seq
+                self._check_clock(msg)
             tracker = self._trackers.get((suffix, msg.header.source))
             if tracker is None:
                 if len(self._trackers) >= _MAX_SOURCES:
                     raise InvalidMessage("too-many-sources", f"source {msg.header.source!r}")
                 tracker = self._trackers[(suffix, msg.header.source)] = SeqTracker()
             tracker.check(msg.header)
-            if suffix == "clock":
-                self._check_clock(msg)
         except InvalidMessage as err:
             self._reject(suffix, err)
             return None
