@@ -18,9 +18,9 @@ def twin_cmd(*args: str) -> list[str]:
 
 
 def run_twin(
-    *args: str, timeout: float = 120, cwd: Path | None = None
+    *args: str, timeout: float = 120, cwd: Path | None = None, check_rc: int = 0
 ) -> subprocess.CompletedProcess:
-    """Run ``twin ARGS``; asserts it exits 0 and returns the completed process."""
+    """Run ``twin ARGS``; asserts it exits ``check_rc`` and returns the completed process."""
     proc = subprocess.run(
         twin_cmd(*args),
         capture_output=True,
@@ -29,7 +29,7 @@ def run_twin(
         cwd=cwd or ROOT,
         env=dict(os.environ, COLUMNS="200"),
     )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.returncode == check_rc, proc.stdout + proc.stderr
     return proc
 
 

@@ -66,7 +66,7 @@ def describe(path: str | Path) -> dict[str, Any]:
     s = rs.scans[0]
     run = s.meta(record.RUN_METADATA)
     end = s.meta(record.RECORDER_METADATA)
-    epoch = int(run.get("start_epoch_ns") or 0) or s.first_ns
+    epoch = record.epoch_of(run) or s.first_ns
     channels = []
     for ch in sorted(s.channels.values(), key=lambda c: c.topic):
         span = (ch.last_ns - ch.first_ns) / 1e9
@@ -229,7 +229,7 @@ def recover_cli(path: str | Path, output: str | Path | None, console: Console) -
         console.print(f"[red]twin recover: {exc}")
         return 2
     written = record.scan(out)
-    epoch = int(source.meta(record.RUN_METADATA).get("start_epoch_ns") or 0)
+    epoch = record.epoch_of(source.meta(record.RUN_METADATA))
     lost = source.lost
     console.print(
         f"{path}: read {source.messages} messages from {source.chunks_ok} of "

@@ -269,6 +269,12 @@ def recording_files(first: str | Path) -> list[Path]:
     return files
 
 
+def epoch_of(run: dict[str, str]) -> int:
+    """The ``start_epoch_ns`` of a ``tethertwin.run`` record (0 if absent or damaged)."""
+    value = run.get("start_epoch_ns", "")
+    return int(value) if value.isdigit() and len(value) < 20 else 0
+
+
 def recording_epoch_ns(first: str | Path) -> int | None:
     """The ``start_epoch_ns`` of a recording's first file (None if it has none or is unreadable)."""
     try:
@@ -276,10 +282,7 @@ def recording_epoch_ns(first: str | Path) -> int | None:
         next(reader.messages(), None)
     except (OSError, ValueError):
         return None
-    for m in reader.metadata:
-        if m.name == RUN_METADATA and m.metadata.get("start_epoch_ns", "").isdigit():
-            return int(m.metadata["start_epoch_ns"])
-    return None
+    return epoch_of(_merged_meta(reader.metadata, RUN_METADATA)) or None
 
 
 def next_segment(first: str | Path) -> int:
@@ -1144,6 +1147,7 @@ class FastReader:
         self.chunks = 0
         self.chunks_seen = 0
         self.damage: list[Damage] = []
+        self.orphans = 0
         self._wanted: set[int] | None = None
         self._topics: set[str] | None = None
 
@@ -1195,7 +1199,7 @@ class FastReader:
             if op == _OP_MESSAGE:
                 cid, seq, log_time, pub_time = msg_unpack(data, body)
                 offsets.setdefault(cid, {})[off] = log_time
-                if self._wanted is None or cid in self._wanted:
+                if self._wanted is None or cid in self._wanted or cid not in self.channels:
                     out.append((cid, log_time, pub_time, seq, view[body + 22 : end]))
             elif op in (_OP_CHANNEL, _OP_SCHEMA):
                 self._keep(_parse(op, view[body:end]))
@@ -1241,7 +1245,9 @@ class FastReader:
     ) -> Iterator[tuple[int, int, int, int, bytes]]:
         """(channel id, log_time, publish_time, sequence, data) in file order.
 
-        ``topics`` keeps only those channels.
+        ``topics`` keeps only those channels. A message whose channel or schema record is
+        not known yet (it was in a lost chunk) is held back and comes at the end if a later
+        record (the summary's) defines it; :attr:`orphans` counts those that never get one.
         """
         self._topics = set(topics) if topics is not None else None
         self._wanted = set() if topics is not None else None
@@ -1249,6 +1255,25 @@ class FastReader:
         if not raw.startswith(MAGIC):
             raise NotMcapError(f"{self.path}: not an MCAP file")
         self._summary(raw)
+        held: list[tuple[int, int, int, int, bytes]] = []
+        for item in self._walk(raw):
+            if self._known(item[0]):
+                yield item
+            else:
+                held.append(item)
+        for item in held:
+            if not self._known(item[0]):
+                self.orphans += 1
+            elif self._wanted is None or item[0] in self._wanted:
+                yield item
+
+    def _known(self, cid: int) -> bool:
+        """Whether the channel and its schema are known (both are needed to read a message)."""
+        ch = self.channels.get(cid)
+        return ch is not None and (ch.schema_id == 0 or ch.schema_id in self.schemas)
+
+    def _walk(self, raw: bytes) -> Iterator[tuple[int, int, int, int, bytes]]:
+        """The records of the file in order, past damage (see the class docstring)."""
         n, off = len(raw), len(MAGIC)
         chunk: dict[int, dict[int, int]] | None = None  # the last good chunk's messages
         lost: Damage | None = None  # the last bad chunk
@@ -1300,13 +1325,25 @@ class FastReader:
             else:
                 chunk = lost = None
                 self._keep(rec)
-                if op == _OP_MESSAGE and (self._wanted is None or rec.channel_id in self._wanted):
+                if op == _OP_MESSAGE and (
+                    self._wanted is None
+                    or rec.channel_id in self._wanted
+                    or rec.channel_id not in self.channels
+                ):
                     yield rec.channel_id, rec.log_time, rec.publish_time, rec.sequence, rec.data
                 if op == _OP_FOOTER:
                     if raw[end:] != MAGIC:
                         self.damage.append(Damage("tail", end, n, "no closing magic", messages=0))
                     return
             off = end
+
+
+def _merged_meta(records: list[Metadata], name: str) -> dict[str, str]:
+    merged: dict[str, str] = {}
+    for m in records:
+        if m.name == name:
+            merged.update(m.metadata)
+    return merged
 
 
 def require_mcap(path: str | Path) -> Path:
@@ -1374,11 +1411,7 @@ class Scan:
 
     def meta(self, name: str) -> dict[str, str]:
         """The metadata records called ``name``, merged in file order, or {}."""
-        merged: dict[str, str] = {}
-        for m in self.metadata:
-            if m.name == name:
-                merged.update(m.metadata)
-        return merged
+        return _merged_meta(self.metadata, name)
 
     @property
     def by_topic(self) -> dict[str, ChannelScan]:
@@ -1492,7 +1525,7 @@ def recover(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan
     if out.resolve() == path.resolve():
         raise ValueError("recover writes a new file: give -o a different path")
     source = scan(path)
-    epoch = int(source.meta(RUN_METADATA).get("start_epoch_ns") or 0)
+    epoch = epoch_of(source.meta(RUN_METADATA))
     out.parent.mkdir(parents=True, exist_ok=True)
     reader = FastReader(path)
     messages = 0
@@ -1656,7 +1689,7 @@ class RecordingScan:
                 lines.append(f"{topic} from {source or '?'}: seq {text} missing ({n})")
         last = len(self.scans) - 1
         for i, s in enumerate(self.scans):
-            epoch = int(s.meta(RUN_METADATA).get("start_epoch_ns") or 0)
+            epoch = epoch_of(s.meta(RUN_METADATA))
             for d in s.lost:
                 if d.kind == "tail" and i < last:
                     continue  # a killed segment's cut-off end: what it held shows as seqs
@@ -2034,6 +2067,7 @@ __all__ = [
     "check",
     "check_target",
     "default_file",
+    "epoch_of",
     "git_revision",
     "next_segment",
     "parse_header",

@@ -599,7 +599,7 @@ def convert(
         rec.send_recording_name(
             f"{run.get('scenario', '?')} seed {run.get('seed', '?')} ({Path(path).name})"
         )
-        epoch = int(run.get("start_epoch_ns") or 0)
+        epoch = record.epoch_of(run)
         if epoch:
             rec.send_recording_start_time_nanos(epoch)
     # A rotated recording goes one file at a time, with its neighbours for the boundaries.
@@ -916,7 +916,11 @@ class Player:
                             while not stop and (dt := target - time.monotonic()) > 0:
                                 time.sleep(min(dt, 0.05))
                         if topic == "clock" and self.lockstep and self.opts.replace:
-                            clock = msgs.Clock.FromString(payload)
+                            try:
+                                clock = decode(msgs.Clock, payload)
+                            except InvalidMessage:  # damaged: the replacement cannot step on it
+                                result.skipped += 1
+                                continue
                             take_acks(clock.tick - self.window)
                             last_tick = clock.tick
                             result.clocks += 1
