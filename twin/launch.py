@@ -462,7 +462,8 @@ class Supervisor:
         gone_s = now - self._link_gone[name]
         if gone_s >= RELINK_S:
             return f"its liveliness token stayed gone for {gone_s:.1f} s while its process ran"
-        if gone_s >= LINK_GRACE_S and name not in self._link_told:
+        stopped = watch.sample is not None and watch.sample.stopped  # that has its own verdict
+        if gone_s >= LINK_GRACE_S and name not in self._link_told and not stopped:
             self._link_told.add(name)
             text = (
                 f"{name}: liveliness token gone, but its process {watch.proc.pid} is "
@@ -737,6 +738,7 @@ class Supervisor:
                 self._stopping |= last
                 now = time.monotonic()
                 if now - last_update > 0.2 or last:
+                    self._supervise()  # also when no ack had to be waited for
                     done = min(self._acked.values(), default=tick) if lockstep else tick
                     sim = max(done, 0) * run.dt_s
                     progress.update(
@@ -866,6 +868,8 @@ class Supervisor:
 
     def _result(self, failure: str | None, codes: dict[str, int | None]) -> LaunchResult:
         """The summary, the outcome and the exit code of the run."""
+        for r in self._restarting:
+            r.fault.action = "restart not done by the end of the run"
         summary = report(self.record)
         summary.update(
             scenario=self.sc.name,

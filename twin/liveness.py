@@ -43,6 +43,11 @@ class ProcSample:
     state: str
     cpu_s: float
 
+    @property
+    def stopped(self) -> bool:
+        """Stopped by a signal (T) or by a debugger (t)."""
+        return self.state in "Tt"
+
 
 def read_stat(pid: int) -> ProcSample | None:
     """The main thread's state and CPU time from /proc; None if the process is gone."""
@@ -99,7 +104,7 @@ class ProcessWatch:
         if s is None:
             return None  # exiting between poll and read: the next poll says how
         self.sample = s
-        if s.state in "Tt":
+        if s.stopped:
             self._stopped_since = self._stopped_since or now
             stopped_s = now - self._stopped_since
             if stopped_s >= STOPPED_AFTER_S:
@@ -123,7 +128,7 @@ class ProcessWatch:
         s = self.sample
         if s is None:
             return "not sampled yet"
-        if s.state in "Tt":
+        if s.stopped:
             return "stopped"
         quiet_s = now - self._quiet_since
         used_s = s.cpu_s - self._cpu_at_quiet
