@@ -13,7 +13,7 @@ import signal
 import time
 
 import pytest
-from _faults import TwinUnderTest
+from _faults import TwinUnderTest, assert_faults, assert_outcome
 from mcap.reader import make_reader
 
 from twin.record import parse_header
@@ -66,14 +66,15 @@ def test_ten_minutes_with_a_fault_every_minute(router, twin_id, tmp_path) -> Non
         twin.wait_lost_and_back(target, at)
         recovery_s.append(time.monotonic() - started)
     code, out, summary = twin.finish(timeout_s=300)
-    assert code == 0, out[-3000:]
-    assert summary["completed"] and summary["ticks"] == 60 * MINUTES * 50
+    assert_outcome(code, out, summary, "complete")
+    assert summary["ticks"] == 60 * MINUTES * 50
 
     losses = [(s, f) for _, f, s in SCHEDULE if f != "flood"]
+    assert_faults(summary, [s for s, _ in losses])
     faults = summary["faults"]
-    assert [f["service"] for f in faults] == [s for s, _ in losses]
     assert all(f["action"] == "restarted" for f in faults)
-    assert summary["events"]["service-lost"] == len(losses)
+    for (_, how), f in zip(losses, faults, strict=True):
+        assert f["reason"].startswith("killed by" if how == "kill" else "stopped (state T)")
     assert summary["events"]["service-restarted"] == len(losses)
     assert summary["services"]["winch"]["rejected"] == FLOOD
 

@@ -306,3 +306,26 @@ def test_secure_twin_runs_normally(twin_id: str, tmp_path: Path) -> None:
     for name in ("disturbance", "winch", "uav", "planner"):
         assert summary["services"][name]["rejected"] == 0
         assert summary["services"][name]["dropped"] == 0
+
+
+def test_the_most_severe_outcome_wins() -> None:
+    """1 (failed) over 3 (degraded) over 4 (recording incomplete) over 0; every reason kept."""
+    from twin.summary import Fault, outcome
+
+    lost = Fault("winch", 10, 0.2, 1.0, "continued without it", reason="killed by SIGKILL")
+    back = Fault("uav", 20, 0.4, 2.0, "restarted", reason="stopped", recovered_after_s=1.5)
+    short = {"complete": True, "missing": 3, "gaps": 0, "path": "r.mcap"}
+    whole = {"complete": True, "missing": 0, "gaps": 0, "path": "r.mcap"}
+    assert outcome(failure=None, faults=[back], recording=whole)["exit_code"] == 0
+    assert outcome(failure=None, faults=[back], recording=short)["status"] == (
+        "recording-incomplete"
+    )
+    degraded = outcome(failure=None, faults=[lost, back], recording=short)
+    assert degraded["exit_code"] == 3
+    assert degraded["reasons"] == [
+        "winch lost (killed by SIGKILL): continued without it",
+        "recording r.mcap incomplete: 3 messages missing",
+    ]
+    failed = outcome(failure="ended early: winch lost", faults=[lost], recording=None)
+    assert (failed["status"], failed["exit_code"]) == ("failed", 1)
+    assert failed["reasons"][0] == "ended early: winch lost"
