@@ -45,7 +45,8 @@ LINK_LEASE_MS = 5000
 """Default link lease: long enough that a busy machine does not drop a link (issue 11); a
 death is seen from the process (or its closed socket), not from the lease."""
 LINK_GRACE_S = 0.5
-"""A child's token gone while its process runs is reported (``link-lost``) after this."""
+"""A child's token gone while its process runs is reported (``link-lost``) after this; an
+external provider's, lost after this (a shorter flap is none)."""
 RELINK_S = 10.0
 """... and, still gone this long, the child is killed and handled as lost."""
 RECORDER_MAX_RESTARTS = 10
@@ -440,10 +441,9 @@ class Supervisor:
         """A token vanished: an external provider is lost; a child's process is asked first."""
         if self._stopping or name in self._restarting_names():
             return
-        if name in self._watches:
+        external = name not in self.children and name in self._clocked
+        if name in self._watches or external:
             self._link_gone.setdefault(name, time.monotonic())  # _check_children decides
-        elif name not in self.children and name in self._clocked:
-            self._lost(name, "its liveliness token is gone (external: no process here to ask)")
 
     def _check_children(self, now: float) -> None:
         """Declare lost each child that exited, stayed stopped, hung, or lost its link."""
@@ -456,6 +456,14 @@ class Supervisor:
                 reason = self._link_verdict(name, watch, now)
             if reason is not None:
                 self._lost(name, reason)
+        # A provider from outside has only its token; a flap shorter than the grace is none.
+        for name, since in list(self._link_gone.items()):
+            if name not in self._watches and now - since >= LINK_GRACE_S:
+                self._lost(
+                    name,
+                    f"its liveliness token is gone for {now - since:.1f} s "
+                    "(external: no process here to ask)",
+                )
 
     def _link_verdict(self, name: str, watch: ProcessWatch, now: float) -> str | None:
         """A child whose token is gone while its process runs: waited for, then let go."""
