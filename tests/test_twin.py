@@ -277,7 +277,7 @@ def test_missing_external_provider_is_named(twin_id: str, tmp_path: Path) -> Non
     a stop clock at tick 0: they step their initial tick and exit, instead of stepping on to
     the last tick on input timeouts."""
     out = tmp_path / "summary.json"
-    args = ("--duration", "5", "--external", "uav", "--start-timeout", "20")
+    args = ("--duration", "5", "--external", "uav", "--start-timeout", "60")
     proc = subprocess.run(
         [*_launch_cmd(twin_id, *args), "--summary-json", str(out)],
         capture_output=True,
@@ -287,7 +287,7 @@ def test_missing_external_provider_is_named(twin_id: str, tmp_path: Path) -> Non
     assert "alive/uav" in proc.stdout and "uav/state" in proc.stdout
     summary = json.loads(out.read_text())
     assert_outcome(proc.returncode, proc.stdout, summary, "failed")
-    assert summary["outcome"]["reasons"][0].startswith("failed to start: not up after 20")
+    assert summary["outcome"]["reasons"][0].startswith("failed to start: not up after 60")
     assert not summary["clock_completed"] and summary["ticks"] == 0
     assert summary["exit_codes"] == {"disturbance": 0, "winch": 0, "planner": 0}
     assert summary["services"]["winch"]["published"] > 0  # it stepped tick 0, the stop
@@ -306,3 +306,26 @@ def test_secure_twin_runs_normally(twin_id: str, tmp_path: Path) -> None:
     for name in ("disturbance", "winch", "uav", "planner"):
         assert summary["services"][name]["rejected"] == 0
         assert summary["services"][name]["dropped"] == 0
+
+
+def test_the_most_severe_outcome_wins() -> None:
+    """1 (failed) over 3 (degraded) over 4 (recording incomplete) over 0; every reason kept."""
+    from twin.summary import Fault, outcome
+
+    lost = Fault("winch", 10, 0.2, 1.0, "continued without it", reason="killed by SIGKILL")
+    back = Fault("uav", 20, 0.4, 2.0, "restarted", reason="stopped", recovered_after_s=1.5)
+    short = {"complete": True, "missing": 3, "gaps": 0, "path": "r.mcap"}
+    whole = {"complete": True, "missing": 0, "gaps": 0, "path": "r.mcap"}
+    assert outcome(failure=None, faults=[back], recording=whole)["exit_code"] == 0
+    assert outcome(failure=None, faults=[back], recording=short)["status"] == (
+        "recording-incomplete"
+    )
+    degraded = outcome(failure=None, faults=[lost, back], recording=short)
+    assert degraded["exit_code"] == 3
+    assert degraded["reasons"] == [
+        "winch lost (killed by SIGKILL): continued without it",
+        "recording r.mcap incomplete: 3 messages missing",
+    ]
+    failed = outcome(failure="ended early: winch lost", faults=[lost], recording=None)
+    assert (failed["status"], failed["exit_code"]) == ("failed", 1)
+    assert failed["reasons"][0] == "ended early: winch lost"

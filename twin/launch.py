@@ -45,7 +45,8 @@ LINK_LEASE_MS = 5000
 """Default link lease: long enough that a busy machine does not drop a link (issue 11); a
 death is seen from the process (or its closed socket), not from the lease."""
 LINK_GRACE_S = 0.5
-"""A child's token gone while its process runs is reported (``link-lost``) after this."""
+"""A child's token gone while its process runs is reported (``link-lost``) after this; an
+external provider's, lost after this (a shorter flap is none)."""
 RELINK_S = 10.0
 """... and, still gone this long, the child is killed and handled as lost."""
 RECORDER_MAX_RESTARTS = 10
@@ -442,10 +443,9 @@ class Supervisor:
         """A token vanished: an external provider is lost; a child's process is asked first."""
         if self._stopping or name in self._restarting_names():
             return
-        if name in self._watches:
+        external = name not in self.children and name in self._clocked
+        if name in self._watches or external:
             self._link_gone.setdefault(name, time.monotonic())  # _check_children decides
-        elif name not in self.children and name in self._clocked:
-            self._lost(name, "its liveliness token is gone (external: no process here to ask)")
 
     def _check_children(self, now: float) -> None:
         """Declare lost each child that exited, stayed stopped, hung, or lost its link."""
@@ -458,13 +458,22 @@ class Supervisor:
                 reason = self._link_verdict(name, watch, now)
             if reason is not None:
                 self._lost(name, reason)
+        # A provider from outside has only its token; a flap shorter than the grace is none.
+        for name, since in list(self._link_gone.items()):
+            if name not in self._watches and now - since >= LINK_GRACE_S:
+                self._lost(
+                    name,
+                    f"its liveliness token is gone for {now - since:.1f} s "
+                    "(external: no process here to ask)",
+                )
 
     def _link_verdict(self, name: str, watch: ProcessWatch, now: float) -> str | None:
         """A child whose token is gone while its process runs: waited for, then let go."""
         gone_s = now - self._link_gone[name]
         if gone_s >= RELINK_S:
             return f"its liveliness token stayed gone for {gone_s:.1f} s while its process ran"
-        if gone_s >= LINK_GRACE_S and name not in self._link_told:
+        stopped = watch.sample is not None and watch.sample.stopped  # that has its own verdict
+        if gone_s >= LINK_GRACE_S and name not in self._link_told and not stopped:
             self._link_told.add(name)
             text = (
                 f"{name}: liveliness token gone, but its process {watch.proc.pid} is "
@@ -739,6 +748,7 @@ class Supervisor:
                 self._stopping |= last
                 now = time.monotonic()
                 if now - last_update > 0.2 or last:
+                    self._supervise()  # also when no ack had to be waited for
                     done = min(self._acked.values(), default=tick) if lockstep else tick
                     sim = max(done, 0) * run.dt_s
                     progress.update(
@@ -868,6 +878,8 @@ class Supervisor:
 
     def _result(self, failure: str | None, codes: dict[str, int | None]) -> LaunchResult:
         """The summary, the outcome and the exit code of the run."""
+        for r in self._restarting:
+            r.fault.action = "restart not done by the end of the run"
         summary = report(self.record)
         summary.update(
             scenario=self.sc.name,
