@@ -29,18 +29,15 @@ error), 2 it could not start (bad scenario, a target that cannot be written).
 from __future__ import annotations
 
 import argparse
-import datetime
 import logging
 import sys
 import time
 from pathlib import Path
 
-import zenoh
-import zenoh.ext
 from google.protobuf.message import DecodeError
 
 from twin import msgs, record, scenario
-from twin.bus import Bus, Inbox, StopFlag, suffix_of
+from twin.bus import Bus, Inbox, StopFlag
 from twin.service import bus_config, die_with_parent, parser
 
 log = logging.getLogger("recorder")
@@ -51,7 +48,6 @@ POLL_S = 0.002
 LINGER_MAX_S = 5.0
 """After the clock's stop, exit at the latest this long (wall) even if messages keep coming."""
 INBOX_CAPACITY = 65536
-RECOVERY_QUERY_S = 1.0
 """Period of the subscriber's queries for samples it may have missed last (s): only matters
 for a sample lost at the very end; gaps before a newer sample are recovered at once."""
 
@@ -152,29 +148,6 @@ def _health(
     return health
 
 
-def subscribe_history(bus: Bus, twin_id: str) -> Inbox:
-    """Everything of the twin through an advanced subscriber: history and recovery from the
-    advanced publishers' caches (``detect_late_publishers``: also from a publisher that
-    appears later, e.g. a restarted service).
-
-    It is the second subscription, for what the live one missed, not the only one: zenoh-ext
-    1.10 drops a sample without source info whose timestamp is not newer than the last from
-    the same clock, and a router stamps all it forwards with its one clock, so samples of
-    plain publishers arriving interleaved would be lost (measured: a few in 2,000).
-    """
-    sub = zenoh.ext.declare_advanced_subscriber(
-        bus.session,
-        bus.key("**"),
-        zenoh.handlers.FifoChannel(INBOX_CAPACITY),
-        history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
-        recovery=zenoh.ext.RecoveryConfig(
-            periodic_queries=datetime.timedelta(seconds=RECOVERY_QUERY_S)
-        ),
-        subscriber_detection=True,
-    )
-    return Inbox(sub, lambda key: suffix_of(twin_id, key))
-
-
 def _record_queued(
     rec: record.Recorder, inbox: Inbox, history: Inbox
 ) -> tuple[list[tuple[str, bytes]], int]:
@@ -248,7 +221,11 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
         inbox = bus.inbox("**", INBOX_CAPACITY)
-        history = subscribe_history(bus, args.twin_id)
+        # The second subscription, for what the live one missed, not the only one: zenoh-ext
+        # 1.10 drops a sample without source info whose timestamp is not newer than the last
+        # from the same clock, and a router stamps all it forwards with its one clock, so
+        # samples of plain publishers arriving interleaved would be lost (a few in 2,000).
+        history = bus.inbox("**", INBOX_CAPACITY, history=True)
         rec = record.Recorder(
             path,
             info,

@@ -11,12 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from twin import cli, record, scenario
-
-HAS_CHECK_TARGET = hasattr(record, "check_target")
-needs_check_target = pytest.mark.skipif(
-    not HAS_CHECK_TARGET, reason="twin.record.check_target is not merged yet"
-)
+from twin import cli, scenario
 
 
 def twin(*args: str, cwd: Path, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
@@ -115,13 +110,11 @@ def test_launch_refuses_a_port_in_use(tmp_path: Path) -> None:
     assert_refused(proc, "Address already in use")
 
 
-@needs_check_target
 @pytest.mark.parametrize("target", ["/etc/passwd", "/dev/null"])
 def test_launch_refuses_a_record_target_that_is_no_directory(target: str, tmp_path: Path) -> None:
     assert_refused(twin(*LAUNCH, "--record", target, cwd=tmp_path), target)
 
 
-@needs_check_target
 def test_an_existing_recording_is_kept_unless_overwrite(tmp_path: Path) -> None:
     existing = tmp_path / "run.mcap"
     existing.write_bytes(b"an earlier run")

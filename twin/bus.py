@@ -38,6 +38,7 @@ an impostor (:meth:`Bus.watch_impostors`), never trusted, and cannot hide the pi
 from __future__ import annotations
 
 import atexit
+import datetime
 import itertools
 import json
 import logging
@@ -66,11 +67,16 @@ log = logging.getLogger(__name__)
 
 ROOT = "tethertwin"
 MODES = ("client", "peer", "router")
+LEASE_MS = 5000
+"""Default link lease (ms): long enough that a busy machine never drops a live link (issue 11).
+A death is found from the process (the launcher) or its closed socket, not from the lease."""
 #: Missed keep-alives per lease before a link is declared dead (lease / 4 between messages).
 KEEP_ALIVE = 4
 
 #: Samples an advanced publisher keeps for late or restarted subscribers: 10 s at 50 Hz.
 CACHE_SAMPLES = 500
+#: Period (s) of a history inbox's queries for samples it found missing.
+RECOVERY_QUERY_S = 1.0
 #: Period (s) of an advanced publisher's heartbeat: subscribers detect a lost last sample.
 HEARTBEAT_S = 0.5
 #: Wall time (s) a sample waits for its provider's token before it is judged without one.
@@ -115,8 +121,8 @@ class BusConfig:
     mode:     "client" (services), "router" (the launcher), or "peer".
     connect:  endpoints to connect to, e.g. ``["tcp/127.0.0.1:7447"]``.
     listen:   endpoints to listen on (router); empty means none, never Zenoh's 0.0.0.0 default.
-    lease_ms: link lease (ms); a hung peer is declared dead after about one lease. 800 ms by
-              default, so a hung service is reported within a second.
+    lease_ms: link lease (ms): a link silent this long is closed. 5 s by default
+              (:data:`LEASE_MS`), so load never closes a live link.
     tls_dir:  directory written by ``twin secure init`` (twin/secure.py): mutual TLS and, on
               a router, the access control in ``acl.json5``. ``tcp/`` endpoints become
               ``tls/`` (same host and port); other protocols are refused, and only TLS links
@@ -137,7 +143,7 @@ class BusConfig:
     mode: str = "client"
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
-    lease_ms: int = 800
+    lease_ms: int = LEASE_MS
     tls_dir: str | None = None
     identity: str | None = None
     cache_samples: int = CACHE_SAMPLES
@@ -894,17 +900,34 @@ class Bus:
             sub = self._session.declare_subscriber(self.key(pattern_suffix), on_sample)
         return self._keep(sub)
 
-    def inbox(self, pattern_suffix: str, capacity: int = 65536) -> Inbox:
+    def inbox(self, pattern_suffix: str, capacity: int = 65536, *, history: bool = False) -> Inbox:
         """Samples on ``pattern_suffix`` queued inside Zenoh, taken in batches by polling.
 
         No Python thread and no wake-up per sample, unlike :meth:`subscribe`: for a consumer
         of everything (the recorder), where those cost more than the work. A full queue
         holds the link back (nothing is dropped). Filtered as :meth:`subscribe` is.
+
+        ``history``: a zenoh.ext advanced subscriber that also fetches what the advanced
+        publishers' caches hold (at once, from publishers that appear later, and every
+        :data:`RECOVERY_QUERY_S` for samples found missing): what a restarted recorder
+        missed while it was down. It repeats samples the live subscription had too.
         """
         self._check_open()
-        sub = self._session.declare_subscriber(
-            self.key(pattern_suffix), zenoh.handlers.FifoChannel(capacity)
-        )
+        key = self.key(pattern_suffix)
+        queue = zenoh.handlers.FifoChannel(capacity)
+        if history:
+            sub = zenoh.ext.declare_advanced_subscriber(
+                self._session,
+                key,
+                queue,
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+                recovery=zenoh.ext.RecoveryConfig(
+                    periodic_queries=datetime.timedelta(seconds=RECOVERY_QUERY_S)
+                ),
+                subscriber_detection=True,
+            )
+        else:
+            sub = self._session.declare_subscriber(key, queue)
         return Inbox(self._keep(sub), self._suffix, self._gate)
 
     def foreign(self) -> dict[str, int]:
@@ -990,7 +1013,10 @@ class Bus:
 
 
 def start_router(
-    listen: list[str], twin_id: str = "default", lease_ms: int = 800, tls_dir: str | None = None
+    listen: list[str],
+    twin_id: str = "default",
+    lease_ms: int = LEASE_MS,
+    tls_dir: str | None = None,
 ) -> Bus:
     """Open an embedded Zenoh router in this process, listening on ``listen``.
 

@@ -226,9 +226,7 @@ def _launch(args: argparse.Namespace) -> int:
         rotate_s=args.rotate_s,
     )
     result = launch(sc, opts, Console())
-    # LaunchResult.exit_code (0 complete, 1 failed, 3 degraded, 4 recording incomplete) is
-    # the supervisor's; before it has one, completed or not is all there is.
-    return getattr(result, "exit_code", 0 if result.completed else 1)
+    return result.exit_code
 
 
 def _refuse(command: str, exc: BaseException) -> int:
@@ -272,7 +270,7 @@ def _check_network(args: argparse.Namespace) -> None:
 def _check_record(args: argparse.Namespace) -> None:
     """Refuse a --record target that cannot be written, or an existing file without
     --overwrite: ``twin.record.check_target`` raises RecordingTargetError (a ValueError)."""
-    if not args.no_record and hasattr(record, "check_target"):  # until the recorder has it
+    if not args.no_record:
         record.check_target(args.record, overwrite=args.overwrite)
 
 

@@ -23,7 +23,6 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
-from functools import cache
 from pathlib import Path
 
 from rich.console import Console
@@ -41,9 +40,6 @@ from twin.validate import InvalidMessage, decode
 
 GRACE_S = 5.0
 """Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
-LINK_LEASE_MS = 5000
-"""Default link lease: long enough that a busy machine does not drop a link (issue 11); a
-death is seen from the process (or its closed socket), not from the lease."""
 LINK_GRACE_S = 0.5
 """A child's token gone while its process runs is reported (``link-lost``) after this; an
 external provider's, lost after this (a shorter flap is none)."""
@@ -76,19 +72,6 @@ def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float) -> dict[s
     return {name: proc.returncode for name, proc in procs.items()}
 
 
-@cache
-def _recorder_accepts(flag: str) -> bool:
-    """Whether services/recorder.py takes ``flag`` (its issue-11 flags come with its branch)."""
-    from services.recorder import build_parser
-
-    _, unknown = build_parser().parse_known_args([flag, "1"])
-    return flag not in unknown
-
-
-def _if_recorder_accepts(flag: str, *values: str) -> list[str]:
-    return [flag, *values] if _recorder_accepts(flag) else []
-
-
 @dataclass
 class LaunchOptions:
     """What ``twin launch`` was asked for, beyond the scenario."""
@@ -105,12 +88,10 @@ class LaunchOptions:
     #: ``--overwrite``: an explicit ``--record FILE.mcap`` that exists may be replaced.
     overwrite: bool = False
     rotate_s: float | None = None
-    #: ``--overwrite``: an existing ``--record X.mcap`` may be replaced.
-    overwrite: bool = False
     #: ``--secure DIR``: mutual TLS and the ACL made by ``twin secure init DIR``.
     secure: str | None = None
     #: ``--lease-ms``: Zenoh link lease of the router, the supervisor and the children.
-    lease_ms: int = LINK_LEASE_MS
+    lease_ms: int = BusConfig.lease_ms
 
 
 @dataclass
@@ -243,11 +224,11 @@ class Supervisor:
         args = ["--record", str(self.recording_path)]
         if self.opts.rotate_s:
             args += ["--rotate-s", repr(self.opts.rotate_s)]
-        args += _if_recorder_accepts("--duration-s", repr(self.sc.run.duration_s))
+        args += ["--duration-s", repr(self.sc.run.duration_s)]
         if self.opts.overwrite:
-            args += _if_recorder_accepts("--overwrite")
+            args += ["--overwrite"]
         if continued:
-            args += _if_recorder_accepts("--continue-recording")
+            args += ["--continue-recording"]
         return args
 
     def _start(self, name: str, *extra: str) -> None:
@@ -271,12 +252,11 @@ class Supervisor:
 
     def _check_recording_target(self) -> str | None:
         """Why the recording target is unusable (checked before anything starts), or None."""
-        check_target = getattr(recording, "check_target", None)  # with the recorder's branch
-        if self.recording_path is None or check_target is None:
+        if self.recording_path is None:
             return None
         try:
-            check_target(self.recording_path, self.opts.overwrite)
-        except ValueError as exc:  # RecordingTargetError
+            recording.check_target(self.recording_path, self.opts.overwrite)
+        except recording.RecordingTargetError as exc:
             return f"cannot record: {exc}"
         return None
 

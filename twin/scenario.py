@@ -125,9 +125,10 @@ class SupervisionParams:
     last values standing) or "stop" (the run ends there). A lost process is killed in any
     case, so a stopped one cannot come back stale. checkpoint_s: sim time between the
     checkpoints each service publishes on ``state/<name>``; a restart loses at most this much
-    of the service's history. hang_timeout_s: wall time a service's main loop may be stuck
-    (a model that never returns) before its watchdog ends the process, so it is lost and
-    handled as above (0: no watchdog). Services provided from outside are never restarted.
+    of the service's history. hang_timeout_s: CPU time a service's main loop may spend
+    without coming round (a model that never returns) before its watchdog ends the process,
+    so it is lost and handled as above (0: no watchdog). Services provided from outside are
+    never restarted.
     """
 
     on_loss: str = "restart"

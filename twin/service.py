@@ -8,7 +8,8 @@ A service is a :class:`Service` subclass naming its input and output keys and im
 * lockstep: a clock message grants every tick up to its ``tick``. For each tick k it
   waits for every input stamped k-1 (tick 0 steps on the initial state), steps and
   publishes its outputs stamped k; having stepped a granted tick it acknowledges it on
-  ``ack/<name>``. An input still missing after ``input_timeout_s`` raises an
+  ``ack/<name>``. An input missing for ``input_timeout_s`` while its provider holds its
+  token is waited for (one ``input-slow`` event); one whose provider is not there raises an
   ``input-timeout`` event and the newest older one is used (counted stale);
 * real time: on each tick it steps with the newest inputs it has; one older than
   ``STALE_S`` of sim time is counted stale;
@@ -58,37 +59,61 @@ never returns), for the watchdog to find: ``twin launch --inject "60 hang uav"``
 
 
 class Watchdog:
-    """Ends the process when its main loop has not beaten for ``timeout_s`` (wall).
+    """Ends the process when its main loop is stuck: ``timeout_s`` of CPU without a beat.
 
     A model stuck in a step leaves the process, its Zenoh session and its liveliness token
     alive, so nobody would see it. Exiting turns the hang into what the supervisor handles:
     a lost service (reported, then restarted per the scenario's policy).
+
+    It judges by the main thread's CPU time, not wall time: on a busy machine a starved loop
+    gets no CPU and is not stuck, and neither is one blocked in a put that Zenoh holds back
+    (congestion control BLOCK). A loop blocked without CPU counts after ``BLOCKED_MAX_S``
+    of wall time, and not while the watchdog itself was starved or the process stopped.
     """
+
+    BLOCKED_MAX_S = 30.0
 
     def __init__(self, timeout_s: float) -> None:
         self.timeout_s = timeout_s
+        self._clock = time.pthread_getcpuclockid(threading.get_ident())
         self._last = time.monotonic()
+        self._last_cpu = time.clock_gettime(self._clock)
         self._done = threading.Event()
         self._thread = threading.Thread(target=self._watch, name="watchdog", daemon=True)
 
     def start(self) -> None:
-        """Start watching (from now on, :meth:`beat` at least every ``timeout_s``)."""
-        self._last = time.monotonic()
+        """Start watching the calling (main) thread; :meth:`beat` from its loop."""
+        self.beat()
         self._thread.start()
 
     def beat(self) -> None:
         """The main loop is alive."""
         self._last = time.monotonic()
+        self._last_cpu = time.clock_gettime(self._clock)
 
     def stop(self) -> None:
         """Stop watching (the loop is done)."""
         self._done.set()
 
     def _watch(self) -> None:
-        while not self._done.wait(min(0.1, self.timeout_s / 4)):
-            stuck = time.monotonic() - self._last
-            if stuck > self.timeout_s:
-                log.error("main loop stuck for %.2f s: exiting", stuck)
+        period_s = min(0.1, self.timeout_s / 4)
+        blocked_s, woke = 0.0, time.monotonic()
+        while not self._done.wait(period_s):
+            now = time.monotonic()
+            late = now - woke > 4 * period_s + 0.5  # this thread got no CPU either
+            woke = now
+            cpu_s = time.clock_gettime(self._clock) - self._last_cpu
+            if now - self._last < period_s:
+                blocked_s = 0.0
+            elif not late:
+                blocked_s += period_s
+            why = None
+            if cpu_s > self.timeout_s:
+                why = f"spent {cpu_s:.2f} s of CPU"
+            elif blocked_s > self.BLOCKED_MAX_S:
+                why = f"blocked for {blocked_s:.1f} s"
+            if why:
+                log.error("main loop stuck: %s since its last beat; exiting", why)
                 logging.shutdown()
                 os._exit(EXIT_HUNG)  # the kernel closes the session's socket: token gone
 
@@ -231,6 +256,7 @@ class ServiceRunner:
         self._expected = set(self._waited)
         self._lost: set[str] = set()
         self._leaving: dict[str, float] = {}  # provider -> when its token vanished
+        self._up: set[str] = set()  # providers whose token is held now
         # A provider back after a loss (restarted) is waited for from the first tick it
         # stamps again: its earlier ticks will never come.
         self._rejoining: set[str] = set()
@@ -293,6 +319,7 @@ class ServiceRunner:
         The grace covers a provider that finished the run and left: its token may vanish
         before this service has taken the clock's stop (they arrive on different threads).
         """
+        (self._up.add if alive else self._up.discard)(name)
         if not alive:
             self._evict(name)
         if not any(self._provider.get(k) == name for k in self._expected):
@@ -415,8 +442,28 @@ class ServiceRunner:
         # Inputs not waited for (absent or lost providers): their newest value, if any.
         return {**self._latest, **chosen}
 
+    def _missing(self, tick: int) -> list[str]:
+        return sorted(s for s in self._waited if tick - 1 not in self._by_tick[s])
+
+    def _waiting_on_live(self, tick: int, told: bool) -> bool:
+        """Lockstep: True while a missing input's provider holds its token (keep waiting).
+
+        A live provider is slow, not gone: on a busy machine stepping without it would make
+        the run depend on the load. Its loss (token gone, or the supervisor ending a stopped
+        or hung process) is what lets the step go on, on the newest older values.
+        """
+        slow = [s for s in self._missing(tick) if self._provider.get(s) in self._up]
+        if slow and not told:
+            self.service.event(
+                "input-slow",
+                f"tick {tick}: waiting for {', '.join(slow)} stamped {tick - 1} for more than "
+                f"{self.run_params.input_timeout_s} s; its provider is alive, so the clock waits",
+                msgs.SEVERITY_INFO,
+            )
+        return bool(slow)
+
     def _stale_inputs(self, tick: int) -> dict[str, Message]:
-        missing = sorted(s for s in self._waited if tick - 1 not in self._by_tick[s])
+        missing = self._missing(tick)
         self.counters.stale += len(missing)
         self.service.event(
             "input-timeout",
@@ -448,8 +495,8 @@ class ServiceRunner:
         t_s = tick * dt_s
         if self.hang_requested:
             log.warning("hanging at t=%.2f s (%s)", t_s, HANG_SIGNAL)
-            while True:  # a model that never returns
-                time.sleep(1.0)
+            while True:  # a model that never returns, spinning as a stuck solver does
+                pass
         try:
             outputs = self.service.step(tick, t_s, dt_s, inputs)
         except Exception as exc:  # a model bug must not take the twin down: report it
@@ -506,6 +553,7 @@ class ServiceRunner:
         next_tick = self.service.first_tick
         dt_s = self.run_params.dt_s
         waiting_since: float | None = None
+        slow_told = False  # the input-slow event of this wait was sent
         next_health = time.monotonic()
         finished = False
         if self.watchdog:
@@ -522,6 +570,7 @@ class ServiceRunner:
                 dt_s = grant.dt_s
                 if next_tick > grant.tick:  # a grant at or below what is done: only ack it
                     grants.pop(0)
+                    finished = grant.stop  # e.g. an aborted start's stop at a tick done
                     continue
                 if self.lockstep:
                     inputs = self._inputs_for(next_tick)
@@ -530,8 +579,11 @@ class ServiceRunner:
                         waiting_since = waiting_since or now
                         if now - waiting_since < self.run_params.input_timeout_s:
                             break
+                        if self._waiting_on_live(next_tick, slow_told):
+                            slow_told = True
+                            break
                         inputs = self._stale_inputs(next_tick)
-                    waiting_since = None
+                    waiting_since, slow_told = None, False
                 else:
                     # Real time: the newest inputs; a service that fell behind jumps ahead,
                     # and one just started makes its initial step at the newest grant.
