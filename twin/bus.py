@@ -390,7 +390,8 @@ class Trust:
     The first holder seen of a token is pinned; later holders are impostors (reported once,
     never trusted, not even after the pinned one leaves). When the pinned holder's token
     goes, the token is free for the next new holder: the provider's restarted process.
-    Tokens without a zid chunk (legacy providers) pin "no source info" (zid None).
+    Tokens without a zid chunk (legacy providers) pin "no source info" (zid None). A holder
+    whose token went stays trusted until a new one is pinned: its last samples may come after.
 
     Before a provider's token is known, its samples are held (:data:`PIN_WAIT_S`): a sample
     may overtake its sender's token. A provider never pinned in this session is then taken
@@ -405,6 +406,9 @@ class Trust:
         self._holders: dict[str, set[str | None]] = {}
         self._seen: set[tuple[str, str | None]] = set()  # (token, zid) the watcher reported
         self._pinned: dict[str, str | None] = {}
+        # The last holder of a token that went, trusted until a new holder is pinned: its
+        # last samples (a final ack, health at exit) may arrive after its token's removal.
+        self._former: dict[str, str | None] = {}
         self._ever: set[str] = set()
         self._open: set[str] = set()
         self._impostors: dict[str, set[str | None]] = {}
@@ -449,13 +453,14 @@ class Trust:
                 for cb in list(self._impostor_watchers):
                     _safely(cb, name, zid)
             elif not alive and name in self._pinned and self._pinned[name] == zid:
-                del self._pinned[name]
+                self._former[name] = self._pinned.pop(name)
                 self._notify(name, False, zid)
             self.version += 1
             return True
 
     def _pin(self, name: str, zid: str | None) -> None:
         self._pinned[name] = zid
+        self._former.pop(name, None)
         self._ever.add(name)
         self._open -= {name, ANY}
         self._notify(name, True, zid)
@@ -516,11 +521,15 @@ class Trust:
             return _PASS
         with self.lock:
             if who == ANY:
+                if zid in self._former.values():
+                    return _PASS
                 if self._pinned:
                     return _PASS if zid in self._pinned.values() else _HOLD
                 return _PASS if ANY in self._open else _HOLD
             if who in self._pinned:
                 return _PASS if self._pinned[who] == zid else _DROP
+            if who in self._former and self._former[who] == zid:
+                return _PASS
             return _PASS if who in self._open else _HOLD
 
     def expire(self, suffix: str) -> int:
