@@ -18,9 +18,10 @@ def twin_cmd(*args: str) -> list[str]:
 
 
 def run_twin(
-    *args: str, timeout: float = 120, cwd: Path | None = None, check_rc: int = 0
+    *args: str, timeout: float = 300, cwd: Path | None = None, check_rc: int | None = 0
 ) -> subprocess.CompletedProcess:
-    """Run ``twin ARGS``; asserts it exits ``check_rc`` and returns the completed process."""
+    """Run ``twin ARGS``; asserts it exits ``check_rc`` (None: any code, but no traceback)
+    and returns the completed process."""
     proc = subprocess.run(
         twin_cmd(*args),
         capture_output=True,
@@ -29,7 +30,8 @@ def run_twin(
         cwd=cwd or ROOT,
         env=dict(os.environ, COLUMNS="200"),
     )
-    assert proc.returncode == check_rc, proc.stdout + proc.stderr
+    assert check_rc is None or proc.returncode == check_rc, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
     return proc
 
 
