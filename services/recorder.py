@@ -29,6 +29,7 @@ error), 2 it could not start (bad scenario, a target that cannot be written).
 from __future__ import annotations
 
 import argparse
+import collections
 import datetime
 import logging
 import sys
@@ -51,6 +52,8 @@ POLL_S = 0.002
 LINGER_MAX_S = 5.0
 """After the clock's stop, exit at the latest this long (wall) even if messages keep coming."""
 INBOX_CAPACITY = 65536
+HOLD_MAX_S = 5.0
+"""Longest a sample from the cache subscription waits for the live queue to drain (s)."""
 RECOVERY_QUERY_S = 1.0
 """Period of the subscriber's queries for samples it may have missed last (s): only matters
 for a sample lost at the very end; gaps before a newer sample are recovered at once."""
@@ -175,18 +178,50 @@ def subscribe_history(bus: Bus, twin_id: str) -> Inbox:
     return Inbox(sub, lambda key: suffix_of(twin_id, key))
 
 
-def _record_queued(
-    rec: record.Recorder, inbox: Inbox, history: Inbox
-) -> tuple[list[tuple[str, bytes]], int]:
-    """Write what is queued: live samples first, then those from the publishers' caches
-    (written only if not met yet). Returns the live samples and how many came from caches.
+class Held:
+    """The samples of the cache subscription, held until their live copy had its chance.
 
-    At most 5000 of each at a time: flushing and health go on under a flood.
+    The cache subscription also delivers every live sample, about when the live one does;
+    written only once the live queue has been emptied after it arrived, such a copy is
+    always a duplicate and is dropped, and the file keeps each key in publishing order.
+    What stays new is what only a cache held (history, a recovered miss).
+    """
+
+    def __init__(self, inbox: Inbox) -> None:
+        self._inbox = inbox
+        self._held: collections.deque[tuple[float, str, bytes]] = collections.deque()
+
+    def take(self, live_drained: bool, now: float) -> list[tuple[str, bytes]]:
+        """Queue what arrived; return what was held before the live queue was drained (or
+        for HOLD_MAX_S under a flood that never drains it)."""
+        self._held.extend((now, k, p) for k, p in self._inbox.take(5000))
+        out = []
+        while self._held and (live_drained or now - self._held[0][0] > HOLD_MAX_S):
+            if self._held[0][0] >= now:  # arrived with this batch: its live copy may follow
+                break
+            _t, key, payload = self._held.popleft()
+            out.append((key, payload))
+        return out
+
+    def rest(self) -> list[tuple[str, bytes]]:
+        """Everything still held (at the end: the live queue has been drained)."""
+        out = [(k, p) for _t, k, p in self._held]
+        self._held.clear()
+        return out
+
+
+def _record_queued(
+    rec: record.Recorder, inbox: Inbox, history: Held
+) -> tuple[list[tuple[str, bytes]], int]:
+    """Write what is queued: live samples first, then those only the publishers' caches
+    gave (see :class:`Held`). Returns the live samples and how many came from the caches.
+
+    At most 5000 live ones at a time: flushing and health go on under a flood.
     """
     batch = inbox.take(5000)
     for suffix, payload in batch:
         rec.write(suffix, payload)
-    cached = history.take(5000)
+    cached = history.take(len(batch) < 5000, time.monotonic())
     for suffix, payload in cached:
         rec.write(suffix, payload, recovered=True)
     return batch, len(cached)
@@ -248,7 +283,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
         inbox = bus.inbox("**", INBOX_CAPACITY)
-        history = subscribe_history(bus, args.twin_id)
+        history = Held(subscribe_history(bus, args.twin_id))
         rec = record.Recorder(
             path,
             info,
@@ -314,6 +349,8 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
             # What is already queued belongs to the run.
             while any(_record_queued(rec, inbox, history)):
                 pass
+            for suffix, payload in history.rest():
+                rec.write(suffix, payload, recovered=True)
             health_pub.put(_health(rec, health_seq, t_s, tick, (loop_total, loop_max, batches)))
         finally:
             files = rec.close(reason)

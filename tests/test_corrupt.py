@@ -144,6 +144,7 @@ def _play(path: Path) -> int:
         listen=[],
         no_start=False,
         record=None,
+        start_timeout=60.0,
     )
 
 

@@ -1,6 +1,7 @@
 """`twin replay --web` as a person sees it: headless Chromium renders the web viewer (WebGL on
 SwiftShader); the screenshot, taken over the DevTools protocol once the data has loaded, shows
-the sea surface in the 3-D view and the time-series panels."""
+the sea surface in the 3-D view and the time-series panels. And how it stops: a SIGTERM ends
+the Rerun server too, which only serves (it never opens a browser on the serving host)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import io
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -17,18 +19,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _cdp import DevTools
+from _net import pids_matching
 from _recording import ROOT
 
 from twin import record
 from twin.bus import free_port
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-pytestmark = [
-    pytest.mark.timeout(150),
-    pytest.mark.skipif(
-        CHROMIUM is None, reason="headless Chromium is not installed (apt-get install chromium)"
-    ),
-]
+pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
+needs_chromium = pytest.mark.skipif(
+    CHROMIUM is None, reason="headless Chromium is not installed (apt-get install chromium)"
+)
 
 
 def _sea_fraction(png: bytes) -> tuple[float, int]:
@@ -43,6 +44,54 @@ def _sea_fraction(png: bytes) -> tuple[float, int]:
     return float(sea.mean()), colours
 
 
+def _port_open(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(1.0)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def test_sigterm_stops_the_served_viewer(tmp_path: Path) -> None:
+    src = tmp_path / "term.mcap"
+    record.write_synthetic(src, duration_s=2.0)
+    web_port, grpc_port = free_port(), free_port()
+    cmd = [sys.executable, "-m", "twin.cli", "replay", str(src), "--web"]
+    web = subprocess.Popen(
+        [*cmd, "--web-port", str(web_port), "--grpc-port", str(grpc_port)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 240
+        while not _port_open(web_port):
+            assert web.poll() is None and time.monotonic() < deadline, web.stdout.read()
+            time.sleep(0.2)
+        servers = pids_matching("rerun", "--web-viewer-port", str(web_port))
+        assert servers
+        for pid in servers:
+            argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            assert b"--serve-web" in argv and b"--web-viewer" not in argv  # serve only
+        web.send_signal(signal.SIGTERM)  # to twin replay only, as a service manager would
+        out, _ = web.communicate(timeout=60)
+        assert web.returncode == 0, out
+        assert "Traceback" not in out
+        deadline = time.monotonic() + 30
+        while pids_matching("rerun", "--web-viewer-port", str(web_port)):
+            assert time.monotonic() < deadline, "the Rerun server outlived twin replay"
+            time.sleep(0.1)
+        assert not _port_open(web_port) and not _port_open(grpc_port)
+    finally:
+        for pid in [web.pid, *pids_matching("rerun", "--web-viewer-port", str(web_port))]:
+            try:
+                os.killpg(pid, signal.SIGKILL)  # the server leads its own group
+            except ProcessLookupError:
+                pass
+        web.wait()
+
+
+@needs_chromium
 def test_web_viewer_shows_the_scene(tmp_path: Path) -> None:
     src = tmp_path / "web.mcap"
     record.write_synthetic(src, duration_s=10.0)

@@ -953,6 +953,7 @@ def _play(args: argparse.Namespace) -> int:
         listen=args.listen,
         start=not args.no_start,
         record=args.record,
+        start_timeout_s=args.start_timeout,
     )
     try:
         player = Player(args.file, opts)
@@ -1013,6 +1014,13 @@ def add_play_cli(sub: argparse._SubParsersAction) -> None:
         "--no-start", action="store_true", help="do not start the replacement: wait for yours"
     )
     p.add_argument("--record", metavar="PATH", help="record the replay to this .mcap or directory")
+    p.add_argument(
+        "--start-timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="wall time to wait for the replacement and recorder to come up (default 60)",
+    )
     p.add_argument("--twin-id", help="namespace to publish under (default: the recorded one)")
     p.add_argument(
         "--connect",
