@@ -41,7 +41,7 @@ import zenoh.ext
 from google.protobuf.message import DecodeError
 
 from twin import msgs, record, scenario
-from twin.bus import Bus, Inbox, StopFlag, suffix_of
+from twin.bus import Bus, Inbox, StopFlag
 from twin.service import bus_config, die_with_parent, parser
 
 log = logging.getLogger("recorder")
@@ -155,7 +155,7 @@ def _health(
     return health
 
 
-def subscribe_history(bus: Bus, twin_id: str) -> Inbox:
+def subscribe_history(bus: Bus) -> Inbox:
     """Everything of the twin through an advanced subscriber: history and recovery from the
     advanced publishers' caches (``detect_late_publishers``: also from a publisher that
     appears later, e.g. a restarted service).
@@ -175,7 +175,8 @@ def subscribe_history(bus: Bus, twin_id: str) -> Inbox:
         ),
         subscriber_detection=True,
     )
-    return Inbox(sub, lambda key: suffix_of(twin_id, key))
+    prefix = bus.key("**")[:-2]
+    return Inbox(sub, lambda key: key[len(prefix) :])  # the subscription only gets the twin's
 
 
 class Held:
@@ -283,7 +284,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
         inbox = bus.inbox("**", INBOX_CAPACITY)
-        history = Held(subscribe_history(bus, args.twin_id))
+        history = Held(subscribe_history(bus))
         rec = record.Recorder(
             path,
             info,

@@ -1606,6 +1606,8 @@ class SeqRanges:
         if r and r[-1][1] + 1 == seq:  # the usual case: the next one
             r[-1][1] = seq
             return True
+        if r and r[-1][0] <= seq <= r[-1][1]:  # the usual duplicate: a recent one
+            return False
         i = bisect.bisect_right(r, [seq, math.inf])
         if i and r[i - 1][1] >= seq:
             return False
