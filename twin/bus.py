@@ -75,7 +75,8 @@ KEEP_ALIVE = 4
 
 #: Samples an advanced publisher keeps for late or restarted subscribers: 10 s at 50 Hz.
 CACHE_SAMPLES = 500
-#: Period (s) of a history inbox's queries for samples it found missing.
+#: Period (s) of a history inbox's queries for samples it may have missed last: only matters
+#: for a sample lost at the very end; gaps before a newer sample are recovered at once.
 RECOVERY_QUERY_S = 1.0
 #: Period (s) of an advanced publisher's heartbeat: subscribers detect a lost last sample.
 HEARTBEAT_S = 0.5
