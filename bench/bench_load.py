@@ -21,7 +21,6 @@ The defaults take about an hour on 2 cores; a quick check: ``--lockstep-runs 2 -
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import signal
@@ -31,7 +30,6 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -41,6 +39,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from twin import msgs
+from twin.burners import burners
 from twin.bus import Bus, BusConfig, loopback_endpoint
 from twin.validate import InvalidMessage, decode
 
@@ -48,33 +47,6 @@ TWIN_ID = "bench-load"
 STOP_TARGET, STOP_S = "winch", 3.0
 #: A burner exits by itself after this long (wall s), should the bench never stop it.
 BURNER_MAX_S = 4 * 3600.0
-_BURNER = """
-import os, sys, time
-parent, end = os.getppid(), time.monotonic() + float(sys.argv[1])
-while time.monotonic() < end and os.getppid() == parent:
-    for _ in range(200_000):
-        pass
-"""
-
-
-@contextlib.contextmanager
-def burners(per_core: int) -> Iterator[int]:
-    """Keep every core busy: ``per_core`` busy loops per core at normal priority, as
-    ``tests/conftest.py``'s ``busy_machine`` does; yields their number."""
-    n = per_core * (os.cpu_count() or 1)
-    procs = [
-        subprocess.Popen(
-            [sys.executable, "-c", _BURNER, repr(BURNER_MAX_S)], stdin=subprocess.DEVNULL
-        )
-        for _ in range(n)
-    ]
-    try:
-        yield n
-    finally:
-        for proc in procs:
-            proc.kill()
-        for proc in procs:
-            proc.wait()
 
 
 @dataclass
@@ -348,7 +320,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench-load-") as tmp, progress:
         task = progress.add_task("runs", total=len(runs))
         for load in (0, *args.loads):
-            with burners(load) as n:
+            with burners(load, BURNER_MAX_S) as n:
                 for run in (r for r in runs if r.load == load):
                     progress.update(task, description=f"{n} burners: {run.kind} seed {run.seed}")
                     execute(run, args, Path(tmp))

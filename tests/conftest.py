@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -12,6 +10,7 @@ from collections.abc import Callable, Iterator
 import pytest
 import zenoh
 
+from twin.burners import burners
 from twin.bus import Bus, BusConfig, loopback_endpoint, start_router
 
 WaitUntil = Callable[..., bool]
@@ -81,14 +80,6 @@ BURNERS_PER_CORE = int(os.environ.get("TETHERTWIN_BURNERS_PER_CORE", "2"))
 #: A burner exits by itself after this long (wall s), should its fixture never stop it.
 BURNER_MAX_S = 900.0
 
-_BURNER = """
-import os, sys, time
-parent, end = os.getppid(), time.monotonic() + float(sys.argv[1])
-while time.monotonic() < end and os.getppid() == parent:
-    for _ in range(200_000):
-        pass
-"""
-
 
 @pytest.fixture
 def busy_machine() -> Iterator[int]:
@@ -98,17 +89,5 @@ def busy_machine() -> Iterator[int]:
     would beside a compiler. Each exits when the fixture stops it, when pytest dies, or after
     BURNER_MAX_S. TETHERTWIN_BURNERS_PER_CORE=0 turns them off.
     """
-    n = BURNERS_PER_CORE * (os.cpu_count() or 1)
-    burners = [
-        subprocess.Popen(
-            [sys.executable, "-c", _BURNER, repr(BURNER_MAX_S)], stdin=subprocess.DEVNULL
-        )
-        for _ in range(n)
-    ]
-    try:
+    with burners(BURNERS_PER_CORE, BURNER_MAX_S) as n:
         yield n
-    finally:
-        for proc in burners:
-            proc.kill()
-        for proc in burners:
-            proc.wait()
