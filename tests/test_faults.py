@@ -171,14 +171,19 @@ def test_drills_kill_hang_and_flood_from_the_command_line(router, twin_id, tmp_p
     reported_after = twin.wait_lost_and_back("uav", hung_at)
     code, out, summary = twin.finish()
     assert_outcome(code, out, summary, "complete")
-    assert "main loop stuck" in out and "hanging at t=" in out
-    # The watchdog waits 0.9 s of it, then exits; the exit is seen at once.
+    assert "hanging at t=" in out
+    # Found by whichever comes first: its watchdog (0.9 s of CPU, then it exits; the exit is
+    # seen at once) or the supervisor (CPU going without acks for 3 s). On a busy machine
+    # the spinning thread gets a third of a core, so the two are close.
     assert reported_after < 5.0, reported_after
     assert_faults(summary, ["winch", "uav"])
-    assert [(f["service"], f["action"], f["reason"]) for f in summary["faults"]] == [
-        ("winch", "restarted", "killed by SIGKILL"),
-        ("uav", "restarted", exit_reason(3)),
-    ]
+    winch, uav = ((f["service"], f["action"], f["reason"]) for f in summary["faults"])
+    assert winch == ("winch", "restarted", "killed by SIGKILL")
+    assert uav[:2] == ("uav", "restarted")
+    if uav[2] == exit_reason(3):
+        assert "main loop stuck" in out
+    else:
+        assert uav[2].startswith("hung: its main thread used"), uav
     assert [(d["at_s"], d["kind"], d["target"]) for d in summary["injected"]] == [
         (3.0, "kill", "winch"),
         (6.0, "hang", "uav"),
@@ -301,9 +306,9 @@ def test_a_killed_recorder_is_restarted_at_once(router, twin_id, tmp_path):
 
 
 def test_forged_supervision_messages_are_rejected_and_counted(router, twin_id, tmp_path):
-    """The supervisor goes by the key: a Health or Ack naming another service than its key,
-    an ack of a tick never granted, and an event posing as the supervisor's are refused and
-    counted; 3,000 forged events give a few console lines, not thousands."""
+    """A stranger's Health naming another service than its key, acks of ticks never granted,
+    an event posing as the supervisor's and 3,000 forged events: none is believed, counted
+    or shown (pinning drops them), and the console stays short."""
     _, endpoint = router
     twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "10", "--no-record")
     twin.wait_sim(2.0)
@@ -327,15 +332,12 @@ def test_forged_supervision_messages_are_rejected_and_counted(router, twin_id, t
         forger.put("events", ev)
     code, out, summary = twin.finish()
     assert_outcome(code, out, summary, "complete")
-    assert summary["supervisor_rejected"] == {
-        "ack beyond the grant": 1,
-        "event posing as the supervisor's": 1,
-        "names another service than its key": 6,
-    }
+    # The forger holds no token: pinning (twin/bus.py) drops it all before the supervisor
+    # decodes anything, so nothing of it is counted, shown or believed.
+    assert summary["supervisor_rejected"] == {}
     assert_faults(summary, [])
     assert summary["tension_b_max_n"] > 10.0  # the winch's own figure, not the forged 1 N
     assert summary["ticks"] == 500
-    # Forged kinds are counted, under one name past the first 64.
-    assert summary["events"]["(other kinds)"] == 3000 - 64
+    assert not [k for k in summary["events"] if k.startswith("forged")], summary["events"]
+    assert "service-lost" not in summary["events"]
     assert len(out.splitlines()) < 300, len(out.splitlines())
-    assert "more events not shown" in out

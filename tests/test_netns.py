@@ -9,7 +9,7 @@ services that ``--connect`` to A. No multicast, no other router: one TCP link pe
 - A clean run gives exactly the figures of the same seed on one host, and a complete recording.
 - The link is cut (``ip link set DEV down`` in B) for 3 s mid-run and restored. With a lease
   longer than the outage (``--lease-ms 10000`` on both sides) no session closes: TCP holds what
-  is in flight, the lockstep run stalls, the services report the stall as ``input-timeout``
+  is in flight, the lockstep run stalls, the services report the stall as ``input-slow``
   (using their older inputs for the tick that timed out) and the run resumes and completes
   with every message delivered and recorded.
 - With the default 0.8 s lease the same cut closes the remote sessions: the supervisor reports
@@ -51,6 +51,7 @@ TICKS = 1000  # DURATION_S at 50 Hz
 CUT_AT_TICK = 250  # 5 s of sim time into the run
 CUT_S = 3.0
 LONG_LEASE_MS = 10_000
+SHORT_LEASE_MS = 1_000  # shorter than the cut (the default, 5 s, is longer)
 REMOTE = ("winch", "uav")
 #: Summary figures that depend on the physics (the rest are timings and counts).
 FIGURES = (
@@ -272,6 +273,7 @@ def _two_hosts(
     lease_ms: int | None,
     cut_s: float = 0.0,
     remote_exit_s: float = 10.0,
+    expect_code: int = 0,
 ) -> tuple[dict, Run, dict[str, float]]:
     """Launcher, recorder, disturbance, planner in A; winch and uav in B; optionally a cut.
 
@@ -308,7 +310,7 @@ def _two_hosts(
             b.link("up")
             up = time.monotonic()
         code = run.procs["launch"].wait(timeout=90)
-        assert code == 0, run.logs()
+        assert code == expect_code, run.logs()
         if cut_s:
             later = [t for t, _ in run.ticks if t > up]
             timings["resumed_after_up"] = later[0] - up if later else math.inf
@@ -395,12 +397,13 @@ def test_link_outage_shorter_than_the_lease_stalls_reports_and_resumes(
         assert run.procs[name].returncode == 0, run.logs()
     events = summary["events"]
     assert summary["completed"] and summary["ticks"] == TICKS
-    assert events.get("input-timeout", 0) >= 1, events  # the stall is noticed and reported
+    assert events.get("input-slow", 0) >= 1, events  # the stall is noticed and reported
     assert "service-lost" not in events, events
     assert not _provider_lost(_recorded_events(tmp_path / "run.mcap")), events
-    assert "input-timeout" in run.log("launch")
+    assert "input-slow" in run.log("launch")
+    # The providers stayed alive, so lockstep waited for them: no stale input was used.
     stale = sum(summary["services"][n]["stale"] for n in ("winch", "uav", "planner"))
-    assert stale >= 1
+    assert stale == 0
     assert timings["stall"] >= CUT_S - 0.5, timings
     assert timings["resumed_after_up"] < 5.0, timings
     # TCP retransmitted what was in flight: every message of every tick is there.
@@ -421,12 +424,15 @@ def test_link_outage_longer_than_the_lease_drops_the_remote_services(
     hosts: tuple[Host, Host], tmp_path: Path
 ) -> None:
     a, b = hosts
-    summary, run, _ = _two_hosts(a, b, tmp_path, lease_ms=None, cut_s=CUT_S, remote_exit_s=2.0)
+    summary, run, _ = _two_hosts(
+        a, b, tmp_path, lease_ms=SHORT_LEASE_MS, cut_s=CUT_S, remote_exit_s=2.0, expect_code=3
+    )  # degraded: the remote services did not come back
     events = summary["events"]
     # The router closed both remote sessions after one lease: reported, and the run went on.
     assert events.get("service-lost", 0) >= 2, events
-    assert all(f"{name} went away" in run.log("launch") for name in REMOTE)
-    assert summary["completed"] and summary["ticks"] == TICKS
+    assert all(f"{name} lost" in run.log("launch") for name in REMOTE), run.log("launch")
+    assert summary["clock_completed"] and summary["ticks"] == TICKS
+    assert summary["outcome"]["status"] == "degraded"
     # What the remote services published stopped at the cut.
     keys = {k: v["messages"] for k, v in summary["recording"]["keys"].items()}
     assert keys["tether/state"] < TICKS / 2 and keys["uav/state"] < TICKS / 2, keys

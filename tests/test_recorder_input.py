@@ -52,11 +52,17 @@ BAD = {
 @pytest.mark.parametrize("name", sorted(BAD))
 def test_one_message_never_stops_the_recorder(name: str, router, client, twin_id, tmp_path):
     _router, endpoint = router
-    bus, attacker = client(), client()
+    bus, other = client(), client()
+    # A service gone bad, not a stranger (pinning drops a stranger's messages before the
+    # recorder sees them: tests/test_hostile.py): the uav itself, or a session holding the
+    # supervisor's token for the clock and events.
+    bus.declare_token("alive/uav")
+    other.declare_token("alive/supervisor")
     health = HealthWatch(bus)
     out = tmp_path / "run.mcap"
     proc = start_recorder(bus, endpoint, twin_id, out)
     key, bad = BAD[name]
+    attacker = bus if key == "uav/state" else other
     pub = bus.publisher("uav/state")
     for seq in range(N):
         pub.put(uav_state(seq))
@@ -206,6 +212,7 @@ def test_recorder_refuses_an_existing_file_and_overwrites_when_asked(
     assert "the file exists" in done.stderr and "Traceback" not in done.stderr
     assert out.read_bytes() == b"keep me"
     bus = client()
+    bus.declare_token("alive/uav")  # the provider of uav/state, as pinning wants
     proc = start_recorder(bus, endpoint, twin_id, out, "--overwrite", "--duration-s", "7")
     bus.put("uav/state", uav_state(0))
     HealthWatch(bus).wait(lambda h: h.received >= 1)

@@ -95,6 +95,8 @@ def test_sigkilled_recorder_continues_and_misses_nothing(
     _router, endpoint = router
     bus, pub_bus = client(), client()
     first = tmp_path / "run.mcap"
+    for provider in ("uav", "winch"):  # of KEYS, as pinning wants (events: any of them)
+        pub_bus.declare_token(f"alive/{provider}")
     publishing = Publishing(pub_bus)
     publishing.start()  # before any recorder: it must get seq 0 from the caches
     while publishing.sent < 30:

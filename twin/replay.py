@@ -659,7 +659,7 @@ def serve_web(rrd: Path, web_port: int, grpc_port: int) -> int:
 def _replay(args: argparse.Namespace) -> int:
     src = Path(args.file)
     if not src.exists():
-        print(f"twin replay: {src}: no such file", file=sys.stderr)
+        print(f"twin replay: error: {src}: no such file", file=sys.stderr)
         return 2
     out: Path | None = Path(args.save) if args.save else src.with_suffix(".rrd")
     if args.connect and not args.save:
@@ -667,7 +667,7 @@ def _replay(args: argparse.Namespace) -> int:
     try:
         cols, sent, wall = convert(src, save=out, connect=args.connect)
     except (OSError, ValueError) as exc:  # not MCAP, unreadable, cannot write the .rrd
-        print(f"twin replay: {exc}", file=sys.stderr)
+        print(f"twin replay: error: {exc}", file=sys.stderr)
         return 2
     rows = sum(sent.values())
     print(
@@ -959,7 +959,7 @@ def _play(args: argparse.Namespace) -> int:
         player = Player(args.file, opts)
         result = player.play()
     except (OSError, ValueError, RuntimeError) as exc:
-        print(f"twin play: {exc}", file=sys.stderr)
+        print(f"twin play: error: {exc}", file=sys.stderr)
         return 1
     print(
         f"published {result.published} messages ({result.skipped} left out) in "

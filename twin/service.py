@@ -458,7 +458,6 @@ class ServiceRunner:
                 "input-slow",
                 f"tick {tick}: waiting for {', '.join(slow)} stamped {tick - 1} for more than "
                 f"{self.run_params.input_timeout_s} s; its provider is alive, so the clock waits",
-                msgs.SEVERITY_INFO,
             )
         return bool(slow)
 
