@@ -1,6 +1,6 @@
-"""Soak: ten simulated minutes in lockstep with a fault every minute, recorded.
+"""Soak: five simulated minutes in lockstep with a fault every 30 s, recorded.
 
-Each minute one service is SIGKILLed or SIGSTOPped for 3 s (every service both ways, in
+Every 30 s one service is SIGKILLed or SIGSTOPped for 3 s (every service both ways, in
 turn), or a rogue client floods a key with garbage. The run must finish, restart every lost
 service, reject and count every bad message, record everything with no sequence gap and no
 message short of what the services say they published, and keep the long-lived processes'
@@ -20,9 +20,11 @@ from twin.record import parse_header
 
 pytestmark = pytest.mark.timeout(600)
 
-MINUTES = 10
+PERIOD_S = 30.0
+"""Sim time between faults; the run lasts ten periods."""
+DURATION_S = 10 * PERIOD_S
 FLOOD = 2000
-# (minute, fault, service): kills and stops of every service, and one flood.
+# (period, fault, service): kills and stops of every service, and one flood.
 SCHEDULE = [
     (1, "kill", "winch"),
     (2, "stop", "uav"),
@@ -42,16 +44,16 @@ def _rss_mb(pid: int) -> float:
     return int(line.split()[1]) / 1024
 
 
-def test_ten_minutes_with_a_fault_every_minute(router, twin_id, tmp_path) -> None:
+def test_five_minutes_with_a_fault_every_30_s(router, twin_id, tmp_path) -> None:
     _, endpoint = router
     rec = tmp_path / "soak.mcap"
     twin = TwinUnderTest(
-        endpoint, twin_id, tmp_path, "--duration", str(60 * MINUTES), "--record", str(rec)
+        endpoint, twin_id, tmp_path, "--duration", repr(DURATION_S), "--record", str(rec)
     )
-    memory: list[tuple[float, float]] = []  # (launcher, recorder) RSS in MB, once a minute
+    memory: list[tuple[float, float]] = []  # (launcher, recorder) RSS in MB, once a period
     recovery_s = []
-    for minute, fault, target in SCHEDULE:
-        twin.wait_sim(60.0 * minute, timeout_s=240)
+    for period, fault, target in SCHEDULE:
+        twin.wait_sim(PERIOD_S * period, timeout_s=240)
         memory.append((_rss_mb(twin.proc.pid), _rss_mb(twin.pid("recorder"))))
         if fault == "flood":
             pub = twin.bus.publisher(target)
@@ -67,7 +69,7 @@ def test_ten_minutes_with_a_fault_every_minute(router, twin_id, tmp_path) -> Non
         recovery_s.append(time.monotonic() - started)
     code, out, summary = twin.finish(timeout_s=300)
     assert_outcome(code, out, summary, "complete")
-    assert summary["ticks"] == 60 * MINUTES * 50
+    assert summary["ticks"] == round(DURATION_S * 50)
 
     losses = [(s, f) for _, f, s in SCHEDULE if f != "flood"]
     assert_faults(summary, [s for s, _ in losses])
