@@ -188,6 +188,13 @@ def test_min_tension_length_mpmath() -> None:
             assert mp.sign(slope) == sign
 
 
+def test_level_span_critical_u_mpmath() -> None:
+    # The level span's minimum-tension catenary: u tanh(u) = 1, solved in high precision.
+    with mp.workdps(40):
+        want = mp.findroot(lambda u: u * mp.tanh(u) - 1, 1.2)
+    assert abs(cat._U_CRIT - float(want)) <= 2e-16 * float(want)
+
+
 def test_robust_length_balances_heave() -> None:
     dx = np.array([5.0, 20.0, 25.0, 44.0])
     for limit in (0.05, 0.1, 0.2):

@@ -32,7 +32,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import elementwise
 
 LAMBDA_KG_M = 0.042
 """The paper's tether linear density (kg/m)."""
@@ -369,10 +368,10 @@ def solve(
 
 # --- characteristic lengths -------------------------------------------------------------
 
-_U_CRIT = float(
-    elementwise.find_root(lambda u: u * np.tanh(u) - 1.0, (np.float64(1.0), np.float64(1.5))).x
-)
-"""Root of u tanh(u) = 1: the minimum-tension catenary of a level span (dy = 0)."""
+_U_CRIT = 1.1996786402577337
+"""Root of u tanh(u) = 1: the minimum-tension catenary of a level span (dy = 0); tested against
+mpmath. A literal, so that importing this module does not import scipy (a service starts ~1 s of
+CPU sooner)."""
 
 
 def _ln_cosh(u: np.ndarray) -> np.ndarray:
@@ -381,6 +380,8 @@ def _ln_cosh(u: np.ndarray) -> np.ndarray:
 
 def _root(f, lo: np.ndarray, hi: np.ndarray, args: tuple = ()) -> np.ndarray:
     """Vectorised bracketed root (Chandrupatla), to a few ulps; raises if a bracket is bad."""
+    from scipy.optimize import elementwise  # here: scipy costs ~1 s of CPU to import
+
     res = elementwise.find_root(f, (lo, hi), args=args)
     if not np.all(res.success):
         raise ArithmeticError(f"root finding failed for {np.sum(~res.success)} element(s)")

@@ -15,7 +15,6 @@ from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
-from scipy import integrate, linalg
 
 from twin.checkpoint import attrs_snapshot, restore_attrs, rng_state, set_rng_state
 from twin.physics.checks import check_int as _check_int
@@ -85,6 +84,7 @@ def jonswap_normalisation(gamma: float) -> float:
     approximation 1 - 0.287 ln(gamma) (about 1 % off at gamma = 3.3).
     """
     _check("jonswap", "gamma", gamma, 1.0, 20.0)
+    from scipy import integrate  # here: only the disturbance service pays for importing scipy
 
     def f(nu: float) -> float:
         a = np.array([nu])
@@ -346,6 +346,8 @@ class BoatDrift:
         a = np.array([[0.0, 1.0], [-(w0**2), -2.0 * z * w0]])
         q = 4.0 * z * w0**3 * p.amplitude_m**2
         qc = np.array([[0.0, 0.0], [0.0, q]])
+        from scipy import linalg  # here: only the disturbance service pays for importing scipy
+
         # Van Loan: expm([[-A, Qc], [0, A^T]] dt) = [[., F^-1 Qd], [0, F^T]].
         m = linalg.expm(np.block([[-a, qc], [np.zeros((2, 2)), a.T]]) * dt)
         f = m[2:, 2:].T
