@@ -8,8 +8,16 @@ from collections.abc import Mapping
 from google.protobuf.message import Message
 
 from twin import msgs, scenario
+from twin.cache import cache_key, cached_arrays
 from twin.checkpoint import flatten, unflatten
-from twin.physics.reference import LowPass, ReferenceTable, station
+from twin.physics import catenary, reference
+from twin.physics.reference import (
+    LowPass,
+    PlannerParams,
+    ReferenceTable,
+    station,
+    table_columns,
+)
 from twin.service import Service, main, vec3, xyz
 from twin.summary import Mean
 
@@ -19,6 +27,15 @@ _METHODS = {
     "min_tension": msgs.LENGTH_METHOD_MIN_TENSION,
     "fixed": msgs.LENGTH_METHOD_FIXED,
 }
+
+
+def _reference_table(params: PlannerParams, lam_kg_m: float, n: int = 3001) -> ReferenceTable:
+    """The planner's table, its columns from the disk cache when this machine built it before."""
+    key = cache_key((params, lam_kg_m, catenary.G, n), (catenary, reference))
+    columns = cached_arrays(
+        "reference", key, lambda: table_columns(params, lam_kg_m, catenary.G, n)
+    )
+    return ReferenceTable(params, lam_kg_m, catenary.G, n, columns=columns)
 
 
 class Planner(Service):
@@ -35,7 +52,7 @@ class Planner(Service):
     def __init__(self, sc: scenario.Scenario) -> None:
         super().__init__(sc)
         p = sc.planner
-        self.table = ReferenceTable(p, sc.tether.lam_kg_m)
+        self.table = _reference_table(p, sc.tether.lam_kg_m)
         self.a = (0.0, 0.0, sc.tether.freeboard_m)
         self.b = station(p, self.a)
         self.boat_filter = LowPass(p.station_filter_s, self.a)

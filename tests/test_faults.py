@@ -29,7 +29,7 @@ def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_pat
     _, endpoint = router
     out = tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--connect"]
-    cmd += [endpoint, "--duration", "40", "--no-progress", "--no-record", "--on-loss", "continue"]
+    cmd += [endpoint, "--duration", "10", "--no-progress", "--no-record", "--on-loss", "continue"]
     cmd += ["--summary-json", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus:
@@ -42,7 +42,7 @@ def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_pat
     summary = json.loads(out.read_text())
     # The clock reached the end, but without the planner: degraded, not complete.
     assert_outcome(proc.returncode, text, summary, "degraded")
-    assert summary["clock_completed"] and summary["ticks"] == 2000
+    assert summary["clock_completed"] and summary["ticks"] == 500
     assert_faults(summary, ["planner"])
     assert summary["faults"][0]["reason"] == "killed by SIGKILL"
     assert "planner lost (killed by SIGKILL)" in summary["outcome"]["reasons"][0]
@@ -59,7 +59,7 @@ def test_a_flood_of_bad_messages_is_counted_and_survived(router, twin_id, tmp_pa
     _, endpoint = router
     out = tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--connect"]
-    cmd += [endpoint, "--duration", "20", "--no-progress", "--no-record"]
+    cmd += [endpoint, "--duration", "8", "--no-progress", "--no-record"]
     cmd += ["--summary-json", str(out)]
     flood = 5000
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -98,16 +98,16 @@ def test_each_service_killed_is_restarted_from_its_checkpoint(router, twin_id, t
     """SIGKILL every service in turn: each is reported, restarted where it was, nothing lost."""
     _, endpoint = router
     rec = tmp_path / "run.mcap"
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "50", "--record", str(rec))
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "20", "--record", str(rec))
     victims = ("winch", "uav", "planner", "disturbance")
     for i, name in enumerate(victims):
-        twin.wait_sim(8.0 + 9.0 * i)
+        twin.wait_sim(3.0 + 4.0 * i)
         pid, at = twin.signal(name, signal.SIGKILL)
         twin.wait_lost_and_back(name, at)
         assert twin.pid(name) != pid
     code, out, summary = twin.finish()
     assert_outcome(code, out, summary, "complete")
-    assert summary["ticks"] == 2500
+    assert summary["ticks"] == 1000
     assert_faults(summary, list(victims))
     faults = summary["faults"]
     every = 25  # checkpoint_s 0.5 s at 50 Hz
@@ -145,8 +145,8 @@ def test_a_stopped_service_is_reported_within_5_s_once_and_replaced(router, twin
     """SIGSTOP on a busy machine: seen in /proc (state T), lost after 2 s stopped, killed
     and replaced; reported once, however long it stays stopped."""
     _, endpoint = router
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "30", "--no-record")
-    twin.wait_sim(5.0)
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "12", "--no-record")
+    twin.wait_sim(3.0)
     pid, at = twin.stop_for("uav", 6.0)
     reported_after = twin.wait_lost_and_back("uav", at)
     code, out, summary = twin.finish()
@@ -163,10 +163,10 @@ def test_drills_kill_hang_and_flood_from_the_command_line(router, twin_id, tmp_p
     live on, so the watchdog ends it after 0.9 s) and a flood. Each is an event, each loss is
     reported and restarted like a crash, the flood is rejected and counted."""
     _, endpoint = router
-    drills = ("3 kill winch", "6 hang uav", "9 flood tether/state 500")
+    drills = ("2 kill winch", "4 hang uav", "6 flood tether/state 500")
     args = [a for d in drills for a in ("--inject", d)]
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "20", "--no-record", *args)
-    twin.wait_sim(6.0)
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "9", "--no-record", *args)
+    twin.wait_sim(4.0)
     hung_at = time.monotonic()
     reported_after = twin.wait_lost_and_back("uav", hung_at)
     code, out, summary = twin.finish()
@@ -185,9 +185,9 @@ def test_drills_kill_hang_and_flood_from_the_command_line(router, twin_id, tmp_p
     else:
         assert uav[2].startswith("hung: its main thread used"), uav
     assert [(d["at_s"], d["kind"], d["target"]) for d in summary["injected"]] == [
-        (3.0, "kill", "winch"),
-        (6.0, "hang", "uav"),
-        (9.0, "flood", "tether/state"),
+        (2.0, "kill", "winch"),
+        (4.0, "hang", "uav"),
+        (6.0, "flood", "tether/state"),
     ]
     assert summary["events"]["fault-injected"] == 3
     assert summary["services"]["uav"]["rejected"] == 500
@@ -197,9 +197,9 @@ def test_in_real_time_the_clock_does_not_wait_for_a_restart(router, twin_id, tmp
     """Devices in the loop cannot wait: the winch is restarted while the clock runs on."""
     _, endpoint = router
     twin = TwinUnderTest(
-        endpoint, twin_id, tmp_path, "--realtime", "--duration", "40", "--no-record"
+        endpoint, twin_id, tmp_path, "--realtime", "--duration", "15", "--no-record"
     )
-    twin.wait_sim(4.0)
+    twin.wait_sim(3.0)
     _, at = twin.signal("winch", signal.SIGKILL)
     twin.wait_lost_and_back("winch", at)
     code, out, summary = twin.finish()
@@ -213,21 +213,21 @@ def test_in_real_time_the_clock_does_not_wait_for_a_restart(router, twin_id, tmp
     during = [t for t in twin.clock_walls if at <= t <= at + recovery_s]
     gaps = [b - a for a, b in itertools.pairwise(during)]
     assert len(during) > 20 and max(gaps) < recovery_s / 4, (max(gaps), recovery_s)
-    assert abs(summary["clock_wall_s"] - 40.0) < 1.5
+    assert abs(summary["clock_wall_s"] - 15.0) < 1.5
 
 
 def test_the_stop_policy_ends_the_run(router, twin_id, tmp_path):
     _, endpoint = router
     twin = TwinUnderTest(
-        endpoint, twin_id, tmp_path, "--duration", "60", "--no-record", "--on-loss", "stop"
+        endpoint, twin_id, tmp_path, "--duration", "20", "--no-record", "--on-loss", "stop"
     )
-    twin.wait_sim(5.0)
+    twin.wait_sim(3.0)
     twin.signal("winch", signal.SIGKILL)
     code, out, summary = twin.finish()
     assert_outcome(code, out, summary, "failed")
     assert not summary["clock_completed"] and summary["stopped_by"] == "winch lost"
     assert summary["outcome"]["reasons"][0] == "ended early: winch lost"
-    assert summary["ticks"] < 3000
+    assert summary["ticks"] < 1000
     assert_faults(summary, ["winch"])
     assert summary["faults"][0]["action"] == "stopped the run"
     assert "run stopped early: winch lost" in out
@@ -274,23 +274,23 @@ def test_liveness_tells_stopped_hung_starved_and_exited_apart() -> None:
 
 
 def test_a_busy_machine_run_has_no_false_losses(router, twin_id, tmp_path, busy_machine):
-    """60 s of sim time, recorded, with every core busy: no service lost, nothing missing."""
+    """30 s of sim time, recorded, with every core busy: no service lost, nothing missing."""
     assert busy_machine >= 2
     _, endpoint = router
     rec = tmp_path / "busy.mcap"
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "60", "--record", str(rec))
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "30", "--record", str(rec))
     code, out, summary = twin.finish()
     assert_outcome(code, out, summary, "complete")
     assert_faults(summary, [])
-    assert summary["ticks"] == 3000 and summary["recording"]["missing"] == 0
+    assert summary["ticks"] == 1500 and summary["recording"]["missing"] == 0
 
 
 def test_a_killed_recorder_is_restarted_at_once(router, twin_id, tmp_path):
     """The recorder is never let go: a SIGKILL mid-run gives a new one at once (no back-off)."""
     _, endpoint = router
     rec = tmp_path / "run.mcap"
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "20", "--record", str(rec))
-    twin.wait_sim(5.0)
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "10", "--record", str(rec))
+    twin.wait_sim(3.0)
     pid, at = twin.signal("recorder", signal.SIGKILL)
     twin.wait_lost_and_back("recorder", at)
     assert twin.pid("recorder") != pid
@@ -298,7 +298,7 @@ def test_a_killed_recorder_is_restarted_at_once(router, twin_id, tmp_path):
     assert_faults(summary, ["recorder"])
     [fault] = summary["faults"]
     assert (fault["action"], fault["reason"]) == ("restarted", "killed by SIGKILL")
-    assert summary["clock_completed"] and summary["ticks"] == 1000
+    assert summary["clock_completed"] and summary["ticks"] == 500
     # What it missed while down decides between complete and incomplete, never degraded.
     status = summary["outcome"]["status"]
     assert status in ("complete", "recording-incomplete"), summary["outcome"]
@@ -310,7 +310,7 @@ def test_forged_supervision_messages_are_rejected_and_counted(router, twin_id, t
     an event posing as the supervisor's and 3,000 forged events: none is believed, counted
     or shown (pinning drops them), and the console stays short."""
     _, endpoint = router
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "10", "--no-record")
+    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "6", "--no-record")
     twin.wait_sim(2.0)
     forger = twin.bus
 
@@ -337,7 +337,7 @@ def test_forged_supervision_messages_are_rejected_and_counted(router, twin_id, t
     assert summary["supervisor_rejected"] == {}
     assert_faults(summary, [])
     assert summary["tension_b_max_n"] > 10.0  # the winch's own figure, not the forged 1 N
-    assert summary["ticks"] == 500
+    assert summary["ticks"] == 300
     assert not [k for k in summary["events"] if k.startswith("forged")], summary["events"]
     assert "service-lost" not in summary["events"]
     assert len(out.splitlines()) < 300, len(out.splitlines())

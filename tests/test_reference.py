@@ -92,3 +92,32 @@ def test_station_and_nominal_length() -> None:
 def test_bad_params_name_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         PlannerParams(**{field: value}).validate()
+
+
+def test_the_planners_table_cache_is_bit_for_bit(tmp_path, monkeypatch) -> None:
+    """A cached table equals a computed one exactly; a damaged entry is computed anew; a
+    cache that cannot be written costs only the computation."""
+    from services.planner import _reference_table
+    from twin import cache
+
+    params = PlannerParams(tension_limit=0.1)
+    monkeypatch.setenv("TETHERTWIN_CACHE_DIR", str(tmp_path / "c"))
+    built = _reference_table(params, 0.042, n=201)
+    [entry] = (tmp_path / "c").glob("reference-*.npz")
+    hit = _reference_table(params, 0.042, n=201)
+    direct = ReferenceTable(params, 0.042, n=201)
+    for table in (built, hit):
+        assert table._cols.keys() == direct._cols.keys()
+        for k, v in direct._cols.items():
+            assert np.array_equal(table._cols[k], v), k
+    assert hit.lookup(23.0, 50.0) == direct.lookup(23.0, 50.0)
+    entry.write_bytes(entry.read_bytes()[:100])  # truncated, as by a full disk
+    again = _reference_table(params, 0.042, n=201)
+    assert np.array_equal(again._cols["length_ref"], direct._cols["length_ref"])
+    assert entry.stat().st_size > 1000  # rewritten whole
+    blocked = tmp_path / "file"
+    blocked.write_text("not a directory")
+    monkeypatch.setenv("TETHERTWIN_CACHE_DIR", str(blocked / "c"))
+    assert np.array_equal(_reference_table(params, 0.042, n=201)._cols["up"], direct._cols["up"])
+    # Another limit is another entry, never the cached one.
+    assert cache.cache_key((params, 0.042), ()) != cache.cache_key((PlannerParams(), 0.042), ())

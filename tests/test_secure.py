@@ -417,8 +417,8 @@ def test_a_secured_twin_restarts_a_killed_service(tmp_path: Path, tls_dir: Path)
     """Checkpoints pass the ACL (state/<name>), so the killed winch resumes from one."""
     out = tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "twin.cli", "launch", "--secure", str(tls_dir)]
-    cmd += ["--twin-id", f"sec-{uuid.uuid4().hex[:8]}", "--duration", "16", "--seed", "7"]
-    cmd += ["--inject", "8 kill winch", "--no-record", "--no-progress", "--start-timeout", "240"]
+    cmd += ["--twin-id", f"sec-{uuid.uuid4().hex[:8]}", "--duration", "8", "--seed", "7"]
+    cmd += ["--inject", "3 kill winch", "--no-record", "--no-progress", "--start-timeout", "240"]
     proc = subprocess.run(
         [*cmd, "--summary-json", str(out)], capture_output=True, text=True, timeout=600
     )

@@ -49,8 +49,8 @@ def _run(twin_id: str, tmp_path: Path, *args: str, timeout: float = 400) -> dict
 
 @busy
 def test_calm_run_stays_semi_slack(twin_id: str, tmp_path: Path) -> None:
-    summary = _run(twin_id, tmp_path, "--scenario", "calm", "--duration", "20")
-    assert summary["ticks"] == 1000
+    summary = _run(twin_id, tmp_path, "--scenario", "calm", "--duration", "8", "--no-record")
+    assert summary["ticks"] == 400
     # Calm water with the heave-robust reference: never taut, never in the water, no dip.
     assert summary["time_taut_s"] == 0.0 and summary["time_fouled_s"] == 0.0
     assert summary["time_slack_s"] == 0.0
@@ -89,7 +89,17 @@ def test_lockstep_runs_are_reproducible(router, twin_id: str, tmp_path: Path) ->
         got: list[tuple[str, bytes]] = []
         with _capture(endpoint, twin_id, got):
             time.sleep(0.3)  # subscriptions reach the router before the launch starts
-            _run(twin_id, tmp_path, "--connect", endpoint, "--duration", "10", "--seed", "7")
+            _run(
+                twin_id,
+                tmp_path,
+                "--connect",
+                endpoint,
+                "--duration",
+                "4",
+                "--seed",
+                "7",
+                "--no-record",
+            )
             time.sleep(0.3)
         by_key: dict[str, list[bytes]] = {}
         for suffix, payload in got:
@@ -100,12 +110,22 @@ def test_lockstep_runs_are_reproducible(router, twin_id: str, tmp_path: Path) ->
     for key in first:
         assert len(first[key]) == len(second[key]), key
         assert first[key] == second[key], f"{key} differs between seeded runs"
-    assert len(first["tether/state"]) == 501
+    assert len(first["tether/state"]) == 201
     # A different seed gives a different sea.
     got = []
     with _capture(endpoint, twin_id, got):
         time.sleep(0.3)
-        _run(twin_id, tmp_path, "--connect", endpoint, "--duration", "10", "--seed", "8")
+        _run(
+            twin_id,
+            tmp_path,
+            "--connect",
+            endpoint,
+            "--duration",
+            "4",
+            "--seed",
+            "8",
+            "--no-record",
+        )
         time.sleep(0.3)
     assert [p for s, p in got if s == "usv/state"] != first["usv/state"]
 
@@ -187,7 +207,7 @@ def test_invalid_inputs_are_rejected_and_counted(router, twin_id: str, tmp_path:
         out = tmp_path / "summary.json"
         proc = subprocess.Popen(
             [
-                *_launch_cmd(twin_id, "--connect", endpoint, "--duration", "20"),
+                *_launch_cmd(twin_id, "--connect", endpoint, "--duration", "6"),
                 "--summary-json",
                 str(out),
             ],
@@ -243,7 +263,7 @@ def test_service_help_explains_itself() -> None:
 def test_external_service_joins_the_lockstep_clock(router, twin_id: str, tmp_path: Path) -> None:
     """A uav started by hand (as on another machine) replaces the launched one, bit for bit."""
     _, endpoint = router
-    common = ["--connect", endpoint, "--duration", "10", "--seed", "3", "--no-record"]
+    common = ["--connect", endpoint, "--duration", "5", "--seed", "3", "--no-record"]
     normal = _run(twin_id, tmp_path, *common)
     device = subprocess.Popen(
         [

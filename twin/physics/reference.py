@@ -137,8 +137,25 @@ def _columns(dx, dy, method: str, limit: float, fixed_length_m: float, lam: floa
     }
 
 
+def table_columns(params: PlannerParams, lam: float, g: float, n: int) -> dict[str, np.ndarray]:
+    """The table's columns per unit dy (angles as they are) on ``table_r(params, n)``."""
+    if params.method == "fixed":
+        return {}
+    cols = _columns(table_r(params, n), 1.0, params.method, params.tension_limit, 0.0, lam, g)
+    return {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+
+
+def table_r(params: PlannerParams, n: int) -> np.ndarray:
+    """The table's r grid: r = 0 itself is the vertical limit, so the first node is a hair above."""
+    return np.linspace(1e-6, params.r_table_max, n)
+
+
 class ReferenceTable:
-    """Nondimensional reference curves of one method, tabulated from the exact solver."""
+    """Nondimensional reference curves of one method, tabulated from the exact solver.
+
+    ``columns``: what :func:`table_columns` returns for these arguments, when it is at hand
+    (a cache); computed here otherwise.
+    """
 
     def __init__(
         self,
@@ -146,17 +163,13 @@ class ReferenceTable:
         lam: float = catenary.LAMBDA_KG_M,
         g: float = catenary.G,
         n: int = 3001,
+        columns: dict[str, np.ndarray] | None = None,
     ):
         params.validate()
         self.params = params
         self.lam, self.g = lam, g
-        # r = 0 itself is the vertical limit; the first node is a hair above it.
-        self.r = np.linspace(1e-6, params.r_table_max, n)
-        self._cols: dict[str, np.ndarray] = {}
-        if params.method != "fixed":
-            cols = _columns(self.r, 1.0, params.method, params.tension_limit, 0.0, lam, g)
-            # Everything but the angles scales with dy: store it per unit dy.
-            self._cols = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+        self.r = table_r(params, n)
+        self._cols = table_columns(params, lam, g, n) if columns is None else columns
 
     def lookup(self, dx_m: float, dy_m: float) -> Reference:
         """The reference for B at (dx, dy) m from A (dx >= 0)."""
