@@ -38,13 +38,16 @@ an impostor (:meth:`Bus.watch_impostors`), never trusted, and cannot hide the pi
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import datetime
 import itertools
 import json
 import logging
+import os
 import re
 import signal
 import socket
+import tempfile
 import threading
 import time
 import weakref
@@ -112,6 +115,91 @@ def free_port() -> int:
 def loopback_endpoint(port: int | None = None) -> str:
     """``tcp/127.0.0.1:<port>``, on a free port when ``port`` is None."""
     return f"tcp/127.0.0.1:{free_port() if port is None else port}"
+
+
+# -- finding the twin: the default endpoint and the endpoint file ---------------------------
+
+DEFAULT_PORT = 7447
+"""Zenoh's usual port: the launcher's router listens on it when it is free."""
+DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
+ENDPOINT_DIR_ENV = "TETHERTWIN_RUNTIME_DIR"
+"""Overrides where endpoint files live (tests, several users sharing a directory)."""
+
+
+def endpoint_dir() -> Path:
+    """Where a launcher writes the endpoint of each twin it hosts.
+
+    ``$TETHERTWIN_RUNTIME_DIR``, else ``$XDG_RUNTIME_DIR/tethertwin``, else
+    ``<tmp>/tethertwin-<uid>`` (per user). The same rule is in the provider kit
+    (``kit/src/tethertwin_msgs/provider.py``), which must not import the twin.
+    """
+    if os.environ.get(ENDPOINT_DIR_ENV):
+        return Path(os.environ[ENDPOINT_DIR_ENV])
+    if os.environ.get("XDG_RUNTIME_DIR"):
+        return Path(os.environ["XDG_RUNTIME_DIR"]) / ROOT
+    return Path(tempfile.gettempdir()) / f"{ROOT}-{os.getuid()}"
+
+
+def endpoint_file(twin_id: str) -> Path:
+    """The file holding the router endpoint of twin ``twin_id`` (one line)."""
+    return endpoint_dir() / f"{check_twin_id(twin_id)}.endpoint"
+
+
+def write_endpoint(twin_id: str, endpoint: str) -> Path:
+    """Publish ``endpoint`` as twin ``twin_id``'s (atomically: readers never see half)."""
+    path = endpoint_file(twin_id)
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}")
+    tmp.write_text(endpoint + "\n")
+    tmp.replace(path)
+    return path
+
+
+def remove_endpoint(twin_id: str, endpoint: str) -> None:
+    """Remove the endpoint file if it still names ``endpoint`` (not a newer launcher's)."""
+    if read_endpoint(twin_id) == endpoint:
+        endpoint_file(twin_id).unlink(missing_ok=True)
+
+
+def read_endpoint(twin_id: str) -> str | None:
+    """The endpoint a launcher wrote for ``twin_id``, or None when there is no file."""
+    try:
+        text = endpoint_file(twin_id).read_text().strip()
+    except OSError:
+        return None
+    return text or None
+
+
+def default_connect(twin_id: str) -> list[str]:
+    """Where to find twin ``twin_id`` when no ``--connect`` is given: its endpoint file,
+    else :data:`DEFAULT_ENDPOINT`."""
+    return [read_endpoint(twin_id) or DEFAULT_ENDPOINT]
+
+
+def open_when_up(
+    cfg: BusConfig, stop: StopFlag | None = None, say: Callable[[str], None] | None = None
+) -> Bus | None:
+    """A client :class:`Bus`, waiting and retrying (every 0.5 s) until the router is up.
+
+    With no ``cfg.connect`` the endpoint is looked up again at every try (a launcher
+    started later writes it). Returns None when ``stop`` is set first; a bad endpoint or
+    config raises at once.
+    """
+    told = False
+    while True:
+        attempt = dataclasses.replace(cfg, connect=cfg.connect or default_connect(cfg.twin_id))
+        try:
+            return Bus(attempt)
+        except zenoh.ZError as exc:
+            if "Unable to connect" not in str(exc):
+                raise
+            if not told and say is not None:
+                say(f"waiting for the twin at {', '.join(attempt.connect)} (retrying)")
+            told = True
+        if stop is not None and stop.wait(0.5):
+            return None
+        if stop is None:
+            time.sleep(0.5)
 
 
 @dataclass

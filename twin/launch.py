@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import zenoh
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -32,7 +33,16 @@ from rich.table import Table
 
 from twin import msgs, scenario
 from twin import record as recording
-from twin.bus import Bus, BusConfig, StopFlag, free_port, start_router
+from twin.bus import (
+    DEFAULT_ENDPOINT,
+    Bus,
+    BusConfig,
+    StopFlag,
+    loopback_endpoint,
+    remove_endpoint,
+    start_router,
+    write_endpoint,
+)
 from twin.liveness import HUNG_AFTER_S, ProcessWatch, exit_reason
 from twin.service import Resume
 from twin.summary import Fault, RunRecord, outcome, recording_complete, report
@@ -161,6 +171,7 @@ class Supervisor:
         self.console = console
         self.children: dict[str, subprocess.Popen] = {}
         self.endpoint = ""
+        self._endpoint_path: Path | None = None
         self.record = RunRecord(dt_s=sc.run.dt_s)
         self._clocked: set[str] = set()
         self._acked: dict[str, int] = {}
@@ -402,15 +413,26 @@ class Supervisor:
             self._back(name, f"{name} is back after {now - since:.1f} s, same process: kept")
         fault = self._away.pop(name, None)
         if fault is not None:
-            fault.action = "came back"
-            fault.recovered_after_s = now - self._started - fault.wall_s
-            self._clocked.add(name)
-            self._acked[name] = self._granted
-            self._back(
-                name,
-                f"{name} (external) is back {fault.recovered_after_s:.2f} s after the loss: "
-                f"in the clock set again from tick {self._granted}",
-            )
+            self._rejoin(name, fault, now)
+
+    def _rejoin(self, name: str, fault: Fault, now: float) -> None:
+        """An external provider is back (a new process, docs/interfaces.md "Coming back"):
+        in the clock set again, from the newest granted tick, which it takes as its first
+        (its initial step); in real time it is simply used again."""
+        fault.action = "came back"
+        fault.recovered_after_s = now - self._started - fault.wall_s
+        fault.resumed_tick = self._granted
+        self._clocked.add(name)
+        self._acked[name] = self._granted
+        how = (
+            f"in the clock set again from tick {self._granted}"
+            if self.lockstep
+            else f"used again from tick {self._granted}"
+        )
+        self._back(
+            name,
+            f"{name} (external) is back {fault.recovered_after_s:.2f} s after the loss: {how}",
+        )
 
     def _back(self, name: str, text: str) -> None:
         """Say a service is back; re-send the clock, which it may have missed meanwhile."""
@@ -495,6 +517,8 @@ class Supervisor:
         """Apply the loss policy to ``fault``; returns what was done."""
         name, sup = fault.service, self.sc.supervision
         if external:
+            self._take_observed()  # its last health: the next process starts afresh
+            self.record.retire(name, taken_up=False)
             self._away[name] = fault
             return "continued without it until it is back (external: not restarted)"
         if name == "recorder":
@@ -805,10 +829,51 @@ class Supervisor:
                     identity="supervisor" if secure else None,
                 )
             )
-        listen = self.opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
-        self.endpoint = listen[0]
+        if self.opts.listen:
+            self.endpoint = self.opts.listen[0]
+            return self._router(self.opts.listen)
+        return self._default_router()
+
+    def _router(self, listen: list[str]) -> Bus:
         return start_router(
             listen, twin_id=self.opts.twin_id, lease_ms=self.opts.lease_ms, tls_dir=self.opts.secure
+        )
+
+    def _default_router(self) -> Bus:
+        """No --listen: Zenoh's usual tcp/127.0.0.1:7447 when it is free, else a free port,
+        said in one line (another twin or zenohd may hold 7447)."""
+        try:
+            bus = self._router([DEFAULT_ENDPOINT])
+            self.endpoint = DEFAULT_ENDPOINT
+            return bus
+        except zenoh.ZError as exc:
+            if "Address already in use" not in str(exc):
+                raise
+        for attempt in range(3):  # a free port may be taken between probing and binding
+            self.endpoint = loopback_endpoint()
+            try:
+                bus = self._router([self.endpoint])
+                break
+            except zenoh.ZError:
+                if attempt == 2:
+                    raise
+        self.console.print(
+            f"[yellow]{DEFAULT_ENDPOINT} is taken (another twin or a zenohd?): this twin's "
+            f"router listens on {self.endpoint} instead"
+        )
+        return bus
+
+    def _publish_endpoint(self) -> None:
+        """Write the endpoint file that twin check/service/play and the providers read."""
+        try:
+            path = write_endpoint(self.opts.twin_id, self.endpoint)
+        except OSError as exc:
+            self.console.print(f"[yellow]could not write the endpoint file: {exc}")
+            return
+        self._endpoint_path = path
+        self.console.print(
+            f"twin [bold]{self.opts.twin_id}[/] listening on [bold]{self.endpoint}[/] "
+            f"(written to {path}: providers and twin check/service/play find it there)"
         )
 
     def _run_twin(self, bus: Bus, stop: StopFlag) -> str | None:
@@ -841,6 +906,8 @@ class Supervisor:
         stop = StopFlag()
         self._started = time.monotonic()
         bus = self.bus = self._open_bus()
+        if not self.opts.connect:
+            self._publish_endpoint()
         with bus, tempfile.TemporaryDirectory(prefix="tethertwin-resume-") as resume_dir:
             self._resume_dir = resume_dir
             self._subscribe(bus)
@@ -854,6 +921,8 @@ class Supervisor:
                 time.sleep(0.2)  # the children's last health reports
                 self._take_observed()
                 self._lines.flush(final=True)
+                if self._endpoint_path is not None:
+                    remove_endpoint(self.opts.twin_id, self.endpoint)
         return self._result(failure, codes)
 
     def _result(self, failure: str | None, codes: dict[str, int | None]) -> LaunchResult:

@@ -74,7 +74,7 @@ from mcap.records import Message as McapMessage
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
-from twin import __version__, msgs
+from twin import __version__, msgs, scenario
 
 RUN_METADATA = "tethertwin.run"
 RECORDER_METADATA = "tethertwin.recorder"
@@ -1774,16 +1774,13 @@ def check(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
     every service's output all there. ``losses`` names each loss in one line.
     """
     rs = scan_recording(first)
-    per_source: dict[str, int] = {}
     keys: dict[str, dict[str, int]] = {}
     missing_seq = rs.missing()
     for (topic, source), r in rs.seqs.items():
         k = keys.setdefault(topic, {"messages": 0, "gaps": 0})
         k["messages"] += r.count
         k["gaps"] += sum(b - a + 1 for a, b in missing_seq.get(topic, {}).get(source, []))
-        if topic != "clock" and not topic.startswith(("ack/", "health/")):
-            service = source.split("#")[0]  # a restarted process: <name>#<n>
-            per_source[service] = per_source.get(service, 0) + r.count
+    per_source = recorded_per_service(rs.seqs)
     services = {}
     missing = 0
     losses = rs.losses()
@@ -1813,6 +1810,28 @@ def check(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
         "services": services,
         "keys": keys,
     }
+
+
+def recorded_per_service(seqs: dict[tuple[str, str], SeqRanges]) -> dict[str, int]:
+    """Messages recorded per service, by who provides the key, never by the name in
+    ``header.source`` (a device may call itself anything): a data key counts for its
+    provider (:data:`twin.scenario.PROVIDES`), ``state/<name>`` for ``<name>``, an event for
+    the service whose data keys carry its source (else the source up to ``#``, the name of
+    a restarted process ``<name>#<n>``). Clock, acks and health are not counted."""
+    provider = {k: name for name, ks in scenario.PROVIDES.items() for k in ks}
+    owner = {src: provider[topic] for topic, src in seqs if topic in provider}
+    counts: dict[str, int] = {}
+    for (topic, source), r in seqs.items():
+        if topic in provider:
+            service = provider[topic]
+        elif topic.startswith("state/"):
+            service = topic.partition("/")[2]
+        elif topic == "events":
+            service = owner.get(source, source.split("#")[0])
+        else:
+            continue
+        counts[service] = counts.get(service, 0) + r.count
+    return counts
 
 
 def describe_check(rec: dict[str, Any]) -> str:

@@ -94,7 +94,10 @@ class RunRecord:
     """What the supervisor collects during a run.
 
     ``health`` holds each service's newest report; ``retired`` the last reports of its
-    earlier processes (before restarts), whose counters the summary adds in; ``injected``
+    earlier processes (before restarts), whose counters the summary adds in; ``untaken``
+    those of them whose running figures the next process did not take up (an external
+    provider that came back starts afresh: its figures are combined, :func:`combined`);
+    ``injected``
     the drills the supervisor carried out (at_s, kind, target); ``rejected`` the
     supervision messages it refused, by reason (a payload naming another service than its
     key, an ack beyond the grant, ...).
@@ -104,6 +107,7 @@ class RunRecord:
     ticks: int = 0
     health: dict[str, msgs.Health] = field(default_factory=dict)
     retired: dict[str, list[msgs.Health]] = field(default_factory=dict)
+    untaken: dict[str, list[msgs.Health]] = field(default_factory=dict)
     events: dict[str, int] = field(default_factory=dict)
     faults: list[Fault] = field(default_factory=list)
     injected: list[dict[str, object]] = field(default_factory=list)
@@ -122,11 +126,14 @@ class RunRecord:
         self.rejected[why] = self.rejected.get(why, 0) + 1
         return self.rejected[why]
 
-    def retire(self, service: str) -> None:
-        """Keep the newest report of a process about to be replaced."""
+    def retire(self, service: str, taken_up: bool = True) -> None:
+        """Keep the newest report of a process about to be replaced; ``taken_up``: the next
+        process resumes its running figures (a restart from its checkpoint)."""
         h = self.health.pop(service, None)
         if h is not None:
             self.retired.setdefault(service, []).append(h)
+            if not taken_up:
+                self.untaken.setdefault(service, []).append(h)
 
     def counters(self, service: str) -> dict[str, float]:
         """A service's counters over all its processes; loop times of the newest."""
@@ -140,9 +147,29 @@ class RunRecord:
         }
 
 
+def combined(name: str, reports: list[msgs.Health]) -> float:
+    """One running figure over processes that each started afresh (0.0 without reports).
+
+    By its name: a maximum (``*max*``) is the largest; a time or an energy (``time_*``,
+    ``*energy*``) the sum; a mean or an RMS the average weighted by each process's
+    ``published`` count (its share of the ticks).
+    """
+    values = [(float(h.stats.get(name, 0.0)), max(int(h.published), 1)) for h in reports]
+    if not values:
+        return 0.0
+    if "max" in name:
+        return max(v for v, _ in values)
+    if name.startswith("time_") or "energy" in name:
+        return sum(v for v, _ in values)
+    weight = sum(w for _, w in values)
+    if "rms" in name:
+        return math.sqrt(sum(v * v * w for v, w in values) / weight)
+    return sum(v * w for v, w in values) / weight
+
+
 def _stat(record: RunRecord, service: str, name: str) -> float:
-    h = record.health.get(service)
-    return float(h.stats.get(name, 0.0)) if h is not None else 0.0
+    now = record.health.get(service)
+    return combined(name, [*record.untaken.get(service, ()), *([now] if now else [])])
 
 
 def report(record: RunRecord) -> dict[str, object]:
