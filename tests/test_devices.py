@@ -58,7 +58,7 @@ def _run(service: str, mode: str, tmp_path: Path, provider_first: bool) -> dict:
     endpoint = loopback_endpoint()
     env = _env(tmp_path)
     log = tmp_path / f"{service}.log"
-    duration = "120" if mode == "lockstep" else "14"
+    duration = "40" if mode == "lockstep" else "12"
     launch = [sys.executable, "-m", "twin.cli", "launch", f"--{mode}", "--twin-id", twin_id]
     launch += ["--listen", endpoint, "--external", service, "--duration", duration]
     launch += ["--no-progress", "--record", str(tmp_path / "run.mcap")]
@@ -135,6 +135,6 @@ def _recorded_max(path: str, topic: str, value) -> float:
 
     best = 0.0
     with open(path, "rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages(topics=[topic]):
+        for _schema, _channel, message in make_reader(f).iter_messages(topics=[topic]):
             best = max(best, value(decode(msgs.UsvState, message.data)))
     return best

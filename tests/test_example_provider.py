@@ -52,7 +52,7 @@ def run_check(endpoint: str, twin_id: str, *extra: str) -> subprocess.CompletedP
 def provider(router, twin_id) -> Iterator[subprocess.Popen]:
     _, endpoint = router
     proc = subprocess.Popen(
-        [sys.executable, str(EXAMPLE), "--connect", endpoint, "--twin-id", twin_id],
+        [sys.executable, str(EXAMPLE), "--connect", endpoint, "--twin-id", twin_id, "--free-run"],
         cwd="/",  # it must not need the repository on sys.path
         env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"},
         stdin=subprocess.DEVNULL,
@@ -76,7 +76,9 @@ def test_example_imports_only_zenoh_and_the_generated_module() -> None:
         if line.startswith(("import ", "from "))
     }
     assert "twin" not in imports and "services" not in imports
-    assert "zenoh" in imports
+    assert "tethertwin_msgs" in imports  # the kit: zenoh and protobuf only
+    kit = (ROOT / "kit" / "src" / "tethertwin_msgs" / "provider.py").read_text()
+    assert "import zenoh" in kit and "from twin" not in kit and "import twin" not in kit
 
 
 def test_example_provider_is_conformant_and_holds_the_setpoint(
@@ -91,7 +93,8 @@ def test_example_provider_is_conformant_and_holds_the_setpoint(
     assert report["conformant"] and not report["problems"]
     fig = report["keys"]["uav/state"]
     assert 45.0 <= fig["wall_rate_hz"] <= 55.0
-    assert fig["invalid"] == {} and fig["dropped"] == 0 and fig["sources"] == ["example-uav"]
+    assert fig["invalid"] == {} and fig["dropped"] == 0
+    assert [src.split("#")[0] for src in fig["sources"]] == ["uav-device"]  # NAME#<session>
 
     # It reads uav/setpoint: a station 10 m further out is approached.
     states: queue.SimpleQueue[msgs.UavState] = queue.SimpleQueue()

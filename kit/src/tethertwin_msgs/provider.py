@@ -26,8 +26,9 @@ and :meth:`Provider.run` does the rest, with zenoh and protobuf only (docs/inter
   the run once its tick is stepped; a stop clock as the very first one ends it at once,
   nothing stepped (never step 0..N in one go);
 * **real time**: one step per clock tick, stamped with the clock's tick and sim time,
-  newest inputs; with no clock for 1 s (no twin yet, or ``twin check`` on a bare router)
-  it runs on its own wall clock at ``--rate``, stamped with the last clock seen (0 first);
+  newest inputs. Nothing is published before the first clock (the twin's recorder is up
+  by then), unless ``--free-run``: with no clock for 1 s (``twin check`` on a bare router,
+  no twin) it runs on its own wall clock at ``--rate``, stamped with the last clock (0);
 * **checks** its inputs (parse, header, finite floats, ``seq`` increasing per source) and
   drops the rest, counted; publishes ``health/<service>`` once a second and at exit
   (``published`` counts its data messages only, not acks or health);
@@ -245,6 +246,7 @@ class Provider:
         connect: list[str] | None = None,
         rate_hz: float = 50.0,
         realtime_only: bool = False,
+        free_run: bool = False,
     ) -> None:
         if service not in PROVIDES:
             raise ValueError(f"unknown service {service!r} (known: {', '.join(PROVIDES)})")
@@ -253,6 +255,7 @@ class Provider:
         self.connect = list(connect or [])
         self.dt_free_s = 1.0 / rate_hz
         self.realtime_only = realtime_only
+        self.free_run = free_run
         self.who = f"provider {service}"
         self.inputs = Inputs(self.who)
         self.inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
@@ -304,6 +307,9 @@ class Provider:
                 self.prefix + f"alive/{self.service}/{session.zid()}"
             )
             say(f"{self.who}: joined twin {self.twin_id!r} as source {self.source!r}")
+            # A clock due from a twin (a run in progress re-sends one at once) comes first:
+            # free-running before it would stamp tick 0 into a run at tick N.
+            self.clock_wall = time.monotonic()
             self._loop(stop)
             self._health()
             token.undeclare()
@@ -343,7 +349,7 @@ class Provider:
             if self.clock is not None and self.clock.mode == LOCKSTEP:
                 if self._step_granted(now):
                     return
-            elif now - self.clock_wall > FREE_RUN_AFTER_S and now >= next_free:
+            elif self.free_run and now - self.clock_wall > FREE_RUN_AFTER_S and now >= next_free:
                 clock = self.clock
                 tick, t_s = (clock.tick, clock.sim_time_s) if clock else (0, 0.0)
                 self._step(tick, t_s, self.dt_free_s, dict(self.latest), ack=False)
@@ -518,8 +524,12 @@ def arguments(parser: argparse.ArgumentParser, service: str) -> None:
         default=f"{service}-device",
         help="device name; header.source is NAME#<session id>, new for every process",
     )
+    parser.add_argument("--rate", type=float, default=50.0, help="--free-run rate (Hz, default 50)")
     parser.add_argument(
-        "--rate", type=float, default=50.0, help="own rate with no clock (Hz, default 50)"
+        "--free-run",
+        action="store_true",
+        help="with no twin clock for 1 s, run on the wall clock at --rate (to check the "
+        "device with `twin check` on a bare router); by default it steps on the clock only",
     )
 
 
@@ -534,5 +544,6 @@ def serve(service: str, model: Model, args: argparse.Namespace, **extra: Any) ->
         name=args.name,
         connect=args.connect,
         rate_hz=args.rate,
+        free_run=args.free_run,
         **extra,
     ).run()
