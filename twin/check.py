@@ -15,9 +15,17 @@ rate       within ``--tolerance`` (10 %) of the expected rate (``--rate-hz``; el
 silence    real time or no clock: no pause longer than 0.5 s (what consumers count stale)
 lag        real-time clock: a sample's sim time at most 0.5 s behind the clock's when it
            arrives (else the consumers count it stale); a failure above 1 % of the messages
-sources    exactly one publisher (``header.source``) per key
-liveliness the token ``alive/<service>`` is present at the end and was not lost meanwhile
+sources    one publisher (``header.source``) per key and process (token holder); a process
+           that replaces one (restarted by hand) publishes under a source never used
+           before, from seq 0 (docs/interfaces.md, "Coming back")
+liveliness the token ``alive/<service>`` is present at the end (lost and back: a warning)
 ========== ===================================================================================
+
+It needs a Zenoh router to listen on: a running twin (by default the one whose endpoint file
+``twin launch`` wrote, else ``tcp/127.0.0.1:7447``), or, to check a device without the twin,
+any router (``zenohd``, or ``python -c`` with ``twin.bus.start_router``) with the provider
+run free (the templates' ``--free-run``): without a clock only decode, ranges, stamps, gaps,
+the wall-clock rate, silence, sources and the token are judged, not lag or lockstep acks.
 
 Exit status: 0 conformant, 1 not conformant, 2 when the check could not run (bad arguments,
 network unreachable). ``--json`` prints the same report as JSON.
@@ -41,11 +49,11 @@ from rich.console import Console
 from rich.table import Table
 
 from twin import msgs, scenario
-from twin.bus import Bus, BusConfig, StopFlag, check_twin_id
+from twin.bus import DEFAULT_ENDPOINT, Bus, BusConfig, StopFlag, check_twin_id, default_connect
 from twin.service import STALE_S
 from twin.validate import InvalidMessage, decode
 
-DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
+DEFAULT_CONNECT = DEFAULT_ENDPOINT
 DEFAULT_RATE_HZ = 50.0
 DEFAULT_TOLERANCE = 0.10
 DEFAULT_IDENTITY = "supervisor"
@@ -58,6 +66,8 @@ DECODE_KINDS = ("malformed", "no-header")
 """``InvalidMessage`` kinds that mean the payload is not the key's message."""
 
 PASS, WARN, FAIL = "pass", "warn", "fail"
+JOIN_AFTER_S = 0.3
+"""A token appearing this long (wall s) into the watch is a process (re)started meanwhile."""
 
 
 class UsageError(ValueError):
@@ -128,11 +138,16 @@ class KeyStats:
     first_sim: float | None = None
     last_sim: float | None = None
     sources: dict[str, SourceStats] = field(default_factory=dict)
+    #: Per source, the token holders (zids) it came from, and its first seq seen.
+    holders: dict[str, set[str | None]] = field(default_factory=dict)
+    first_seq: dict[str, int] = field(default_factory=dict)
     lag_checked: int = 0
     lagging: int = 0
     max_lag_s: float = 0.0
 
-    def add(self, payload: bytes, wall: float, clock: msgs.Clock | None) -> None:
+    def add(
+        self, payload: bytes, wall: float, clock: msgs.Clock | None, holder: str | None = None
+    ) -> None:
         """Account one payload that arrived at monotonic time ``wall``."""
         self.messages += 1
         if self.last_wall is not None:
@@ -149,6 +164,8 @@ class KeyStats:
         self.valid += 1
         h = msg.header
         self.sources.setdefault(h.source, SourceStats()).add(h)
+        self.holders.setdefault(h.source, set()).add(holder)
+        self.first_seq.setdefault(h.source, h.seq)
         self.first_sim = h.sim_time_s if self.first_sim is None else self.first_sim
         self.last_sim = h.sim_time_s
         if clock is not None and clock.mode == msgs.CLOCK_MODE_REALTIME:
@@ -177,6 +194,8 @@ class Observation:
     holder_zid: str | None = None
     #: Samples on the service's keys from a session other than the token's holder.
     foreign: int = 0
+    #: Holders whose token appeared during the watch (a provider (re)started meanwhile).
+    joined: set[str] = field(default_factory=set)
 
     @property
     def duration_s(self) -> float:
@@ -191,19 +210,21 @@ def observe(bus: Bus, service: str, duration_s: float, stop: StopFlag | None = N
     """
     if service not in scenario.PROVIDES:
         raise UsageError(f"unknown service {service!r} (known: {', '.join(scenario.SERVICES)})")
-    inbox: queue.SimpleQueue[tuple[str, bytes, float]] = queue.SimpleQueue()
+    inbox: queue.SimpleQueue[tuple[str, bytes, float, str | None]] = queue.SimpleQueue()
     tokens: queue.SimpleQueue[bool] = queue.SimpleQueue()
     keys = {k: KeyStats(k, msgs.message_type_for(k)) for k in scenario.PROVIDES[service]}
     obs = Observation(service, bus.twin_id, time.monotonic(), 0.0, keys)
 
     def on_sample(suffix: str, payload: bytes) -> None:
-        inbox.put((suffix, payload, time.monotonic()))
+        inbox.put((suffix, payload, time.monotonic(), obs.holder_zid))
 
     for suffix in ("clock", *keys):
         bus.subscribe(suffix, on_sample)
 
     def on_token(_suffix: str, alive: bool, zid: str | None) -> None:
         tokens.put(alive)
+        if alive and zid is not None and time.monotonic() > obs.started + JOIN_AFTER_S:
+            obs.joined.add(zid)
         obs.holder_zid = zid if alive else obs.holder_zid
 
     bus.watch_liveliness(f"alive/{service}", on_token, with_zid=True)
@@ -215,7 +236,7 @@ def observe(bus: Bus, service: str, duration_s: float, stop: StopFlag | None = N
         if now >= deadline or (stop is not None and stop):
             break
         try:
-            suffix, payload, wall = inbox.get(timeout=min(0.05, deadline - now))
+            suffix, payload, wall, holder = inbox.get(timeout=min(0.05, deadline - now))
         except queue.Empty:
             continue
         while True:
@@ -228,9 +249,9 @@ def observe(bus: Bus, service: str, duration_s: float, stop: StopFlag | None = N
                     obs.clock_messages += 1
                     obs.clock_mode, obs.clock_dt_s = clock.mode, clock.dt_s
             else:
-                keys[suffix].add(payload, wall, clock)
+                keys[suffix].add(payload, wall, clock, holder)
             try:
-                suffix, payload, wall = inbox.get_nowait()
+                suffix, payload, wall, holder = inbox.get_nowait()
             except queue.Empty:
                 break
     obs.ended = time.monotonic()
@@ -352,13 +373,40 @@ def _key_verdicts(
             f"{ks.lag_checked} more than {STALE_S} s behind (counted stale by consumers)",
         )
 
-    if len(ks.sources) > 1:
-        say("sources", FAIL, f"{len(ks.sources)} publishers on one key: {who}")
-    elif ks.sources and "" in ks.sources:
-        say("sources", WARN, "header.source is empty: name the device or service")
-    elif ks.sources:
-        say("sources", PASS, f"one publisher: {who}")
+    if ks.sources:
+        status, detail = _sources_verdict(ks, obs, who)
+        if status == PASS and "" in ks.sources:
+            status, detail = WARN, "header.source is empty: name the device or service"
+        say("sources", status, detail)
     return out, figures
+
+
+def _sources_verdict(ks: KeyStats, obs: Observation, who: str) -> tuple[str, str]:
+    """One source per process; a process that came back under a fresh source from seq 0."""
+    reused = sorted(src for src, zids in ks.holders.items() if len(zids) > 1)
+    if reused:
+        return FAIL, (
+            f"source {reused[0]!r} published from two processes: a provider restarted by "
+            "hand must use a new source (NAME#<session id>) with seq from 0, else its "
+            "consumers reject it as out of order (docs/interfaces.md, 'Coming back')"
+        )
+    per_holder: dict[str | None, list[str]] = {}
+    for src, zids in ks.holders.items():
+        per_holder.setdefault(next(iter(zids)), []).append(src)
+    crowded = [srcs for srcs in per_holder.values() if len(srcs) > 1]
+    if crowded:
+        return FAIL, f"{len(crowded[0])} publishers on one key from one process: {who}"
+    late = sorted(
+        (src, ks.first_seq[src])
+        for src, zids in ks.holders.items()
+        if zids & obs.joined and ks.first_seq[src] != 0
+    )
+    if late:
+        src, seq = late[0]
+        return FAIL, f"{src!r} came up during the check but its seq starts at {seq}, not 0"
+    if len(ks.sources) > 1:
+        return PASS, f"one publisher per process: {who} (came back under a new source)"
+    return PASS, f"one publisher: {who}"
 
 
 def assess(
@@ -376,7 +424,7 @@ def assess(
     if not obs.alive_at_end:
         verdicts.append(Verdict(token, "liveliness", FAIL, "no liveliness token"))
     elif obs.alive_lost:
-        verdicts.append(Verdict(token, "liveliness", FAIL, "token lost during the check"))
+        verdicts.append(Verdict(token, "liveliness", WARN, "token lost during the check, and back"))
     else:
         verdicts.append(Verdict(token, "liveliness", PASS, "token present"))
     verdicts.append(_pinning_verdict(obs, token))
@@ -555,7 +603,8 @@ def _arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="EP",
-        help=f"Zenoh endpoint of the twin's router (repeatable; default {DEFAULT_CONNECT})",
+        help="Zenoh endpoint of the twin's router (repeatable; default: the endpoint file "
+        f"twin launch writes for --twin-id, else {DEFAULT_CONNECT})",
     )
     p.add_argument("--twin-id", default="default", help="twin namespace: keys tethertwin/<id>/...")
     p.add_argument(
@@ -589,7 +638,7 @@ def _arguments(p: argparse.ArgumentParser) -> None:
 
 def run_cli(args: argparse.Namespace) -> int:
     """``twin check``: 0 conformant, 1 not, 2 could not check."""
-    connect = args.connect or [DEFAULT_CONNECT]
+    connect = args.connect or default_connect(args.twin_id)
     err = Console(stderr=True)
     try:
         _validate_args(args.service, args.twin_id, args.duration, args.rate_hz, args.tolerance)

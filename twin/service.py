@@ -38,7 +38,7 @@ from typing import ClassVar
 from google.protobuf.message import Message
 
 from twin import msgs, scenario
-from twin.bus import SUPERVISOR, Bus, BusConfig, StopFlag
+from twin.bus import SUPERVISOR, Bus, BusConfig, StopFlag, open_when_up
 from twin.validate import InvalidMessage, SeqTracker, decode
 
 log = logging.getLogger(__name__)
@@ -657,7 +657,8 @@ def parser(service_name: str) -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="ENDPOINT",
-        help="Zenoh endpoint to join, e.g. tcp/127.0.0.1:7447 (repeatable)",
+        help="Zenoh endpoint to join, e.g. tcp/127.0.0.1:7447 (repeatable; default: the "
+        "endpoint file twin launch writes for --twin-id, else tcp/127.0.0.1:7447)",
     )
     p.add_argument(
         "--listen", action="append", default=[], metavar="ENDPOINT", help="endpoint to listen on"
@@ -744,7 +745,11 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
         die_with_parent(args.parent_pid)
     cfg = bus_config(args, service_cls.name)
     profile_dir = os.environ.get("TETHERTWIN_PROFILE")
-    with Bus(cfg) as bus:
+    # No --connect: the launcher's endpoint file; either way wait until the router is up.
+    bus = open_when_up(cfg, stop, say=log.info) if cfg.mode == "client" else Bus(cfg)
+    if bus is None:
+        return 0
+    with bus:
         every = max(1, round(sc.supervision.checkpoint_s * sc.run.rate_hz))
         runner = ServiceRunner(
             service_cls(sc),
