@@ -354,7 +354,7 @@ class Provider:
                 tick, t_s = (clock.tick, clock.sim_time_s) if clock else (0, 0.0)
                 self._step(tick, t_s, self.dt_free_s, dict(self.latest), ack=False)
                 next_free = max(next_free + self.dt_free_s, now - 0.25)  # no burst after a stall
-            if now >= next_health:
+            if now >= next_health and self.clock is not None:  # the recorder is up by then
                 self._health()
                 next_health = now + HEALTH_S
 
