@@ -3,7 +3,7 @@
 
 Usage::
 
-    python scripts/gen_msgs.py           # rewrite twin/msgs/*_pb2.py and *_pb2.pyi
+    python scripts/gen_msgs.py           # rewrite *_pb2.py and *_pb2.pyi in twin/msgs and the kit
     python scripts/gen_msgs.py --check   # exit 1 if the committed files are stale
 
 The generator is ``grpc_tools.protoc`` (pinned through the ``test`` extra), run with
@@ -24,6 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA_DIR = ROOT / "schemas"
 OUT_DIR = ROOT / "twin" / "msgs"
+#: The provider kit (kit/, package tethertwin-msgs) carries the same generated module.
+OUT_DIRS = (OUT_DIR, ROOT / "kit" / "src" / "tethertwin_msgs")
 # Only these generated files are managed here; anything else in twin/msgs is hand-written.
 GENERATED_SUFFIXES = ("_pb2.py", "_pb2.pyi")
 
@@ -80,14 +82,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     if args.check:
-        stale = stale_files()
+        stale = [f"{d.relative_to(ROOT)}/{name}" for d in OUT_DIRS for name in stale_files(d)]
         if stale:
             print("stale generated code (run scripts/gen_msgs.py):", *stale, sep="\n  ")
             return 1
         print("generated code is current")
         return 0
-    for path in generate(OUT_DIR):
-        print(f"wrote {path.relative_to(ROOT)}")
+    for out_dir in OUT_DIRS:
+        for path in generate(out_dir):
+            print(f"wrote {path.relative_to(ROOT)}")
     return 0
 
 

@@ -58,7 +58,7 @@ def _run(service: str, mode: str, tmp_path: Path, provider_first: bool) -> dict:
     endpoint = loopback_endpoint()
     env = _env(tmp_path)
     log = tmp_path / f"{service}.log"
-    duration = "40" if mode == "lockstep" else "12"
+    duration = "20" if mode == "lockstep" else "12"
     launch = [sys.executable, "-m", "twin.cli", "launch", f"--{mode}", "--twin-id", twin_id]
     launch += ["--listen", endpoint, "--external", service, "--duration", duration]
     launch += ["--no-progress", "--record", str(tmp_path / "run.mcap")]

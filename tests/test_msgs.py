@@ -27,12 +27,13 @@ def test_generated_code_is_current(tmp_path: Path) -> None:
     fresh = gen.generate(tmp_path)
     names = sorted(p.name for p in fresh)
     assert names == ["tethertwin_pb2.py", "tethertwin_pb2.pyi"]
-    for path in fresh:
-        committed = ROOT / "twin" / "msgs" / path.relative_to(tmp_path)
-        assert committed.read_bytes() == path.read_bytes(), (
-            f"{committed} is stale: run scripts/gen_msgs.py"
-        )
-    assert gen.stale_files() == []
+    for out_dir in gen.OUT_DIRS:  # the twin's and the provider kit's copy
+        for path in fresh:
+            committed = out_dir / path.relative_to(tmp_path)
+            assert committed.read_bytes() == path.read_bytes(), (
+                f"{committed} is stale: run scripts/gen_msgs.py"
+            )
+        assert gen.stale_files(out_dir) == []
 
 
 def test_every_proto_type_is_exported() -> None:
