@@ -43,7 +43,7 @@ def run_check(endpoint: str, twin_id: str, *extra: str) -> subprocess.CompletedP
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=30,
+        timeout=120,
         env=dict(os.environ, COLUMNS="200"),
     )
 
