@@ -17,6 +17,7 @@ from twin import (
     analysis,
     catenary_cli,
     check,
+    foxglove_live,
     info,
     mavlink_bridge,
     record,
@@ -201,7 +202,22 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="start a new recording file every S seconds of sim time (e.g. 3600)",
     )
+    _add_launch_foxglove(p)
     p.set_defaults(func=_launch)
+
+
+def _add_launch_foxglove(p: argparse.ArgumentParser) -> None:
+    """``twin launch --foxglove [PORT]``: the live Foxglove bridge beside the run."""
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=foxglove_live.DEFAULT_PORT,
+        type=foxglove_live.port_number,
+        metavar="PORT",
+        help="also serve the run live to Foxglove on ws://127.0.0.1:PORT "
+        f"(default {foxglove_live.DEFAULT_PORT}; `twin foxglove`): never part of the clock, "
+        "never fails the run",
+    )
 
 
 def _launch(args: argparse.Namespace) -> int:
@@ -224,6 +240,7 @@ def _launch(args: argparse.Namespace) -> int:
         record=None if args.no_record else args.record,
         overwrite=args.overwrite,
         rotate_s=args.rotate_s,
+        foxglove_port=args.foxglove,
     )
     result = launch(sc, opts, Console())
     return result.exit_code
@@ -307,6 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     secure.add_secure_cli(sub)
     check.add_check_cli(sub)
     mavlink_bridge.add_mavlink_cli(sub)
+    foxglove_live.add_foxglove_cli(sub)
     args = p.parse_args(argv)
     if args.func is None:
         p.parse_args([args.command, "--help"])

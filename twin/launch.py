@@ -92,6 +92,8 @@ class LaunchOptions:
     secure: str | None = None
     #: ``--lease-ms``: Zenoh link lease of the router, the supervisor and the children.
     lease_ms: int = BusConfig.lease_ms
+    #: ``--foxglove PORT``: the live Foxglove bridge (twin/foxglove_live.py) on this port.
+    foxglove_port: int | None = None
 
 
 @dataclass
@@ -192,6 +194,7 @@ class Supervisor:
         self._lines = EventLines(console)
         self._stop_reason: str | None = None
         self._resume_dir = ""
+        self.foxglove: subprocess.Popen | None = None  # the live bridge: never in the clock set
         self.recording_path = (
             recording.resolve_output(opts.record, sc.name, opts.twin_id) if opts.record else None
         )
@@ -241,10 +244,39 @@ class Supervisor:
 
     def start_children(self) -> None:
         """Start each simulated service as a fresh Python process."""
+        if self.opts.foxglove_port is not None:  # early, to be up when the clock starts
+            self._start_foxglove(self.opts.foxglove_port)
         if self.recording_path is not None:  # first: up before anything is published
             self._start("recorder", *self._recorder_args(continued=False))
         for name in self.simulated():
             self._start(name)
+
+    def _start_foxglove(self, port: int) -> None:
+        """The live Foxglove bridge as a child; it only reads, so the run never waits for it,
+        and whatever becomes of it (a port taken, a crash) never fails the run."""
+        if self.opts.secure:
+            self.console.print("[yellow]--foxglove: not with --secure yet; no live bridge")
+            return
+        cmd = [sys.executable, "-m", "twin.foxglove_live", "--twin-id", self.opts.twin_id]
+        cmd += ["--connect", self.endpoint, "--port", str(port)]
+        cmd += ["--parent-pid", str(os.getpid())]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.foxglove = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
+
+    def _stop_foxglove(self) -> None:
+        """SIGTERM the bridge (at the end of the run), SIGKILL after GRACE_S; say so if it
+        had failed."""
+        proc = self.foxglove
+        if proc is None:
+            return
+        proc.terminate()
+        try:
+            code = proc.wait(timeout=GRACE_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            code = proc.wait()
+        if code != 0:
+            self.console.print(f"[yellow]the live Foxglove bridge ended with exit code {code}")
 
     def stop_children(self) -> dict[str, int | None]:
         """Wait GRACE_S for the children to exit, then SIGTERM, then SIGKILL."""
@@ -851,6 +883,7 @@ class Supervisor:
                 if not self._stop_sent:
                     self._put_clock(bus, self._abort_tick(), True)
                 codes = self.stop_children()
+                self._stop_foxglove()
                 time.sleep(0.2)  # the children's last health reports
                 self._take_observed()
                 self._lines.flush(final=True)

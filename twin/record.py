@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import bisect
 import contextlib
+import functools
 import io
 import json
 import math
@@ -630,6 +631,20 @@ class Foxglove3D:
         return s
 
 
+def schema_data(cls: type[Message]) -> bytes:
+    """The protobuf schema data (a serialised ``FileDescriptorSet``) of a message class:
+    the whole of tethertwin.proto for the twin's messages, else the class's own file and its
+    imports (Foxglove's). The MCAP writer and the live bridge (twin/foxglove_live.py) use it."""
+    if cls.DESCRIPTOR.file.package == msgs.Header.DESCRIPTOR.file.package:
+        return _twin_fd_set()
+    return build_file_descriptor_set(cls).SerializeToString()
+
+
+@functools.cache
+def _twin_fd_set() -> bytes:
+    return msgs.file_descriptor_set()
+
+
 # -- the writer -----------------------------------------------------------------------------
 
 
@@ -744,7 +759,6 @@ class Recorder:
         self._segment = -1  # the rotate_s slot of the open file: set by its first message
         self._dirty = False
         self._last_flush = clock()
-        self._fd_set = msgs.file_descriptor_set()
         self.first_segment = first_segment
         self._guarded(self._open, first_segment)
 
@@ -838,10 +852,7 @@ class Recorder:
         name = cls.DESCRIPTOR.full_name
         sid = self._schemas.get(name)
         if sid is None:
-            if cls.DESCRIPTOR.file.package == msgs.Header.DESCRIPTOR.file.package:
-                data = self._fd_set
-            else:
-                data = build_file_descriptor_set(cls).SerializeToString()
+            data = schema_data(cls)
             sid = self._writer.register_schema(name=name, encoding="protobuf", data=data)
             self._schemas[name] = sid
         return sid

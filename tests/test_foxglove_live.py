@@ -1,0 +1,256 @@
+"""The live Foxglove bridge (twin/foxglove_live.py), seen by a client of the Foxglove WebSocket
+protocol: a real-time run of `twin launch --foxglove PORT`, and a `websockets` client that
+negotiates the subprotocol, reads serverInfo and advertise, subscribes, and decodes the binary
+messageData frames with the protobuf classes. Bad input, drops and refusals without a twin."""
+
+from __future__ import annotations
+
+import base64
+import itertools
+import json
+import math
+import re
+import socket
+import struct
+import subprocess
+import sys
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+from foxglove import Context
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from google.protobuf import descriptor_pb2
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+from twin import cli, msgs
+from twin.bus import free_port
+from twin.foxglove_live import Bridge, SampleQueue
+
+ROOT = Path(__file__).resolve().parents[1]
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]  # the same protocol, renamed
+WANTED = ("uav/state", "tether/state", "foxglove/scene", "bridge/health")
+DURATION_S = 6.0
+pytestmark = pytest.mark.timeout(120)
+
+
+@dataclass
+class Session:
+    """What a Foxglove client saw of one live run, and how the run ended."""
+
+    subprotocol: str | None = None
+    server_info: dict = field(default_factory=dict)
+    channels: dict[str, dict] = field(default_factory=dict)  # topic -> advertised channel
+    frames: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)  # (log ns, data)
+    server_times_ns: list[int] = field(default_factory=list)
+    output: str = ""
+    exit_code: int | None = None
+    port_free_after: bool = False
+
+
+def _connect(port: int, deadline: float, launcher: subprocess.Popen):
+    """A client connection, retried while the bridge starts (it comes up beside the twin)."""
+    while True:
+        try:
+            return connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, open_timeout=5)
+        except OSError:
+            assert launcher.poll() is None and time.monotonic() < deadline, "no bridge came up"
+            time.sleep(0.2)
+
+
+def _subscribe_new(ws, s: Session, subs: dict[int, str]) -> None:
+    """Subscribe to each wanted topic once it is advertised (subscription id -> topic)."""
+    new = [t for t in WANTED if t in s.channels and t not in subs.values()]
+    if new:
+        ids = {len(subs) + i + 1: t for i, t in enumerate(new)}
+        ws.send(
+            json.dumps(
+                {
+                    "op": "subscribe",
+                    "subscriptions": [
+                        {"id": i, "channelId": s.channels[t]["id"]} for i, t in ids.items()
+                    ],
+                }
+            )
+        )
+        subs.update(ids)
+
+
+def _read(ws, s: Session, subs: dict[int, str]) -> None:
+    """One frame: JSON control messages, binary messageData (op 1) and time (op 2)."""
+    msg = ws.recv(timeout=1.0)
+    if isinstance(msg, str):
+        d = json.loads(msg)
+        if d["op"] == "serverInfo":
+            s.server_info = d
+        elif d["op"] == "advertise":
+            s.channels.update({c["topic"]: c for c in d["channels"]})
+        return
+    if msg[0] == 1:
+        _op, sub_id, log_ns = struct.unpack_from("<BIQ", msg)
+        s.frames.setdefault(subs[sub_id], []).append((log_ns, msg[13:]))
+    elif msg[0] == 2:
+        s.server_times_ns.append(struct.unpack_from("<BQ", msg)[1])
+
+
+def _watch(port: int, launcher: subprocess.Popen, s: Session) -> None:
+    """Read the live run until the launcher has stopped the bridge."""
+    ws = _connect(port, time.monotonic() + 60, launcher)
+    s.subprotocol = ws.subprotocol
+    subs: dict[int, str] = {}
+    with ws:
+        while True:
+            try:
+                _read(ws, s, subs)
+            except TimeoutError:
+                pass
+            except ConnectionClosed:
+                return  # the run ended: the launcher stopped the bridge
+            _subscribe_new(ws, s, subs)
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket() as sock:
+        try:
+            sock.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+@pytest.fixture(scope="module")
+def live() -> Session:
+    """A real-time run with the bridge, watched by one Foxglove client from start to end."""
+    port = free_port()
+    cmd = [sys.executable, "-m", "twin.cli", "launch", "--realtime", "--no-record"]
+    cmd += ["--duration", str(DURATION_S), "--no-progress", "--foxglove", str(port)]
+    cmd += ["--twin-id", f"fox-{uuid.uuid4().hex[:8]}"]
+    launcher = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    s = Session()
+    try:
+        _watch(port, launcher, s)
+        s.output, _ = launcher.communicate(timeout=60)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+            launcher.communicate()
+    s.exit_code = launcher.returncode
+    s.port_free_after = _port_free(port)
+    return s
+
+
+def _stats_at_exit(output: str) -> dict[str, int]:
+    line = re.search(r"foxglove: stopped: (.*)", output)
+    assert line, output
+    return {k: int(v) for k, v in (item.rsplit(" ", 1) for item in line[1].split(", "))}
+
+
+def test_protocol_and_schemas_are_advertised(live: Session) -> None:
+    assert live.subprotocol in SUBPROTOCOLS
+    assert "time" in live.server_info["capabilities"]
+    assert "protobuf" in live.server_info["supportedEncodings"]
+    uav = live.channels["uav/state"]
+    assert (uav["encoding"], uav["schemaName"], uav["schemaEncoding"]) == (
+        "protobuf",
+        "tethertwin.v1.UavState",
+        "protobuf",
+    )
+    fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(uav["schema"]))
+    proto = next(f for f in fds.file if f.package == "tethertwin.v1")
+    assert "UavState" in {m.name for m in proto.message_type}
+    assert live.channels["foxglove/scene"]["schemaName"] == "foxglove.SceneUpdate"
+    # every key of the twin is bridged: the services' own and the supervisor's
+    for topic in ("usv/state", "env/wind", "winch/state", "planner/reference", "clock"):
+        assert live.channels[topic]["schemaName"].startswith("tethertwin.v1."), topic
+    assert any(t.startswith("health/") for t in live.channels)
+
+
+def test_twin_messages_decode_on_sim_time(live: Session) -> None:
+    frames = live.frames["uav/state"]
+    assert len(frames) >= 10
+    states = [msgs.UavState.FromString(data) for _, data in frames]
+    assert {st.header.source for st in states} == {"uav"}
+    for (log_ns, _), st in zip(frames, states, strict=True):
+        assert log_ns == round(st.header.sim_time_s * 1e9)  # log time = sim time
+    times = [st.header.sim_time_s for st in states]
+    assert all(b > a for a, b in itertools.pairwise(times))
+    assert times[-1] <= DURATION_S + 1e-9
+    assert all(0.0 < st.position.z < 200.0 for st in states)  # flying, not in the sea
+    assert all(math.isfinite(st.electrical_power_w) and st.thrust_n > 0 for st in states)
+    tethers = [msgs.TetherState.FromString(d) for _, d in live.frames["tether/state"]]
+    assert {t.header.source for t in tethers} == {"winch"} and tethers[-1].length_m > 0
+
+
+def test_scene_channel_decodes(live: Session) -> None:
+    frames = live.frames["foxglove/scene"]
+    assert len(frames) >= 5
+    updates = [SceneUpdate.FromString(data) for _, data in frames]
+    ids = {e.id for e in updates[-1].entities}
+    assert {"tether", "uav", "boat", "sea_surface"} <= ids
+    assert all(e.frame_id == "world" for e in updates[-1].entities)
+    logs = [ns for ns, _ in frames]
+    assert logs == sorted(logs) and len(set(logs)) == len(logs)
+    assert live.server_times_ns and max(live.server_times_ns) <= round(DURATION_S * 1e9)
+
+
+def test_run_unharmed_bridge_counts_and_stops_cleanly(live: Session) -> None:
+    assert live.exit_code == 0, live.output  # the bridge never fails the run
+    assert "Traceback" not in live.output
+    stats = _stats_at_exit(live.output)
+    assert stats["received"] == stats["bridged"] + stats["undecodable"] + stats["unknown_key"]
+    assert stats["bridged"] >= len(live.frames["uav/state"]) and stats["undecodable"] == 0
+    health = [json.loads(data) for _, data in live.frames["bridge/health"]]
+    assert health and health[-1]["bridged"] <= stats["bridged"]
+    assert live.port_free_after  # SIGTERM stopped the server: its port is free again
+
+
+# -- without a twin ----------------------------------------------------------------------------
+
+
+def _header(seq: int, t_s: float, source: str) -> msgs.Header:
+    return msgs.Header(seq=seq, tick=seq, sim_time_s=t_s, source=source)
+
+
+def test_bad_input_is_counted_never_bridged() -> None:
+    bridge = Bridge(Context(), scene_period_s=0.0)
+    good = msgs.UavState(header=_header(0, 0.5, "uav")).SerializeToString()
+    no_time = msgs.UavState(header=_header(1, math.inf, "uav")).SerializeToString()
+    nan_tether = msgs.TetherState(header=_header(0, 0.5, "winch"))
+    nan_tether.lowest_point.x = math.nan
+    bridge.handle("uav/state", good)
+    bridge.handle("uav/state", b"\xff\xff\xff")  # not protobuf
+    bridge.handle("uav/state", no_time)  # sim time that cannot stamp it
+    bridge.handle("winch/command", b"")  # no header at all
+    bridge.handle("no/such/key", good)
+    bridge.handle("tether/state", nan_tether.SerializeToString())  # raw yes, no scene
+    s = bridge.stats
+    assert (s.received, s.bridged, s.undecodable, s.unknown_key) == (6, 2, 3, 1)
+    assert s.scene_skipped == 1 and s.derived == 1  # the uav/state's frame transform
+    assert bridge.last_log_ns == 500_000_000
+
+
+def test_a_full_queue_drops_and_counts_never_blocks() -> None:
+    q = SampleQueue(capacity=100)
+    for i in range(250):
+        q.offer("uav/state", bytes([i]))
+    assert q.dropped == 150
+    taken = q.take(1000)
+    assert [p for _, p in taken] == [bytes([i]) for i in range(100)]  # oldest kept, in order
+    q.offer("uav/state", b"x")
+    assert q.take() == [("uav/state", b"x")] and q.dropped == 150
+
+
+def test_a_taken_port_is_refused_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.listen()
+        port = sock.getsockname()[1]
+        code = cli.main(["foxglove", "--port", str(port), "--connect", "tcp/127.0.0.1:9"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "twin foxglove: error: cannot serve on 127.0.0.1" in err and "Traceback" not in err
