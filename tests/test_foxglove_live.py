@@ -145,7 +145,7 @@ def live() -> Session:
 
 
 def _stats_at_exit(output: str) -> dict[str, int]:
-    line = re.search(r"foxglove: stopped: (.*)", output)
+    line = re.search(r"foxglove: stopped: (.*) \(CPU", output)
     assert line, output
     return {k: int(v) for k, v in (item.rsplit(" ", 1) for item in line[1].split(", "))}
 

@@ -254,7 +254,8 @@ def serve(args: argparse.Namespace, stop: StopFlag) -> int:
             _sync_counts(bridge, queue, bus)
     finally:
         server.stop()
-    log.info("stopped: %s", ", ".join(f"{k} {v}" for k, v in asdict(bridge.stats).items()))
+    counts = ", ".join(f"{k} {v}" for k, v in asdict(bridge.stats).items())
+    log.info("stopped: %s (CPU %.1f s)", counts, time.process_time())
     return 0
 
 
