@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]  # the same protocol, renamed
 WANTED = ("uav/state", "tether/state", "foxglove/scene", "bridge/health")
 DURATION_S = 6.0
-pytestmark = pytest.mark.timeout(120)
+pytestmark = pytest.mark.timeout(300)
 
 
 @dataclass
@@ -98,7 +98,7 @@ def _read(ws, s: Session, subs: dict[int, str]) -> None:
 
 def _watch(port: int, launcher: subprocess.Popen, s: Session) -> None:
     """Read the live run until the launcher has stopped the bridge."""
-    ws = _connect(port, time.monotonic() + 60, launcher)
+    ws = _connect(port, time.monotonic() + 240, launcher)
     s.subprotocol = ws.subprotocol
     subs: dict[int, str] = {}
     with ws:
@@ -134,7 +134,7 @@ def live() -> Session:
     s = Session()
     try:
         _watch(port, launcher, s)
-        s.output, _ = launcher.communicate(timeout=60)
+        s.output, _ = launcher.communicate(timeout=120)
     finally:
         if launcher.poll() is None:
             launcher.kill()
@@ -209,6 +209,23 @@ def test_run_unharmed_bridge_counts_and_stops_cleanly(live: Session) -> None:
     assert live.port_free_after  # SIGTERM stopped the server: its port is free again
 
 
+def test_a_bridge_that_cannot_serve_never_fails_the_run() -> None:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.listen()
+        port = sock.getsockname()[1]
+        cmd = [sys.executable, "-m", "twin.cli", "launch", "--realtime", "--duration", "1"]
+        cmd += ["--no-record", "--no-progress", "--foxglove", str(port)]
+        for service in ("disturbance", "winch", "uav", "planner"):  # the clock alone
+            cmd += ["--without", service]
+        cmd += ["--twin-id", f"fox-{uuid.uuid4().hex[:8]}"]
+        run = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out
+    assert f"twin foxglove: error: cannot serve on 127.0.0.1:{port}" in out
+    assert "the live Foxglove bridge ended with exit code 2" in out and "run complete" in out
+
+
 # -- without a twin ----------------------------------------------------------------------------
 
 
@@ -245,12 +262,18 @@ def test_a_full_queue_drops_and_counts_never_blocks() -> None:
     assert q.take() == [("uav/state", b"x")] and q.dropped == 150
 
 
-def test_a_taken_port_is_refused_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_taken_port_or_no_router_is_refused_in_one_line(
+    router: tuple[object, str], twin_id: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _, endpoint = router
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         sock.listen()
-        port = sock.getsockname()[1]
-        code = cli.main(["foxglove", "--port", str(port), "--connect", "tcp/127.0.0.1:9"])
+        port = str(sock.getsockname()[1])
+        code = cli.main(["foxglove", "--port", port, "--connect", endpoint, "--twin-id", twin_id])
     err = capsys.readouterr().err
-    assert code == 2
-    assert "twin foxglove: error: cannot serve on 127.0.0.1" in err and "Traceback" not in err
+    assert code == 2 and "Traceback" not in err
+    assert f"twin foxglove: error: cannot serve on 127.0.0.1:{port}: " in err
+    code = cli.main(["foxglove", "--port", "0", "--connect", f"tcp/127.0.0.1:{free_port()}"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("twin foxglove: error: cannot join tcp/127.0.0.1:")

@@ -60,6 +60,8 @@ TIME_PERIOD_S = 0.1
 HEALTH_PERIOD_S = 1.0
 """How often ``bridge/health`` is published (wall s)."""
 HEALTH_TOPIC = "bridge/health"
+TOKEN = f"alive/{NAME}"
+"""The bridge's liveliness token, declared once it serves (it publishes nothing)."""
 EXIT_REFUSED = 2
 """Exit code when the bridge cannot start: the port is taken, the host does not resolve."""
 
@@ -223,26 +225,25 @@ def _sync_counts(bridge: Bridge, queue: SampleQueue, bus: Bus) -> None:
 
 def serve(args: argparse.Namespace, stop: StopFlag) -> int:
     """Bridge the twin at ``args.connect`` to Foxglove clients until SIGINT/SIGTERM."""
-    context = Context()
-    try:
-        server = start_server(context, args.host, args.port, args.twin_id)
-    except RuntimeError as exc:  # foxglove's error: port taken, host unknown
-        print(
-            f"twin foxglove: error: cannot serve on {args.host}:{args.port}: {exc}", file=sys.stderr
-        )
-        return EXIT_REFUSED
-    bridge = Bridge(context, 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0)
-    queue = SampleQueue(args.queue)
     connect = args.connect or [DEFAULT_CONNECT]
     try:
         bus = Bus(BusConfig(twin_id=args.twin_id, connect=connect))
     except (ValueError, zenoh.ZError) as exc:  # a bad twin id or endpoint, no router there
-        server.stop()
         print(f"twin foxglove: error: cannot join {', '.join(connect)}: {exc}", file=sys.stderr)
         return EXIT_REFUSED
-    try:
-        with bus:
-            bus.subscribe("**", queue.offer)
+    with bus:
+        queue = SampleQueue(args.queue)
+        bus.subscribe("**", queue.offer)  # first: once the port is open, nothing is missed
+        context = Context()
+        try:
+            server = start_server(context, args.host, args.port, args.twin_id)
+        except RuntimeError as exc:  # foxglove's error: port taken, host unknown
+            where = f"{args.host}:{args.port}"
+            print(f"twin foxglove: error: cannot serve on {where}: {exc}", file=sys.stderr)
+            return EXIT_REFUSED
+        bridge = Bridge(context, 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0)
+        bus.declare_token(TOKEN)  # serving: twin launch starts the clock once it sees this
+        try:
             log.info(
                 "twin %s at %s live on ws://%s:%d (Foxglove: Open connection)",
                 args.twin_id,
@@ -252,8 +253,8 @@ def serve(args: argparse.Namespace, stop: StopFlag) -> int:
             )
             _run_loop(bridge, queue, bus, server, stop)
             _sync_counts(bridge, queue, bus)
-    finally:
-        server.stop()
+        finally:
+            server.stop()
     counts = ", ".join(f"{k} {v}" for k, v in asdict(bridge.stats).items())
     log.info("stopped: %s (CPU %.1f s)", counts, time.process_time())
     return 0

@@ -33,6 +33,7 @@ from rich.table import Table
 from twin import msgs, scenario
 from twin import record as recording
 from twin.bus import Bus, BusConfig, StopFlag, free_port, start_router
+from twin.foxglove_live import TOKEN as FOXGLOVE_TOKEN
 from twin.liveness import HUNG_AFTER_S, ProcessWatch, exit_reason
 from twin.service import Resume
 from twin.summary import Fault, RunRecord, outcome, recording_complete, report
@@ -262,6 +263,21 @@ class Supervisor:
         cmd += ["--parent-pid", str(os.getpid())]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.foxglove = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
+
+    def _wait_foxglove(self, bus: Bus, stop: StopFlag) -> None:
+        """Wait (--start-timeout at most) for the live bridge's token, declared once it
+        serves, so a viewer can see the run from its first tick; a bridge that exited or is
+        slower is not waited for."""
+        proc = self.foxglove
+        deadline = time.monotonic() + self.opts.start_timeout_s
+        while proc is not None and proc.poll() is None and not stop:
+            if bus.wait_alive([FOXGLOVE_TOKEN], timeout_s=0.5):
+                return
+            if time.monotonic() >= deadline:
+                self.console.print(
+                    "[yellow]the live Foxglove bridge is not serving: not waited for"
+                )
+                return
 
     def _stop_foxglove(self) -> None:
         """SIGTERM the bridge (at the end of the run), SIGKILL after GRACE_S; say so if it
@@ -861,6 +877,7 @@ class Supervisor:
         not_started = self._wait_started(bus, wanted, stop)
         if not_started is not None:
             return f"failed to start: {not_started}"
+        self._wait_foxglove(bus, stop)
         if self.run_clock(bus, stop):
             return None
         if self._stop_reason is not None:
