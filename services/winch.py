@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Mapping
 
@@ -10,7 +11,9 @@ from google.protobuf.message import Message
 from twin import msgs, scenario
 from twin.checkpoint import flatten, unflatten
 from twin.physics.reference import nominal_length, station
+from twin.physics.sea import power_law_speed
 from twin.physics.tether import PlantTether
+from twin.physics.tether_drag import WindProfile
 from twin.physics.winch import Winch as WinchModel
 from twin.physics.winch import WinchMode
 from twin.service import Service, main, vec3, xyz
@@ -33,17 +36,27 @@ COMMAND_TIMEOUT_S = 0.5
 """Sim seconds without a fresh winch command before the winch holds its length."""
 
 
+def mean_wind(sc: scenario.Scenario) -> WindProfile:
+    """The scenario's mean wind at the station height: the tether's wind before any
+    ``env/wind`` (the disturbance service evaluates the wind at that height too)."""
+    w = sc.wind
+    height = sc.tether.freeboard_m + sc.planner.height_m
+    speed = float(power_law_speed(w.speed_10m_mps, height, w.reference_height_m, w.shear_exponent))
+    velocity = (speed * math.cos(w.direction_rad), speed * math.sin(w.direction_rad), 0.0)
+    return WindProfile(velocity, height, w.shear_exponent)
+
+
 class Winch(Service):
     """Tracks ``winch/command`` under speed/acceleration/torque limits, loaded by the tether.
 
     The tether runs from the winch point (``usv/state``) to the UAV (``uav/state``) with the
-    paid-out length; its tension at A, from the previous step, loads the drum. Without a
-    command yet the winch holds its initial length. Entering the taut or fouled regime
-    raises an event.
+    paid-out length, in the wind (``env/wind``, sheared over height); its tension at A,
+    from the previous step, loads the drum. Without a command yet the winch holds its
+    initial length. Entering the taut or fouled regime raises an event.
     """
 
     name = "winch"
-    inputs = ("winch/command", "usv/state", "uav/state")
+    inputs = ("winch/command", "usv/state", "uav/state", "env/wind")
     outputs = ("winch/state", "tether/state")
 
     def __init__(self, sc: scenario.Scenario) -> None:
@@ -57,6 +70,7 @@ class Winch(Service):
         self.a = (0.0, 0.0, sc.tether.freeboard_m)
         self.b = station(sc.planner, self.a)
         self.sea_z = 0.0
+        self.wind = mean_wind(sc)
         self.tension_a_n = 0.0
         self.regime = ""
         self._in_failsafe = False
@@ -90,6 +104,8 @@ class Winch(Service):
                 "a": self.a,
                 "b": self.b,
                 "sea_z": self.sea_z,
+                "wind": self.wind.velocity,
+                "wind_height_m": self.wind.station_height_m,
             }
         )
 
@@ -105,6 +121,9 @@ class Winch(Service):
         self.tension_b.restore(snap["tension_b"])
         self.length_error.restore(snap["length_error"])
         self.a, self.b, self.sea_z = tuple(snap["a"]), tuple(snap["b"]), snap["sea_z"]
+        self.wind = WindProfile(
+            tuple(snap["wind"]), snap["wind_height_m"], self.scenario.wind.shear_exponent
+        )
 
     def _failsafe(self, tick: int, t_s: float, cmd, uav) -> int:
         """The mode to run: the command's, or a fail-safe (each change is an event).
@@ -140,6 +159,9 @@ class Winch(Service):
         a = self.a = xyz(usv.winch_point) if usv else self.a
         b = self.b = xyz(uav.position) if uav else self.b
         sea_z = self.sea_z = usv.sea_surface_z_m if usv else self.sea_z
+        if (air := inputs.get("env/wind")) is not None:
+            exponent = self.scenario.wind.shear_exponent
+            self.wind = WindProfile(xyz(air.velocity), air.height_m, exponent)
         m = self.model
         mode_msg = self._failsafe(tick, t_s, cmd, uav)
         if tick > self.first_tick:
@@ -153,7 +175,7 @@ class Winch(Service):
         with_shape = bool(self.shape_every) and (
             tick % self.shape_every == 0 or tick == self.first_tick
         )
-        sample = self.tether.solve(a, b, m.length_m, sea_z, with_shape)
+        sample = self.tether.solve(a, b, m.length_m, sea_z, with_shape, self.wind)
         self.tension_a_n = sample.tension_a_n
         if tick > self.first_tick:
             self.time_in[sample.regime] += dt_s

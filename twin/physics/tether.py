@@ -1,9 +1,10 @@
 """The plant tether: an elastic catenary between the winch point A and the UAV at B, in 3-D.
 
-World frame: z up, origin on the mean sea surface. The tether hangs in the vertical plane
-through A and B; the catenary library solves it in that plane and this module maps the
-result back to world coordinates, classifies the regime and gives the force on the UAV.
-Wind drag on the tether itself is neglected (the paper's quasi-static assumption).
+World frame: z up, origin on the mean sea surface. In calm air (or with ``drag`` off) the
+tether hangs in the vertical plane through A and B: the catenary library solves it in that
+plane and this module maps the result back to world coordinates. In a wind it also carries
+the normal drag of the wind profile (``twin.physics.tether_drag``) and leaves that plane.
+Either way this module classifies the regime and gives the force on the UAV.
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from twin.physics import catenary
+from twin.physics import catenary, tether_drag
+from twin.physics.tether_drag import WindProfile
 
 REGIMES = ("slack", "semi-slack", "taut", "fouled")
 
@@ -27,7 +29,10 @@ class TetherParams:
     shape; shape_rate_hz: how often ``tether/state`` carries the shape (sim time; 0: never;
     at most every tick): it is for viewers, and half of a recording at every tick;
     initial_length_m: paid-out length at t = 0 (None: the planner's reference at the
-    station, so the run starts in equilibrium).
+    station, so the run starts in equilibrium). Wind on the tether: drag (on/off) of the
+    cross-flow 0.5 rho Cd d |u_n| u_n per metre, with diameter_m and cd (a braided cable
+    across the flow: 1.0–1.2), in the sheared ``[wind]`` at the station (off, or no wind:
+    the paper's catenary exactly).
     """
 
     lam_kg_m: float = catenary.LAMBDA_KG_M
@@ -36,6 +41,9 @@ class TetherParams:
     shape_points: int = 24
     shape_rate_hz: float = 10.0
     initial_length_m: float | None = None
+    drag: bool = True
+    diameter_m: float = 0.005
+    cd: float = 1.2
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
@@ -44,6 +52,8 @@ class TetherParams:
             ("ea_n", 1.0, 1e12),
             ("freeboard_m", 0.0, 20.0),
             ("shape_rate_hz", 0.0, 1000.0),
+            ("diameter_m", 0.0, 0.1),
+            ("cd", 0.0, 3.0),
         ):
             value = getattr(self, name)
             if not (lo <= value <= hi):
@@ -96,16 +106,31 @@ class PlantTether:
         params.validate()
         self.params = params
         self.w = params.lam_kg_m * g
+        k = 0.5 * tether_drag.RHO_AIR_KG_M3 * params.cd * params.diameter_m
+        self.line = tether_drag.DragLine(self.w, params.ea_n, k)
         self._guess: tuple[float, float] | None = None
+        # The drag solver's warm start: T_A (N) and its Jacobian (m/N), empty before a solve.
+        self._drag_guess: tuple[float, ...] = ()
+        self._drag_jac: tuple[float, ...] = ()
 
     def snapshot(self) -> dict:
-        """The warm start (H, V_A in N; empty before the first solve), for a checkpoint."""
-        return {"guess": list(self._guess or ())}
+        """The warm starts (H, V_A in N; T_A in N and its Jacobian), for a checkpoint."""
+        return {
+            "guess": list(self._guess or ()),
+            "drag_guess": list(self._drag_guess),
+            "drag_jac": list(self._drag_jac),
+        }
 
     def restore(self, snap: Mapping) -> None:
         """Carry on from a :meth:`snapshot`: the next solve starts where the last one ended."""
         guess = [float(v) for v in snap["guess"]]
         self._guess = (guess[0], guess[1]) if len(guess) == 2 else None
+        self._drag_guess = tuple(float(v) for v in snap.get("drag_guess", ()))
+        self._drag_jac = tuple(float(v) for v in snap.get("drag_jac", ()))
+
+    def drags(self, wind: WindProfile | None) -> bool:
+        """True when this wind loads the tether (drag on, a line with area, some wind)."""
+        return self.params.drag and self.line.k > 0.0 and wind is not None and not wind.calm
 
     def _solve_hv(self, dx: float, dy: float, length_m: float) -> tuple[float, float]:
         p = self.params
@@ -124,8 +149,49 @@ class PlantTether:
         length_m: float,
         sea_surface_z_m: float,
         with_shape: bool = True,
+        wind: WindProfile | None = None,
     ) -> TetherSample:
-        """Tether state for A, B (world, m), paid-out length (m) and the local sea level (m)."""
+        """Tether state for A, B (world, m), paid-out length (m), the local sea level (m)
+        and the wind (None or calm: the catenary in the vertical plane)."""
+        if self.drags(wind):
+            return self._solve_drag(a_world, b_world, length_m, sea_surface_z_m, with_shape, wind)
+        return self._solve_calm(a_world, b_world, length_m, sea_surface_z_m, with_shape)
+
+    def _solve_drag(self, a, b, length_m, sea_surface_z_m, with_shape, wind) -> TetherSample:
+        """The tether in the wind: 3-D, out of the vertical plane in a crosswind."""
+        try:
+            sol = tether_drag.solve(
+                a, b, length_m, self.line, wind, self._drag_guess or None, self._drag_jac
+            )
+        except ArithmeticError:  # a jump too large for the warm start: start cold
+            sol = tether_drag.solve(a, b, length_m, self.line, wind)
+        self._drag_guess, self._drag_jac = sol.tension_a, sol.jacobian
+        (tax, tay, taz), (tbx, tby, tbz) = sol.tension_a, sol.tension_b
+        alpha = math.atan2(taz, math.hypot(tax, tay))
+        dx = max(math.hypot(b[0] - a[0], b[1] - a[1]), 1e-6)
+        dy = b[2] - a[2]
+        lowest = tether_drag.hermite(sol, tether_drag.lowest_arc_m(sol))
+        clearance = lowest[2] - sea_surface_z_m
+        shape = tether_drag.points(sol, length_m, self.params.shape_points) if with_shape else []
+        return TetherSample(
+            dx_m=dx,
+            dy_m=dy,
+            length_m=length_m,
+            a_m=math.hypot(tax, tay) / self.w,
+            tension_a_n=math.hypot(tax, tay, taz),
+            tension_b_n=math.hypot(tbx, tby, tbz),
+            alpha_rad=alpha,
+            beta_rad=math.atan2(tbz, math.hypot(tbx, tby)),
+            clearance_m=clearance,
+            regime=regime(alpha, math.hypot(dx, dy), length_m, clearance),
+            force_on_uav=(-tbx, -tby, -tbz),
+            shape=shape,
+            lowest_point=lowest,
+            stretch_m=sol.stretch_m,
+        )
+
+    def _solve_calm(self, a_world, b_world, length_m, sea_surface_z_m, with_shape) -> TetherSample:
+        """The paper's elastic catenary in the vertical plane through A and B."""
         p = self.params
         ex, ey = b_world[0] - a_world[0], b_world[1] - a_world[1]
         # Below 1 um of offset the plane is undefined; the vertical limit is continuous.

@@ -1,0 +1,355 @@
+"""Wind drag on the tether: the quasi-static 3-D elastic line under weight and normal drag.
+
+World frame: z up, origin on the mean sea surface. The wind is the disturbance service's:
+a velocity measured at the station height, sheared over height with the power law of
+``twin.physics.sea.power_law_speed`` (U(z) = U_s (z / z_s)^a, heights below 1 m as 1 m), the
+whole vector scaled alike (turbulence and gusts fully correlated along the line). Each
+element feels the cross-flow (Morison) drag 0.5 rho Cd d |u_n| u_n per stretched metre, u_n
+the part of the wind normal to the line; the tangential drag and the line's own motion
+are neglected (quasi-static, like the paper's catenary).
+
+The line's equations along the unstretched arc length s from A (T the tension vector, the
+pull of the part beyond s, w = lam g, e = 1 + |T| / EA):
+
+    dr/ds = e T / |T|,    dT/ds = (0, 0, w) - e f_n(z, T / |T|)
+
+are integrated with fixed-step RK4 from a tension T_A at A (shooting); Newton on T_A puts
+the end on B. Plain floats: a per-tick path, where numpy's overhead on 3-vectors would
+cost ~10x the arithmetic. ``profile_factor`` and ``normal_drag`` are the vectorised forms
+of the same loads (numpy in and out), for analysis and tests.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from twin.physics import catenary
+
+RHO_AIR_KG_M3 = 1.225
+"""Air density (ISA, sea level), the UAV model's default too."""
+MIN_HEIGHT_M = 1.0
+"""Below this height the power law uses this height (as ``sea.power_law_speed``)."""
+STEPS = 16
+"""RK4 steps along the line (default): 1e-5 relative on the tensions of the scenario's
+station in calm air, 0.5 % on a 1.4 N T_A when the wind pushes the line back (docs)."""
+_TOL_M = 1e-8
+"""End-point miss (m) at which Newton stops: 4e-5 N of axial tension at EA / L = 3.5 kN/m."""
+_MAX_ITER = 40
+_MAX_HALVINGS = 12
+
+Vec = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class WindProfile:
+    """The wind over height: velocity (world, m/s) at station_height_m (m above the mean
+    sea surface), sheared with exponent (``WindParams.shear_exponent``)."""
+
+    velocity: Vec
+    station_height_m: float
+    exponent: float = 0.12
+
+    @property
+    def calm(self) -> bool:
+        """True when there is no wind at all (the catenary holds exactly)."""
+        return not any(self.velocity)
+
+
+@dataclass(frozen=True)
+class DragLine:
+    """The line's constants: w (N/m, weight per unstretched metre), ea_n (N), k (kg/m^2,
+    0.5 rho Cd d: the drag per stretched metre is k |u_n| u_n) and the RK4 steps."""
+
+    w: float
+    ea_n: float
+    k: float
+    steps: int = STEPS
+
+
+@dataclass(frozen=True)
+class DragSolution:
+    """One solved line. Forces N, positions m, world frame.
+
+    ``tension_a`` is the line's pull on A (toward B), ``tension_b`` the tension vector at B
+    (the line pulls B with ``-tension_b``); ``nodes``, ``rates`` and ``tensions`` are the
+    RK4 nodes (position, dr/ds, T) at equal steps ``step_m`` of unstretched length;
+    ``stretch_m`` the elongation; ``jacobian`` d(end point)/d(T_A), row-major (warm start).
+    """
+
+    tension_a: Vec
+    tension_b: Vec
+    nodes: list[Vec]
+    rates: list[Vec]
+    tensions: list[Vec]
+    step_m: float
+    stretch_m: float
+    jacobian: tuple[float, ...]
+
+
+def profile_factor(height_m: npt.ArrayLike, station_height_m: float, exponent: float) -> np.ndarray:
+    """U(z) / U(z_s) of the power law (``sea.power_law_speed``), vectorised."""
+    z = np.maximum(np.asarray(height_m, dtype=float), MIN_HEIGHT_M)
+    return (z / max(station_height_m, MIN_HEIGHT_M)) ** exponent
+
+
+def normal_drag(
+    tangent: npt.ArrayLike, wind: npt.ArrayLike, k: float, stretch: npt.ArrayLike = 1.0
+) -> np.ndarray:
+    """Drag per unstretched metre (N/m, (..., 3)) on a line of unit tangent(s) (..., 3) in
+    wind (..., 3) m/s: k e |u_n| u_n with u_n = u - (u.t) t and e = 1 + strain."""
+    t = np.asarray(tangent, dtype=float)
+    u = np.asarray(wind, dtype=float)
+    u_n = u - np.sum(u * t, axis=-1, keepdims=True) * t
+    e = np.asarray(stretch, dtype=float)[..., None]
+    return k * e * np.linalg.norm(u_n, axis=-1, keepdims=True) * u_n
+
+
+def _rates(z: float, tx: float, ty: float, tz: float, line: DragLine, wind: Vec, zs: float, ex):
+    """(dr/ds, dT/ds, d(stretch)/ds) as 7 floats at height z (m), tension (tx, ty, tz) N.
+
+    wind: the velocity at the station height zs (m); ex: the shear exponent.
+    """
+    tn = math.sqrt(tx * tx + ty * ty + tz * tz)
+    e = 1.0 + tn / line.ea_n
+    kx, ky, kz = tx / tn, ty / tn, tz / tn
+    f = (z / zs if z > MIN_HEIGHT_M else MIN_HEIGHT_M / zs) ** ex
+    ux, uy, uz = f * wind[0], f * wind[1], f * wind[2]
+    ut = ux * kx + uy * ky + uz * kz
+    nx, ny, nz = ux - ut * kx, uy - ut * ky, uz - ut * kz
+    c = line.k * e * math.sqrt(nx * nx + ny * ny + nz * nz)
+    return e * kx, e * ky, e * kz, -c * nx, -c * ny, line.w - c * nz, tn / line.ea_n
+
+
+def _shoot(a: Vec, t_a: Vec, length_m: float, line: DragLine, wind: WindProfile):
+    """Integrate from A with tension t_a (N): (nodes, dr/ds, T at the nodes, stretch m)."""
+    h = length_m / line.steps
+    h2, h6 = 0.5 * h, h / 6.0
+    zs, ex, u = max(wind.station_height_m, MIN_HEIGHT_M), wind.exponent, wind.velocity
+    x, y, z = a
+    tx, ty, tz = t_a
+    st = 0.0
+    nodes, rates, tensions = [], [], []
+    for _ in range(line.steps):
+        k1 = _rates(z, tx, ty, tz, line, u, zs, ex)
+        nodes.append((x, y, z))
+        rates.append(k1[:3])
+        tensions.append((tx, ty, tz))
+        k2 = _rates(
+            z + h2 * k1[2], tx + h2 * k1[3], ty + h2 * k1[4], tz + h2 * k1[5], line, u, zs, ex
+        )
+        k3 = _rates(
+            z + h2 * k2[2], tx + h2 * k2[3], ty + h2 * k2[4], tz + h2 * k2[5], line, u, zs, ex
+        )
+        k4 = _rates(z + h * k3[2], tx + h * k3[3], ty + h * k3[4], tz + h * k3[5], line, u, zs, ex)
+        x += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        y += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        z += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        tx += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+        ty += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+        tz += h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+        st += h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6])
+    nodes.append((x, y, z))
+    rates.append(_rates(z, tx, ty, tz, line, u, zs, ex)[:3])
+    tensions.append((tx, ty, tz))
+    return nodes, rates, tensions, st
+
+
+def _miss(nodes: list[Vec], b: Vec) -> float:
+    """Distance (m) of the shot's end from B (inf for a failed shot)."""
+    x, y, z = nodes[-1]
+    size = math.sqrt((x - b[0]) ** 2 + (y - b[1]) ** 2 + (z - b[2]) ** 2)
+    return size if math.isfinite(size) else math.inf
+
+
+def _try_shoot(a: Vec, t_a: Vec, length_m: float, line: DragLine, wind: WindProfile):
+    """:func:`_shoot`, or None where the trial tension left the physical range."""
+    try:
+        return _shoot(a, t_a, length_m, line, wind)
+    except (ZeroDivisionError, OverflowError, ValueError):
+        return None  # a zero tension on the way, or a huge one
+
+
+def _jacobian(a: Vec, t_a: Vec, end: Vec, length_m: float, line: DragLine, wind: WindProfile):
+    """d(end point)/d(T_A) by forward differences, row-major 3x3."""
+    d = 1e-7 * (math.sqrt(sum(c * c for c in t_a)) + line.w * length_m)
+    cols = []
+    for j in range(3):
+        moved = tuple(t_a[i] + (d if i == j else 0.0) for i in range(3))
+        e2 = _shoot(a, moved, length_m, line, wind)[0][-1]
+        cols.append([(e2[i] - end[i]) / d for i in range(3)])
+    return tuple(cols[j][i] for i in range(3) for j in range(3))
+
+
+def _solve3(m: Sequence[float], r: Sequence[float]) -> Vec:
+    """x with M x = r for a row-major 3x3 M (Cramer's rule: no numpy call per tick)."""
+    a, b, c, d, e, f, g, h, i = m
+    co = (e * i - f * h, f * g - d * i, d * h - e * g)
+    det = a * co[0] + b * co[1] + c * co[2]
+    inv = (
+        (co[0], c * h - b * i, b * f - c * e),
+        (co[1], a * i - c * g, c * d - a * f),
+        (co[2], b * g - a * h, a * e - b * d),
+    )
+    return tuple(sum(inv[k][j] * r[j] for j in range(3)) / det for k in range(3))
+
+
+def _broyden(jac: Sequence[float], x1: Vec, x0: Vec, f1: Vec, f0: Vec) -> tuple[float, ...]:
+    """Broyden's rank-one update of a row-major 3x3 Jacobian after the step x0 -> x1 (N)
+    that moved the end point f0 -> f1 (m): the secant condition J (x1 - x0) = f1 - f0."""
+    dx = [x1[i] - x0[i] for i in range(3)]
+    dd = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]
+    if dd == 0.0:
+        return tuple(jac)
+    r = [f1[i] - f0[i] - sum(jac[3 * i + j] * dx[j] for j in range(3)) for i in range(3)]
+    return tuple(jac[3 * i + j] + r[i] * dx[j] / dd for i in range(3) for j in range(3))
+
+
+def uniform_guess(a: Vec, b: Vec, length_m: float, line: DragLine, wind: WindProfile) -> Vec:
+    """T_A (N) of the elastic catenary under a uniform load: the weight plus the drag of the
+    mid-height wind on the chord. Exact without wind; a Newton start with it."""
+    chord = [b[i] - a[i] for i in range(3)]
+    size = math.sqrt(sum(c * c for c in chord))
+    u = profile_factor(0.5 * (a[2] + b[2]), wind.station_height_m, wind.exponent) * np.array(
+        wind.velocity
+    )
+    drag = normal_drag(np.array(chord) / size, u, line.k)
+    q = drag + np.array([0.0, 0.0, -line.w])
+    q_n = float(np.linalg.norm(q))
+    up = -q / q_n
+    rise = float(np.dot(chord, up))
+    across = np.array(chord) - rise * up
+    run = float(np.linalg.norm(across))
+    # A chord along the load: any direction across it serves (the catenary is a line).
+    e_h = (
+        across / run
+        if run > 1e-9 * size
+        else np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    )
+    e_h = e_h / np.linalg.norm(e_h)
+    state = catenary.solve_elastic(max(run, 1e-6), rise, length_m, line.ea_n, q_n, 1.0)
+    t_a = float(state.horizontal_tension) * e_h + float(state.vertical_a) * up
+    return (float(t_a[0]), float(t_a[1]), float(t_a[2]))
+
+
+def solve(
+    a: Vec,
+    b: Vec,
+    length_m: float,
+    line: DragLine,
+    wind: WindProfile,
+    guess: Vec | None = None,
+    jacobian: Sequence[float] | None = None,
+) -> DragSolution:
+    """The line from A to B (world, m) of unstretched length_m (m) in the wind.
+
+    ``guess``: T_A (N) to start from (the previous tick's; None: :func:`uniform_guess`);
+    ``jacobian``: a previous :attr:`DragSolution.jacobian` to reuse (chord Newton: one
+    shot per iteration; refreshed by finite differences when it stops converging). Damped
+    Newton: a step that does not shrink the miss is halved. Raises ArithmeticError if it
+    does not converge.
+    """
+    t_a = tuple(float(c) for c in guess) if guess else uniform_guess(a, b, length_m, line, wind)
+    jac = tuple(jacobian) if jacobian else None
+    shot = _try_shoot(a, t_a, length_m, line, wind)
+    if shot is None:
+        t_a, jac = uniform_guess(a, b, length_m, line, wind), None
+        shot = _shoot(a, t_a, length_m, line, wind)
+    size, fresh = _miss(shot[0], b), False
+    for _ in range(_MAX_ITER):
+        if size <= _TOL_M:
+            nodes, rates, tensions, stretch = shot
+            return DragSolution(
+                t_a, tensions[-1], nodes, rates, tensions, length_m / line.steps, stretch, jac or ()
+            )
+        if jac is None:
+            jac, fresh = _jacobian(a, t_a, shot[0][-1], length_m, line, wind), True
+        found = _damped_step(a, b, t_a, shot, size, jac, length_m, line, wind)
+        if found is None:
+            if fresh:
+                break
+            jac = None  # an old Jacobian led nowhere: refresh it and try again
+            continue
+        # Slow progress on an old Jacobian: refresh it for the next step; else update it.
+        if found[2] > 0.25 * size and not fresh:
+            jac = None
+        else:
+            jac = _broyden(jac, found[0], t_a, found[1][0][-1], shot[0][-1])
+        t_a, shot, size = found
+        fresh = False
+    raise ArithmeticError(f"tether drag did not converge: A={a}, B={b}, L={length_m}")
+
+
+def _damped_step(a, b, t_a, shot, size, jac, length_m, line, wind):
+    """The Newton step from t_a, halved until the miss shrinks: (T_A, shot, miss) or None."""
+    end = shot[0][-1]
+    step = _solve3(jac, [end[i] - b[i] for i in range(3)])
+    scale = 1.0
+    for _ in range(_MAX_HALVINGS):
+        trial = (t_a[0] - scale * step[0], t_a[1] - scale * step[1], t_a[2] - scale * step[2])
+        found = _try_shoot(a, trial, length_m, line, wind)
+        if found is not None and _miss(found[0], b) < size:
+            return trial, found, _miss(found[0], b)
+        scale *= 0.5
+    return None
+
+
+def hermite(sol: DragSolution, s_m: float) -> Vec:
+    """Position (m) at unstretched arc length s_m, cubic Hermite between RK4 nodes."""
+    n = len(sol.nodes) - 1
+    i = min(max(int(s_m / sol.step_m), 0), n - 1)
+    u = s_m / sol.step_m - i
+    h00, h10 = (1 + 2 * u) * (1 - u) ** 2, u * (1 - u) ** 2
+    h01, h11 = u * u * (3 - 2 * u), u * u * (u - 1)
+    p0, p1, m0, m1 = sol.nodes[i], sol.nodes[i + 1], sol.rates[i], sol.rates[i + 1]
+    h = sol.step_m
+    return tuple(h00 * p0[k] + h10 * h * m0[k] + h01 * p1[k] + h11 * h * m1[k] for k in range(3))
+
+
+def points(sol: DragSolution, length_m: float, n: int) -> list[Vec]:
+    """n points (world, m) equally spaced in unstretched arc length from A to B."""
+    step = length_m / (n - 1)
+    return [sol.nodes[0], *(hermite(sol, i * step) for i in range(1, n - 1)), sol.nodes[-1]]
+
+
+def lowest_arc_m(sol: DragSolution) -> float:
+    """Unstretched arc length (m) of the lowest point: where dz/ds changes sign (or an end)."""
+    zs = [p[2] for p in sol.nodes]
+    i = min(range(len(zs)), key=zs.__getitem__)
+    best_s, best_z = i * sol.step_m, zs[i]
+    # The minimum of the Hermite cubic on each interval next to the lowest node.
+    for j in (i - 1, i):
+        if not 0 <= j < len(zs) - 1:
+            continue
+        s = _cubic_min(sol, j)
+        if s is not None and hermite(sol, s)[2] < best_z:
+            best_s, best_z = s, hermite(sol, s)[2]
+    return best_s
+
+
+def _cubic_min(sol: DragSolution, j: int) -> float | None:
+    """Arc length of the minimum of z's Hermite cubic inside interval j, if there is one."""
+    h = sol.step_m
+    z0, z1 = sol.nodes[j][2], sol.nodes[j + 1][2]
+    m0, m1 = sol.rates[j][2] * h, sol.rates[j + 1][2] * h
+    # z(u) = h00 z0 + h10 m0 + h01 z1 + h11 m1; z'(u) = A u^2 + B u + C.
+    qa = 6 * z0 + 3 * m0 - 6 * z1 + 3 * m1
+    qb = -6 * z0 - 4 * m0 + 6 * z1 - 2 * m1
+    qc = m0
+    roots = (
+        [-qc / qb] if abs(qa) < 1e-300 and qb != 0 else _quadratic_roots(qa, qb, qc) if qa else []
+    )
+    inside = [u for u in roots if 0.0 < u < 1.0 and 2 * qa * u + qb > 0.0]
+    return (j + inside[0]) * h if inside else None
+
+
+def _quadratic_roots(qa: float, qb: float, qc: float) -> list[float]:
+    disc = qb * qb - 4 * qa * qc
+    if disc < 0.0:
+        return []
+    sq = math.sqrt(disc)
+    return [(-qb - sq) / (2 * qa), (-qb + sq) / (2 * qa)]
