@@ -101,7 +101,7 @@ def static(
     diameter_m: float = 0.005,
     cd: float = 1.2,
     scale: float = 10.0,
-    tol_m: float = 1e-7,
+    tol_m: float = 1e-5,
     max_s: float = 400.0,
 ) -> MoorDynStatic:
     """Settle the line A -> B (world m) in the sheared wind (velocity at station_m, m/s)."""

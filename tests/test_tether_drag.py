@@ -1,0 +1,186 @@
+"""Wind on the tether: the drag solver against the catenary, MoorDyn and its own balances.
+
+Truths used: in calm air the line is the elastic catenary; the whole line is in equilibrium
+(T_B - T_A = w L e_z - the integrated drag); MoorDyn 2.7's static equilibrium in the same
+steady flow; the figures of issue 15 (Beaufort 5 at the scenario's station).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin import msgs, scenario
+from twin.physics import catenary, sea
+from twin.physics import tether_drag as td
+from twin.physics.tether import PlantTether, TetherParams
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+A = (0.0, 0.0, 0.8)
+B = (23.0, 0.0, 50.8)  # the scenario's station: dx 23 m, dy 50 m
+L = 57.67
+STATION_M = 50.8
+U_STATION = float(sea.power_law_speed(sea.beaufort_mean_speed(5), STATION_M))  # 9.35 at 10 m
+LINE = td.DragLine(0.042 * 9.81, 2e5, 0.5 * 1.225 * 1.2 * 0.005)
+
+
+def wind(direction: tuple[float, float, float], speed: float = U_STATION) -> td.WindProfile:
+    return td.WindProfile(tuple(speed * c for c in direction), STATION_M)
+
+
+TOWARD_UAV, TOWARD_BOAT, CROSS = (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0)
+
+
+def test_no_wind_is_todays_catenary_exactly() -> None:
+    want = catenary.solve_elastic(23.0, 50.0, L, 2e5)
+    for air in (None, wind(TOWARD_UAV, 0.0)):
+        s = PlantTether(TetherParams()).solve(A, B, L, 0.0, True, air)
+        assert s.tension_a_n == pytest.approx(float(want.tension_a), rel=1e-12)
+        assert s.tension_b_n == pytest.approx(float(want.tension_b), rel=1e-12)
+        assert s.alpha_rad == pytest.approx(float(want.alpha), abs=1e-12)
+        assert all(y == 0.0 for _, y, _ in s.shape)  # in the vertical plane
+    # Drag off: the wind does nothing.
+    off = PlantTether(TetherParams(drag=False)).solve(A, B, L, 0.0, True, wind(CROSS))
+    assert off.tension_b_n == pytest.approx(float(want.tension_b), rel=1e-12)
+
+
+def test_the_line_solver_in_calm_air_converges_to_the_catenary() -> None:
+    want = catenary.solve_elastic(23.0, 50.0, L, 2e5)
+    errors = []
+    for steps in (8, 16, 32):
+        line = td.DragLine(LINE.w, LINE.ea_n, LINE.k, steps)
+        sol = td.solve(A, B, L, line, wind(CROSS, 0.0), guess=(5.0, 1.0, 2.0))
+        errors.append(abs(math.hypot(*sol.tension_a) / float(want.tension_a) - 1.0))
+        assert sol.stretch_m == pytest.approx(float(want.stretch), rel=1e-3)
+    assert errors[1] < 2e-5  # the default: 16 steps
+    assert errors[0] / errors[2] > 50  # RK4: ~16x per halving of the step
+
+
+def test_issue_15_figures_at_beaufort_5() -> None:
+    tether = PlantTether(TetherParams())
+    calm = tether.solve(A, B, L, 0.0)
+    toward_uav = PlantTether(TetherParams()).solve(A, B, L, 0.0, True, wind(TOWARD_UAV))
+    assert (calm.tension_a_n, calm.tension_b_n) == pytest.approx((4.0, 24.6), abs=0.06)
+    assert toward_uav.tension_a_n == pytest.approx(17.7, rel=0.01)
+    assert toward_uav.tension_b_n == pytest.approx(38.2, rel=0.01)
+    toward_boat = PlantTether(TetherParams()).solve(A, B, L, 0.0, True, wind(TOWARD_BOAT))
+    assert -toward_boat.force_on_uav[0] == pytest.approx(13.5, rel=0.01)
+    assert -calm.force_on_uav[0] == pytest.approx(4.0, abs=0.01)
+    cross = PlantTether(TetherParams(shape_points=200)).solve(A, B, L, 0.0, True, wind(CROSS))
+    assert cross.force_on_uav[1] == pytest.approx(12.7, rel=0.01)  # pushed downwind
+    assert max(y for _, y, _ in cross.shape) == pytest.approx(6.7, rel=0.01)  # the bow
+    assert cross.shape[0] == pytest.approx(A) and cross.shape[-1] == pytest.approx(B, abs=1e-7)
+
+
+@pytest.mark.parametrize("direction", [TOWARD_UAV, TOWARD_BOAT, CROSS, (0.6, -0.6, 0.2)])
+def test_the_whole_line_is_in_equilibrium(direction) -> None:
+    """T_B - T_A = w L e_z - integral of the drag, the drag from the vectorised loads
+    (Simpson's rule on the nodes: 64 steps make its own error small)."""
+    line = td.DragLine(LINE.w, LINE.ea_n, LINE.k, 64)
+    sol = td.solve(A, B, L, line, wind(direction))
+    t = np.array(sol.tensions)
+    tangent = t / np.linalg.norm(t, axis=1, keepdims=True)
+    z = np.array(sol.nodes)[:, 2]
+    u = td.profile_factor(z, STATION_M, 0.12)[:, None] * np.array(wind(direction).velocity)
+    drag = td.normal_drag(tangent, u, line.k, 1.0 + np.linalg.norm(t, axis=1) / line.ea_n)
+    weights = np.ones(len(z))
+    weights[1:-1:2], weights[2:-1:2] = 4.0, 2.0
+    total_drag = (weights[:, None] * drag).sum(axis=0) * sol.step_m / 3.0
+    balance = t[-1] - t[0] - np.array([0.0, 0.0, line.w * L]) + total_drag
+    assert np.abs(balance).max() < 1e-3 * np.linalg.norm(total_drag)
+    assert np.dot(total_drag, wind(direction).velocity) > 0.0  # drag goes with the wind
+
+
+def test_profile_is_the_disturbance_services_power_law() -> None:
+    z = np.array([0.3, 1.0, 5.0, 10.0, 50.8, 80.0])
+    ratio = sea.power_law_speed(9.35, z) / sea.power_law_speed(9.35, STATION_M)
+    np.testing.assert_allclose(td.profile_factor(z, STATION_M, 0.12), ratio, rtol=1e-14)
+
+
+def test_the_wind_lifts_the_line_and_changes_its_regime() -> None:
+    """The drag on the rising line has an upward part: a line that fouls in calm air
+    clears the sea in the wind; blown back, it dips behind the boat (x < 0)."""
+    regimes = {
+        (length, d): PlantTether(TetherParams()).solve(
+            A, B, length, 0.0, True, wind(d) if d else None
+        )
+        for length in (60.0, 62.0, 64.0)
+        for d in (None, TOWARD_BOAT, TOWARD_UAV)
+    }
+    assert [regimes[62.0, d].regime for d in (None, TOWARD_BOAT, TOWARD_UAV)] == [
+        "fouled",
+        "slack",
+        "semi-slack",
+    ]
+    assert regimes[64.0, TOWARD_BOAT].regime == "fouled"
+    assert regimes[64.0, TOWARD_BOAT].clearance_m > regimes[64.0, None].clearance_m
+    back = regimes[60.0, TOWARD_BOAT]
+    assert back.regime == "slack" and back.alpha_rad < 0 and back.lowest_point[0] < 0.0
+    assert regimes[60.0, TOWARD_UAV].alpha_rad > 0.0
+
+
+def test_lowest_point_and_clearance_are_the_shapes() -> None:
+    tether = PlantTether(TetherParams(shape_points=400))
+    s = tether.solve(A, B, 60.0, 0.0, True, wind(TOWARD_BOAT))
+    z_min = min(z for _, _, z in s.shape)
+    assert z_min - 1e-3 < s.lowest_point[2] <= z_min + 1e-9
+    assert s.clearance_m == s.lowest_point[2]  # the sea at its mean level
+    low_sea = PlantTether(TetherParams()).solve(A, B, 60.0, -0.2, True, wind(TOWARD_BOAT))
+    assert low_sea.clearance_m == pytest.approx(s.clearance_m + 0.2, abs=1e-9)
+
+
+def test_warm_start_follows_a_moving_geometry_and_wind() -> None:
+    tether = PlantTether(TetherParams())
+    for k in range(60):
+        b = (23.0 + 0.02 * k, 0.3 * math.sin(0.1 * k), 50.8 - 0.01 * k)
+        air = wind((math.cos(0.05 * k), math.sin(0.05 * k), 0.0), U_STATION * (1 + 0.01 * k))
+        warm = tether.solve(A, b, L, 0.0, False, air)
+    cold = PlantTether(TetherParams()).solve(A, b, L, 0.0, False, air)
+    assert warm.tension_b_n == pytest.approx(cold.tension_b_n, rel=1e-6)
+    assert warm.force_on_uav == pytest.approx(cold.force_on_uav, rel=1e-6, abs=1e-6)
+
+
+def test_bad_drag_params_name_the_field() -> None:
+    with pytest.raises(ValueError, match="cd"):
+        TetherParams(cd=-1.0).validate()
+    with pytest.raises(ValueError, match="diameter_m"):
+        TetherParams(diameter_m=0.5).validate()
+    with pytest.raises(scenario.ScenarioError, match=r"tether\.drag"):
+        scenario.loads('[tether]\ndrag = "yes"\n')
+
+
+def test_the_winch_service_puts_the_tether_in_the_wind() -> None:
+    """At tick 0 the scenario's mean wind; then env/wind; a calm message: the catenary."""
+    from services.winch import Winch
+
+    sc = scenario.load("sea-state-4")
+    winch = Winch(sc)
+    first = winch.step(0, 0.0, 0.02, {})["tether/state"]
+    calm = msgs.WindState(velocity=msgs.Vector3(), mean_speed=0.0, height_m=STATION_M)
+    second = winch.step(1, 0.02, 0.02, {"env/wind": calm})["tether/state"]
+    plain = PlantTether(sc.tether).solve(winch.a, winch.b, winch.model.length_m, 0.0)
+    assert second.tension_a_n == pytest.approx(plain.tension_a_n, rel=1e-12)
+    assert first.tension_a_n > 3.0 * second.tension_a_n  # Beaufort 5 toward the UAV
+    assert winch.checkpoint()["wind.n"] == 3.0
+
+
+@pytest.mark.parametrize("direction", [TOWARD_UAV, CROSS])
+def test_against_moordyn_static_equilibrium(direction) -> None:
+    """Within 1 % of MoorDyn's equilibrium (30 segments) in the same steady sheared wind."""
+    pytest.importorskip("moordyn")
+    import _moordyn
+
+    air = wind(direction)
+    ours = td.solve(A, B, L, LINE, air)
+    ref = _moordyn.static(A, B, L, air.velocity, STATION_M, segments=30)
+    for mine, theirs in ((ours.tension_a, ref.tension_a), (ours.tension_b, ref.tension_b)):
+        assert np.linalg.norm(np.subtract(mine, theirs)) < 0.01 * np.linalg.norm(theirs)
+    # The shape: MoorDyn's nodes are at equal unstretched arc lengths, like ours.
+    s = np.linspace(0.0, L, len(ref.nodes))
+    mine = np.array([td.hermite(ours, si) for si in s])
+    assert np.abs(mine - ref.nodes).max() < 0.05  # m, of a 6-7 m bow
