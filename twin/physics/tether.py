@@ -69,7 +69,9 @@ class TetherSample:
     """The tether at one instant. Lengths m, tensions N, angles rad, vectors world frame.
 
     ``force_on_uav`` is the pull of the tether on B; ``shape`` holds world points from A to
-    B; ``clearance_m`` is the lowest point's height above the sea surface at the boat.
+    B; ``clearance_m`` is the lowest point's height above the sea surface at the boat. In a
+    wind, ``a_m`` is the horizontal tension at A over the weight per metre, and alpha, beta
+    are the tension's angles above the horizontal at A and B.
     """
 
     dx_m: float
