@@ -303,7 +303,7 @@ def _serialise(suffix: str, msg: Payload) -> bytes:
                 f"key {suffix!r} carries {expected.DESCRIPTOR.full_name}, "
                 f"not {msg.DESCRIPTOR.full_name}"
             )
-        return msg.SerializeToString()
+        return msg.SerializeToString(deterministic=True)  # map fields in key order
     if isinstance(msg, bytes | bytearray | memoryview):
         return bytes(msg)
     raise TypeError(f"payload must be a protobuf message or bytes, not {type(msg).__name__}")

@@ -520,6 +520,17 @@ class ServiceRunner:
         c.loop_time_sum_s += elapsed
         c.loop_time_max_s = max(c.loop_time_max_s, elapsed)
 
+    def step_ready(self, tick: int) -> bool:
+        """Lockstep without a clock (``twin.inproc``): take what has arrived, then step
+        ``tick`` if every input stamped tick - 1 is in. Returns whether it stepped."""
+        self._drain(0.0)
+        inputs = self._inputs_for(tick)
+        if inputs is None:
+            return False
+        self._step(tick, self.run_params.dt_s, inputs, ack=False)
+        self._prune(tick)
+        return True
+
     def publish_health(self, tick: int = 0, t_s: float = 0.0) -> None:
         """Publish the counters on ``health/<name>``."""
         c = self.counters
@@ -727,6 +738,11 @@ def die_with_parent(parent_pid: int) -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+def checkpoint_ticks(sc: scenario.Scenario) -> int:
+    """Ticks between two checkpoints of a service (``supervision.checkpoint_s``)."""
+    return max(1, round(sc.supervision.checkpoint_s * sc.run.rate_hz))
+
+
 def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
     """Entry point of ``python -m services.<name>``."""
     logging.basicConfig(level=logging.INFO, format=f"{service_cls.name}: %(message)s")
@@ -745,13 +761,12 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
     cfg = bus_config(args, service_cls.name)
     profile_dir = os.environ.get("TETHERTWIN_PROFILE")
     with Bus(cfg) as bus:
-        every = max(1, round(sc.supervision.checkpoint_s * sc.run.rate_hz))
         runner = ServiceRunner(
             service_cls(sc),
             bus,
             sc.run,
             args.without,
-            checkpoint_every=every,
+            checkpoint_every=checkpoint_ticks(sc),
             resume=resume,
             hang_timeout_s=sc.supervision.hang_timeout_s,
         )

@@ -1,0 +1,100 @@
+"""The in-process runner against the distributed twin: same data payloads, byte for byte.
+
+One recorded distributed lockstep launch per packaged scenario (1,000 ticks: 20 s at 50 Hz)
+is read back from its MCAP file and compared key by key with an in-process run of the same
+scenario and seed.
+"""
+
+from __future__ import annotations
+
+import io
+from collections import defaultdict
+
+import pytest
+from rich.console import Console
+
+from twin import inproc, scenario
+from twin.launch import LaunchOptions, launch
+from twin.record import FOXGLOVE_PREFIX, FastReader, parse_header
+
+TICKS = 1000
+_NOT_DATA = ("clock", "events")
+_NOT_DATA_PREFIXES = ("ack/", "health/", FOXGLOVE_PREFIX)
+
+
+def _is_data(topic: str) -> bool:
+    return topic not in _NOT_DATA and not topic.startswith(_NOT_DATA_PREFIXES)
+
+
+def _by_key(items) -> dict[str, list[bytes]]:
+    """Data payloads per key, in (source, seq) order."""
+    out: dict[str, list[bytes]] = defaultdict(list)
+    for topic, payload in items:
+        if _is_data(topic):
+            out[topic].append(payload)
+    for payloads in out.values():
+        payloads.sort(key=lambda p: (parse_header(p).source, parse_header(p).seq))
+    return dict(out)
+
+
+def _scenario(name: str) -> scenario.Scenario:
+    """1,000 lockstep ticks; wide grants only make the launch faster (same payloads)."""
+    rate = scenario.load(name).run.rate_hz
+    return scenario.load(name).with_run(
+        duration_s=TICKS / rate, mode="lockstep", grant=64, window=128
+    )
+
+
+@pytest.fixture(scope="module")
+def distributed(tmp_path_factory) -> dict[str, tuple[dict, dict[str, list[bytes]]]]:
+    """Per packaged scenario: (summary, data payloads per key) of a recorded launch."""
+    out = {}
+    for name in scenario.packaged():
+        path = tmp_path_factory.mktemp("inproc") / f"{name}.mcap"
+        opts = LaunchOptions(twin_id=f"inproc-{name}", record=str(path), progress=False)
+        result = launch(_scenario(name), opts, Console(file=io.StringIO()))
+        assert result.exit_code == 0, result.summary["outcome"]
+        reader = FastReader(path)
+        items = [(reader.channels[cid].topic, data) for cid, _, _, _, data in reader.messages()]
+        out[name] = (result.summary, _by_key(items))
+    return out
+
+
+@pytest.mark.parametrize("name", scenario.packaged())
+def test_inproc_payloads_equal_distributed_byte_for_byte(name: str, distributed) -> None:
+    """Every data key, every payload: equal to the recorded distributed run's."""
+    summary, recorded = distributed[name]
+    tapped: list[tuple[str, bytes]] = []
+    result = inproc.run(_scenario(name), tap=lambda s, p: tapped.append((s, p)))
+    mine = _by_key(tapped)
+    assert set(mine) == set(recorded)
+    assert {"tether/state", "uav/state", "winch/command", "state/winch"} <= set(mine)
+    for key in sorted(mine):
+        assert len(mine[key]) == len(recorded[key]), key
+        first_bad = next(
+            (i for i, (a, b) in enumerate(zip(mine[key], recorded[key], strict=True)) if a != b),
+            None,
+        )
+        assert first_bad is None, f"{key}: payload {first_bad} differs"
+    assert len(mine["tether/state"]) == TICKS + 1
+    # The summary figures come from the same health stats.
+    for figure in ("tension_b_max_n", "time_fouled_s", "uav_energy_wh", "heave_max_m"):
+        assert result.summary[figure] == summary[figure], figure
+    assert result.summary["ticks"] == summary["ticks"] == TICKS
+
+
+def test_local_bus_delivers_serialised_bytes_to_subscribers_in_order() -> None:
+    """A put reaches every subscriber of its key (and only those) as the serialised bytes."""
+    from twin import msgs
+
+    seen: list[tuple[str, bytes]] = []
+    tapped: list[str] = []
+    bus = inproc.LocalBus(lambda s, _p: tapped.append(s))
+    bus.subscribe("winch/command", lambda s, p: seen.append((s, p)))
+    cmd = msgs.WinchCommand(length_ref_m=3.0)
+    bus.publisher("winch/command").put(cmd)
+    bus.publisher("uav/state").put(msgs.UavState())
+    assert seen == [("winch/command", cmd.SerializeToString())]
+    assert tapped == ["winch/command", "uav/state"]
+    with pytest.raises(TypeError):  # the key's type is enforced as on the bus
+        bus.publisher("winch/command").put(msgs.UavState())

@@ -1,0 +1,145 @@
+"""The in-process runner: the twin's services stepping in one process, without a bus.
+
+Each service runs in its own :class:`twin.service.ServiceRunner`, exactly as in a process of
+the distributed twin, on a :class:`LocalBus` instead of Zenoh: a put serialises the message
+and hands the bytes to every subscriber of its key, whose runner decodes, validates and
+sequence-checks them as it would off the network. Lockstep order is the same: each service
+steps tick k on the inputs stamped k - 1. So every data payload (every key but ``clock``,
+``ack/*``, ``health/*`` and ``events``) is the same, byte for byte, as a distributed lockstep
+run with the same scenario and seed; what differs is only what a bus adds (no clock or acks,
+health once at the end, no liveliness).
+
+It is the engine of campaigns (``twin campaign``) and of fast deterministic tests.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from google.protobuf.message import Message
+
+from services.disturbance import Disturbance
+from services.planner import Planner
+from services.uav import Uav
+from services.winch import Winch
+from twin import msgs, scenario
+from twin.bus import _serialise
+from twin.service import ServiceRunner, checkpoint_ticks
+from twin.summary import RunRecord, report
+
+SERVICE_CLASSES = {cls.name: cls for cls in (Disturbance, Winch, Uav, Planner)}
+"""The simulated services by name (the order of ``scenario.SERVICES``)."""
+Tap = Callable[[str, bytes], None]
+"""Called with (key suffix, payload) of every message put, in the order put."""
+
+
+class _NoTrust:
+    """One process has no strangers: nothing is ever dropped as foreign."""
+
+    foreign_total = 0
+    last_foreign = ""
+
+
+class _LocalPublisher:
+    def __init__(self, bus: LocalBus, suffix: str) -> None:
+        self._bus, self.suffix = bus, suffix
+
+    def put(self, msg: Message | bytes) -> None:
+        """Serialise as the Zenoh publisher does and deliver to the key's subscribers."""
+        self._bus.deliver(self.suffix, _serialise(self.suffix, msg))
+
+
+class LocalBus:
+    """The part of :class:`twin.bus.Bus` a :class:`ServiceRunner` uses, in one process.
+
+    Subscriptions are by exact key suffix. Liveliness and impostors do not exist here:
+    every provider is in this process for the whole run.
+    """
+
+    trust = _NoTrust()
+
+    def __init__(self, tap: Tap | None = None) -> None:
+        self._subscribers: dict[str, list[Callable[[str, bytes], None]]] = {}
+        self._tap = tap
+
+    def publisher(self, suffix: str, *, express: bool = False) -> _LocalPublisher:
+        """A publisher on ``suffix`` (``express`` means nothing without a network)."""
+        return _LocalPublisher(self, suffix)
+
+    def subscribe(self, suffix: str, callback: Callable[[str, bytes], None]) -> None:
+        """Deliver every payload put on ``suffix`` to ``callback(suffix, payload)``."""
+        self._subscribers.setdefault(suffix, []).append(callback)
+
+    def deliver(self, suffix: str, payload: bytes) -> None:
+        """One message put on ``suffix``: to the tap, then to each subscriber."""
+        if self._tap is not None:
+            self._tap(suffix, payload)
+        for callback in self._subscribers.get(suffix, ()):
+            callback(suffix, payload)
+
+    def watch_liveliness(self, pattern: str, callback: Callable[[str, bool], None]) -> None:
+        """No tokens come or go in one process."""
+
+    def watch_impostors(self, callback: Callable[[str, str | None], None]) -> None:
+        """No second session can hold a token here."""
+
+    def declare_token(self, suffix: str) -> None:
+        """Nobody is there to see a token."""
+
+
+@dataclass
+class InprocResult:
+    """An in-process run: the summary (``twin.summary.report``, plus the launch's run
+    fields), and its wall time (s)."""
+
+    summary: dict[str, object]
+    wall_s: float
+
+
+class StepStuck(RuntimeError):
+    """A service could not step a tick: its inputs never came (a model that failed)."""
+
+
+def run(sc: scenario.Scenario, tap: Tap | None = None) -> InprocResult:
+    """Run ``sc`` in lockstep in this process, ticks 0..N; ``tap`` sees every payload.
+
+    The scenario's clock mode is ignored: one process has no wall clock to follow.
+    """
+    started = time.perf_counter()
+    record = RunRecord(dt_s=sc.run.dt_s)
+
+    def observe(suffix: str, payload: bytes) -> None:
+        if suffix == "events":
+            record.add_event(msgs.Event.FromString(payload).kind)
+        elif suffix.startswith("health/"):
+            record.health[suffix.removeprefix("health/")] = msgs.Health.FromString(payload)
+        if tap is not None:
+            tap(suffix, payload)
+
+    bus = LocalBus(observe)
+    run_params = sc.with_run(mode="lockstep").run
+    every = checkpoint_ticks(sc)
+    runners = [
+        ServiceRunner(SERVICE_CLASSES[name](sc), bus, run_params, checkpoint_every=every)
+        for name in scenario.SERVICES
+    ]
+    n = run_params.ticks
+    for tick in range(n + 1):
+        for runner in runners:
+            if not runner.step_ready(tick):
+                raise StepStuck(f"{runner.service.name}: inputs of tick {tick} missing")
+    for runner in runners:
+        runner.publish_health(n, n * run_params.dt_s)
+    record.ticks = n
+    wall_s = time.perf_counter() - started
+    summary = report(record)
+    summary.update(
+        scenario=sc.name,
+        seed=sc.run.seed,
+        mode="inproc",
+        wall_time_s=wall_s,
+        real_time_factor=n * run_params.dt_s / wall_s if wall_s > 0 else None,
+    )
+    return InprocResult(summary=summary, wall_s=wall_s)
