@@ -63,6 +63,8 @@ class Winch(Service):
         self.time_in = {"slack": 0.0, "semi-slack": 0.0, "taut": 0.0, "fouled": 0.0}
         self.tension_b = Mean()
         self.length_error = Mean()
+        self.rate_max_mps = 0.0  # the speed and torque this mission asked of the winch
+        self.torque_max_nm = 0.0
 
     def stats(self) -> dict[str, float]:
         return {
@@ -74,6 +76,8 @@ class Winch(Service):
             "length_error_max_m": self.length_error.max,
             "length_error_rms_m": self.length_error.rms,
             "energy_j": self.model.energy_j,
+            "rate_max_mps": self.rate_max_mps,
+            "torque_max_nm": self.torque_max_nm,
         }
 
     def checkpoint(self) -> dict[str, float]:
@@ -90,6 +94,8 @@ class Winch(Service):
                 "a": self.a,
                 "b": self.b,
                 "sea_z": self.sea_z,
+                "rate_max_mps": self.rate_max_mps,
+                "torque_max_nm": self.torque_max_nm,
             }
         )
 
@@ -105,6 +111,7 @@ class Winch(Service):
         self.tension_b.restore(snap["tension_b"])
         self.length_error.restore(snap["length_error"])
         self.a, self.b, self.sea_z = tuple(snap["a"]), tuple(snap["b"]), snap["sea_z"]
+        self.rate_max_mps, self.torque_max_nm = snap["rate_max_mps"], snap["torque_max_nm"]
 
     def _failsafe(self, tick: int, t_s: float, cmd, uav) -> int:
         """The mode to run: the command's, or a fail-safe (each change is an event).
@@ -148,6 +155,8 @@ class Winch(Service):
             else:
                 st = m.step(dt_s, m.length_m, 0.0, self.tension_a_n, _MODES[mode_msg])
             ref, saturated, power = st.length_ref_m, st.saturated, st.electrical_power_w
+            self.rate_max_mps = max(self.rate_max_mps, abs(m.rate_mps))
+            self.torque_max_nm = max(self.torque_max_nm, abs(m.motor_torque_nm))
         else:
             ref, saturated, power = m.length_m, False, 0.0
         with_shape = bool(self.shape_every) and (

@@ -179,6 +179,7 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         '"60 kill winch", "120 stop uav 3" (SIGSTOP for 3 s), "180 hang planner" (its model '
         'stops returning), "240 flood winch/command 5000" (malformed messages)',
     )
+    _add_set(p)
     p.add_argument("--summary-json", metavar="PATH", help="also write the summary as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     rec = p.add_mutually_exclusive_group()
@@ -202,6 +203,19 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         help="start a new recording file every S seconds of sim time (e.g. 3600)",
     )
     p.set_defaults(func=_launch)
+
+
+def _add_set(p: argparse.ArgumentParser) -> None:
+    """``--set TABLE.KEY=VALUE`` (repeatable): any scenario key, validated like the file."""
+    p.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="TABLE.KEY=VALUE",
+        help="set a scenario key (repeatable), validated like the file: --set sea.hs_m=1.5 "
+        "--set planner.method=slack (a TOML value, or a bare word as a string)",
+    )
 
 
 def _launch(args: argparse.Namespace) -> int:
@@ -239,6 +253,7 @@ def _launch_scenario(args: argparse.Namespace) -> scenario.Scenario:
     """The scenario with the command line's overrides, validated (ScenarioError)."""
     sc = (
         scenario.load(args.scenario)
+        .with_overrides(args.sets)
         .with_external(args.external)
         .with_run(
             duration_s=args.duration,

@@ -192,6 +192,7 @@ class Supervisor:
         self._lines = EventLines(console)
         self._stop_reason: str | None = None
         self._resume_dir = ""
+        self._scenario_file = sc.path  # a resolved copy with --set overrides (run())
         self.recording_path = (
             recording.resolve_output(opts.record, sc.name, opts.twin_id) if opts.record else None
         )
@@ -210,7 +211,7 @@ class Supervisor:
     def _command(self, name: str) -> list[str]:
         run = self.sc.run
         cmd = [sys.executable, "-m", f"services.{name}", "--twin-id", self.opts.twin_id]
-        cmd += ["--connect", self.endpoint, "--scenario", self.sc.path]
+        cmd += ["--connect", self.endpoint, "--scenario", self._scenario_file]
         cmd += ["--seed", str(run.seed), "--clock", run.mode, "--rate", repr(run.rate_hz)]
         cmd += ["--parent-pid", str(os.getpid()), "--lease-ms", str(self.opts.lease_ms)]
         if self.opts.secure:
@@ -791,6 +792,15 @@ class Supervisor:
                 )
         return why
 
+    def _resolved_scenario_file(self, directory: str) -> str:
+        """The file the children load: the scenario's own, or with ``--set`` overrides the
+        resolved text written into ``directory`` (so every process runs the same mission)."""
+        if not self.sc.overrides:
+            return self.sc.path
+        path = Path(directory) / f"{self.sc.name}.toml"
+        path.write_text(self.sc.text)
+        return str(path)
+
     def _open_bus(self) -> Bus:
         """The router (or, with --connect, a client session) the supervisor runs on."""
         if self.opts.connect:
@@ -843,6 +853,7 @@ class Supervisor:
         bus = self.bus = self._open_bus()
         with bus, tempfile.TemporaryDirectory(prefix="tethertwin-resume-") as resume_dir:
             self._resume_dir = resume_dir
+            self._scenario_file = self._resolved_scenario_file(resume_dir)
             self._subscribe(bus)
             try:
                 failure = self._run_twin(bus, stop)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import math
 import re
 import tomllib
@@ -252,6 +253,8 @@ class Scenario:
     services: ServicesParams = field(default_factory=ServicesParams)
     supervision: SupervisionParams = field(default_factory=SupervisionParams)
     faults: FaultsParams = field(default_factory=FaultsParams)
+    #: The ``--set KEY=VALUE`` overrides applied (``text`` is then the resolved file).
+    overrides: tuple[str, ...] = ()
 
     def with_changes(self, section: str, **changes: Any) -> Scenario:
         """A copy with keys of one scalar table overridden (None: kept), validated."""
@@ -275,6 +278,103 @@ class Scenario:
     def digest(self) -> str:
         """Short hash of the file's text: two runs with the same digest read the same file."""
         return hashlib.sha256(self.text.encode()).hexdigest()[:12]
+
+    @property
+    def resolved_digest(self) -> str:
+        """Hash of every parameter's value, defaults included: two scenarios with the same
+        one run the same mission, however their files were written (campaign resume key)."""
+        values = {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
+        text = json.dumps(values, sort_keys=True, default=list)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def with_overrides(self, sets: list[str] | tuple[str, ...]) -> Scenario:
+        """A copy with ``--set KEY=VALUE`` overrides applied, validated like the file.
+
+        KEY is ``table.key`` (``sea.hs_m``, ``planner.method``); VALUE is a TOML value
+        (``1.5``, ``true``, ``[1, 2]``, ``"slack"``), or else taken as a bare string
+        (``slack``). The result's ``text`` is the resolved file (what a launch hands its
+        children). ScenarioError names the ``--set`` item and the key.
+        """
+        if not sets:
+            return self
+        raw = _parse_toml(self.text, self.path)
+        for item in sets:
+            raw = apply_overrides(raw, [item])
+            try:
+                loads(dumps(raw), self.path, self.name)
+            except ScenarioError as exc:
+                raise ScenarioError(f"--set {item}: {exc}") from None
+        raw.setdefault("name", self.name)
+        resolved = loads(dumps(raw), self.path, self.name)
+        return dataclasses.replace(resolved, overrides=(*self.overrides, *sets))
+
+
+def _parse_set(item: str) -> tuple[str, str, Any]:
+    """``table.key=VALUE`` -> (table, key, value); ScenarioError for a malformed item."""
+    key, sep, text = item.partition("=")
+    table, dot, name = key.strip().partition(".")
+    if not sep or not dot or not table or not name or "." in name:
+        raise ScenarioError(f"--set {item!r}: expected TABLE.KEY=VALUE, e.g. sea.hs_m=1.5")
+    if table not in SECTIONS:
+        raise ScenarioError(f"--set {item}: unknown table {table!r} (known: {', '.join(SECTIONS)})")
+    try:
+        value = tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()  # a bare word: planner.method=slack
+    return table, name, value
+
+
+def apply_overrides(raw: dict[str, Any], sets: list[str] | tuple[str, ...]) -> dict[str, Any]:
+    """A copy of parsed scenario TOML ``raw`` with ``table.key=VALUE`` items set (not yet
+    validated: :func:`loads` of :func:`dumps` of the result does that)."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.items()}
+    for item in sets:
+        table, name, value = _parse_set(item)
+        section = out.setdefault(table, {})
+        if not isinstance(section, dict):
+            raise ScenarioError(f"--set {item}: {table} is not a table in the scenario")
+        section[name] = value
+    return out
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.fullmatch(key) else json.dumps(key)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(value)  # round-trips exactly; non-finite floats never validate
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string is a TOML basic string
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(map(_toml_value, value)) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) + "}"
+    raise ScenarioError(f"cannot write {type(value).__name__} {value!r} as TOML")
+
+
+def dumps(raw: dict[str, Any]) -> str:
+    """Scenario TOML text of parsed ``raw`` (top-level keys, then one [table] each)."""
+    lines = [f"{k} = {_toml_value(v)}" for k, v in raw.items() if not isinstance(v, dict)]
+    for table, values in raw.items():
+        if isinstance(values, dict):
+            lines += ["", f"[{table}]"]
+            lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in values.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _parse_toml(text: str, path: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: not valid TOML: arrays or tables nested too deep") from None
 
 
 def packaged() -> list[str]:
@@ -322,12 +422,7 @@ def loads(text: str, path: str = "<string>", name: str = "custom") -> Scenario:
     """Parse and validate scenario TOML text; errors name ``path`` and the key."""
     if len(text) > MAX_SCENARIO_BYTES:
         raise ScenarioError(f"{path}: more than a scenario's {MAX_SCENARIO_BYTES} bytes")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise ScenarioError(f"{path}: not valid TOML: arrays or tables nested too deep") from None
+    data = _parse_toml(text, path)
     built: dict[str, Any] = {}
     for section, table in data.items():
         if section == "name":

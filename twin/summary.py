@@ -166,6 +166,8 @@ def report(record: RunRecord) -> dict[str, object]:
         "uav_energy_wh": _stat(record, "uav", "energy_j") / 3600.0,
         "uav_power_max_w": _stat(record, "uav", "power_max_w"),
         "winch_energy_wh": _stat(record, "winch", "energy_j") / 3600.0,
+        "winch_rate_max_mps": _stat(record, "winch", "rate_max_mps"),
+        "winch_torque_max_nm": _stat(record, "winch", "torque_max_nm"),
         "events": dict(sorted(record.events.items())),
         "services": {
             name: record.counters(name) for name in sorted({*record.health, *record.retired})
