@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import sys
 from collections.abc import Mapping
 
@@ -9,7 +10,7 @@ from google.protobuf.message import Message
 
 from twin import msgs, scenario
 from twin.checkpoint import flatten, unflatten
-from twin.physics.reference import LowPass, ReferenceTable, station
+from twin.physics.reference import LowPass, PlannerParams, ReferenceTable, station
 from twin.service import Service, main, vec3, xyz
 from twin.summary import Mean
 
@@ -19,6 +20,13 @@ _METHODS = {
     "min_tension": msgs.LENGTH_METHOD_MIN_TENSION,
     "fixed": msgs.LENGTH_METHOD_FIXED,
 }
+
+
+@functools.lru_cache(maxsize=32)
+def reference_table(params: PlannerParams, lam_kg_m: float) -> ReferenceTable:
+    """The planner's table, built once per process and parameters: a campaign worker runs
+    many missions (seeds) on the same table, which is only ever read."""
+    return ReferenceTable(params, lam_kg_m)
 
 
 class Planner(Service):
@@ -35,7 +43,7 @@ class Planner(Service):
     def __init__(self, sc: scenario.Scenario) -> None:
         super().__init__(sc)
         p = sc.planner
-        self.table = ReferenceTable(p, sc.tether.lam_kg_m)
+        self.table = reference_table(p, sc.tether.lam_kg_m)
         self.a = (0.0, 0.0, sc.tether.freeboard_m)
         self.b = station(p, self.a)
         self.boat_filter = LowPass(p.station_filter_s, self.a)

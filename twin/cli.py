@@ -15,6 +15,7 @@ from rich.console import Console
 from twin import (
     __version__,
     analysis,
+    campaign,
     catenary_cli,
     check,
     info,
@@ -315,6 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_launch(sub)
     _add_service(sub)
     analysis.add_cli(sub)
+    campaign.add_cli(sub)
     catenary_cli.add_catenary_cli(sub)
     info.add_info_cli(sub)
     replay.add_replay_cli(sub)

@@ -1,0 +1,116 @@
+"""``twin campaign SPEC.toml`` and ``twin campaign report RESULTS``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rich.console import Console
+
+from twin.scenario import ScenarioError
+
+EXIT_OK, EXIT_FAILED_MISSIONS, EXIT_USAGE = 0, 1, 2
+
+
+def add_cli(sub: argparse._SubParsersAction) -> None:
+    """Register ``twin campaign``."""
+    p = sub.add_parser(
+        "campaign",
+        help="many closed-loop missions over a matrix of scenario keys, on Dask",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=(
+            "twin campaign SPEC.toml: run every mission of the spec (each cell of its "
+            "matrix of scenario keys, times its seeds) on Dask distributed, in-process "
+            "(twin/inproc.py), and write DIR/results.parquet, one row per mission: every "
+            "summary figure, the matrix keys, seed, scenario_hash and error. Missions already "
+            "in the results are not run again.\n\n"
+            "twin campaign report RESULTS: figures (PNG) and report.md from a results file."
+        ),
+        epilog="exit codes: 0 every mission ran, 1 some failed (their rows say why), "
+        "2 bad spec or arguments.\nspec format: twin/campaigns/heave-design.toml, "
+        "docs/analysis.md",
+    )
+    p.add_argument("spec", metavar="SPEC.toml|report", help="the campaign spec, or 'report'")
+    p.add_argument("results", nargs="?", metavar="RESULTS", help="(report) a results.parquet")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output folder (default: campaigns/<spec name>; for report: beside RESULTS)",
+    )
+    p.add_argument(
+        "--workers", type=_positive, metavar="N", help="LocalCluster workers (default: cores)"
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="an existing Dask scheduler, e.g. tcp://HOST:8786 (dask scheduler / dask worker)",
+    )
+    p.add_argument(
+        "--distributed",
+        action="store_true",
+        help="run each mission as a full Zenoh twin (twin launch) instead of in-process",
+    )
+    p.set_defaults(func=_campaign)
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _refuse(text: str) -> int:
+    print(f"twin campaign: error: {text}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _campaign(args: argparse.Namespace) -> int:
+    if args.spec == "report":
+        return _report(args)
+    if args.results is not None:
+        return _refuse(f"unexpected argument {args.results!r} (did you mean: report?)")
+    from twin.campaign import run, spec
+
+    try:
+        camp = spec.load(args.spec)
+        camp.missions()  # every mission resolved and validated before anything starts
+    except (spec.SpecError, ScenarioError) as exc:
+        return _refuse(str(exc))
+    out = Path(args.out or Path("campaigns") / camp.name)
+    console = Console()
+    result = run.run_campaign(
+        camp,
+        out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        distributed=args.distributed,
+        console=console,
+    )
+    color = "red" if result.failed else "green"
+    console.print(
+        f"[{color}]{result.run} missions run, {result.failed} failed, {result.skipped} "
+        f"already done, in {result.wall_s:.1f} s: {result.path}"
+    )
+    return EXIT_FAILED_MISSIONS if result.failed else EXIT_OK
+
+
+def _report(args: argparse.Namespace) -> int:
+    from twin.campaign import report
+
+    if args.results is None:
+        return _refuse("twin campaign report RESULTS: the results.parquet is missing")
+    results = Path(args.results)
+    if not results.is_file():
+        return _refuse(f"{results}: no such results file")
+    out = Path(args.out) if args.out else results.parent
+    try:
+        written = report.write_report(results, out)
+    except report.ReportError as exc:
+        return _refuse(str(exc))
+    Console().print(f"report: {written}")
+    return EXIT_OK
