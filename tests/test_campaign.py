@@ -1,0 +1,171 @@
+"""Campaigns: --set overrides, specs, Dask runs checked against single in-process runs.
+
+Real Dask: a two-worker LocalCluster, and ``dask scheduler`` plus ``dask worker`` started
+as processes on loopback. Missions are tiny (1 s of sim time).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from rich.console import Console
+
+from twin import inproc, scenario
+from twin.bus import free_port
+from twin.campaign import report, spec
+from twin.campaign.run import KEY, figures, read_results, run_campaign, run_mission
+from twin.cli import main
+
+SPEC = """
+[campaign]
+scenario = "sea-state-4"
+duration_s = 1
+seeds = 2
+[set]
+"wind.beaufort" = 4
+[matrix]
+"sea.hs_m" = [0.5, 1.5]
+"planner.method" = ["robust", "slack"]
+"""
+
+
+def _spec(tmp_path: Path, text: str = SPEC) -> spec.Spec:
+    path = tmp_path / "tiny.toml"
+    path.write_text(text)
+    return spec.load(path)
+
+
+def _quiet() -> Console:
+    return Console(quiet=True)
+
+
+def _check_rows_against_inproc(rows: list[dict], camp: spec.Spec) -> None:
+    """Each row equals a single in-process run of its mission, figure for figure."""
+    by_key = {r[KEY]: r for r in rows}
+    missions = camp.missions()
+    assert set(by_key) == {m.key for m in missions}
+    for m in missions:
+        row = by_key[m.key]
+        assert row["error"] == ""
+        assert row["seed"] == m.seed and all(row[k] == v for k, v in m.cell.items())
+        alone = figures(inproc.run(m.scenario).summary)
+        for name in ("tension_b_max_n", "heave_max_m", "winch_rate_max_mps", "uav_energy_wh"):
+            assert row[name] == alone[name], name
+
+
+def test_set_overrides_are_validated_and_name_the_key() -> None:
+    sc = scenario.load("sea-state-4").with_overrides(["sea.hs_m=1.5", "planner.method=slack"])
+    assert (sc.sea.hs_m, sc.planner.method, sc.name) == (1.5, "slack", "sea-state-4")
+    again = scenario.loads(sc.text, name="x")  # the resolved file is the same scenario
+    assert again.resolved_digest == sc.resolved_digest
+    assert sc.resolved_digest != scenario.load("sea-state-4").resolved_digest
+    for bad, named in (
+        ("sea.hs_m=abc", "sea.hs_m"),
+        ("sea.nope=1", "sea.nope"),
+        ("nope.x=1", "nope"),
+        ("hs_m", "TABLE.KEY=VALUE"),
+        ("sea.hs_m=-3", "hs_m"),
+    ):
+        with pytest.raises(scenario.ScenarioError, match=named.replace(".", r"\.")):
+            scenario.load("sea-state-4").with_overrides([bad])
+
+
+def test_launch_refuses_a_bad_set_naming_the_key(capsys) -> None:
+    assert main(["launch", "--set", "planner.method=fastest", "--no-record"]) == 2
+    err = capsys.readouterr().err
+    assert "--set planner.method=fastest" in err and "method" in err
+
+
+def test_spec_errors_name_the_key(tmp_path: Path) -> None:
+    camp = _spec(tmp_path)
+    assert len(camp.missions()) == 8 and camp.seeds == (1, 2)
+    bad = SPEC.replace('"sea.hs_m" = [0.5, 1.5]', '"sea.hs_m" = [0.5, -1.0]')
+    with pytest.raises(spec.SpecError, match="hs_m"):
+        _spec(tmp_path, bad).missions()
+    with pytest.raises(spec.SpecError, match=r"campaign\.seeds"):
+        _spec(tmp_path, SPEC.replace("seeds = 2", "seeds = 0"))
+    with pytest.raises(spec.SpecError, match=r"matrix\.sea\.hs_m"):
+        _spec(tmp_path, SPEC.replace("[0.5, 1.5]", "[]"))
+    assert main(["campaign", str(tmp_path / "missing.toml")]) == 2
+
+
+def test_a_failing_mission_is_a_row_with_its_error(tmp_path: Path) -> None:
+    m = _spec(tmp_path).missions()[0]
+    # A run that cannot step (dt = 1/0), past validation: the mission fails, not the caller.
+    run = dataclasses.replace(m.scenario.run, rate_hz=0.0)
+    broken = spec.Mission(m.cell, m.seed, dataclasses.replace(m.scenario, run=run))
+    row = run_mission(broken)
+    assert row["error"] and row[KEY] == broken.key and "tension_b_max_n" not in row
+
+
+def test_two_worker_local_cluster_campaign_equals_inproc_runs_and_resumes(tmp_path: Path) -> None:
+    camp = _spec(tmp_path, SPEC.replace("seeds = 2", "seeds = 1"))
+    result = run_campaign(camp, tmp_path / "out", workers=2, console=_quiet())
+    assert (result.run, result.failed, result.skipped) == (4, 0, 0)
+    rows = read_results(result.path)
+    assert len(rows) == 4 and all(not math.isnan(r["tension_b_max_n"]) for r in rows)
+    _check_rows_against_inproc(rows, camp)
+    again = run_campaign(camp, tmp_path / "out", workers=2, console=_quiet())
+    assert (again.run, again.skipped) == (0, 4) and len(read_results(result.path)) == 4
+    written = report.write_report(result.path, tmp_path / "report")
+    text = written.read_text()
+    assert "P(fouled)" in text and "| 1.5 | slack | 1 |" in text
+    for png in ("fouling.png", "winch.png"):
+        assert (tmp_path / "report" / png).stat().st_size > 10_000
+
+
+def _wait_for_workers(address: str, n: int, timeout_s: float = 120.0) -> None:
+    from dask.distributed import Client
+
+    with Client(address, timeout=timeout_s) as client:
+        client.wait_for_workers(n, timeout=timeout_s)
+
+
+def _dask(*args: str) -> subprocess.Popen:
+    """``dask ARGS`` (the venv's console script) as a process, quiet."""
+    exe = Path(sys.executable).with_name("dask")
+    return subprocess.Popen([str(exe), *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def test_campaign_on_dask_scheduler_and_worker_processes(tmp_path: Path) -> None:
+    """A real cluster on loopback: `dask scheduler` and `dask worker` as processes."""
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [_dask("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")]
+    try:
+        procs.append(_dask("worker", address, "--nworkers", "1", "--nthreads", "1",
+                           "--no-dashboard"))  # fmt: skip
+        _wait_for_workers(address, 1)
+        one_method = SPEC.replace('"planner.method" = ["robust", "slack"]', "")
+        camp = _spec(tmp_path, one_method.replace("seeds = 2", "seeds = [7]"))
+        result = run_campaign(camp, tmp_path / "out", scheduler=address, console=_quiet())
+        assert (result.run, result.failed) == (2, 0)
+        _check_rows_against_inproc(read_results(result.path), camp)
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def test_distributed_mission_with_set_overrides_equals_inproc(tmp_path: Path) -> None:
+    """--distributed: a full Zenoh twin of a mission whose keys come from --set (the
+    children load the resolved file) gives the in-process figures."""
+    m = _spec(tmp_path).missions()[-1]  # Hs 1.5, slack, Beaufort 4: all from overrides
+    assert m.scenario.overrides
+    twin_row = run_mission(m, distributed=True)
+    assert twin_row["error"] == "", twin_row["error"]
+    alone = run_mission(m)
+    for name in ("tension_b_max_n", "heave_max_m", "uav_energy_wh", "winch_torque_max_nm"):
+        assert twin_row[name] == alone[name], name
+    default = run_mission(spec.Mission({}, m.seed, scenario.load("sea-state-4")
+                                       .with_run(seed=m.seed, duration_s=1)))  # fmt: skip
+    assert default["heave_max_m"] != alone["heave_max_m"]  # the overrides took effect
