@@ -24,6 +24,7 @@ from __future__ import annotations
 import itertools
 import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -96,9 +97,24 @@ def _require(ok: bool, where: str, text: str) -> None:
         raise SpecError(f"{where}: {text}")
 
 
+def packaged() -> list[str]:
+    """Names of the campaigns shipped with tethertwin (twin/campaigns/)."""
+    folder = resources.files("twin.campaigns")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def resolve(name_or_path: str | Path) -> Path:
+    """A spec file's path: a packaged campaign's name, or the path given."""
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists() and str(name_or_path) in packaged():
+        return Path(str(resources.files("twin.campaigns") / f"{name_or_path}.toml"))
+    return path
+
+
 def load(path: str | Path) -> Spec:
-    """Read and check a campaign spec (SpecError names the file and the key)."""
-    path = Path(path)
+    """Read and check a campaign spec, by path or packaged name (SpecError names the file
+    and the key)."""
+    path = resolve(path)
     try:
         data = tomllib.loads(path.read_text())
     except (OSError, UnicodeDecodeError) as exc:
