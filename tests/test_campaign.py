@@ -52,7 +52,11 @@ def _check_rows_against_inproc(rows: list[dict], camp: spec.Spec) -> None:
     for m in missions:
         row = by_key[m.key]
         assert row["error"] == ""
-        assert row["seed"] == m.seed and all(row[k] == v for k, v in m.cell.items())
+        assert (
+            type(row["seed"]) is int
+            and row["seed"] == m.seed
+            and all(row[k] == v for k, v in m.cell.items())
+        )
         alone = figures(inproc.run(m.scenario).summary)
         for name in ("tension_b_max_n", "heave_max_m", "winch_rate_max_mps", "uav_energy_wh"):
             assert row[name] == alone[name], name

@@ -44,6 +44,7 @@ SAVE_EVERY_S = 5.0
 """Wall time between rewrites of the results file while missions complete."""
 KEY = "scenario_hash"
 """The column holding a mission's resume key (its resolved scenario's hash)."""
+_NOT_FIGURES = {"seed"}  # the mission's own column (an int), not a result
 
 
 def figures(summary: dict[str, Any]) -> dict[str, float]:
@@ -52,7 +53,8 @@ def figures(summary: dict[str, Any]) -> dict[str, float]:
     out = {
         k: math.nan if v is None else float(v)
         for k, v in summary.items()
-        if v is None or (isinstance(v, int | float) and not isinstance(v, bool))
+        if k not in _NOT_FIGURES
+        and (v is None or (isinstance(v, int | float) and not isinstance(v, bool)))
     }
     sim_s = out.get("sim_time_s", 0.0)
     if sim_s > 0:
