@@ -39,7 +39,9 @@ def _inproc(sc: scenario.Scenario) -> dict[str, float]:
 
 def _distributed(sc: scenario.Scenario, record_dir: str | None) -> dict[str, float]:
     """The clock's wall time (the run itself, not the processes' start)."""
-    opts = LaunchOptions(twin_id=f"bench-{os.getpid()}", record=record_dir, progress=False)
+    opts = LaunchOptions(
+        twin_id=f"bench-{os.getpid()}", record=record_dir, progress=False, start_timeout_s=600.0
+    )
     result = launch(sc, opts, Console(file=io.StringIO()))
     if result.exit_code:
         raise SystemExit(f"distributed run failed: {result.summary['outcome']}")

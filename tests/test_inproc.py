@@ -51,7 +51,9 @@ def distributed(tmp_path_factory) -> dict[str, tuple[dict, dict[str, list[bytes]
     out = {}
     for name in scenario.packaged():
         path = tmp_path_factory.mktemp("inproc") / f"{name}.mcap"
-        opts = LaunchOptions(twin_id=f"inproc-{name}", record=str(path), progress=False)
+        opts = LaunchOptions(
+            twin_id=f"inproc-{name}", record=str(path), progress=False, start_timeout_s=300.0
+        )
         result = launch(_scenario(name), opts, Console(file=io.StringIO()))
         assert result.exit_code == 0, result.summary["outcome"]
         reader = FastReader(path)

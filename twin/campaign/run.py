@@ -44,6 +44,8 @@ SAVE_EVERY_S = 5.0
 """Wall time between rewrites of the results file while missions complete."""
 KEY = "scenario_hash"
 """The column holding a mission's resume key (its resolved scenario's hash)."""
+START_TIMEOUT_S = 300.0
+"""--distributed: wall time a mission's services get to come up (a loaded worker is slow)."""
 _NOT_FIGURES = {"seed"}  # the mission's own column (an int), not a result
 
 
@@ -66,7 +68,12 @@ def _distributed_summary(mission: Mission) -> tuple[dict[str, Any], str]:
     """A full Zenoh twin of the mission (no recording): its summary and error ('' if none)."""
     from twin.launch import LaunchOptions, launch
 
-    opts = LaunchOptions(twin_id=f"campaign-{mission.key}", record=None, progress=False)
+    opts = LaunchOptions(
+        twin_id=f"campaign-{mission.key}",
+        record=None,
+        progress=False,
+        start_timeout_s=START_TIMEOUT_S,
+    )
     result = launch(mission.scenario, opts, Console(file=io.StringIO()))
     error = "; ".join(result.summary["outcome"]["reasons"]) if result.exit_code else ""
     return result.summary, error
