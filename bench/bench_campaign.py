@@ -4,7 +4,8 @@
                                    [--scenario sea-state-4] [--json PATH]
 
 1. the in-process runner (twin/inproc.py) against the distributed lockstep twin (twin
-   launch, no recording): ticks/s of the same scenario, seed and duration;
+   launch, no recording): ticks/s of the same scenario, seed and duration, and ticks per
+   CPU second (on a shared machine the twin's five processes get more CPU than one);
 2. the distributed lockstep twin with the recorder at 50 Hz: its real-time factor;
 3. the in-process runner's real-time factor at 50 Hz;
 4. campaign throughput (missions/s) on a LocalCluster of 2 workers against 1, the same
@@ -21,6 +22,7 @@ import json
 import os
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from rich.console import Console
@@ -32,9 +34,22 @@ from twin.campaign.spec import Spec
 from twin.launch import LaunchOptions, launch
 
 
+def _rates(sc: scenario.Scenario, wall_s: float, cpu_s: float) -> dict[str, float]:
+    """Ticks per wall second and per CPU second, real-time factor, wall and CPU time."""
+    n = sc.run.ticks
+    return {
+        "ticks_per_s": n / wall_s,
+        "ticks_per_cpu_s": n / cpu_s,
+        "rtf": sc.run.duration_s / wall_s,
+        "wall_s": wall_s,
+        "cpu_s": cpu_s,
+    }
+
+
 def _inproc(sc: scenario.Scenario) -> dict[str, float]:
+    cpu = time.process_time()
     wall = inproc.run(sc).wall_s
-    return {"ticks_per_s": sc.run.ticks / wall, "rtf": sc.run.duration_s / wall, "wall_s": wall}
+    return _rates(sc, wall, time.process_time() - cpu)
 
 
 def _distributed(sc: scenario.Scenario, record_dir: str | None) -> dict[str, float]:
@@ -45,8 +60,10 @@ def _distributed(sc: scenario.Scenario, record_dir: str | None) -> dict[str, flo
     result = launch(sc, opts, Console(file=io.StringIO()))
     if result.exit_code:
         raise SystemExit(f"distributed run failed: {result.summary['outcome']}")
-    wall = result.summary["clock_wall_s"]
-    return {"ticks_per_s": sc.run.ticks / wall, "rtf": sc.run.duration_s / wall, "wall_s": wall}
+    # CPU of the service processes (recorder included when recording); the supervisor and
+    # its router are left out, so this flatters the distributed twin.
+    cpu = sum(s["cpu_time_s"] for s in result.summary["services"].values())
+    return _rates(sc, result.summary["clock_wall_s"], cpu)
 
 
 def _campaign(base: str, missions: int, mission_s: float, workers: int) -> dict[str, float]:
@@ -83,6 +100,8 @@ def main() -> int:
     ratios = {
         "inproc_vs_distributed_ticks": figures["inproc"]["ticks_per_s"]
         / figures["distributed"]["ticks_per_s"],
+        "inproc_vs_distributed_ticks_per_cpu_s": figures["inproc"]["ticks_per_cpu_s"]
+        / figures["distributed"]["ticks_per_cpu_s"],
         "campaign_2_vs_1_workers": figures["campaign_2"]["missions_per_s"]
         / figures["campaign_1"]["missions_per_s"],
         "inproc_rtf_50hz": figures["inproc"]["rtf"],
@@ -98,6 +117,8 @@ def main() -> int:
         f"{ratios['inproc_vs_distributed_ticks']:.2f}x",
         ">= 10x",
     )
+    per_cpu = ratios["inproc_vs_distributed_ticks_per_cpu_s"]
+    t.add_row("in-process / distributed ticks per CPU s", f"{per_cpu:.2f}x", "")
     t.add_row("campaign 2 workers / 1", f"{ratios['campaign_2_vs_1_workers']:.2f}x", ">= 1.8x")
     t.add_row("in-process real-time factor", f"{ratios['inproc_rtf_50hz']:.1f}x", "")
     t.add_row(
