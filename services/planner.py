@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import sys
 from collections.abc import Mapping
 
@@ -29,8 +30,10 @@ _METHODS = {
 }
 
 
+@functools.lru_cache(maxsize=32)
 def _reference_table(params: PlannerParams, lam_kg_m: float, n: int = 3001) -> ReferenceTable:
-    """The planner's table, its columns from the disk cache when this machine built it before."""
+    """The planner's table, its columns from the disk cache when this machine built it before;
+    one per process and parameters (a campaign worker runs many missions on it, read only)."""
     key = cache_key((params, lam_kg_m, catenary.G, n), (catenary, reference))
     columns = cached_arrays(
         "reference", key, lambda: table_columns(params, lam_kg_m, catenary.G, n)
