@@ -467,6 +467,9 @@ _SEVERITY_LEVEL = {
 }
 SEA_PATCH_M = 80.0
 """Side of the square sea-surface patch drawn around the boat and the UAV (m)."""
+WIND_ARROW_M_PER_MPS = 0.5
+"""Length of the wind arrow at the UAV per m/s of wind, head included (m), in Foxglove and
+Rerun alike."""
 
 
 class Foxglove3D:
@@ -596,10 +599,12 @@ class Foxglove3D:
         if self.wind is not None:
             v = self.wind.velocity
             speed = math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)
+            length = max(speed * WIND_ARROW_M_PER_MPS, 0.02)
+            head = min(0.6, 0.3 * length)  # the head is part of the length
             arrow = ArrowPrimitive(
-                shaft_length=max(speed * 0.5, 0.01),
+                shaft_length=length - head,
                 shaft_diameter=0.15,
-                head_length=0.6,
+                head_length=head,
                 head_diameter=0.4,
                 color=_WIND_COLOR,
             )
