@@ -23,6 +23,7 @@ from twin import (
     replay,
     scenario,
     secure,
+    viewer,
 )
 from twin.bus import BusConfig, make_config
 from twin.launch import LaunchOptions, launch
@@ -201,7 +202,22 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="start a new recording file every S seconds of sim time (e.g. 3600)",
     )
+    _add_launch_viewer(p)
     p.set_defaults(func=_launch)
+
+
+def _add_launch_viewer(p: argparse.ArgumentParser) -> None:
+    """``twin launch --viewer``: the live Rerun viewer as a child (twin/viewer.py)."""
+    p.add_argument(
+        "--viewer",
+        nargs="?",
+        const="auto",
+        metavar="spawn|web|URL|FILE.rrd",
+        help="also show the run live in Rerun (twin viewer): spawn a native viewer, serve the "
+        "web viewer on 127.0.0.1 (its URL is printed), send to a running viewer's URL, or "
+        "save to FILE.rrd; without a value spawn with a display, else web. It never slows "
+        "the clock and never fails the run",
+    )
 
 
 def _launch(args: argparse.Namespace) -> int:
@@ -224,6 +240,7 @@ def _launch(args: argparse.Namespace) -> int:
         record=None if args.no_record else args.record,
         overwrite=args.overwrite,
         rotate_s=args.rotate_s,
+        viewer=args.viewer,
     )
     result = launch(sc, opts, Console())
     return result.exit_code
@@ -307,6 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     secure.add_secure_cli(sub)
     check.add_check_cli(sub)
     mavlink_bridge.add_mavlink_cli(sub)
+    viewer.add_viewer_cli(sub)
     args = p.parse_args(argv)
     if args.func is None:
         p.parse_args([args.command, "--help"])

@@ -39,6 +39,8 @@ from twin.summary import Fault, RunRecord, outcome, recording_complete, report
 from twin.validate import InvalidMessage, decode
 
 GRACE_S = 5.0
+VIEWER_UP_S = 15.0
+"""Wall time the live viewer gets to come up before tick 0, and to finish after the run (s)."""
 """Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
 LINK_GRACE_S = 0.5
 """A child's token gone while its process runs is reported (``link-lost``) after this; an
@@ -92,6 +94,8 @@ class LaunchOptions:
     secure: str | None = None
     #: ``--lease-ms``: Zenoh link lease of the router, the supervisor and the children.
     lease_ms: int = BusConfig.lease_ms
+    #: ``--viewer``: "auto", "spawn", "web", a viewer's URL or a FILE.rrd; None: no viewer.
+    viewer: str | None = None
 
 
 @dataclass
@@ -160,6 +164,7 @@ class Supervisor:
         self.opts = opts
         self.console = console
         self.children: dict[str, subprocess.Popen] = {}
+        self.viewer_proc: subprocess.Popen | None = None  # --viewer: not supervised
         self.endpoint = ""
         self.record = RunRecord(dt_s=sc.run.dt_s)
         self._clocked: set[str] = set()
@@ -245,6 +250,40 @@ class Supervisor:
             self._start("recorder", *self._recorder_args(continued=False))
         for name in self.simulated():
             self._start(name)
+        self._start_viewer()
+
+    # -- the live viewer: a child outside the clock set, whose failure never fails the run --
+
+    def _start_viewer(self) -> None:
+        """``twin viewer`` for ``--viewer``, not in :attr:`children` (not supervised)."""
+        choice = self.opts.viewer
+        if choice is None:
+            return
+        cmd = [sys.executable, "-m", "twin.cli", "viewer", "--twin-id", self.opts.twin_id]
+        cmd += ["--connect", self.endpoint, "--exit-at-stop", "--parent-pid", str(os.getpid())]
+        if choice.endswith(".rrd"):
+            cmd += ["--save", choice]
+        elif choice != "auto":
+            cmd += ["--mode", choice]
+        try:
+            self.viewer_proc = subprocess.Popen(
+                cmd, env=dict(os.environ, PYTHONUNBUFFERED="1"), stdin=subprocess.DEVNULL
+            )
+        except OSError as exc:
+            self.console.print(f"[yellow]viewer: not started: {escape(str(exc))}")
+
+    def _wait_viewer(self, bus: Bus) -> None:
+        """Give the viewer a moment to subscribe before tick 0; go on without it if not."""
+        proc = self.viewer_proc
+        if proc is None:
+            return
+        if not bus.wait_alive(["alive/viewer"], timeout_s=VIEWER_UP_S) or proc.poll() is not None:
+            self.console.print("[yellow]viewer: not up: the run goes on without it")
+
+    def _stop_viewer(self) -> None:
+        """Let the viewer send the end of the run, then stop it; its exit code is not ours."""
+        if self.viewer_proc is not None:
+            stop_processes({"viewer": self.viewer_proc}, VIEWER_UP_S)
 
     def stop_children(self) -> dict[str, int | None]:
         """Wait GRACE_S for the children to exit, then SIGTERM, then SIGKILL."""
@@ -829,6 +868,7 @@ class Supervisor:
         not_started = self._wait_started(bus, wanted, stop)
         if not_started is not None:
             return f"failed to start: {not_started}"
+        self._wait_viewer(bus)
         if self.run_clock(bus, stop):
             return None
         if self._stop_reason is not None:
@@ -851,6 +891,7 @@ class Supervisor:
                 if not self._stop_sent:
                     self._put_clock(bus, self._abort_tick(), True)
                 codes = self.stop_children()
+                self._stop_viewer()
                 time.sleep(0.2)  # the children's last health reports
                 self._take_observed()
                 self._lines.flush(final=True)

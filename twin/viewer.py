@@ -1,0 +1,315 @@
+"""``twin viewer``: a live run in Rerun, the same scene as ``twin replay``.
+
+A read-only bus client (it declares no token and publishes nothing, so it is in no clock
+set and cannot slow the lockstep clock): Zenoh callbacks only put the payload into a
+bounded queue; when the queue is full the message is dropped and counted. The main thread
+takes the queue every :data:`BATCH_S` of wall time, decodes the batch into columns and sends
+them with :mod:`twin.rerun_scene` (entities, styles, blueprint and timelines of ``twin
+replay``). Sim time (``header.sim_time_s``) is its timeline.
+
+Where it shows: ``spawn`` a native viewer (needs a display), ``web`` Rerun's web viewer served
+on 127.0.0.1 only (never opens a browser here), or a URL of a running viewer
+(``rerun+http://HOST:PORT/proxy``); ``--save FILE.rrd`` also writes what it sent. It ends
+after the clock's ``stop`` (a ``web`` server keeps serving until Ctrl-C or SIGTERM) and says
+how many messages it showed and dropped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import queue
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from twin import msgs, rerun_scene
+from twin.bus import Bus, BusConfig, StopFlag, free_port
+
+BATCH_S = 0.2
+"""Wall time between two batches sent to Rerun (s)."""
+QUEUE_MESSAGES = 50_000
+"""Messages the queue holds (about 10 s of a 50 Hz lockstep run at 10x): beyond, dropped."""
+QUIET_S = 0.5
+"""After the clock's stop, end once nothing arrived for this long (s of wall time)."""
+TOKEN = "alive/viewer"
+"""The viewer's liveliness token: declared once it is subscribed."""
+SERVER_UP_S = 20.0
+"""Wall time to wait for a started Rerun server's port (s)."""
+
+
+@dataclass
+class ViewerOptions:
+    """What ``twin viewer`` was asked for."""
+
+    twin_id: str = "default"
+    connect: list[str] = field(default_factory=list)
+    #: None (only --save), "spawn", "web" or the URL of a running viewer.
+    mode: str | None = None
+    save: str | None = None
+    web_port: int = 0
+    grpc_port: int = 0
+    queue_messages: int = QUEUE_MESSAGES
+    #: keep a web server serving after the run's stop, until a signal
+    serve_after_stop: bool = True
+
+
+@dataclass
+class ViewerResult:
+    """What the viewer did: messages taken from the bus, dropped (queue full), rows sent."""
+
+    received: int = 0
+    dropped: int = 0
+    rows: int = 0
+    batches: int = 0
+    stopped_by_clock: bool = False
+
+
+def _wait_port(port: int, proc: subprocess.Popen, timeout_s: float) -> None:
+    """Until 127.0.0.1:``port`` accepts; raises OSError if ``proc`` exits or time is up."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        with socket.socket() as s:
+            s.settimeout(0.5)
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        if proc.poll() is not None:
+            raise OSError(f"the Rerun viewer exited with code {proc.returncode}")
+        if time.monotonic() > deadline:
+            raise OSError(f"the Rerun viewer did not listen on port {port} in {timeout_s} s")
+        time.sleep(0.1)
+
+
+def _has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class LiveViewer:
+    """The bus -> bounded queue -> Rerun pipeline; owns the Rerun server it starts."""
+
+    def __init__(self, opts: ViewerOptions) -> None:
+        self.opts = opts
+        self.result = ViewerResult()
+        self._queue: queue.Queue[tuple[str, bytes]] = queue.Queue(maxsize=opts.queue_messages)
+        self.server: subprocess.Popen | None = None
+        self.url: str | None = None
+        self._rec: Any = None
+        self._previous: rerun_scene.Columns | None = None
+        self._stop_seen = False
+        self._last_arrival = time.monotonic()
+
+    # -- bus side (Zenoh threads: never block) --------------------------------------------
+
+    def on_sample(self, suffix: str, payload: bytes) -> None:
+        """Queue a sample, or drop and count it when the queue is full."""
+        try:
+            self._queue.put_nowait((suffix, payload))
+        except queue.Full:
+            self.result.dropped += 1
+
+    # -- Rerun side ------------------------------------------------------------------------
+
+    def start_sink(self) -> str | None:
+        """Start the Rerun server (web, spawn) before anything arrives; the URL to send to."""
+        mode = self.opts.mode
+        if mode is None:
+            return None
+        if mode not in ("web", "spawn"):
+            return mode
+        grpc = self.opts.grpc_port or free_port()
+        if mode == "web":
+            web = self.opts.web_port or free_port()
+            self.server = rerun_scene.start_web_server(web, grpc)
+            _wait_port(web, self.server, SERVER_UP_S)
+            print(f"serving the live web viewer (loopback only): {rerun_scene.web_url(web, grpc)}")
+        else:
+            if not _has_display():
+                raise OSError("--mode spawn needs a display (DISPLAY or WAYLAND_DISPLAY)")
+            cmd = [rerun_scene.rerun_binary(), "--port", str(grpc)]
+            self.server = subprocess.Popen(
+                cmd,
+                start_new_session=True,
+                stdin=subprocess.DEVNULL,
+                env=rerun_scene.analytics_off_env(),
+            )
+            print(f"opened the Rerun viewer (gRPC port {grpc})")
+        _wait_port(grpc, self.server, SERVER_UP_S)
+        return f"rerun+http://127.0.0.1:{grpc}/proxy"
+
+    def _open_stream(self, first: rerun_scene.Columns) -> Any:
+        """The recording stream, its sinks and blueprint (framed on the first batch)."""
+        import rerun as rr
+
+        rid = f"live-{self.opts.twin_id}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
+        rec = rr.RecordingStream(rerun_scene.APP_ID, recording_id=rid, send_properties=False)
+        sinks: list[Any] = []
+        if self.opts.save:
+            Path(self.opts.save).parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(self.opts.save)))
+        if self.url:
+            sinks.append(rr.GrpcSink(self.url))
+        rec.set_sinks(*sinks, default_blueprint=rerun_scene.blueprint(first))
+        rec.send_recording_name(f"live: twin {self.opts.twin_id}")
+        rerun_scene.log_styles(rec)
+        return rec
+
+    def _take(self) -> dict[str, list[bytes]]:
+        raw: dict[str, list[bytes]] = {}
+        while True:
+            try:
+                suffix, payload = self._queue.get_nowait()
+            except queue.Empty:
+                return raw
+            raw.setdefault(suffix, []).append(payload)
+            self.result.received += 1
+
+    def _see_stop(self, clocks: list[bytes]) -> None:
+        for c in rerun_scene.decoded(msgs.Clock, clocks):
+            self._stop_seen |= c.stop
+
+    def step(self) -> bool:
+        """Send what the queue holds as one batch; True if anything came."""
+        raw = self._take()
+        if not raw:
+            return False
+        self._last_arrival = time.monotonic()
+        self._see_stop(raw.pop("clock", []))
+        wanted = rerun_scene.WANTED.items()
+        by_key = {k: rerun_scene.decoded(cls, raw.get(k, ())) for k, cls in wanted}
+        cols = rerun_scene.columns_of(by_key)
+        if not any((cols.usv, cols.uav, cols.tether, cols.events)):
+            return True
+        if self._rec is None:
+            self._rec = self._open_stream(cols)
+        sent = rerun_scene.send(cols, self._rec, before=self._previous)
+        self.result.rows += sum(sent.values())
+        self.result.batches += 1
+        self._previous = cols
+        return True
+
+    def finished(self) -> bool:
+        """The clock said stop and nothing arrived since for :data:`QUIET_S`."""
+        return self._stop_seen and time.monotonic() - self._last_arrival > QUIET_S
+
+    def close(self) -> None:
+        """Flush the stream and stop the server this viewer started."""
+        if self._rec is not None:
+            self._rec.flush()
+            self._rec.disconnect()
+        if self.server is not None:
+            rerun_scene.stop_server(self.server)
+
+    def run(self, stop: StopFlag) -> ViewerResult:
+        """Subscribe and show until the run stops (or a signal); returns what it did."""
+        rerun_scene.analytics_off()
+        self.url = self.start_sink()
+        cfg = BusConfig(twin_id=self.opts.twin_id, connect=self.opts.connect)
+        try:
+            with Bus(cfg) as bus:
+                for key in (*rerun_scene.WANTED, "clock"):
+                    bus.subscribe(key, self.on_sample)
+                # After the subscriptions: whoever sees it (twin launch --viewer waits for
+                # it, briefly) knows they are in place. No supervisor watches this name.
+                bus.declare_token(TOKEN)
+                while not stop and not self.finished():
+                    if not self.step():
+                        stop.wait(BATCH_S)
+                self.step()
+            self.result.stopped_by_clock = self._stop_seen
+            if self.server is not None and self.opts.mode == "web" and self.opts.serve_after_stop:
+                print("the run has ended; still serving until Ctrl-C", flush=True)
+                while not stop and self.server.poll() is None:
+                    stop.wait(0.5)
+        finally:
+            self.close()
+        return self.result
+
+
+def _viewer(args: argparse.Namespace) -> int:
+    from twin.bus import check_twin_id
+
+    if args.parent_pid:
+        from twin.service import die_with_parent
+
+        die_with_parent(args.parent_pid)
+    try:
+        twin_id = check_twin_id(args.twin_id)
+    except ValueError as exc:
+        print(f"twin viewer: error: {exc}", file=sys.stderr)
+        return 2
+    opts = ViewerOptions(
+        twin_id=twin_id,
+        connect=args.connect or ["tcp/127.0.0.1:7447"],
+        mode=args.mode,
+        save=args.save,
+        web_port=args.web_port,
+        grpc_port=args.grpc_port,
+        queue_messages=args.queue,
+        serve_after_stop=not args.exit_at_stop,
+    )
+    if opts.mode is None and opts.save is None:
+        opts.mode = "spawn" if _has_display() else "web"
+    stop = StopFlag()
+    viewer = LiveViewer(opts)
+    try:
+        r = viewer.run(stop)
+    except OSError as exc:
+        print(f"twin viewer: error: {exc}", file=sys.stderr)
+        return 1
+    print(
+        f"viewer: {r.received} messages shown as {r.rows} rows in {r.batches} batches; "
+        f"dropped {r.dropped} (queue full)" + (f"; saved {opts.save}" if opts.save else ""),
+        flush=True,
+    )
+    return 0
+
+
+def add_viewer_cli(sub: argparse._SubParsersAction) -> None:
+    """``twin viewer``."""
+    p = sub.add_parser(
+        "viewer",
+        help="watch a running twin live in Rerun (the scene and plots of twin replay)",
+        description=(
+            "Subscribe to a twin's keys (read-only: no token, nothing published, never in the "
+            "lockstep clock set) and show them in Rerun with the layout of twin replay, on "
+            "sim time. It never slows the clock: a full queue drops messages and counts them "
+            "(printed at the end). It ends after the run's clock stops; a web server keeps "
+            "serving until Ctrl-C. Rerun's analytics are switched off in what it starts."
+        ),
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="the twin's Zenoh router (default tcp/127.0.0.1:7447)",
+    )
+    p.add_argument("--twin-id", default="default", help="namespace: keys tethertwin/<id>/...")
+    p.add_argument(
+        "--mode",
+        metavar="spawn|web|URL",
+        help="spawn: native viewer; web: web viewer on 127.0.0.1 (prints its URL); or the "
+        "URL of a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy (default: spawn "
+        "with a display, else web; none with only --save)",
+    )
+    p.add_argument("--save", metavar="FILE.rrd", help="also write what is shown to this file")
+    p.add_argument("--web-port", type=int, default=0, help="HTTP port of web (0: a free one)")
+    p.add_argument("--grpc-port", type=int, default=0, help="gRPC port of web/spawn (0: free)")
+    p.add_argument(
+        "--queue",
+        type=int,
+        default=QUEUE_MESSAGES,
+        metavar="N",
+        help=f"messages held before dropping ({QUEUE_MESSAGES})",
+    )
+    p.add_argument(
+        "--exit-at-stop",
+        action="store_true",
+        help="with web: stop serving when the run ends (what twin launch --viewer does)",
+    )
+    p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
+    p.set_defaults(func=_viewer)
