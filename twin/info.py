@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rich import box
 from rich.console import Console
 from rich.table import Table
 
@@ -155,26 +156,43 @@ def print_info(d: dict[str, Any], console: Console) -> None:
         )
     for line in d["damage"]:
         console.print(f"[red]unreadable:[/] {line}")
-    t = Table()
-    for col in ("topic", "schema", "messages", "rate Hz", "sim time s", "gaps", "first seq"):
-        t.add_column(col, justify="left" if col in ("topic", "schema") else "right")
-    for c in d["channels"]:
-        first = ", ".join(f"{k}:{v}" for k, v in c["first_seq"].items() if v) or "0"
-        span = "" if c["first_s"] is None else f"{c['first_s']:.2f} .. {c['last_s']:.2f}"
-        gaps = str(c["gaps"]) if not c["gaps"] else f"[red]{c['gaps']}[/]"
-        t.add_row(
-            c["topic"],
-            c["schema"].removeprefix("tethertwin.v1."),
-            str(c["messages"]),
-            f"{c['rate_hz']:.1f}",
-            span,
-            gaps,
-            first,
-        )
-    console.print(t)
+    console.print(_channel_table(d["channels"], console.width))
+    if not any(c["first_seq"].get(k) for c in d["channels"] for k in c["first_seq"]):
+        console.print("every channel starts at sequence number 0")
     for a in d["attachments"]:
         console.print(f"attachment {a['name']} ({a['media_type']}, {a['bytes']} bytes)")
     _print_recording(d["recording"], console)
+
+
+def _channel_table(channels: list[dict[str, Any]], width: int) -> Table:
+    """One row per channel, fitted to ``width`` columns. At 80 the names wrap ("fold" breaks
+    between characters) rather than being cut to "foxglove/…", and the numbers keep their
+    line; the first-sequence column is there only when a channel does not start at 0:
+    nothing is lost. (Rich, left to itself, drops the last column that does not fit.)"""
+    firsts = [", ".join(f"{k}:{v}" for k, v in c["first_seq"].items() if v) for c in channels]
+    rows = []
+    for c, first in zip(channels, firsts, strict=True):
+        span = "" if c["first_s"] is None else f"{c['first_s']:.2f}..{c['last_s']:.2f}"
+        row = [c["topic"], c["schema"].removeprefix("tethertwin.v1."), str(c["messages"])]
+        row += [f"{c['rate_hz']:.1f}", span, str(c["gaps"])]
+        rows.append(row + ([first or "0"] if any(firsts) else []))
+    heads = ["topic", "schema", "msgs", "Hz", "sim time s", "gaps"]
+    heads += ["1st seq"] if any(firsts) else []
+    natural = [max([len(h), *(len(r[i]) for r in rows)]) for i, h in enumerate(heads)]
+    # Content widths: between two columns a space of padding each side and the box's
+    # (blank) divider; the edges have the divider only.
+    names = max(width - sum(natural[2:]) - 3 * (len(heads) - 1) - 2, 14)
+    topic_w = min(natural[0], max(names * 3 // 5, names - natural[1]))
+    widths = [topic_w, min(natural[1], max(names - topic_w, 7)), *natural[2:]]
+    t = Table(box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1))
+    for head, w in zip(heads, widths, strict=True):
+        left = head in ("topic", "schema")
+        t.add_column(head, justify="left" if left else "right", overflow="fold", width=w)
+    for row, c in zip(rows, channels, strict=True):
+        if c["gaps"]:
+            row[5] = f"[red]{row[5]}[/]"
+        t.add_row(*row)
+    return t
 
 
 def _print_recording(r: dict[str, Any], console: Console) -> None:

@@ -126,8 +126,8 @@ def convert(
 ) -> tuple[Columns, dict[str, int], float]:
     """Load a recording and send it to Rerun (an .rrd file and/or a gRPC URL).
 
-    Returns the (last file's) columns with the message count of all files, rows per entity
-    and the wall time it took (s).
+    Returns the (last file's) columns with the message count and events of all files, rows
+    per entity and the wall time it took (s).
     """
     import rerun as rr
 
@@ -160,15 +160,17 @@ def convert(
     # A rotated recording goes one file at a time, with its neighbours for the boundaries.
     sent: dict[str, int] = {}
     messages = 0
+    events: list[tuple[float, int, int, str, str]] = []
     before: Columns | None = None
     for i in range(len(files)):
         after = load_files([files[i + 1]], dedup) if i + 1 < len(files) else None
         messages += cols.messages
+        events += cols.events
         for entity, rows in rerun_scene.send(cols, rec, before, after).items():
             sent[entity] = sent.get(entity, 0) + rows
         before, cols = cols, after
     cols = before
-    cols.messages = messages
+    cols.messages, cols.events = messages, events
     rec.flush()
     rec.disconnect()
     return cols, sent, time.perf_counter() - started
@@ -181,8 +183,9 @@ def _interrupt(_signum: int, _frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def serve_web(rrd: Path, web_port: int, grpc_port: int) -> int:
-    """Serve ``rrd`` with Rerun's web viewer on loopback until Ctrl-C or SIGTERM.
+def serve_web(rrd: Path, web_port: int, grpc_port: int, at_s: float | None = None) -> int:
+    """Serve ``rrd`` with Rerun's web viewer on loopback until Ctrl-C or SIGTERM, opening at
+    ``at_s`` of sim time (the first event) or at the start.
 
     ``--serve-web`` only serves (``--web-viewer`` would also open a browser on this host).
     Either signal stops the Rerun server's whole process group, so no port stays bound.
@@ -191,7 +194,8 @@ def serve_web(rrd: Path, web_port: int, grpc_port: int) -> int:
     previous = signal.signal(signal.SIGTERM, _interrupt)
     proc = rerun_scene.start_web_server(web_port, grpc_port, rrd)
     try:
-        print(f"serving the web viewer (loopback only): {web_url(web_port, grpc_port)}")
+        url = web_url(web_port, grpc_port, at_s)
+        print(f"serving the web viewer (loopback only): {url}")
         print("Ctrl-C to stop", flush=True)
         return proc.wait()
     except KeyboardInterrupt:
@@ -225,7 +229,10 @@ def _replay(args: argparse.Namespace) -> int:
         return 0
     binary = rerun_binary()
     if args.web:
-        return serve_web(out, args.web_port, args.grpc_port)
+        at_s = rerun_scene.first_event_s(cols)
+        if at_s is not None:
+            print(f"first event at {at_s:.2f} s of sim time: the viewer opens there")
+        return serve_web(out, args.web_port, args.grpc_port, at_s)
     if args.spawn or (not args.save and _has_display()):
         env = rerun_scene.analytics_off_env()
         subprocess.Popen([binary, str(out)], start_new_session=True, env=env)

@@ -21,6 +21,7 @@ import re
 import shutil
 import signal
 import subprocess
+import urllib.parse
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,17 +58,24 @@ def analytics_off_env(env: dict[str, str] | None = None) -> dict[str, str]:
     """``env`` (default: this process's) with Rerun's analytics switched off.
 
     Rerun (SDK and viewer) reads ``$XDG_CONFIG_HOME/rerun/analytics.json``; the switch is
-    ``analytics_enabled`` in that file (what ``rerun analytics disable`` writes; there is no
-    environment variable that turns it off). The twin points ``XDG_CONFIG_HOME`` of what it
-    starts at a directory of its own whose file says false, leaving the user's config alone.
+    ``analytics_enabled`` in that file, written by ``rerun analytics disable`` (no environment
+    variable turns it off). The twin points ``XDG_CONFIG_HOME`` of what it starts at a
+    directory of its own (``~/.cache/tethertwin/rerun-config``) where it has run that command,
+    leaving the user's own config alone.
     """
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tethertwin"
     conf = base / "rerun-config"
     path = conf / "rerun" / "analytics.json"
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps({"analytics_enabled": False, "metadata": {}}))
-    return dict(os.environ if env is None else env, XDG_CONFIG_HOME=str(conf))
+    try:
+        ok = json.loads(path.read_text()).get("analytics_enabled") is False
+    except (OSError, ValueError, AttributeError):
+        ok = False
+    out = dict(os.environ if env is None else env, XDG_CONFIG_HOME=str(conf))
+    if not ok:  # Rerun's own command writes the file it reads (a partial one counts as on)
+        conf.mkdir(parents=True, exist_ok=True)
+        cmd = [rerun_binary(), "analytics", "disable"]
+        subprocess.run(cmd, env=out, stdin=subprocess.DEVNULL, capture_output=True, check=False)
+    return out
 
 
 def analytics_off() -> None:
@@ -83,9 +91,19 @@ def rerun_binary() -> str:
     return str(path) if path.exists() else (shutil.which("rerun") or "rerun")
 
 
-def web_url(web_port: int, grpc_port: int) -> str:
-    """The address of a served web viewer, already pointed at its gRPC server."""
-    return f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
+def web_url(web_port: int, grpc_port: int, at_s: float | None = None) -> str:
+    """The address of a served web viewer, already pointed at its gRPC server; ``at_s``:
+    the sim time it opens at (a ``#when=`` fragment of the data URL), else the start."""
+    data = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+    if at_s is not None:
+        data += f"#when={TIMELINE}@{at_s:.3f}s"
+    return f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(data, safe='')}"
+
+
+def first_event_s(cols: Columns) -> float | None:
+    """Sim time of the first warning or error (where a replay should open), or None."""
+    times = [e[0] for e in cols.events if e[2] >= msgs.SEVERITY_WARNING]
+    return min(times) if times else None
 
 
 def start_web_server(web_port: int, grpc_port: int, rrd: Path | None = None) -> Any:
