@@ -10,7 +10,7 @@ from _recording import launch_recorded, run_twin
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
-from twin import msgs, record, replay
+from twin import msgs, record, replay, rerun_scene
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -37,7 +37,6 @@ ENTITIES_PER_TICK = {
     "/plots/wind/speed": "env/wind",
     "/plots/power/uav": "uav/state",
     "/plots/power/winch": "winch/state",
-    "/events": "events",
 }
 
 
@@ -89,10 +88,9 @@ def test_replay_of_a_real_rotated_run(tmp_path: Path) -> None:
             for _, _, m in make_reader(fh).iter_messages(topics=["tether/state"]):
                 shaped += len(msgs.TetherState.FromString(m.data).shape) > 0
     assert shaped == summary["ticks"] // 5 + 1
-    for entity, key in ENTITIES_PER_TICK.items():
+    for entity in ENTITIES_PER_TICK:
         expected = shaped if entity == "/world/tether/flown" else summary["ticks"] + 1
-        if key != "events":
-            assert rows.get(entity) == expected, entity
+        assert rows.get(entity) == expected, entity
 
 
 def test_reference_tether_ends_at_the_measured_uav(tmp_path: Path) -> None:
@@ -118,3 +116,78 @@ def test_replay_of_a_truncated_file(tmp_path: Path) -> None:
     replay.convert(broken, save=out)
     rows, _ = _rows(out)
     assert 0 < rows["/world/tether/flown"] < 1001
+
+
+def _event(t: float, tick: int, service: str, kind: str, text: str, sev: int) -> msgs.Event:
+    ev = msgs.Event(severity=sev, kind=kind, service=service, text=text)
+    ev.header.sim_time_s, ev.header.tick, ev.header.source = t, tick, service
+    return ev
+
+
+def test_events_per_service_on_both_timelines(tmp_path: Path) -> None:
+    events = [
+        _event(45.92, 2296, "winch", "fouled", "tether fouled: clearance -0.00 m", 2),
+        _event(50.0, 2500, "winch", "taut", "tether taut: T_B 80.1 N", 2),
+        _event(60.0, 3000, "supervisor", "service-lost", "uav: killed by SIGKILL", 3),
+        _event(61.0, 3050, "uav#1", "service-restarted", "from tick 2975", 1),
+    ]
+    cols = rerun_scene.columns_of({"events": events})
+    assert [e[4] for e in cols.events] == [
+        "tether fouled: clearance 0.00 m",  # neither "fouled: tether fouled" nor "-0.00"
+        "tether taut: T_B 80.1 N",
+        "service-lost: uav: killed by SIGKILL",
+        "service-restarted: from tick 2975",
+    ]
+    assert rerun_scene.first_event_s(cols) == 45.92
+    import rerun as rr
+
+    out = tmp_path / "events.rrd"
+    rec = rr.RecordingStream(rerun_scene.APP_ID, recording_id="events", send_properties=False)
+    rec.set_sinks(rr.FileSink(str(out)))
+    sent = rerun_scene.send(cols, rec)
+    rec.flush()
+    rec.disconnect()
+    assert sent == {"events/supervisor": 1, "events/uav_1": 1, "events/winch": 2}
+    rows, timelines = _rows(out)
+    assert rows == {"/events/supervisor": 1, "/events/uav_1": 1, "/events/winch": 2}
+    assert all(tl == {replay.TIMELINE, "tick"} for tl in timelines.values())
+    levels = [rerun_scene.level_of(e[2], e[4]) for e in cols.events]
+    assert levels == ["ERROR", "WARN", "ERROR", "INFO"]  # a foul is an error, whatever it says
+
+
+def test_blueprint_layout() -> None:
+    import rerun.blueprint as rrb
+
+    views: list[str] = []
+
+    def walk(node: object) -> None:
+        if isinstance(node, rrb.Container):
+            for child in node.contents:
+                walk(child)
+        else:
+            views.append(type(node).__name__)
+
+    walk(rerun_scene.blueprint(rerun_scene.columns_of({})).root_container)
+    # Whole scene and close-up; three tabs of two plots (was six stacked); one short log.
+    assert sorted(views) == sorted(["Spatial3DView"] * 2 + ["TimeSeriesView"] * 6 + ["TextLogView"])
+
+
+def test_info_wraps_at_80_columns(tmp_path: Path) -> None:
+    from rich.console import Console
+
+    from twin import info
+
+    src = tmp_path / "info.mcap"
+    record.write_synthetic(src, duration_s=1.0)
+    d = info.describe(src)
+    console = Console(width=80, record=True, highlight=False)
+    info.print_info(d, console)
+    text = console.export_text()
+    assert "…" not in text and max(len(line) for line in text.splitlines()) <= 80
+    # The topic column read top to bottom is every topic, whole, in order.
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.lstrip().startswith("topic")) + 2
+    width = lines[start - 2].index("schema")
+    column = "".join(line[:width].strip() for line in lines[start : start + 3 * len(d["channels"])])
+    assert "".join(c["topic"] for c in d["channels"]) in column
+    assert all(str(c["messages"]) in text for c in d["channels"])
