@@ -74,9 +74,13 @@ def red_pixels(png: bytes) -> int:
 
 
 @contextmanager
-def chromium(url: str, profile: Path) -> Iterator[DevTools]:
-    """Headless Chromium (WebGL on SwiftShader) showing ``url``, names resolving to nothing
-    but 127.0.0.1 (so nothing reaches the internet); yields its DevTools connection."""
+def chromium(
+    url: str, profile: Path, width: int = WIDTH, height: int = HEIGHT
+) -> Iterator[DevTools]:
+    """Headless Chromium (WebGL on SwiftShader) showing ``url`` in a ``width`` x ``height``
+    window, names resolving to nothing but 127.0.0.1 (so nothing reaches the internet);
+    yields its DevTools connection. Software WebGL costs CPU per pixel: a smaller window
+    is what keeps a test quick on a busy machine."""
     assert CHROMIUM is not None
     port = free_port()
     proc = subprocess.Popen(
@@ -90,7 +94,7 @@ def chromium(url: str, profile: Path) -> Iterator[DevTools]:
             f"--remote-debugging-port={port}",
             "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
             f"--user-data-dir={profile}",
-            f"--window-size={WIDTH},{HEIGHT}",
+            f"--window-size={width},{height}",
             url,
         ],
         stdout=subprocess.DEVNULL,
@@ -102,8 +106,8 @@ def chromium(url: str, profile: Path) -> Iterator[DevTools]:
         dt = DevTools(port, timeout_s=120.0)  # software WebGL on a busy machine is slow
         dt.call(
             "Emulation.setDeviceMetricsOverride",
-            width=WIDTH,
-            height=HEIGHT,
+            width=width,
+            height=height,
             deviceScaleFactor=1,
             mobile=False,
         )

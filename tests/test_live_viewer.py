@@ -97,7 +97,7 @@ def test_full_queue_drops_and_counts(tmp_path: Path) -> None:
 @pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium is not installed")
 def test_live_web_viewer_shows_the_run(tmp_path: Path) -> None:
     cmd = twin_cmd(
-        *("launch", "--scenario", "calm", "--realtime", "--duration", "120"),
+        *("launch", "--scenario", "calm", "--realtime", "--duration", "600"),
         *("--twin-id", "test-live-web", "--no-progress", "--no-record", "--viewer", "web"),
     )
     run = subprocess.Popen(
@@ -116,7 +116,7 @@ def test_live_web_viewer_shows_the_run(tmp_path: Path) -> None:
             assert url or run.poll() is None, "twin launch ended before the viewer served"
         url = url.split(": ", 1)[1].strip()
         assert url.startswith("http://127.0.0.1:")
-        with chromium(url, tmp_path / "chrome") as dt:
+        with chromium(url, tmp_path / "chrome", width=960, height=600) as dt:
 
             def shown(png: bytes) -> bool:
                 sea, colours = sea_fraction(png)
@@ -126,7 +126,7 @@ def test_live_web_viewer_shows_the_run(tmp_path: Path) -> None:
         (tmp_path / "live.png").write_bytes(png)
         sea, colours = sea_fraction(png)
         assert sea > 0.05 and colours > 200 and plotted_pixels(png) > 500, (sea, colours)
-        assert run.poll() is None  # still running: it was live
+        assert run.poll() is None  # still running: it was live (stopped here, long before 600 s)
         os.kill(run.pid, signal.SIGINT)
         out, _ = run.communicate(timeout=90)
         assert "Traceback" not in out

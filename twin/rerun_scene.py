@@ -573,10 +573,11 @@ def _plot(origin: str, name: str, **kw: Any) -> Any:
     return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend, **kw)
 
 
-def blueprint(cols: Columns | None = None) -> Any:
+def blueprint(cols: Columns | None = None, live: bool = False) -> Any:
     """The layout of replay and live viewer: the 3-D scene and a close-up of the winch point
     on the left; on the right three tabs of two plots each (units in every title and name),
-    and a short events log below them. Opens paused at the start of ``sim_time``.
+    and a short events log below them. A replay opens paused at the start of ``sim_time``
+    (the web viewer at the first event: :func:`web_url`); ``live`` follows the newest data.
 
     With ``cols`` the whole-scene camera looks at the tether from the side (-y).
     """
@@ -614,7 +615,9 @@ def blueprint(cols: Columns | None = None) -> Any:
             rrb.Vertical(tabs, rrb.TextLogView(origin="events", name="events"), row_shares=[4, 1]),
             column_shares=[11, 9],
         ),
-        rrb.TimePanel(timeline=TIMELINE, state="collapsed", play_state="paused"),
+        rrb.TimePanel(
+            timeline=TIMELINE, state="collapsed", play_state="following" if live else "paused"
+        ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
     )

@@ -152,7 +152,7 @@ class LiveViewer:
             sinks.append(rr.FileSink(str(self.opts.save)))
         if self.url:
             sinks.append(rr.GrpcSink(self.url))
-        rec.set_sinks(*sinks, default_blueprint=rerun_scene.blueprint(first))
+        rec.set_sinks(*sinks, default_blueprint=rerun_scene.blueprint(first, live=True))
         rec.send_recording_name(f"live: twin {self.opts.twin_id}")
         rerun_scene.log_styles(rec)
         return rec
