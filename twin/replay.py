@@ -249,11 +249,13 @@ def add_replay_cli(sub: argparse._SubParsersAction) -> None:
         help="show a recording in Rerun (3-D scene, time series, events on sim time)",
         description=(
             "Convert an MCAP recording (all files of a rotated one) to Rerun with a blueprint "
-            "made for this twin: a 3-D view (sea surface, boat and winch point, the tether as "
-            "flown and the planner's reference tether, the UAV and its station, the wind), "
-            "time series (tension at both ends vs predicted, length vs reference, heave and "
-            "heave tolerance, clearance, wind, power) and the events, on the sim_time "
-            "timeline. Without an option it saves FILE.rrd next to the recording and, when "
+            "made for this twin (the same as twin viewer's, live): the 3-D scene and a 10 m "
+            "close-up of the winch point (sea surface, boat, winch point, the tether as flown "
+            "coloured by regime and the planner's reference tether, the UAV and its station, "
+            "the wind), three tabs of time series (tension and length; clearance and heave vs "
+            "tolerance at fixed length; wind and power) and the events per service, on the "
+            "sim_time and tick timelines. It opens at the start (--web: at the first event). "
+            "Without an option it saves FILE.rrd next to the recording and, when "
             "a display exists (DISPLAY or WAYLAND_DISPLAY), opens it in the native viewer; "
             "on a headless machine it prints how to open it."
         ),
