@@ -183,9 +183,8 @@ def _interrupt(_signum: int, _frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def serve_web(rrd: Path, web_port: int, grpc_port: int, at_s: float | None = None) -> int:
-    """Serve ``rrd`` with Rerun's web viewer on loopback until Ctrl-C or SIGTERM, opening at
-    ``at_s`` of sim time (the first event) or at the start.
+def serve_web(rrd: Path, web_port: int, grpc_port: int) -> int:
+    """Serve ``rrd`` with Rerun's web viewer on loopback until Ctrl-C or SIGTERM.
 
     ``--serve-web`` only serves (``--web-viewer`` would also open a browser on this host).
     Either signal stops the Rerun server's whole process group, so no port stays bound.
@@ -194,8 +193,7 @@ def serve_web(rrd: Path, web_port: int, grpc_port: int, at_s: float | None = Non
     previous = signal.signal(signal.SIGTERM, _interrupt)
     proc = rerun_scene.start_web_server(web_port, grpc_port, rrd)
     try:
-        url = web_url(web_port, grpc_port, at_s)
-        print(f"serving the web viewer (loopback only): {url}")
+        print(f"serving the web viewer (loopback only): {web_url(web_port, grpc_port)}")
         print("Ctrl-C to stop", flush=True)
         return proc.wait()
     except KeyboardInterrupt:
@@ -227,12 +225,12 @@ def _replay(args: argparse.Namespace) -> int:
     if args.connect:
         print(f"sent to {args.connect}")
         return 0
+    at_s = rerun_scene.first_event_s(cols)
+    if at_s is not None:  # the viewer opens at the start: say where to look
+        print(f"first warning or error at {at_s:.2f} s of sim time (click it in the events log)")
     binary = rerun_binary()
     if args.web:
-        at_s = rerun_scene.first_event_s(cols)
-        if at_s is not None:
-            print(f"first event at {at_s:.2f} s of sim time: the viewer opens there")
-        return serve_web(out, args.web_port, args.grpc_port, at_s)
+        return serve_web(out, args.web_port, args.grpc_port)
     if args.spawn or (not args.save and _has_display()):
         env = rerun_scene.analytics_off_env()
         subprocess.Popen([binary, str(out)], start_new_session=True, env=env)
@@ -254,7 +252,8 @@ def add_replay_cli(sub: argparse._SubParsersAction) -> None:
             "coloured by regime and the planner's reference tether, the UAV and its station, "
             "the wind), three tabs of time series (tension and length; clearance and heave vs "
             "tolerance at fixed length; wind and power) and the events per service, on the "
-            "sim_time and tick timelines. It opens at the start (--web: at the first event). "
+            "sim_time and tick timelines. It opens at the start and prints when the first "
+            "warning or error came. "
             "Without an option it saves FILE.rrd next to the recording and, when "
             "a display exists (DISPLAY or WAYLAND_DISPLAY), opens it in the native viewer; "
             "on a headless machine it prints how to open it."

@@ -91,17 +91,14 @@ def rerun_binary() -> str:
     return str(path) if path.exists() else (shutil.which("rerun") or "rerun")
 
 
-def web_url(web_port: int, grpc_port: int, at_s: float | None = None) -> str:
-    """The address of a served web viewer, already pointed at its gRPC server; ``at_s``:
-    the sim time it opens at (a ``#when=`` fragment of the data URL), else the start."""
+def web_url(web_port: int, grpc_port: int) -> str:
+    """The address of a served web viewer, already pointed at its gRPC server."""
     data = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
-    if at_s is not None:
-        data += f"#when={TIMELINE}@{at_s:.3f}s"
     return f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(data, safe='')}"
 
 
 def first_event_s(cols: Columns) -> float | None:
-    """Sim time of the first warning or error (where a replay should open), or None."""
+    """Sim time of the first warning or error (what ``twin replay`` points the user at)."""
     times = [e[0] for e in cols.events if e[2] >= msgs.SEVERITY_WARNING]
     return min(times) if times else None
 
@@ -577,7 +574,8 @@ def blueprint(cols: Columns | None = None, live: bool = False) -> Any:
     """The layout of replay and live viewer: the 3-D scene and a close-up of the winch point
     on the left; on the right three tabs of two plots each (units in every title and name),
     and a short events log below them. A replay opens paused at the start of ``sim_time``
-    (the web viewer at the first event: :func:`web_url`); ``live`` follows the newest data.
+    (a blueprint cannot place the time cursor; a click on an event in the log goes there);
+    ``live`` follows the newest data.
 
     With ``cols`` the whole-scene camera looks at the tether from the side (-y).
     """
