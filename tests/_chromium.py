@@ -139,5 +139,5 @@ def small_png(png: bytes, width: int = 1200) -> bytes:
     im = Image.open(io.BytesIO(png)).convert("RGB")
     im = im.resize((width, round(im.height * width / im.width)), Image.LANCZOS)
     out = io.BytesIO()
-    im.quantize(colors=128).save(out, format="PNG", optimize=True)
+    im.quantize(colors=256, method=Image.Quantize.FASTOCTREE).save(out, format="PNG", optimize=True)
     return out.getvalue()
