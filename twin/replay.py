@@ -227,7 +227,7 @@ def _replay(args: argparse.Namespace) -> int:
         return 0
     at_s = rerun_scene.first_event_s(cols)
     if at_s is not None:  # the viewer opens at the start: say where to look
-        print(f"first warning or error at {at_s:.2f} s of sim time (click it in the events log)")
+        print(f"first warning or error at {at_s:.2f} s of sim time (see the events log)")
     binary = rerun_binary()
     if args.web:
         return serve_web(out, args.web_port, args.grpc_port)

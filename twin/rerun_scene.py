@@ -574,8 +574,7 @@ def blueprint(cols: Columns | None = None, live: bool = False) -> Any:
     """The layout of replay and live viewer: the 3-D scene and a close-up of the winch point
     on the left; on the right three tabs of two plots each (units in every title and name),
     and a short events log below them. A replay opens paused at the start of ``sim_time``
-    (a blueprint cannot place the time cursor; a click on an event in the log goes there);
-    ``live`` follows the newest data.
+    (a blueprint cannot place the time cursor); ``live`` follows the newest data.
 
     With ``cols`` the whole-scene camera looks at the tether from the side (-y).
     """
