@@ -5,10 +5,7 @@ the Rerun server too, which only serves (it never opens a browser on the serving
 
 from __future__ import annotations
 
-import base64
-import io
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -16,32 +13,18 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
-from _cdp import DevTools
+from _chromium import CHROMIUM, chromium, screenshot_until, sea_fraction, stop_group
 from _net import pids_matching
 from _recording import ROOT
 
 from twin import record
 from twin.bus import free_port
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 needs_chromium = pytest.mark.skipif(
     CHROMIUM is None, reason="headless Chromium is not installed (apt-get install chromium)"
 )
-
-
-def _sea_fraction(png: bytes) -> tuple[float, int]:
-    """Share of the 3-D view's pixels that are sea-blue, and the image's distinct colours."""
-    from PIL import Image
-
-    im = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-    h, w, _ = im.shape
-    view = im[int(0.07 * h) : int(0.7 * h), : int(0.55 * w)]
-    sea = (view[..., 2] > view[..., 0] + 40) & (view[..., 2] > 150)
-    colours = len(np.unique(im.reshape(-1, 3) // 8, axis=0))
-    return float(sea.mean()), colours
 
 
 def _port_open(port: int) -> bool:
@@ -95,7 +78,7 @@ def test_sigterm_stops_the_served_viewer(tmp_path: Path) -> None:
 def test_web_viewer_shows_the_scene(tmp_path: Path) -> None:
     src = tmp_path / "web.mcap"
     record.write_synthetic(src, duration_s=10.0)
-    web_port, grpc_port, devtools_port = free_port(), free_port(), free_port()
+    web_port, grpc_port = free_port(), free_port()
     cmd = [sys.executable, "-m", "twin.cli", "replay", str(src), "--web"]
     web = subprocess.Popen(
         [*cmd, "--web-port", str(web_port), "--grpc-port", str(grpc_port)],
@@ -105,7 +88,6 @@ def test_web_viewer_shows_the_scene(tmp_path: Path) -> None:
         text=True,
         start_new_session=True,
     )
-    chrome = None
     try:
         url = ""
         deadline = time.monotonic() + 60
@@ -113,57 +95,15 @@ def test_web_viewer_shows_the_scene(tmp_path: Path) -> None:
             url = web.stdout.readline()
         url = url.split(": ", 1)[1].strip()
         assert url.startswith("http://127.0.0.1:")
-        chrome = subprocess.Popen(
-            [
-                CHROMIUM,
-                "--headless=new",
-                "--no-sandbox",
-                "--use-angle=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--ignore-gpu-blocklist",
-                f"--remote-debugging-port={devtools_port}",
-                "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
-                f"--user-data-dir={tmp_path / 'chrome'}",
-                "--window-size=1600,1000",
-                url,
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        dt = DevTools(devtools_port)
-        dt.call(
-            "Emulation.setDeviceMetricsOverride",
-            width=1600,
-            height=1000,
-            deviceScaleFactor=1,
-            mobile=False,
-        )
-        png = b""
-        sea, colours = 0.0, 0
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline:  # until the recording is on screen
-            time.sleep(2.0)
-            png = base64.b64decode(dt.call("Page.captureScreenshot", format="png")["data"])
-            sea, colours = _sea_fraction(png)
-            if sea > 0.05 and colours > 200:
-                break
-        dt.close()
+        with chromium(url, tmp_path / "chrome") as dt:
+
+            def shown(png: bytes) -> bool:
+                sea, colours = sea_fraction(png)
+                return sea > 0.05 and colours > 200
+
+            png = screenshot_until(dt, shown)
         (tmp_path / "web.png").write_bytes(png)
+        sea, colours = sea_fraction(png)
         assert sea > 0.05 and colours > 200, f"nothing rendered (sea {sea:.3f}, {colours} colours)"
     finally:
-        for proc, sig in ((chrome, signal.SIGTERM), (web, signal.SIGINT)):
-            if proc is not None and proc.poll() is None:
-                os.killpg(proc.pid, sig)
-                try:
-                    proc.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    pass
-            if proc is not None:
-                # The whole group, whatever the leader did: a rerun viewer or Chromium child
-                # left behind was once found still spinning a core 20 minutes later.
-                try:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                proc.wait()
+        stop_group(web, signal.SIGINT)
