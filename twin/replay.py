@@ -110,10 +110,6 @@ def load_files(files: list[Path], dedup: record.Dedup | None = None) -> Columns:
     return cols
 
 
-def _has_display() -> bool:
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
 rerun_binary = rerun_scene.rerun_binary
 
 
@@ -231,7 +227,7 @@ def _replay(args: argparse.Namespace) -> int:
     binary = rerun_binary()
     if args.web:
         return serve_web(out, args.web_port, args.grpc_port)
-    if args.spawn or (not args.save and _has_display()):
+    if args.spawn or (not args.save and rerun_scene.has_display()):
         env = rerun_scene.analytics_off_env()
         subprocess.Popen([binary, str(out)], start_new_session=True, env=env)
         print(f"opened {out} in the Rerun viewer")

@@ -83,6 +83,11 @@ def analytics_off() -> None:
     os.environ.update(analytics_off_env())
 
 
+def has_display() -> bool:
+    """Whether a native viewer can open here (DISPLAY or WAYLAND_DISPLAY)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def rerun_binary() -> str:
     """The real ``rerun`` executable shipped in rerun-sdk (not the Python shim on PATH)."""
     import rerun_cli

@@ -17,7 +17,6 @@ how many messages it showed and dropped.
 from __future__ import annotations
 
 import argparse
-import os
 import queue
 import socket
 import subprocess
@@ -84,10 +83,6 @@ def _wait_port(port: int, proc: subprocess.Popen, timeout_s: float) -> None:
         time.sleep(0.1)
 
 
-def _has_display() -> bool:
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
 class LiveViewer:
     """The bus -> bounded queue -> Rerun pipeline; owns the Rerun server it starts."""
 
@@ -127,7 +122,7 @@ class LiveViewer:
             _wait_port(web, self.server, SERVER_UP_S)
             print(f"serving the live web viewer (loopback only): {rerun_scene.web_url(web, grpc)}")
         else:
-            if not _has_display():
+            if not rerun_scene.has_display():
                 raise OSError("--mode spawn needs a display (DISPLAY or WAYLAND_DISPLAY)")
             cmd = [rerun_scene.rerun_binary(), "--port", str(grpc)]
             self.server = subprocess.Popen(
@@ -180,9 +175,9 @@ class LiveViewer:
         self._see_stop(raw.pop("clock", []))
         wanted = rerun_scene.WANTED.items()
         by_key = {k: rerun_scene.decoded(cls, raw.get(k, ())) for k, cls in wanted}
+        if not any(by_key.values()):
+            return True  # clocks only (or nothing decodable): nothing to show yet
         cols = rerun_scene.columns_of(by_key)
-        if not any((cols.usv, cols.uav, cols.tether, cols.events)):
-            return True
         if self._rec is None:
             self._rec = self._open_stream(cols)
         sent = rerun_scene.send(cols, self._rec, before=self._previous)
@@ -252,7 +247,7 @@ def _viewer(args: argparse.Namespace) -> int:
         serve_after_stop=not args.exit_at_stop,
     )
     if opts.mode is None and opts.save is None:
-        opts.mode = "spawn" if _has_display() else "web"
+        opts.mode = "spawn" if rerun_scene.has_display() else "web"
     stop = StopFlag()
     viewer = LiveViewer(opts)
     try:
