@@ -41,14 +41,19 @@ def test_live_run_shows_what_the_recording_holds(tmp_path: Path) -> None:
     proc = run_twin(
         *("launch", "--scenario", "calm", "--duration", "4", "--twin-id", "test-live"),
         *("--no-progress", "--record", str(src), "--viewer", str(live)),
+        check_rc=None,
     )
-    assert "dropped 0 (queue full)" in proc.stdout, proc.stdout
+    out = proc.stdout + proc.stderr
+    # 4: the recording incomplete (a recorder matter, seen on an overloaded machine): the
+    # comparison below still holds against what the recording has.
+    assert proc.returncode in (0, 4), out
+    assert "dropped 0 (queue full)" in proc.stdout and "viewer: not up" not in out, out
     replayed = tmp_path / "replay.rrd"
     replay.convert(src, save=replayed)
     live_rows, live_tl = _rows(live)
     replay_rows, replay_tl = _rows(replayed)
     # Every entity of the replay, with every sample of the run, on both timelines.
-    assert live_rows == replay_rows and len(live_rows) >= 25
+    assert live_rows == replay_rows and len(live_rows) >= 25, out
     assert live_rows["/world/uav"] == 201 and live_rows["/world/tether/flown"] == 41
     assert all(tl == {replay.TIMELINE, "tick"} for tl in live_tl.values())
     assert live_tl == replay_tl

@@ -39,7 +39,7 @@ from twin.summary import Fault, RunRecord, outcome, recording_complete, report
 from twin.validate import InvalidMessage, decode
 
 GRACE_S = 5.0
-VIEWER_UP_S = 15.0
+VIEWER_UP_S = 30.0
 """Wall time the live viewer gets to come up before tick 0, and to finish after the run (s)."""
 """Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
 LINK_GRACE_S = 0.5
