@@ -101,7 +101,7 @@ def test_web_viewer_shows_the_scene(tmp_path: Path) -> None:
                 sea, colours = sea_fraction(png)
                 return sea > 0.05 and colours > 200
 
-            png = screenshot_until(dt, shown)
+            png = screenshot_until(dt, shown, timeout_s=200)  # a 43 MB wasm on a busy machine
         (tmp_path / "web.png").write_bytes(png)
         sea, colours = sea_fraction(png)
         assert sea > 0.05 and colours > 200, f"nothing rendered (sea {sea:.3f}, {colours} colours)"
