@@ -117,8 +117,22 @@ def start_web_server(web_port: int, grpc_port: int, rrd: Path | None = None) -> 
     cmd = [rerun_binary(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port)]
     cmd += ["--web-viewer-port", str(web_port), *([str(rrd)] if rrd is not None else [])]
     return subprocess.Popen(
-        cmd, start_new_session=True, stdin=subprocess.DEVNULL, env=analytics_off_env()
+        cmd,
+        start_new_session=True,
+        stdin=subprocess.DEVNULL,
+        env=analytics_off_env(),
+        preexec_fn=_die_with_parent,
     )
+
+
+def _die_with_parent() -> None:
+    """In the server's process before exec: SIGTERM when its parent dies (Linux
+    PR_SET_PDEATHSIG), so a SIGKILLed viewer or replay leaves no server behind (it leads
+    its own process group, which a kill of the parent's group does not reach)."""
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).prctl(1, signal.SIGTERM)
 
 
 def stop_server(proc: Any, grace_s: float = 5.0) -> None:
