@@ -25,6 +25,7 @@ from twin import (
     replay,
     scenario,
     secure,
+    viewer,
 )
 from twin.bus import BusConfig, make_config
 from twin.launch import LaunchOptions, launch
@@ -205,6 +206,7 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         help="start a new recording file every S seconds of sim time (e.g. 3600)",
     )
     _add_launch_foxglove(p)
+    _add_launch_viewer(p)
     p.set_defaults(func=_launch)
 
 
@@ -235,6 +237,20 @@ def _add_set(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_launch_viewer(p: argparse.ArgumentParser) -> None:
+    """``twin launch --viewer``: the live Rerun viewer as a child (twin/viewer.py)."""
+    p.add_argument(
+        "--viewer",
+        nargs="?",
+        const="auto",
+        metavar="spawn|web|URL|FILE.rrd",
+        help="also show the run live in Rerun (twin viewer): spawn a native viewer, serve the "
+        "web viewer on 127.0.0.1 (its URL is printed), send to a running viewer's URL, or "
+        "save to FILE.rrd; without a value spawn with a display, else web. It never slows "
+        "the clock and never fails the run",
+    )
+
+
 def _launch(args: argparse.Namespace) -> int:
     try:
         sc = _launch_scenario(args)
@@ -256,6 +272,7 @@ def _launch(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         rotate_s=args.rotate_s,
         foxglove_port=args.foxglove,
+        viewer=args.viewer,
     )
     result = launch(sc, opts, Console())
     return result.exit_code
@@ -342,6 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     check.add_check_cli(sub)
     mavlink_bridge.add_mavlink_cli(sub)
     foxglove_live.add_foxglove_cli(sub)
+    viewer.add_viewer_cli(sub)
     args = p.parse_args(argv)
     if args.func is None:
         p.parse_args([args.command, "--help"])
