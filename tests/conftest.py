@@ -74,9 +74,9 @@ def wait_until() -> WaitUntil:
 
 # -- a busy machine --------------------------------------------------------------------------
 
-#: Burners per core for :func:`busy_machine`: 2 gives a load average of about 2x the cores plus
-#: the twin itself, the busy laptop or CI runner of issue 11.
-BURNERS_PER_CORE = int(os.environ.get("TETHERTWIN_BURNERS_PER_CORE", "2"))
+#: Burners per core for :func:`busy_machine`: 1 keeps every core busy beside the twin (a load
+#: average of about the cores plus the twin); bench/bench_load.py measures 2 and 4 per core.
+BURNERS_PER_CORE = int(os.environ.get("TETHERTWIN_BURNERS_PER_CORE", "1"))
 #: A burner exits by itself after this long (wall s), should its fixture never stop it.
 BURNER_MAX_S = 900.0
 

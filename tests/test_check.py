@@ -143,8 +143,11 @@ def test_expected_rate_comes_from_the_option_then_the_clock() -> None:
 def test_liveliness_must_be_there_and_stay() -> None:
     assert "no liveliness token" in assess(observed(good(), alive=False))["problems"][0]
     obs = observed(good())
-    obs.alive_lost = 1
-    assert "lost" in assess(obs)["problems"][0]
+    obs.alive_lost = 1  # lost and back: a provider may rejoin, so a warning, not a failure
+    report = assess(obs)
+    assert report["conformant"] and report["problems"] == []
+    [verdict] = [c for c in report["checks"] if c["check"] == "liveliness"]
+    assert verdict["status"] == "warn" and "lost during the check, and back" in verdict["detail"]
 
 
 def test_every_key_of_a_service_is_checked() -> None:

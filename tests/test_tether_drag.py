@@ -169,7 +169,7 @@ def test_the_winch_service_puts_the_tether_in_the_wind() -> None:
     assert winch.checkpoint()["wind.n"] == 3.0
 
 
-@pytest.mark.parametrize("direction", [TOWARD_UAV, CROSS])
+@pytest.mark.parametrize("direction", [CROSS])  # toward the UAV: bench_tether.py --moordyn
 def test_against_moordyn_static_equilibrium(direction) -> None:
     """Within 1 % of MoorDyn's equilibrium (30 segments) in the same steady sheared wind."""
     pytest.importorskip("moordyn")

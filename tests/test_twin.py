@@ -297,7 +297,7 @@ def test_missing_external_provider_is_named(twin_id: str, tmp_path: Path) -> Non
     a stop clock at tick 0: they step their initial tick and exit, instead of stepping on to
     the last tick on input timeouts."""
     out = tmp_path / "summary.json"
-    args = ("--duration", "5", "--external", "uav", "--start-timeout", "60")
+    args = ("--duration", "5", "--external", "uav", "--start-timeout", "30")
     proc = subprocess.run(
         [*_launch_cmd(twin_id, *args), "--summary-json", str(out)],
         capture_output=True,
@@ -307,7 +307,7 @@ def test_missing_external_provider_is_named(twin_id: str, tmp_path: Path) -> Non
     assert "alive/uav" in proc.stdout and "uav/state" in proc.stdout
     summary = json.loads(out.read_text())
     assert_outcome(proc.returncode, proc.stdout, summary, "failed")
-    assert summary["outcome"]["reasons"][0].startswith("failed to start: not up after 60")
+    assert summary["outcome"]["reasons"][0].startswith("failed to start: not up after 30")
     assert not summary["clock_completed"] and summary["ticks"] == 0
     assert summary["exit_codes"] == {"disturbance": 0, "winch": 0, "planner": 0}
     assert summary["services"]["winch"]["published"] > 0  # it stepped tick 0, the stop

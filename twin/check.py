@@ -638,13 +638,13 @@ def _arguments(p: argparse.ArgumentParser) -> None:
 
 def run_cli(args: argparse.Namespace) -> int:
     """``twin check``: 0 conformant, 1 not, 2 could not check."""
-    connect = args.connect or default_connect(args.twin_id)
     err = Console(stderr=True)
     try:
         _validate_args(args.service, args.twin_id, args.duration, args.rate_hz, args.tolerance)
     except UsageError as exc:
         err.print(f"[red]twin check: {exc}", highlight=False)
         return 2
+    connect = args.connect or default_connect(args.twin_id)  # the twin id is valid by now
     stop = StopFlag()  # Ctrl-C ends the watch early; the report covers what was seen
     if not args.json:
         err.print(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 import re
 import runpy
@@ -12,21 +13,7 @@ from collections.abc import Callable
 import zenoh
 from rich.console import Console
 
-from twin import (
-    __version__,
-    analysis,
-    campaign,
-    catenary_cli,
-    check,
-    foxglove_live,
-    info,
-    mavlink_bridge,
-    record,
-    replay,
-    scenario,
-    secure,
-    viewer,
-)
+from twin import __version__, foxglove_live, record, scenario
 from twin.bus import BusConfig, make_config
 from twin.launch import LaunchOptions, launch
 from twin.service import lease_ms
@@ -336,6 +323,25 @@ def _add_service(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=None)
 
 
+#: The sub-commands of other modules: (names, module, function adding them). Only the chosen
+#: command's module is imported (matplotlib, Rerun, Dask and foxglove-sdk cost seconds of CPU
+#: at every `twin` start otherwise); with none, or an unknown one, all are (for --help).
+_TOOLS = (
+    (("analyze",), "twin.analysis", "add_cli"),
+    (("campaign",), "twin.campaign", "add_cli"),
+    (("catenary",), "twin.catenary_cli", "add_catenary_cli"),
+    (("info", "recover"), "twin.info", "add_info_cli"),
+    (("replay",), "twin.replay", "add_replay_cli"),
+    (("play",), "twin.replay", "add_play_cli"),
+    (("secure",), "twin.secure", "add_secure_cli"),
+    (("check",), "twin.check", "add_check_cli"),
+    (("mavlink",), "twin.mavlink_bridge", "add_mavlink_cli"),
+    (("foxglove",), "twin.foxglove_live", "add_foxglove_cli"),
+    (("viewer",), "twin.viewer", "add_viewer_cli"),
+)
+_COMMANDS = {name for names, _, _ in _TOOLS for name in names}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``twin`` console script."""
     argv = sys.argv[1:] if argv is None else argv
@@ -349,17 +355,10 @@ def main(argv: list[str] | None = None) -> int:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_launch(sub)
     _add_service(sub)
-    analysis.add_cli(sub)
-    campaign.add_cli(sub)
-    catenary_cli.add_catenary_cli(sub)
-    info.add_info_cli(sub)
-    replay.add_replay_cli(sub)
-    replay.add_play_cli(sub)
-    secure.add_secure_cli(sub)
-    check.add_check_cli(sub)
-    mavlink_bridge.add_mavlink_cli(sub)
-    foxglove_live.add_foxglove_cli(sub)
-    viewer.add_viewer_cli(sub)
+    chosen = argv[0] if argv and argv[0] in _COMMANDS else None
+    for names, module, adder in _TOOLS:
+        if chosen is None or chosen in names:
+            getattr(importlib.import_module(module), adder)(sub)
     args = p.parse_args(argv)
     if args.func is None:
         p.parse_args([args.command, "--help"])

@@ -180,9 +180,10 @@ def _first_guess_table() -> tuple[np.ndarray, float]:
     s_grid = np.linspace(0.0, np.sqrt(_T_TABLE_MAX), _N_TABLE)[1:]
     t = s_grid * s_grid
     # Start from an upper bound of the root (sinh(u)/u >= 1 + u^2/6 and, for large u,
-    # u = 2 ln(2 rho) + 2); Newton on the convex F then decreases monotonically onto it.
+    # u = 2 ln(2 rho) + 2); Newton on the convex F then decreases monotonically onto it,
+    # quadratically: within an ulp after 5 steps everywhere, so 8 (every process imports this).
     u = np.minimum(np.sqrt(6.0 * np.expm1(t)), 2.0 * (t + _LN2) + 2.0)
-    for _ in range(60):
+    for _ in range(8):
         f, df = _ln_sinhc_parts(u)
         u = u - (f - t) / df
     q = np.concatenate([[1.0], u / np.sqrt(6.0 * t)])
