@@ -962,7 +962,7 @@ class Supervisor:
         return bus
 
     def _publish_endpoint(self) -> None:
-        """Write the endpoint file that twin check/service/play and the providers read."""
+        """Write the endpoint file that the providers and twin check/service/viewer read."""
         try:
             path = write_endpoint(self.opts.twin_id, self.endpoint)
         except OSError as exc:
@@ -971,7 +971,7 @@ class Supervisor:
         self._endpoint_path = path
         self.console.print(
             f"twin [bold]{self.opts.twin_id}[/] listening on [bold]{self.endpoint}[/] "
-            f"(written to {path}: providers and twin check/service/play find it there)"
+            f"(written to {path}: providers and twin check/service/viewer/foxglove find it there)"
         )
 
     def _run_twin(self, bus: Bus, stop: StopFlag) -> str | None:
