@@ -96,3 +96,30 @@ def test_descriptor_set_is_self_contained() -> None:
         original = cls(header=msgs.Header(seq=3, tick=2, sim_time_s=0.2, source="t"))
         decoded = dynamic.FromString(original.SerializeToString())
         assert decoded.header.source == "t" and decoded.header.seq == 3
+
+
+def test_the_kit_states_the_twins_topology() -> None:
+    """The provider kit (kit/) carries its own copy of the key tables: they must say what the
+    twin's services do (a device built on a stale table misses an input)."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "kit" / "src"))
+    try:
+        import tethertwin_msgs as kit
+    finally:
+        sys.path.pop(0)
+    from services import disturbance, planner, uav, winch
+    from twin import scenario
+
+    assert set(kit.KEYS) == set(msgs.KEYS)
+    assert {k: set(v) for k, v in kit.PROVIDES.items()} == {
+        k: set(v) for k, v in scenario.PROVIDES.items() if k in kit.PROVIDES
+    }
+    for module, cls in (
+        (disturbance, "Disturbance"),
+        (winch, "Winch"),
+        (uav, "Uav"),
+        (planner, "Planner"),
+    ):
+        service = getattr(module, cls)
+        assert set(kit.READS[service.name]) == set(service.inputs), service.name

@@ -79,7 +79,7 @@ PROVIDES = {
 #: The data keys each service reads (a lockstep step k waits for them stamped k - 1).
 READS = {
     "disturbance": (),
-    "winch": ("winch/command", "uav/state", "usv/state"),
+    "winch": ("winch/command", "uav/state", "usv/state", "env/wind"),
     "uav": ("uav/setpoint", "tether/state", "env/wind"),
     "planner": ("usv/state", "uav/state"),
 }
