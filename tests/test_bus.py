@@ -23,6 +23,8 @@ from twin.bus import (
     PIN_WAIT_S,
     Bus,
     BusConfig,
+    Trust,
+    _Gate,
     free_port,
     key,
     loopback_endpoint,
@@ -455,6 +457,25 @@ def test_an_unknown_provider_is_let_in_after_the_wait(client: Client) -> None:
     assert time.monotonic() - start >= PIN_WAIT_S * 0.9
     rest = [got.get(timeout=3.0) for _ in range(49)]
     assert [int(p) for _, p in [first, *rest]] == list(range(50))
+
+
+def test_a_held_sample_is_judged_only_after_a_token_query_answered_after_it() -> None:
+    """A busy machine: the sender's token comes late. Its held events wait past PIN_WAIT_S
+    until a token query asked after they came is answered; a stranger's are dropped then."""
+    trust = Trust("twin/t/")
+    trust.token("alive/recorder/aa", True, mine=True)  # a token is pinned: strangers are dropped
+    got: list[bytes] = []
+    gate = _Gate(trust, lambda _suffix, payload: got.append(payload))
+    asked_before = time.monotonic()
+    gate.offer("events", "bb", b"slow provider")
+    gate.offer("events", "cc", b"stranger")
+    time.sleep(PIN_WAIT_S * 1.1)
+    gate.flush(expire=True, asked_at=asked_before)  # an answer from before they came: no proof
+    assert gate.holding and not got and not trust.foreign()
+    trust.token("alive/uav/bb", True, queried=True)  # what an answered query asked now finds
+    gate.flush(expire=True, asked_at=time.monotonic())
+    assert got == [b"slow provider"] and not gate.holding
+    assert trust.foreign() == {"events": 1}
 
 
 def _raw_config(bus: Bus) -> zenoh.Config:

@@ -85,6 +85,10 @@ RECOVERY_QUERY_S = 1.0
 HEARTBEAT_S = 0.5
 #: Wall time (s) a sample waits for its provider's token before it is judged without one.
 PIN_WAIT_S = 1.0
+#: Wall time (s) a token query may take. A held sample is judged without a token only after a
+#: query asked after it came was answered in full: on a busy machine the token watcher and the
+#: query lag, and a provider whose token is merely slow must not be taken for a stranger.
+TOKEN_QUERY_S = 5.0
 #: Samples one subscription holds while their providers' tokens are unknown (memory bound);
 #: beyond it the oldest is judged at once, as if it had waited PIN_WAIT_S.
 HOLD_MAX = 65536
@@ -703,18 +707,19 @@ class _Gate:
                 self._expire_oldest()
             self._flush(expire=False)
 
-    def flush(self, expire: bool = False) -> None:
-        """Settle what the tokens known now decide; with ``expire`` also what waited too long."""
+    def flush(self, expire: bool = False, asked_at: float = float("inf")) -> None:
+        """Settle what the tokens known now decide; with ``expire`` also what waited too long
+        and came before ``asked_at`` (monotonic s: when the answered token query was asked)."""
         with self.lock:
-            self._flush(expire)
+            self._flush(expire, asked_at)
 
-    def _flush(self, expire: bool) -> None:
+    def _flush(self, expire: bool, asked_at: float = float("inf")) -> None:
         if self._version != self._trust.version:
             self._version = self._trust.version
             self._rejudge()
         if not expire:
             return
-        deadline = time.monotonic() - PIN_WAIT_S
+        deadline = min(time.monotonic() - PIN_WAIT_S, asked_at)
         while self._held and self._held[0][0] <= deadline:
             self._expire_oldest()
 
@@ -955,24 +960,34 @@ class Bus:
 
     def _expire_held(self) -> None:
         """Judge held samples that waited PIN_WAIT_S, after asking for their providers' tokens
-        (the watcher's history may lag or, rarely, miss a token declared as it started)."""
+        (the watcher's history may lag or, rarely, miss a token declared as it started).
+
+        Only samples that came before a query the router answered in full are judged: an
+        answer cut off by TOKEN_QUERY_S proves nothing about a token, so they wait on.
+        """
         while not self._flushing.wait(PIN_WAIT_S / 4):
             with self._lock:
                 gates = [g for g in self._gates if g.holding]
             waiting = set().union(*(g.waiting_for() for g in gates))
-            for name in sorted(waiting):
-                self._query_token("**" if name == ANY else f"{name}/**")
-            for gate in gates:
-                gate.flush(expire=True)
+            asked_at = time.monotonic()
+            answered = [self._query_token("**" if n == ANY else f"{n}/**") for n in sorted(waiting)]
+            if all(answered):
+                for gate in gates:
+                    gate.flush(expire=True, asked_at=asked_at)
 
-    def _query_token(self, pattern_suffix: str) -> None:
+    def _query_token(self, pattern_suffix: str) -> bool:
+        """Ask the router for the tokens on ``pattern_suffix``; True if it answered in full."""
+        asked = time.monotonic()
         try:
-            replies = self._session.liveliness().get(self.key(pattern_suffix), timeout=0.5)
+            replies = self._session.liveliness().get(
+                self.key(pattern_suffix), timeout=TOKEN_QUERY_S
+            )
             for reply in replies:
                 if reply.ok is not None:
                     self.trust.token(self._suffix(str(reply.ok.key_expr)), True, queried=True)
         except zenoh.ZError:  # closing: nothing left to judge
-            return
+            return False
+        return time.monotonic() - asked < TOKEN_QUERY_S * 0.9
 
     def subscribe(self, pattern_suffix: str, callback: DataCallback) -> zenoh.Subscriber:
         """Call ``callback(suffix, payload)`` for every trusted sample on ``pattern_suffix``.
