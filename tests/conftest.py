@@ -77,6 +77,9 @@ def wait_until() -> WaitUntil:
 #: Burners per core for :func:`busy_machine`: 1 keeps every core busy beside the twin (a load
 #: average of about the cores plus the twin); bench/bench_load.py measures 2 and 4 per core.
 BURNERS_PER_CORE = int(os.environ.get("TETHERTWIN_BURNERS_PER_CORE", "1"))
+#: pytest-xdist workers running tests side by side (1 without xdist): they share the burners,
+#: so the machine carries BURNERS_PER_CORE per core however many workers there are.
+WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
 #: A burner exits by itself after this long (wall s), should its fixture never stop it.
 BURNER_MAX_S = 900.0
 
@@ -87,7 +90,8 @@ def busy_machine() -> Iterator[int]:
 
     Burners are plain busy loops at normal priority, so the twin competes for the CPU as it
     would beside a compiler. Each exits when the fixture stops it, when pytest dies, or after
-    BURNER_MAX_S. TETHERTWIN_BURNERS_PER_CORE=0 turns them off.
+    BURNER_MAX_S. TETHERTWIN_BURNERS_PER_CORE=0 turns them off. Under pytest-xdist each
+    worker runs its share, at least one burner.
     """
-    with burners(BURNERS_PER_CORE, BURNER_MAX_S) as n:
+    with burners(BURNERS_PER_CORE / WORKERS, BURNER_MAX_S) as n:
         yield n

@@ -23,9 +23,10 @@ while time.monotonic() < end and os.getppid() == parent:
 
 
 @contextlib.contextmanager
-def burners(per_core: int, max_s: float = 900.0) -> Iterator[int]:
-    """Keep every core busy with ``per_core`` burners per core; yields their number."""
-    n = per_core * (os.cpu_count() or 1)
+def burners(per_core: float, max_s: float = 900.0) -> Iterator[int]:
+    """Keep every core busy with ``per_core`` burners per core (at least one burner when it
+    is above 0: a fraction serves processes that share the cores); yields their number."""
+    n = max(1, round(per_core * (os.cpu_count() or 1))) if per_core > 0 else 0
     procs = [
         subprocess.Popen([sys.executable, "-c", _BURNER, repr(max_s)], stdin=subprocess.DEVNULL)
         for _ in range(n)
