@@ -6,6 +6,9 @@ Usage::
     python scripts/gen_msgs.py           # rewrite *_pb2.py and *_pb2.pyi in twin/msgs and the kit
     python scripts/gen_msgs.py --check   # exit 1 if the committed files are stale
 
+It also copies ``twin/topology.py`` (who publishes and reads each key, pure data) into the kit,
+which must not import the twin.
+
 The generator is ``grpc_tools.protoc`` (pinned through the ``test`` extra), run with
 ``--proto_path=schemas`` so a file ``schemas/tethertwin.proto`` becomes module
 ``tethertwin_pb2``. Tests call :func:`generate` into a temporary directory and compare the
@@ -26,6 +29,8 @@ SCHEMA_DIR = ROOT / "schemas"
 OUT_DIR = ROOT / "twin" / "msgs"
 #: The provider kit (kit/, package tethertwin-msgs) carries the same generated module.
 OUT_DIRS = (OUT_DIR, ROOT / "kit" / "src" / "tethertwin_msgs")
+#: Files the kit carries as copies of the twin's (source -> copy).
+COPIES = {ROOT / "twin" / "topology.py": ROOT / "kit" / "src" / "tethertwin_msgs" / "topology.py"}
 # Only these generated files are managed here; anything else in twin/msgs is hand-written.
 GENERATED_SUFFIXES = ("_pb2.py", "_pb2.pyi")
 
@@ -75,6 +80,15 @@ def stale_files(out_dir: Path = OUT_DIR, schema_dir: Path = SCHEMA_DIR) -> list[
         return stale
 
 
+def stale_copies() -> list[str]:
+    """Copies in :data:`COPIES` that differ from their source (relative paths)."""
+    return [
+        str(copy.relative_to(ROOT))
+        for source, copy in COPIES.items()
+        if not copy.exists() or not filecmp.cmp(source, copy, shallow=False)
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -83,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.check:
         stale = [f"{d.relative_to(ROOT)}/{name}" for d in OUT_DIRS for name in stale_files(d)]
+        stale += stale_copies()
         if stale:
             print("stale generated code (run scripts/gen_msgs.py):", *stale, sep="\n  ")
             return 1
@@ -91,6 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     for out_dir in OUT_DIRS:
         for path in generate(out_dir):
             print(f"wrote {path.relative_to(ROOT)}")
+    for source, copy in COPIES.items():
+        copy.write_bytes(source.read_bytes())
+        print(f"wrote {copy.relative_to(ROOT)}")
     return 0
 
 

@@ -9,7 +9,7 @@ from collections.abc import Mapping
 import numpy as np
 from google.protobuf.message import Message
 
-from twin import msgs, scenario
+from twin import msgs, scenario, topology
 from twin.checkpoint import flatten, unflatten
 from twin.physics.sea import BoatDrift, BoatHeave, WaveField, WindModel
 from twin.service import Service, main, vec3
@@ -24,7 +24,7 @@ class Disturbance(Service):
     """
 
     name = "disturbance"
-    outputs = ("usv/state", "env/wind")
+    outputs = topology.provides(name)
 
     def __init__(self, sc: scenario.Scenario) -> None:
         super().__init__(sc)

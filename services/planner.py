@@ -8,7 +8,7 @@ from collections.abc import Mapping
 
 from google.protobuf.message import Message
 
-from twin import msgs, scenario
+from twin import msgs, scenario, topology
 from twin.cache import cache_key, cached_arrays
 from twin.checkpoint import flatten, unflatten
 from twin.physics import catenary, reference
@@ -49,8 +49,8 @@ class Planner(Service):
     """
 
     name = "planner"
-    inputs = ("usv/state", "uav/state")
-    outputs = ("planner/reference", "winch/command", "uav/setpoint")
+    inputs = topology.reads(name)
+    outputs = topology.provides(name)
 
     def __init__(self, sc: scenario.Scenario) -> None:
         super().__init__(sc)

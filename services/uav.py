@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 from google.protobuf.message import Message
 
-from twin import msgs, scenario
+from twin import msgs, scenario, topology
 from twin.checkpoint import flatten, unflatten
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether
@@ -20,8 +20,8 @@ class Uav(Service):
     arrives), with the wind of ``env/wind`` and the force of ``tether/state`` at B."""
 
     name = "uav"
-    inputs = ("env/wind", "tether/state", "uav/setpoint")
-    outputs = ("uav/state",)
+    inputs = topology.reads(name)
+    outputs = topology.provides(name)
 
     def __init__(self, sc: scenario.Scenario) -> None:
         super().__init__(sc)

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 
 from google.protobuf.message import Message
 
-from twin import msgs, scenario
+from twin import msgs, scenario, topology
 from twin.checkpoint import flatten, unflatten
 from twin.physics.reference import nominal_length, station
 from twin.physics.sea import power_law_speed
@@ -56,8 +56,8 @@ class Winch(Service):
     """
 
     name = "winch"
-    inputs = ("winch/command", "usv/state", "uav/state", "env/wind")
-    outputs = ("winch/state", "tether/state")
+    inputs = topology.reads(name)
+    outputs = topology.provides(name)
 
     def __init__(self, sc: scenario.Scenario) -> None:
         super().__init__(sc)

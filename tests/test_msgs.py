@@ -34,6 +34,7 @@ def test_generated_code_is_current(tmp_path: Path) -> None:
                 f"{committed} is stale: run scripts/gen_msgs.py"
             )
         assert gen.stale_files(out_dir) == []
+    assert gen.stale_copies() == [], "the kit's topology is stale: run scripts/gen_msgs.py"
 
 
 def test_every_proto_type_is_exported() -> None:

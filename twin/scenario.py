@@ -24,22 +24,18 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from twin import topology
 from twin.physics.reference import PlannerParams
 from twin.physics.sea import DriftParams, SeaParams, WindParams
 from twin.physics.tether import TetherParams
 from twin.physics.uav import UavParams
 from twin.physics.winch import WinchParams
 
-SERVICES = ("disturbance", "winch", "uav", "planner")
+SERVICES = topology.SERVICES
 """The simulated services, in the order they are started."""
 MODES = ("lockstep", "realtime")
-PROVIDES: dict[str, tuple[str, ...]] = {
-    "disturbance": ("usv/state", "env/wind"),
-    "winch": ("winch/state", "tether/state"),
-    "uav": ("uav/state",),
-    "planner": ("planner/reference", "winch/command", "uav/setpoint"),
-}
-"""The keys each service publishes (besides health, events and acks)."""
+PROVIDES = topology.PROVIDES
+"""The keys each service publishes (besides health, events and acks): :mod:`twin.topology`."""
 PROVIDES_KEYS = tuple(k for keys in PROVIDES.values() for k in keys)
 
 

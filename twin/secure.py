@@ -37,8 +37,9 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
+from twin import topology
 from twin.bus import ACL_FILE, CA_NAME, ROOT, ROUTER_IDENTITY, check_twin_id, tls_files
-from twin.scenario import PROVIDES
+from twin.topology import SUPERVISOR
 
 #: Services ``twin secure init`` makes certificates for by default.
 DEFAULT_SERVICES = ("disturbance", "winch", "uav", "planner", "recorder", "supervisor")
@@ -49,12 +50,14 @@ CERT_DAYS = 825
 
 #: Data keys (suffixes under ``tethertwin/<twin>/``) each service may put, beyond its own
 #: ``health/<name>``, ``ack/<name>``, ``events`` and ``state/<name>`` (see :func:`allowed_puts`):
-#: the services' table is :data:`twin.scenario.PROVIDES`, the one the twin runs on.
-PUTS: dict[str, tuple[str, ...]] = {**PROVIDES, "supervisor": ("clock", "events"), "recorder": ()}
+#: what :data:`twin.topology.ROUTES` says it publishes, the table the twin runs on.
+PUTS: dict[str, tuple[str, ...]] = {
+    name: topology.provides(name) for name in (*topology.SERVICES, SUPERVISOR, "recorder")
+}
 #: Services that only listen: they put nothing but their own health report.
 LISTEN_ONLY = frozenset({"recorder"})
 #: Services that checkpoint their state on ``state/<name>`` (every simulated one).
-CHECKPOINTED = frozenset(PROVIDES)
+CHECKPOINTED = frozenset(topology.SERVICES)
 #: Where a zenoh.ext advanced publisher of key K keeps its machinery (cache queryable,
 #: publisher token, heartbeat): ``K/@adv/...``; subscribers' queries go there too.
 ADV = "@adv/**"

@@ -3,14 +3,16 @@
 ``tethertwin_pb2`` is generated from ``schemas/tethertwin.proto`` (the same file as the twin's
 ``twin/msgs/tethertwin_pb2.py``; a test keeps them equal). :data:`KEYS` maps each key suffix
 (under ``tethertwin/<twin-id>/``) to its message class, :data:`PROVIDES` the keys of each
-service and :data:`READS` its inputs; :mod:`tethertwin_msgs.provider` is the runtime every
-template in ``examples/`` uses (finding the twin, the clock protocol, coming back).
+service and :data:`READS` its inputs, all from :mod:`tethertwin_msgs.topology` (a copy of the
+twin's ``twin/topology.py``, kept equal by ``scripts/gen_msgs.py`` and a test).
+:mod:`tethertwin_msgs.provider` is the runtime every template in ``examples/`` uses (finding
+the twin, the clock protocol, coming back).
 Depends on ``protobuf`` and ``eclipse-zenoh`` only.
 """
 
 from __future__ import annotations
 
-from tethertwin_msgs import tethertwin_pb2
+from tethertwin_msgs import tethertwin_pb2, topology
 from tethertwin_msgs.tethertwin_pb2 import (
     Ack,
     Checkpoint,
@@ -49,37 +51,14 @@ __all__ = [
     "WinchState",
     "WindState",
     "tethertwin_pb2",
+    "topology",
 ]
 
 #: Key suffix -> message class (``*``: one chunk, the service's name).
-KEYS = {
-    "clock": Clock,
-    "ack/*": Ack,
-    "usv/state": UsvState,
-    "env/wind": WindState,
-    "winch/command": WinchCommand,
-    "winch/state": WinchState,
-    "tether/state": TetherState,
-    "uav/state": UavState,
-    "uav/setpoint": UavSetpoint,
-    "planner/reference": PlannerReference,
-    "health/*": Health,
-    "state/*": Checkpoint,
-    "events": Event,
-}
+KEYS = {key: getattr(tethertwin_pb2, name) for key, name in topology.MESSAGES.items()}
 
 #: The data keys each service publishes (the twin's ``twin.scenario.PROVIDES``).
-PROVIDES = {
-    "disturbance": ("usv/state", "env/wind"),
-    "winch": ("winch/state", "tether/state"),
-    "uav": ("uav/state",),
-    "planner": ("planner/reference", "winch/command", "uav/setpoint"),
-}
+PROVIDES = topology.PROVIDES
 
 #: The data keys each service reads (a lockstep step k waits for them stamped k - 1).
-READS = {
-    "disturbance": (),
-    "winch": ("winch/command", "uav/state", "usv/state", "env/wind"),
-    "uav": ("uav/setpoint", "tether/state", "env/wind"),
-    "planner": ("usv/state", "uav/state"),
-}
+READS = topology.READS
