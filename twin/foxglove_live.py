@@ -41,6 +41,7 @@ from foxglove.websocket import Capability
 from google.protobuf.message import DecodeError, Message
 
 from twin import msgs, record
+from twin.argtypes import bounded_int
 from twin.bus import Bus, BusConfig, StopFlag, default_connect
 from twin.service import die_with_parent
 
@@ -259,15 +260,8 @@ def serve(args: argparse.Namespace, stop: StopFlag) -> int:
     return 0
 
 
-def port_number(text: str) -> int:
-    """argparse type of ``--port``: 0 (a free port) to 65535."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"a port is 0-65535, got {value}")
-    return value
+port_number = bounded_int(0, 65535, "a port number")
+"""argparse type of ``--port``: 0 (a free port) to 65535."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

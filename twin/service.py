@@ -38,6 +38,7 @@ from typing import ClassVar
 from google.protobuf.message import Message
 
 from twin import msgs, scenario
+from twin.argtypes import bounded_int
 from twin.bus import SUPERVISOR, Bus, BusConfig, StopFlag, open_when_up
 from twin.validate import InvalidMessage, SeqTracker, decode
 
@@ -644,15 +645,8 @@ def resumed(service: Service, resume: Resume) -> Service:
     return service
 
 
-def lease_ms(text: str) -> int:
-    """argparse type of ``--lease-ms``: an integer of at least 100 ms."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 100:
-        raise argparse.ArgumentTypeError(f"must be at least 100 ms, got {value}")
-    return value
+lease_ms = bounded_int(100)
+"""argparse type of ``--lease-ms``: an integer of at least 100 ms."""
 
 
 def parser(service_name: str) -> argparse.ArgumentParser:

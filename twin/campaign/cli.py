@@ -8,6 +8,7 @@ from pathlib import Path
 
 from rich.console import Console
 
+from twin.argtypes import bounded_int
 from twin.scenario import ScenarioError
 
 EXIT_OK, EXIT_FAILED_MISSIONS, EXIT_USAGE = 0, 1, 2
@@ -55,14 +56,8 @@ def add_cli(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_campaign)
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
+_positive = bounded_int(1)
+"""argparse type of ``--workers``: a count of at least 1."""
 
 
 def _refuse(text: str) -> int:
