@@ -105,6 +105,13 @@ def build_parser() -> argparse.ArgumentParser:
         "publishers' caches what was published while no recorder ran",
     )
     p.add_argument(
+        "--attach",
+        metavar="FILE",
+        help="the scenario file as written, attached to the recording (default: the "
+        "--scenario file; twin launch hands --scenario the resolved one, whose every key is "
+        "in the tethertwin.run metadata as scenario_resolved)",
+    )
+    p.add_argument(
         "--duration-s",
         type=float,
         metavar="S",
@@ -240,6 +247,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         sc = scenario.load(args.scenario).with_run(
             seed=args.seed, mode=args.clock, rate_hz=args.rate
         )
+        written = scenario.load(args.attach) if args.attach else sc
     except scenario.ScenarioError as exc:
         print(f"{NAME}: {exc}", file=sys.stderr)
         return 2
@@ -252,8 +260,8 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     epoch_ns = record.recording_epoch_ns(path) if first_segment else None
     info = record.run_metadata(
         scenario_name=sc.name,
-        scenario_path=sc.path,
-        scenario_digest=sc.digest,
+        scenario_path=written.path,
+        scenario_digest=written.digest,
         seed=sc.run.seed,
         mode=sc.run.mode,
         rate_hz=sc.run.rate_hz,
@@ -262,6 +270,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         without=args.without,
         start_epoch_ns=epoch_ns or time.time_ns(),
     )
+    info["scenario_resolved"] = sc.resolved_text()  # what every process of the run loaded
     cfg = bus_config(args, NAME)
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
@@ -270,8 +279,10 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         rec = record.Recorder(
             path,
             info,
-            scenario_text=sc.text,
-            scenario_name=Path(sc.path).name if sc.path.endswith(".toml") else "scenario.toml",
+            scenario_text=written.text,
+            scenario_name=Path(written.path).name
+            if written.path.endswith(".toml")
+            else "scenario.toml",
             rotate_s=args.rotate_s,
             flush_s=args.flush_s,
             foxglove=not args.no_foxglove,

@@ -11,7 +11,6 @@ import os
 import queue
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -20,6 +19,7 @@ from _recording import ROOT
 
 from twin import msgs
 from twin.bus import Bus
+from twin.service import service_command
 
 START_TIMEOUT_S = 120.0
 """Wall time for a recorder to come up (a busy machine imports slowly)."""
@@ -27,22 +27,10 @@ START_TIMEOUT_S = 120.0
 
 def recorder_cmd(endpoint: str, twin_id: str, out: Path, *extra: str) -> list[str]:
     """The recorder's command line, as the launcher builds it."""
-    return [
-        sys.executable,
-        "-m",
-        "services.recorder",
-        "--twin-id",
-        twin_id,
-        "--connect",
-        endpoint,
-        "--scenario",
-        "calm",
-        "--record",
-        str(out),
-        "--parent-pid",
-        str(os.getpid()),
-        *extra,
-    ]
+    cmd = service_command(
+        "recorder", "calm", connect=endpoint, twin_id=twin_id, parent_pid=os.getpid()
+    )
+    return [*cmd, "--record", str(out), *extra]
 
 
 def start_recorder(

@@ -17,6 +17,7 @@ from _net import connect_when_up, pids_matching
 
 from twin import msgs
 from twin.bus import Bus, BusConfig, loopback_endpoint
+from twin.service import service_command
 
 pytestmark = pytest.mark.timeout(600)
 #: The tests that start a twin run with every core busy (issue 11): they must hold there.
@@ -266,17 +267,7 @@ def test_external_service_joins_the_lockstep_clock(router, twin_id: str, tmp_pat
     common = ["--connect", endpoint, "--duration", "5", "--seed", "3", "--no-record"]
     normal = _run(twin_id, tmp_path, *common)
     device = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "services.uav",
-            "--connect",
-            endpoint,
-            "--twin-id",
-            twin_id,
-            "--seed",
-            "3",
-        ],
+        [*service_command("uav", "sea-state-4", connect=endpoint, twin_id=twin_id), "--seed", "3"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )

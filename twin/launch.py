@@ -44,7 +44,7 @@ from twin.bus import (
     write_endpoint,
 )
 from twin.liveness import HUNG_AFTER_S, ProcessWatch, exit_reason
-from twin.service import Resume
+from twin.service import Resume, service_command
 from twin.summary import Fault, RunRecord, outcome, recording_complete, report
 from twin.validate import InvalidMessage, decode
 
@@ -211,7 +211,8 @@ class Supervisor:
         self._stop_reason: str | None = None
         self._resume_dir = ""
         self.foxglove: subprocess.Popen | None = None  # the live bridge: never in the clock set
-        self._scenario_file = sc.path  # a resolved copy with --set overrides (run())
+        self._scenario_file = sc.path  # the resolved scenario every child loads (run())
+        self._as_written_file = sc.path  # the file as written (with --set): the recording's
         self.recording_path = (
             recording.resolve_output(opts.record, sc.name, opts.twin_id) if opts.record else None
         )
@@ -228,20 +229,20 @@ class Supervisor:
         return [s for s in scenario.SERVICES if s not in self.opts.without]
 
     def _command(self, name: str) -> list[str]:
-        run = self.sc.run
-        cmd = [sys.executable, "-m", f"services.{name}", "--twin-id", self.opts.twin_id]
-        cmd += ["--connect", self.endpoint, "--scenario", self._scenario_file]
-        cmd += ["--seed", str(run.seed), "--clock", run.mode, "--rate", repr(run.rate_hz)]
-        cmd += ["--parent-pid", str(os.getpid()), "--lease-ms", str(self.opts.lease_ms)]
-        if self.opts.secure:
-            cmd += ["--secure", os.path.abspath(self.opts.secure)]
-        for absent in self.opts.without:
-            cmd += ["--without", absent]
-        return cmd
+        return service_command(
+            name,
+            self._scenario_file,
+            connect=self.endpoint,
+            twin_id=self.opts.twin_id,
+            without=self.opts.without,
+            parent_pid=os.getpid(),
+            lease_ms=self.opts.lease_ms,
+            secure=self.opts.secure,
+        )
 
     def _recorder_args(self, continued: bool) -> list[str]:
         """The recorder's own options; a restarted one writes the next segment of the file."""
-        args = ["--record", str(self.recording_path)]
+        args = ["--record", str(self.recording_path), "--attach", self._as_written_file]
         if self.opts.rotate_s:
             args += ["--rotate-s", repr(self.opts.rotate_s)]
         args += ["--duration-s", repr(self.sc.run.duration_s)]
@@ -904,14 +905,15 @@ class Supervisor:
                 )
         return why
 
-    def _resolved_scenario_file(self, directory: str) -> str:
-        """The file the children load: the scenario's own, or with ``--set`` overrides the
-        resolved text written into ``directory`` (so every process runs the same mission)."""
-        if not self.sc.overrides:
-            return self.sc.path
-        path = Path(directory) / f"{self.sc.name}.toml"
-        path.write_text(self.sc.text)
-        return str(path)
+    def _write_scenario_files(self, directory: str) -> None:
+        """Into ``directory``: the resolved scenario every child loads (every key, command
+        line included, written once: no child re-applies --rate or --seed), and for the
+        recording's attachment the file as written, with ``--set`` overrides if any."""
+        self._scenario_file = scenario.write_resolved(self.sc, Path(directory) / "resolved.toml")
+        if self.sc.overrides:
+            path = Path(directory) / f"{self.sc.name}.toml"
+            path.write_text(self.sc.text)
+            self._as_written_file = str(path)
 
     def _open_bus(self) -> Bus:
         """The router (or, with --connect, a client session) the supervisor runs on."""
@@ -1010,7 +1012,7 @@ class Supervisor:
             self._publish_endpoint()
         with bus, tempfile.TemporaryDirectory(prefix="tethertwin-resume-") as resume_dir:
             self._resume_dir = resume_dir
-            self._scenario_file = self._resolved_scenario_file(resume_dir)
+            self._write_scenario_files(resume_dir)
             self._subscribe(bus)
             try:
                 failure = self._run_twin(bus, stop)

@@ -69,7 +69,8 @@ import zenoh
 
 from twin import msgs
 from twin.bus import Bus, BusConfig, StopFlag
-from twin.validate import InvalidMessage, SeqTracker, decode
+from twin.input_gate import InputGate
+from twin.validate import InvalidMessage, decode
 
 log = logging.getLogger("mavlink")
 
@@ -82,7 +83,6 @@ IGNORE_YAW_RATE = 2048
 TYPE_MASK = IGNORE_ACCEL | IGNORE_YAW_RATE
 _UINT16_UNKNOWN = 65535
 _MAX_DATAGRAMS = 512  # per poll: a flood must not starve the publishing
-_MAX_SOURCES = 64
 
 
 class BridgeError(ValueError):
@@ -313,7 +313,6 @@ class BridgeCounters:
     rejected_fields: int = 0
     ignored: int = 0
     setpoints_received: int = 0
-    inputs_rejected: int = 0
     setpoints_sent: int = 0
     setpoints_unsent: int = 0
     published: int = 0
@@ -360,7 +359,9 @@ class MavlinkBridge:
         self._heard_autopilot = False
         self._fresh = False
         self._seq: dict[str, int] = {}
-        self._trackers: dict[tuple[str, str], SeqTracker] = {}
+        self.gate = InputGate(
+            {"clock": msgs.Clock, "uav/setpoint": msgs.UavSetpoint}, self.event, self._note_error
+        )
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._token: zenoh.LivelinessToken | None = None
         self._state_pub = bus.publisher("uav/state")
@@ -508,25 +509,8 @@ class MavlinkBridge:
 
     # -- Zenoh in --------------------------------------------------------------------------
 
-    def _accept(self, suffix: str, payload: bytes) -> Any:
-        cls = msgs.Clock if suffix == "clock" else msgs.UavSetpoint
-        try:
-            msg = decode(cls, payload)
-            key = (suffix, msg.header.source)
-            tracker = self._trackers.get(key)
-            if tracker is None:
-                if len(self._trackers) >= _MAX_SOURCES:
-                    raise InvalidMessage("too-many-sources", f"source {msg.header.source!r}")
-                tracker = self._trackers[key] = SeqTracker()
-            tracker.check(msg.header)
-        except InvalidMessage as err:
-            self.c.inputs_rejected += 1
-            self.c.last_error = f"{suffix}: {err.kind}: {err}"
-            n = self.c.inputs_rejected
-            if n & (n - 1) == 0:
-                self.event("rejected-input", f"{self.c.last_error} (rejected so far: {n})")
-            return None
-        return msg
+    def _note_error(self, text: str) -> None:
+        self.c.last_error = text
 
     def _handle_inbox(self) -> None:
         while True:
@@ -534,7 +518,7 @@ class MavlinkBridge:
                 suffix, payload = self._inbox.get_nowait()
             except queue.Empty:
                 return
-            msg = self._accept(suffix, payload)
+            msg = self.gate.accept(suffix, payload)
             if msg is None:
                 continue
             if suffix == "clock":
@@ -647,13 +631,12 @@ class MavlinkBridge:
 
     def health(self) -> msgs.Health:
         c, t = self.c, self.telemetry
-        dropped = sum(tr.dropped for tr in self._trackers.values())
         age = time.monotonic() - max(t.local_at, t.global_at)
         return msgs.Health(
             service=SERVICE,
             received=c.mavlink_messages + c.setpoints_received,
-            dropped=dropped,
-            rejected=c.bad_data + c.rejected_fields + c.inputs_rejected,
+            dropped=self.gate.dropped,
+            rejected=c.bad_data + c.rejected_fields + self.gate.rejected,
             stale=c.stale_periods,
             published=c.published,
             last_error=c.last_error,
@@ -667,7 +650,7 @@ class MavlinkBridge:
                 "mavlink_ignored": float(c.ignored),
                 "setpoints_sent": float(c.setpoints_sent),
                 "setpoints_unsent": float(c.setpoints_unsent),
-                "inputs_rejected": float(c.inputs_rejected),
+                "inputs_rejected": float(self.gate.rejected),
                 "telemetry_age_s": age if math.isfinite(age) else -1.0,
             },
         )

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from twin import msgs, record, rerun_scene, scenario
+from twin.service import service_command
 
 APP_ID, TIMELINE = rerun_scene.APP_ID, rerun_scene.TIMELINE
 Columns = rerun_scene.Columns
@@ -317,6 +318,20 @@ class PlayResult:
     recording: str | None = None
 
 
+def played_scenario(run: dict[str, str], text: str | None) -> str:
+    """The resolved scenario of a recording (ScenarioError if it has none that loads): as its
+    recorder stored it, or, from older recordings, the attached file with the metadata's seed,
+    clock mode and rate."""
+    if run.get("scenario_resolved"):
+        return run["scenario_resolved"]
+    sc = scenario.loads(text or "", "the recording's scenario", run.get("scenario") or "custom")
+    return sc.with_run(
+        seed=int(run["seed"]) if run.get("seed") else None,
+        mode=run.get("mode") or None,
+        rate_hz=float(run["rate_hz"]) if run.get("rate_hz") else None,
+    ).resolved_text()
+
+
 class Player:
     """Publishes a recording onto Zenoh; owns the replacement processes it starts."""
 
@@ -335,12 +350,16 @@ class Player:
         if opts.loop and opts.replace and self.lockstep:
             raise ValueError("--loop cannot drive a replacement in lockstep (ticks rewind)")
         self._tmp = Path(tempfile.mkdtemp(prefix="twin-play-"))
-        self.scenario_path = self._tmp / "scenario.toml"
+        self.scenario_path = self._tmp / "scenario.toml"  # as attached: the recorder's --attach
         self.scenario_path.write_text(text or "", encoding="utf-8")
+        self.attached = bool(text)
         self.window = 16
         if text:
             with contextlib.suppress(scenario.ScenarioError):
                 self.window = scenario.loads(text, str(self.scenario_path)).run.window
+        self.resolved_path = self._tmp / "resolved.toml"  # what the children load
+        if opts.replace or opts.record:
+            self.resolved_path.write_text(played_scenario(self.run, text), encoding="utf-8")
         omit: set[str] = set()
         for s in opts.replace:
             omit |= {*scenario.PROVIDES.get(s, ()), f"ack/{s}", f"health/{s}"}
@@ -362,18 +381,14 @@ class Player:
         return self.only is None or self.only(topic)
 
     def _command(self, name: str, endpoint: str) -> list[str]:
-        run = self.run
-        cmd = [sys.executable, "-m", f"services.{name}", "--twin-id", self.twin_id]
-        cmd += ["--connect", endpoint, "--scenario", str(self.scenario_path)]
-        if run.get("seed"):
-            cmd += ["--seed", run["seed"]]
-        cmd += ["--clock", "lockstep" if self.lockstep else "realtime"]
-        if run.get("rate_hz"):
-            cmd += ["--rate", run["rate_hz"]]
-        cmd += ["--parent-pid", str(os.getpid())]
-        for absent in filter(None, run.get("without", "").split(",")):
-            cmd += ["--without", absent]
-        return cmd
+        return service_command(
+            name,
+            str(self.resolved_path),
+            connect=endpoint,
+            twin_id=self.twin_id,
+            without=[s for s in self.run.get("without", "").split(",") if s],
+            parent_pid=os.getpid(),
+        )
 
     def _start(self, endpoint: str) -> list[str]:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -382,6 +397,8 @@ class Player:
             name = f"{self.run.get('scenario', 'replay')}-replay"
             self.recording_path = record.resolve_output(self.opts.record, name, self.twin_id)
             cmd = [*self._command("recorder", endpoint), "--record", str(self.recording_path)]
+            if self.attached:
+                cmd += ["--attach", str(self.scenario_path)]
             self.children["recorder"] = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
             wanted.append("alive/recorder")
         for name in self.opts.replace:

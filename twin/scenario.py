@@ -283,6 +283,18 @@ class Scenario:
         text = json.dumps(values, sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
+    def resolved_text(self) -> str:
+        """Every parameter's value, defaults and command-line overrides included, as scenario
+        TOML: what every process of a run loads (:func:`write_resolved`). Loading it gives
+        this scenario's :attr:`resolved_digest`. A value of None (a model's "derive it") is
+        left out: TOML has no null, and it is the default."""
+        raw: dict[str, Any] = {"name": self.name}
+        for section in SECTIONS:
+            values = dataclasses.asdict(getattr(self, section))
+            raw[section] = {k: v for k, v in values.items() if v is not None}
+        # json.dumps: a path with a newline must not end the comment
+        return f"# {json.dumps(self.path)} resolved: every key as this run uses it\n{dumps(raw)}"
+
     def with_overrides(self, sets: list[str] | tuple[str, ...]) -> Scenario:
         """A copy with ``--set KEY=VALUE`` overrides applied, validated like the file.
 
@@ -303,6 +315,15 @@ class Scenario:
         raw.setdefault("name", self.name)
         resolved = loads(dumps(raw), self.path, self.name)
         return dataclasses.replace(resolved, overrides=(*self.overrides, *sets))
+
+
+def write_resolved(sc: Scenario, path: str | Path) -> str:
+    """Write :meth:`Scenario.resolved_text` to ``path`` (a file); return the path as text.
+
+    The launcher writes it once and hands it to every child as ``--scenario``, so they all run
+    the same mission without re-applying ``--rate``, ``--seed`` or ``--realtime``."""
+    Path(path).write_text(sc.resolved_text(), encoding="utf-8")
+    return str(path)
 
 
 def _parse_set(item: str) -> tuple[str, str, Any]:

@@ -40,7 +40,8 @@ from google.protobuf.message import Message
 from twin import msgs, scenario
 from twin.argtypes import bounded_int
 from twin.bus import SUPERVISOR, Bus, BusConfig, StopFlag, open_when_up
-from twin.validate import InvalidMessage, SeqTracker, decode
+from twin.input_gate import InputGate
+from twin.validate import InvalidMessage
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +52,6 @@ LOSS_GRACE_S = 0.5
 """Wall time a provider's token must stay gone before its inputs are no longer waited for."""
 _LIVELINESS = "@alive/"  # queue items for liveliness changes (never a key: keys have no @)
 _IMPOSTOR = "@impostor/"  # queue items for a second holder of a token
-_MAX_SOURCES = 256  # distinct (key, source) pairs tracked; more is a flood, not a twin
 EXIT_HUNG = 3
 """Exit code of a service whose watchdog found its main loop stuck."""
 HANG_SIGNAL = "SIGUSR1"
@@ -169,7 +169,6 @@ class Counters:
     """What goes into ``health/<service>``."""
 
     received: int = 0
-    rejected: int = 0
     stale: int = 0
     published: int = 0
     steps: int = 0
@@ -240,10 +239,8 @@ class ServiceRunner:
             self.source = f"{service.name}#{resume.incarnation}"
         self.counters = Counters()
         self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
-        self._types = {s: msgs.message_type_for(s) for s in service.inputs}
-        # Per key and source: a stranger's stamps must not poison the real provider's.
-        self._trackers: dict[tuple[str, str], SeqTracker] = {}
-        self._evicted_dropped = 0  # gaps counted by trackers of providers since lost
+        types = {s: msgs.message_type_for(s) for s in ("clock", *service.inputs)}
+        self.gate = InputGate(types, service.event, self._note_error)
         self._foreign_seen = 0  # of bus.trust.foreign_total, already counted as rejected
         self._impostors: set[tuple[str, str | None]] = set()
         # Newest valid message per input, and (lockstep) the one stamped with each tick.
@@ -263,6 +260,7 @@ class ServiceRunner:
         self._rejoining: set[str] = set()
         self._joined_at: dict[str, int] = {}
         self._finishing = False
+        self._wrong_dt_said = False
         self._seq: dict[str, int] = {}
         self._pubs = {
             s: bus.publisher(s) for s in (*service.outputs, "events", f"state/{service.name}")
@@ -303,7 +301,10 @@ class ServiceRunner:
             return
         new, self._foreign_seen = total - self._foreign_seen, total
         for _ in range(new):  # one rejection each: events at powers of two, as for others
-            self._reject("", InvalidMessage("foreign", self.bus.trust.last_foreign))
+            self.gate.reject("", InvalidMessage("foreign", self.bus.trust.last_foreign))
+
+    def _note_error(self, text: str) -> None:
+        self.counters.last_error = text
 
     def _evict(self, name: str) -> None:
         """Forget a lost provider's sequence trackers: its restart starts afresh, the table
@@ -311,8 +312,7 @@ class ServiceRunner:
         keys = {k for k, p in self._provider.items() if p == name}
         if name == SUPERVISOR:
             keys.add("clock")
-        for tk in [tk for tk in self._trackers if tk[0] in keys]:
-            self._evicted_dropped += self._trackers.pop(tk).dropped
+        self.gate.forget(keys)
 
     def _provider_changed(self, name: str, alive: bool) -> None:
         """Note a provider's token coming or going; a loss takes effect after a grace period.
@@ -356,14 +356,6 @@ class ServiceRunner:
 
     # -- input handling ------------------------------------------------------------------
 
-    def _reject(self, suffix: str, err: InvalidMessage) -> None:
-        c = self.counters
-        c.rejected += 1
-        c.last_error = f"{suffix}: {err.kind}: {err}" if suffix else f"{err.kind}: {err}"
-        # One event per power of two keeps a flood visible without flooding the log itself.
-        if c.rejected & (c.rejected - 1) == 0:
-            self.service.event("rejected-input", f"{c.last_error} (rejected so far: {c.rejected})")
-
     def _accept(self, suffix: str, payload: bytes) -> msgs.Clock | None:
         """Validate one received payload; returns it if it is a clock message."""
         if suffix.startswith(_LIVELINESS):
@@ -372,21 +364,8 @@ class ServiceRunner:
         if suffix.startswith(_IMPOSTOR):
             self._impostor(suffix[len(_IMPOSTOR) :], payload.decode())
             return None
-        cls = msgs.Clock if suffix == "clock" else self._types.get(suffix)
-        if cls is None:
-            return None
-        try:
-            msg = decode(cls, payload)
-            if suffix == "clock":  # before the tracker: a refused clock takes no seq
-                self._check_clock(msg)
-            tracker = self._trackers.get((suffix, msg.header.source))
-            if tracker is None:
-                if len(self._trackers) >= _MAX_SOURCES:
-                    raise InvalidMessage("too-many-sources", f"source {msg.header.source!r}")
-                tracker = self._trackers[(suffix, msg.header.source)] = SeqTracker()
-            tracker.check(msg.header)
-        except InvalidMessage as err:
-            self._reject(suffix, err)
+        msg = self.gate.accept(suffix, payload, self._check_clock if suffix == "clock" else None)
+        if msg is None:
             return None
         self.counters.received += 1
         if suffix == "clock":
@@ -405,12 +384,18 @@ class ServiceRunner:
     def _check_clock(self, clock: msgs.Clock) -> None:
         """A clock must step this service's scenario: its dt_s, within a rounding error."""
         dt_s = self.run_params.dt_s
-        if not math.isclose(clock.dt_s, dt_s, rel_tol=1e-9):
-            raise InvalidMessage(
-                "wrong-dt",
-                f"clock dt_s {clock.dt_s!r} is not this scenario's {dt_s!r} "
-                f"({self.run_params.rate_hz} Hz): refused",
-            )
+        if math.isclose(clock.dt_s, dt_s, rel_tol=1e-9):
+            return
+        err = InvalidMessage(
+            "wrong-dt",
+            f"clock dt_s {clock.dt_s!r} is not this scenario's {dt_s!r} "
+            f"({self.run_params.rate_hz} Hz): refused; give this service the twin's "
+            "scenario (its steps, checkpoints and tether shape follow the scenario's rate)",
+        )
+        if not self._wrong_dt_said:  # on the console too: a person started it by hand
+            self._wrong_dt_said = True
+            log.error("%s", err)
+        raise err
 
     def _drain(self, timeout_s: float) -> list[msgs.Clock]:
         """Handle everything queued (waiting up to timeout_s for the first); return clocks."""
@@ -538,8 +523,8 @@ class ServiceRunner:
         health = msgs.Health(
             service=self.service.name,
             received=c.received,
-            dropped=self._evicted_dropped + sum(t.dropped for t in self._trackers.values()),
-            rejected=c.rejected,
+            dropped=self.gate.dropped,
+            rejected=self.gate.rejected,
             stale=c.stale,
             published=c.published,
             loop_time_mean_ms=1e3 * c.loop_time_sum_s / max(c.steps, 1),
@@ -705,6 +690,38 @@ def parser(service_name: str) -> argparse.ArgumentParser:
         help="exit when this process (the launcher) dies (Linux PR_SET_PDEATHSIG)",
     )
     return p
+
+
+def service_command(
+    name: str,
+    scenario_file: str,
+    *,
+    connect: str = "",
+    twin_id: str = "default",
+    without: tuple[str, ...] | list[str] = (),
+    parent_pid: int | None = None,
+    lease_ms: int | None = None,
+    secure: str | None = None,
+) -> list[str]:
+    """The command line of service (or recorder) ``name`` in a fresh Python process, with
+    :func:`parser`'s options: what ``twin launch``, ``twin play`` and the tests start.
+
+    ``scenario_file`` is the resolved scenario (:func:`twin.scenario.write_resolved`): the
+    process takes its rate, seed and clock mode from it, never from flags of its own.
+    """
+    cmd = [sys.executable, "-m", f"services.{name}", "--twin-id", twin_id]
+    cmd += ["--scenario", scenario_file]
+    if connect:
+        cmd += ["--connect", connect]
+    if parent_pid is not None:
+        cmd += ["--parent-pid", str(parent_pid)]
+    if lease_ms is not None:
+        cmd += ["--lease-ms", str(lease_ms)]
+    if secure:
+        cmd += ["--secure", os.path.abspath(secure)]
+    for absent in without:
+        cmd += ["--without", absent]
+    return cmd
 
 
 def bus_config(args: argparse.Namespace, identity: str) -> BusConfig:
