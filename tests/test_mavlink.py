@@ -266,7 +266,8 @@ def test_bridge_maps_telemetry_setpoints_and_survives_bad_input(
         rpy = (s.attitude_rpy.x, s.attitude_rpy.y, s.attitude_rpy.z)
         assert rpy == pytest.approx((0.1, -0.2, math.pi / 2 - 0.3), abs=1e-6)  # float32 on wire
         assert s.electrical_power_w == pytest.approx(24.0 * 15.0)
-        assert s.header.source == "mavlink" and s.header.seq >= 0
+        seqs = [m.header.seq for m in latest]  # every state so far, in arrival order
+        assert s.header.source == "mavlink" and seqs == list(range(seqs[0], s.header.seq + 1))
 
         # The planner's setpoint -> SET_POSITION_TARGET_LOCAL_NED in the autopilot's NED.
         assert bus.wait_alive(["alive/uav"], timeout_s=5.0)

@@ -215,66 +215,41 @@ def test_trim_starts_in_equilibrium_under_a_steady_load() -> None:
     assert np.linalg.norm(moved.position - (23.0, 0.0, 50.8)) > 1e-3
 
 
-def _vector_substep(u: Uav, h: float, sp, vff, wind, f_ext) -> None:
-    """The model's equations written once more with numpy 3-vectors (the model itself
-    integrates them component by component on floats)."""
-    p, e_z = u.params, np.array([0.0, 0.0, 1.0])
-    e = sp - u.position
-    v_p = p.pos_gain_per_s * e
-    if np.linalg.norm(v_p) > p.max_speed_cmd_mps:
-        v_p *= p.max_speed_cmd_mps / np.linalg.norm(v_p)
-    a_des = (
-        p.vel_gain_per_s * (vff + v_p - u.velocity)
-        + p.pos_integral_gain_per_s3 * u._integral_ms
-        - u._dist_hat_mps2
-    )
-    f = p.mass_kg * (a_des + 9.81 * e_z)
-    fz = min(max(f[2], p.min_thrust_n), p.max_thrust_n)
-    h_max = min(fz * math.tan(p.max_tilt_rad), math.sqrt(max(p.max_thrust_n**2 - fz**2, 0.0)))
-    fh = f[:2] * min(1.0, h_max / max(np.linalg.norm(f[:2]), 1e-300))
-    limited = fz != f[2] or np.linalg.norm(f[:2]) > h_max
-    if not limited:
-        new_int = u._integral_ms + e * h
-        if p.pos_integral_gain_per_s3 * np.linalg.norm(new_int) <= p.max_integral_accel_mps2:
-            u._integral_ms = new_int
-    blend = -math.expm1(-h / p.thrust_time_constant_s)
-    u.thrust_vector_n = u.thrust_vector_n + blend * (np.array([*fh, fz]) - u.thrust_vector_n)
-    v_rel = wind - u.velocity
-    a_ext = (
-        0.5 * p.air_density_kgm3 * p.drag_area_m2 * np.linalg.norm(v_rel) * v_rel + f_ext
-    ) / p.mass_kg
-    ob = -math.expm1(-h / p.observer_time_constant_s)
-    u._dist_hat_mps2 = u._dist_hat_mps2 + ob * (a_ext - u._dist_hat_mps2)
-    u.velocity = u.velocity + (u.thrust_vector_n / p.mass_kg + a_ext - 9.81 * e_z) * h
-    u.position = u.position + u.velocity * h
+def _drag_n(p: UavParams, v_rel: np.ndarray) -> np.ndarray:
+    return 0.5 * p.air_density_kgm3 * p.drag_area_m2 * float(np.linalg.norm(v_rel)) * v_rel
 
 
-def test_the_float_substeps_follow_the_vector_equations() -> None:
-    # Integral term on, so every state the substep carries is exercised; the limits too.
+def test_the_controller_keeps_its_limits_and_comes_to_rest_in_force_balance() -> None:
+    """Against truths the controller does not compute: thrust stays in the set the limits
+    allow (a convex set, so the thrust lag cannot leave it), the integral stays capped, and
+    held on a station in steady wind and tether pull the UAV comes to rest there with
+    thrust = m g e_z - drag - tether force (Newton at rest)."""
     p = UavParams(pos_integral_gain_per_s3=0.5, max_integral_accel_mps2=2.0)
     rng = np.random.default_rng(7)
-    model, ref = Uav(p, position=HOME), Uav(p, position=HOME)
+    model = Uav(p, position=HOME)
     max_tilt = max_thrust = max_integral = 0.0
     for k in range(600):
         if k % 60 == 0:
             sp = HOME + rng.uniform(-30.0, 30.0, 3)
             wind = rng.uniform(-12.0, 12.0, 3) * [1.0, 1.0, 0.2]
             tether = rng.uniform(-40.0, 40.0, 3) - [0.0, 0.0, 30.0]
-        vff = rng.uniform(-2.0, 2.0, 3)
-        s = model.step(0.02, sp, vff, wind, tether)
-        for _ in range(4):  # 0.02 s at max_substep_s = 0.005 s
-            _vector_substep(ref, 0.005, sp, vff, wind, tether)
-        # Equal to rounding: only the order of a few float operations differs.
-        np.testing.assert_allclose(s.position, ref.position, rtol=1e-13, atol=0.0)
-        np.testing.assert_allclose(s.velocity, ref.velocity, rtol=0.0, atol=1e-12)
-        np.testing.assert_allclose(s.thrust_vector_n, ref.thrust_vector_n, rtol=0.0, atol=1e-11)
-        np.testing.assert_allclose(model._integral_ms, ref._integral_ms, rtol=0.0, atol=1e-12)
-        max_tilt, max_thrust = max(max_tilt, s.tilt_rad), max(max_thrust, s.thrust_n)
+        s = model.step(0.02, sp, rng.uniform(-2.0, 2.0, 3), wind, tether)
+        assert s.tilt_rad <= p.max_tilt_rad + 1e-12 and s.thrust_n <= p.max_thrust_n + 1e-9
         a_int = p.pos_integral_gain_per_s3 * float(np.linalg.norm(model._integral_ms))
+        assert a_int <= p.max_integral_accel_mps2 + 1e-12
+        max_tilt, max_thrust = max(max_tilt, s.tilt_rad), max(max_thrust, s.thrust_n)
         max_integral = max(max_integral, a_int)
     # Not vacuous: the tilt, thrust and integral limits were all reached.
     assert max_tilt > 0.99 * p.max_tilt_rad and max_thrust > 0.99 * p.max_thrust_n
     assert max_integral > 0.99 * p.max_integral_accel_mps2
+    station = HOME + np.array([5.0, -3.0, 2.0])
+    wind, tether = np.array([8.0, 3.0, 0.0]), np.array([-10.0, 2.0, -25.0])
+    for _ in range(6000):  # 120 s
+        s = model.step(0.02, station, (0, 0, 0), wind, tether)
+    np.testing.assert_allclose(s.position, station, atol=1e-6)
+    np.testing.assert_allclose(s.velocity, 0.0, atol=1e-6)
+    balance = p.mass_kg * 9.81 * np.array([0.0, 0.0, 1.0]) - _drag_n(p, wind) - tether
+    np.testing.assert_allclose(s.thrust_vector_n, balance, atol=1e-5)
 
 
 def test_one_step_is_its_substeps_taken_one_at_a_time() -> None:

@@ -21,7 +21,8 @@ Numerics (why the code looks the way it does):
 * ``L^2 - dx^2 - dy^2`` is formed in double-double arithmetic, so tethers within 1e-9 m of taut
   keep full relative accuracy in ``a`` (the plain difference would lose ~7 digits).
 * ``sinh(u)/u = rho`` is inverted on ``ln(sinh(u)/u) = ln(rho)``, which is convex in ``u`` and
-  never overflows; a tabulated first guess and two Newton steps give full precision.
+  never overflows; a tabulated first guess (good to ~1e-9) and one Newton step give full
+  precision (``inverse_ln_sinhc(t, newton_steps=1)``).
 * Tensions use ``T = (lam g / 2) (L coth(u) +- dy)``, which is exact algebra on the forms above
   and stays finite for the vertical hang (``dx -> 0``, ``u -> inf``) and for huge ``a``.
 """
