@@ -64,7 +64,7 @@ import zenoh.ext
 from google.protobuf.message import Message
 
 from twin.msgs import message_type_for
-from twin.scenario import PROVIDES
+from twin.topology import PROVIDES, SUPERVISOR
 
 log = logging.getLogger(__name__)
 
@@ -94,7 +94,6 @@ TOKEN_QUERY_S = 5.0
 HOLD_MAX = 65536
 #: Provider of ``events``: any session holding a pinned token of the twin.
 ANY = "*"
-SUPERVISOR = "supervisor"
 
 Payload = Message | bytes | bytearray | memoryview
 DataCallback = Callable[[str, bytes], None]
@@ -445,7 +444,7 @@ getattr(threading, "_register_atexit", atexit.register)(_close_open_sessions)
 def provider_of(suffix: str) -> str | None:
     """Whose liveliness token entitles a session to put on ``suffix``.
 
-    ``alive/<service>`` for a service's data keys (:data:`twin.scenario.PROVIDES`) and its
+    ``alive/<service>`` for a service's data keys (:data:`twin.topology.PROVIDES`) and its
     own ``ack/``, ``health/`` and ``state/<service>``; ``alive/supervisor`` for ``clock``;
     :data:`ANY` for ``events`` (any pinned holder of a token); None for other keys (not pinned).
     """
