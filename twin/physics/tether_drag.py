@@ -109,54 +109,60 @@ def normal_drag(
     return k * e * np.linalg.norm(u_n, axis=-1, keepdims=True) * u_n
 
 
-def _rates(z: float, tx: float, ty: float, tz: float, line: DragLine, wind: Vec, zs: float, ex):
-    """(dr/ds, dT/ds, d(stretch)/ds) as 7 floats at height z (m), tension (tx, ty, tz) N.
+def _rates_of(line: DragLine, wind: WindProfile):
+    """The right-hand side of the line's equations for this line and wind, as a closure on
+    plain floats: rates(z, tx, ty, tz) -> (dr/ds, dT/ds, d(stretch)/ds) as 7 floats at
+    height z (m), tension (tx, ty, tz) N. The constants are bound once per shot: this is
+    called 4 times per RK4 step, where attribute look-ups and tuple indexing cost as much
+    as the arithmetic."""
+    ea, k, w = line.ea_n, line.k, line.w
+    zs, ex = max(wind.station_height_m, MIN_HEIGHT_M), wind.exponent
+    wx, wy, wz = wind.velocity
+    low = MIN_HEIGHT_M / zs
 
-    wind: the velocity at the station height zs (m); ex: the shear exponent.
-    """
-    tn = math.sqrt(tx * tx + ty * ty + tz * tz)
-    e = 1.0 + tn / line.ea_n
-    kx, ky, kz = tx / tn, ty / tn, tz / tn
-    f = (z / zs if z > MIN_HEIGHT_M else MIN_HEIGHT_M / zs) ** ex
-    ux, uy, uz = f * wind[0], f * wind[1], f * wind[2]
-    ut = ux * kx + uy * ky + uz * kz
-    nx, ny, nz = ux - ut * kx, uy - ut * ky, uz - ut * kz
-    c = line.k * e * math.sqrt(nx * nx + ny * ny + nz * nz)
-    return e * kx, e * ky, e * kz, -c * nx, -c * ny, line.w - c * nz, tn / line.ea_n
+    def rates(z: float, tx: float, ty: float, tz: float):
+        tn = math.sqrt(tx * tx + ty * ty + tz * tz)
+        e = 1.0 + tn / ea
+        kx, ky, kz = tx / tn, ty / tn, tz / tn
+        f = (z / zs if z > MIN_HEIGHT_M else low) ** ex
+        ux, uy, uz = f * wx, f * wy, f * wz
+        ut = ux * kx + uy * ky + uz * kz
+        nx, ny, nz = ux - ut * kx, uy - ut * ky, uz - ut * kz
+        c = k * e * math.sqrt(nx * nx + ny * ny + nz * nz)
+        return e * kx, e * ky, e * kz, -c * nx, -c * ny, w - c * nz, tn / ea
+
+    return rates
 
 
 def _shoot(a: Vec, t_a: Vec, length_m: float, line: DragLine, wind: WindProfile):
     """Integrate from A with tension t_a (N): (nodes, dr/ds, T at the nodes, stretch m)."""
-    h = length_m / line.steps
+    steps = line.steps
+    h = length_m / steps
     h2, h6 = 0.5 * h, h / 6.0
-    zs, ex, u = max(wind.station_height_m, MIN_HEIGHT_M), wind.exponent, wind.velocity
+    rates = _rates_of(line, wind)
     x, y, z = a
     tx, ty, tz = t_a
     st = 0.0
-    nodes, rates, tensions = [], [], []
-    for _ in range(line.steps):
-        k1 = _rates(z, tx, ty, tz, line, u, zs, ex)
+    nodes, drs, tensions = [], [], []
+    for _ in range(steps):
+        ax, ay, az, fx, fy, fz, s1 = rates(z, tx, ty, tz)
         nodes.append((x, y, z))
-        rates.append(k1[:3])
+        drs.append((ax, ay, az))
         tensions.append((tx, ty, tz))
-        k2 = _rates(
-            z + h2 * k1[2], tx + h2 * k1[3], ty + h2 * k1[4], tz + h2 * k1[5], line, u, zs, ex
-        )
-        k3 = _rates(
-            z + h2 * k2[2], tx + h2 * k2[3], ty + h2 * k2[4], tz + h2 * k2[5], line, u, zs, ex
-        )
-        k4 = _rates(z + h * k3[2], tx + h * k3[3], ty + h * k3[4], tz + h * k3[5], line, u, zs, ex)
-        x += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-        y += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-        z += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-        tx += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-        ty += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-        tz += h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-        st += h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6])
+        bx, by, bz, gx, gy, gz, s2 = rates(z + h2 * az, tx + h2 * fx, ty + h2 * fy, tz + h2 * fz)
+        cx, cy, cz, px, py, pz, s3 = rates(z + h2 * bz, tx + h2 * gx, ty + h2 * gy, tz + h2 * gz)
+        dx, dy, dz, qx, qy, qz, s4 = rates(z + h * cz, tx + h * px, ty + h * py, tz + h * pz)
+        x += h6 * (ax + 2.0 * (bx + cx) + dx)
+        y += h6 * (ay + 2.0 * (by + cy) + dy)
+        z += h6 * (az + 2.0 * (bz + cz) + dz)
+        tx += h6 * (fx + 2.0 * (gx + px) + qx)
+        ty += h6 * (fy + 2.0 * (gy + py) + qy)
+        tz += h6 * (fz + 2.0 * (gz + pz) + qz)
+        st += h6 * (s1 + 2.0 * (s2 + s3) + s4)
     nodes.append((x, y, z))
-    rates.append(_rates(z, tx, ty, tz, line, u, zs, ex)[:3])
+    drs.append(rates(z, tx, ty, tz)[:3])
     tensions.append((tx, ty, tz))
-    return nodes, rates, tensions, st
+    return nodes, drs, tensions, st
 
 
 def _miss(nodes: list[Vec], b: Vec) -> float:
