@@ -10,6 +10,7 @@ from google.protobuf.message import Message
 
 from twin import msgs, scenario
 from twin.checkpoint import flatten, unflatten
+from twin.physics import tether_drag
 from twin.physics.reference import nominal_length, station
 from twin.physics.sea import power_law_speed
 from twin.physics.tether import PlantTether
@@ -34,6 +35,9 @@ _REGIMES = {
 
 COMMAND_TIMEOUT_S = 0.5
 """Sim seconds without a fresh winch command before the winch holds its length."""
+COMPILED_MIN_TICKS = 3000
+"""Runs at least this long solve the tether in the wind with the compiled kernel
+(``tether_drag.use_compiled``): its ~1 s of CPU to load pays back in ~1000 ticks."""
 
 
 def mean_wind(sc: scenario.Scenario) -> WindProfile:
@@ -64,6 +68,8 @@ class Winch(Service):
         length = sc.tether.initial_length_m or nominal_length(sc.planner, sc.tether.lam_kg_m)
         self.model = WinchModel(sc.winch, initial_length_m=length)
         self.tether = PlantTether(sc.tether)
+        if sc.tether.drag and sc.run.ticks >= COMPILED_MIN_TICKS:
+            tether_drag.use_compiled()  # the same results, bit for bit
         rate = sc.tether.shape_rate_hz
         self.shape_every = max(1, round(sc.run.rate_hz / rate)) if rate > 0 else 0
         # Where the boat, the UAV and the sea were last seen (the nominal state at first).

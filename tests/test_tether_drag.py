@@ -184,3 +184,25 @@ def test_against_moordyn_static_equilibrium(direction) -> None:
     s = np.linspace(0.0, L, len(ref.nodes))
     mine = np.array([td.hermite(ours, si) for si in s])
     assert np.abs(mine - ref.nodes).max() < 0.05  # m, of a 6-7 m bow
+
+
+def test_the_compiled_kernel_is_the_python_kernel_bit_for_bit() -> None:
+    """numba's RK4 kernel (campaigns, long runs) equals the plain-Python one exactly, over
+    winds, heights below the shear's floor and tensions (no fast-math, same operations)."""
+    pytest.importorskip("numba")
+    import types
+
+    from twin.physics import _drag_kernel as k
+
+    fast = k.compiled()
+    rhs = getattr(k._rhs, "py_func", k._rhs)  # the Python function under the compiled one
+    python = types.FunctionType(k.integrate.__code__, {**vars(k), "_rhs": rhs})
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        start = (*rng.uniform(-3, 3, 2), rng.uniform(-0.5, 2.0))  # some below MIN_HEIGHT_M
+        t_a = (*rng.uniform(-5, 15, 2), rng.uniform(-2, 10))
+        wind = rng.uniform(-15, 15, 3)
+        args = (*start, *t_a, 60.0 / 16, 2e5, 0.0037, 0.41, *wind, 50.8, 0.12, 1 / 50.8)
+        out_fast, out_py = np.empty((17, 9)), np.empty((17, 9))
+        assert fast(*map(float, args), out_fast) == python(*map(float, args), out_py)
+        assert np.array_equal(out_fast, out_py)

@@ -26,6 +26,7 @@ from services.uav import Uav
 from services.winch import Winch
 from twin import msgs, scenario
 from twin.bus import _serialise
+from twin.physics import tether_drag
 from twin.service import ServiceRunner, checkpoint_ticks
 from twin.summary import RunRecord, report
 
@@ -107,6 +108,7 @@ def run(sc: scenario.Scenario, tap: Tap | None = None) -> InprocResult:
 
     The scenario's clock mode is ignored: one process has no wall clock to follow.
     """
+    tether_drag.use_compiled()  # once per process; bit-identical to the Python kernel
     started = time.perf_counter()
     record = RunRecord(dt_s=sc.run.dt_s)
 

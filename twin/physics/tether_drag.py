@@ -28,12 +28,11 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from twin.physics import catenary
+from twin.physics import _drag_kernel, catenary
+from twin.physics._drag_kernel import MIN_HEIGHT_M
 
 RHO_AIR_KG_M3 = 1.225
 """Air density (ISA, sea level), the UAV model's default too."""
-MIN_HEIGHT_M = 1.0
-"""Below this height the power law uses this height (as ``sea.power_law_speed``)."""
 STEPS = 16
 """RK4 steps along the line (default): 1e-5 relative on the tensions of the scenario's
 station in calm air, 0.5 % on a 1.4 N T_A when the wind pushes the line back (docs)."""
@@ -109,67 +108,42 @@ def normal_drag(
     return k * e * np.linalg.norm(u_n, axis=-1, keepdims=True) * u_n
 
 
-def _rates_of(line: DragLine, wind: WindProfile):
-    """The right-hand side of the line's equations for this line and wind, as a closure on
-    plain floats: rates(z, tx, ty, tz) -> (dr/ds, dT/ds, d(stretch)/ds) as 7 floats at
-    height z (m), tension (tx, ty, tz) N. The constants are bound once per shot: this is
-    called 4 times per RK4 step, where attribute look-ups and tuple indexing cost as much
-    as the arithmetic."""
-    ea, k, w = line.ea_n, line.k, line.w
-    zs, ex = max(wind.station_height_m, MIN_HEIGHT_M), wind.exponent
-    wx, wy, wz = wind.velocity
-    low = MIN_HEIGHT_M / zs
+_integrate = _drag_kernel.integrate
+"""The RK4 kernel in use: Python, or compiled after :func:`use_compiled`."""
 
-    def rates(z: float, tx: float, ty: float, tz: float):
-        tn = math.sqrt(tx * tx + ty * ty + tz * tz)
-        e = 1.0 + tn / ea
-        kx, ky, kz = tx / tn, ty / tn, tz / tn
-        f = (z / zs if z > MIN_HEIGHT_M else low) ** ex
-        ux, uy, uz = f * wx, f * wy, f * wz
-        ut = ux * kx + uy * ky + uz * kz
-        nx, ny, nz = ux - ut * kx, uy - ut * ky, uz - ut * kz
-        c = k * e * math.sqrt(nx * nx + ny * ny + nz * nz)
-        return e * kx, e * ky, e * kz, -c * nx, -c * ny, w - c * nz, tn / ea
 
-    return rates
+def use_compiled(on: bool = True) -> bool:
+    """Integrate the shots with the numba-compiled kernel (``on``) or in Python: the same
+    results bit for bit, ~15x faster per shot, after ~1 s of CPU for numba's import and
+    cache (compiling it the first time on a machine: a few seconds). Returns whether the
+    compiled kernel is in use (False without numba)."""
+    global _integrate
+    fast = _drag_kernel.compiled() if on else None
+    _integrate = fast or _drag_kernel.integrate
+    return fast is not None
 
 
 def _shoot(a: Vec, t_a: Vec, length_m: float, line: DragLine, wind: WindProfile):
-    """Integrate from A with tension t_a (N): (nodes, dr/ds, T at the nodes, stretch m)."""
-    steps = line.steps
-    h = length_m / steps
-    h2, h6 = 0.5 * h, h / 6.0
-    rates = _rates_of(line, wind)
-    x, y, z = a
-    tx, ty, tz = t_a
-    st = 0.0
-    nodes, drs, tensions = [], [], []
-    for _ in range(steps):
-        ax, ay, az, fx, fy, fz, s1 = rates(z, tx, ty, tz)
-        nodes.append((x, y, z))
-        drs.append((ax, ay, az))
-        tensions.append((tx, ty, tz))
-        bx, by, bz, gx, gy, gz, s2 = rates(z + h2 * az, tx + h2 * fx, ty + h2 * fy, tz + h2 * fz)
-        cx, cy, cz, px, py, pz, s3 = rates(z + h2 * bz, tx + h2 * gx, ty + h2 * gy, tz + h2 * gz)
-        dx, dy, dz, qx, qy, qz, s4 = rates(z + h * cz, tx + h * px, ty + h * py, tz + h * pz)
-        x += h6 * (ax + 2.0 * (bx + cx) + dx)
-        y += h6 * (ay + 2.0 * (by + cy) + dy)
-        z += h6 * (az + 2.0 * (bz + cz) + dz)
-        tx += h6 * (fx + 2.0 * (gx + px) + qx)
-        ty += h6 * (fy + 2.0 * (gy + py) + qy)
-        tz += h6 * (fz + 2.0 * (gz + pz) + qz)
-        st += h6 * (s1 + 2.0 * (s2 + s3) + s4)
-    nodes.append((x, y, z))
-    drs.append(rates(z, tx, ty, tz)[:3])
-    tensions.append((tx, ty, tz))
-    return nodes, drs, tensions, st
+    """Integrate from A with tension t_a (N): (end point, nodes table, stretch m).
+
+    The table is (steps + 1, 9): position, dr/ds and T at each node.
+    Raises ZeroDivisionError for a zero tension on the way, ArithmeticError for an end
+    that is not finite (a tension blown up).
+    """
+    zs = max(wind.station_height_m, MIN_HEIGHT_M)
+    line_and_wind = (length_m / line.steps, line.ea_n, line.k, line.w, *wind.velocity, zs)
+    args = (*a, *t_a, *line_and_wind, wind.exponent, MIN_HEIGHT_M / zs)
+    out = np.empty((line.steps + 1, 9))
+    st = _integrate(*map(float, args), out)  # floats: one compiled signature
+    end = (float(out[-1, 0]), float(out[-1, 1]), float(out[-1, 2]))
+    if not math.isfinite(end[0] + end[1] + end[2] + st):
+        raise OverflowError("the shot blew up")
+    return end, out, st
 
 
-def _miss(nodes: list[Vec], b: Vec) -> float:
-    """Distance (m) of the shot's end from B (inf for a failed shot)."""
-    x, y, z = nodes[-1]
-    size = math.sqrt((x - b[0]) ** 2 + (y - b[1]) ** 2 + (z - b[2]) ** 2)
-    return size if math.isfinite(size) else math.inf
+def _miss(end: Vec, b: Vec) -> float:
+    """Distance (m) of the shot's end from B."""
+    return math.sqrt((end[0] - b[0]) ** 2 + (end[1] - b[1]) ** 2 + (end[2] - b[2]) ** 2)
 
 
 def _try_shoot(a: Vec, t_a: Vec, length_m: float, line: DragLine, wind: WindProfile):
@@ -186,7 +160,7 @@ def _jacobian(a: Vec, t_a: Vec, end: Vec, length_m: float, line: DragLine, wind:
     cols = []
     for j in range(3):
         moved = tuple(t_a[i] + (d if i == j else 0.0) for i in range(3))
-        e2 = _shoot(a, moved, length_m, line, wind)[0][-1]
+        e2 = _shoot(a, moved, length_m, line, wind)[0]
         cols.append([(e2[i] - end[i]) / d for i in range(3)])
     return tuple(cols[j][i] for i in range(3) for j in range(3))
 
@@ -268,12 +242,9 @@ def solve(
     size, fresh = _miss(shot[0], b), False
     for _ in range(_MAX_ITER):
         if size <= _TOL_M:
-            nodes, rates, tensions, stretch = shot
-            return DragSolution(
-                t_a, tensions[-1], nodes, rates, tensions, length_m / line.steps, stretch, jac or ()
-            )
+            return _solution(t_a, shot, length_m / line.steps, jac or ())
         if jac is None:
-            jac, fresh = _jacobian(a, t_a, shot[0][-1], length_m, line, wind), True
+            jac, fresh = _jacobian(a, t_a, shot[0], length_m, line, wind), True
         found = _damped_step(a, b, t_a, shot, size, jac, length_m, line, wind)
         if found is None:
             if fresh:
@@ -284,15 +255,22 @@ def solve(
         if found[2] > 0.25 * size and not fresh:
             jac = None
         else:
-            jac = _broyden(jac, found[0], t_a, found[1][0][-1], shot[0][-1])
+            jac = _broyden(jac, found[0], t_a, found[1][0], shot[0])
         t_a, shot, size = found
         fresh = False
     raise ArithmeticError(f"tether drag did not converge: A={a}, B={b}, L={length_m}")
 
 
+def _solution(t_a: Vec, shot, step_m: float, jac: tuple[float, ...]) -> DragSolution:
+    """The converged shot as a :class:`DragSolution` (nodes as tuples of floats)."""
+    _, table, stretch = shot
+    nodes, rates, tensions = (list(map(tuple, table[:, j : j + 3].tolist())) for j in (0, 3, 6))
+    return DragSolution(t_a, tensions[-1], nodes, rates, tensions, step_m, stretch, jac)
+
+
 def _damped_step(a, b, t_a, shot, size, jac, length_m, line, wind):
     """The Newton step from t_a, halved until the miss shrinks: (T_A, shot, miss) or None."""
-    end = shot[0][-1]
+    end = shot[0]
     step = _solve3(jac, [end[i] - b[i] for i in range(3)])
     scale = 1.0
     for _ in range(_MAX_HALVINGS):
