@@ -12,6 +12,8 @@ from __future__ import annotations
 import functools
 import math
 
+import numpy as np
+
 MIN_HEIGHT_M = 1.0
 """Below this height the power law uses this height (as ``sea.power_law_speed``); a
 compile-time constant to numba."""
@@ -81,4 +83,10 @@ def compiled():
     # Rebound first: the compiled integrate calls the compiled right-hand side (from Python,
     # integrate then calls it too, with the same results).
     _rhs = jit(_rhs)
-    return jit(integrate)
+    fast = jit(integrate)
+    # One shot now: loads the machine code from the cache (or compiles it), ~1 s of CPU
+    # that would otherwise land in the first tick of a run.
+    start_and_tension = (0.0, 0.0, 1.0, 1.0, 0.0, 1.0)
+    line_and_wind = (1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.1, 1.0)
+    fast(*start_and_tension, *line_and_wind, np.empty((2, 9)))
+    return fast
