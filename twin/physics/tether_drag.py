@@ -15,8 +15,10 @@ pull of the part beyond s, w = lam g, e = 1 + |T| / EA):
 
 are integrated with fixed-step RK4 from a tension T_A at A (shooting); Newton on T_A puts
 the end on B. Plain floats: a per-tick path, where numpy's overhead on 3-vectors would
-cost ~10x the arithmetic. ``profile_factor`` and ``normal_drag`` are the vectorised forms
-of the same loads (numpy in and out), for analysis and tests.
+cost ~10x the arithmetic. The RK4 kernel (``_drag_kernel``) runs as Python, or compiled by
+numba after :func:`use_compiled` (the same results bit for bit). ``profile_factor`` and
+``normal_drag`` are the vectorised forms of the same loads (numpy in and out), for analysis
+and tests.
 """
 
 from __future__ import annotations
