@@ -302,11 +302,13 @@ def test_check_a_secured_twin(tmp_path, twin_id) -> None:
     running = True
 
     def provide() -> None:
-        pub, seq = provider.publisher("uav/state"), 0
+        pub, seq, start = provider.publisher("uav/state"), 0, time.monotonic()
         while running:
             pub.put(uav(seq, source="uav"))
             seq += 1
-            time.sleep(0.02)
+            # On a 50 Hz grid of the wall clock: on a busy machine a late put is caught up,
+            # not carried forward as a lower rate the check would rightly fail.
+            time.sleep(max(0.0, start + seq * 0.02 - time.monotonic()))
 
     thread = threading.Thread(target=provide, daemon=True)
     try:
