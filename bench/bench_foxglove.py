@@ -28,7 +28,7 @@ from pathlib import Path
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from twin import msgs, record
+from twin import msgs, recording
 from twin.bus import free_port
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
@@ -90,7 +90,7 @@ class Client:
         self.messages += 1
         self.bytes += len(msg)
         topic = self._topics[int.from_bytes(msg[1:5], "little")]
-        if msgs.message_type_for(topic) is not None and (h := record.parse_header(msg[13:])):
+        if msgs.message_type_for(topic) is not None and (h := recording.parse_header(msg[13:])):
             last = self._last_seq.get((topic, h.source))
             if last is not None and h.seq > last + 1:
                 self.gaps += h.seq - last - 1

@@ -7,7 +7,7 @@
    ``python -m services.recorder`` process; the recorder's ``health/recorder`` reports give its
    steady rate (received per second of wall time), the file is read back to check that every
    message arrived (no sequence gap). For scale: the same payloads written by
-   :class:`twin.record.Recorder` in-process (no Zenoh), and the naive way (decode each payload
+   :class:`twin.recording.Recorder` in-process (no Zenoh), and the naive way (decode each payload
    and let mcap-protobuf-support's writer re-encode it).
 2. Replay conversion of one hour of data (50 Hz): a synthetic recording written through the
    recorder's own code path, then ``twin info``'s scan and ``twin replay --save`` timed, beside
@@ -32,14 +32,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))  # the synthetic run, shared with the tests
 
-from twin import msgs, record, replay  # noqa: E402
+import _synthetic  # noqa: E402
+
+from twin import msgs, recording, replay  # noqa: E402
 from twin.bus import StopFlag, loopback_endpoint, start_router  # noqa: E402
 
 
 def recorder_throughput(seconds: float, workdir: Path, foxglove: bool) -> dict:
     """Flood a recorder process with ``seconds`` of synthetic run; returns the figures."""
-    payloads = list(record.synthetic_messages(seconds))
+    payloads = list(_synthetic.synthetic_messages(seconds))
     twin_id = f"bench-rec-{uuid.uuid4().hex[:6]}"
     endpoint = loopback_endpoint()
     out = workdir / f"flood-{'fox' if foxglove else 'raw'}.mcap"
@@ -83,8 +86,8 @@ def recorder_throughput(seconds: float, workdir: Path, foxglove: bool) -> dict:
         if len(during) >= 2 and during[-1][0] > during[0][0]
         else float("nan")
     )
-    s = record.scan(out)
-    twin = [c for c in s.channels.values() if not c.topic.startswith(record.FOXGLOVE_PREFIX)]
+    s = recording.scan(out)
+    twin = [c for c in s.channels.values() if not c.topic.startswith(recording.FOXGLOVE_PREFIX)]
     recorded = sum(c.messages for c in twin if c.topic != "health/recorder")
     return {
         "messages": len(payloads),
@@ -106,12 +109,12 @@ def writer_rates(seconds: float, workdir: Path) -> dict:
     """The same payloads through Recorder.write in-process, and decoded + re-encoded."""
     from mcap_protobuf.writer import Writer as ProtobufWriter
 
-    payloads = list(record.synthetic_messages(seconds))
+    payloads = list(_synthetic.synthetic_messages(seconds))
     out = {}
     for fox in (False, True):
         path = workdir / f"inproc-{fox}.mcap"
         t = time.perf_counter()
-        with record.Recorder(path, foxglove=fox) as rec:
+        with recording.Recorder(path, foxglove=fox) as rec:
             for suffix, payload in payloads:
                 rec.write(suffix, payload)
         out[f"recorder_write_rate{'_foxglove' if fox else ''}"] = len(payloads) / (
@@ -135,10 +138,10 @@ def replay_hour(hours: float, workdir: Path) -> dict:
     """Write ``hours`` of synthetic 50 Hz run, then time scan, replay and rerun's converter."""
     src = workdir / "hour.mcap"
     t = time.perf_counter()
-    rec = record.write_synthetic(src, duration_s=3600.0 * hours)
+    rec = _synthetic.write_synthetic(src, duration_s=3600.0 * hours)
     write_s = time.perf_counter() - t
     t = time.perf_counter()
-    s = record.scan(src)
+    s = recording.scan(src)
     scan_s = time.perf_counter() - t
     out = workdir / "hour.rrd"
     t = time.perf_counter()

@@ -1,4 +1,4 @@
-"""The recorder: every message of the twin into MCAP (see ``twin/record.py`` for the format).
+"""The recorder: every message of the twin into MCAP (see ``twin/recording/`` for the format).
 
 Subscribes to ``**`` of the twin with a Zenoh advanced subscriber into a queue inside Zenoh
 (no Python thread or wake-up per sample), takes it in batches and writes the payload bytes
@@ -37,7 +37,7 @@ from pathlib import Path
 
 from google.protobuf.message import DecodeError
 
-from twin import msgs, record, scenario
+from twin import msgs, recording, scenario
 from twin.bus import Bus, Inbox, StopFlag
 from twin.service import bus_config, die_with_parent, parser
 
@@ -77,17 +77,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--flush-s",
         type=float,
-        default=record.FLUSH_S,
+        default=recording.FLUSH_S,
         metavar="S",
         help="write the open chunk out this often (wall s): what a SIGKILL can lose",
     )
     p.add_argument(
         "--scene-hz",
         type=float,
-        default=record.SCENE_HZ,
+        default=recording.SCENE_HZ,
         metavar="HZ",
         help="rate (sim time) of the derived Foxglove scene and tether point cloud "
-        f"(default {record.SCENE_HZ:g}; 0: every tether/state)",
+        f"(default {recording.SCENE_HZ:g}; 0: every tether/state)",
     )
     p.add_argument(
         "--no-foxglove", action="store_true", help="do not write the derived Foxglove channels"
@@ -127,14 +127,14 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _source(rec: record.Recorder) -> str:
+def _source(rec: recording.Recorder) -> str:
     """The header source of what this process publishes: ``recorder``, and for a restarted
     one ``recorder#<segment>``, so its health is not taken for a repeat of the first's."""
     return NAME if rec.first_segment == 0 else f"{NAME}#{rec.first_segment}"
 
 
 def _health(
-    rec: record.Recorder, seq: int, t_s: float, tick: int, loop: tuple[float, float, int]
+    rec: recording.Recorder, seq: int, t_s: float, tick: int, loop: tuple[float, float, int]
 ) -> msgs.Health:
     total_s, max_s, batches = loop
     health = msgs.Health(
@@ -201,7 +201,7 @@ class Held:
 
 
 def _record_queued(
-    rec: record.Recorder, inbox: Inbox, history: Held
+    rec: recording.Recorder, inbox: Inbox, history: Held
 ) -> tuple[list[tuple[str, bytes]], int]:
     """Write what is queued: live samples first, then those only the publishers' caches
     gave (see :class:`Held`). Returns the live samples and how many came from the caches.
@@ -230,14 +230,14 @@ def _target(args: argparse.Namespace, name: str) -> tuple[Path, int]:
     if args.continue_recording:
         first = Path(args.record)
         if first.suffix != ".mcap":
-            raise record.RecordingTargetError(
+            raise recording.RecordingTargetError(
                 f"--continue-recording needs the recording's first file, not {first}"
             )
-        return first, record.next_segment(first)
-    record.check_target(args.record, overwrite=args.overwrite)
-    path = record.resolve_output(args.record, name, args.twin_id)
+        return first, recording.next_segment(first)
+    recording.check_target(args.record, overwrite=args.overwrite)
+    path = recording.resolve_output(args.record, name, args.twin_id)
     if args.overwrite:
-        record.remove_segments(path)
+        recording.remove_segments(path)
     return path, 0
 
 
@@ -253,12 +253,12 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         return 2
     try:
         path, first_segment = _target(args, sc.name)
-    except record.RecordingTargetError as exc:
+    except recording.RecordingTargetError as exc:
         print(f"{NAME}: {exc}", file=sys.stderr)
         return 2
     # A continued recording keeps the first segment's time base: log times line up.
-    epoch_ns = record.recording_epoch_ns(path) if first_segment else None
-    info = record.run_metadata(
+    epoch_ns = recording.recording_epoch_ns(path) if first_segment else None
+    info = recording.run_metadata(
         scenario_name=sc.name,
         scenario_path=written.path,
         scenario_digest=written.digest,
@@ -276,7 +276,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     with Bus(cfg) as bus:
         inbox = bus.inbox("**", INBOX_CAPACITY)
         history = Held(subscribe_history(bus))
-        rec = record.Recorder(
+        rec = recording.Recorder(
             path,
             info,
             scenario_text=written.text,
@@ -366,7 +366,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     return 0
 
 
-def _report_failure(bus: Bus, rec: record.Recorder, tick: int) -> None:
+def _report_failure(bus: Bus, rec: recording.Recorder, tick: int) -> None:
     """Log a failed recording and tell the twin (an error event)."""
     log.error("%s", rec.failure)
     t_s = rec.failed_at_s or 0.0

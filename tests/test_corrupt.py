@@ -16,6 +16,7 @@ import time
 import zlib
 from pathlib import Path
 
+import _synthetic
 import pytest
 import zstandard
 from _recording import run_twin
@@ -25,7 +26,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk
 
-from twin import info, record, replay
+from twin import info, recording, replay
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -49,7 +50,7 @@ class Original:
 
 def _chunk_records(raw: bytes, start: int) -> tuple[list[tuple[int, bytes]], set[int]]:
     """(channel id, payload) of the messages of the chunk at ``start``, and the channel ids
-    whose Channel record it holds (schema ids negated): parsed here, not with twin.record."""
+    whose Channel record it holds (schema ids negated): parsed here, not with twin.recording."""
     length = int.from_bytes(raw[start + 1 : start + 9], "little")
     chunk = Chunk.read(ReadDataStream(io.BytesIO(raw[start + 9 : start + 9 + length])))
     data = zstandard.ZstdDecompressor().decompress(
@@ -74,8 +75,10 @@ def _chunk_records(raw: bytes, start: int) -> tuple[list[tuple[int, bytes]], set
 def original(tmp_path_factory: pytest.TempPathFactory) -> Original:
     """6 s of a synthetic run through the recorder's writer, in small (16 kB) chunks."""
     path = tmp_path_factory.mktemp("corrupt") / "orig.mcap"
-    rec = record.Recorder(path, record.run_metadata(scenario_name="syn"), chunk_size=16 * 1024)
-    for suffix, payload in record.synthetic_messages(6.0, 50.0):
+    rec = recording.Recorder(
+        path, recording.run_metadata(scenario_name="syn"), chunk_size=16 * 1024
+    )
+    for suffix, payload in _synthetic.synthetic_messages(6.0, 50.0):
         rec.write(suffix, payload)
     rec.close("synthetic")
     raw = path.read_bytes()
@@ -104,7 +107,7 @@ def original(tmp_path_factory: pytest.TempPathFactory) -> Original:
 
 
 def _messages(path: Path) -> list[tuple[str, bytes]]:
-    reader = record.FastReader(path)
+    reader = recording.FastReader(path)
     return [(reader.channels[c].topic, d) for c, _lt, _pt, _s, d in reader.messages()]
 
 
@@ -217,13 +220,13 @@ def test_fuzz_recover_keeps_every_intact_chunk(original: Original, tmp_path: Pat
     path = tmp_path / f"m-{time.monotonic_ns()}.mcap"
     path.write_bytes(mutated)
     codes = _readers_never_raise(path, tmp_path)
-    if not mutated.startswith(record.MAGIC):
+    if not mutated.startswith(recording.MAGIC):
         assert codes == {"info": 2, "recover": 2, "replay": 2, "play": 1}
         return
     got = _messages(tmp_path / "rec.mcap")
     want = _must_survive(orig, touched, cut)
     missing = set(want) - set(got)
-    damage = [d.describe() for d in record.scan(path).damage]
+    damage = [d.describe() for d in recording.scan(path).damage]
     assert not missing, (kind, arg, len(missing), damage)
     assert codes["info"] in (0, 1) and codes["replay"] == 0 and codes["play"] == 0
     if len(got) < sum(len(m) for _a, _b, m, _d in orig.chunks):
@@ -269,9 +272,9 @@ def test_one_bad_chunk_is_skipped_and_named(original: Original, tmp_path: Path) 
     assert "nothing lost" not in text
     total = sum(len(m) for _a, _b, m, _d in original.chunks)
     assert len(_messages(out)) == total - len(lost_messages)
-    s = record.scan(out)
+    s = recording.scan(out)
     assert s.complete
-    meta = s.meta(record.RECOVERED_METADATA)
+    meta = s.meta(recording.RECOVERED_METADATA)
     assert meta["lost_chunks"] == "1" and meta["lost_messages"] == str(len(lost_messages))
 
 
@@ -294,9 +297,9 @@ def test_damaged_message_index_is_detected(original: Original, tmp_path: Path) -
         raw[start + i] ^= 0x5A
     bad = tmp_path / "index.mcap"
     bad.write_bytes(bytes(raw))
-    s = record.scan(bad)
+    s = recording.scan(bad)
     assert not s.complete and [d.kind for d in s.damage] == ["index"]
     assert not s.lost  # the messages are all there
     done = run_twin("recover", str(bad), "-o", str(tmp_path / "ok.mcap"))
     assert "nothing lost" in done.stdout
-    assert record.scan(tmp_path / "ok.mcap").complete
+    assert recording.scan(tmp_path / "ok.mcap").complete

@@ -23,7 +23,7 @@ import pytest
 from tests._net import connect_when_up
 from twin import msgs
 from twin.bus import loopback_endpoint
-from twin.record import scan_recording
+from twin.recording import scan_recording
 from twin.validate import decode
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -15,7 +15,7 @@ from rich.console import Console
 
 from twin import inproc, scenario
 from twin.launch import LaunchOptions, launch
-from twin.record import FOXGLOVE_PREFIX, FastReader, parse_header
+from twin.recording import FOXGLOVE_PREFIX, FastReader, parse_header
 
 TICKS = 1000
 _NOT_DATA = ("clock", "events")

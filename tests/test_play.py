@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from _recording import launch_recorded, run_twin
 
-from twin import record, replay, scenario
+from twin import recording, replay, scenario
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
 START_TIMEOUT = "240"
@@ -26,7 +26,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _payloads(path: Path, topics: set[str]) -> dict[str, list[bytes]]:
     got: dict[str, list[bytes]] = {t: [] for t in topics}
-    for topic, _t, data in replay.iter_payloads([path], time_order=False, topics=topics):
+    for topic, _t, data in recording.iter_payloads([path], time_order=False, topics=topics):
         got[topic].append(data)
     return got
 
@@ -57,9 +57,9 @@ def test_fresh_planner_reproduces_the_recorded_one(recorded: Path, tmp_path: Pat
         assert after[key] == before[key], key
     for key in sorted(inputs):
         assert after[key] == before[key], key  # the rest went out as recorded
-    s = record.scan(again)
+    s = recording.scan(again)
     assert s.complete and "ack/planner" in s.by_topic
-    assert s.meta(record.RUN_METADATA)["twin_id"] == "test-play-replace"
+    assert s.meta(recording.RUN_METADATA)["twin_id"] == "test-play-replace"
 
 
 def test_play_keeps_the_timing_and_filters_keys(recorded: Path, router, twin_id: str) -> None:
@@ -67,7 +67,7 @@ def test_play_keeps_the_timing_and_filters_keys(recorded: Path, router, twin_id:
     got: queue.SimpleQueue[tuple[float, str, float]] = queue.SimpleQueue()
 
     def on_sample(suffix: str, payload: bytes) -> None:
-        h = record.parse_header(payload)
+        h = recording.parse_header(payload)
         got.put((time.monotonic(), suffix, h.sim_time_s))
 
     _bus.subscribe("**", on_sample)

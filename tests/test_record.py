@@ -7,6 +7,7 @@ import os
 import subprocess
 from pathlib import Path
 
+import _synthetic
 import pytest
 from _recording import launch_recorded
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
@@ -15,7 +16,7 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from twin import msgs, record, replay, scenario
+from twin import msgs, recording, replay, scenario
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 
@@ -57,7 +58,7 @@ def test_channels_schemas_and_counts_match_the_run(recorded) -> None:
         for ch in s.channels.values():
             schema = s.schemas[ch.schema_id]
             assert ch.message_encoding == "protobuf" and schema.encoding == "protobuf"
-            if ch.topic.startswith(record.FOXGLOVE_PREFIX):
+            if ch.topic.startswith(recording.FOXGLOVE_PREFIX):
                 assert schema.name.startswith("foxglove.")
                 continue
             cls = msgs.message_type_for(ch.topic)
@@ -76,7 +77,7 @@ def test_channels_schemas_and_counts_match_the_run(recorded) -> None:
         twin_messages = 0
         for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
             assert type(decoded).DESCRIPTOR.full_name == schema.name
-            if channel.topic.startswith(record.FOXGLOVE_PREFIX):
+            if channel.topic.startswith(recording.FOXGLOVE_PREFIX):
                 continue
             twin_messages += 1
             h = decoded.header
@@ -101,12 +102,12 @@ def test_channels_schemas_and_counts_match_the_run(recorded) -> None:
         assert summary["services"]["recorder"]["published"] == twin_messages
         assert summary["services"]["recorder"]["dropped"] == 0
         run = {m.name: m.metadata for m in reader.iter_metadata()}
-    meta = run[record.RUN_METADATA]
+    meta = run[recording.RUN_METADATA]
     assert meta["scenario"] == "calm" and meta["seed"] == "1" and meta["mode"] == "lockstep"
     assert meta["twin_id"] == "test-record" and int(meta["start_epoch_ns"]) == epoch
     for key in ("tethertwin_version", "zenoh_version", "mcap_version", "git_revision"):
         assert key in meta
-    assert run[record.RECORDER_METADATA]["reason"] == "clock-stop"
+    assert run[recording.RECORDER_METADATA]["reason"] == "clock-stop"
 
 
 def test_scenario_is_attached(recorded) -> None:
@@ -123,10 +124,10 @@ def test_foxglove_channels_decode_and_match_the_twin(recorded) -> None:
     with open(path, "rb") as f:
         reader = make_reader(f)
         topics = {
-            f"{record.TOPIC_TRANSFORMS}/winch": [],
-            f"{record.TOPIC_TRANSFORMS}/uav": [],
-            record.TOPIC_SCENE: [],
-            record.TOPIC_TETHER_POINTS: [],
+            f"{recording.TOPIC_TRANSFORMS}/winch": [],
+            f"{recording.TOPIC_TRANSFORMS}/uav": [],
+            recording.TOPIC_SCENE: [],
+            recording.TOPIC_TETHER_POINTS: [],
         }
         shapes = {}
         for _schema, channel, message in reader.iter_messages(log_time_order=False):
@@ -135,7 +136,7 @@ def test_foxglove_channels_decode_and_match_the_twin(recorded) -> None:
             elif channel.topic == "tether/state":
                 shapes[message.log_time] = msgs.TetherState.FromString(message.data)
     for child in ("winch", "uav"):
-        transforms = topics[f"{record.TOPIC_TRANSFORMS}/{child}"]
+        transforms = topics[f"{recording.TOPIC_TRANSFORMS}/{child}"]
         assert len(transforms) == summary["ticks"] + 1
         for m in transforms:
             (tf,) = FrameTransforms.FromString(m.data).transforms
@@ -143,9 +144,11 @@ def test_foxglove_channels_decode_and_match_the_twin(recorded) -> None:
             assert tf.timestamp.seconds * 10**9 + tf.timestamp.nanos == m.log_time
     # The scene and point cloud come at 10 Hz of sim time: 5 s -> 51 of them.
     duration = summary["ticks"] * 0.02
-    assert len(topics[record.TOPIC_SCENE]) == math.floor(duration * record.SCENE_HZ + 1e-6) + 1
+    assert (
+        len(topics[recording.TOPIC_SCENE]) == math.floor(duration * recording.SCENE_HZ + 1e-6) + 1
+    )
     without_wind = 0
-    for m in topics[record.TOPIC_SCENE]:
+    for m in topics[recording.TOPIC_SCENE]:
         update = SceneUpdate.FromString(m.data)
         ents = {e.id: e for e in update.entities}
         assert {"tether", "sea_surface", "boat", "uav", "lowest_point"} <= set(ents)
@@ -154,7 +157,7 @@ def test_foxglove_channels_decode_and_match_the_twin(recorded) -> None:
         line = ents["tether"].lines[0]
         assert [(p.x, p.y, p.z) for p in line.points] == [(p.x, p.y, p.z) for p in tether.shape]
     assert without_wind <= 1
-    for m in topics[record.TOPIC_TETHER_POINTS]:
+    for m in topics[recording.TOPIC_TETHER_POINTS]:
         cloud = PointCloud.FromString(m.data)
         n = len(shapes[m.log_time].shape)
         assert cloud.frame_id == "world" and cloud.point_stride == 12
@@ -164,32 +167,32 @@ def test_foxglove_channels_decode_and_match_the_twin(recorded) -> None:
 
 def test_rotation_splits_into_complete_files(tmp_path: Path) -> None:
     first = tmp_path / "long.mcap"
-    rec = record.write_synthetic(first, duration_s=25.0, rate_hz=20.0, rotate_s=10.0)
-    files = record.recording_files(first)
+    rec = _synthetic.write_synthetic(first, duration_s=25.0, rate_hz=20.0, rotate_s=10.0)
+    files = recording.recording_files(first)
     assert [f.name for f in files] == ["long.mcap", "long.001.mcap", "long.002.mcap"]
     assert rec.files == files
     total = 0
     for i, f in enumerate(files):
-        s = record.scan(f)
+        s = recording.scan(f)
         assert s.complete and not s.error
-        assert s.meta(record.RUN_METADATA)["segment"] == str(i)
+        assert s.meta(recording.RUN_METADATA)["segment"] == str(i)
         clock = s.by_topic["clock"]
-        epoch = int(s.meta(record.RUN_METADATA)["start_epoch_ns"])
+        epoch = int(s.meta(recording.RUN_METADATA)["start_epoch_ns"])
         assert 10.0 * i <= (clock.first_ns - epoch) / 1e9 < 10.0 * (i + 1)
         total += sum(c.messages for c in s.channels.values() if not c.topic.startswith("fox"))
     assert total == rec.written
-    assert record.check(first)["gaps"] == 0  # sequences continue across the files
+    assert recording.audit(first)["gaps"] == 0  # sequences continue across the files
 
 
 def test_header_is_found_wherever_it_is() -> None:
     h = msgs.Header(seq=300, tick=7, sim_time_s=0.14, source="winch")
     msg = msgs.WinchState(header=h, length_m=55.0)
-    assert record.parse_header(msg.SerializeToString()) == h
+    assert recording.parse_header(msg.SerializeToString()) == h
     # A foreign encoder may put the header after other fields: the slow path finds it.
     other = msgs.WinchState(length_m=55.0).SerializeToString()
-    assert record.parse_header(other + msgs.WinchState(header=h).SerializeToString()) == h
-    assert record.parse_header(b"\xff\xff") is None
-    assert record.parse_header(msgs.WinchState(length_m=1.0).SerializeToString()) is None
+    assert recording.parse_header(other + msgs.WinchState(header=h).SerializeToString()) == h
+    assert recording.parse_header(b"\xff\xff") is None
+    assert recording.parse_header(msgs.WinchState(length_m=1.0).SerializeToString()) is None
 
 
 def test_derived_log_times_only_go_forward(recorded) -> None:
@@ -197,10 +200,10 @@ def test_derived_log_times_only_go_forward(recorded) -> None:
     ``rerun mcap check`` finds nothing wrong."""
     path, _ = recorded
     last: dict[int, int] = {}
-    reader = record.FastReader(path)
+    reader = recording.FastReader(path)
     derived = 0
     for cid, log_time, _p, _s, _d in reader.messages():
-        if reader.channels[cid].topic.startswith(record.FOXGLOVE_PREFIX):
+        if reader.channels[cid].topic.startswith(recording.FOXGLOVE_PREFIX):
             assert log_time >= last.get(cid, 0), reader.channels[cid].topic
             last[cid] = log_time
             derived += 1
@@ -219,7 +222,7 @@ def test_derived_log_times_only_go_forward(recorded) -> None:
 
 def test_run_metadata_has_the_duration_run(recorded) -> None:
     path, summary = recorded
-    meta = record.scan(path).meta(record.RUN_METADATA)
+    meta = recording.scan(path).meta(recording.RUN_METADATA)
     # The launcher passes --duration-s to the recorder once it does; until then the
     # scenario's default stands.
     assert float(meta["duration_s"]) in (

@@ -16,7 +16,7 @@ import pytest
 from _recorder import HealthWatch, recorder_cmd, start_recorder, stop_recorder, uav_state
 from _recording import ROOT
 
-from twin import msgs, record
+from twin import msgs, recording
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 
@@ -74,18 +74,18 @@ def test_one_message_never_stops_the_recorder(name: str, router, client, twin_id
     rc, log = stop_recorder(proc)
     assert rc == 0, log
     assert "Traceback" not in log
-    s = record.scan(out)
+    s = recording.scan(out)
     assert s.complete and not s.damage
     uav = s.by_topic["uav/state"]
     assert uav.sources["uav"].messages == 2 * N and uav.sources["uav"].gaps == 0
     # The bad message is in the file, as it came, at a sane log time.
     found = [
         (lt, data)
-        for cid, lt, _p, _s, data in record.FastReader(out).messages()
+        for cid, lt, _p, _s, data in recording.FastReader(out).messages()
         if s.channels[cid].topic == key and data == bad
     ]
     assert len(found) == 1, name
-    epoch = int(s.meta(record.RUN_METADATA)["start_epoch_ns"])
+    epoch = int(s.meta(recording.RUN_METADATA)["start_epoch_ns"])
     assert epoch <= found[0][0] <= epoch + round(2 * N * 0.02 * 1e9)
     # The scene is made of the good messages only.
     assert s.by_topic["foxglove/transforms/uav"].messages == 2 * N
@@ -148,18 +148,18 @@ def test_disk_full_is_reported_and_survived(router, client, twin_id, tiny_disk):
     rc, log = stop_recorder(proc)
     assert rc == 1, log
     assert "No space left on device" in log and "Traceback" not in log
-    s = record.scan(out)
+    s = recording.scan(out)
     assert not s.finished  # no room for a footer: it reads as unfinished
     assert not s.lost, s.damage  # cut back to a whole record
     tether = s.by_topic["tether/state"]
     assert tether.messages > 0 and tether.gaps == 0
-    epoch = int(s.meta(record.RUN_METADATA)["start_epoch_ns"])
+    epoch = int(s.meta(recording.RUN_METADATA)["start_epoch_ns"])
     assert (tether.last_ns - epoch) / 1e9 >= failed_at - 1e-9
     # The reason goes into the file too when the cut back to a whole record left room for it
     # (it depends on where the disk filled); the log above always has it.
-    reason = s.meta(record.RECORDER_METADATA).get("reason")
+    reason = s.meta(recording.RECORDER_METADATA).get("reason")
     assert reason is None or "No space left on device" in reason
-    assert not record.check(out)["complete"]
+    assert not recording.audit(out)["complete"]
 
 
 @pytest.fixture
@@ -192,12 +192,12 @@ def test_check_target_refuses_what_cannot_be_a_recording(tmp_path: Path, read_on
         existing: "the file exists",
     }
     for path, why in bad.items():
-        with pytest.raises(record.RecordingTargetError, match=why) as exc:
-            record.check_target(path)
+        with pytest.raises(recording.RecordingTargetError, match=why) as exc:
+            recording.check_target(path)
         assert "\n" not in str(exc.value)
-    record.check_target(existing, overwrite=True)
-    record.check_target(tmp_path / "new" / "run.mcap")
-    record.check_target(tmp_path / "recordings")
+    recording.check_target(existing, overwrite=True)
+    recording.check_target(tmp_path / "new" / "run.mcap")
+    recording.check_target(tmp_path / "recordings")
 
 
 def test_recorder_refuses_an_existing_file_and_overwrites_when_asked(
@@ -206,7 +206,7 @@ def test_recorder_refuses_an_existing_file_and_overwrites_when_asked(
     _router, endpoint = router
     out = tmp_path / "run.mcap"
     out.write_bytes(b"keep me")
-    stale = record.segment_path(out, 1)
+    stale = recording.segment_path(out, 1)
     stale.write_bytes(b"an old run's second segment")
     done = subprocess.run(
         recorder_cmd(endpoint, twin_id, out), cwd=ROOT, capture_output=True, text=True, timeout=120
@@ -221,7 +221,7 @@ def test_recorder_refuses_an_existing_file_and_overwrites_when_asked(
     HealthWatch(bus).wait(lambda h: h.received >= 1)
     rc, log = stop_recorder(proc)
     assert rc == 0, log
-    assert record.recording_files(out) == [out]  # the stale segment went with the old file
-    s = record.scan(out)
+    assert recording.recording_files(out) == [out]  # the stale segment went with the old file
+    s = recording.scan(out)
     assert s.complete and s.by_topic["uav/state"].messages == 1
-    assert s.meta(record.RUN_METADATA)["duration_s"] == "7.0"
+    assert s.meta(recording.RUN_METADATA)["duration_s"] == "7.0"

@@ -20,7 +20,7 @@ import zenoh.ext
 from _recorder import HealthWatch, start_recorder, stop_recorder, uav_state
 from _recording import run_twin
 
-from twin import msgs, record
+from twin import msgs, recording
 from twin.bus import Bus
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
@@ -74,7 +74,7 @@ class Publishing(threading.Thread):
 
 
 def _missing(first: Path) -> dict:
-    rs = record.scan_recording(first)
+    rs = recording.scan_recording(first)
     missing = {k: v for k, v in rs.missing().items() if k in KEYS}
     have = {k for (k, _s) in rs.seqs if k in KEYS}
     return missing if have == set(KEYS) else {"not yet": KEYS}
@@ -117,24 +117,24 @@ def test_sigkilled_recorder_continues_and_misses_nothing(
     rc, log = stop_recorder(rec_b)
     assert rc == 0, log
     assert not missing, missing
-    files = record.recording_files(first)
-    assert files == [first, record.segment_path(first, 1)]
+    files = recording.recording_files(first)
+    assert files == [first, recording.segment_path(first, 1)]
     assert h.stats["segment"] == 1.0
-    old, new = (record.scan(f) for f in files)
+    old, new = (recording.scan(f) for f in files)
     assert not old.finished and new.complete  # the killed one was cut off, the new one ended
     # The same time base: log time = the first segment's epoch + sim time, in both.
     assert (
-        new.meta(record.RUN_METADATA)["start_epoch_ns"]
-        == old.meta(record.RUN_METADATA)["start_epoch_ns"]
+        new.meta(recording.RUN_METADATA)["start_epoch_ns"]
+        == old.meta(recording.RUN_METADATA)["start_epoch_ns"]
     )
     # Something published while no recorder ran is in the new segment only.
     uav_new = new.by_topic["uav/state"].sources["svc"]
     assert uav_new.first_seq < killed_at
-    check = record.check(first)
+    check = recording.audit(first)
     assert check["gaps"] == 0
     assert not [loss for loss in check["losses"] if loss.split(" ")[0] in KEYS], check["losses"]
     info = json.loads(run_twin("info", "--json", str(first)).stdout)["recording"]
     assert len(info["segments"]) == 2
     assert not {k: v for k, v in info["missing"].items() if k in KEYS}
-    total = sum(record.scan_recording(first).seqs[(k, "svc")].count for k in KEYS)
+    total = sum(recording.scan_recording(first).seqs[(k, "svc")].count for k in KEYS)
     assert total == len(KEYS) * PER_KEY  # every message once, duplicates dropped

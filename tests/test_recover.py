@@ -19,7 +19,7 @@ from _net import connect_when_up, pids_matching
 from _recording import ROOT, run_twin, twin_cmd
 from mcap.reader import make_reader
 
-from twin import msgs, record
+from twin import msgs, recording
 from twin.bus import loopback_endpoint
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
@@ -86,10 +86,10 @@ def test_sigkilled_recorder_loses_at_most_a_second(tmp_path: Path) -> None:
             proc.kill()
     # What was published a second before the kill must be in the file.
     sim_1s_before = max(t for w, t in seen if w <= killed_at - 1.0)
-    s = record.scan(out)
+    s = recording.scan(out)
     assert not s.complete and not s.has_summary
     clock = s.by_topic["clock"]
-    epoch = int(s.meta(record.RUN_METADATA)["start_epoch_ns"])
+    epoch = int(s.meta(recording.RUN_METADATA)["start_epoch_ns"])
     assert (clock.last_ns - epoch) / 1e9 >= sim_1s_before, (s.error, launcher_out[-2000:])
     assert sum(c.gaps for c in s.channels.values()) == 0
 
@@ -140,7 +140,7 @@ def test_sigterm_finishes_the_file(tmp_path: Path) -> None:
     finally:
         if proc.poll() is None:
             proc.kill()
-    s = record.scan(out)
+    s = recording.scan(out)
     assert s.complete and s.has_summary and not s.error
-    assert s.meta(record.RECORDER_METADATA)["reason"] == f"signal {int(signal.SIGTERM)}"
+    assert s.meta(recording.RECORDER_METADATA)["reason"] == f"signal {int(signal.SIGTERM)}"
     assert s.by_topic["tether/state"].messages > 0

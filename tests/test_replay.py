@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import _synthetic
 import numpy as np
 import pytest
 from _recording import launch_recorded, run_twin
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
-from twin import msgs, record, replay, rerun_scene
+from twin import msgs, recording, replay, rerun_scene
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -54,14 +55,14 @@ def _rows(path: Path) -> tuple[dict[str, int], dict[str, set[str]]]:
 def test_replay_saves_every_sample_on_sim_time(tmp_path: Path) -> None:
     src = tmp_path / "syn.mcap"
     # 29 s at 50 Hz in three rotated files ([0, 10), [10, 20), [20, 30) s of sim time).
-    record.write_synthetic(src, duration_s=29.0, rate_hz=50.0, rotate_s=10.0)
-    assert len(record.recording_files(src)) == 3
+    _synthetic.write_synthetic(src, duration_s=29.0, rate_hz=50.0, rotate_s=10.0)
+    assert len(recording.recording_files(src)) == 3
     out = tmp_path / "syn.rrd"
     proc = run_twin("replay", str(src), "--save", str(out))
     assert "saved" in proc.stdout
     counts: dict[str, int] = {}
-    for f in record.recording_files(src):
-        for topic, ch in record.scan(f).by_topic.items():
+    for f in recording.recording_files(src):
+        for topic, ch in recording.scan(f).by_topic.items():
             counts[topic] = counts.get(topic, 0) + ch.messages
     rows, timelines = _rows(out)
     for entity, key in ENTITIES_PER_TICK.items():
@@ -83,7 +84,7 @@ def test_replay_of_a_real_rotated_run(tmp_path: Path) -> None:
     rows, _ = _rows(out)
     # The flown tether is drawn where tether/state carries its shape (10 Hz, not every tick).
     shaped = 0
-    for f in record.recording_files(src):
+    for f in recording.recording_files(src):
         with f.open("rb") as fh:
             for _, _, m in make_reader(fh).iter_messages(topics=["tether/state"]):
                 shaped += len(msgs.TetherState.FromString(m.data).shape) > 0
@@ -95,7 +96,7 @@ def test_replay_of_a_real_rotated_run(tmp_path: Path) -> None:
 
 def test_reference_tether_ends_at_the_measured_uav(tmp_path: Path) -> None:
     src = tmp_path / "short.mcap"
-    record.write_synthetic(src, duration_s=4.0)
+    _synthetic.write_synthetic(src, duration_s=4.0)
     cols = replay.load(src)
     t, ticks, shapes = replay.reference_shapes(cols)
     assert len(t) == len(cols.reference["t"]) and shapes.shape[1:] == (24, 3)
@@ -108,7 +109,7 @@ def test_reference_tether_ends_at_the_measured_uav(tmp_path: Path) -> None:
 
 def test_replay_of_a_truncated_file(tmp_path: Path) -> None:
     src = tmp_path / "whole.mcap"
-    record.write_synthetic(src, duration_s=20.0)
+    _synthetic.write_synthetic(src, duration_s=20.0)
     broken = tmp_path / "broken.mcap"
     data = src.read_bytes()
     broken.write_bytes(data[: len(data) // 2])
@@ -178,7 +179,7 @@ def test_info_wraps_at_80_columns(tmp_path: Path) -> None:
     from twin import info
 
     src = tmp_path / "info.mcap"
-    record.write_synthetic(src, duration_s=1.0)
+    _synthetic.write_synthetic(src, duration_s=1.0)
     d = info.describe(src)
     console = Console(width=80, record=True, highlight=False)
     info.print_info(d, console)

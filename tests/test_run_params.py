@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from _recorder import start_recorder, stop_recorder
 
-from twin import msgs, replay, scenario
+from twin import msgs, recording, replay, scenario
 from twin.bus import SUPERVISOR
 from twin.launch import LaunchOptions, Supervisor
 from twin.service import parser, service_command
@@ -65,7 +65,7 @@ def test_the_recording_stores_the_resolved_scenario(router, twin_id: str, tmp_pa
     out = tmp_path / "run.mcap"
     extra = ("--scenario", sup._scenario_file, "--attach", sup._as_written_file)
     assert stop_recorder(start_recorder(bus, endpoint, twin_id, out, *extra))[0] == 0
-    run, attached = replay.run_info(out)
+    run, attached = recording.run_info(out)
     assert attached == scenario.load("calm").text
     resolved = scenario.loads(run["scenario_resolved"])
     assert (resolved.run.rate_hz, resolved.run.duration_s, resolved.name) == (25.0, 1.0, "calm")

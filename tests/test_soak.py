@@ -16,7 +16,7 @@ import pytest
 from _faults import TwinUnderTest, assert_faults, assert_outcome
 from mcap.reader import make_reader
 
-from twin.record import parse_header
+from twin.recording import parse_header
 
 pytestmark = pytest.mark.timeout(600)
 

@@ -13,12 +13,12 @@ import sys
 import time
 from pathlib import Path
 
+import _synthetic
 import pytest
 from _chromium import CHROMIUM, chromium, screenshot_until, sea_fraction, stop_group
 from _net import pids_matching
 from _recording import ROOT
 
-from twin import record
 from twin.bus import free_port
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
@@ -35,7 +35,7 @@ def _port_open(port: int) -> bool:
 
 def test_sigterm_stops_the_served_viewer(tmp_path: Path) -> None:
     src = tmp_path / "term.mcap"
-    record.write_synthetic(src, duration_s=2.0)
+    _synthetic.write_synthetic(src, duration_s=2.0)
     web_port, grpc_port = free_port(), free_port()
     cmd = [sys.executable, "-m", "twin.cli", "replay", str(src), "--web"]
     web = subprocess.Popen(
@@ -77,7 +77,7 @@ def test_sigterm_stops_the_served_viewer(tmp_path: Path) -> None:
 @needs_chromium
 def test_web_viewer_shows_the_scene(tmp_path: Path) -> None:
     src = tmp_path / "web.mcap"
-    record.write_synthetic(src, duration_s=10.0)
+    _synthetic.write_synthetic(src, duration_s=10.0)
     web_port, grpc_port = free_port(), free_port()
     cmd = [sys.executable, "-m", "twin.cli", "replay", str(src), "--web"]
     web = subprocess.Popen(

@@ -13,7 +13,7 @@ from collections.abc import Callable
 import zenoh
 from rich.console import Console
 
-from twin import __version__, foxglove_live, record, scenario
+from twin import __version__, foxglove_live, recording, scenario
 from twin.bus import BusConfig, make_config
 from twin.launch import LaunchOptions, launch
 from twin.service import lease_ms
@@ -306,9 +306,9 @@ def _check_network(args: argparse.Namespace) -> None:
 
 def _check_record(args: argparse.Namespace) -> None:
     """Refuse a --record target that cannot be written, or an existing file without
-    --overwrite: ``twin.record.check_target`` raises RecordingTargetError (a ValueError)."""
+    --overwrite: ``twin.recording.check_target`` raises RecordingTargetError (a ValueError)."""
     if not args.no_record:
-        record.check_target(args.record, overwrite=args.overwrite)
+        recording.check_target(args.record, overwrite=args.overwrite)
 
 
 def _add_service(sub: argparse._SubParsersAction) -> None:

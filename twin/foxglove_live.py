@@ -7,7 +7,7 @@ A read-only client of the twin's Zenoh network and a WebSocket server of ``foxgl
 - one channel per key of the twin (``uav/state``, ``ack/winch``, ...), message encoding
   ``protobuf``, schema the ``FileDescriptorSet`` of ``tethertwin.proto`` named after the
   message (``tethertwin.v1.UavState``); the payload is the bytes the service published;
-- the derived Foxglove scene channels of :class:`twin.record.Foxglove3D`
+- the derived Foxglove scene channels of :class:`twin.recording.Foxglove3D`
   (``foxglove/transforms/*``, ``foxglove/scene``, ``foxglove/tether_points``,
   ``foxglove/log``);
 - ``bridge/health`` (JSON, once a second of wall time): the bridge's own counts.
@@ -40,7 +40,7 @@ from foxglove import Channel, Context, Schema
 from foxglove.websocket import Capability
 from google.protobuf.message import DecodeError, Message
 
-from twin import msgs, record
+from twin import msgs, recording
 from twin.argtypes import bounded_int
 from twin.bus import Bus, BusConfig, StopFlag, default_connect
 from twin.service import die_with_parent
@@ -123,10 +123,10 @@ class Bridge:
     recorder's ``--scene-hz`` does (0: every tether/state).
     """
 
-    def __init__(self, context: Context, scene_period_s: float = 1.0 / record.SCENE_HZ) -> None:
+    def __init__(self, context: Context, scene_period_s: float = 1.0 / recording.SCENE_HZ) -> None:
         self.context = context
         self.stats = BridgeStats()
-        self.scene = record.Foxglove3D(scene_period_s)
+        self.scene = recording.Foxglove3D(scene_period_s)
         self.last_log_ns = 0
         self._channels: dict[str, tuple[Channel, type[Message]] | None] = {}
         self._health = Channel(HEALTH_TOPIC, message_encoding="json", context=context)
@@ -139,7 +139,7 @@ class Bridge:
         made = None
         if cls is not None:
             schema = Schema(
-                name=cls.DESCRIPTOR.full_name, encoding="protobuf", data=record.schema_data(cls)
+                name=cls.DESCRIPTOR.full_name, encoding="protobuf", data=recording.schema_data(cls)
             )
             channel = Channel(
                 topic, schema=schema, message_encoding="protobuf", context=self.context
@@ -168,7 +168,7 @@ class Bridge:
             self.stats.undecodable += 1
             return
         # Every twin message starts with a Header; the sim time must be able to stamp it.
-        if not (msg.HasField("header") and record.plausible_time(msg.header.sim_time_s)):
+        if not (msg.HasField("header") and recording.plausible_time(msg.header.sim_time_s)):
             self.stats.undecodable += 1
             return
         log_ns = round(msg.header.sim_time_s * 1e9)
@@ -290,9 +290,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scene-hz",
         type=float,
-        default=record.SCENE_HZ,
+        default=recording.SCENE_HZ,
         metavar="HZ",
-        help=f"rate (sim time) of the derived scene (default {record.SCENE_HZ:g}; 0: every "
+        help=f"rate (sim time) of the derived scene (default {recording.SCENE_HZ:g}; 0: every "
         "tether/state)",
     )
     p.add_argument(

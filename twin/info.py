@@ -1,6 +1,6 @@
 """``twin info`` and ``twin recover``: what is in a recording, and making a damaged one whole.
 
-Both read the file from start to end past any damage (:class:`twin.record.FastReader`), so
+Both read the file from start to end past any damage (:class:`twin.recording.FastReader`), so
 they work on a recording whose recorder was killed (no summary, no index, a chunk cut off
 at the end) and on one with bad bytes in it: every intact chunk is read, and ``info`` says
 what could not be. ``info`` on the first file of a recording with several segments (rotated,
@@ -25,14 +25,14 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
-from twin import record
+from twin import recording
 
 
 def _sim_s(ns: int, epoch_ns: int) -> float:
     return (ns - epoch_ns) / 1e9
 
 
-def _recording(rs: record.RecordingScan) -> dict[str, Any]:
+def _recording(rs: recording.RecordingScan) -> dict[str, Any]:
     """The recording as a set of segments: totals, what is missing, every loss."""
     return {
         "segments": [
@@ -60,14 +60,14 @@ def _recording(rs: record.RecordingScan) -> dict[str, Any]:
 def describe(path: str | Path) -> dict[str, Any]:
     """Everything ``twin info`` shows, as plain data (what ``--json`` prints).
 
-    Raises :class:`twin.record.NotMcapError` (a ValueError) for a file that is not MCAP.
+    Raises :class:`twin.recording.NotMcapError` (a ValueError) for a file that is not MCAP.
     """
-    record.require_mcap(path)
-    rs = record.scan_recording(path)
+    recording.require_mcap(path)
+    rs = recording.scan_recording(path)
     s = rs.scans[0]
-    run = s.meta(record.RUN_METADATA)
-    end = s.meta(record.RECORDER_METADATA)
-    epoch = record.epoch_of(run) or s.first_ns
+    run = s.meta(recording.RUN_METADATA)
+    end = s.meta(recording.RECORDER_METADATA)
+    epoch = recording.epoch_of(run) or s.first_ns
     channels = []
     for ch in sorted(s.channels.values(), key=lambda c: c.topic):
         span = (ch.last_ns - ch.first_ns) / 1e9
@@ -83,7 +83,7 @@ def describe(path: str | Path) -> dict[str, Any]:
                 "repeats": ch.repeats,
                 "no_header": ch.no_header,
                 "first_seq": {k: v.first_seq for k, v in sorted(ch.sources.items())},
-                "derived": ch.topic.startswith(record.FOXGLOVE_PREFIX),
+                "derived": ch.topic.startswith(recording.FOXGLOVE_PREFIX),
             }
         )
     twin = [c for c in channels if not c["derived"]]
@@ -106,7 +106,7 @@ def describe(path: str | Path) -> dict[str, Any]:
         "channels": channels,
         "run": run,
         "recorder": {k: v for k, v in end.items() if k != "keys"},
-        "recovered": s.meta(record.RECOVERED_METADATA),
+        "recovered": s.meta(recording.RECOVERED_METADATA),
         "attachments": [
             {"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
             for a in s.attachments
@@ -242,12 +242,12 @@ def _info(args: argparse.Namespace) -> int:
 def recover_cli(path: str | Path, output: str | Path | None, console: Console) -> int:
     """``twin recover``: write the intact part; 0 nothing lost, 1 losses, 2 unreadable."""
     try:
-        out, source = record.recover(path, output)
+        out, source = recording.recover(path, output)
     except (OSError, ValueError) as exc:  # no such file, not MCAP, cannot write
         console.print(f"[red]twin recover: {exc}")
         return 2
-    written = record.scan(out)
-    epoch = record.epoch_of(source.meta(record.RUN_METADATA))
+    written = recording.scan(out)
+    epoch = recording.epoch_of(source.meta(recording.RUN_METADATA))
     lost = source.lost
     console.print(
         f"{path}: read {source.messages} messages from {source.chunks_ok} of "

@@ -31,8 +31,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from twin import msgs, scenario
-from twin import record as recording
+from twin import msgs, recording, scenario
 from twin.bus import (
     DEFAULT_ENDPOINT,
     Bus,
@@ -1051,7 +1050,7 @@ class Supervisor:
         )
         check = None
         if self.recording_path is not None and "recorder" in self.children:
-            check = summary["recording"] = recording.check(self.recording_path, summary["services"])
+            check = summary["recording"] = recording.audit(self.recording_path, summary["services"])
         result = outcome(failure=failure, faults=self.record.faults, recording=check)
         summary["outcome"] = result
         summary["completed"] = result["status"] == "complete"
@@ -1143,7 +1142,7 @@ def print_summary(summary: dict[str, object], console: Console) -> None:
         what = ", ".join(f"{why} x{n}" for why, n in rejected.items())
         console.print(f"[yellow]supervisor rejected: {what}")
     if summary.get("recording"):
-        console.print(recording.describe_check(summary["recording"]))
+        console.print(recording.describe_audit(summary["recording"]))
         if not recording_complete(summary["recording"]):
             console.print("[bold red]the recording is INCOMPLETE (twin info FILE says what)")
     _print_outcome(summary["outcome"], console)

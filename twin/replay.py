@@ -24,12 +24,11 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from twin import msgs, record, rerun_scene, scenario
+from twin import msgs, recording, rerun_scene, scenario
 from twin.service import service_command
 
 APP_ID, TIMELINE = rerun_scene.APP_ID, rerun_scene.TIMELINE
@@ -39,66 +38,21 @@ reference_shapes = rerun_scene.reference_shapes
 # -- reading a recording into columns -------------------------------------------------------
 
 
-def run_info(path: str | Path) -> tuple[dict[str, str], str | None]:
-    """The ``tethertwin.run`` metadata and the scenario TOML of a recording's file.
-
-    The recorder writes both before the first message, so reading stops at the first one.
-    Raises :class:`twin.record.NotMcapError` for a file that is not MCAP.
-    """
-    reader = record.FastReader(path)
-    next(reader.messages(), None)
-    run: dict[str, str] = {}
-    for m in reader.metadata:
-        if m.name == record.RUN_METADATA:
-            run.update(m.metadata)
-    tomls = [a for a in reader.attachments if a.media_type == "application/toml"]
-    return run, tomls[0].data.decode("utf-8", errors="replace") if tomls else None
-
-
-def iter_payloads(
-    files: list[Path],
-    *,
-    time_order: bool = True,
-    topics: set[str] | None = None,
-    dedup: record.Dedup | None = None,
-) -> Iterator[tuple[str, int, bytes]]:
-    """(topic, log_time ns, payload) of the messages of the files, file after file.
-
-    ``time_order``: in log-time order within each file (ties in file order; sorted in
-    memory, one file at a time), else as stored. ``topics`` keeps only those. Every file is
-    read past damage (see :class:`twin.record.FastReader`); a message in two segments comes
-    once (``dedup``, a fresh one if not given).
-    """
-    dedup = dedup if dedup is not None else record.Dedup()
-    for f in files:
-        fast = record.FastReader(f)
-        items = (
-            (log_time, ch.topic, data)
-            for cid, log_time, _pub, _seq, data in fast.messages(topics)
-            if (ch := fast.channels.get(cid)) is not None  # a message needs its channel
-            and dedup.fresh(ch.topic, log_time, data)
-        )
-        if time_order:
-            items = iter(sorted(items, key=lambda it: it[0]))
-        yield from ((t, lt, d) for lt, t, d in items)
-        dedup.next_file()
-
-
 def load(path: str | Path) -> Columns:
     """Decode the keys ``twin replay`` shows, from every file of the recording at ``path``."""
-    files = record.recording_files(path)
+    files = recording.recording_files(path)
     if not files:
         raise FileNotFoundError(path)
     return load_files(files)
 
 
-def load_files(files: list[Path], dedup: record.Dedup | None = None) -> Columns:
+def load_files(files: list[Path], dedup: recording.Dedup | None = None) -> Columns:
     """Decode the keys ``twin replay`` shows from these files (one segment at a time is
     what :func:`convert` does, which bounds memory for long rotated recordings); ``dedup``
     carries what earlier segments held, so a message in two of them is shown once."""
     raw: dict[str, list[bytes]] = {k: [] for k in rerun_scene.WANTED}
     n = 0
-    for topic, _log_time, data in iter_payloads(
+    for topic, _log_time, data in recording.iter_payloads(
         files, time_order=False, topics=set(rerun_scene.WANTED), dedup=dedup
     ):
         raw[topic].append(data)
@@ -106,7 +60,7 @@ def load_files(files: list[Path], dedup: record.Dedup | None = None) -> Columns:
     by_key = {}
     for k, cls in rerun_scene.WANTED.items():
         by_key[k] = rerun_scene.decoded(cls, raw.pop(k))
-    cols = rerun_scene.columns_of(by_key, run_info(files[0])[0])
+    cols = rerun_scene.columns_of(by_key, recording.run_info(files[0])[0])
     cols.messages = n
     return cols
 
@@ -129,11 +83,11 @@ def convert(
     import rerun as rr
 
     started = time.perf_counter()
-    files = record.recording_files(path)
+    files = recording.recording_files(path)
     if not files:
         raise FileNotFoundError(path)
-    record.require_mcap(files[0])
-    dedup = record.Dedup()
+    recording.require_mcap(files[0])
+    dedup = recording.Dedup()
     cols = load_files(files[:1], dedup)
     rid = recording_id or f"{Path(path).stem}"
     rec = rr.RecordingStream(APP_ID, recording_id=rid, send_properties=False)
@@ -151,7 +105,7 @@ def convert(
         rec.send_recording_name(
             f"{run.get('scenario', '?')} seed {run.get('seed', '?')} ({Path(path).name})"
         )
-        epoch = record.epoch_of(run)
+        epoch = recording.epoch_of(run)
         if epoch:
             rec.send_recording_start_time_nanos(epoch)
     # A rotated recording goes one file at a time, with its neighbours for the boundaries.
@@ -336,12 +290,12 @@ class Player:
     """Publishes a recording onto Zenoh; owns the replacement processes it starts."""
 
     def __init__(self, path: str | Path, opts: PlayOptions) -> None:
-        self.files = record.recording_files(path)
+        self.files = recording.recording_files(path)
         if not self.files:
             raise FileNotFoundError(path)
-        record.require_mcap(self.files[0])
+        recording.require_mcap(self.files[0])
         self.opts = opts
-        self.run, text = run_info(self.files[0])
+        self.run, text = recording.run_info(self.files[0])
         self.twin_id = opts.twin_id or self.run.get("twin_id") or "default"
         self.lockstep = self.run.get("mode", "lockstep") == "lockstep"
         unknown = [s for s in opts.replace if s not in scenario.SERVICES]
@@ -370,10 +324,10 @@ class Player:
 
     def keep(self, topic: str, payload: bytes) -> bool:
         """Whether a recorded message goes out (derived, replaced and --only filters)."""
-        if topic.startswith(record.FOXGLOVE_PREFIX) or topic in self.omit:
+        if topic.startswith(recording.FOXGLOVE_PREFIX) or topic in self.omit:
             return False
         if self.opts.replace and topic == "events":
-            h = record.parse_header(payload)
+            h = recording.parse_header(payload)
             if h is not None and h.source in self.opts.replace:
                 return False
         if topic == "clock" and self.opts.replace:
@@ -395,7 +349,7 @@ class Player:
         wanted = []
         if self.opts.record:
             name = f"{self.run.get('scenario', 'replay')}-replay"
-            self.recording_path = record.resolve_output(self.opts.record, name, self.twin_id)
+            self.recording_path = recording.resolve_output(self.opts.record, name, self.twin_id)
             cmd = [*self._command("recorder", endpoint), "--record", str(self.recording_path)]
             if self.attached:
                 cmd += ["--attach", str(self.scenario_path)]
@@ -471,7 +425,7 @@ class Player:
                 while not stop:
                     t0: int | None = None
                     wall0 = time.monotonic()
-                    for topic, log_time, payload in iter_payloads(self.files):
+                    for topic, log_time, payload in recording.iter_payloads(self.files):
                         if stop:
                             break
                         if not self.keep(topic, payload):

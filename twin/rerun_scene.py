@@ -8,7 +8,7 @@ second of wall time; the entity paths, timelines (``sim_time``, ``tick``) and bl
 the same.
 
 Widths and point sizes are in ui points (scale-independent): a 1 px tether in a 60 m frame
-was invisible. The wind arrow is :data:`twin.record.WIND_ARROW_M_PER_MPS` long per m/s, as in
+was invisible. The wind arrow is :data:`twin.recording.WIND_ARROW_M_PER_MPS` long per m/s, as in
 the recording's Foxglove scene.
 """
 
@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from google.protobuf.message import DecodeError
 
-from twin import msgs, record
+from twin import msgs, recording
 
 APP_ID = "tethertwin"
 TIMELINE = "sim_time"
@@ -180,7 +180,7 @@ def decoded(cls: type, payloads: Iterable[bytes]) -> list[Any]:
             m = cls.FromString(b)
         except DecodeError:
             continue
-        if m.HasField("header") and record.plausible_time(m.header.sim_time_s):
+        if m.HasField("header") and recording.plausible_time(m.header.sim_time_s):
             out.append(m)
     return sorted(out, key=lambda m: (m.header.sim_time_s, m.header.tick))
 
@@ -396,7 +396,7 @@ def log_styles(rec: Any) -> None:
         ),
         "world/boat": rr.Boxes3D.from_fields(colors=[[215, 215, 215]], fill_mode="solid"),
         "world/sea_surface": rr.Boxes3D.from_fields(
-            half_sizes=[[record.SEA_PATCH_M / 2, record.SEA_PATCH_M / 2, 0.01]],
+            half_sizes=[[recording.SEA_PATCH_M / 2, recording.SEA_PATCH_M / 2, 0.01]],
             colors=[[30, 90, 200, 90]],
             fill_mode="solid",
         ),
@@ -487,7 +487,7 @@ def send(
         columns("world/uav", t, k, rr.Points3D.columns(positions=b))
         series("plots/power/uav", uav, uav["electrical_power_w"])
         if wind:
-            arrows = _at(wind, k, "v") * record.WIND_ARROW_M_PER_MPS
+            arrows = _at(wind, k, "v") * recording.WIND_ARROW_M_PER_MPS
             columns("world/wind", t, k, rr.Arrows3D.columns(origins=b, vectors=arrows))
     if cols.setpoint:
         sp = cols.setpoint

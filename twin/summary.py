@@ -225,7 +225,7 @@ _STATUS = {
 
 
 def recording_complete(check: Mapping[str, object]) -> bool:
-    """A recording check (``twin.record.check``) with nothing missing, no gap, no damage."""
+    """A recording check (``twin.recording.audit``) with nothing missing, no gap, no damage."""
     return bool(check["complete"]) and check["missing"] == 0 and check["gaps"] == 0
 
 

@@ -1,0 +1,107 @@
+"""Is a run's recording complete? :func:`audit` compares it with what the services published.
+
+``twin launch`` audits its recording at the end of a run (the summary's ``recording`` and
+exit code 4 when incomplete); ``twin info`` shows the same figures for any recording.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from twin import scenario
+from twin.recording.reader import scan_recording
+from twin.recording.seqs import SeqBook
+
+
+def audit(first: str | Path, health: dict[str, dict[str, float]] | None = None) -> dict[str, Any]:
+    """A recording's figures for the run summary, over every segment, and what it lacks.
+
+    ``health`` is the launcher's last ``health/<service>`` per service. A service's recorded
+    output (its keys and events, by the header's source, without acks and health; a sample in
+    two segments once) is compared with the ``published`` count it reports; ``missing`` is
+    the sum of what is short. ``complete`` is True only when nothing is missing: no sequence
+    gap on any key (from seq 0), no unreadable part of a file, the last file finished, and
+    every service's output all there. ``losses`` names each loss in one line.
+    """
+    rs = scan_recording(first)
+    keys: dict[str, dict[str, int]] = {}
+    missing_seq = rs.missing()
+    for (topic, source), r in rs.seqs.items():
+        k = keys.setdefault(topic, {"messages": 0, "gaps": 0})
+        k["messages"] += r.count
+        k["gaps"] += sum(b - a + 1 for a, b in missing_seq.get(topic, {}).get(source, []))
+    per_source = recorded_per_service(rs.seqs)
+    services = {}
+    missing = 0
+    losses = rs.losses()
+    for name, h in sorted((health or {}).items()):
+        if name == "recorder":
+            continue
+        published = int(h.get("published", 0))
+        recorded = per_source.get(name, 0)
+        services[name] = {"published": published, "recorded": recorded}
+        if published > recorded:
+            missing += published - recorded
+            losses.append(f"{name}: published {published}, recorded {recorded}")
+    files = rs.files
+    return {
+        "path": str(files[0]) if files else str(first),
+        "files": [str(f) for f in files],
+        "bytes": sum(f.stat().st_size for f in files),
+        "complete": bool(files) and not losses,
+        "errors": [f"{s.path.name}: {s.error}" for s in rs.scans if s.error],
+        "losses": losses if files else [f"{first}: no recording"],
+        "missing_seq": missing_seq,
+        "messages": rs.messages,
+        "duplicates": rs.duplicates,
+        "derived": rs.derived,
+        "gaps": rs.gaps,
+        "missing": missing,
+        "services": services,
+        "keys": keys,
+    }
+
+
+def recorded_per_service(seqs: SeqBook) -> dict[str, int]:
+    """Messages recorded per service, by who provides the key, never by the name in
+    ``header.source`` (a device may call itself anything): a data key counts for its
+    provider (:data:`twin.scenario.PROVIDES`), ``state/<name>`` for ``<name>``, an event for
+    the service whose data keys carry its source (else the source up to ``#``, the name of
+    a restarted process ``<name>#<n>``). Clock, acks and health are not counted."""
+    provider = {k: name for name, ks in scenario.PROVIDES.items() for k in ks}
+    owner = {src: provider[topic] for topic, src in seqs if topic in provider}
+    counts: dict[str, int] = {}
+    for (topic, source), r in seqs.items():
+        if topic in provider:
+            service = provider[topic]
+        elif topic.startswith("state/"):
+            service = topic.partition("/")[2]
+        elif topic == "events":
+            service = owner.get(source, source.split("#")[0])
+        else:
+            continue
+        counts[service] = counts.get(service, 0) + r.count
+    return counts
+
+
+def describe_audit(rec: dict[str, Any]) -> str:
+    """One line (rich markup) about :func:`audit`'s result, for the run summary, and the
+    losses below it (the first few)."""
+    files = rec["files"]
+    where = rec["path"] + (f" (+{len(files) - 1} more segment(s))" if len(files) > 1 else "")
+    published = sum(s["published"] for s in rec["services"].values())
+    recorded = sum(s["recorded"] for s in rec["services"].values())
+    state = "complete" if rec["complete"] else "[red]INCOMPLETE[/]"
+    text = (
+        f"[{'green' if rec['complete'] else 'red'}]recording[/] {where}: {rec['messages']} "
+        f"messages (+{rec['derived']} Foxglove), {rec['bytes'] / 1e6:.1f} MB, {state}; services "
+        f"published {published}, recorded {recorded}, missing {rec['missing']}; "
+        f"sequence gaps {rec['gaps']}"
+    )
+    losses = rec.get("losses", [])
+    for line in losses[:8]:
+        text += f"\n  [red]lost:[/] {line}"
+    if len(losses) > 8:
+        text += f"\n  [red]... and {len(losses) - 8} more[/] (twin info {rec['path']})"
+    return text
