@@ -6,6 +6,7 @@ import json
 from datetime import UTC, datetime
 from pathlib import Path
 
+from mcap.records import Header as McapHeader
 from mcap.writer import CompressionType, Writer
 
 from twin.recording.format import (
@@ -18,6 +19,14 @@ from twin.recording.format import (
 )
 from twin.recording.reader import Scan, scan
 from twin.recording.stream import FastReader, require_mcap
+
+
+def _start(writer: Writer, header: McapHeader | None) -> None:
+    """Start the new file with the source's profile and library (tethertwin's if unknown)."""
+    writer.start(
+        profile=header.profile if header else PROFILE,
+        library=header.library if header else LIBRARY,
+    )
 
 
 def recover(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan]:
@@ -44,12 +53,8 @@ def recover(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan
         channel_ids: dict[int, int] = {}
         started = False
         for cid, log_time, pub_time, seq, data in reader.messages():
-            if not started:
-                h = reader.header
-                writer.start(
-                    profile=h.profile if h else PROFILE,
-                    library=h.library if h else LIBRARY,
-                )
+            if not started:  # the source's header is known once its first record is read
+                _start(writer, reader.header)
                 started = True
             new = channel_ids.get(cid)
             if new is None:
@@ -72,11 +77,7 @@ def recover(path: str | Path, out: str | Path | None = None) -> tuple[Path, Scan
             writer.add_message(new, log_time, data, pub_time, seq)
             messages += 1
         if not started:
-            h = reader.header
-            writer.start(
-                profile=h.profile if h else PROFILE,
-                library=h.library if h else LIBRARY,
-            )
+            _start(writer, reader.header)
         for m in reader.metadata:
             writer.add_metadata(m.name, dict(m.metadata))
         for a in reader.attachments:
