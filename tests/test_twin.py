@@ -9,11 +9,13 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from _faults import assert_faults, assert_outcome
 from _net import connect_when_up, pids_matching
+from _shared import busy_machine, free_router, new_twin_id
 
 from twin import msgs
 from twin.bus import Bus, BusConfig, loopback_endpoint
@@ -47,9 +49,22 @@ def _run(twin_id: str, tmp_path: Path, *args: str, timeout: float = 400) -> dict
     return summary
 
 
-@busy
-def test_calm_run_stays_semi_slack(twin_id: str, tmp_path: Path) -> None:
-    summary = _run(twin_id, tmp_path, "--scenario", "calm", "--duration", "8", "--no-record")
+@pytest.fixture(scope="module")
+def secure_calm(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """The summary of one 8 s calm run behind mutual TLS and the ACL (twin secure init), every
+    core busy: read by the calm-physics and the secure-twin tests (one launch for both)."""
+    tmp_path = tmp_path_factory.mktemp("secure-calm")
+    certs = tmp_path / "certs"
+    subprocess.run(
+        [sys.executable, "-m", "twin.cli", "secure", "init", str(certs)], check=True, timeout=60
+    )
+    args = ("--secure", str(certs), "--scenario", "calm", "--duration", "8", "--no-record")
+    with busy_machine():
+        return _run(new_twin_id(), tmp_path, *args)
+
+
+def test_calm_run_stays_semi_slack(secure_calm: dict) -> None:
+    summary = secure_calm
     assert summary["ticks"] == 400
     # Calm water with the heave-robust reference: never taut, never in the water, no dip.
     assert summary["time_taut_s"] == 0.0 and summary["time_fouled_s"] == 0.0
@@ -66,7 +81,8 @@ def test_calm_run_stays_semi_slack(twin_id: str, tmp_path: Path) -> None:
 
 
 def test_slow_winch_fouls(twin_id: str, tmp_path: Path) -> None:
-    summary = _run(twin_id, tmp_path, "--scenario", "slow-winch", "--duration", "60")
+    # Seed 1 (the scenario's) first fouls at t = 40.1 s and is fouled 0.5 s by 45 s.
+    summary = _run(twin_id, tmp_path, "--scenario", "slow-winch", "--duration", "45")
     assert summary["events"].get("fouled", 0) + summary["events"].get("taut", 0) >= 1
     assert summary["time_fouled_s"] + summary["time_taut_s"] > 0
     assert summary["length_error_max_m"] > 1.0  # the winch cannot follow the heave
@@ -81,53 +97,67 @@ def _capture(endpoint: str, twin_id: str, into: list[tuple[str, bytes]]) -> Bus:
     return bus
 
 
-@busy
-def test_lockstep_runs_are_reproducible(router, twin_id: str, tmp_path: Path) -> None:
-    _, endpoint = router
-    runs = []
-    for _ in range(2):
-        got: list[tuple[str, bytes]] = []
-        with _capture(endpoint, twin_id, got):
-            time.sleep(0.3)  # subscriptions reach the router before the launch starts
-            _run(
-                twin_id,
-                tmp_path,
-                "--connect",
-                endpoint,
-                "--duration",
-                "4",
-                "--seed",
-                "7",
-                "--no-record",
+def _captured_run(endpoint: str, twin_id: str, tmp_path: Path, *args: str) -> SeededRun:
+    """A complete launch on ``endpoint``, every data payload captured; see ``seeded``."""
+    got: list[tuple[str, bytes]] = []
+    with _capture(endpoint, twin_id, got):
+        time.sleep(0.3)  # subscriptions reach the router before the launch starts
+        summary = _run(twin_id, tmp_path, "--connect", endpoint, "--duration", "4", *args)
+        time.sleep(0.3)
+    by_key: dict[str, list[bytes]] = {}
+    for suffix, payload in got:
+        by_key.setdefault(suffix, []).append(payload)
+    return SeededRun(summary, by_key)
+
+
+@dataclass
+class SeededRun:
+    """A launch's summary and its payloads per key, in arrival order."""
+
+    summary: dict
+    payloads: dict[str, list[bytes]]
+
+
+@pytest.fixture(scope="module")
+def seeded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, SeededRun | int]:
+    """Four 4 s lockstep launches on one router, every core busy: ``"7"`` and ``"7-again"``
+    (seed 7), ``"8"`` (seed 8), ``"7-external"`` (seed 7 with the uav started by hand, as on
+    another machine, and ``--external uav``); ``"device-exit"``: that uav's exit code. Shared
+    by the reproducibility and the external-provider tests (one launch fewer: each costs
+    several seconds of process starts)."""
+    tmp_path = tmp_path_factory.mktemp("seeded")
+    twin_id = new_twin_id()
+    runs: dict[str, SeededRun | int] = {}
+    with busy_machine(), free_router(twin_id) as (_, endpoint):
+        for name, seed in (("7", "7"), ("7-again", "7"), ("8", "8")):
+            runs[name] = _captured_run(endpoint, twin_id, tmp_path, "--seed", seed, "--no-record")
+        uav = [sys.executable, "-m", "services.uav", "--connect", endpoint, "--seed", "7"]
+        device = subprocess.Popen(
+            [*uav, "--twin-id", twin_id],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        try:
+            runs["7-external"] = _captured_run(
+                endpoint, twin_id, tmp_path, "--seed", "7", "--no-record", "--external", "uav"
             )
-            time.sleep(0.3)
-        by_key: dict[str, list[bytes]] = {}
-        for suffix, payload in got:
-            by_key.setdefault(suffix, []).append(payload)
-        runs.append(by_key)
-    first, second = runs
+            device.wait(timeout=30)  # the clock's stop ends it too
+        finally:
+            if device.poll() is None:
+                device.kill()
+        runs["device-exit"] = device.returncode
+    return runs
+
+
+def test_lockstep_runs_are_reproducible(seeded) -> None:
+    first, second = seeded["7"].payloads, seeded["7-again"].payloads
     assert set(first) >= {"usv/state", "tether/state", "winch/command"}
     for key in first:
         assert len(first[key]) == len(second[key]), key
         assert first[key] == second[key], f"{key} differs between seeded runs"
     assert len(first["tether/state"]) == 201
     # A different seed gives a different sea.
-    got = []
-    with _capture(endpoint, twin_id, got):
-        time.sleep(0.3)
-        _run(
-            twin_id,
-            tmp_path,
-            "--connect",
-            endpoint,
-            "--duration",
-            "4",
-            "--seed",
-            "8",
-            "--no-record",
-        )
-        time.sleep(0.3)
-    assert [p for s, p in got if s == "usv/state"] != first["usv/state"]
+    assert seeded["8"].payloads["usv/state"] != first["usv/state"]
 
 
 @busy
@@ -259,34 +289,10 @@ def test_service_help_explains_itself() -> None:
     assert out.returncode == 0 and "--connect" in out.stdout and "winch" in out.stdout
 
 
-@busy
-def test_external_service_joins_the_lockstep_clock(router, twin_id: str, tmp_path: Path) -> None:
+def test_external_service_joins_the_lockstep_clock(seeded) -> None:
     """A uav started by hand (as on another machine) replaces the launched one, bit for bit."""
-    _, endpoint = router
-    common = ["--connect", endpoint, "--duration", "5", "--seed", "3", "--no-record"]
-    normal = _run(twin_id, tmp_path, *common)
-    device = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "services.uav",
-            "--connect",
-            endpoint,
-            "--twin-id",
-            twin_id,
-            "--seed",
-            "3",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        external = _run(twin_id, tmp_path, *common, "--external", "uav")
-        device.wait(timeout=30)  # the clock's stop ends it too
-    finally:
-        if device.poll() is None:
-            device.kill()
-    assert device.returncode == 0
+    normal, external = seeded["7"].summary, seeded["7-external"].summary
+    assert seeded["device-exit"] == 0
     for key in ("tension_b_max_n", "tension_b_mean_n", "length_error_max_m", "uav_energy_wh"):
         assert external[key] == normal[key], key
 
@@ -314,14 +320,9 @@ def test_missing_external_provider_is_named(twin_id: str, tmp_path: Path) -> Non
     assert "input-timeout" not in summary["events"], summary["events"]
 
 
-@busy
-def test_secure_twin_runs_normally(twin_id: str, tmp_path: Path) -> None:
-    """Mutual TLS and the ACL (twin secure init) around a whole run: nothing is refused."""
-    certs = tmp_path / "certs"
-    subprocess.run(
-        [sys.executable, "-m", "twin.cli", "secure", "init", str(certs)], check=True, timeout=60
-    )
-    summary = _run(twin_id, tmp_path, "--secure", str(certs), "--duration", "5", "--no-record")
+def test_secure_twin_runs_normally(secure_calm: dict) -> None:
+    """Mutual TLS and the ACL around a whole run: nothing is refused."""
+    summary = secure_calm
     assert summary["events"] == {}
     for name in ("disturbance", "winch", "uav", "planner"):
         assert summary["services"][name]["rejected"] == 0
