@@ -12,10 +12,12 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 
 import pytest
 from _faults import TwinUnderTest, assert_faults, assert_outcome
 from _net import pids_matching
+from _shared import busy_machine, free_router, new_twin_id
 from mcap.reader import make_reader
 
 from twin import msgs
@@ -54,30 +56,77 @@ def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_pat
     assert summary["services"]["winch"]["stale"] < 5
 
 
-def test_a_flood_of_bad_messages_is_counted_and_survived(router, twin_id, tmp_path) -> None:
+FLOOD = 5000
+"""Garbage messages the rogue client puts on each of two keys of the attacked run."""
+
+
+@dataclass
+class AttackedRun:
+    """The exit code, console output and summary of ``attacked_run``."""
+
+    code: int
+    out: str
+    summary: dict
+
+
+def _forge_supervision(forger: Bus) -> None:
+    """A stranger's Health naming another service than its key, acks of ticks never
+    granted, an event posing as the supervisor's and 3,000 forged events."""
+
+    def header(seq: int) -> msgs.Header:
+        return msgs.Header(seq=seq, tick=1, sim_time_s=0.02, source="uav")
+
+    for i in range(5):  # the uav's key, the winch's name: a fake tension max of 1 N
+        h = msgs.Health(header=header(10**6 + i), service="winch", published=1)
+        h.stats["tension_b_max_n"] = 1.0
+        forger.put("health/uav", h)
+    forger.put("ack/uav", msgs.Ack(header=header(10**6), service="winch", tick=10**9))
+    forger.put("ack/uav", msgs.Ack(header=header(10**6 + 1), service="uav", tick=10**9))
+    fake = msgs.Event(header=header(10**6), kind="service-lost", service="winch", text="x")
+    fake.header.source = "supervisor"
+    forger.put("events", fake)
+    for i in range(3000):
+        ev = msgs.Event(header=header(i), kind=f"forged-{i}", service="winch")
+        ev.severity, ev.text = msgs.SEVERITY_ERROR, "[red]not markup[/" + "x" * 500
+        forger.put("events", ev)
+
+
+def _flood(rogue: Bus) -> None:
+    """FLOOD messages on each of two keys: not a WinchCommand with a header, not protobuf."""
+    command, tether = rogue.publisher("winch/command"), rogue.publisher("tether/state")
+    for i in range(FLOOD):
+        command.put(b"\x08" + bytes([i % 256]) * 7)
+        tether.put(b"\xff" * (i % 64 + 1))
+
+
+@pytest.fixture(scope="module")
+def attacked_run(tmp_path_factory: pytest.TempPathFactory) -> AttackedRun:
+    """30 s of sim time, recorded, every core busy, attacked by a client of the router: forged
+    supervision messages at 2 s, a flood of garbage on two keys at 4 s. Three tests read it
+    (one launch instead of three)."""
+    tmp_path = tmp_path_factory.mktemp("attacked")
+    twin_id = new_twin_id()
+    rec = tmp_path / "busy.mcap"
+    with busy_machine() as n, free_router(twin_id) as (_, endpoint):
+        assert n >= 2
+        twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "30", "--record", str(rec))
+        twin.wait_sim(2.0)
+        _forge_supervision(twin.bus)
+        twin.wait_sim(4.0)
+        _flood(twin.bus)
+        return AttackedRun(*twin.finish())
+
+
+def test_a_flood_of_bad_messages_is_counted_and_survived(attacked_run: AttackedRun) -> None:
     """A rogue client floods two keys with garbage mid-run: all rejected, none used, no crash."""
-    _, endpoint = router
-    out = tmp_path / "summary.json"
-    cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--connect"]
-    cmd += [endpoint, "--duration", "8", "--no-progress", "--no-record"]
-    cmd += ["--summary-json", str(out)]
-    flood = 5000
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as rogue:
-        assert rogue.wait_alive(["alive/winch", "alive/uav"], timeout_s=60)
-        command, tether = rogue.publisher("winch/command"), rogue.publisher("tether/state")
-        for i in range(flood):
-            command.put(b"\x08" + bytes([i % 256]) * 7)  # not a WinchCommand with a header
-            tether.put(b"\xff" * (i % 64 + 1))  # not protobuf at all
-        text, _ = proc.communicate(timeout=150)
-    summary = json.loads(out.read_text())
-    assert_outcome(proc.returncode, text, summary, "complete")
+    summary = attacked_run.summary
+    assert_outcome(attacked_run.code, attacked_run.out, summary, "complete")
     assert_faults(summary, [])
     services = summary["services"]
-    assert services["winch"]["rejected"] == flood
-    assert services["uav"]["rejected"] == flood
+    assert services["winch"]["rejected"] == FLOOD
+    assert services["uav"]["rejected"] == FLOOD
     # One event per power of two: the flood is visible without flooding the log.
-    assert summary["events"]["rejected-input"] <= 2 * (flood.bit_length() + 1)
+    assert summary["events"]["rejected-input"] <= 2 * (FLOOD.bit_length() + 1)
     # The physics did not notice.
     assert summary["time_taut_s"] == 0.0 and summary["length_error_max_m"] < 0.5
 
@@ -141,43 +190,67 @@ def test_each_service_killed_is_restarted_from_its_checkpoint(router, twin_id, t
     assert not pids_matching("services.", twin_id)
 
 
-def test_a_stopped_service_is_reported_within_5_s_once_and_replaced(router, twin_id, tmp_path):
+@dataclass
+class DrillRun:
+    """What ``drill_run`` saw: the launch's end, and per fault the wall time from the fault to
+    its service-lost event; ``stopped_pid``: the SIGSTOPped planner's process."""
+
+    code: int
+    out: str
+    summary: dict
+    hang_reported_after_s: float
+    stop_reported_after_s: float
+    stopped_pid: int
+
+
+DRILLS = ("2 kill winch", "4 hang uav", "6 flood tether/state 500")
+
+
+@pytest.fixture(scope="module")
+def drill_run(tmp_path_factory: pytest.TempPathFactory) -> DrillRun:
+    """12 s, every core busy: the --inject drills (kill winch at 2 s, hang uav at 4 s, flood
+    at 6 s), then the planner SIGSTOPped for 6 s at 8 s. Two tests read it (one launch)."""
+    tmp_path = tmp_path_factory.mktemp("drills")
+    twin_id = new_twin_id()
+    args = [a for d in DRILLS for a in ("--inject", d)]
+    with busy_machine(), free_router(twin_id) as (_, endpoint):
+        twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "12", "--no-record", *args)
+        twin.wait_sim(4.0)
+        hung_at = time.monotonic()
+        hang_after = twin.wait_lost_and_back("uav", hung_at)
+        twin.wait_sim(8.0)
+        pid, at = twin.stop_for("planner", 6.0)
+        stop_after = twin.wait_lost_and_back("planner", at)
+        return DrillRun(*twin.finish(), hang_after, stop_after, pid)
+
+
+def test_a_stopped_service_is_reported_within_5_s_once_and_replaced(drill_run: DrillRun):
     """SIGSTOP on a busy machine: seen in /proc (state T), lost after 2 s stopped, killed
     and replaced; reported once, however long it stays stopped."""
-    _, endpoint = router
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "12", "--no-record")
-    twin.wait_sim(3.0)
-    pid, at = twin.stop_for("uav", 6.0)
-    reported_after = twin.wait_lost_and_back("uav", at)
-    code, out, summary = twin.finish()
-    assert_outcome(code, out, summary, "complete")
-    assert STOPPED_AFTER_S <= reported_after < 5.0, reported_after
-    assert not os.path.exists(f"/proc/{pid}")  # killed, not let back in stale
-    assert_faults(summary, ["uav"])
-    [fault] = summary["faults"]
+    run = drill_run
+    assert_outcome(run.code, run.out, run.summary, "complete")
+    assert STOPPED_AFTER_S <= run.stop_reported_after_s < 5.0, run.stop_reported_after_s
+    assert not os.path.exists(f"/proc/{run.stopped_pid}")  # killed, not let back in stale
+    assert_faults(run.summary, ["winch", "uav", "planner"])  # the drills', then the stop
+    fault = run.summary["faults"][2]
     assert fault["action"] == "restarted" and fault["reason"].startswith("stopped (state T)")
 
 
-def test_drills_kill_hang_and_flood_from_the_command_line(router, twin_id, tmp_path):
+def test_drills_kill_hang_and_flood_from_the_command_line(drill_run: DrillRun):
     """--inject drills: a kill, a hung model (its step stops returning; process and token
     live on, so the watchdog ends it after 0.9 s) and a flood. Each is an event, each loss is
     reported and restarted like a crash, the flood is rejected and counted."""
-    _, endpoint = router
-    drills = ("2 kill winch", "4 hang uav", "6 flood tether/state 500")
-    args = [a for d in drills for a in ("--inject", d)]
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "9", "--no-record", *args)
-    twin.wait_sim(4.0)
-    hung_at = time.monotonic()
-    reported_after = twin.wait_lost_and_back("uav", hung_at)
-    code, out, summary = twin.finish()
+    code, out, summary = drill_run.code, drill_run.out, drill_run.summary
     assert_outcome(code, out, summary, "complete")
     assert "hanging at t=" in out
     # Found by whichever comes first: its watchdog (0.9 s of CPU, then it exits; the exit is
     # seen at once) or the supervisor (CPU going without acks for 3 s). On a busy machine
     # the spinning thread gets a third of a core, so the two are close.
+    reported_after = drill_run.hang_reported_after_s
     assert reported_after < 5.0, reported_after
-    assert_faults(summary, ["winch", "uav"])
-    winch, uav = ((f["service"], f["action"], f["reason"]) for f in summary["faults"])
+    # The planner's stop (test_a_stopped_service_...) comes after the drills.
+    assert_faults(summary, ["winch", "uav", "planner"])
+    winch, uav = ((f["service"], f["action"], f["reason"]) for f in summary["faults"][:2])
     assert winch == ("winch", "restarted", "killed by SIGKILL")
     assert uav[:2] == ("uav", "restarted")
     if uav[2] == exit_reason(3):
@@ -273,14 +346,11 @@ def test_liveness_tells_stopped_hung_starved_and_exited_apart() -> None:
     assert exit_reason(1) == "exited with code 1" and "watchdog" in exit_reason(3)
 
 
-def test_a_busy_machine_run_has_no_false_losses(router, twin_id, tmp_path, busy_machine):
-    """30 s of sim time, recorded, with every core busy: no service lost, nothing missing."""
-    assert busy_machine >= 2
-    _, endpoint = router
-    rec = tmp_path / "busy.mcap"
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "30", "--record", str(rec))
-    code, out, summary = twin.finish()
-    assert_outcome(code, out, summary, "complete")
+def test_a_busy_machine_run_has_no_false_losses(attacked_run: AttackedRun) -> None:
+    """30 s of sim time, recorded, with every core busy: no service lost, nothing missing
+    (the attacks of ``attacked_run`` take nobody for lost either)."""
+    summary = attacked_run.summary
+    assert_outcome(attacked_run.code, attacked_run.out, summary, "complete")
     assert_faults(summary, [])
     assert summary["ticks"] == 1500 and summary["recording"]["missing"] == 0
 
@@ -305,39 +375,18 @@ def test_a_killed_recorder_is_restarted_at_once(router, twin_id, tmp_path):
     assert_outcome(code, out, summary, status)
 
 
-def test_forged_supervision_messages_are_rejected_and_counted(router, twin_id, tmp_path):
+def test_forged_supervision_messages_are_rejected_and_counted(attacked_run: AttackedRun):
     """A stranger's Health naming another service than its key, acks of ticks never granted,
     an event posing as the supervisor's and 3,000 forged events: none is believed, counted
     or shown (pinning drops them), and the console stays short."""
-    _, endpoint = router
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "6", "--no-record")
-    twin.wait_sim(2.0)
-    forger = twin.bus
-
-    def header(seq: int) -> msgs.Header:
-        return msgs.Header(seq=seq, tick=1, sim_time_s=0.02, source="uav")
-
-    for i in range(5):  # the uav's key, the winch's name: a fake tension max of 1 N
-        h = msgs.Health(header=header(10**6 + i), service="winch", published=1)
-        h.stats["tension_b_max_n"] = 1.0
-        forger.put("health/uav", h)
-    forger.put("ack/uav", msgs.Ack(header=header(10**6), service="winch", tick=10**9))
-    forger.put("ack/uav", msgs.Ack(header=header(10**6 + 1), service="uav", tick=10**9))
-    fake = msgs.Event(header=header(10**6), kind="service-lost", service="winch", text="x")
-    fake.header.source = "supervisor"
-    forger.put("events", fake)
-    for i in range(3000):
-        ev = msgs.Event(header=header(i), kind=f"forged-{i}", service="winch")
-        ev.severity, ev.text = msgs.SEVERITY_ERROR, "[red]not markup[/" + "x" * 500
-        forger.put("events", ev)
-    code, out, summary = twin.finish()
+    code, out, summary = attacked_run.code, attacked_run.out, attacked_run.summary
     assert_outcome(code, out, summary, "complete")
     # The forger holds no token: pinning (twin/bus.py) drops it all before the supervisor
     # decodes anything, so nothing of it is counted, shown or believed.
     assert summary["supervisor_rejected"] == {}
     assert_faults(summary, [])
     assert summary["tension_b_max_n"] > 10.0  # the winch's own figure, not the forged 1 N
-    assert summary["ticks"] == 300
+    assert summary["ticks"] == 1500
     assert not [k for k in summary["events"] if k.startswith("forged")], summary["events"]
     assert "service-lost" not in summary["events"]
     assert len(out.splitlines()) < 300, len(out.splitlines())
