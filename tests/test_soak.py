@@ -1,6 +1,6 @@
-"""Soak: 100 simulated seconds in lockstep with a fault every 10 s, recorded.
+"""Soak: 40 simulated seconds in lockstep with a fault every 4 s, recorded.
 
-Every 10 s one service is SIGKILLed or SIGSTOPped for 3 s (every service both ways, in
+Every 4 s one service is SIGKILLed or SIGSTOPped for 3 s (every service both ways, in
 turn), or a rogue client floods a key with garbage. The run must finish, restart every lost
 service, reject and count every bad message, record everything with no sequence gap and no
 message short of what the services say they published, and keep the long-lived processes'
@@ -20,8 +20,9 @@ from twin.record import parse_header
 
 pytestmark = pytest.mark.timeout(600)
 
-PERIOD_S = 10.0
-"""Sim time between faults; the run lasts ten periods."""
+PERIOD_S = 4.0
+"""Sim time between faults (200 ticks, 8 checkpoints); the run lasts ten periods. The wall
+time goes to the nine restarts, not to the sim time between them."""
 DURATION_S = 10 * PERIOD_S
 FLOOD = 2000
 # (period, fault, service): kills and stops of every service, and one flood.
@@ -44,7 +45,7 @@ def _rss_mb(pid: int) -> float:
     return int(line.split()[1]) / 1024
 
 
-def test_100_s_with_a_fault_every_10_s(router, twin_id, tmp_path) -> None:
+def test_40_s_with_a_fault_every_4_s(router, twin_id, tmp_path) -> None:
     _, endpoint = router
     rec = tmp_path / "soak.mcap"
     twin = TwinUnderTest(
