@@ -10,13 +10,16 @@ import math
 import subprocess
 import uuid
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from _recorder import HealthWatch, recorder_cmd, start_recorder, stop_recorder, uav_state
 from _recording import ROOT
+from _shared import busy_machine, free_router, new_twin_id
 
 from twin import msgs, record
+from twin.bus import Bus, BusConfig
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 
@@ -24,71 +27,104 @@ N = 100
 """Good uav/state messages before and after the bad one."""
 
 
-def _event(t_s: float) -> bytes:
+def _event(t_s: float, source: str) -> bytes:
     return msgs.Event(
-        header=msgs.Header(seq=0, sim_time_s=t_s, source="attacker"),
+        header=msgs.Header(seq=0, sim_time_s=t_s, source=source),
         severity=msgs.SEVERITY_WARNING,
         kind="forged",
         text="a forged event",
     ).SerializeToString()
 
 
-def _uav_attitude(x: float) -> bytes:
-    m = uav_state(N, source="attacker")
+def _uav_attitude(x: float, source: str) -> bytes:
+    m = uav_state(N, source=source)
     m.attitude_rpy.x = x
     return m.SerializeToString()
 
 
+#: Each bad message from a source of its own: in the shared run, none is a repeat of another.
 BAD = {
     "clock-ff": ("clock", b"\xff"),
-    "event-1e11": ("events", _event(1e11)),
-    "event-negative": ("events", _event(-5.0)),
-    "event-nan": ("events", _event(math.nan)),
-    "attitude-inf": ("uav/state", _uav_attitude(math.inf)),
-    "attitude-nan": ("uav/state", _uav_attitude(math.nan)),
+    "event-1e11": ("events", _event(1e11, "attacker-1e11")),
+    "event-negative": ("events", _event(-5.0, "attacker-negative")),
+    "event-nan": ("events", _event(math.nan, "attacker-nan")),
+    "attitude-inf": ("uav/state", _uav_attitude(math.inf, "attacker-inf")),
+    "attitude-nan": ("uav/state", _uav_attitude(math.nan, "attacker-nan")),
 }
+ORDER = sorted(BAD)
 
 
-@pytest.mark.parametrize("name", sorted(BAD))
-def test_one_message_never_stops_the_recorder(name: str, router, client, twin_id, tmp_path):
-    _router, endpoint = router
-    bus, other = client(), client()
-    # A service gone bad, not a stranger (pinning drops a stranger's messages before the
-    # recorder sees them: tests/test_hostile.py): the uav itself, or a session holding the
-    # supervisor's token for the clock and events.
-    bus.declare_token("alive/uav")
-    other.declare_token("alive/supervisor")
-    health = HealthWatch(bus)
-    out = tmp_path / "run.mcap"
-    proc = start_recorder(bus, endpoint, twin_id, out)
-    key, bad = BAD[name]
-    attacker = bus if key == "uav/state" else other
-    pub = bus.publisher("uav/state")
-    for seq in range(N):
-        pub.put(uav_state(seq))
-    attacker.put(key, bad)
-    for seq in range(N, 2 * N):
-        pub.put(uav_state(seq))
-    h = health.wait(lambda h: h.received >= 2 * N + 1)
-    assert h.rejected >= 1 and not h.last_error
-    rc, log = stop_recorder(proc)
-    assert rc == 0, log
-    assert "Traceback" not in log
-    s = record.scan(out)
+@dataclass
+class BadMessages:
+    """What ``bad_messages`` saw: per bad message the recorder's rejections it caused and
+    its last_error after it; the recorder's exit code and log, and its file."""
+
+    rejected: dict[str, int]
+    last_error: dict[str, str]
+    rc: int
+    log: str
+    path: Path
+
+
+@pytest.fixture(scope="module")
+def bad_messages(tmp_path_factory: pytest.TempPathFactory) -> BadMessages:
+    """One recorder (one process start instead of six), every core busy: N good uav/state,
+    then each bad message of BAD in ORDER followed by N more good ones; after each, the
+    recorder's health says how many rejections it caused."""
+    out = tmp_path_factory.mktemp("bad") / "run.mcap"
+    twin_id = new_twin_id()
+    with busy_machine(), free_router(twin_id) as (_, endpoint):
+        with (
+            Bus(BusConfig(twin_id=twin_id, mode="client", connect=[endpoint])) as bus,
+            Bus(BusConfig(twin_id=twin_id, mode="client", connect=[endpoint])) as other,
+        ):
+            # A service gone bad, not a stranger (pinning drops a stranger's messages before
+            # the recorder sees them: tests/test_hostile.py): the uav itself, or a session
+            # holding the supervisor's token for the clock and events.
+            bus.declare_token("alive/uav")
+            other.declare_token("alive/supervisor")
+            health = HealthWatch(bus)
+            proc = start_recorder(bus, endpoint, twin_id, out)
+            pub = bus.publisher("uav/state")
+            for seq in range(N):
+                pub.put(uav_state(seq))
+            rejected, errors, before = {}, {}, 0
+            for k, name in enumerate(ORDER, start=1):
+                key, bad = BAD[name]
+                (bus if key == "uav/state" else other).put(key, bad)
+                for seq in range(k * N, (k + 1) * N):
+                    pub.put(uav_state(seq))
+                h = health.wait(lambda h, k=k: h.received >= (k + 1) * N + k)
+                rejected[name], errors[name], before = h.rejected - before, h.last_error, h.rejected
+            rc, log = stop_recorder(proc)
+    return BadMessages(rejected, errors, rc, log, out)
+
+
+@pytest.mark.parametrize("name", ORDER)
+def test_one_message_never_stops_the_recorder(name: str, bad_messages: BadMessages):
+    run = bad_messages
+    assert run.rejected[name] >= 1 and not run.last_error[name]
+    assert run.rc == 0, run.log
+    assert "Traceback" not in run.log
+    s = record.scan(run.path)
     assert s.complete and not s.damage
+    good = (len(ORDER) + 1) * N
     uav = s.by_topic["uav/state"]
-    assert uav.sources["uav"].messages == 2 * N and uav.sources["uav"].gaps == 0
-    # The bad message is in the file, as it came, at a sane log time.
+    assert uav.sources["uav"].messages == good and uav.sources["uav"].gaps == 0
+    # The bad message is in the file, as it came, at a sane log time: not past the good
+    # messages that followed it.
+    key, bad = BAD[name]
     found = [
         (lt, data)
-        for cid, lt, _p, _s, data in record.FastReader(out).messages()
+        for cid, lt, _p, _s, data in record.FastReader(run.path).messages()
         if s.channels[cid].topic == key and data == bad
     ]
     assert len(found) == 1, name
     epoch = int(s.meta(record.RUN_METADATA)["start_epoch_ns"])
-    assert epoch <= found[0][0] <= epoch + round(2 * N * 0.02 * 1e9)
+    followed_by = (ORDER.index(name) + 2) * N
+    assert epoch <= found[0][0] <= epoch + round(followed_by * 0.02 * 1e9)
     # The scene is made of the good messages only.
-    assert s.by_topic["foxglove/transforms/uav"].messages == 2 * N
+    assert s.by_topic["foxglove/transforms/uav"].messages == good
 
 
 @pytest.fixture
