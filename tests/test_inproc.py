@@ -9,11 +9,15 @@ from __future__ import annotations
 
 import io
 from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
 
 import pytest
+from _shared import new_twin_id
 from rich.console import Console
 
 from twin import inproc, scenario
+from twin.bus import loopback_endpoint
 from twin.launch import LaunchOptions, launch
 from twin.record import FOXGLOVE_PREFIX, FastReader, parse_header
 
@@ -46,26 +50,40 @@ def _scenario(name: str) -> scenario.Scenario:
 
 
 @pytest.fixture(scope="module")
-def distributed(tmp_path_factory) -> dict[str, tuple[dict, dict[str, list[bytes]]]]:
-    """Per packaged scenario: (summary, data payloads per key) of a recorded launch."""
-    out = {}
-    for name in scenario.packaged():
-        path = tmp_path_factory.mktemp("inproc") / f"{name}.mcap"
-        opts = LaunchOptions(
-            twin_id=f"inproc-{name}", record=str(path), progress=False, start_timeout_s=300.0
-        )
-        result = launch(_scenario(name), opts, Console(file=io.StringIO()))
-        assert result.exit_code == 0, result.summary["outcome"]
-        reader = FastReader(path)
-        items = [(reader.channels[cid].topic, data) for cid, _, _, _, data in reader.messages()]
-        out[name] = (result.summary, _by_key(items))
-    return out
+def distributed(tmp_path_factory) -> Callable[[str], tuple[dict, dict[str, list[bytes]]]]:
+    """``distributed(name)``: (summary, data payloads per key) of a recorded launch of that
+    packaged scenario, launched on first use: each case pays only for its own scenario
+    (under xdist, the cases may run in different workers)."""
+    done: dict[str, tuple[dict, dict[str, list[bytes]]]] = {}
+
+    def get(name: str) -> tuple[dict, dict[str, list[bytes]]]:
+        if name not in done:
+            done[name] = _launched(name, tmp_path_factory.mktemp("inproc") / f"{name}.mcap")
+        return done[name]
+
+    return get
+
+
+def _launched(name: str, path: Path) -> tuple[dict, dict[str, list[bytes]]]:
+    """A recorded launch of scenario ``name`` into ``path``, its own twin id and free port."""
+    opts = LaunchOptions(
+        twin_id=new_twin_id(f"inproc-{name}"),
+        listen=[loopback_endpoint()],
+        record=str(path),
+        progress=False,
+        start_timeout_s=300.0,
+    )
+    result = launch(_scenario(name), opts, Console(file=io.StringIO()))
+    assert result.exit_code == 0, result.summary["outcome"]
+    reader = FastReader(path)
+    items = [(reader.channels[cid].topic, data) for cid, _, _, _, data in reader.messages()]
+    return result.summary, _by_key(items)
 
 
 @pytest.mark.parametrize("name", scenario.packaged())
 def test_inproc_payloads_equal_distributed_byte_for_byte(name: str, distributed) -> None:
     """Every data key, every payload: equal to the recorded distributed run's."""
-    summary, recorded = distributed[name]
+    summary, recorded = distributed(name)
     tapped: list[tuple[str, bytes]] = []
     result = inproc.run(_scenario(name), tap=lambda s, p: tapped.append((s, p)))
     mine = _by_key(tapped)
