@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _recording import launch_recorded, run_twin
+from _shared import new_twin_id
 
 from twin import record, replay, scenario
 
@@ -20,7 +21,7 @@ START_TIMEOUT = "240"
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("play") / "orig.mcap"
-    launch_recorded("test-play", out)
+    launch_recorded(new_twin_id("test-play"), out)
     return out
 
 
@@ -33,6 +34,7 @@ def _payloads(path: Path, topics: set[str]) -> dict[str, list[bytes]]:
 
 def test_fresh_planner_reproduces_the_recorded_one(recorded: Path, tmp_path: Path) -> None:
     again = tmp_path / "replayed.mcap"
+    twin_id = new_twin_id("test-play-replace")
     run_twin(
         "play",
         str(recorded),
@@ -41,7 +43,7 @@ def test_fresh_planner_reproduces_the_recorded_one(recorded: Path, tmp_path: Pat
         "--rate",
         "0",
         "--twin-id",
-        "test-play-replace",
+        twin_id,
         "--record",
         str(again),
         "--start-timeout",
@@ -59,7 +61,7 @@ def test_fresh_planner_reproduces_the_recorded_one(recorded: Path, tmp_path: Pat
         assert after[key] == before[key], key  # the rest went out as recorded
     s = record.scan(again)
     assert s.complete and "ack/planner" in s.by_topic
-    assert s.meta(record.RUN_METADATA)["twin_id"] == "test-play-replace"
+    assert s.meta(record.RUN_METADATA)["twin_id"] == twin_id
 
 
 def test_play_keeps_the_timing_and_filters_keys(recorded: Path, router, twin_id: str) -> None:
