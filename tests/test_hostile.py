@@ -186,13 +186,39 @@ ATTACKS: dict[str, tuple[Callable[[Bus], None], str, int]] = {
 }
 
 
+#: Attacks that share one launched twin: no two of them are counted by the same service (a
+#: clock is read by every service, so each clock attack has a twin of its own).
+SHARED_RUNS = (("winch-command-seq-2**62", "300-fake-sources", "3000-forged-events"),)
+
+
+def _run_of(name: str) -> tuple[str, ...]:
+    """The attacks launched together with ``name`` (itself alone unless in SHARED_RUNS)."""
+    return next((group for group in SHARED_RUNS if name in group), (name,))
+
+
+@pytest.fixture(scope="module")
+def attacked(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], tuple[dict, Run]]:
+    """``attacked(name)``: (summary, run) of a twin under attack ``name`` and the attacks
+    it shares a run with, launched on first use."""
+    done: dict[tuple[str, ...], tuple[dict, Run]] = {}
+
+    def get(name: str) -> tuple[dict, Run]:
+        group = _run_of(name)
+        if group not in done:
+            run = launch(tmp_path_factory.mktemp("attacked"))
+            with attacker(run) as bus:
+                for attack in group:
+                    ATTACKS[attack][0](bus)
+                done[group] = (run.finish(), run)
+        return done[group]
+
+    return get
+
+
 @pytest.mark.parametrize("name", list(ATTACKS))
-def test_a_stranger_changes_nothing(name: str, clean: dict, tmp_path: Path) -> None:
-    attack, victim, at_least = ATTACKS[name]
-    run = launch(tmp_path)
-    with attacker(run) as bus:
-        attack(bus)
-        summary = run.finish()
+def test_a_stranger_changes_nothing(name: str, clean: dict, attacked) -> None:
+    _, victim, at_least = ATTACKS[name]
+    summary, run = attacked(name)
     assert physics(summary) == physics(clean), (summary["services"], summary["events"])
     assert summary["ticks"] == clean["ticks"]
     if victim:
