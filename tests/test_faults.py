@@ -108,7 +108,7 @@ def attacked_run(tmp_path_factory: pytest.TempPathFactory) -> AttackedRun:
     twin_id = new_twin_id()
     rec = tmp_path / "busy.mcap"
     with busy_machine() as n, free_router(twin_id) as (_, endpoint):
-        assert n >= 2
+        assert n >= 1  # the burners run (xdist workers share them: one each at least)
         twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "30", "--record", str(rec))
         twin.wait_sim(2.0)
         _forge_supervision(twin.bus)
