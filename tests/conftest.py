@@ -16,6 +16,18 @@ from twin.bus import Bus, BusConfig, loopback_endpoint, start_router
 WaitUntil = Callable[..., bool]
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """For pytest-xdist's ``--dist loadgroup``: a module's tests that read a module-scoped
+    fixture (one launched twin, read by several tests) go to one worker, so that run is made
+    once; every other test goes to whichever worker is free."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        defs = info.name2fixturedefs.values() if info is not None else ()
+        if any(d and d[-1].scope == "module" for d in defs):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 @pytest.fixture
 def twin_id() -> str:
     """A twin id unique to the test, so tests never see each other's keys."""
