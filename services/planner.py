@@ -98,6 +98,11 @@ class Planner(Service):
             if self.previous_length is None or tick == self.first_tick
             else (ref.length_ref_m - self.previous_length) / dt_s
         )
+        # A rate the drum can follow: a jump of the reference (the first inputs after the
+        # initial step, which saw none) is the position loop's to close; differenced, it
+        # was a rate of 70 m/s that the winch rightly rejected as out of range.
+        v_max = self.scenario.winch.max_speed_mps
+        rate = min(max(rate, -v_max), v_max)
         self.previous_length = ref.length_ref_m
         self.heave_tol.add(min(ref.heave_tol_up_m, ref.heave_tol_down_m))
         p = self.scenario.planner

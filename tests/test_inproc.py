@@ -118,3 +118,23 @@ def test_local_bus_delivers_serialised_bytes_to_subscribers_in_order() -> None:
     assert tapped == ["winch/command", "uav/state"]
     with pytest.raises(TypeError):  # the key's type is enforced as on the bus
         bus.publisher("winch/command").put(msgs.UavState())
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_no_seed_gives_a_winch_command_the_winch_must_reject(seed: int) -> None:
+    """The planner's rate feed-forward stays within the drum's speed (slow-winch, 0.3 m/s):
+    seed 3's first inputs moved the reference 1.5 m in one tick, a 74 m/s feed-forward the
+    winch rejected, which stalled the in-process run at tick 2."""
+    from twin import msgs
+
+    sc = scenario.load("slow-winch").with_run(seed=seed, duration_s=10.0)
+    rates: list[float] = []
+
+    def tap(suffix: str, payload: bytes) -> None:
+        if suffix == "winch/command":
+            rates.append(msgs.WinchCommand.FromString(payload).rate_ff_mps)
+
+    result = inproc.run(sc, tap)
+    assert result.summary["ticks"] == 500 and len(rates) == 501
+    assert max(abs(r) for r in rates) <= sc.winch.max_speed_mps
+    assert result.summary["services"]["winch"]["rejected"] == 0
