@@ -1,18 +1,27 @@
-"""What module-scoped fixtures need to share one launched twin between several tests: a busy
-machine, a router on a free port and a twin id of their own (the conftest fixtures of the
-same names are per test)."""
+"""A busy machine, a router on a free port and a twin id of its own: for the conftest
+fixtures of the same names (per test) and for module-scoped fixtures that share one
+launched twin between several tests."""
 
 from __future__ import annotations
 
+import os
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 import zenoh
-from conftest import BURNER_MAX_S, BURNERS_PER_CORE, WORKERS
 
 from twin.burners import burners
 from twin.bus import Bus, loopback_endpoint, start_router
+
+#: Burners per core for :func:`busy_machine`: 1 keeps every core busy beside the twin (a load
+#: average of about the cores plus the twin); bench/bench_load.py measures 2 and 4 per core.
+BURNERS_PER_CORE = int(os.environ.get("TETHERTWIN_BURNERS_PER_CORE", "1"))
+#: pytest-xdist workers running tests side by side (1 without xdist): they share the burners,
+#: so the machine carries BURNERS_PER_CORE per core however many workers there are.
+WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+#: A burner exits by itself after this long (wall s), should its fixture never stop it.
+BURNER_MAX_S = 900.0
 
 
 def new_twin_id(prefix: str = "test") -> str:
@@ -22,7 +31,13 @@ def new_twin_id(prefix: str = "test") -> str:
 
 @contextmanager
 def busy_machine() -> Iterator[int]:
-    """The conftest ``busy_machine`` for a module fixture: yields the number of burners."""
+    """Keep every core busy: yields the number of CPU burners.
+
+    Burners are plain busy loops at normal priority, so the twin competes for the CPU as it
+    would beside a compiler. Each exits when stopped, when pytest dies, or after
+    BURNER_MAX_S. TETHERTWIN_BURNERS_PER_CORE=0 turns them off. Under pytest-xdist each
+    worker runs its share, at least one burner.
+    """
     with burners(BURNERS_PER_CORE / WORKERS, BURNER_MAX_S) as n:
         yield n
 

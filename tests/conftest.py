@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import os
 import time
-import uuid
 from collections.abc import Callable, Iterator
 
+import _shared
 import pytest
-import zenoh
+from _shared import free_router, new_twin_id
 
-from twin.burners import burners
-from twin.bus import Bus, BusConfig, loopback_endpoint, start_router
+from twin.bus import Bus, BusConfig
 
 WaitUntil = Callable[..., bool]
 
@@ -31,24 +29,14 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 @pytest.fixture
 def twin_id() -> str:
     """A twin id unique to the test, so tests never see each other's keys."""
-    return f"test-{uuid.uuid4().hex[:8]}"
+    return new_twin_id()
 
 
 @pytest.fixture
 def router(twin_id: str) -> Iterator[tuple[Bus, str]]:
     """An embedded router on a free loopback port: yields (router bus, its endpoint)."""
-    for attempt in range(3):
-        endpoint = loopback_endpoint()
-        try:
-            bus = start_router([endpoint], twin_id=twin_id)
-            break
-        except zenoh.ZError:  # the free port was taken between probing and binding
-            if attempt == 2:
-                raise
-    try:
-        yield bus, endpoint
-    finally:
-        bus.close()
+    with free_router(twin_id) as router:
+        yield router
 
 
 @pytest.fixture
@@ -86,24 +74,10 @@ def wait_until() -> WaitUntil:
 
 # -- a busy machine --------------------------------------------------------------------------
 
-#: Burners per core for :func:`busy_machine`: 1 keeps every core busy beside the twin (a load
-#: average of about the cores plus the twin); bench/bench_load.py measures 2 and 4 per core.
-BURNERS_PER_CORE = int(os.environ.get("TETHERTWIN_BURNERS_PER_CORE", "1"))
-#: pytest-xdist workers running tests side by side (1 without xdist): they share the burners,
-#: so the machine carries BURNERS_PER_CORE per core however many workers there are.
-WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
-#: A burner exits by itself after this long (wall s), should its fixture never stop it.
-BURNER_MAX_S = 900.0
-
 
 @pytest.fixture
 def busy_machine() -> Iterator[int]:
-    """Keep every core busy while the test runs: yields the number of CPU burners.
-
-    Burners are plain busy loops at normal priority, so the twin competes for the CPU as it
-    would beside a compiler. Each exits when the fixture stops it, when pytest dies, or after
-    BURNER_MAX_S. TETHERTWIN_BURNERS_PER_CORE=0 turns them off. Under pytest-xdist each
-    worker runs its share, at least one burner.
-    """
-    with burners(BURNERS_PER_CORE / WORKERS, BURNER_MAX_S) as n:
+    """Keep every core busy while the test runs: yields the number of CPU burners
+    (:func:`_shared.busy_machine`)."""
+    with _shared.busy_machine() as n:
         yield n
