@@ -369,6 +369,11 @@ def test_a_killed_recorder_is_restarted_at_once(router, twin_id, tmp_path):
     [fault] = summary["faults"]
     assert (fault["action"], fault["reason"]) == ("restarted", "killed by SIGKILL")
     assert summary["clock_completed"] and summary["ticks"] == 500
+    # Issue 11's goal: at least 99.9 % of the messages are in the segments (the publishers'
+    # caches give the new recorder what it missed; lockstep waits for it).
+    counts = summary["recording"]["services"]
+    published = sum(s["published"] for s in counts.values())
+    assert sum(s["recorded"] for s in counts.values()) >= 0.999 * published, counts
     # What it missed while down decides between complete and incomplete, never degraded.
     status = summary["outcome"]["status"]
     assert status in ("complete", "recording-incomplete"), summary["outcome"]
