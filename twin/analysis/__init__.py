@@ -38,7 +38,7 @@ from twin.analysis.fits import (
     subset_search,
     taut_crossing,
 )
-from twin.analysis.pipeline import Analysis, Report, analyse
+from twin.analysis.pipeline import analyse
 from twin.analysis.report import (
     FIT_HEADER,
     GRID_HEADER,
@@ -49,6 +49,7 @@ from twin.analysis.report import (
     optimum_rows,
     print_tables,
 )
+from twin.analysis.results import Analysis, Report
 from twin.analysis.sweep import (
     CONDITIONS,
     GRID_LENGTHS,

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from twin.analysis.pipeline import Analysis, Report
+    from twin.analysis.results import Analysis, Report
 
 _COLOURS = {
     "taut": "tab:cyan",

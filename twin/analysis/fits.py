@@ -6,10 +6,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from twin.analysis.results import Analysis
 from twin.analysis.sweep import (
     CONDITIONS,
     GRID_SPAN,
@@ -23,9 +24,6 @@ from twin.analysis.sweep import (
 )
 from twin.physics import catenary
 from twin.physics import polynomials as poly
-
-if TYPE_CHECKING:
-    from twin.analysis.pipeline import Analysis
 
 _DENSE_SAMPLES = 1101  # samples of r for curve comparisons
 

@@ -4,8 +4,7 @@ heave analysis and gathers them, with the JSON-able summary, in an :class:`Analy
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -20,13 +19,13 @@ from twin.analysis.fits import (
     subset_search,
     taut_crossing,
 )
+from twin.analysis.results import Analysis, Report
 from twin.analysis.sweep import (
     GRID_LENGTHS,
     GRID_SPAN,
     LIMITS,
     PAPER_CLAIM_DX,
     SECTION_DY,
-    GridResult,
     Optima,
     continuous_optima,
     fit_margin,
@@ -39,26 +38,6 @@ from twin.analysis.sweep import (
 )
 from twin.physics import catenary
 from twin.physics import polynomials as poly
-
-
-@dataclass(frozen=True)
-class Analysis:
-    """Everything the report and the figures need; ``summary`` is the JSON-able part."""
-
-    dx: np.ndarray
-    dy: np.ndarray
-    continuous: Optima
-    grid: GridResult
-    heave: dict[str, tuple[np.ndarray, np.ndarray]]
-    section_dx: np.ndarray
-    section: Optima
-    section_heave: dict[str, tuple[np.ndarray, np.ndarray]]
-    fits: dict[str, tuple[float, ...]]
-    summary: dict[str, Any]
-
-
-Report = Callable[[str, float], None]
-"""Progress callback: (what is running, fraction of the whole run done)."""
 
 
 def _speed(dx: np.ndarray, dy: np.ndarray) -> dict[str, float]:
@@ -222,6 +201,6 @@ def analyse(step: float = 0.5, max_m: float = 60.0, report: Report | None = None
         "speed": _speed(dx, dy),
         "timings": laps.times,
     }
-    result = Analysis(dx, dy, cont, grid, heave, section_dx, section, section_heave, fits, summary)
-    summary["claims"] = _claims(result)
-    return result
+    # The claims read the rest of the summary: judged on a draft, then the one frozen result.
+    draft = Analysis(dx, dy, cont, grid, heave, section_dx, section, section_heave, fits, summary)
+    return replace(draft, summary={**summary, "claims": _claims(draft)})
