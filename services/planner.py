@@ -20,7 +20,7 @@ from twin.physics.reference import (
     table_columns,
 )
 from twin.service import Service, main, vec3, xyz
-from twin.summary import Mean
+from twin.summary import RunningStats
 
 _METHODS = {
     "robust": msgs.LENGTH_METHOD_ROBUST,
@@ -60,7 +60,7 @@ class Planner(Service):
         self.b = station(p, self.a)
         self.boat_filter = LowPass(p.station_filter_s, self.a)
         self.previous_length: float | None = None
-        self.heave_tol = Mean()
+        self.heave_tol = RunningStats()
 
     def stats(self) -> dict[str, float]:
         return {"heave_tol_mean_m": self.heave_tol.mean}

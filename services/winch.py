@@ -18,7 +18,7 @@ from twin.physics.tether_drag import WindProfile
 from twin.physics.winch import Winch as WinchModel
 from twin.physics.winch import WinchMode
 from twin.service import Service, main, vec3, xyz
-from twin.summary import Mean
+from twin.summary import RunningStats
 
 _MODES = {
     msgs.WINCH_MODE_TRACK: WinchMode.TRACK,
@@ -81,8 +81,8 @@ class Winch(Service):
         self.regime = ""
         self._in_failsafe = False
         self.time_in = {"slack": 0.0, "semi-slack": 0.0, "taut": 0.0, "fouled": 0.0}
-        self.tension_b = Mean()
-        self.length_error = Mean()
+        self.tension_b = RunningStats()
+        self.length_error = RunningStats()
         self.rate_max_mps = 0.0  # the speed and torque this mission asked of the winch
         self.torque_max_nm = 0.0
 

@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from twin.checkpoint import flatten, rng_state, set_rng_state, unflatten
-from twin.summary import Mean
+from twin.summary import RunningStats
 
 _NAMES = st.text("abcxyz_", min_size=1, max_size=6).filter(lambda s: s != "n")
 _FLOATS = st.floats(allow_nan=False, allow_infinity=False)
@@ -47,7 +47,7 @@ def test_a_generator_continues_exactly(draws: int) -> None:
 
 
 def test_mean_resumes() -> None:
-    a, b = Mean(), Mean()
+    a, b = RunningStats(), RunningStats()
     for v in (1.0, 5.0, 2.0):
         a.add(v)
     b.restore(unflatten(flatten({"m": a.snapshot()}))["m"])

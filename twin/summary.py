@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from twin import msgs
 
 
-class Mean:
+class RunningStats:
     """Running mean, max and RMS of a quantity."""
 
     def __init__(self) -> None:
