@@ -15,11 +15,11 @@ import struct
 import subprocess
 import sys
 import time
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+from _shared import new_twin_id
 from foxglove import Context
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import descriptor_pb2
@@ -127,7 +127,7 @@ def live() -> Session:
     port = free_port()
     cmd = [sys.executable, "-m", "twin.cli", "launch", "--realtime", "--no-record"]
     cmd += ["--duration", str(DURATION_S), "--no-progress", "--foxglove", str(port)]
-    cmd += ["--twin-id", f"fox-{uuid.uuid4().hex[:8]}"]
+    cmd += ["--twin-id", new_twin_id("fox")]
     launcher = subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
@@ -218,7 +218,7 @@ def test_a_bridge_that_cannot_serve_never_fails_the_run() -> None:
         cmd += ["--no-record", "--no-progress", "--foxglove", str(port)]
         for service in ("disturbance", "winch", "uav", "planner"):  # the clock alone
             cmd += ["--without", service]
-        cmd += ["--twin-id", f"fox-{uuid.uuid4().hex[:8]}"]
+        cmd += ["--twin-id", new_twin_id("fox")]
         run = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     out = run.stdout + run.stderr
     assert run.returncode == 0, out

@@ -13,7 +13,6 @@ import math
 import subprocess
 import sys
 import time
-import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
@@ -21,11 +20,12 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from _shared import free_router, new_twin_id
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from twin import msgs
-from twin.bus import SUPERVISOR, Bus, BusConfig, loopback_endpoint, start_router
+from twin.bus import SUPERVISOR, Bus, BusConfig, loopback_endpoint
 
 HERE = Path(__file__).parent
 DURATION_S = "6"
@@ -73,7 +73,7 @@ def patient_scenario(tmp_path: Path) -> Path:
 
 def launch(tmp_path: Path, *args: str) -> Run:
     """``twin launch`` (lockstep, seed 7, 6 s, no recording) on a free port."""
-    endpoint, twin_id = loopback_endpoint(), f"hostile-{uuid.uuid4().hex[:8]}"
+    endpoint, twin_id = loopback_endpoint(), new_twin_id("hostile")
     out = tmp_path / f"summary-{twin_id}.json"
     log = tmp_path / f"launch-{twin_id}.log"
     cmd = [sys.executable, str(HERE / "_supervised.py"), "launch", "--twin-id", twin_id]
@@ -244,8 +244,8 @@ def test_a_stranger_holding_a_token_cannot_hide_a_kill(clean: dict, tmp_path: Pa
 
 def test_a_clock_with_another_dt_is_refused(tmp_path: Path) -> None:
     """Even from the supervisor's own session, dt_s = 10 is refused, counted, said."""
-    endpoint, twin_id = loopback_endpoint(), f"hostile-{uuid.uuid4().hex[:8]}"
-    with start_router([endpoint], twin_id=twin_id) as router:
+    twin_id = new_twin_id("hostile")
+    with free_router(twin_id) as (router, endpoint):
         router.declare_token(f"alive/{SUPERVISOR}")
         acks: list[int] = []
         health: list[msgs.Health] = []

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+from _shared import new_twin_id
 from mcap.reader import make_reader
 
 from twin import msgs
@@ -263,7 +264,7 @@ def _launch_single_host(tmp: Path, twin_id: str) -> dict:
 @pytest.fixture(scope="module")
 def single_host(netns_available: None, tmp_path_factory: pytest.TempPathFactory) -> dict:
     """The reference: the same scenario and seed, every service on one host (loopback)."""
-    return _launch_single_host(tmp_path_factory.mktemp("single"), f"ref-{uuid.uuid4().hex[:8]}")
+    return _launch_single_host(tmp_path_factory.mktemp("single"), new_twin_id("ref"))
 
 
 def _two_hosts(
@@ -280,7 +281,7 @@ def _two_hosts(
     Returns the summary, the run, and the timings (s): ``stall`` (the longest pause between
     clock grants) and ``resumed_after_up`` (link back up to the next grant).
     """
-    twin_id = f"nets-{uuid.uuid4().hex[:8]}"
+    twin_id = new_twin_id("nets")
     endpoint = f"tcp/{a.ip}:{PORT}"
     lease = ["--lease-ms", str(lease_ms)] if lease_ms else []
     summary_path = tmp / "summary.json"
