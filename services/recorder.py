@@ -5,7 +5,10 @@ Subscribes to ``**`` of the twin with a Zenoh advanced subscriber into a queue i
 as received. The subscriber asks every advanced publisher with a cache for its history
 (also publishers that appear later) and recovers samples it missed: so a recorder started
 late, or restarted with ``--continue-recording`` after it was killed, still records what
-was published while it was not there, as far as the publishers' caches reach.
+was published while it was not there, as far as the publishers' caches reach. Because
+zenoh-ext drops a publisher's older samples once a newer one was delivered, it also asks the
+caches itself (``Bus.query_caches``) when a continued recording starts and before it closes a
+file that lacks something (docs/recording.md).
 
 It is a normal service for the launcher: the same common options, the liveliness token
 ``alive/recorder`` declared after its subscription (whoever sees it can rely on the
@@ -32,13 +35,15 @@ import argparse
 import collections
 import logging
 import sys
+import threading
 import time
 from pathlib import Path
 
+import zenoh
 from google.protobuf.message import DecodeError
 
 from twin import msgs, recording, scenario
-from twin.bus import Bus, Inbox, StopFlag
+from twin.bus import PIN_WAIT_S, TOKEN_QUERY_S, Bus, Inbox, StopFlag
 from twin.service import bus_config, die_with_parent, parser
 
 log = logging.getLogger("recorder")
@@ -217,6 +222,30 @@ def _record_queued(
     return batch, len(cached)
 
 
+def _ask_caches(bus: Bus, cached: Inbox) -> None:
+    """Ask every publisher's cache for all it holds (see :meth:`Bus.query_caches`)."""
+    try:
+        n = bus.query_caches(cached)
+    except zenoh.ZError as exc:  # the session is closing: nothing more will come
+        log.warning("asking the publishers' caches failed: %s", exc)
+        return
+    log.info("the publishers' caches answered with %d samples", n)
+
+
+def _record_held(
+    rec: recording.Recorder, inbox: Inbox, history: Held, cached: Inbox
+) -> None:
+    """Write what is queued, and what the filter holds until its senders' tokens are
+    judged (bounded: a sample is judged at the latest after PIN_WAIT_S and one token query)."""
+    deadline = time.monotonic() + PIN_WAIT_S + TOKEN_QUERY_S
+    while True:
+        while any(_record_queued(rec, inbox, history)):
+            pass
+        if not (cached.gate.holding or inbox.gate.holding) or time.monotonic() > deadline:
+            return
+        time.sleep(POLL_S)
+
+
 def _clock(payload: bytes) -> msgs.Clock | None:
     """The clock in a payload, or None if it does not parse (it is recorded all the same)."""
     try:
@@ -275,7 +304,8 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
         inbox = bus.inbox("**", INBOX_CAPACITY)
-        history = Held(subscribe_history(bus))
+        cached = subscribe_history(bus)
+        history = Held(cached)
         rec = recording.Recorder(
             path,
             info,
@@ -295,6 +325,8 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         # After the subscription: whoever sees the token can rely on it.
         bus.declare_token(f"alive/{NAME}")
         log.info("recording to %s", rec.files[0])
+        if first_segment:  # what was missed while down, before the caches move on
+            threading.Thread(target=_ask_caches, args=(bus, cached), daemon=True).start()
         reported_failure = bool(rec.failure)
         reason = "interrupted"
         health_seq = 0
@@ -343,6 +375,9 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
             # What is already queued belongs to the run.
             while any(_record_queued(rec, inbox, history)):
                 pass
+            if first_segment or rec.lacking:  # the caches may hold what is not here yet
+                _ask_caches(bus, cached)
+                _record_held(rec, inbox, history, cached)
             for suffix, payload in history.rest():
                 rec.write(suffix, payload, recovered=True)
             health_pub.put(_health(rec, health_seq, t_s, tick, (loop_total, loop_max, batches)))

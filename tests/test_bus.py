@@ -21,6 +21,7 @@ import zenoh
 
 from twin.bus import (
     PIN_WAIT_S,
+    RECONCILE_S,
     Bus,
     BusConfig,
     Trust,
@@ -427,7 +428,7 @@ def test_a_sample_ahead_of_its_token_waits_for_it(client: Client) -> None:
         early.close()
 
 
-def test_a_legacy_provider_without_zid_still_works(client: Client) -> None:
+def test_a_legacy_provider_without_zid_still_works(client: Client, wait_until: WaitUntil) -> None:
     """A token without a zid chunk pins "no source info": raw puts pass, stamped ones do not."""
     sub, stamped = client(), client()
     got = _collect(sub, "uav/state")
@@ -441,8 +442,10 @@ def test_a_legacy_provider_without_zid_still_works(client: Client) -> None:
         token.undeclare()
     finally:
         legacy.close()
-    time.sleep(0.2)
-    assert got.empty() and sub.foreign() == {"uav/state": 1}
+    # The stamped sample came over another link: it may arrive after the token went, be
+    # held and be judged (dropped) only after PIN_WAIT_S and a token query.
+    assert wait_until(lambda: sub.foreign() == {"uav/state": 1}, timeout_s=PIN_WAIT_S + 10)
+    assert got.empty()
 
 
 def test_an_unknown_provider_is_let_in_after_the_wait(client: Client) -> None:
@@ -485,3 +488,52 @@ def _raw_config(bus: Bus) -> zenoh.Config:
     zc.insert_json5("connect/endpoints", json.dumps(bus.cfg.connect))
     zc.insert_json5("scouting/multicast/enabled", "false")
     return zc
+
+
+def test_a_token_removal_zenoh_lost_is_found_by_two_full_token_queries() -> None:
+    """Trust.reconcile: a pinned holder missing from two complete, non-empty answers
+    RECONCILE_S apart is gone; an empty answer, one answer alone, a holder pinned after the
+    query was asked, or this session's own token are never taken for gone."""
+    trust = Trust("tethertwin/t/")
+    zid_a, zid_b, zid_me = "a" * 32, "b" * 32, "c" * 32
+    trust.token(f"alive/recorder/{zid_a}", True)
+    trust.token(f"alive/me/{zid_me}", True, mine=True)
+    t0 = time.monotonic() + 0.001  # both were pinned before this query was asked
+    other = {f"alive/uav/{zid_b}"}
+    assert not trust.reconcile(set(), t0 + 5 * RECONCILE_S)  # empty: proves nothing
+    assert not trust.reconcile(other, t0)  # the first miss only
+    assert not trust.reconcile({f"alive/recorder/{zid_a}"}, t0 + RECONCILE_S / 2)  # back
+    assert not trust.reconcile(other, t0 + RECONCILE_S)  # the count starts again
+    assert trust.alive() == {"alive/recorder": zid_a, "alive/me": zid_me}
+    assert trust.reconcile(other, t0 + 2 * RECONCILE_S)
+    assert trust.alive() == {"alive/me": zid_me}  # its own token is never reconciled away
+    # The next holder of the token is pinned, not taken for an impostor of the stale one.
+    trust.token(f"alive/recorder/{zid_b}", True)
+    assert trust.alive()["alive/recorder"] == zid_b
+    # A stale answer cannot revive the old holder: the removal counts as seen.
+    assert not trust.token(f"alive/recorder/{zid_a}", True, queried=True)
+    late = time.monotonic() + 10.0  # a holder pinned after the query was asked: left alone
+    assert not trust.reconcile(other, late - 20.0) and not trust.reconcile(other, late)
+
+
+def test_query_caches_gives_every_cached_sample_of_trusted_publishers(
+    client: Client, wait_until: WaitUntil
+) -> None:
+    """Bus.query_caches: all an advanced publisher's cache holds, through the inbox's filter
+    (a stranger's cache on a pinned provider's key is dropped and counted)."""
+    pub, stranger, sub = client(), client(), client()
+    pub.declare_token("alive/uav")
+    uav = pub.publisher("uav/state")
+    for seq in range(300):
+        uav.put(UavState(header=Header(seq=seq, source="uav")))
+    stranger.publisher("uav/state").put(UavState(header=Header(seq=0, source="forged")))
+    inbox = sub.inbox("**")  # a plain subscription: it got none of them
+    assert sub.wait_alive(["alive/uav"], timeout_s=5.0)
+    assert sub.query_caches(inbox) == 301
+    got: list[int] = []
+    assert wait_until(
+        lambda: got.extend(UavState.FromString(p).header.seq for _, p in inbox.take()) or
+        len(got) >= 300 and sub.foreign() == {"uav/state": 1},
+        timeout_s=PIN_WAIT_S + 10,
+    )
+    assert got == list(range(300))

@@ -369,15 +369,14 @@ def test_a_killed_recorder_is_restarted_at_once(router, twin_id, tmp_path):
     [fault] = summary["faults"]
     assert (fault["action"], fault["reason"]) == ("restarted", "killed by SIGKILL")
     assert summary["clock_completed"] and summary["ticks"] == 500
-    # Issue 11's goal: at least 99.9 % of the messages are in the segments (the publishers'
-    # caches give the new recorder what it missed; lockstep waits for it).
+    # Issue 11's goal: at least 99.9 % of the messages are in the segments.
     counts = summary["recording"]["services"]
     published = sum(s["published"] for s in counts.values())
-    assert sum(s["recorded"] for s in counts.values()) >= 0.999 * published, counts
-    # What it missed while down decides between complete and incomplete, never degraded.
-    status = summary["outcome"]["status"]
-    assert status in ("complete", "recording-incomplete"), summary["outcome"]
-    assert_outcome(code, out, summary, status)
+    recorded = sum(s["recorded"] for s in counts.values())
+    assert recorded >= 0.999 * published, (counts, summary["recording"]["losses"])
+    # Lockstep waited for the new recorder and the caches hold all it missed (its own query
+    # of them at start, not only zenoh-ext's history): nothing is lacking.
+    assert_outcome(code, out, summary, "complete")
 
 
 def test_forged_supervision_messages_are_rejected_and_counted(attacked_run: AttackedRun):

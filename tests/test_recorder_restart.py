@@ -106,7 +106,10 @@ def test_sigkilled_recorder_continues_and_misses_nothing(
         time.sleep(0.01)
     os.kill(rec_a.pid, signal.SIGKILL)
     rec_a.wait()
-    while bus.alive("alive/recorder", timeout_s=0.5):
+    # Its token goes with its link; a removal Zenoh loses is found by the full token query.
+    deadline = time.monotonic() + 60
+    while left := bus.alive("alive/recorder", timeout_s=2.0):
+        assert time.monotonic() < deadline, (left, bus.trust.alive(), bus.alive("**"))
         time.sleep(0.05)
     killed_at = publishing.sent
     rec_b = start_recorder(bus, endpoint, twin_id, first, "--continue-recording")
@@ -128,8 +131,11 @@ def test_sigkilled_recorder_continues_and_misses_nothing(
         == old.meta(recording.RUN_METADATA)["start_epoch_ns"]
     )
     # Something published while no recorder ran is in the new segment only.
-    uav_new = new.by_topic["uav/state"].sources["svc"]
-    assert uav_new.first_seq < killed_at
+    new_seqs = [
+        msgs.UavState.FromString(payload).header.seq
+        for _topic, _t, payload in recording.iter_payloads([files[1]], topics={"uav/state"})
+    ]
+    assert min(new_seqs) < killed_at
     check = recording.audit(first)
     assert check["gaps"] == 0
     assert not [loss for loss in check["losses"] if loss.split(" ")[0] in KEYS], check["losses"]

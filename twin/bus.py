@@ -81,6 +81,8 @@ CACHE_SAMPLES = 500
 #: Period (s) of a history inbox's queries for samples it may have missed last: only matters
 #: for a sample lost at the very end; gaps before a newer sample are recovered at once.
 RECOVERY_QUERY_S = 1.0
+#: Wall time (s) a query of the publishers' caches may take (:meth:`Bus.query_caches`).
+CACHE_QUERY_S = 10.0
 #: Period (s) of an advanced publisher's heartbeat: subscribers detect a lost last sample.
 HEARTBEAT_S = 0.5
 #: Wall time (s) a sample waits for its provider's token before it is judged without one.
@@ -89,6 +91,9 @@ PIN_WAIT_S = 1.0
 #: query asked after it came was answered in full: on a busy machine the token watcher and the
 #: query lag, and a provider whose token is merely slow must not be taken for a stranger.
 TOKEN_QUERY_S = 5.0
+#: Wall time (s) between two full token queries that must both miss a pinned holder's token
+#: before it is taken as gone without Zenoh reporting its removal (:meth:`Trust.reconcile`).
+RECONCILE_S = 1.0
 #: Samples one subscription holds while their providers' tokens are unknown (memory bound);
 #: beyond it the oldest is judged at once, as if it had waited PIN_WAIT_S.
 HOLD_MAX = 65536
@@ -470,6 +475,11 @@ def split_token(suffix: str) -> tuple[str, str | None]:
     return suffix, None
 
 
+def join_token(name: str, zid: str | None) -> str:
+    """The inverse of :func:`split_token`."""
+    return name if zid is None else f"{name}/{zid}"
+
+
 def sample_zid(sample: zenoh.Sample) -> str | None:
     """The session (zid) that published ``sample``, or None when it set no source info."""
     info = sample.source_info
@@ -498,6 +508,10 @@ class Trust:
         self._holders: dict[str, set[str | None]] = {}
         self._seen: set[tuple[str, str | None]] = set()  # (token, zid) the watcher reported
         self._pinned: dict[str, str | None] = {}
+        self._pinned_at: dict[str, float] = {}  # monotonic s when the holder was pinned
+        self._mine: set[str] = set()  # tokens this session declared
+        # Pinned holders missing from a full token query: {token: (zid, first missed at)}.
+        self._absent: dict[str, tuple[str | None, float]] = {}
         # The last holder of a token that went, trusted until a new holder is pinned: its
         # last samples (a final ack, health at exit) may arrive after its token's removal.
         self._former: dict[str, str | None] = {}
@@ -533,6 +547,8 @@ class Trust:
             holders = self._holders.setdefault(name, set())
             if mine and self._pinned.get(name, zid) != zid:
                 self._impostors.setdefault(name, set()).add(self._pinned.pop(name))
+            if mine:
+                self._mine.add(name)
             if not queried:
                 self._seen.add((name, zid))
             if alive == (zid in holders):
@@ -552,6 +568,7 @@ class Trust:
 
     def _pin(self, name: str, zid: str | None) -> None:
         self._pinned[name] = zid
+        self._pinned_at[name] = time.monotonic()
         self._former.pop(name, None)
         self._ever.add(name)
         self._open -= {name, ANY}
@@ -590,6 +607,42 @@ class Trust:
         """Pinned tokens alive now: {token suffix: holder zid}."""
         with self.lock:
             return dict(self._pinned)
+
+    def reconcile(self, present: set[str], asked_at: float) -> bool:
+        """A complete answer to a liveliness query for every token of the twin, asked at
+        ``asked_at`` (monotonic s), holds the token suffixes ``present``. A holder pinned
+        before the query whose token is missing from two such answers :data:`RECONCILE_S`
+        apart has gone, even if the watcher never reported it. Returns True if that changed
+        anything.
+
+        Zenoh may lose a token's removal on a busy machine (a killed recorder's token was
+        still reported alive after 390 s): without this, the stale holder would stay pinned
+        and the next process holding the token would be taken for an impostor. An empty
+        answer proves nothing (zenoh 1.10.2 sometimes gives one to a session with a
+        liveliness watcher), nor does one answer alone; a holder pinned after the query was
+        asked is left alone (the answer may predate it).
+        """
+        if not present:
+            return False
+        with self.lock:
+            absent = {
+                name: zid
+                for name, zid in self._pinned.items()
+                if name not in self._mine
+                and self._pinned_at.get(name, asked_at) < asked_at
+                and join_token(name, zid) not in present
+            }
+            for name in [n for n, (zid, _) in self._absent.items() if absent.get(n, ...) != zid]:
+                del self._absent[name]
+            gone = []
+            for name, zid in absent.items():
+                if asked_at - self._absent.setdefault(name, (zid, asked_at))[1] >= RECONCILE_S:
+                    gone.append((name, zid))
+                    del self._absent[name]
+        for name, zid in gone:
+            log.warning("token %s of %s went without a removal from Zenoh", name, zid)
+            self.token(join_token(name, zid), False)
+        return bool(gone)
 
     def known(self, name: str) -> bool:
         """True once any holder of ``name`` was seen."""
@@ -687,11 +740,6 @@ class _Gate:
         """True while samples wait for their providers' tokens."""
         return bool(self._held)
 
-    def waiting_for(self) -> set[str]:
-        """Providers (token suffixes, or ANY) whose tokens held samples wait for."""
-        with self.lock:
-            return {self._trust.provider(s) or "" for s in self._held_keys} - {""}
-
     def offer(self, suffix: str, zid: str | None, payload: bytes) -> None:
         """A received sample: delivered, dropped (counted) or held."""
         with self.lock:
@@ -757,12 +805,23 @@ class Inbox:
     """A subscription whose samples wait in Zenoh's queue (:meth:`Bus.inbox`)."""
 
     def __init__(
-        self, sub: zenoh.Subscriber, suffix_of: Callable[[str], str], gate: Callable
+        self,
+        sub: zenoh.Subscriber,
+        pattern_suffix: str,
+        suffix_of: Callable[[str], str],
+        gate: Callable,
     ) -> None:
         self._sub = sub
+        self.pattern_suffix = pattern_suffix
         self._suffix_of = suffix_of
         self._ready: list[tuple[str, bytes]] = []
         self.gate = gate(lambda s, p: self._ready.append((s, p)))
+
+    def offer(self, sample: zenoh.Sample) -> None:
+        """Queue a sample as if the subscription had received it (filtered the same way)."""
+        if sample.kind == zenoh.SampleKind.PUT:  # a delete carries no message
+            suffix = self._suffix_of(str(sample.key_expr))
+            self.gate.offer(suffix, sample_zid(sample), sample.payload.to_bytes())
 
     def take(self, max_n: int = 5000) -> list[tuple[str, bytes]]:
         """Up to ``max_n`` queued trusted (suffix, payload) pairs, oldest first; [] when empty."""
@@ -771,9 +830,7 @@ class Inbox:
             sample = self._sub.try_recv()
             if sample is None:
                 break
-            if sample.kind == zenoh.SampleKind.PUT:  # a delete carries no message
-                suffix = self._suffix_of(str(sample.key_expr))
-                self.gate.offer(suffix, sample_zid(sample), sample.payload.to_bytes())
+            self.offer(sample)
         with self.gate.lock:
             out, self._ready = self._ready[:max_n], self._ready[max_n:]
         return out
@@ -967,26 +1024,33 @@ class Bus:
         while not self._flushing.wait(PIN_WAIT_S / 4):
             with self._lock:
                 gates = [g for g in self._gates if g.holding]
-            waiting = set().union(*(g.waiting_for() for g in gates))
+            if not gates:
+                continue
             asked_at = time.monotonic()
-            answered = [self._query_token("**" if n == ANY else f"{n}/**") for n in sorted(waiting)]
-            if all(answered):
+            try:
+                answered = self._tokens_now(TOKEN_QUERY_S)[1]
+            except zenoh.ZError:  # closing: nothing left to judge
+                return
+            if answered:
                 for gate in gates:
                     gate.flush(expire=True, asked_at=asked_at)
 
-    def _query_token(self, pattern_suffix: str) -> bool:
-        """Ask the router for the tokens on ``pattern_suffix``; True if it answered in full."""
+    def _tokens_now(self, timeout_s: float) -> tuple[set[str], bool]:
+        """Ask the router for every token of the twin: (their suffixes, answered in full).
+        Each is offered to the trust table; a full answer also clears holders whose token
+        went without Zenoh saying so (:meth:`Trust.reconcile`)."""
         asked = time.monotonic()
-        try:
-            replies = self._session.liveliness().get(
-                self.key(pattern_suffix), timeout=TOKEN_QUERY_S
-            )
-            for reply in replies:
-                if reply.ok is not None:
-                    self.trust.token(self._suffix(str(reply.ok.key_expr)), True, queried=True)
-        except zenoh.ZError:  # closing: nothing left to judge
-            return False
-        return time.monotonic() - asked < TOKEN_QUERY_S * 0.9
+        replies = self._session.liveliness().get(self.key("**"), timeout=timeout_s)
+        present = {self._suffix(str(r.ok.key_expr)) for r in replies if r.ok is not None}
+        complete = time.monotonic() - asked < timeout_s * 0.9
+        changed = False
+        for suffix in present:
+            changed |= self.trust.token(suffix, True, queried=True)
+        if complete:
+            changed |= self.trust.reconcile(present, asked)
+        if changed:
+            self._flush_gates()
+        return present, complete
 
     def subscribe(self, pattern_suffix: str, callback: DataCallback) -> zenoh.Subscriber:
         """Call ``callback(suffix, payload)`` for every trusted sample on ``pattern_suffix``.
@@ -1040,7 +1104,33 @@ class Bus:
             )
         else:
             sub = self._session.declare_subscriber(key, queue)
-        return Inbox(self._keep(sub), self._suffix, self._gate)
+        return Inbox(self._keep(sub), pattern_suffix, self._suffix, self._gate)
+
+    def query_caches(self, inbox: Inbox, timeout_s: float = CACHE_QUERY_S) -> int:
+        """Ask every advanced publisher's cache on the inbox's keys for all it holds and queue
+        the answers in ``inbox`` (filtered as its samples are); returns how many came.
+
+        A history subscription alone is not enough: zenoh-ext delivers a publisher's samples
+        in order from the first it delivered, so on a busy machine, where a live sample can
+        overtake the cache's answer, the older ones are dropped for good (measured: 12 of a
+        restarted recorder's missed samples in 1 of 24 runs at load 13). Replies are taken
+        until all caches answered or ``timeout_s``; they repeat what was delivered already.
+        """
+        self._check_open()
+        selector = self.key(f"{inbox.pattern_suffix}/@adv/**")
+        replies = self._session.get(
+            selector,
+            target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            accept_replies=zenoh.ReplyKeyExpr.ANY,
+            timeout=timeout_s,
+        )
+        n = 0
+        for reply in replies:
+            if reply.ok is not None:
+                inbox.offer(reply.ok)
+                n += 1
+        return n
 
     def foreign(self) -> dict[str, int]:
         """Samples dropped per key because their session is not the key's provider."""
@@ -1104,9 +1194,8 @@ class Bus:
         """
         self._check_open()
         pattern = zenoh.KeyExpr(self.key(pattern_suffix))
-        query = zenoh.KeyExpr.autocanonize(self.key(f"{pattern_suffix}/**"))
-        replies = self._session.liveliness().get(query, timeout=timeout_s)
-        queried = {split_token(self._suffix(str(r.ok.key_expr)))[0] for r in replies if r.ok}
+        present, _complete = self._tokens_now(timeout_s)
+        queried = {split_token(suffix)[0] for suffix in present}
         found = {n for n in queried if not self.trust.known(n)} | set(self.trust.alive())
         return sorted(n for n in found if pattern.intersects(zenoh.KeyExpr(self.key(n))))
 

@@ -377,6 +377,13 @@ class Recorder:
         return sum(r.interior_gaps for r in self._seen.values())
 
     @property
+    def lacking(self) -> bool:
+        """True if some publisher's sequence numbers from 0 up to its last one met are not
+        all there (in this process's segments: a continued recording's earlier ones are not
+        looked at)."""
+        return any(r.missing() for r in self._seen.values())
+
+    @property
     def recovered(self) -> int:
         """Messages written that only the publishers' caches gave (never met live)."""
         return len(self._via_cache)
