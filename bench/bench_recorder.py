@@ -4,7 +4,7 @@
 1. Recorder throughput. This process hosts the router and floods the twin's own message mix
    (a synthetic lockstep run: clock, the services' keys with 24-point tether shapes, acks,
    health, events) as fast as congestion control BLOCK lets it, to a fresh
-   ``python -m services.recorder`` process; the recorder's ``health/recorder`` reports give its
+   ``python -m twin.services.recorder`` process; the recorder's ``health/recorder`` reports give its
    steady rate (received per second of wall time), the file is read back to check that every
    message arrived (no sequence gap). For scale: the same payloads written by
    :class:`twin.recording.Recorder` in-process (no Zenoh), and the naive way (decode each payload
@@ -37,7 +37,8 @@ sys.path.insert(0, str(ROOT / "tests"))  # the synthetic run, shared with the te
 import _synthetic  # noqa: E402
 
 from twin import msgs, recording, replay  # noqa: E402
-from twin.bus import StopFlag, loopback_endpoint, start_router  # noqa: E402
+from twin.bus import loopback_endpoint, start_router  # noqa: E402
+from twin.process import StopFlag  # noqa: E402
 
 
 def recorder_throughput(seconds: float, workdir: Path, foxglove: bool) -> dict:
@@ -53,7 +54,7 @@ def recorder_throughput(seconds: float, workdir: Path, foxglove: bool) -> dict:
             "health/recorder",
             lambda _s, p: health.put((time.monotonic(), msgs.Health.FromString(p).received)),
         )
-        cmd = [sys.executable, "-m", "services.recorder", "--twin-id", twin_id]
+        cmd = [sys.executable, "-m", "twin.services.recorder", "--twin-id", twin_id]
         cmd += ["--connect", endpoint, "--scenario", "calm", "--record", str(out)]
         cmd += ["--flush-s", "0.2"] + ([] if foxglove else ["--no-foxglove"])
         proc = subprocess.Popen(cmd, cwd=ROOT, stdin=subprocess.DEVNULL, stderr=subprocess.PIPE)

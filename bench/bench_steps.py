@@ -27,11 +27,11 @@ from google.protobuf.message import Message
 from rich.console import Console
 from rich.table import Table
 
-from services.disturbance import Disturbance
-from services.planner import Planner
-from services.uav import Uav
-from services.winch import Winch
 from twin import msgs, scenario
+from twin.services.disturbance import Disturbance
+from twin.services.planner import Planner
+from twin.services.uav import Uav
+from twin.services.winch import Winch
 from twin.validate import decode
 
 SERVICES = (Disturbance, Winch, Uav, Planner)

@@ -75,7 +75,7 @@ class TwinUnderTest:
 
     def pid(self, service: str) -> int:
         """The one running process of ``service`` in this twin."""
-        pids = pids_matching(f"services.{service}", self.twin_id)
+        pids = pids_matching(f"twin.services.{service}", self.twin_id)
         assert len(pids) == 1, f"{service}: processes {pids}"
         return pids[0]
 

@@ -1,6 +1,6 @@
 """Helpers for tests of the recorder process itself: start it on a test router, feed it, stop it.
 
-The recorder runs as a real process (``python -m services.recorder``) on the ``router``
+The recorder runs as a real process (``python -m twin.services.recorder``) on the ``router``
 fixture's endpoint; tests publish through their own client sessions (the twin's publishers, or
 an attacker) and read the file back.
 """

@@ -45,7 +45,8 @@ WaitUntil = Callable[..., bool]  # the wait_until fixture (conftest.py)
 # argv: endpoint, twin id, mode ("serve" | "raise").
 CHILD = """
 import sys
-from twin.bus import Bus, BusConfig, StopFlag
+from twin.bus import Bus, BusConfig
+from twin.process import StopFlag
 from twin.msgs import Header, UavState
 
 endpoint, twin_id, mode = sys.argv[1:4]
@@ -532,8 +533,10 @@ def test_query_caches_gives_every_cached_sample_of_trusted_publishers(
     assert sub.query_caches(inbox) == 301
     got: list[int] = []
     assert wait_until(
-        lambda: got.extend(UavState.FromString(p).header.seq for _, p in inbox.take()) or
-        len(got) >= 300 and sub.foreign() == {"uav/state": 1},
+        lambda: (
+            got.extend(UavState.FromString(p).header.seq for _, p in inbox.take())
+            or (len(got) >= 300 and sub.foreign() == {"uav/state": 1})
+        ),
         timeout_s=PIN_WAIT_S + 10,
     )
     assert got == list(range(300))

@@ -203,14 +203,14 @@ def _stamped(msg: msgs.Clock, seq: int) -> msgs.Clock:
 
 
 def test_the_simulated_uav_service_passes_in_lockstep(router, client, twin_id) -> None:
-    """The reference implementation (services/uav.py) on a lockstep clock the test grants."""
+    """The reference implementation (twin/services/uav.py) on a lockstep clock the test grants."""
     _, endpoint = router
     absent = [a for name in ("disturbance", "winch", "planner") for a in ("--without", name)]
     service = subprocess.Popen(
         [
             sys.executable,
             "-m",
-            "services.uav",
+            "twin.services.uav",
             "--connect",
             endpoint,
             "--twin-id",

@@ -77,11 +77,11 @@ def test_a_restored_service_continues_exactly(victim: str) -> None:
     """Checkpoint a service, restore it into a fresh instance: from then on it publishes
     exactly what the original would have, given the same inputs (a restart at tick c + 1
     whose initial step republishes the state at c)."""
-    from services.disturbance import Disturbance
-    from services.planner import Planner
-    from services.uav import Uav
-    from services.winch import Winch
     from twin import msgs, scenario
+    from twin.services.disturbance import Disturbance
+    from twin.services.planner import Planner
+    from twin.services.uav import Uav
+    from twin.services.winch import Winch
 
     classes = {"disturbance": Disturbance, "winch": Winch, "uav": Uav, "planner": Planner}
     sc = scenario.load("slow-winch")  # gusts, taut and fouled spells: every state matters
@@ -111,7 +111,7 @@ def test_a_restart_without_a_usable_checkpoint_starts_fresh(name: str) -> None:
     from twin import scenario
     from twin.service import Resume, resumed
 
-    cls = getattr(importlib.import_module(f"services.{name}"), name.capitalize())
+    cls = getattr(importlib.import_module(f"twin.services.{name}"), name.capitalize())
     sc = scenario.load("sea-state-4")
     fresh = cls(sc)
     for values in ({}, {"model.x": 1.0}):

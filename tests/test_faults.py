@@ -37,7 +37,7 @@ def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_pat
     with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus:
         assert bus.wait_alive(["alive/planner", "alive/winch"], timeout_s=60)
         time.sleep(0.5)  # well into the run
-        pids = pids_matching("services.planner", twin_id)
+        pids = pids_matching("twin.services.planner", twin_id)
         assert len(pids) == 1
         os.kill(pids[0], signal.SIGKILL)
         text, _ = proc.communicate(timeout=150)
@@ -187,7 +187,7 @@ def test_each_service_killed_is_restarted_from_its_checkpoint(router, twin_id, t
     assert abs(new_len - old_len) < 0.5
     # Physics went on: no taut or fouled tether from the faults.
     assert summary["time_fouled_s"] == 0.0 and summary["time_taut_s"] == 0.0
-    assert not pids_matching("services.", twin_id)
+    assert not pids_matching("twin.services.", twin_id)
 
 
 @dataclass
@@ -304,7 +304,7 @@ def test_the_stop_policy_ends_the_run(router, twin_id, tmp_path):
     assert_faults(summary, ["winch"])
     assert summary["faults"][0]["action"] == "stopped the run"
     assert "run stopped early: winch lost" in out
-    assert not pids_matching("services.", twin_id)
+    assert not pids_matching("twin.services.", twin_id)
 
 
 def _child(code: str) -> subprocess.Popen:

@@ -253,7 +253,7 @@ def test_a_clock_with_another_dt_is_refused(tmp_path: Path) -> None:
         router.subscribe(
             "health/disturbance", lambda _s, p: health.append(msgs.Health.FromString(p))
         )
-        cmd = [sys.executable, "-m", "services.disturbance", "--twin-id", twin_id]
+        cmd = [sys.executable, "-m", "twin.services.disturbance", "--twin-id", twin_id]
         proc = subprocess.Popen([*cmd, "--connect", endpoint], stdout=subprocess.DEVNULL)
         try:
             assert router.wait_alive(["alive/disturbance"], timeout_s=240)

@@ -109,8 +109,8 @@ def test_the_kit_states_the_twins_topology() -> None:
         import tethertwin_msgs as kit
     finally:
         sys.path.pop(0)
-    from services import disturbance, planner, uav, winch
     from twin import scenario
+    from twin.services import disturbance, planner, uav, winch
 
     assert set(kit.KEYS) == set(msgs.KEYS)
     assert {k: set(v) for k, v in kit.PROVIDES.items()} == {

@@ -3,8 +3,9 @@
 Two hosts are made on this machine with network namespaces (``tt-a-<id>``, ``tt-b-<id>``) and a
 veth pair between them, on 10.x addresses picked here and used only inside those namespaces.
 Host A runs ``twin launch`` with its embedded router listening on A's address, the disturbance,
-the planner and the recorder; host B runs ``services.winch`` and ``services.uav`` as external
-services that ``--connect`` to A. No multicast, no other router: one TCP link per session.
+the planner and the recorder; host B runs ``twin.services.winch`` and ``twin.services.uav``
+as external services that ``--connect`` to A. No multicast, no other router: one TCP link
+per session.
 
 - A clean run gives exactly the figures of the same seed on one host, and a complete recording.
 - The link is cut (``ip link set DEV down`` in B) for 3 s mid-run and restored. With a lease
@@ -274,7 +275,7 @@ def _two_hosts(
     lease_ms: int | None,
     cut_s: float = 0.0,
     remote_exit_s: float = 10.0,
-    expect_code: int = 0,
+    expect_codes: tuple[int, ...] = (0,),
 ) -> tuple[dict, Run, dict[str, float]]:
     """Launcher, recorder, disturbance, planner in A; winch and uav in B; optionally a cut.
 
@@ -302,7 +303,7 @@ def _two_hosts(
         assert probe.returncode == 0, probe.stderr + run.logs()
         run.observe(a.cmd(sys.executable, "-c", _OBSERVER, twin_id, endpoint))
         for name in REMOTE:
-            service = [sys.executable, "-m", f"services.{name}", "--connect", endpoint]
+            service = [sys.executable, "-m", f"twin.services.{name}", "--connect", endpoint]
             run.start(name, b.cmd(*service, "--twin-id", twin_id, "--seed", SEED, *lease))
         if cut_s:
             run.wait_tick(CUT_AT_TICK)
@@ -311,7 +312,7 @@ def _two_hosts(
             b.link("up")
             up = time.monotonic()
         code = run.procs["launch"].wait(timeout=90)
-        assert code == expect_code, run.logs()
+        assert code in expect_codes, run.logs()
         if cut_s:
             later = [t for t, _ in run.ticks if t > up]
             timings["resumed_after_up"] = later[0] - up if later else math.inf
@@ -425,16 +426,34 @@ def test_link_outage_longer_than_the_lease_drops_the_remote_services(
     hosts: tuple[Host, Host], tmp_path: Path
 ) -> None:
     a, b = hosts
+    # Degraded (3) if the remote services are not back by the end; if their sessions
+    # reconnect in time they rejoin, and what they sent into the cut link is missing from
+    # the recording (4). Which one depends on Zenoh's reconnect back-off against the run's
+    # wall time, so a busy machine sees the second.
     summary, run, _ = _two_hosts(
-        a, b, tmp_path, lease_ms=SHORT_LEASE_MS, cut_s=CUT_S, remote_exit_s=2.0, expect_code=3
-    )  # degraded: the remote services did not come back
+        a,
+        b,
+        tmp_path,
+        lease_ms=SHORT_LEASE_MS,
+        cut_s=CUT_S,
+        remote_exit_s=2.0,
+        expect_codes=(3, 4),
+    )
     events = summary["events"]
     # The router closed both remote sessions after one lease: reported, and the run went on.
     assert events.get("service-lost", 0) >= 2, events
     assert all(f"{name} lost" in run.log("launch") for name in REMOTE), run.log("launch")
     assert summary["clock_completed"] and summary["ticks"] == TICKS
-    assert summary["outcome"]["status"] == "degraded"
-    # What the remote services published stopped at the cut.
     keys = {k: v["messages"] for k, v in summary["recording"]["keys"].items()}
-    assert keys["tether/state"] < TICKS / 2 and keys["uav/state"] < TICKS / 2, keys
     assert keys["usv/state"] == TICKS + 1
+    faults = [f for f in summary["faults"] if f["service"] in REMOTE]
+    back = {f["service"] for f in faults if f["action"] == "came back"}
+    if not back:
+        assert summary["outcome"]["status"] == "degraded"
+        # What the remote services published stopped at the cut.
+        assert keys["tether/state"] < TICKS / 2 and keys["uav/state"] < TICKS / 2, keys
+    else:
+        assert summary["outcome"]["status"] == "recording-incomplete", summary["outcome"]
+        assert all(f["recovered_after_s"] > 0 for f in faults if f["service"] in back), faults
+        losses = summary["recording"]["losses"]
+        assert all(any(name in loss for loss in losses) for name in back), losses

@@ -48,7 +48,7 @@ def _start(twin_id: str, out: Path, endpoint: str, duration: float = 60.0) -> su
 
 
 def _recorder_pid(twin_id: str) -> int:
-    pids = pids_matching("services.recorder", twin_id)
+    pids = pids_matching("twin.services.recorder", twin_id)
     assert len(pids) == 1, pids
     return pids[0]
 
@@ -134,7 +134,7 @@ def test_sigterm_finishes_the_file(tmp_path: Path) -> None:
                 pass
             os.kill(_recorder_pid(twin_id), signal.SIGTERM)
             deadline = time.monotonic() + 60
-            while pids_matching("services.recorder", twin_id) and time.monotonic() < deadline:
+            while pids_matching("twin.services.recorder", twin_id) and time.monotonic() < deadline:
                 time.sleep(0.05)
         _stop(proc)
     finally:

@@ -156,7 +156,7 @@ def test_bad_drag_params_name_the_field() -> None:
 
 def test_the_winch_service_puts_the_tether_in_the_wind() -> None:
     """At tick 0 the scenario's mean wind; then env/wind; a calm message: the catenary."""
-    from services.winch import Winch
+    from twin.services.winch import Winch
 
     sc = scenario.load("sea-state-4")
     winch = Winch(sc)

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from services.disturbance import Disturbance
-from services.planner import Planner
-from services.uav import Uav
-from services.winch import Winch
 from twin import msgs, scenario, secure, topology
+from twin.services.disturbance import Disturbance
+from twin.services.planner import Planner
+from twin.services.uav import Uav
+from twin.services.winch import Winch
 
 ROOT = Path(__file__).resolve().parents[1]
 ROUTES = {r.key: r for r in topology.ROUTES}

@@ -56,7 +56,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType, TracebackType
+from types import TracebackType
 from typing import Any
 
 import zenoh
@@ -64,6 +64,7 @@ import zenoh.ext
 from google.protobuf.message import Message
 
 from twin.msgs import message_type_for
+from twin.process import StopFlag
 from twin.topology import PROVIDES, SUPERVISOR
 
 log = logging.getLogger(__name__)
@@ -1231,43 +1232,3 @@ def start_router(
             twin_id=twin_id, mode="router", listen=list(listen), lease_ms=lease_ms, tls_dir=tls_dir
         )
     )
-
-
-class StopFlag:
-    """Set by SIGINT/SIGTERM (or :meth:`set`); the main loop polls it.
-
-    The handler only sets a flag: waiting on a ``threading.Event`` set from a handler
-    deadlocked in trials with Zenoh threads around. Install it from the main thread.
-    """
-
-    def __init__(self, signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> None:
-        self._set = False
-        #: The signal that set the flag, or None.
-        self.signum: int | None = None
-        for sig in signals:
-            signal.signal(sig, self._handler)
-
-    def _handler(self, signum: int, frame: FrameType | None) -> None:
-        self.signum = signum
-        self._set = True
-
-    def set(self) -> None:
-        """Ask the loop to stop."""
-        self._set = True
-
-    def is_set(self) -> bool:
-        """True once a stop was asked for."""
-        return self._set
-
-    def __bool__(self) -> bool:
-        return self._set
-
-    def wait(self, timeout_s: float | None = None, poll_s: float = 0.05) -> bool:
-        """Sleep in ``poll_s`` steps until set or ``timeout_s`` elapsed; return is_set()."""
-        deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        while not self._set:
-            remaining = poll_s if deadline is None else deadline - time.monotonic()
-            if remaining <= 0:
-                break
-            time.sleep(min(poll_s, remaining))
-        return self._set

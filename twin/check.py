@@ -49,7 +49,8 @@ from rich.console import Console
 from rich.table import Table
 
 from twin import msgs, scenario
-from twin.bus import DEFAULT_ENDPOINT, Bus, BusConfig, StopFlag, check_twin_id, default_connect
+from twin.bus import DEFAULT_ENDPOINT, Bus, BusConfig, check_twin_id, default_connect
+from twin.process import StopFlag
 from twin.service import STALE_S
 from twin.validate import InvalidMessage, decode
 
@@ -68,6 +69,8 @@ DECODE_KINDS = ("malformed", "no-header")
 PASS, WARN, FAIL = "pass", "warn", "fail"
 JOIN_AFTER_S = 0.3
 """A token appearing this long (wall s) into the watch is a process (re)started meanwhile."""
+TOKEN_WAIT_S = 5.0
+"""Wall time the watch waits for the provider's token before its window starts."""
 
 
 class UsageError(ValueError):
@@ -213,7 +216,7 @@ def observe(bus: Bus, service: str, duration_s: float, stop: StopFlag | None = N
     inbox: queue.SimpleQueue[tuple[str, bytes, float, str | None]] = queue.SimpleQueue()
     tokens: queue.SimpleQueue[bool] = queue.SimpleQueue()
     keys = {k: KeyStats(k, msgs.message_type_for(k)) for k in scenario.PROVIDES[service]}
-    obs = Observation(service, bus.twin_id, time.monotonic(), 0.0, keys)
+    obs = Observation(service, bus.twin_id, math.inf, 0.0, keys)  # started: when it does
 
     def on_sample(suffix: str, payload: bytes) -> None:
         inbox.put((suffix, payload, time.monotonic(), obs.holder_zid))
@@ -229,6 +232,10 @@ def observe(bus: Bus, service: str, duration_s: float, stop: StopFlag | None = N
 
     bus.watch_liveliness(f"alive/{service}", on_token, with_zid=True)
     clock: msgs.Clock | None = None
+    # The bus holds a provider's samples until its token is known and then lets them in at
+    # once: the window starts after that, so such a burst's arrival times (which are when it
+    # was let in) do not pass for the provider's rate (55 Hz measured for a 50 Hz one).
+    bus.wait_alive([f"alive/{service}"], timeout_s=min(TOKEN_WAIT_S, duration_s))
     obs.started = time.monotonic()
     deadline = obs.started + duration_s
     while True:
@@ -248,7 +255,7 @@ def observe(bus: Bus, service: str, duration_s: float, stop: StopFlag | None = N
                 else:
                     obs.clock_messages += 1
                     obs.clock_mode, obs.clock_dt_s = clock.mode, clock.dt_s
-            else:
+            elif wall >= obs.started:
                 keys[suffix].add(payload, wall, clock, holder)
             try:
                 suffix, payload, wall, holder = inbox.get_nowait()

@@ -368,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
 def _run_service(name: str, rest: list[str]) -> int:
     """Hand the rest of the line to the service's own parser; it exits with its code."""
     sys.argv = [f"twin service {name}", *rest]
-    runpy.run_module(f"services.{name}", run_name="__main__")
+    runpy.run_module(f"twin.services.{name}", run_name="__main__")
     return 0
 
 

@@ -42,8 +42,8 @@ from google.protobuf.message import DecodeError, Message
 
 from twin import msgs, recording
 from twin.argtypes import bounded_int
-from twin.bus import Bus, BusConfig, StopFlag, default_connect
-from twin.service import die_with_parent
+from twin.bus import Bus, BusConfig, default_connect
+from twin.process import StopFlag, die_with_parent
 
 log = logging.getLogger("foxglove")
 

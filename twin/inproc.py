@@ -20,14 +20,14 @@ from dataclasses import dataclass
 
 from google.protobuf.message import Message
 
-from services.disturbance import Disturbance
-from services.planner import Planner
-from services.uav import Uav
-from services.winch import Winch
 from twin import msgs, scenario
 from twin.bus import _serialise
 from twin.physics import tether_drag
 from twin.service import ServiceRunner, checkpoint_ticks
+from twin.services.disturbance import Disturbance
+from twin.services.planner import Planner
+from twin.services.uav import Uav
+from twin.services.winch import Winch
 from twin.summary import RunRecord, report
 
 SERVICE_CLASSES = {cls.name: cls for cls in (Disturbance, Winch, Uav, Planner)}

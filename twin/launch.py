@@ -43,6 +43,7 @@ from twin.bus import (
     write_endpoint,
 )
 from twin.liveness import HUNG_AFTER_S, ProcessWatch, exit_reason
+from twin.process import stop_processes
 from twin.service import Resume, service_command
 from twin.summary import Fault, RunRecord, outcome, recording_complete, report
 from twin.validate import InvalidMessage, decode
@@ -64,23 +65,6 @@ TEXT_CHARS = 200
 """Longest event text printed (the recording keeps it whole)."""
 SUPERVISOR_TOKEN = "alive/supervisor"
 """The supervisor's liveliness token: services take clocks only from the session holding it."""
-
-
-def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float) -> dict[str, int | None]:
-    """Wait up to ``grace_s`` for the processes to exit, then SIGTERM, then SIGKILL."""
-    deadline = time.monotonic() + grace_s
-    for proc in procs.values():
-        try:
-            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.terminate()
-    for proc in procs.values():
-        try:
-            proc.wait(timeout=2.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return {name: proc.returncode for name, proc in procs.items()}
 
 
 @dataclass

@@ -68,8 +68,9 @@ from typing import Any
 import zenoh
 
 from twin import msgs
-from twin.bus import Bus, BusConfig, StopFlag
+from twin.bus import Bus, BusConfig
 from twin.input_gate import InputGate
+from twin.process import StopFlag
 from twin.validate import InvalidMessage, decode
 
 log = logging.getLogger("mavlink")

@@ -366,8 +366,8 @@ class Player:
 
     def play(self) -> PlayResult:
         """Publish the recording; returns what was done."""
-        from twin.bus import Bus, BusConfig, StopFlag, free_port, start_router
-        from twin.launch import stop_processes
+        from twin.bus import Bus, BusConfig, free_port, start_router
+        from twin.process import StopFlag, stop_processes
         from twin.validate import InvalidMessage, decode
 
         stop = StopFlag()

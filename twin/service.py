@@ -39,8 +39,9 @@ from google.protobuf.message import Message
 
 from twin import msgs, scenario
 from twin.argtypes import bounded_int
-from twin.bus import SUPERVISOR, Bus, BusConfig, StopFlag, open_when_up
+from twin.bus import SUPERVISOR, Bus, BusConfig, open_when_up
 from twin.input_gate import InputGate
+from twin.process import StopFlag, die_with_parent
 from twin.validate import InvalidMessage
 
 log = logging.getLogger(__name__)
@@ -709,7 +710,7 @@ def service_command(
     ``scenario_file`` is the resolved scenario (:func:`twin.scenario.write_resolved`): the
     process takes its rate, seed and clock mode from it, never from flags of its own.
     """
-    cmd = [sys.executable, "-m", f"services.{name}", "--twin-id", twin_id]
+    cmd = [sys.executable, "-m", f"twin.services.{name}", "--twin-id", twin_id]
     cmd += ["--scenario", scenario_file]
     if connect:
         cmd += ["--connect", connect]
@@ -737,26 +738,13 @@ def bus_config(args: argparse.Namespace, identity: str) -> BusConfig:
     )
 
 
-def die_with_parent(parent_pid: int) -> None:
-    """Ask the kernel for SIGTERM when the launcher dies, so a SIGKILLed one leaves no orphan."""
-    import ctypes
-
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        return  # not Linux: the launcher's own shutdown still stops us
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os.kill(os.getpid(), signal.SIGTERM)
-
-
 def checkpoint_ticks(sc: scenario.Scenario) -> int:
     """Ticks between two checkpoints of a service (``supervision.checkpoint_s``)."""
     return max(1, round(sc.supervision.checkpoint_s * sc.run.rate_hz))
 
 
 def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m services.<name>``."""
+    """Entry point of ``python -m twin.services.<name>``."""
     logging.basicConfig(level=logging.INFO, format=f"{service_cls.name}: %(message)s")
     args = parser(service_cls.name).parse_args(argv)
     try:

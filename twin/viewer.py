@@ -27,7 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from twin import msgs, rerun_scene
-from twin.bus import Bus, BusConfig, StopFlag, free_port
+from twin.bus import Bus, BusConfig, free_port
+from twin.process import StopFlag
 
 BATCH_S = 0.2
 """Wall time between two batches sent to Rerun (s)."""
@@ -228,7 +229,7 @@ def _viewer(args: argparse.Namespace) -> int:
     from twin.bus import check_twin_id
 
     if args.parent_pid:
-        from twin.service import die_with_parent
+        from twin.process import die_with_parent
 
         die_with_parent(args.parent_pid)
     try:

@@ -1,4 +1,4 @@
-"""The MCAP writer behind ``services/recorder.py``: :class:`Recorder` (rotated, crash-safe).
+"""The MCAP writer behind ``twin/services/recorder.py``: :class:`Recorder` (rotated, crash-safe).
 
 Payloads are stored as received, one channel per key; log time = the run's start epoch plus
 the message's own sim time (``header.sim_time_s``); the open chunk is written out every

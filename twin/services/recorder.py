@@ -43,8 +43,9 @@ import zenoh
 from google.protobuf.message import DecodeError
 
 from twin import msgs, recording, scenario
-from twin.bus import PIN_WAIT_S, TOKEN_QUERY_S, Bus, Inbox, StopFlag
-from twin.service import bus_config, die_with_parent, parser
+from twin.bus import PIN_WAIT_S, TOKEN_QUERY_S, Bus, Inbox
+from twin.process import StopFlag, die_with_parent
+from twin.service import bus_config, parser
 
 log = logging.getLogger("recorder")
 
@@ -232,9 +233,7 @@ def _ask_caches(bus: Bus, cached: Inbox) -> None:
     log.info("the publishers' caches answered with %d samples", n)
 
 
-def _record_held(
-    rec: recording.Recorder, inbox: Inbox, history: Held, cached: Inbox
-) -> None:
+def _record_held(rec: recording.Recorder, inbox: Inbox, history: Held, cached: Inbox) -> None:
     """Write what is queued, and what the filter holds until its senders' tokens are
     judged (bounded: a sample is judged at the latest after PIN_WAIT_S and one token query)."""
     deadline = time.monotonic() + PIN_WAIT_S + TOKEN_QUERY_S
@@ -418,7 +417,7 @@ def _report_failure(bus: Bus, rec: recording.Recorder, tick: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m services.recorder``."""
+    """Entry point of ``python -m twin.services.recorder``."""
     logging.basicConfig(level=logging.INFO, format=f"{NAME}: %(message)s")
     args = build_parser().parse_args(argv)
     stop = StopFlag()
