@@ -1,8 +1,8 @@
 """``twin check``: the verdicts on synthetic streams, the bus path, the CLI's exit codes.
 
-The judging (:func:`twin.check.assess`) is tested on streams built here with known flaws; the
-observing (:func:`twin.check.observe`) on a real router, with a lockstep clock published by the
-test and with the simulated twin itself (its own uav service must pass).
+The judging (:func:`twin.tools.check.assess`) is tested on streams built here with known
+flaws; the observing (:func:`twin.tools.check.observe`) on a real router, with a lockstep clock
+published by the test and with the simulated twin itself (its own uav service must pass).
 """
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ from pathlib import Path
 
 import pytest
 
-from twin import check, msgs
-from twin.check import KeyStats, Observation, assess
+from twin import msgs
+from twin.tools import check
+from twin.tools.check import KeyStats, Observation, assess
 
 ROOT = Path(__file__).resolve().parents[1]
 LOCKSTEP, REALTIME = msgs.CLOCK_MODE_LOCKSTEP, msgs.CLOCK_MODE_REALTIME
@@ -276,7 +277,7 @@ def test_an_unknown_service_is_a_usage_error(capsys) -> None:
 
 def test_an_unreachable_network_exits_2_without_a_traceback() -> None:
     out = subprocess.run(
-        [sys.executable, "-m", "twin.check", "uav", "--connect", "tcp/127.0.0.1:1"],
+        [sys.executable, "-m", "twin.tools.check", "uav", "--connect", "tcp/127.0.0.1:1"],
         cwd=ROOT,
         capture_output=True,
         text=True,

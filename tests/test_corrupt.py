@@ -26,7 +26,8 @@ from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk
 
-from twin import info, recording, replay
+from twin import recording, replay
+from twin.tools import info
 
 pytestmark = pytest.mark.timeout(300)
 

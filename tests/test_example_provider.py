@@ -1,7 +1,7 @@
 """The example UAV provider passes ``twin check``; broken providers fail it, named.
 
 Real processes on a real Zenoh router on loopback: the example (``examples/provider_uav.py``,
-zenoh and the generated protobuf module only) and ``python -m twin.check``.
+zenoh and the generated protobuf module only) and ``python -m twin.tools.check``.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ def run_check(endpoint: str, twin_id: str, *extra: str) -> subprocess.CompletedP
         [
             sys.executable,
             "-m",
-            "twin.check",
+            "twin.tools.check",
             "uav",
             "--connect",
             endpoint,

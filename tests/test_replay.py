@@ -176,7 +176,7 @@ def test_blueprint_layout() -> None:
 def test_info_wraps_at_80_columns(tmp_path: Path) -> None:
     from rich.console import Console
 
-    from twin import info
+    from twin.tools import info
 
     src = tmp_path / "info.mcap"
     _synthetic.write_synthetic(src, duration_s=1.0)

@@ -329,13 +329,13 @@ def _add_service(sub: argparse._SubParsersAction) -> None:
 _TOOLS = (
     (("analyze",), "twin.analysis", "add_cli"),
     (("campaign",), "twin.campaign", "add_cli"),
-    (("catenary",), "twin.catenary_cli", "add_catenary_cli"),
-    (("info", "recover"), "twin.info", "add_info_cli"),
+    (("catenary",), "twin.tools.catenary", "add_catenary_cli"),
+    (("info", "recover"), "twin.tools.info", "add_info_cli"),
     (("replay",), "twin.replay", "add_replay_cli"),
     (("play",), "twin.replay", "add_play_cli"),
     (("secure",), "twin.secure", "add_secure_cli"),
-    (("check",), "twin.check", "add_check_cli"),
-    (("mavlink",), "twin.mavlink_bridge", "add_mavlink_cli"),
+    (("check",), "twin.tools.check", "add_check_cli"),
+    (("mavlink",), "twin.tools.mavlink", "add_mavlink_cli"),
     (("foxglove",), "twin.foxglove_live", "add_foxglove_cli"),
     (("viewer",), "twin.viewer", "add_viewer_cli"),
 )

@@ -902,7 +902,7 @@ def run_cli(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m twin.mavlink_bridge``: the same as ``twin mavlink``."""
+    """``python -m twin.tools.mavlink``: the same as ``twin mavlink``."""
     p = argparse.ArgumentParser(
         prog="twin mavlink",
         description="Bridge a MAVLink autopilot into a tethertwin as its uav service.",

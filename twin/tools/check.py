@@ -685,7 +685,7 @@ def _json_default(value: object) -> object:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m twin.check``: the same as ``twin check``."""
+    """``python -m twin.tools.check``: the same as ``twin check``."""
     p = argparse.ArgumentParser(
         prog="twin check",
         description="Check that whatever provides a twin service's keys is conformant.",
