@@ -33,9 +33,9 @@ def test_health_counts_for_the_service_of_its_key_not_the_payload() -> None:
     sup._observed.put(("health/uav", _health("uav", 5, 0.0)))
     sup._observed.put(("health/nobody", _health("nobody", 1, 0.0)))
     sup._take_observed()
-    assert set(sup.record.health) == {"uav"}
-    assert sup.record.health["uav"].published == 5
-    assert sup.record.rejected == {
+    assert set(sup.run_record.health) == {"uav"}
+    assert sup.run_record.health["uav"].published == 5
+    assert sup.run_record.rejected == {
         "names another service than its key": 1,
         "unknown service": 1,
     }
@@ -47,5 +47,5 @@ def test_an_event_posing_as_the_supervisor_is_refused() -> None:
     fake.header.source = "supervisor"
     sup._observed.put(("events", fake.SerializeToString()))
     sup._take_observed()
-    assert sup.record.rejected == {"event posing as the supervisor's": 1}
-    assert "service-lost" not in sup.record.events
+    assert sup.run_record.rejected == {"event posing as the supervisor's": 1}
+    assert "service-lost" not in sup.run_record.events

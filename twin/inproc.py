@@ -131,7 +131,14 @@ def run(sc: scenario.Scenario, tap: Tap | None = None) -> InprocResult:
     for tick in range(n + 1):
         for runner in runners:
             if not runner.step_ready(tick):
-                raise StepStuck(f"{runner.service.name}: inputs of tick {tick} missing")
+                # Name the step that failed upstream, not only who starved on it.
+                failed = [
+                    f"{r.service.name} {r.counters.last_error}"
+                    for r in runners
+                    if r.counters.last_error
+                ]
+                cause = f" ({'; '.join(failed)})" if failed else ""
+                raise StepStuck(f"{runner.service.name}: inputs of tick {tick} missing{cause}")
     for runner in runners:
         runner.publish_health(n, n * run_params.dt_s)
     record.ticks = n

@@ -162,7 +162,7 @@ class Supervisor:
         self.viewer_proc: subprocess.Popen | None = None  # --viewer: not supervised
         self.endpoint = ""
         self._endpoint_path: Path | None = None
-        self.record = RunRecord(dt_s=sc.run.dt_s)
+        self.run_record = RunRecord(dt_s=sc.run.dt_s)
         self._clocked: set[str] = set()
         self._acked: dict[str, int] = {}
         self._stopping = False
@@ -358,7 +358,7 @@ class Supervisor:
 
     def _reject(self, why: str, detail: str) -> None:
         """Count a refused supervision message; show the 1st, 2nd, 4th ... of each reason."""
-        n = self.record.reject(why)
+        n = self.run_record.reject(why)
         if n & (n - 1) == 0:
             self._lines.show(f"[yellow]supervisor: rejected {escape(detail)}: {why} (#{n})")
 
@@ -391,7 +391,7 @@ class Supervisor:
             if name is None:
                 continue
             if isinstance(msg, msgs.Health):
-                self.record.health[name] = msg
+                self.run_record.health[name] = msg
                 if name in self._watches:
                     self._watches[name].progress()
             else:
@@ -403,7 +403,7 @@ class Supervisor:
             if self._sent_events.pop(ev.header.seq, None) != payload:
                 self._reject("event posing as the supervisor's", f"event {ev.kind[:40]!r}")
             return
-        n = self.record.add_event(ev.kind)
+        n = self.run_record.add_event(ev.kind)
         if ev.severity >= msgs.SEVERITY_WARNING and n & (n - 1) == 0:
             self._lines.show(
                 f"[yellow]t={ev.header.sim_time_s:8.2f} s {escape(ev.service[:40])}: "
@@ -447,7 +447,7 @@ class Supervisor:
                 what = f"{d.kind} {d.target}" + (f" for {d.arg:g} s" if d.kind == "stop" else "")
                 if d.kind == "stop":
                     self._to_continue.append((time.monotonic() + d.arg, proc))
-            self.record.injected.append({"at_s": d.at_s, "kind": d.kind, "target": d.target})
+            self.run_record.injected.append({"at_s": d.at_s, "kind": d.kind, "target": d.target})
             self.console.print(f"[magenta]drill at t={t_s:.2f} s: {what}")
             self._put_event("fault-injected", d.target, f"drill: {what}", msgs.SEVERITY_WARNING)
 
@@ -581,7 +581,7 @@ class Supervisor:
             restarts=self._restarts.get(name, 0),
         )
         fault.action = self._loss_action(fault, external=proc is None)
-        self.record.faults.append(fault)
+        self.run_record.faults.append(fault)
         text = f"{name} lost: {reason}{'; killed it' if killed else ''}; {fault.action}"
         self.console.print(f"[red]{text}")
         self._put_event("service-lost", name, text, msgs.SEVERITY_ERROR)
@@ -591,7 +591,7 @@ class Supervisor:
         name, sup = fault.service, self.sc.supervision
         if external:
             self._take_observed()  # its last health: the next process starts afresh
-            self.record.retire(name, taken_up=False)
+            self.run_record.retire(name, taken_up=False)
             self._away[name] = fault
             return "continued without it until it is back (external: not restarted)"
         if name == "recorder":
@@ -618,7 +618,7 @@ class Supervisor:
         payload = ev.SerializeToString()
         self._sent_events[h.seq] = payload
         self._event_seq += 1
-        self.record.add_event(kind)
+        self.run_record.add_event(kind)
         self.bus.put("events", payload)
 
     # -- restarts ------------------------------------------------------------------------
@@ -682,7 +682,7 @@ class Supervisor:
         """Start the new process of a lost service, resuming after the granted ticks."""
         name = r.fault.service
         self._take_observed()  # the last health of the lost process, before it is retired
-        self.record.retire(name)
+        self.run_record.retire(name)
         self._tokens_up.discard(name)
         r.spawned = True
         r.deadline = time.monotonic() + self.opts.start_timeout_s
@@ -767,7 +767,7 @@ class Supervisor:
                 if now < deadline:
                     continue
                 late = sorted(s for s in self._clocked if self._acked[s] < until_tick)
-                self.record.add_event("ack-timeout")
+                self.run_record.add_event("ack-timeout")
                 states = ", ".join(f"{s} ({self._state_of(s, now)})" for s in late)
                 self.console.print(f"[yellow]tick {until_tick}: still waiting for {states}")
                 deadline = now + timeout_s
@@ -836,7 +836,7 @@ class Supervisor:
                     if lockstep:
                         self._collect_acks(tick, stop)
                     self.clock_wall_s = time.monotonic() - started
-                    self.record.ticks = tick
+                    self.run_record.ticks = tick
                     progress.update(task, completed=tick, sim=tick * run.dt_s)
                     return tick == n and self._stop_reason is None
         return False
@@ -1017,7 +1017,7 @@ class Supervisor:
         """The summary, the outcome and the exit code of the run."""
         for r in self._restarting:
             r.fault.action = "restart not done by the end of the run"
-        summary = report(self.record)
+        summary = report(self.run_record)
         summary.update(
             scenario=self.sc.name,
             seed=self.sc.run.seed,
@@ -1027,7 +1027,7 @@ class Supervisor:
             supervisor_cpu_time_s=time.process_time(),
             wall_time_s=time.monotonic() - self._started,
             clock_wall_s=self.clock_wall_s,
-            real_time_factor=self.record.ticks * self.sc.run.dt_s / self.clock_wall_s
+            real_time_factor=self.run_record.ticks * self.sc.run.dt_s / self.clock_wall_s
             if self.clock_wall_s
             else None,
             stopped_by=self._stop_reason,
@@ -1035,7 +1035,7 @@ class Supervisor:
         check = None
         if self.recording_path is not None and "recorder" in self.children:
             check = summary["recording"] = recording.audit(self.recording_path, summary["services"])
-        result = outcome(failure=failure, faults=self.record.faults, recording=check)
+        result = outcome(failure=failure, faults=self.run_record.faults, recording=check)
         summary["outcome"] = result
         summary["completed"] = result["status"] == "complete"
         return LaunchResult(
