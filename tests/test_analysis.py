@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin import analysis, catenary_cli
+from twin import analysis
 from twin.physics import catenary
 from twin.physics import polynomials as poly
+from twin.tools import catenary as catenary_tool
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,7 @@ def run_cli(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="twin")
     sub = parser.add_subparsers(dest="command", required=True)
     analysis.add_cli(sub)
-    catenary_cli.add_catenary_cli(sub)
+    catenary_tool.add_catenary_cli(sub)
     args = parser.parse_args(argv)
     return args.func(args)
 
