@@ -140,23 +140,19 @@ def test_no_seed_gives_a_winch_command_the_winch_must_reject(seed: int) -> None:
     assert result.summary["services"]["winch"]["rejected"] == 0
 
 
-def test_a_stuck_run_names_the_step_that_failed_upstream() -> None:
-    """A mission that cannot go on says why: the uav starves because the winch's step failed,
-    and the error names the winch's failure, not only the missing input. The case is the
-    drag solver's known limit (issue 15): a Beaufort 5 headwind, blowing from the UAV toward
-    the boat, drives the tension at the winch through zero at r = 0.6 with the slack length
-    (the line would fold at the drum, which a static shot cannot represent)."""
-    sc = scenario.load("sea-state-4").with_overrides(
-        [
-            "wind.direction_rad=3.141592653589793",
-            "planner.method=slack",
-            "planner.offset_ratio=0.6",
-            "run.duration_s=1",
-        ]
-    )
+def test_a_stuck_run_names_the_step_that_failed_upstream(monkeypatch) -> None:
+    """A mission that cannot go on says why: when the winch's step fails (here made to, as
+    the drag solver did in a headwind before it could shoot from B), the uav starves, and
+    the error names the winch's failure, not only the missing input."""
+    from twin.services.winch import Winch
+
+    def fail(self, tick, t_s, dt_s, inputs):
+        raise ArithmeticError("tether drag did not converge (injected)")
+
+    monkeypatch.setattr(Winch, "step", fail)
+    sc = scenario.load("sea-state-4").with_run(duration_s=1.0)
     with pytest.raises(
         inproc.StepStuck,
-        match=r"uav: inputs of tick 1 missing \(winch step 0: "
-        r"ArithmeticError: tether drag did not converge",
+        match=r"uav: inputs of tick 1 missing \(winch step 1: ArithmeticError: tether drag",
     ):
         inproc.run(sc)

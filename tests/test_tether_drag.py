@@ -206,3 +206,30 @@ def test_the_compiled_kernel_is_the_python_kernel_bit_for_bit() -> None:
         out_fast, out_py = np.empty((17, 9)), np.empty((17, 9))
         assert fast(*map(float, args), out_fast) == python(*map(float, args), out_py)
         assert np.array_equal(out_fast, out_py)
+
+
+def test_a_headwind_line_the_shot_from_a_misses_is_solved_from_b() -> None:
+    """Blown back over the boat (a Beaufort 5 headwind on the slack length at r = 0.6), the
+    line leaves A at under 1 N: the shot from A does not converge, the one from B does. The
+    result is the same line from A to B, and where both converge the two ends give one
+    answer."""
+    a, b, length = (0.0, 0.0, 0.8), (30.0, 0.0, 50.8), 61.988994136903315
+    headwind = td.WindProfile((-11.363582161350994, 0.0, 0.0), 50.8, 0.12)
+    with pytest.raises(ArithmeticError):
+        td._solve_from_a(a, b, length, LINE, headwind, None, None)
+    sol = td.solve(a, b, length, LINE, headwind)
+    assert np.allclose(sol.nodes[0], a, atol=1e-7) and np.allclose(sol.nodes[-1], b, atol=1e-7)
+    assert math.hypot(*sol.tension_a) < 1.0 < math.hypot(*sol.tension_b)
+    assert sol.tension_a[0] < 0.0  # it leaves the winch backward, away from the UAV
+    # The flipped tensions run from A to B: the last is T_B, each along the line's rate.
+    assert sol.tensions[-1] == sol.tension_b
+    rates, tensions = np.array(sol.rates), np.array(sol.tensions)
+    cos = (rates * tensions).sum(axis=1) / np.linalg.norm(rates, axis=1)
+    assert np.allclose(cos, np.linalg.norm(tensions, axis=1), rtol=1e-9)
+    half = td.WindProfile(tuple(0.5 * c for c in headwind.velocity), 50.8, 0.12)
+    fwd = td._solve_from_a(a, b, length, LINE, half, None, None)
+    rev = td._reversed(td._solve_from_a(b, a, length, LINE, half, None, None))
+    # To the 16 RK4 steps' own error (1e-5 relative on the tensions), integrated either way.
+    assert np.allclose(fwd.tension_a, rev.tension_a, rtol=1e-4, atol=1e-4)
+    assert np.allclose(fwd.tension_b, rev.tension_b, rtol=1e-4, atol=1e-4)
+    assert np.allclose(fwd.nodes, rev.nodes, atol=1e-3)

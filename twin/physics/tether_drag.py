@@ -232,9 +232,55 @@ def solve(
     ``guess``: T_A (N) to start from (the previous tick's; None: :func:`uniform_guess`);
     ``jacobian``: a previous :attr:`DragSolution.jacobian` to reuse (chord Newton: one
     shot per iteration; refreshed by finite differences when it stops converging). Damped
-    Newton: a step that does not shrink the miss is halved. Raises ArithmeticError if it
-    does not converge.
+    Newton: a step that does not shrink the miss is halved. A cold start (no ``guess``) that
+    does not converge is tried once more from B (the same line: the equations hold either
+    way along it), which a headwind needs: blown back over the boat, the line leaves A at a
+    small tension from which the shot from A is too sensitive (measured: a Beaufort 5
+    headwind, slack length, r = 0.6). Raises ArithmeticError if it does not converge.
     """
+    try:
+        return _solve_from_a(a, b, length_m, line, wind, guess, jacobian)
+    except ArithmeticError:
+        if guess:
+            raise
+    try:
+        return _reversed(_solve_from_a(b, a, length_m, line, wind, None, None))
+    except ArithmeticError:
+        raise ArithmeticError(
+            f"tether drag did not converge from either end: A={a}, B={b}, L={length_m}"
+        ) from None
+
+
+def _reversed(sol: DragSolution) -> DragSolution:
+    """The solution of the line from B to A as the one from A to B: nodes in reverse order,
+    tension and dr/ds vectors reversed in sign (T(s) = -T'(L - s)); no Jacobian (it was of
+    the other end's tension)."""
+    return DragSolution(
+        tension_a=_neg(sol.tension_b),
+        tension_b=_neg(sol.tension_a),
+        nodes=sol.nodes[::-1],
+        rates=[_neg(r) for r in sol.rates[::-1]],
+        tensions=[_neg(t) for t in sol.tensions[::-1]],
+        step_m=sol.step_m,
+        stretch_m=sol.stretch_m,
+        jacobian=(),
+    )
+
+
+def _neg(v: Vec) -> Vec:
+    return (-v[0], -v[1], -v[2])
+
+
+def _solve_from_a(
+    a: Vec,
+    b: Vec,
+    length_m: float,
+    line: DragLine,
+    wind: WindProfile,
+    guess: Vec | None,
+    jacobian: Sequence[float] | None,
+) -> DragSolution:
+    """:func:`solve` by shooting from A only."""
     t_a = tuple(float(c) for c in guess) if guess else uniform_guess(a, b, length_m, line, wind)
     jac = tuple(jacobian) if jacobian else None
     shot = _try_shoot(a, t_a, length_m, line, wind)
