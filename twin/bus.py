@@ -1113,9 +1113,10 @@ class Bus:
 
         A history subscription alone is not enough: zenoh-ext delivers a publisher's samples
         in order from the first it delivered, so on a busy machine, where a live sample can
-        overtake the cache's answer, the older ones are dropped for good (measured: 12 of a
-        restarted recorder's missed samples in 1 of 24 runs at load 13). Replies are taken
-        until all caches answered or ``timeout_s``; they repeat what was delivered already.
+        overtake the cache's answer, the older ones are dropped for good (measured: 4 of 24
+        launches with a recorder SIGKILL at load average 13 lost samples that way). Replies
+        are taken until all caches answered or ``timeout_s``; they repeat what was delivered
+        already.
         """
         self._check_open()
         selector = self.key(f"{inbox.pattern_suffix}/@adv/**")

@@ -233,13 +233,18 @@ def _ask_caches(bus: Bus, cached: Inbox) -> None:
     log.info("the publishers' caches answered with %d samples", n)
 
 
+def _drain(rec: recording.Recorder, inbox: Inbox, history: Held) -> None:
+    """Write everything queued now (see :func:`_record_queued`)."""
+    while any(_record_queued(rec, inbox, history)):
+        pass
+
+
 def _record_held(rec: recording.Recorder, inbox: Inbox, history: Held, cached: Inbox) -> None:
     """Write what is queued, and what the filter holds until its senders' tokens are
     judged (bounded: a sample is judged at the latest after PIN_WAIT_S and one token query)."""
     deadline = time.monotonic() + PIN_WAIT_S + TOKEN_QUERY_S
     while True:
-        while any(_record_queued(rec, inbox, history)):
-            pass
+        _drain(rec, inbox, history)
         if not (cached.gate.holding or inbox.gate.holding) or time.monotonic() > deadline:
             return
         time.sleep(POLL_S)
@@ -371,9 +376,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
                     break
             else:
                 reason = f"signal {stop.signum}" if stop.signum else "stopped"
-            # What is already queued belongs to the run.
-            while any(_record_queued(rec, inbox, history)):
-                pass
+            _drain(rec, inbox, history)  # what is already queued belongs to the run
             if first_segment or rec.lacking:  # the caches may hold what is not here yet
                 _ask_caches(bus, cached)
                 _record_held(rec, inbox, history, cached)
