@@ -356,8 +356,21 @@ def test_tokens_carry_the_zid_and_samples_their_source(client: Client, wait_unti
     b.watch_liveliness("alive/*", lambda s, alive, zid: seen.put((s, alive, zid)), with_zid=True)
     a.declare_token("alive/uav")
     assert seen.get(timeout=3.0) == ("alive/uav", True, a.zid)
-    raw = b.session.liveliness().get(b.key("alive/**"), timeout=1.0)
-    assert [str(r.ok.key_expr) for r in raw if r.ok] == [b.key(f"alive/uav/{a.zid}")]
+    # A raw get, not the bus's: zenoh 1.10.2 sometimes answers a session that has a
+    # liveliness watcher with nothing at all, so an empty answer is asked again.
+    raw: list[str] = []
+    assert wait_until(
+        lambda: (
+            raw.extend(
+                str(r.ok.key_expr)
+                for r in b.session.liveliness().get(b.key("alive/**"), timeout=1.0)
+                if r.ok
+            )
+            or raw
+        ),
+        timeout_s=10.0,
+    )
+    assert raw == [b.key(f"alive/uav/{a.zid}")]
     assert split_token(f"alive/uav/{a.zid}") == ("alive/uav", a.zid)
     assert split_token("alive/uav") == ("alive/uav", None)
     assert provider_of("uav/state") == "alive/uav" and provider_of("clock") == "alive/supervisor"
@@ -522,12 +535,20 @@ def test_query_caches_gives_every_cached_sample_of_trusted_publishers(
 ) -> None:
     """Bus.query_caches: all an advanced publisher's cache holds, through the inbox's filter
     (a stranger's cache on a pinned provider's key is dropped and counted)."""
-    pub, stranger, sub = client(), client(), client()
+    pub, stranger, witness, sub = client(), client(), client(), client()
     pub.declare_token("alive/uav")
+    live = _collect(witness, "uav/state")
+    ready(witness, pub)
+    ready(witness, stranger, "ready/stranger")
     uav = pub.publisher("uav/state")
     for seq in range(300):
         uav.put(UavState(header=Header(seq=seq, source="uav")))
     stranger.publisher("uav/state").put(UavState(header=Header(seq=0, source="forged")))
+    # Every put has been delivered (the witness saw them) before the inbox exists: on a busy
+    # machine some would still be on their way and reach its subscription live.
+    assert wait_until(
+        lambda: live.qsize() == 300 and witness.foreign() == {"uav/state": 1}, timeout_s=20.0
+    )
     inbox = sub.inbox("**")  # a plain subscription: it got none of them
     assert sub.wait_alive(["alive/uav"], timeout_s=5.0)
     assert sub.query_caches(inbox) == 301
@@ -538,5 +559,5 @@ def test_query_caches_gives_every_cached_sample_of_trusted_publishers(
             or (len(got) >= 300 and sub.foreign() == {"uav/state": 1})
         ),
         timeout_s=PIN_WAIT_S + 10,
-    )
+    ), (len(got), sub.foreign())
     assert got == list(range(300))
