@@ -88,6 +88,9 @@ def test_channels_schemas_and_counts_match_the_run(recorded) -> None:
             epoch = offset if epoch is None else epoch
             assert abs(offset - epoch) <= 1, channel.topic  # log_time = epoch + sim time
         for (topic, source), seq in seqs.items():
+            # A sample only a cache held (a first health, published before the recorder
+            # subscribed) is written when it comes, maybe after newer live ones: sorted.
+            seq.sort()
             assert seq == list(range(seq[0], seq[0] + len(seq))), (topic, source)
             if not topic.startswith("health/"):
                 assert seq[0] == 0, (topic, source)  # nothing missed before tick 0
@@ -229,3 +232,12 @@ def test_run_metadata_has_the_duration_run(recorded) -> None:
         summary["sim_time_s"],
         scenario.load("calm").run.duration_s,
     )
+
+
+def test_a_late_older_sample_is_no_repeat_and_a_true_repeat_is() -> None:
+    """Seqs 3, 1, 4, 4, 0: 1 and 0 came late (a cache's answer after newer live samples)."""
+    stats = recording.seqs.SeqStats()
+    lost = [stats.see(s) for s in (3, 1, 4, 4, 0)]
+    assert lost == [0, 1, 0, 0, 0]  # 2 is missing (said once, when 1 came); 0 fills the start
+    assert (stats.first_seq, stats.last_seq, stats.messages) == (0, 4, 5)
+    assert (stats.gaps, stats.repeats) == (1, 1)  # the second 4

@@ -27,11 +27,20 @@ class SeqStats:
     last_seq: int = -1
 
     def see(self, seq: int) -> int:
-        """Count ``seq``; returns how many messages its gap says were lost (0 if none)."""
+        """Count ``seq``; returns how many messages its gap says were lost (0 if none).
+
+        A seq below the first one is a late older sample (one only a publisher's cache
+        held, recovered after newer live ones), not a repeat: the range starts there.
+        """
         self.messages += 1
         lost = 0
         if self.last_seq < 0:
             self.first_seq = seq
+        elif seq < self.first_seq:
+            lost = self.first_seq - seq - 1
+            self.gaps += lost
+            self.first_seq = seq
+            return lost
         elif seq <= self.last_seq:
             self.repeats += 1
         else:

@@ -179,8 +179,10 @@ class Held:
 
     The cache subscription also delivers every live sample, about when the live one does;
     written only once the live queue has been emptied after it arrived, such a copy is
-    always a duplicate and is dropped, and the file keeps each key in publishing order.
-    What stays new is what only a cache held (history, a recovered miss).
+    always a duplicate and is dropped, so live samples keep their publishing order. What
+    stays new is what only a cache held (history, a recovered miss): it is written when it
+    comes, after newer live samples of its key if they overtook it (its log time says where
+    it belongs).
     """
 
     def __init__(self, inbox: Inbox) -> None:
