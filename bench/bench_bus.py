@@ -28,9 +28,9 @@ import sys
 import time
 import uuid
 
-from twin.bus import Bus, BusConfig, loopback_endpoint, start_router
 from twin.msgs import Ack, Clock, Header
-from twin.process import StopFlag
+from twin.runtime.bus import Bus, BusConfig, loopback_endpoint, start_router
+from twin.runtime.process import StopFlag
 
 
 def echo_main(endpoint: str, twin_id: str, flood: int) -> int:

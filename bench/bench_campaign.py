@@ -3,7 +3,7 @@
     python bench/bench_campaign.py [--duration 60] [--missions 12] [--mission-s 20]
                                    [--scenario sea-state-4] [--json PATH]
 
-1. the in-process runner (twin/inproc.py) against the distributed lockstep twin (twin
+1. the in-process runner (twin/runtime/inproc.py) against the distributed lockstep twin (twin
    launch, no recording): ticks/s of the same scenario, seed and duration, and ticks per
    CPU second (on a shared machine the twin's five processes get more CPU than one);
 2. the distributed lockstep twin with the recorder at 50 Hz: its real-time factor;
@@ -28,10 +28,10 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from twin import inproc, scenario
 from twin.campaign.run import run_campaign
 from twin.campaign.spec import Spec
-from twin.launch import LaunchOptions, launch
+from twin.runtime import inproc, scenario
+from twin.runtime.launch import LaunchOptions, launch
 
 
 def _rates(sc: scenario.Scenario, wall_s: float, cpu_s: float) -> dict[str, float]:

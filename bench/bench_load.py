@@ -40,8 +40,8 @@ from rich.table import Table
 
 from twin import msgs
 from twin.burners import burners
-from twin.bus import Bus, BusConfig, loopback_endpoint
-from twin.validate import InvalidMessage, decode
+from twin.runtime.bus import Bus, BusConfig, loopback_endpoint
+from twin.runtime.validate import InvalidMessage, decode
 
 TWIN_ID = "bench-load"
 STOP_TARGET, STOP_S = "winch", 3.0

@@ -6,7 +6,7 @@ Runs the lockstep twin without a bus: the four simulated services (disturbance, 
 planner) step in one process, each on the others' outputs of the previous tick, as the
 runner would give them. Per tick it times each service's ``step()`` (the model code on the
 critical path of every lockstep tick), the ``SerializeToString()`` of its outputs with
-their headers filled in, and the decode and validation (``twin.validate.decode``) of each
+their headers filled in, and the decode and validation (``twin.runtime.validate.decode``) of each
 output once per service that reads it (charged to the producer). Figures are
 microseconds per tick, the mean over the ticks of the run with the lowest total step time
 of ``--repeats`` (the least disturbed by other load), with the step's median and 99th
@@ -27,12 +27,13 @@ from google.protobuf.message import Message
 from rich.console import Console
 from rich.table import Table
 
-from twin import msgs, scenario
+from twin import msgs
+from twin.runtime import scenario
+from twin.runtime.validate import decode
 from twin.services.disturbance import Disturbance
 from twin.services.planner import Planner
 from twin.services.uav import Uav
 from twin.services.winch import Winch
-from twin.validate import decode
 
 SERVICES = (Disturbance, Winch, Uav, Planner)
 

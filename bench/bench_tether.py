@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import scenario
 from twin.physics import sea
 from twin.physics.tether import PlantTether
 from twin.physics.tether_drag import WindProfile
+from twin.runtime import scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 

@@ -29,7 +29,7 @@ from rich.console import Console
 from rich.table import Table
 
 from twin import msgs
-from twin.bus import loopback_endpoint, start_router
+from twin.runtime.bus import loopback_endpoint, start_router
 
 
 def _launch(twin_id: str, args: list[str]) -> dict:

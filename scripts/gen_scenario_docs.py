@@ -11,7 +11,7 @@ import dataclasses
 import inspect
 from pathlib import Path
 
-from twin import scenario
+from twin.runtime import scenario
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 #: The hand-written part: limits and what refusals look like.

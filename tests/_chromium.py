@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from _cdp import DevTools
 
-from twin.bus import free_port
+from twin.runtime.bus import free_port
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 WIDTH, HEIGHT = 1600, 1000

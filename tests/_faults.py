@@ -14,7 +14,7 @@ from pathlib import Path
 from _net import pids_matching
 
 from twin import msgs
-from twin.bus import Bus, BusConfig
+from twin.runtime.bus import Bus, BusConfig
 
 
 class TwinUnderTest:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import zenoh
 
-from twin.bus import Bus, BusConfig
+from twin.runtime.bus import Bus, BusConfig
 
 
 def connect_when_up(endpoint: str, twin_id: str, timeout_s: float = 30.0) -> Bus:

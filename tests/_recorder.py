@@ -18,8 +18,8 @@ from pathlib import Path
 from _recording import ROOT
 
 from twin import msgs
-from twin.bus import Bus
-from twin.service import service_command
+from twin.runtime.bus import Bus
+from twin.runtime.service import service_command
 
 START_TIMEOUT_S = 120.0
 """Wall time for a recorder to come up (a busy machine imports slowly)."""

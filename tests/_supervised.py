@@ -1,17 +1,17 @@
 """``python tests/_supervised.py launch ...``: ``twin`` whose launcher holds ``alive/supervisor``.
 
-Clocks are pinned to the session holding that token (twin.bus). Until twin/launch.py declares
-it itself, the hostile tests run the launcher through this wrapper; afterwards it changes
-nothing (a second token of the same session is the same holder).
+Clocks are pinned to the session holding that token (twin.runtime.bus). Until
+twin/runtime/launch.py declares it itself, the hostile tests run the launcher through this
+wrapper; afterwards it changes nothing (a second token of the same session is the same holder).
 """
 
 from __future__ import annotations
 
 import sys
 
-import twin.launch
+import twin.runtime.launch
 from twin import cli
-from twin.bus import SUPERVISOR, Bus
+from twin.runtime.bus import SUPERVISOR, Bus
 
 
 def _with_token(make):
@@ -23,8 +23,8 @@ def _with_token(make):
     return opened
 
 
-twin.launch.Bus = _with_token(twin.launch.Bus)
-twin.launch.start_router = _with_token(twin.launch.start_router)
+twin.runtime.launch.Bus = _with_token(twin.runtime.launch.Bus)
+twin.runtime.launch.start_router = _with_token(twin.runtime.launch.start_router)
 
 if __name__ == "__main__":
     sys.exit(cli.main())

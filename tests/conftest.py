@@ -9,7 +9,7 @@ import _shared
 import pytest
 from _shared import free_router, new_twin_id
 
-from twin.bus import Bus, BusConfig
+from twin.runtime.bus import Bus, BusConfig
 
 WaitUntil = Callable[..., bool]
 

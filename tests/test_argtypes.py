@@ -6,7 +6,8 @@ import argparse
 
 import pytest
 
-from twin import cli, service
+from twin import cli
+from twin.runtime import service
 
 
 @pytest.mark.parametrize(

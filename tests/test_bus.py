@@ -1,4 +1,4 @@
-"""twin.bus on real Zenoh: an embedded router, client sessions in this process and in fresh
+"""twin.runtime.bus on real Zenoh: an embedded router, client sessions in this process and in fresh
 subprocesses, loopback only, multicast off."""
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from twin.bus import (
+from twin.msgs import Ack, Event, Header, Health, UavState, UsvState, Vector3, WindState
+from twin.runtime.bus import (
     PIN_WAIT_S,
     RECONCILE_S,
     Bus,
@@ -34,7 +35,6 @@ from twin.bus import (
     split_token,
     suffix_of,
 )
-from twin.msgs import Ack, Event, Header, Health, UavState, UsvState, Vector3, WindState
 
 ROOT = Path(__file__).resolve().parents[1]
 Router = tuple[Bus, str]
@@ -45,8 +45,8 @@ WaitUntil = Callable[..., bool]  # the wait_until fixture (conftest.py)
 # argv: endpoint, twin id, mode ("serve" | "raise").
 CHILD = """
 import sys
-from twin.bus import Bus, BusConfig
-from twin.process import StopFlag
+from twin.runtime.bus import Bus, BusConfig
+from twin.runtime.process import StopFlag
 from twin.msgs import Header, UavState
 
 endpoint, twin_id, mode = sys.argv[1:4]

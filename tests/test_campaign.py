@@ -15,11 +15,11 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from twin import inproc, scenario
-from twin.bus import free_port
 from twin.campaign import report, spec
 from twin.campaign.run import KEY, figures, read_results, run_campaign, run_mission
 from twin.cli import main
+from twin.runtime import inproc, scenario
+from twin.runtime.bus import free_port
 
 SPEC = """
 [campaign]

@@ -292,7 +292,7 @@ def test_an_unreachable_network_exits_2_without_a_traceback() -> None:
 def test_check_a_secured_twin(tmp_path, twin_id) -> None:
     """Mutual TLS: the check presents a certificate of the twin's CA; without one it cannot join."""
     from twin import secure
-    from twin.bus import Bus, BusConfig, free_port, start_router
+    from twin.runtime.bus import Bus, BusConfig, free_port, start_router
 
     tls = tmp_path / "secrets"
     secure.init(tls)

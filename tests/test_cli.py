@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from twin import cli, scenario
+from twin import cli
+from twin.runtime import scenario
 
 
 def twin(*args: str, cwd: Path, timeout_s: float = 120.0) -> subprocess.CompletedProcess:

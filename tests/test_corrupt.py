@@ -26,7 +26,9 @@ from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk
 
-from twin import recording, replay
+from twin import recording
+from twin.recording import play
+from twin.recording import rerun as replay
 from twin.tools import info
 
 pytestmark = pytest.mark.timeout(300)
@@ -137,7 +139,7 @@ def _cli(func, **kw) -> int:
 
 def _play(path: Path) -> int:
     return _cli(
-        replay._play,
+        play._play,
         file=str(path),
         rate=0.0,
         loop=False,

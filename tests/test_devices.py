@@ -22,9 +22,9 @@ import pytest
 
 from tests._net import connect_when_up
 from twin import msgs
-from twin.bus import loopback_endpoint
 from twin.recording import scan_recording
-from twin.validate import decode
+from twin.runtime.bus import loopback_endpoint
+from twin.runtime.validate import decode
 
 ROOT = Path(__file__).resolve().parents[1]
 TEMPLATES = {s: ROOT / "examples" / f"provider_{s}.py" for s in ("disturbance", "winch", "uav")}

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from twin import msgs
-from twin.validate import decode
+from twin.runtime.validate import decode
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "provider_uav.py"

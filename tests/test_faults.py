@@ -21,8 +21,8 @@ from _shared import busy_machine, free_router, new_twin_id
 from mcap.reader import make_reader
 
 from twin import msgs
-from twin.bus import Bus, BusConfig
-from twin.liveness import STOPPED_AFTER_S, ProcessWatch, exit_reason, read_stat
+from twin.runtime.bus import Bus, BusConfig
+from twin.runtime.liveness import STOPPED_AFTER_S, ProcessWatch, exit_reason, read_stat
 
 pytestmark = [pytest.mark.timeout(240), pytest.mark.usefixtures("busy_machine")]
 
@@ -111,9 +111,9 @@ def attacked_run(tmp_path_factory: pytest.TempPathFactory) -> AttackedRun:
         assert n >= 1  # the burners run (xdist workers share them: one each at least)
         twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "30", "--record", str(rec))
         twin.wait_sim(2.0)
-        _forge_supervision(twin.bus)
+        _forge_supervision(twin.runtime.bus)
         twin.wait_sim(4.0)
-        _flood(twin.bus)
+        _flood(twin.runtime.bus)
         return AttackedRun(*twin.finish())
 
 
@@ -385,7 +385,7 @@ def test_forged_supervision_messages_are_rejected_and_counted(attacked_run: Atta
     or shown (pinning drops them), and the console stays short."""
     code, out, summary = attacked_run.code, attacked_run.out, attacked_run.summary
     assert_outcome(code, out, summary, "complete")
-    # The forger holds no token: pinning (twin/bus.py) drops it all before the supervisor
+    # The forger holds no token: pinning (twin/runtime/bus.py) drops it all before the supervisor
     # decodes anything, so nothing of it is counted, shown or believed.
     assert summary["supervisor_rejected"] == {}
     assert_faults(summary, [])

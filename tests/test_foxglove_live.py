@@ -1,4 +1,4 @@
-"""The live Foxglove bridge (twin/foxglove_live.py), seen by a client of the Foxglove WebSocket
+"""The live Foxglove bridge (twin/tools/foxglove.py), seen by a client of the Foxglove WebSocket
 protocol: a real-time run of `twin launch --foxglove PORT`, and a `websockets` client that
 negotiates the subprotocol, reads serverInfo and advertise, subscribes, and decodes the binary
 messageData frames with the protobuf classes. Bad input, drops and refusals without a twin."""
@@ -27,8 +27,8 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from twin import cli, msgs
-from twin.bus import free_port
-from twin.foxglove_live import Bridge, SampleQueue
+from twin.runtime.bus import free_port
+from twin.tools.foxglove import Bridge, SampleQueue
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]  # the same protocol, renamed

@@ -25,7 +25,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from twin import msgs
-from twin.bus import SUPERVISOR, Bus, BusConfig, loopback_endpoint
+from twin.runtime.bus import SUPERVISOR, Bus, BusConfig, loopback_endpoint
 
 HERE = Path(__file__).parent
 DURATION_S = "6"

@@ -16,10 +16,10 @@ import pytest
 from _shared import new_twin_id
 from rich.console import Console
 
-from twin import inproc, scenario
-from twin.bus import loopback_endpoint
-from twin.launch import LaunchOptions, launch
 from twin.recording import FOXGLOVE_PREFIX, FastReader, parse_header
+from twin.runtime import inproc, scenario
+from twin.runtime.bus import loopback_endpoint
+from twin.runtime.launch import LaunchOptions, launch
 
 TICKS = 1000
 _NOT_DATA = ("clock", "events")

@@ -20,8 +20,10 @@ from _net import pids_matching
 from _recording import ROOT, run_twin, twin_cmd
 from rerun.chunk import RrdReader
 
-from twin import msgs, replay, viewer
-from twin.bus import Bus, BusConfig, loopback_endpoint, start_router
+from twin import msgs
+from twin.recording import rerun as replay
+from twin.runtime.bus import Bus, BusConfig, loopback_endpoint, start_router
+from twin.tools import viewer
 
 pytestmark = pytest.mark.timeout(300)
 

@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 from twin import msgs
+from twin.runtime.validate import InvalidMessage, decode
 from twin.tools.mavlink import FrameMap
-from twin.validate import InvalidMessage, decode
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -109,7 +109,7 @@ def test_the_kit_states_the_twins_topology() -> None:
         import tethertwin_msgs as kit
     finally:
         sys.path.pop(0)
-    from twin import scenario
+    from twin.runtime import scenario
     from twin.services import disturbance, planner, uav, winch
 
     assert set(kit.KEYS) == set(msgs.KEYS)

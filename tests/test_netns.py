@@ -90,7 +90,7 @@ DATA_KEYS = (
 _OBSERVER = """
 import sys, time
 from twin import msgs
-from twin.bus import Bus, BusConfig
+from twin.runtime.bus import Bus, BusConfig
 done = []
 def on_clock(_suffix, payload):
     clock = msgs.Clock.FromString(payload)

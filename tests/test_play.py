@@ -11,7 +11,9 @@ import pytest
 from _recording import launch_recorded, run_twin
 from _shared import new_twin_id
 
-from twin import recording, replay, scenario
+from twin import recording
+from twin.recording import play
+from twin.runtime import scenario
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
 START_TIMEOUT = "240"
@@ -106,4 +108,4 @@ def test_play_keeps_the_timing_and_filters_keys(recorded: Path, router, twin_id:
 
 def test_play_rejects_unknown_service(recorded: Path) -> None:
     with pytest.raises(ValueError, match="unknown service"):
-        replay.Player(recorded, replay.PlayOptions(replace=["nope"]))
+        play.Player(recorded, play.PlayOptions(replace=["nope"]))

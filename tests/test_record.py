@@ -16,7 +16,9 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from twin import msgs, recording, replay, scenario
+from twin import msgs, recording
+from twin.recording import rerun as replay
+from twin.runtime import scenario
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 

@@ -19,7 +19,7 @@ from _recording import ROOT
 from _shared import busy_machine, free_router, new_twin_id
 
 from twin import msgs, recording
-from twin.bus import Bus, BusConfig
+from twin.runtime.bus import Bus, BusConfig
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 

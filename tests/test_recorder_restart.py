@@ -21,7 +21,7 @@ from _recorder import HealthWatch, start_recorder, stop_recorder, uav_state
 from _recording import run_twin
 
 from twin import msgs, recording
-from twin.bus import Bus
+from twin.runtime.bus import Bus
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
 

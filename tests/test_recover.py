@@ -20,7 +20,7 @@ from _recording import ROOT, run_twin, twin_cmd
 from mcap.reader import make_reader
 
 from twin import msgs, recording
-from twin.bus import loopback_endpoint
+from twin.runtime.bus import loopback_endpoint
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
 START_S = 240.0

@@ -11,7 +11,9 @@ from _recording import launch_recorded, run_twin
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
-from twin import msgs, recording, replay, rerun_scene
+from twin import msgs, recording
+from twin.recording import rerun as replay
+from twin.recording import rerun_scene
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -11,10 +11,13 @@ from pathlib import Path
 import pytest
 from _recorder import start_recorder, stop_recorder
 
-from twin import msgs, recording, replay, scenario
-from twin.bus import SUPERVISOR
-from twin.launch import LaunchOptions, Supervisor
-from twin.service import parser, service_command
+from twin import msgs, recording
+from twin.recording import play
+from twin.runtime import scenario
+from twin.runtime.bus import SUPERVISOR
+from twin.runtime.children import Children
+from twin.runtime.service import parser, service_command
+from twin.runtime.supervisor import LaunchOptions
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -33,14 +36,14 @@ def test_the_resolved_scenario_is_the_same_mission(name: str) -> None:
 
 def test_children_load_the_resolved_file_and_take_no_run_flags(tmp_path: Path) -> None:
     sc = scenario.load("calm").with_run(rate_hz=25.0, seed=7, duration_s=3.0)
-    sup = Supervisor(sc, LaunchOptions(record=None), console=None)
-    sup._write_scenario_files(str(tmp_path))
+    kids = Children(sc, LaunchOptions(record=None), console=None)
+    kids.write_scenario_files(str(tmp_path))
     for name in (*scenario.SERVICES, "recorder"):
-        cmd = sup._command(name)
+        cmd = kids.command(name)
         assert not {"--rate", "--seed", "--clock"} & set(cmd), cmd
         args = parser(name).parse_args(cmd[3:])
         assert scenario.load(args.scenario).resolved_digest == sc.resolved_digest
-    assert sup._recorder_args(continued=False)[2:4] == ["--attach", sc.path]  # as written
+    assert kids.recorder_args(continued=False)[2:4] == ["--attach", sc.path]  # as written
 
 
 def test_play_resolves_an_older_recording_from_its_metadata() -> None:
@@ -48,11 +51,11 @@ def test_play_resolves_an_older_recording_from_its_metadata() -> None:
     with the metadata's seed, mode and rate (what twin play passed as flags before)."""
     calm = scenario.load("calm")
     run = {"scenario": "calm", "seed": "3", "mode": "realtime", "rate_hz": "25.0"}
-    played = scenario.loads(replay.played_scenario(run, calm.text))
+    played = scenario.loads(play.played_scenario(run, calm.text))
     assert (played.run.seed, played.run.mode, played.run.rate_hz) == (3, "realtime", 25.0)
     assert played.sea == calm.sea and played.name == "calm"
     stored = calm.with_run(seed=9).resolved_text()
-    assert replay.played_scenario({**run, "scenario_resolved": stored}, calm.text) == stored
+    assert play.played_scenario({**run, "scenario_resolved": stored}, calm.text) == stored
 
 
 def test_the_recording_stores_the_resolved_scenario(router, twin_id: str, tmp_path: Path) -> None:
@@ -60,10 +63,10 @@ def test_the_recording_stores_the_resolved_scenario(router, twin_id: str, tmp_pa
     metadata holds every key as run."""
     bus, endpoint = router
     sc = scenario.load("calm").with_run(rate_hz=25.0, duration_s=1.0)
-    sup = Supervisor(sc, LaunchOptions(record=None), console=None)
-    sup._write_scenario_files(str(tmp_path))
+    kids = Children(sc, LaunchOptions(record=None), console=None)
+    kids.write_scenario_files(str(tmp_path))
     out = tmp_path / "run.mcap"
-    extra = ("--scenario", sup._scenario_file, "--attach", sup._as_written_file)
+    extra = ("--scenario", kids.scenario_file, "--attach", kids.as_written_file)
     assert stop_recorder(start_recorder(bus, endpoint, twin_id, out, *extra))[0] == 0
     run, attached = recording.run_info(out)
     assert attached == scenario.load("calm").text

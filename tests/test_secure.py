@@ -1,4 +1,4 @@
-"""twin.secure and the TLS part of twin.bus on real Zenoh: mutual TLS, the router's access
+"""twin.secure and the TLS part of twin.runtime.bus on real Zenoh: mutual TLS, the router's access
 control by certificate common name, refused logins. Loopback only, random free ports."""
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from twin import secure
-from twin.bus import Bus, BusConfig, free_port, make_config, start_router, tls_endpoint
-from twin.scenario import PROVIDES
+from twin.runtime.bus import Bus, BusConfig, free_port, make_config, start_router, tls_endpoint
+from twin.runtime.scenario import PROVIDES
 
 Router = tuple[Bus, str]
 Connect = Callable[..., Bus]

@@ -1,6 +1,6 @@
 """The supervisor's own judgement of what reaches it (issue 10, defect 3).
 
-Pinning (twin/bus.py) keeps strangers out; these are messages from a service's own session
+Pinning (twin/runtime/bus.py) keeps strangers out; these are messages from a service's own session
 (its certificate, its token) that still lie in their payload. They go through the same
 ``Supervisor`` code as in a run, fed from its queue without a bus.
 """
@@ -11,8 +11,9 @@ import io
 
 from rich.console import Console
 
-from twin import msgs, scenario
-from twin.launch import LaunchOptions, Supervisor
+from twin import msgs
+from twin.runtime import scenario
+from twin.runtime.supervisor import LaunchOptions, Supervisor
 
 
 def _supervisor() -> Supervisor:

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from twin import msgs, scenario, secure, topology
+from twin import msgs, secure, topology
+from twin.runtime import scenario
 from twin.services.disturbance import Disturbance
 from twin.services.planner import Planner
 from twin.services.uav import Uav

@@ -18,8 +18,8 @@ from _net import connect_when_up, pids_matching
 from _shared import busy_machine, free_router, new_twin_id
 
 from twin import msgs
-from twin.bus import Bus, BusConfig, loopback_endpoint
-from twin.service import service_command
+from twin.runtime.bus import Bus, BusConfig, loopback_endpoint
+from twin.runtime.service import service_command
 
 pytestmark = pytest.mark.timeout(600)
 #: The tests that start a twin run with every core busy (issue 11): they must hold there.
@@ -261,7 +261,7 @@ def test_invalid_inputs_are_rejected_and_counted(router, twin_id: str, tmp_path:
 
 @pytest.mark.parametrize("name", ["calm", "sea-state-4", "slow-winch"])
 def test_packaged_scenarios_load(name: str) -> None:
-    from twin import scenario
+    from twin.runtime import scenario
 
     sc = scenario.load(name)
     assert sc.run.rate_hz > 0 and sc.name == name
@@ -332,7 +332,7 @@ def test_secure_twin_runs_normally(secure_calm: dict) -> None:
 
 def test_the_most_severe_outcome_wins() -> None:
     """1 (failed) over 3 (degraded) over 4 (recording incomplete) over 0; every reason kept."""
-    from twin.summary import Fault, outcome
+    from twin.runtime.summary import Fault, outcome
 
     lost = Fault("winch", 10, 0.2, 1.0, "continued without it", reason="killed by SIGKILL")
     back = Fault("uav", 20, 0.4, 2.0, "restarted", reason="stopped", recovered_after_s=1.5)

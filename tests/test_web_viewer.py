@@ -19,7 +19,7 @@ from _chromium import CHROMIUM, chromium, screenshot_until, sea_fraction, stop_g
 from _net import pids_matching
 from _recording import ROOT
 
-from twin.bus import free_port
+from twin.runtime.bus import free_port
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 needs_chromium = pytest.mark.skipif(

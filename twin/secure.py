@@ -13,7 +13,7 @@
   service may subscribe to and receive everything under ``tethertwin/<twin>/`` and may put
   only its own keys (:data:`PUTS`) and declare only its own liveliness token.
 
-Keys are written 0600, the directory is created 0700. :class:`twin.bus.BusConfig` with
+Keys are written 0600, the directory is created 0700. :class:`twin.runtime.bus.BusConfig` with
 ``tls_dir=DIR`` (and ``identity=<service>`` for a client) uses the files; see docs/security.md.
 
 The pure helpers (:func:`make_ca`, :func:`make_cert`, :func:`acl_config`) do no I/O.
@@ -38,7 +38,7 @@ from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from twin import topology
-from twin.bus import ACL_FILE, CA_NAME, ROOT, ROUTER_IDENTITY, check_twin_id, tls_files
+from twin.runtime.bus import ACL_FILE, CA_NAME, ROOT, ROUTER_IDENTITY, check_twin_id, tls_files
 from twin.topology import SUPERVISOR
 
 #: Services ``twin secure init`` makes certificates for by default.
@@ -238,7 +238,7 @@ def acl_config(services: Sequence[str] = DEFAULT_SERVICES, twin_id: str = "*") -
     and liveliness subscribers, query liveliness and receive puts and tokens on every key of
     the twin, and query advanced publishers' caches; each may put only :func:`allowed_puts`
     (with their advanced publishers' machinery under ``<key>/@adv/``) and declare only
-    ``alive/<name>`` (with its zid chunk, ``alive/<name>/<zid>``, twin.bus).
+    ``alive/<name>`` (with its zid chunk, ``alive/<name>/<zid>``, twin.runtime.bus).
     ``twin_id`` "*" matches every twin on the router; a twin id restricts the ACL to it.
     """
     if twin_id != "*":
@@ -325,7 +325,7 @@ def acl_text(acl: dict[str, Any]) -> str:
     return (
         "// tethertwin: the Zenoh router's access_control section (written by twin secure init).\n"
         "// Clients are known by their certificate's common name; anything not allowed is\n"
-        "// dropped silently at the router. twin.bus loads it for a router with tls_dir.\n"
+        "// dropped silently at the router. twin.runtime.bus loads it for a router with tls_dir.\n"
         + json.dumps(acl, indent=2)
         + "\n"
     )

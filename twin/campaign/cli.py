@@ -9,7 +9,7 @@ from pathlib import Path
 from rich.console import Console
 
 from twin.argtypes import bounded_int
-from twin.scenario import ScenarioError
+from twin.runtime.scenario import ScenarioError
 
 EXIT_OK, EXIT_FAILED_MISSIONS, EXIT_USAGE = 0, 1, 2
 
@@ -24,7 +24,7 @@ def add_cli(sub: argparse._SubParsersAction) -> None:
             "twin campaign SPEC.toml (or a packaged name: heave-design): run every mission "
             "of the spec (each cell of its matrix of scenario keys, times its seeds) on Dask "
             "distributed, in-process "
-            "(twin/inproc.py), and write DIR/results.parquet, one row per mission: every "
+            "(twin/runtime/inproc.py), and write DIR/results.parquet, one row per mission: every "
             "summary figure, the matrix keys, seed, scenario_hash and error. Missions already "
             "in the results are not run again.\n\n"
             "twin campaign report RESULTS: figures (PNG) and report.md from a results file."

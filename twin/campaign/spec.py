@@ -28,8 +28,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from twin import scenario
-from twin.scenario import ScenarioError
+from twin.runtime import scenario
+from twin.runtime.scenario import ScenarioError
 
 _CAMPAIGN_KEYS = ("scenario", "duration_s", "seeds", "name")
 _TABLES = ("campaign", "set", "matrix")

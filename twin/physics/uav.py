@@ -15,8 +15,8 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from twin.checkpoint import attrs_snapshot, restore_attrs
 from twin.physics.checks import check_range as _check
+from twin.runtime.checkpoint import attrs_snapshot, restore_attrs
 
 G = 9.81  # m/s^2, the project's g (ARCHITECTURE.md)
 

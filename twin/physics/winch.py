@@ -13,8 +13,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from enum import StrEnum
 
-from twin.checkpoint import attrs_snapshot, restore_attrs
 from twin.physics.checks import check_range as _check
+from twin.runtime.checkpoint import attrs_snapshot, restore_attrs
 
 
 def _clamp(x: float, lo: float, hi: float) -> float:

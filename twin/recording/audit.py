@@ -9,9 +9,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from twin import scenario
 from twin.recording.reader import scan_recording
 from twin.recording.seqs import SeqBook
+from twin.runtime import scenario
 
 
 def audit(first: str | Path, health: dict[str, dict[str, float]] | None = None) -> dict[str, Any]:
@@ -66,7 +66,7 @@ def audit(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
 def recorded_per_service(seqs: SeqBook) -> dict[str, int]:
     """Messages recorded per service, by who provides the key, never by the name in
     ``header.source`` (a device may call itself anything): a data key counts for its
-    provider (:data:`twin.scenario.PROVIDES`), ``state/<name>`` for ``<name>``, an event for
+    provider (:data:`twin.runtime.scenario.PROVIDES`), ``state/<name>`` for ``<name>``, an event for
     the service whose data keys carry its source (else the source up to ``#``, the name of
     a restarted process ``<name>#<n>``). Clock, acks and health are not counted."""
     provider = {k: name for name, ks in scenario.PROVIDES.items() for k in ks}

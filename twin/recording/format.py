@@ -105,7 +105,7 @@ def plausible_time(sim_time_s: float) -> bool:
 def schema_data(cls: type[Message]) -> bytes:
     """The protobuf schema data (a serialised ``FileDescriptorSet``) of a message class:
     the whole of tethertwin.proto for the twin's messages, else the class's own file and its
-    imports (Foxglove's). The MCAP writer and the live bridge (twin/foxglove_live.py) use it."""
+    imports (Foxglove's). The MCAP writer and the live bridge (twin/tools/foxglove.py) use it."""
     if cls.DESCRIPTOR.file.package == msgs.Header.DESCRIPTOR.file.package:
         return _twin_fd_set()
     return build_file_descriptor_set(cls).SerializeToString()

@@ -9,10 +9,11 @@ from collections.abc import Mapping
 import numpy as np
 from google.protobuf.message import Message
 
-from twin import msgs, scenario, topology
-from twin.checkpoint import flatten, unflatten
+from twin import msgs, topology
 from twin.physics.sea import BoatDrift, BoatHeave, WaveField, WindModel
-from twin.service import Service, main, vec3
+from twin.runtime import scenario
+from twin.runtime.checkpoint import flatten, unflatten
+from twin.runtime.service import Service, main, vec3
 
 
 class Disturbance(Service):

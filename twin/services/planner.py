@@ -8,9 +8,8 @@ from collections.abc import Mapping
 
 from google.protobuf.message import Message
 
-from twin import msgs, scenario, topology
+from twin import msgs, topology
 from twin.cache import cache_key, cached_arrays
-from twin.checkpoint import flatten, unflatten
 from twin.physics import catenary, reference
 from twin.physics.reference import (
     LowPass,
@@ -19,8 +18,10 @@ from twin.physics.reference import (
     station,
     table_columns,
 )
-from twin.service import Service, main, vec3, xyz
-from twin.summary import RunningStats
+from twin.runtime import scenario
+from twin.runtime.checkpoint import flatten, unflatten
+from twin.runtime.service import Service, main, vec3, xyz
+from twin.runtime.summary import RunningStats
 
 _METHODS = {
     "robust": msgs.LENGTH_METHOD_ROBUST,

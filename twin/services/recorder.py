@@ -42,10 +42,11 @@ from pathlib import Path
 import zenoh
 from google.protobuf.message import DecodeError
 
-from twin import msgs, recording, scenario
-from twin.bus import PIN_WAIT_S, TOKEN_QUERY_S, Bus, Inbox
-from twin.process import StopFlag, die_with_parent
-from twin.service import bus_config, parser
+from twin import msgs, recording
+from twin.runtime import scenario
+from twin.runtime.bus import PIN_WAIT_S, TOKEN_QUERY_S, Bus, Inbox
+from twin.runtime.process import StopFlag, die_with_parent
+from twin.runtime.service import bus_config, parser
 
 log = logging.getLogger("recorder")
 

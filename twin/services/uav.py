@@ -7,12 +7,13 @@ from collections.abc import Mapping
 
 from google.protobuf.message import Message
 
-from twin import msgs, scenario, topology
-from twin.checkpoint import flatten, unflatten
+from twin import msgs, topology
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether
 from twin.physics.uav import Uav as UavModel
-from twin.service import Service, main, vec3, xyz
+from twin.runtime import scenario
+from twin.runtime.checkpoint import flatten, unflatten
+from twin.runtime.service import Service, main, vec3, xyz
 
 
 class Uav(Service):

@@ -8,8 +8,7 @@ from collections.abc import Mapping
 
 from google.protobuf.message import Message
 
-from twin import msgs, scenario, topology
-from twin.checkpoint import flatten, unflatten
+from twin import msgs, topology
 from twin.physics import tether_drag
 from twin.physics.reference import nominal_length, station
 from twin.physics.sea import power_law_speed
@@ -17,8 +16,10 @@ from twin.physics.tether import PlantTether
 from twin.physics.tether_drag import WindProfile
 from twin.physics.winch import Winch as WinchModel
 from twin.physics.winch import WinchMode
-from twin.service import Service, main, vec3, xyz
-from twin.summary import RunningStats
+from twin.runtime import scenario
+from twin.runtime.checkpoint import flatten, unflatten
+from twin.runtime.service import Service, main, vec3, xyz
+from twin.runtime.summary import RunningStats
 
 _MODES = {
     msgs.WINCH_MODE_TRACK: WinchMode.TRACK,

@@ -48,7 +48,7 @@ subscriptions. ``health/uav`` once a second counts what came in, what was reject
 
 Bad input never stops the bridge: garbage datagrams and bad CRCs (pymavlink's BAD_DATA),
 NaN/infinite or out-of-range fields, messages from other systems, invalid setpoints (decoded
-and checked like every service's input, ``twin.validate``) are counted and dropped.
+and checked like every service's input, ``twin.runtime.validate``) are counted and dropped.
 """
 
 from __future__ import annotations
@@ -68,10 +68,10 @@ from typing import Any
 import zenoh
 
 from twin import msgs
-from twin.bus import Bus, BusConfig
-from twin.input_gate import InputGate
-from twin.process import StopFlag
-from twin.validate import InvalidMessage, decode
+from twin.runtime.bus import Bus, BusConfig
+from twin.runtime.input_gate import InputGate
+from twin.runtime.process import StopFlag
+from twin.runtime.validate import InvalidMessage, decode
 
 log = logging.getLogger("mavlink")
 

@@ -2,7 +2,7 @@
 
 Pure data and small functions, importing nothing: the provider kit carries this very file
 (``kit/src/tethertwin_msgs/topology.py``, copied by ``scripts/gen_msgs.py``, a test keeps them
-equal). Everything else derives from it: :data:`twin.scenario.PROVIDES`, each service's
+equal). Everything else derives from it: :data:`twin.runtime.scenario.PROVIDES`, each service's
 ``inputs`` and ``outputs``, the ACL of :mod:`twin.secure`, the kit's ``PROVIDES`` and
 ``READS``; a test checks the README's key table against :data:`ROUTES`.
 

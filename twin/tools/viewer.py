@@ -4,7 +4,7 @@ A read-only bus client (it declares no token and publishes nothing, so it is in 
 set and cannot slow the lockstep clock): Zenoh callbacks only put the payload into a
 bounded queue; when the queue is full the message is dropped and counted. The main thread
 takes the queue every :data:`BATCH_S` of wall time, decodes the batch into columns and sends
-them with :mod:`twin.rerun_scene` (entities, styles, blueprint and timelines of ``twin
+them with :mod:`twin.recording.rerun_scene` (entities, styles, blueprint and timelines of ``twin
 replay``). Sim time (``header.sim_time_s``) is its timeline.
 
 Where it shows: ``spawn`` a native viewer (needs a display), ``web`` Rerun's web viewer served
@@ -26,9 +26,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from twin import msgs, rerun_scene
-from twin.bus import Bus, BusConfig, free_port
-from twin.process import StopFlag
+from twin import msgs
+from twin.recording import rerun_scene
+from twin.runtime.bus import Bus, BusConfig, free_port
+from twin.runtime.process import StopFlag
 
 BATCH_S = 0.2
 """Wall time between two batches sent to Rerun (s)."""
@@ -226,10 +227,10 @@ class LiveViewer:
 
 
 def _viewer(args: argparse.Namespace) -> int:
-    from twin.bus import check_twin_id
+    from twin.runtime.bus import check_twin_id
 
     if args.parent_pid:
-        from twin.process import die_with_parent
+        from twin.runtime.process import die_with_parent
 
         die_with_parent(args.parent_pid)
     try:

@@ -1,25 +1,21 @@
-"""The supervisor behind ``twin launch``: router, services, clock, summary.
+"""The supervisor behind ``twin launch``: router, start-up, liveness, the clock loop, outcome.
 
 It hosts an embedded Zenoh router on a free loopback port (or joins ``--connect``), starts
-every service as a fresh process (never forked from a process with a session), waits for
-their liveliness tokens, drives the clock, and on the end or Ctrl-C stops every child:
-clock ``stop`` first, SIGTERM after a grace period, SIGKILL last. Children also get
-PR_SET_PDEATHSIG, so a SIGKILLed launcher leaves no orphans.
+the children (:mod:`twin.runtime.children`), waits for their liveliness tokens, drives the
+clock, and on the end or Ctrl-C stops every child: clock ``stop`` first, SIGTERM after a
+grace period, SIGKILL last. What becomes of a lost service is :mod:`twin.runtime.restarts`.
 
-Liveness: for a child it started, the process is the authority (:mod:`twin.liveness`): an
-exit is seen at once, a stop or a hang within seconds, and a vanished token of a process
+Liveness: for a child it started, the process is the authority (:mod:`twin.runtime.liveness`):
+an exit is seen at once, a stop or a hang within seconds, and a vanished token of a process
 that runs on is a link problem, waited out rather than killed. A provider from outside has
 only its token: lost when it goes, taken back into the clock set when it returns.
 """
 
 from __future__ import annotations
 
-import json
-import os
 import queue
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -29,10 +25,10 @@ import zenoh
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
-from twin import msgs, recording, scenario
-from twin.bus import (
+from twin import msgs, recording
+from twin.runtime import scenario
+from twin.runtime.bus import (
     DEFAULT_ENDPOINT,
     Bus,
     BusConfig,
@@ -42,29 +38,22 @@ from twin.bus import (
     start_router,
     write_endpoint,
 )
-from twin.liveness import HUNG_AFTER_S, ProcessWatch, exit_reason
-from twin.process import stop_processes
-from twin.service import Resume, service_command
-from twin.summary import Fault, RunRecord, outcome, recording_complete, report
-from twin.validate import InvalidMessage, decode
+from twin.runtime.children import Children
+from twin.runtime.liveness import HUNG_AFTER_S, ProcessWatch, exit_reason
+from twin.runtime.restarts import Restart, Restarts
+from twin.runtime.summary import Fault, RunRecord, outcome, report
+from twin.runtime.validate import InvalidMessage, decode
 
-GRACE_S = 5.0
-VIEWER_UP_S = 30.0
-"""Wall time the live viewer gets to come up before tick 0, and to finish after the run (s)."""
-"""Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
 LINK_GRACE_S = 0.5
 """A child's token gone while its process runs is reported (``link-lost``) after this; an
 external provider's, lost after this (a shorter flap is none)."""
 RELINK_S = 10.0
 """... and, still gone this long, the child is killed and handled as lost."""
-RECORDER_MAX_RESTARTS = 10
-"""The recorder is restarted at once, every time, up to this many times (no endless loop)."""
 EVENT_LINES_PER_S = 10
 """Event lines printed per second at most; the rest are counted and said in one line."""
 TEXT_CHARS = 200
 """Longest event text printed (the recording keeps it whole)."""
 SUPERVISOR_TOKEN = "alive/supervisor"
-"""The supervisor's liveliness token: services take clocks only from the session holding it."""
 
 
 @dataclass
@@ -87,21 +76,10 @@ class LaunchOptions:
     secure: str | None = None
     #: ``--lease-ms``: Zenoh link lease of the router, the supervisor and the children.
     lease_ms: int = BusConfig.lease_ms
-    #: ``--foxglove PORT``: the live Foxglove bridge (twin/foxglove_live.py) on this port.
+    #: ``--foxglove PORT``: the live Foxglove bridge (twin/tools/foxglove.py) on this port.
     foxglove_port: int | None = None
     #: ``--viewer``: "auto", "spawn", "web", a viewer's URL or a FILE.rrd; None: no viewer.
     viewer: str | None = None
-
-
-@dataclass
-class _Restart:
-    """A lost service on its way back: due (monotonic s) to start, then its new process."""
-
-    fault: Fault
-    due: float
-    spawned: bool = False
-    resume: Resume | None = None
-    deadline: float = 0.0
 
 
 @dataclass
@@ -158,9 +136,8 @@ class Supervisor:
         self.sc = sc
         self.opts = opts
         self.console = console
-        self.children: dict[str, subprocess.Popen] = {}
-        self.viewer_proc: subprocess.Popen | None = None  # --viewer: not supervised
-        self.endpoint = ""
+        self.children = Children(sc, opts, console)
+        self.restarts = Restarts(sc.supervision)
         self._endpoint_path: Path | None = None
         self.run_record = RunRecord(dt_s=sc.run.dt_s)
         self._clocked: set[str] = set()
@@ -179,8 +156,6 @@ class Supervisor:
         self._tokens: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
         self._clock_seq = 0
         self.checkpoints: dict[str, msgs.Checkpoint] = {}
-        self._restarts: dict[str, int] = {}
-        self._restarting: list[_Restart] = []
         self._drills = sc.faults.drills
         self._to_continue: list[tuple[float, subprocess.Popen]] = []  # (when, stopped drill)
         self._names = {*scenario.SERVICES, "recorder"}
@@ -193,158 +168,8 @@ class Supervisor:
         self._lines = EventLines(console)
         self._stop_reason: str | None = None
         self._resume_dir = ""
-        self.foxglove: subprocess.Popen | None = None  # the live bridge: never in the clock set
-        self._scenario_file = sc.path  # the resolved scenario every child loads (run())
-        self._as_written_file = sc.path  # the file as written (with --set): the recording's
-        self.recording_path = (
-            recording.resolve_output(opts.record, sc.name, opts.twin_id) if opts.record else None
-        )
 
     # -- processes -----------------------------------------------------------------------
-
-    def simulated(self) -> list[str]:
-        """Services this launcher starts itself."""
-        skip = set(self.opts.without) | set(self.sc.services.external)
-        return [s for s in scenario.SERVICES if s not in skip]
-
-    def clocked(self) -> list[str]:
-        """Services that step on the clock and acknowledge each tick."""
-        return [s for s in scenario.SERVICES if s not in self.opts.without]
-
-    def _command(self, name: str) -> list[str]:
-        return service_command(
-            name,
-            self._scenario_file,
-            connect=self.endpoint,
-            twin_id=self.opts.twin_id,
-            without=self.opts.without,
-            parent_pid=os.getpid(),
-            lease_ms=self.opts.lease_ms,
-            secure=self.opts.secure,
-        )
-
-    def _recorder_args(self, continued: bool) -> list[str]:
-        """The recorder's own options; a restarted one writes the next segment of the file."""
-        args = ["--record", str(self.recording_path), "--attach", self._as_written_file]
-        if self.opts.rotate_s:
-            args += ["--rotate-s", repr(self.opts.rotate_s)]
-        args += ["--duration-s", repr(self.sc.run.duration_s)]
-        if self.opts.overwrite:
-            args += ["--overwrite"]
-        if continued:
-            args += ["--continue-recording"]
-        return args
-
-    def _start(self, name: str, *extra: str) -> None:
-        """Start (or restart) one child as a fresh Python process."""
-        self.children[name] = subprocess.Popen(
-            [*self._command(name), *extra],
-            env=dict(os.environ, PYTHONUNBUFFERED="1"),
-            stdin=subprocess.DEVNULL,
-        )
-
-    def start_children(self) -> None:
-        """Start each simulated service as a fresh Python process."""
-        if self.opts.foxglove_port is not None:  # early, to be up when the clock starts
-            self._start_foxglove(self.opts.foxglove_port)
-        if self.recording_path is not None:  # first: up before anything is published
-            self._start("recorder", *self._recorder_args(continued=False))
-        for name in self.simulated():
-            self._start(name)
-        self._start_viewer()
-
-    # -- the live viewer: a child outside the clock set, whose failure never fails the run --
-
-    def _start_viewer(self) -> None:
-        """``twin viewer`` for ``--viewer``, not in :attr:`children` (not supervised)."""
-        choice = self.opts.viewer
-        if choice is None:
-            return
-        cmd = [sys.executable, "-m", "twin.cli", "viewer", "--twin-id", self.opts.twin_id]
-        cmd += ["--connect", self.endpoint, "--exit-at-stop", "--parent-pid", str(os.getpid())]
-        if choice.endswith(".rrd"):
-            cmd += ["--save", choice]
-        elif choice != "auto":
-            cmd += ["--mode", choice]
-        try:
-            self.viewer_proc = subprocess.Popen(
-                cmd, env=dict(os.environ, PYTHONUNBUFFERED="1"), stdin=subprocess.DEVNULL
-            )
-        except OSError as exc:
-            self.console.print(f"[yellow]viewer: not started: {escape(str(exc))}")
-
-    def _wait_viewer(self, bus: Bus) -> None:
-        """Give the viewer a moment to subscribe before tick 0; go on without it if not."""
-        proc = self.viewer_proc
-        if proc is None:
-            return
-        if not bus.wait_alive(["alive/viewer"], timeout_s=VIEWER_UP_S) or proc.poll() is not None:
-            self.console.print("[yellow]viewer: not up: the run goes on without it")
-
-    def _stop_viewer(self) -> None:
-        """Let the viewer send the end of the run, then stop it; its exit code is not ours."""
-        if self.viewer_proc is not None:
-            stop_processes({"viewer": self.viewer_proc}, VIEWER_UP_S)
-
-    def _start_foxglove(self, port: int) -> None:
-        """The live Foxglove bridge as a child; it only reads, so the run never waits for it,
-        and whatever becomes of it (a port taken, a crash) never fails the run."""
-        if self.opts.secure:
-            self.console.print("[yellow]--foxglove: not with --secure yet; no live bridge")
-            return
-        cmd = [sys.executable, "-m", "twin.foxglove_live", "--twin-id", self.opts.twin_id]
-        cmd += ["--connect", self.endpoint, "--port", str(port)]
-        cmd += ["--parent-pid", str(os.getpid())]
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.foxglove = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
-
-    def _wait_foxglove(self, bus: Bus, stop: StopFlag) -> None:
-        """Wait (--start-timeout at most) for the live bridge's token, declared once it
-        serves, so a viewer can see the run from its first tick; a bridge that exited or is
-        slower is not waited for."""
-        from twin.foxglove_live import TOKEN  # here: only a launch with --foxglove imports it
-
-        proc = self.foxglove
-        deadline = time.monotonic() + self.opts.start_timeout_s
-        while proc is not None and proc.poll() is None and not stop:
-            if bus.wait_alive([TOKEN], timeout_s=0.5):
-                return
-            if time.monotonic() >= deadline:
-                self.console.print(
-                    "[yellow]the live Foxglove bridge is not serving: not waited for"
-                )
-                return
-
-    def _stop_foxglove(self) -> None:
-        """SIGTERM the bridge (at the end of the run), SIGKILL after GRACE_S; say so if it
-        had failed."""
-        proc = self.foxglove
-        if proc is None:
-            return
-        proc.terminate()
-        try:
-            code = proc.wait(timeout=GRACE_S)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            code = proc.wait()
-        if code != 0:
-            self.console.print(f"[yellow]the live Foxglove bridge ended with exit code {code}")
-
-    def stop_children(self) -> dict[str, int | None]:
-        """Wait GRACE_S for the children to exit, then SIGTERM, then SIGKILL."""
-        return stop_processes(self.children, GRACE_S)
-
-    def _check_recording_target(self) -> str | None:
-        """Why the recording target is unusable (checked before anything starts), or None."""
-        if self.recording_path is None:
-            return None
-        try:
-            recording.check_target(self.recording_path, self.opts.overwrite)
-        except recording.RecordingTargetError as exc:
-            return f"cannot record: {exc}"
-        return None
-
-    # -- bus -----------------------------------------------------------------------------
 
     def _subscribe(self, bus: Bus) -> None:
         # Only low-rate keys: the summary comes from the services' health reports, so the
@@ -433,7 +258,7 @@ class Supervisor:
         t_s = self._granted_s
         while self._drills and self._drills[0].at_s <= t_s + 1e-9:
             d = self._drills.pop(0)
-            proc = self.children.get(d.target)
+            proc = self.children.procs.get(d.target)
             if d.kind == "flood":
                 pub = bus.publisher(d.target)
                 for i in range(int(d.arg)):
@@ -453,9 +278,6 @@ class Supervisor:
 
     # -- liveness ------------------------------------------------------------------------
 
-    def _restarting_names(self) -> set[str]:
-        return {r.fault.service for r in self._restarting}
-
     def _take_tokens(self) -> None:
         """Apply the liveliness changes the Zenoh thread queued."""
         while True:
@@ -474,10 +296,10 @@ class Supervisor:
 
     def _token_up(self, name: str) -> None:
         """A token appeared: a child is watched from now on, a lost link or provider is back."""
-        if name in self._restarting_names():
+        if name in self.restarts.names():
             return  # the restart takes it up (_advance_restarts)
         now = time.monotonic()
-        proc = self.children.get(name)
+        proc = self.children.procs.get(name)
         if proc is not None and name not in self._watches and proc.poll() is None:
             self._watches[name] = ProcessWatch(proc, self._hung_after_s)
         since = self._link_gone.pop(name, None)
@@ -516,9 +338,9 @@ class Supervisor:
 
     def _token_down(self, name: str) -> None:
         """A token vanished: an external provider is lost; a child's process is asked first."""
-        if self._stopping or name in self._restarting_names():
+        if self._stopping or name in self.restarts.names():
             return
-        external = name not in self.children and name in self._clocked
+        external = name not in self.children.procs and name in self._clocked
         if name in self._watches or external:
             self._link_gone.setdefault(name, time.monotonic())  # _check_children decides
 
@@ -566,7 +388,7 @@ class Supervisor:
         self._watches.pop(name, None)
         self._link_gone.pop(name, None)
         self._link_told.discard(name)
-        proc = self.children.get(name)
+        proc = self.children.procs.get(name)
         killed = proc is not None and proc.poll() is None
         if killed:  # stopped, hung or unreachable: it must not come back stale
             proc.kill()
@@ -578,7 +400,7 @@ class Supervisor:
             wall_s=time.monotonic() - self._started,
             action="",
             reason=reason,
-            restarts=self._restarts.get(name, 0),
+            restarts=self.restarts.count(name),
         )
         fault.action = self._loss_action(fault, external=proc is None)
         self.run_record.faults.append(fault)
@@ -588,26 +410,16 @@ class Supervisor:
 
     def _loss_action(self, fault: Fault, external: bool) -> str:
         """Apply the loss policy to ``fault``; returns what was done."""
-        name, sup = fault.service, self.sc.supervision
+        name = fault.service
         if external:
             self._take_observed()  # its last health: the next process starts afresh
             self.run_record.retire(name, taken_up=False)
             self._away[name] = fault
             return "continued without it until it is back (external: not restarted)"
-        if name == "recorder":
-            limit, backoff_s = RECORDER_MAX_RESTARTS, 0.0
-        elif sup.on_loss == "stop":
+        action, stops = self.restarts.decide(fault)
+        if stops:
             self._stop_reason = f"{name} lost"
-            return "stopped the run"
-        elif sup.on_loss == "continue":
-            return "continued without it"
-        else:
-            limit, backoff_s = sup.max_restarts, sup.restart_backoff_s * 2**fault.restarts
-        if fault.restarts >= limit:
-            return f"continued without it ({limit} restarts used up)"
-        fault.restarts = self._restarts[name] = fault.restarts + 1
-        self._restarting.append(_Restart(fault, due=time.monotonic() + backoff_s))
-        return "restarting"
+        return action
 
     def _put_event(self, kind: str, service: str, text: str, severity: int) -> None:
         """Publish a supervisor event (on the bus, so it is in the recording) and count it."""
@@ -632,7 +444,7 @@ class Supervisor:
         too, so that it misses as little as possible.
         """
         self._collect_acks(self._granted, stop)
-        while self._restarting and not stop:
+        while self.restarts.queue and not stop:
             self._advance_restarts()
             self._supervise()  # one lost meanwhile joins the queue
             stop.wait(0.01)
@@ -642,15 +454,15 @@ class Supervisor:
         take it into the clock set once its token is up, give up if it exits or times out.
         (Real time calls this every tick, so the clock never waits for a restart.)"""
         now = time.monotonic()
-        for r in list(self._restarting):
+        for r in list(self.restarts.queue):
             fault, name = r.fault, r.fault.service
             if not r.spawned:
                 if now >= r.due:
                     self._spawn(r)
                 continue
-            proc = self.children[name]
+            proc = self.children.procs[name]
             if name in self._tokens_up:
-                self._restarting.remove(r)
+                self.restarts.queue.remove(r)
                 self._watches[name] = ProcessWatch(proc, self._hung_after_s)
                 fault.action = "restarted"
                 fault.recovered_after_s = now - self._started - fault.wall_s
@@ -667,7 +479,7 @@ class Supervisor:
                 self.console.print(f"[green]{text}")
                 self._put_event("service-restarted", name, text, msgs.SEVERITY_WARNING)
             elif proc.poll() is not None or now > r.deadline:
-                self._restarting.remove(r)
+                self.restarts.queue.remove(r)
                 code = proc.poll()
                 why = exit_reason(code) if code is not None else "not up in time"
                 fault.action = f"restart failed: {why}"
@@ -678,7 +490,7 @@ class Supervisor:
                 self.console.print(f"[red]{text}")
                 self._put_event("restart-failed", name, text, msgs.SEVERITY_ERROR)
 
-    def _spawn(self, r: _Restart) -> None:
+    def _spawn(self, r: Restart) -> None:
         """Start the new process of a lost service, resuming after the granted ticks."""
         name = r.fault.service
         self._take_observed()  # the last health of the lost process, before it is retired
@@ -687,19 +499,12 @@ class Supervisor:
         r.spawned = True
         r.deadline = time.monotonic() + self.opts.start_timeout_s
         if name == "recorder":
-            self._start(name, *self._recorder_args(continued=True))
+            self.children.start(name, *self.children.recorder_args(continued=True))
             return
         cp = self.checkpoints.get(name)
-        r.resume = Resume(
-            tick=self._granted + 1,
-            incarnation=r.fault.restarts,
-            checkpoint_tick=cp.header.tick if cp is not None else -1,
-            values=dict(cp.values) if cp is not None else {},
+        self.children.start(
+            name, *self.restarts.resume_args(r, self._granted, cp, self._resume_dir)
         )
-        path = Path(self._resume_dir) / f"{name}-{r.fault.restarts}.json"
-        r.resume.save(path)
-        self._start(name, "--resume", str(path))
-        r.fault.resumed_tick, r.fault.checkpoint_tick = r.resume.tick, r.resume.checkpoint_tick
 
     # -- clock ---------------------------------------------------------------------------
 
@@ -786,7 +591,7 @@ class Supervisor:
         run = self.sc.run
         n = run.ticks
         lockstep = run.mode == "lockstep"
-        self._clocked = set(self.clocked())
+        self._clocked = set(self.children.clocked())
         self._acked = {s: -1 for s in self._clocked}
         step = max(1, min(run.grant, run.window)) if lockstep else 1
         progress = Progress(
@@ -813,9 +618,9 @@ class Supervisor:
                     while not stop and time.monotonic() < wall:
                         time.sleep(min(0.002, max(wall - time.monotonic(), 0.0)))
                     self._supervise()
-                if self._restarting and lockstep:
+                if self.restarts.queue and lockstep:
                     self._restart_lost(stop)
-                elif self._restarting:
+                elif self.restarts.queue:
                     self._advance_restarts()
                 last = tick == n or bool(stop) or self._stop_reason is not None
                 self._put_clock(bus, tick, last)
@@ -848,7 +653,7 @@ class Supervisor:
         another machine) likewise; in real time its first message on one of its keys will do.
         Returns None once all are up, else why not.
         """
-        external = [s for s in self.clocked() if s in self.sc.services.external]
+        external = [s for s in self.children.clocked() if s in self.sc.services.external]
         heard: set[str] = set()
         if not self.lockstep:
             for name in external:
@@ -869,7 +674,7 @@ class Supervisor:
             pending = [w for w in wanted if w.split("/")[-1] not in heard]
             if bus.wait_alive(pending, timeout_s=0.5):
                 return None
-            dead = [n for n, p in self.children.items() if p.poll() is not None]
+            dead = [n for n, p in self.children.procs.items() if p.poll() is not None]
             if dead:
                 why = f"{', '.join(dead)} exited during start-up (see above)"
                 self.console.print(f"[red]{why}")
@@ -884,25 +689,15 @@ class Supervisor:
             if name in external:
                 self.console.print(
                     f"[red]  external {name} publishes {', '.join(scenario.PROVIDES[name])}; "
-                    f"check it with: twin check {name} --connect {self.endpoint}"
+                    f"check it with: twin check {name} --connect {self.children.endpoint}"
                 )
         return why
-
-    def _write_scenario_files(self, directory: str) -> None:
-        """Into ``directory``: the resolved scenario every child loads (every key, command
-        line included, written once: no child re-applies --rate or --seed), and for the
-        recording's attachment the file as written, with ``--set`` overrides if any."""
-        self._scenario_file = scenario.write_resolved(self.sc, Path(directory) / "resolved.toml")
-        if self.sc.overrides:
-            path = Path(directory) / f"{self.sc.name}.toml"
-            path.write_text(self.sc.text)
-            self._as_written_file = str(path)
 
     def _open_bus(self) -> Bus:
         """The router (or, with --connect, a client session) the supervisor runs on."""
         if self.opts.connect:
             secure = self.opts.secure
-            self.endpoint = self.opts.connect[0]
+            self.children.endpoint = self.opts.connect[0]
             return Bus(
                 BusConfig(
                     twin_id=self.opts.twin_id,
@@ -913,7 +708,7 @@ class Supervisor:
                 )
             )
         if self.opts.listen:
-            self.endpoint = self.opts.listen[0]
+            self.children.endpoint = self.opts.listen[0]
             return self._router(self.opts.listen)
         return self._default_router()
 
@@ -927,58 +722,58 @@ class Supervisor:
         said in one line (another twin or zenohd may hold 7447)."""
         try:
             bus = self._router([DEFAULT_ENDPOINT])
-            self.endpoint = DEFAULT_ENDPOINT
+            self.children.endpoint = DEFAULT_ENDPOINT
             return bus
         except zenoh.ZError as exc:
             if "Address already in use" not in str(exc):
                 raise
         for attempt in range(3):  # a free port may be taken between probing and binding
-            self.endpoint = loopback_endpoint()
+            self.children.endpoint = loopback_endpoint()
             try:
-                bus = self._router([self.endpoint])
+                bus = self._router([self.children.endpoint])
                 break
             except zenoh.ZError:
                 if attempt == 2:
                     raise
         self.console.print(
             f"[yellow]{DEFAULT_ENDPOINT} is taken (another twin or a zenohd?): this twin's "
-            f"router listens on {self.endpoint} instead"
+            f"router listens on {self.children.endpoint} instead"
         )
         return bus
 
     def _publish_endpoint(self) -> None:
         """Write the endpoint file that the providers and twin check/service/viewer read."""
         try:
-            path = write_endpoint(self.opts.twin_id, self.endpoint)
+            path = write_endpoint(self.opts.twin_id, self.children.endpoint)
         except OSError as exc:
             self.console.print(f"[yellow]could not write the endpoint file: {exc}")
             return
         self._endpoint_path = path
         self.console.print(
-            f"twin [bold]{self.opts.twin_id}[/] listening on [bold]{self.endpoint}[/] "
+            f"twin [bold]{self.opts.twin_id}[/] listening on [bold]{self.children.endpoint}[/] "
             f"(written to {path}: providers and twin check/service/viewer/foxglove find it there)"
         )
 
     def _run_twin(self, bus: Bus, stop: StopFlag) -> str | None:
         """Start the children, wait for them, drive the clock; None if it reached the end,
         else why the run failed or ended early."""
-        refused = self._check_recording_target()
+        refused = self.children.check_recording_target()
         if refused is not None:
             self.console.print(f"[red]{escape(refused)}")
             return refused
-        self.start_children()
-        wanted = [f"alive/{s}" for s in self.clocked()]
-        if self.recording_path is not None:  # nothing is missed: it is up at tick 0
+        self.children.start_all()
+        wanted = [f"alive/{s}" for s in self.children.clocked()]
+        if self.children.recording_path is not None:  # nothing is missed: it is up at tick 0
             wanted.append("alive/recorder")
         self.console.print(
-            f"twin [bold]{self.opts.twin_id}[/] on {self.endpoint}: waiting for "
-            f"{', '.join(self.clocked())}"
+            f"twin [bold]{self.opts.twin_id}[/] on {self.children.endpoint}: waiting for "
+            f"{', '.join(self.children.clocked())}"
         )
         not_started = self._wait_started(bus, wanted, stop)
         if not_started is not None:
             return f"failed to start: {not_started}"
-        self._wait_foxglove(bus, stop)
-        self._wait_viewer(bus)
+        self.children.wait_foxglove(bus, stop)
+        self.children.wait_viewer(bus)
         if self.run_clock(bus, stop):
             return None
         if self._stop_reason is not None:
@@ -995,7 +790,7 @@ class Supervisor:
             self._publish_endpoint()
         with bus, tempfile.TemporaryDirectory(prefix="tethertwin-resume-") as resume_dir:
             self._resume_dir = resume_dir
-            self._write_scenario_files(resume_dir)
+            self.children.write_scenario_files(resume_dir)
             self._subscribe(bus)
             try:
                 failure = self._run_twin(bus, stop)
@@ -1003,19 +798,19 @@ class Supervisor:
                 self._stopping = True
                 if not self._stop_sent:
                     self._put_clock(bus, self._abort_tick(), True)
-                codes = self.stop_children()
-                self._stop_foxglove()
-                self._stop_viewer()
+                codes = self.children.stop_all()
+                self.children.stop_foxglove()
+                self.children.stop_viewer()
                 time.sleep(0.2)  # the children's last health reports
                 self._take_observed()
                 self._lines.flush(final=True)
                 if self._endpoint_path is not None:
-                    remove_endpoint(self.opts.twin_id, self.endpoint)
+                    remove_endpoint(self.opts.twin_id, self.children.endpoint)
         return self._result(failure, codes)
 
     def _result(self, failure: str | None, codes: dict[str, int | None]) -> LaunchResult:
         """The summary, the outcome and the exit code of the run."""
-        for r in self._restarting:
+        for r in self.restarts.queue:
             r.fault.action = "restart not done by the end of the run"
         summary = report(self.run_record)
         summary.update(
@@ -1033,8 +828,10 @@ class Supervisor:
             stopped_by=self._stop_reason,
         )
         check = None
-        if self.recording_path is not None and "recorder" in self.children:
-            check = summary["recording"] = recording.audit(self.recording_path, summary["services"])
+        if self.children.recording_path is not None and "recorder" in self.children.procs:
+            check = summary["recording"] = recording.audit(
+                self.children.recording_path, summary["services"]
+            )
         result = outcome(failure=failure, faults=self.run_record.faults, recording=check)
         summary["outcome"] = result
         summary["completed"] = result["status"] == "complete"
@@ -1044,110 +841,3 @@ class Supervisor:
             exit_codes=codes,
             exit_code=int(result["exit_code"]),
         )
-
-
-def print_summary(summary: dict[str, object], console: Console) -> None:
-    """The run summary as two tables: physics, then messages per service."""
-    t = Table(title=f"run summary: {summary['scenario']} (seed {summary['seed']})")
-    t.add_column("quantity")
-    t.add_column("value", justify="right")
-    rows = [
-        ("simulated time", f"{summary['sim_time_s']:.1f} s"),
-        ("time fouled", f"{summary['time_fouled_s']:.2f} s"),
-        ("time taut", f"{summary['time_taut_s']:.2f} s"),
-        ("time slack (dipping)", f"{summary['time_slack_s']:.2f} s"),
-        (
-            "UAV-end tension max / mean",
-            f"{summary['tension_b_max_n']:.1f} / {summary['tension_b_mean_n']:.1f} N",
-        ),
-        (
-            "length tracking error max / rms",
-            f"{summary['length_error_max_m']:.3f} / {summary['length_error_rms_m']:.3f} m",
-        ),
-        ("max heave", f"{summary['heave_max_m']:.2f} m"),
-        (
-            "heave tolerance (mean) / used",
-            f"{summary['heave_tolerance_mean_m']:.2f} m / "
-            f"{summary['heave_tolerance_used'] or 0:.2f}",
-        ),
-        (
-            "UAV energy / peak power",
-            f"{summary['uav_energy_wh']:.1f} Wh / {summary['uav_power_max_w']:.0f} W",
-        ),
-        ("winch energy", f"{summary['winch_energy_wh']:.2f} Wh"),
-        ("events", ", ".join(f"{k} x{v}" for k, v in summary["events"].items()) or "none"),
-    ]
-    for row in rows:
-        t.add_row(*row)
-    console.print(t)
-    m = Table(title="messages per service")
-    for col in (
-        "service",
-        "published",
-        "received",
-        "dropped",
-        "rejected",
-        "stale",
-        "loop ms mean/max",
-    ):
-        m.add_column(col, justify="right")
-    for name, h in summary["services"].items():
-        m.add_row(
-            name,
-            str(h["published"]),
-            str(h["received"]),
-            str(h["dropped"]),
-            str(h["rejected"]),
-            str(h["stale"]),
-            f"{h['loop_time_mean_ms']:.2f} / {h['loop_time_max_ms']:.1f}",
-        )
-    console.print(m)
-    if summary.get("faults"):
-        f = Table(title="faults and recoveries")
-        columns = ("service", "lost at", "why", "action", "resumed at tick", "from checkpoint")
-        for col in (*columns, "after"):
-            f.add_column(col, justify="right")
-        for fault in summary["faults"]:
-            after = fault["recovered_after_s"]
-            f.add_row(
-                fault["service"],
-                f"{fault['sim_time_s']:.2f} s (tick {fault['tick']})",
-                fault["reason"],
-                fault["action"],
-                str(fault["resumed_tick"] if fault["resumed_tick"] is not None else "-"),
-                str(fault["checkpoint_tick"] if fault["checkpoint_tick"] is not None else "-"),
-                f"{after:.2f} s" if after is not None else "-",
-            )
-        console.print(f)
-    if summary.get("stopped_by"):
-        console.print(f"[red]run stopped early: {summary['stopped_by']}")
-    rejected = summary.get("supervisor_rejected")
-    if rejected:
-        what = ", ".join(f"{why} x{n}" for why, n in rejected.items())
-        console.print(f"[yellow]supervisor rejected: {what}")
-    if summary.get("recording"):
-        console.print(recording.describe_audit(summary["recording"]))
-        if not recording_complete(summary["recording"]):
-            console.print("[bold red]the recording is INCOMPLETE (twin info FILE says what)")
-    _print_outcome(summary["outcome"], console)
-
-
-def _print_outcome(result: dict[str, object], console: Console) -> None:
-    """The run's status and exit code, and each reason, in red unless complete."""
-    color = "green" if result["status"] == "complete" else "red"
-    console.print(f"[bold {color}]run {result['status']} (exit code {result['exit_code']})")
-    for reason in result["reasons"]:
-        console.print(f"[{color}]  {escape(reason)}")
-
-
-def launch(
-    sc: scenario.Scenario, opts: LaunchOptions, console: Console | None = None
-) -> LaunchResult:
-    """Run the twin; prints progress and the summary, writes ``opts.summary_json``."""
-    console = console or Console(stderr=False)
-    result = Supervisor(sc, opts, console).run()
-    print_summary(result.summary, console)
-    if opts.summary_json:
-        Path(opts.summary_json).parent.mkdir(parents=True, exist_ok=True)
-        Path(opts.summary_json).write_text(json.dumps(result.summary, indent=2))
-    return result

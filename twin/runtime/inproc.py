@@ -1,6 +1,6 @@
 """The in-process runner: the twin's services stepping in one process, without a bus.
 
-Each service runs in its own :class:`twin.service.ServiceRunner`, exactly as in a process of
+Each service runs in its own :class:`twin.runtime.service.ServiceRunner`, exactly as in a process of
 the distributed twin, on a :class:`LocalBus` instead of Zenoh: a put serialises the message
 and hands the bytes to every subscriber of its key, whose runner decodes, validates and
 sequence-checks them as it would off the network. Lockstep order is the same: each service
@@ -20,15 +20,16 @@ from dataclasses import dataclass
 
 from google.protobuf.message import Message
 
-from twin import msgs, scenario
-from twin.bus import _serialise
+from twin import msgs
 from twin.physics import tether_drag
-from twin.service import ServiceRunner, checkpoint_ticks
+from twin.runtime import scenario
+from twin.runtime.bus import _serialise
+from twin.runtime.service import ServiceRunner, checkpoint_ticks
+from twin.runtime.summary import RunRecord, report
 from twin.services.disturbance import Disturbance
 from twin.services.planner import Planner
 from twin.services.uav import Uav
 from twin.services.winch import Winch
-from twin.summary import RunRecord, report
 
 SERVICE_CLASSES = {cls.name: cls for cls in (Disturbance, Winch, Uav, Planner)}
 """The simulated services by name (the order of ``scenario.SERVICES``)."""
@@ -53,7 +54,7 @@ class _LocalPublisher:
 
 
 class LocalBus:
-    """The part of :class:`twin.bus.Bus` a :class:`ServiceRunner` uses, in one process.
+    """The part of :class:`twin.runtime.bus.Bus` a :class:`ServiceRunner` uses, in one process.
 
     Subscriptions are by exact key suffix. Liveliness and impostors do not exist here:
     every provider is in this process for the whole run.
@@ -92,7 +93,7 @@ class LocalBus:
 
 @dataclass
 class InprocResult:
-    """An in-process run: the summary (``twin.summary.report``, plus the launch's run
+    """An in-process run: the summary (``twin.runtime.summary.report``, plus the launch's run
     fields), and its wall time (s)."""
 
     summary: dict[str, object]

@@ -42,8 +42,8 @@ from google.protobuf.message import DecodeError, Message
 
 from twin import msgs, recording
 from twin.argtypes import bounded_int
-from twin.bus import Bus, BusConfig, default_connect
-from twin.process import StopFlag, die_with_parent
+from twin.runtime.bus import Bus, BusConfig, default_connect
+from twin.runtime.process import StopFlag, die_with_parent
 
 log = logging.getLogger("foxglove")
 
@@ -111,7 +111,7 @@ class BridgeStats:
     dropped: int = 0
     """Samples dropped because the bridge was behind (queue full)."""
     foreign: int = 0
-    """Samples the bus dropped: not from their key's provider (twin.bus pinning)."""
+    """Samples the bus dropped: not from their key's provider (twin.runtime.bus pinning)."""
     scene_skipped: int = 0
     """Messages no scene could be made of (NaN or infinity where the scene needs a number)."""
 
@@ -265,7 +265,7 @@ port_number = bounded_int(0, 65535, "a port number")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``twin foxglove`` (and of ``python -m twin.foxglove_live``)."""
+    """The options of ``twin foxglove`` (and of ``python -m twin.tools.foxglove``)."""
     p.add_argument(
         "--connect",
         action="append",
@@ -337,7 +337,7 @@ def run_cli(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m twin.foxglove_live`` (what ``twin launch --foxglove`` runs)."""
+    """Entry point of ``python -m twin.tools.foxglove`` (what ``twin launch --foxglove`` runs)."""
     p = argparse.ArgumentParser(prog="twin foxglove", description=DESCRIPTION)
     add_arguments(p)
     return run_cli(p.parse_args(argv))

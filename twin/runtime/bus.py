@@ -64,7 +64,7 @@ import zenoh.ext
 from google.protobuf.message import Message
 
 from twin.msgs import message_type_for
-from twin.process import StopFlag
+from twin.runtime.process import StopFlag
 from twin.topology import PROVIDES, SUPERVISOR
 
 log = logging.getLogger(__name__)

@@ -1,0 +1,220 @@
+"""Recordings into Rerun: MCAP -> Rerun (``twin replay``).
+
+``twin replay`` reads a recording (every file of a rotated one), turns each key into columns
+and sends them to Rerun in bulk (``send_columns``: one call per entity, not one per sample),
+through :mod:`twin.recording.rerun_scene` (entities, styles and blueprint shared with the
+live viewer, ``twin viewer``), all on a ``sim_time`` timeline. Back onto Zenoh is
+:mod:`twin.recording.play`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from twin import recording
+from twin.recording import rerun_scene
+
+APP_ID, TIMELINE = rerun_scene.APP_ID, rerun_scene.TIMELINE
+Columns = rerun_scene.Columns
+reference_shapes = rerun_scene.reference_shapes
+
+# -- reading a recording into columns -------------------------------------------------------
+
+
+def load(path: str | Path) -> Columns:
+    """Decode the keys ``twin replay`` shows, from every file of the recording at ``path``."""
+    files = recording.recording_files(path)
+    if not files:
+        raise FileNotFoundError(path)
+    return load_files(files)
+
+
+def load_files(files: list[Path], dedup: recording.Dedup | None = None) -> Columns:
+    """Decode the keys ``twin replay`` shows from these files (one segment at a time is
+    what :func:`convert` does, which bounds memory for long rotated recordings); ``dedup``
+    carries what earlier segments held, so a message in two of them is shown once."""
+    raw: dict[str, list[bytes]] = {k: [] for k in rerun_scene.WANTED}
+    n = 0
+    for topic, _log_time, data in recording.iter_payloads(
+        files, time_order=False, topics=set(rerun_scene.WANTED), dedup=dedup
+    ):
+        raw[topic].append(data)
+        n += 1
+    by_key = {}
+    for k, cls in rerun_scene.WANTED.items():
+        by_key[k] = rerun_scene.decoded(cls, raw.pop(k))
+    cols = rerun_scene.columns_of(by_key, recording.run_info(files[0])[0])
+    cols.messages = n
+    return cols
+
+
+rerun_binary = rerun_scene.rerun_binary
+
+
+def convert(
+    path: str | Path,
+    *,
+    save: str | Path | None = None,
+    connect: str | None = None,
+    recording_id: str | None = None,
+) -> tuple[Columns, dict[str, int], float]:
+    """Load a recording and send it to Rerun (an .rrd file and/or a gRPC URL).
+
+    Returns the (last file's) columns with the message count and events of all files, rows
+    per entity and the wall time it took (s).
+    """
+    import rerun as rr
+
+    started = time.perf_counter()
+    files = recording.recording_files(path)
+    if not files:
+        raise FileNotFoundError(path)
+    recording.require_mcap(files[0])
+    dedup = recording.Dedup()
+    cols = load_files(files[:1], dedup)
+    rid = recording_id or f"{Path(path).stem}"
+    rec = rr.RecordingStream(APP_ID, recording_id=rid, send_properties=False)
+    bp = rerun_scene.blueprint(cols)
+    sinks = []
+    if save is not None:
+        Path(save).parent.mkdir(parents=True, exist_ok=True)
+        sinks.append(rr.FileSink(str(save)))
+    if connect is not None:
+        sinks.append(rr.GrpcSink(connect))
+    rec.set_sinks(*sinks, default_blueprint=bp)
+    rerun_scene.log_styles(rec)
+    run = cols.run
+    if run:
+        rec.send_recording_name(
+            f"{run.get('scenario', '?')} seed {run.get('seed', '?')} ({Path(path).name})"
+        )
+        epoch = recording.epoch_of(run)
+        if epoch:
+            rec.send_recording_start_time_nanos(epoch)
+    # A rotated recording goes one file at a time, with its neighbours for the boundaries.
+    sent: dict[str, int] = {}
+    messages = 0
+    events: list[tuple[float, int, int, str, str]] = []
+    before: Columns | None = None
+    for i in range(len(files)):
+        after = load_files([files[i + 1]], dedup) if i + 1 < len(files) else None
+        messages += cols.messages
+        events += cols.events
+        for entity, rows in rerun_scene.send(cols, rec, before, after).items():
+            sent[entity] = sent.get(entity, 0) + rows
+        before, cols = cols, after
+    cols = before
+    cols.messages, cols.events = messages, events
+    rec.flush()
+    rec.disconnect()
+    return cols, sent, time.perf_counter() - started
+
+
+web_url = rerun_scene.web_url
+
+
+def _interrupt(_signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def serve_web(rrd: Path, web_port: int, grpc_port: int) -> int:
+    """Serve ``rrd`` with Rerun's web viewer on loopback until Ctrl-C or SIGTERM.
+
+    ``--serve-web`` only serves (``--web-viewer`` would also open a browser on this host).
+    Either signal stops the Rerun server's whole process group, so no port stays bound.
+    Returns the server's exit code, or 0 when stopped by a signal.
+    """
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    proc = rerun_scene.start_web_server(web_port, grpc_port, rrd)
+    try:
+        print(f"serving the web viewer (loopback only): {web_url(web_port, grpc_port)}")
+        print("Ctrl-C to stop", flush=True)
+        return proc.wait()
+    except KeyboardInterrupt:
+        rerun_scene.stop_server(proc)
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _replay(args: argparse.Namespace) -> int:
+    src = Path(args.file)
+    if not src.exists():
+        print(f"twin replay: error: {src}: no such file", file=sys.stderr)
+        return 2
+    out: Path | None = Path(args.save) if args.save else src.with_suffix(".rrd")
+    if args.connect and not args.save:
+        out = None
+    rerun_scene.analytics_off()
+    try:
+        cols, sent, wall = convert(src, save=out, connect=args.connect)
+    except (OSError, ValueError) as exc:  # not MCAP, unreadable, cannot write the .rrd
+        print(f"twin replay: error: {exc}", file=sys.stderr)
+        return 2
+    rows = sum(sent.values())
+    print(
+        f"{src}: {cols.messages} messages -> {rows} rows on {len(sent)} entities "
+        f"in {wall:.2f} s" + (f", saved {out}" if out else "")
+    )
+    if args.connect:
+        print(f"sent to {args.connect}")
+        return 0
+    at_s = rerun_scene.first_event_s(cols)
+    if at_s is not None:  # the viewer opens at the start: say where to look
+        print(f"first warning or error at {at_s:.2f} s of sim time (see the events log)")
+    binary = rerun_binary()
+    if args.web:
+        return serve_web(out, args.web_port, args.grpc_port)
+    if args.spawn or (not args.save and rerun_scene.has_display()):
+        env = rerun_scene.analytics_off_env()
+        subprocess.Popen([binary, str(out)], start_new_session=True, env=env)
+        print(f"opened {out} in the Rerun viewer")
+    else:
+        print(f"open it with: rerun {out}   (or: twin replay {src} --web)")
+    return 0
+
+
+def add_replay_cli(sub: argparse._SubParsersAction) -> None:
+    """``twin replay``."""
+    p = sub.add_parser(
+        "replay",
+        help="show a recording in Rerun (3-D scene, time series, events on sim time)",
+        description=(
+            "Convert an MCAP recording (all files of a rotated one) to Rerun with a blueprint "
+            "made for this twin (the same as twin viewer's, live): the 3-D scene and a 10 m "
+            "close-up of the winch point (sea surface, boat, winch point, the tether as flown "
+            "coloured by regime and the planner's reference tether, the UAV and its station, "
+            "the wind), three tabs of time series (tension and length; clearance and heave vs "
+            "tolerance at fixed length; wind and power) and the events per service, on the "
+            "sim_time and tick timelines. It opens at the start and prints when the first "
+            "warning or error came. "
+            "Without an option it saves FILE.rrd next to the recording and, when "
+            "a display exists (DISPLAY or WAYLAND_DISPLAY), opens it in the native viewer; "
+            "on a headless machine it prints how to open it."
+        ),
+    )
+    p.add_argument("file", metavar="FILE.mcap", help="the recording (its first file if rotated)")
+    out = p.add_mutually_exclusive_group()
+    out.add_argument("--save", metavar="OUT.rrd", help="write the Rerun recording here")
+    out.add_argument(
+        "--web",
+        action="store_true",
+        help="serve Rerun's web viewer with the recording, bound to 127.0.0.1 only",
+    )
+    p.add_argument(
+        "--connect",
+        metavar="URL",
+        help="send to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy",
+    )
+    p.add_argument(
+        "--spawn", action="store_true", help="open the native viewer afterwards (needs a display)"
+    )
+    p.add_argument("--web-port", type=int, default=9090, help="HTTP port of --web (9090)")
+    p.add_argument("--grpc-port", type=int, default=9876, help="gRPC port of --web (9876)")
+    p.set_defaults(func=_replay)
