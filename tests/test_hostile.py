@@ -1,8 +1,8 @@
 """Issue 10, defect 4: an unsecured twin under attack by a stranger on its network.
 
-Each test runs a real ``twin launch`` (through tests/_supervised.py, whose launcher holds
-``alive/supervisor``) listening on a free loopback port, and attacks it from its own session:
-a Bus (which stamps its own zid as source) or a raw zenoh session (no source info at all).
+Each test runs a real ``twin launch`` (whose launcher holds ``alive/supervisor``, the token
+the services take clocks from) listening on a free loopback port, and attacks it from its own
+session: a Bus (which stamps its own zid as source) or a raw zenoh session (no source info).
 The physics figures of the run summary must equal a clean run with the same seed.
 """
 
@@ -27,7 +27,6 @@ from hypothesis import strategies as st
 from twin import msgs
 from twin.runtime.bus import SUPERVISOR, Bus, BusConfig, loopback_endpoint
 
-HERE = Path(__file__).parent
 DURATION_S = "6"
 SEED = "7"
 #: Figures of the summary that only the physics decides.
@@ -76,7 +75,7 @@ def launch(tmp_path: Path, *args: str) -> Run:
     endpoint, twin_id = loopback_endpoint(), new_twin_id("hostile")
     out = tmp_path / f"summary-{twin_id}.json"
     log = tmp_path / f"launch-{twin_id}.log"
-    cmd = [sys.executable, str(HERE / "_supervised.py"), "launch", "--twin-id", twin_id]
+    cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id]
     cmd += ["--scenario", str(patient_scenario(tmp_path))]
     cmd += ["--listen", endpoint, "--duration", DURATION_S, "--seed", SEED, "--no-record"]
     cmd += ["--no-progress", "--start-timeout", "240", "--summary-json", str(out), *args]

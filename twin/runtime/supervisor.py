@@ -34,6 +34,7 @@ from twin.runtime.bus import (
     BusConfig,
     StopFlag,
     loopback_endpoint,
+    provider_of,
     remove_endpoint,
     start_router,
     write_endpoint,
@@ -188,8 +189,9 @@ class Supervisor:
             self._lines.show(f"[yellow]supervisor: rejected {escape(detail)}: {why} (#{n})")
 
     def _named_by_key(self, suffix: str, claimed: str) -> str | None:
-        """The service a Health/Ack/Checkpoint is from: the key's, never the payload's."""
-        name = suffix.partition("/")[2]
+        """The service a Health/Ack/Checkpoint is from: the key's provider (the bus's rule),
+        never the payload's."""
+        name = (provider_of(suffix) or "").removeprefix("alive/")
         if name not in self._names:
             self._reject("unknown service", suffix)
             return None
