@@ -70,7 +70,7 @@ def main() -> int:
             twin.wait_sim(args.every * (i + 1), timeout_s=600)
             if kind == "flood":
                 for key in ("winch/command", "tether/state"):
-                    pub = twin.runtime.bus.publisher(key)
+                    pub = twin.bus.publisher(key)
                     for j in range(FLOOD):
                         pub.put(b"\x08" + bytes([j % 256]) * (j % 9))  # no header
                 console.print(f"t={twin.sim_time_s:7.1f} s  flood of {2 * FLOOD} bad messages")

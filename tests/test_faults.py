@@ -35,8 +35,14 @@ def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_pat
     cmd += ["--summary-json", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus:
-        assert bus.wait_alive(["alive/planner", "alive/winch"], timeout_s=60)
-        time.sleep(0.5)  # well into the run
+        ticks: list[int] = []
+        bus.subscribe(
+            "clock", lambda _s, payload: ticks.append(msgs.Clock.FromString(payload).tick)
+        )
+        deadline = time.monotonic() + 120
+        while not any(t >= 25 for t in ticks) and time.monotonic() < deadline:
+            time.sleep(0.05)  # into the run: a kill during start-up fails the start instead
+        assert ticks, "the run did not start"
         pids = pids_matching("twin.services.planner", twin_id)
         assert len(pids) == 1
         os.kill(pids[0], signal.SIGKILL)
@@ -111,9 +117,9 @@ def attacked_run(tmp_path_factory: pytest.TempPathFactory) -> AttackedRun:
         assert n >= 1  # the burners run (xdist workers share them: one each at least)
         twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "30", "--record", str(rec))
         twin.wait_sim(2.0)
-        _forge_supervision(twin.runtime.bus)
+        _forge_supervision(twin.bus)
         twin.wait_sim(4.0)
-        _flood(twin.runtime.bus)
+        _flood(twin.bus)
         return AttackedRun(*twin.finish())
 
 

@@ -57,7 +57,7 @@ def test_40_s_with_a_fault_every_4_s(router, twin_id, tmp_path) -> None:
         twin.wait_sim(PERIOD_S * period, timeout_s=240)
         memory.append((_rss_mb(twin.proc.pid), _rss_mb(twin.pid("recorder"))))
         if fault == "flood":
-            pub = twin.runtime.bus.publisher(target)
+            pub = twin.bus.publisher(target)
             for i in range(FLOOD):
                 pub.put(b"\x08" + bytes([i % 256]) * 5)  # a header-less, truncated message
             continue

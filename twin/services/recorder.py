@@ -7,8 +7,9 @@ as received. The subscriber asks every advanced publisher with a cache for its h
 late, or restarted with ``--continue-recording`` after it was killed, still records what
 was published while it was not there, as far as the publishers' caches reach. Because
 zenoh-ext drops a publisher's older samples once a newer one was delivered, it also asks the
-caches itself (``Bus.query_caches``) when a continued recording starts and before it closes a
-file that lacks something (docs/recording.md).
+caches itself (``Bus.query_caches``): when a continued recording starts, when a new one sees
+its first clock (every service is up then, and its cache holds what it published before the
+recorder subscribed), and before it closes a file that lacks something (docs/recording.md).
 
 It is a normal service for the launcher: the same common options, the liveliness token
 ``alive/recorder`` declared after its subscription (whoever sees it can rely on the
@@ -236,6 +237,11 @@ def _ask_caches(bus: Bus, cached: Inbox) -> None:
     log.info("the publishers' caches answered with %d samples", n)
 
 
+def _ask_caches_in_thread(bus: Bus, cached: Inbox) -> None:
+    """:func:`_ask_caches` without holding up the recording (the answers are queued)."""
+    threading.Thread(target=_ask_caches, args=(bus, cached), daemon=True).start()
+
+
 def _drain(rec: recording.Recorder, inbox: Inbox, history: Held) -> None:
     """Write everything queued now (see :func:`_record_queued`)."""
     while any(_record_queued(rec, inbox, history)):
@@ -333,7 +339,8 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         bus.declare_token(f"alive/{NAME}")
         log.info("recording to %s", rec.files[0])
         if first_segment:  # what was missed while down, before the caches move on
-            threading.Thread(target=_ask_caches, args=(bus, cached), daemon=True).start()
+            _ask_caches_in_thread(bus, cached)
+        asked = bool(first_segment)
         reported_failure = bool(rec.failure)
         reason = "interrupted"
         health_seq = 0
@@ -354,6 +361,9 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
                         last_input = time.monotonic()
                     if suffix == "clock" and (clock := _clock(payload)) is not None:
                         tick, t_s = clock.tick, clock.sim_time_s
+                        if not asked:  # every service is up: its caches hold its start
+                            asked = True
+                            _ask_caches_in_thread(bus, cached)
                         if clock.stop and stopped_at is None:
                             stopped_at = time.monotonic()
                 if batch:
