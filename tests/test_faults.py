@@ -276,8 +276,8 @@ def test_in_real_time_the_clock_does_not_wait_for_a_restart(router, twin_id, tmp
     """Devices in the loop cannot wait: the winch is restarted while the clock runs on."""
     _, endpoint = router
     twin = TwinUnderTest(
-        endpoint, twin_id, tmp_path, "--realtime", "--duration", "15", "--no-record"
-    )
+        endpoint, twin_id, tmp_path, "--realtime", "--duration", "30", "--no-record"
+    )  # long enough for a new process's start-up on a busy machine (15 s was not, once)
     twin.wait_sim(3.0)
     _, at = twin.signal("winch", signal.SIGKILL)
     twin.wait_lost_and_back("winch", at)
@@ -292,7 +292,7 @@ def test_in_real_time_the_clock_does_not_wait_for_a_restart(router, twin_id, tmp
     during = [t for t in twin.clock_walls if at <= t <= at + recovery_s]
     gaps = [b - a for a, b in itertools.pairwise(during)]
     assert len(during) > 20 and max(gaps) < recovery_s / 4, (max(gaps), recovery_s)
-    assert abs(summary["clock_wall_s"] - 15.0) < 1.5
+    assert abs(summary["clock_wall_s"] - 30.0) < 3.0
 
 
 def test_the_stop_policy_ends_the_run(router, twin_id, tmp_path):
