@@ -13,6 +13,8 @@ The buoyancy of that fluid is added to the line's mass so its weight in the flui
 tether's weight in air (no added mass: Ca = 0). The setters that leak references in the
 Python wrapper (SetLine*) are never called: each geometry is a fresh input file.
 
+The input file and the stdout silencer are the dynamic plant's (``twin.physics.tether_dynamic``).
+
 The tension at an end is the continuous line's: the end segment's tension plus the end
 node's own loads (its half segment's weight and drag), signed as the line's pull on A and
 the tension vector at B (as ``twin.physics.tether_drag``).
@@ -20,19 +22,13 @@ the tension vector at B (as ``twin.physics.tether_drag``).
 
 from __future__ import annotations
 
-import contextlib
-import math
-import os
-import sys
 import tempfile
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-DEPTH_OFFSET_M = -300.0
-"""World z = 0 (the sea surface) sits this far below MoorDyn's fluid surface."""
+from twin.physics.tether_dynamic import DEPTH_OFFSET_M, input_file, quiet
 
 
 @dataclass(frozen=True)
@@ -54,37 +50,6 @@ def _profile_rows(wind: np.ndarray, station_m: float, exponent: float, top_m: fl
         for zi, fi in zip(z, f, strict=True)
     ]
     return "--- MoorDyn steady currents ---\nthe wind, as a current\nz ux uy uz\n" + "\n".join(rows)
-
-
-def _input_file(a, b, length_m, segments, ea_n, lam_kg_m, diameter_m, cd, rho, dt_s) -> str:
-    mass = lam_kg_m + rho * math.pi * diameter_m**2 / 4.0  # cancels the fluid's buoyancy
-    za, zb = a[2] + DEPTH_OFFSET_M, b[2] + DEPTH_OFFSET_M
-    return f"""--------------------- MoorDyn Input File ------------------------------------
-tethertwin: the tether in air
------------------------ LINE TYPES ------------------------------------------
-TypeName   Diam    Mass/m     EA     BA/-zeta    EI    Cd     Ca    CdAx    CaAx
-(name)     (m)     (kg/m)     (N)    (N-s/-)     (N-m^2) (-)  (-)   (-)     (-)
-tether  {diameter_m}  {mass:.12f}  {ea_n}  -0.8  0  {cd}  0.0  0.0  0.0
----------------------- POINTS --------------------------------
-ID  Attachment  X  Y  Z  Mass  Volume  CdA  Ca
-(#) (-) (m) (m) (m) (kg) (m^3) (m^2) (-)
-1 Fixed {a[0]} {a[1]} {za} 0 0 0 0
-2 Fixed {b[0]} {b[1]} {zb} 0 0 0 0
----------------------- LINES --------------------------------------
-ID   LineType   AttachA  AttachB  UnstrLen  NumSegs  LineOutputs
-(#)  (name)     (#)      (#)      (m)       (-)      (-)
-1    tether     1        2        {length_m}  {segments}  -
----------------------- OPTIONS -----------------------------------------
-0          writeLog
-2000       WtrDpth
-{rho}      rho
-9.81       g
-1          Currents
-RK4        tScheme
-{dt_s}     dtM
-5          TmaxIC
-------------------------- need this line -------------------------------------
-"""
 
 
 def static(
@@ -116,9 +81,20 @@ def static(
         )
         path = folder / "tether.txt"
         path.write_text(
-            _input_file(a, b, length_m, segments, ea_n, lam_kg_m, diameter_m, cd, rho, dt_s)
+            input_file(
+                points=[("Fixed", a), ("Fixed", b)],
+                lines=[(1, 2, length_m, segments)],
+                ea_n=ea_n,
+                lam_kg_m=lam_kg_m,
+                diameter_m=diameter_m,
+                cd=cd,
+                rho=rho,
+                g=9.81,
+                dt_s=dt_s,
+                options={"Currents": 1, "TmaxIC": 5},
+            )
         )
-        with _quiet():  # MoorDyn-C prints its progress on the C stdout
+        with quiet():  # MoorDyn-C prints its progress on the C stdout
             system = moordyn.Create(str(path))
             try:
                 moordyn.Init(system, [], [])
@@ -147,17 +123,3 @@ def _settle(moordyn, system, line, segments: int, tol_m: float, max_s: float):
             return nodes, t
         last = nodes
     raise RuntimeError(f"MoorDyn did not settle in {max_s} s")
-
-
-@contextlib.contextmanager
-def _quiet() -> Iterator[None]:
-    """File descriptor 1 to /dev/null for the duration (C++ output bypasses sys.stdout)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    with open(os.devnull, "wb") as null:
-        os.dup2(null.fileno(), 1)
-        try:
-            yield
-        finally:
-            os.dup2(saved, 1)
-            os.close(saved)

@@ -33,6 +33,14 @@ class TetherParams:
     cross-flow 0.5 rho Cd d |u_n| u_n per metre, with diameter_m and cd (a braided cable
     across the flow: 1.0–1.2), in the sheared ``[wind]`` at the station (off, or no wind:
     the paper's catenary exactly).
+
+    model: "quasi-static" (the catenary, or the drag solver, solved anew each tick) or
+    "dynamic" (MoorDyn's lumped-mass line, ``twin.physics.tether_dynamic``). The dynamic
+    model only: segments, the main line's segment count; substep_s, the longest MoorDyn time
+    step (s; the plant takes a shorter one where the shortest segment needs it); the reel at
+    the winch, a variable-length line of segments of at most reel_segment_m (m; 0: no reel,
+    pay-out rescales the whole line, for comparison only) covering reel_travel_m (m) of
+    pay-out and reel-in about the initial length (beyond it a length is refused).
     """
 
     lam_kg_m: float = catenary.LAMBDA_KG_M
@@ -44,9 +52,16 @@ class TetherParams:
     drag: bool = True
     diameter_m: float = 0.005
     cd: float = 1.2
+    model: str = "quasi-static"
+    segments: int = 30
+    substep_s: float = 1e-3
+    reel_segment_m: float = 0.5
+    reel_travel_m: float = 2.5
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
+        if self.model not in ("quasi-static", "dynamic"):
+            raise ValueError(f"model={self.model!r} must be 'quasi-static' or 'dynamic'")
         for name, lo, hi in (
             ("lam_kg_m", 1e-4, 10.0),
             ("ea_n", 1.0, 1e12),
@@ -54,12 +69,17 @@ class TetherParams:
             ("shape_rate_hz", 0.0, 1000.0),
             ("diameter_m", 0.0, 0.1),
             ("cd", 0.0, 3.0),
+            ("substep_s", 1e-6, 0.02),
+            ("reel_segment_m", 0.0, 5.0),
+            ("reel_travel_m", 0.01, 50.0),
         ):
             value = getattr(self, name)
             if not (lo <= value <= hi):
                 raise ValueError(f"{name}={value!r} must be in [{lo}, {hi}]")
         if not (2 <= self.shape_points <= 1000):
             raise ValueError(f"shape_points={self.shape_points!r} must be in [2, 1000]")
+        if not (isinstance(self.segments, int) and 2 <= self.segments <= 500):
+            raise ValueError(f"segments={self.segments!r} must be an integer in [2, 500]")
         if self.initial_length_m is not None and not (0.5 <= self.initial_length_m <= 1e4):
             raise ValueError(f"initial_length_m={self.initial_length_m!r} must be in [0.5, 1e4]")
 
@@ -71,7 +91,9 @@ class TetherSample:
     ``force_on_uav`` is the pull of the tether on B; ``shape`` holds world points from A to
     B; ``clearance_m`` is the lowest point's height above the sea surface at the boat. In a
     wind, ``a_m`` is the horizontal tension at A over the weight per metre, and alpha, beta
-    are the tension's angles above the horizontal at A and B.
+    are the tension's angles above the horizontal at A and B. The dynamic plant adds
+    ``min_segment_tension_n`` (the lowest segment tension; nan: not computed, the
+    quasi-static plant) and ``slack`` (a segment at ~zero tension).
     """
 
     dx_m: float
@@ -88,6 +110,8 @@ class TetherSample:
     shape: list[tuple[float, float, float]]
     lowest_point: tuple[float, float, float]
     stretch_m: float
+    min_segment_tension_n: float = math.nan
+    slack: bool = False
 
 
 def regime(alpha_rad: float, chord_m: float, length_m: float, clearance_m: float) -> str:

@@ -1,0 +1,316 @@
+"""The dynamic tether plant (MoorDyn) against the catenary, an eigen-analysis, the quasi-static
+drag solver and itself (checkpoints, bad input, the wrapper's None references).
+
+Truths used: the elastic catenary (static limit); the natural periods of the lumped-mass
+line linearised about the catenary (numpy/scipy, independent of MoorDyn); the issue-15
+snap; the quasi-static drag solution (itself within 1 % of MoorDyn's statics); the
+quasi-static plant during a slow pay-out. Cheap meshes where an assertion allows.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from twin.physics import catenary, sea
+from twin.physics import tether_drag as td
+from twin.physics import tether_dynamic as tdy
+from twin.physics.tether import PlantTether, TetherParams
+
+pytest.importorskip("moordyn")
+
+A = (0.0, 0.0, 0.8)
+B = (23.0, 0.0, 50.8)  # the scenario's station: dx 23 m, dy 50 m
+L = 57.67
+DT = 0.02
+STATION_M = 50.8
+U_STATION = float(sea.power_law_speed(sea.beaufort_mean_speed(5), STATION_M))
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def dyn(**kw) -> TetherParams:
+    return TetherParams(model="dynamic", **kw)
+
+
+def test_params_validate_the_dynamic_fields() -> None:
+    for bad, field in (
+        (dict(model="lumped"), "model"),
+        (dict(segments=1), "segments"),
+        (dict(substep_s=0.0), "substep_s"),
+        (dict(reel_segment_m=-0.1), "reel_segment_m"),
+        (dict(reel_travel_m=0.0), "reel_travel_m"),
+    ):
+        with pytest.raises(ValueError, match=field):
+            TetherParams(**bad).validate()
+    sample = PlantTether(TetherParams()).solve(A, B, L, 0.0)
+    assert math.isnan(sample.min_segment_tension_n) and not sample.slack
+
+
+def test_static_limit_is_the_elastic_catenary() -> None:
+    """Calm air, N = 30 (the default reel on top): T_A and T_B within 0.3 % of solve_elastic,
+    and MoorDyn holds the initial chain still (it is its equilibrium)."""
+    want = catenary.solve_elastic(23.0, 50.0, L, 2e5)
+    plant = tdy.DynamicTether(dyn(), A, B, L, None)
+    first = plant.step(A, B, L, DT, 0.0)
+    for _ in range(24):
+        s = plant.step(A, B, L, DT, 0.0)
+    assert s.tension_a_n == pytest.approx(float(want.tension_a), rel=3e-3)
+    assert s.tension_b_n == pytest.approx(float(want.tension_b), rel=3e-3)
+    assert s.tension_b_n == pytest.approx(first.tension_b_n, rel=1e-5)  # no drift
+    assert np.allclose(s.shape[0], A) and np.allclose(s.shape[-1], B)
+    assert s.stretch_m == pytest.approx(float(want.stretch), rel=0.01)
+    assert s.regime == "semi-slack" and not s.slack and s.min_segment_tension_n > 3.5
+    # The pull on B, and T_A without the end node's inertia, balance the weight.
+    assert -s.force_on_uav[2] - s.tension_a_n * math.sin(s.alpha_rad) == pytest.approx(
+        0.042 * 9.81 * L, rel=1e-4
+    )
+    plant.close()
+
+
+def _linear_modes(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eigen-analysis of the n-segment lumped-mass line linearised about the continuous
+    elastic catenary: periods (s), mode shapes (free nodes x 3) and the mass matrix."""
+    w, ea, lam = 0.042 * 9.81, 2e5, 0.042 + 1.225 * math.pi * 0.005**2 / 4
+    st = catenary.solve_elastic(23.0, 50.0, L, ea)
+    h, v = float(st.horizontal_tension), float(st.vertical_a)
+    s = np.linspace(0.0, L, n + 1)
+    xz = np.array([catenary.elastic_point(si, h, v, ea, w) for si in s])
+    nodes = np.column_stack((xz[:, 0], np.zeros(n + 1), xz[:, 1]))
+    l0 = L / n
+    k = np.zeros((3 * (n + 1), 3 * (n + 1)))
+    for i in range(n):
+        d = nodes[i + 1] - nodes[i]
+        e = d / np.linalg.norm(d)
+        t = math.hypot(h, v + w * (i + 0.5) * l0)  # the catenary's, at the segment's middle
+        length = l0 * (1.0 + t / ea)
+        ke = ea / l0 * np.outer(e, e) + t / length * (np.eye(3) - np.outer(e, e))
+        for p, q, sign in ((i, i, 1), (i + 1, i + 1, 1), (i, i + 1, -1), (i + 1, i, -1)):
+            k[3 * p : 3 * p + 3, 3 * q : 3 * q + 3] += sign * ke
+    free = slice(3, 3 * n)
+    m = np.eye(3 * (n - 1)) * lam * l0
+    omega2, modes = scipy.linalg.eigh(k[free, free], m)
+    return 2 * np.pi / np.sqrt(omega2), modes, m
+
+
+def _period(signal: np.ndarray, dt: float) -> float:
+    """Mean period between upward zero crossings (linear interpolation)."""
+    x = signal - signal.mean()
+    i = np.nonzero((x[:-1] < 0) & (x[1:] >= 0))[0]
+    times = (i + x[i] / (x[i] - x[i + 1])) * dt
+    return float(np.diff(times).mean())
+
+
+def _free_decay(n: int, a_push, b_push, seconds: float = 22.0) -> np.ndarray:
+    """The interior nodes (ticks x 3(n-1)) after a 1 s sin^2 push of A and B (m), from 2 s."""
+    plant = tdy.DynamicTether(dyn(reel_segment_m=0.0, shape_points=n + 1), A, B, L, None)
+    record = []
+    for k in range(int(seconds / DT)):
+        t = k * DT
+        bump = math.sin(math.pi * t) ** 2 if t < 1.0 else 0.0
+        a = tuple(p + bump * d for p, d in zip(A, a_push, strict=True))
+        b = tuple(p + bump * d for p, d in zip(B, b_push, strict=True))
+        record.append(np.array(plant.step(a, b, L, DT, 0.0).shape)[1:-1].ravel())
+    plant.close()
+    x = np.array(record[int(2.0 / DT) :])
+    return x - x.mean(axis=0)
+
+
+def test_first_natural_periods_match_the_linearised_line() -> None:
+    """Free decays of the plant (no reel, N = 30): a sideways push of B rings the first
+    out-of-plane mode, a heave of A the first in-plane one. The periods of their modal
+    coordinates equal the eigen-analysis's within 2 %, which gives the issue's 7.15 s and
+    4.66 s. (A push of B in its plane rings the third mode, 2.7 s, instead.)"""
+    n = 30
+    periods, modes, mass = _linear_modes(n)
+    lateral = np.abs(modes[1::3, :6]).sum(axis=0) > 0.9 * np.abs(modes[:, :6]).sum(axis=0)
+    j_out, j_in = int(np.argmax(lateral)), int(np.argmin(lateral))
+    assert periods[j_out] == pytest.approx(7.15, rel=0.01)
+    assert periods[j_in] == pytest.approx(4.66, rel=0.01)
+    swing = _free_decay(n, (0.0, 0.0, 0.0), (0.0, 0.5, 0.0)) @ mass @ modes[:, j_out]
+    heave = _free_decay(n, (0.0, 0.0, 0.3), (0.0, 0.0, 0.0)) @ mass @ modes[:, j_in]
+    assert _period(swing, DT) == pytest.approx(periods[j_out], rel=0.02)
+    assert _period(heave, DT) == pytest.approx(periods[j_in], rel=0.02)
+
+
+def test_snap_at_4_s_heave_of_1_m() -> None:
+    """Fixed length, A heaving 1 m at 4 s: the line near the winch goes slack and snaps back,
+    T_A beyond 5x its static value (issue 15: 30-43 N, 7-10x)."""
+    plant = tdy.DynamicTether(dyn(), A, B, L, None)
+    static = plant.step(A, B, L, DT, 0.0).tension_a_n
+    peak, slack, lowest = 0.0, False, math.inf
+    for k in range(1, int(13.0 / DT)):  # it builds up: the peak comes in the third cycle
+        a = (A[0], A[1], A[2] + math.sin(2 * math.pi * k * DT / 4.0))
+        s = plant.step(a, B, L, DT, 0.0)
+        peak = max(peak, s.tension_a_n)
+        slack |= s.slack
+        lowest = min(lowest, s.min_segment_tension_n)
+    plant.close()
+    assert slack and lowest <= tdy.SLACK_N
+    assert peak > 5.0 * static
+
+
+def test_settles_to_the_quasi_static_drag_solution() -> None:
+    """Calm start, then a steady Beaufort 5 crosswind fed to the nodes: after 14 s the line
+    is where the quasi-static drag solver puts it (T_A, T_B and the pull on B within 1 %)."""
+    air = td.WindProfile((0.0, U_STATION, 0.0), STATION_M)
+    params = dyn(reel_segment_m=2.0, reel_travel_m=1.0)
+    plant = tdy.DynamicTether(params, A, B, L, None)
+    tail = []
+    for k in range(int(14.0 / DT)):
+        s = plant.step(A, B, L, DT, 0.0, with_shape=False, wind=air)
+        if k * DT >= 12.0:
+            tail.append((s.tension_a_n, s.tension_b_n, *s.force_on_uav))
+    plant.close()
+    got = np.mean(tail, axis=0)
+    want = PlantTether(TetherParams()).solve(A, B, L, 0.0, False, air)
+    assert got[0] == pytest.approx(want.tension_a_n, rel=0.01)
+    assert got[1] == pytest.approx(want.tension_b_n, rel=0.01)
+    assert np.linalg.norm(got[2:] - want.force_on_uav) < 0.01 * want.tension_b_n
+    assert got[3] == pytest.approx(12.7, rel=0.02)  # pushed sideways (issue 15)
+
+
+def test_reel_keeps_short_segments_over_its_travel() -> None:
+    """Over the run's length range every reel segment is 0.3-0.5 m, the main line's mesh
+    does not change, and a length beyond the travel is refused."""
+    for length in (50.0, 57.67, 70.0):
+        lay = tdy.layout(dyn(), length)
+        assert lay.reel_max_m / lay.reel_segments == pytest.approx(0.5)
+        assert lay.reel_min_m / lay.reel_segments == pytest.approx(0.3)
+        assert lay.main_m + lay.reel_initial_m == pytest.approx(length)
+        assert lay.reel_max_m - lay.reel_initial_m == pytest.approx(2.5)
+    plant = tdy.DynamicTether(dyn(reel_travel_m=0.5, segments=10), A, B, L, None)
+    main = plant.segment_lengths_m()[-10:]
+    for length in (L - 0.5, L + 0.5):
+        plant.step(A, B, length, DT, 0.0)
+        seg = plant.segment_lengths_m()
+        assert seg[:-10].max() <= 0.5 + 1e-12 and seg[:-10].min() >= 0.3 - 1e-12
+        assert np.array_equal(seg[-10:], main)
+    with pytest.raises(ValueError, match="reel's range"):
+        plant.step(A, B, L + 0.6, DT, 0.0)
+    plant.close()
+
+
+def _pay_out(params: TetherParams, seconds: float, profile) -> np.ndarray:
+    """|T - T_qs| at A and B each tick while the length follows ``profile(t)``."""
+    plant = tdy.DynamicTether(params, A, B, L, None)
+    qs = PlantTether(TetherParams())
+    errors = []
+    for k in range(1, int(seconds / DT) + 1):
+        length = profile(k * DT)
+        s = plant.step(A, B, length, DT, 0.0, with_shape=False)
+        q = qs.solve(A, B, length, 0.0, False)
+        errors.append((abs(s.tension_a_n - q.tension_a_n), abs(s.tension_b_n - q.tension_b_n)))
+    plant.close()
+    return np.array(errors)
+
+
+def test_slow_pay_out_follows_the_quasi_static_tension() -> None:
+    """Paying out 0.6 m in 12 s (a smooth cosine ramp): T_A and T_B stay within 2 % of the
+    quasi-static ones at every tick."""
+    errors = _pay_out(
+        dyn(reel_travel_m=0.7, segments=15),
+        12.0,
+        lambda t: L + 0.3 * (1.0 - math.cos(math.pi * t / 12.0)),
+    )
+    assert errors[:, 0].max() < 0.02 * 4.05 and errors[:, 1].max() < 0.02 * 24.6
+
+
+def test_reeling_in_through_the_reel_adds_no_spike() -> None:
+    """Reeling in 0.45 m in 0.9 s (a cosine ramp: up to 0.8 m/s, 2.7 m/s^2), then holding:
+    through the reel T_B stays within 15 % of the quasi-static one (the line's own inertia
+    and axial ringing); rescaling every segment of one line instead (no reel) errs 2x more."""
+
+    def profile(t: float) -> float:
+        return L - 0.225 * (1.0 - math.cos(math.pi * min(t, 0.9) / 0.9))
+
+    reel = _pay_out(dyn(reel_travel_m=0.7, segments=15), 1.6, profile).max(axis=0)
+    rescaled = _pay_out(dyn(reel_segment_m=0.0, segments=15), 1.6, profile).max(axis=0)
+    assert reel[1] < 0.15 * 24.6
+    assert rescaled[1] > 2.0 * reel[1] and rescaled[0] > reel[0]
+
+
+def test_restored_plant_continues_bit_for_bit() -> None:
+    """snapshot -> JSON -> restore into a plant built elsewhere: the next steps are equal."""
+    air = td.WindProfile((4.0, 3.0, 0.0), STATION_M)
+    params = dyn(reel_segment_m=1.0, reel_travel_m=1.0, segments=12)
+
+    def motion(k: int):
+        t = k * DT
+        a = (0.0, 0.1 * math.sin(t), 0.8 + 0.5 * math.sin(1.5 * t))
+        return a, (23.0, 0.0, 50.8 + 0.1 * math.cos(t)), L + 0.4 * math.sin(0.7 * t)
+
+    first = tdy.DynamicTether(params, A, B, L, air)
+    for k in range(1, 31):
+        first.step(*motion(k), DT, 0.0, wind=air)
+    snap = json.loads(json.dumps(first.snapshot()))
+    second = tdy.DynamicTether(params, (1.0, 0.0, 0.0), (20.0, 0.0, 40.0), 55.0, None)
+    second.restore(snap)
+    for k in range(31, 61):
+        s1 = first.step(*motion(k), DT, 0.0, wind=air)
+        s2 = second.step(*motion(k), DT, 0.0, wind=air)
+        assert s1 == s2
+    with pytest.raises(ValueError, match="snapshot"):
+        second.restore({"version": 1, "moordyn": "%%"})
+    assert second.step(*motion(61), DT, 0.0, wind=air) == first.step(*motion(61), DT, 0.0, wind=air)
+    first.close()
+    second.close()
+
+
+def test_bad_input_is_refused_and_the_state_kept() -> None:
+    params = dyn(reel_segment_m=1.0, reel_travel_m=1.0, segments=12)
+    plant, twin = (tdy.DynamicTether(params, A, B, L, None) for _ in range(2))
+    a1 = (0.0, 0.0, 0.9)
+    plant.step(a1, B, L, DT, 0.0)
+    twin.step(a1, B, L, DT, 0.0)
+    for bad in (
+        dict(a_world=(math.nan, 0.0, 0.8)),
+        dict(b_world=(23.0, math.inf, 50.8)),
+        dict(length_m=0.0),
+        dict(length_m=-3.0),
+        dict(length_m=math.nan),
+        dict(dt_s=0.0),
+    ):
+        args = dict(a_world=A, b_world=B, length_m=L, dt_s=DT, sea_surface_z_m=0.0) | bad
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            plant.step(**args)
+    assert plant.step(A, B, L, DT, 0.0) == twin.step(A, B, L, DT, 0.0)
+    with pytest.raises(ValueError, match="length_m"):
+        tdy.DynamicTether(params, A, B, 0.0, None)
+    with pytest.raises(ValueError, match="a_world"):
+        tdy.DynamicTether(params, (0.0, math.nan, 0.0), B, L, None)
+    plant.close()
+    twin.close()
+
+
+def test_the_wrappers_none_references_are_given_back() -> None:
+    """MoorDyn 2.7.2's setters drop a reference to None each call: after ~18,000 calls
+    Python 3.11 aborts. 25,000 length-changing steps (50,000 setter calls) in a subprocess
+    exit 0 with None's reference count where it was."""
+    code = f"""
+import math, sys
+sys.path.insert(0, {str(ROOT)!r})
+from twin.physics.tether import TetherParams
+from twin.physics.tether_dynamic import DynamicTether
+p = TetherParams(
+    model="dynamic", reel_segment_m=5.0, reel_travel_m=1.0, segments=2, substep_s=0.02
+)
+plant = DynamicTether(p, (0.0, 0.0, 0.8), (23.0, 0.0, 50.8), 57.67, None)
+before = sys.getrefcount(None)
+for k in range(25000):
+    plant.step((0.0, 0.0, 0.8), (23.0, 0.0, 50.8), 57.67 + 0.5 * math.sin(k / 50), 0.02, 0.0,
+               with_shape=False)
+drift = sys.getrefcount(None) - before
+plant.close()
+assert abs(drift) < 1000, drift
+print("ok", drift)
+"""
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.startswith("ok")
