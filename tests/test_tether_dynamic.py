@@ -174,6 +174,12 @@ def test_settles_to_the_quasi_static_drag_solution() -> None:
     assert got[1] == pytest.approx(want.tension_b_n, rel=0.01)
     assert np.linalg.norm(got[2:] - want.force_on_uav) < 0.01 * want.tension_b_n
     assert got[3] == pytest.approx(12.7, rel=0.02)  # pushed sideways (issue 15)
+    # Built in the wind, the plant starts on the quasi-static drag shape.
+    windy = tdy.DynamicTether(params, A, B, L, air)
+    start = windy.step(A, B, L, DT, 0.0, wind=air)
+    windy.close()
+    assert start.tension_b_n == pytest.approx(want.tension_b_n, rel=0.02)
+    assert max(y for _, y, _ in start.shape) > 6.0  # bowed downwind (6.7 m), not calm
 
 
 def test_reel_keeps_short_segments_over_its_travel() -> None:

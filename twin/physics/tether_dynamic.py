@@ -47,10 +47,10 @@ short reel segments and diverges when the reel goes slack unless the step is ~40
 
 Initial state. Not MoorDyn's initial-condition solver (its damped relaxation takes ~10 s of
 CPU and stops while the line still creeps): ``Init_NoIC``, then the nodes are put on the
-lumped-mass line's exact static equilibrium in calm air (a 2-unknown shooting of the discrete
-chain, :func:`chain_equilibrium`), or on the quasi-static drag solution in a wind (then the
-line settles in a few seconds: the wind's drag damps its swing with a ~1.2 s time constant),
-by writing them into MoorDyn's serialised state (``Serialize``/``Deserialize``).
+lumped-mass line's static equilibrium, by shooting the discrete chain (calm air: exactly,
+:func:`chain_equilibrium`; in a wind, :func:`drag_chain_equilibrium`, to ~1 % of a node's
+drag: the line then settles within a few seconds, the wind's drag damping its swing with a
+~1.2 s time constant), written into MoorDyn's serialised state (``Serialize``/``Deserialize``).
 
 Checkpoints: :meth:`DynamicTether.snapshot` carries MoorDyn's own serialisation (base64) plus
 the reel length (which it does not serialise) and the last A, B and length; a restored plant
@@ -295,6 +295,62 @@ def chain_equilibrium(
     return nodes, t
 
 
+def drag_chain_equilibrium(
+    a: np.ndarray,
+    b: np.ndarray,
+    seg_m: np.ndarray,
+    ea_n: float,
+    w: float,
+    k: float,
+    wind: WindProfile,
+    guess: np.ndarray,
+) -> np.ndarray:
+    """Static equilibrium of the lumped-mass chain A -> B in a steady wind: the nodes (M+1, 3).
+
+    As :func:`chain_equilibrium`, in 3-D, with each interior node's drag k |u_n| u_n over
+    half of each adjacent stretched segment (MoorDyn's lumping), u_n normal to the incoming
+    segment (MoorDyn takes the mean of both: a residual force of ~1 % of a node's drag).
+    Newton on the first segment's tension vector (from ``guess``, N). The nodes come from
+    the tensions through the discrete constitutive law: sampling the continuous solution
+    would shorten every chord by its curvature, a strain error of ~4e-5 (8 N) here.
+    """
+    vel = np.asarray(wind.velocity, dtype=float)
+    lumps = 0.5 * w * (seg_m[:-1] + seg_m[1:])
+
+    def shoot(t0: np.ndarray) -> np.ndarray:
+        nodes = np.empty((len(seg_m) + 1, 3))
+        nodes[0] = a
+        t = t0.copy()
+        for i, l0 in enumerate(seg_m):
+            norm = math.sqrt(t @ t)
+            nodes[i + 1] = nodes[i] + (l0 * (1.0 + norm / ea_n) / norm) * t
+            if i + 1 == len(seg_m):
+                break
+            q = t / norm
+            u = float(
+                tether_drag.profile_factor(nodes[i + 1, 2], wind.station_height_m, wind.exponent)
+            )
+            un = u * vel - (u * vel @ q) * q
+            half = 0.5 * (l0 * (1.0 + norm / ea_n) + seg_m[i + 1] * (1.0 + norm / ea_n))
+            t = t + np.array([0.0, 0.0, lumps[i]]) - k * half * math.sqrt(un @ un) * un
+        return nodes
+
+    x = np.asarray(guess, dtype=float).copy()
+    for _ in range(50):
+        nodes = shoot(x)
+        miss = nodes[-1] - b
+        if np.abs(miss).max() < 1e-11 * (1.0 + np.abs(b - a).max()):
+            return nodes
+        jac = np.empty((3, 3))
+        for j in range(3):
+            h = 1e-7 * max(abs(x[j]), 1.0)
+            xp = x.copy()
+            xp[j] += h
+            jac[:, j] = (shoot(xp)[-1] - b - miss) / h
+        x = x - np.linalg.solve(jac, miss)
+    raise ArithmeticError("the chain's equilibrium in the wind did not converge")
+
+
 def _finite_vec(name: str, value) -> np.ndarray:
     v = np.asarray(value, dtype=float)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
@@ -403,8 +459,8 @@ class DynamicTether:
         return np.concatenate((reel, self._reel_m + main[1:]))
 
     def _set_initial_shape(self, a: np.ndarray, b: np.ndarray, wind: WindProfile | None) -> None:
-        """Nodes on the static equilibrium (calm: the discrete chain's exactly; wind: the
-        quasi-static drag solution), written into MoorDyn's serialised state."""
+        """Nodes on the lumped chain's static equilibrium (calm: exactly; wind: to ~1 % of a
+        node's drag), written into MoorDyn's serialised state."""
         p = self.params
         s = self._arc_m()
         seg = np.diff(s)
@@ -412,7 +468,8 @@ class DynamicTether:
             k = 0.5 * tether_drag.RHO_AIR_KG_M3 * p.cd * p.diameter_m
             line = tether_drag.DragLine(self.w, p.ea_n, k)
             sol = tether_drag.solve(tuple(a), tuple(b), self.length_m, line, wind)
-            target = np.array([tether_drag.hermite(sol, float(si)) for si in s])
+            guess = np.array(sol.tension_a) + np.array([0.0, 0.0, 0.5 * self.w * seg[0]])
+            target = drag_chain_equilibrium(a, b, seg, p.ea_n, self.w, k, wind, guess)
         else:
             ex, ey = b[0] - a[0], b[1] - a[1]
             dx = math.hypot(ex, ey)
@@ -421,8 +478,7 @@ class DynamicTether:
             target = np.column_stack(
                 (a[0] + nodes[:, 0] * ux, a[1] + nodes[:, 0] * uy, a[2] + nodes[:, 1])
             )
-            target[-1] = b
-        target[0] = a
+        target[0], target[-1] = a, b
         current = self._nodes_md()
         data = self._md.Serialize(self._system)
         for old, new in zip(current[1:-1], target[1:-1], strict=True):
