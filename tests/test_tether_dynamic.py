@@ -107,7 +107,7 @@ def _period(signal: np.ndarray, dt: float) -> float:
     return float(np.diff(times).mean())
 
 
-def _free_decay(n: int, a_push, b_push, seconds: float = 22.0) -> np.ndarray:
+def _free_decay(n: int, a_push, b_push, seconds: float = 30.0) -> np.ndarray:
     """The interior nodes (ticks x 3(n-1)) after a 1 s sin^2 push of A and B (m), from 2 s."""
     plant = tdy.DynamicTether(dyn(reel_segment_m=0.0, shape_points=n + 1), A, B, L, None)
     record = []
@@ -126,14 +126,15 @@ def test_first_natural_periods_match_the_linearised_line() -> None:
     """Free decays of the plant (no reel, N = 30): a sideways push of B rings the first
     out-of-plane mode, a heave of A the first in-plane one. The periods of their modal
     coordinates equal the eigen-analysis's within 2 %, which gives the issue's 7.15 s and
-    4.66 s. (A push of B in its plane rings the third mode, 2.7 s, instead.)"""
+    4.66 s. (A push of B in its plane rings the third mode, 2.7 s, instead; the swing's
+    period grows with its amplitude: +1.3 % at this 0.2 m push, +2 % at 0.5 m.)"""
     n = 30
     periods, modes, mass = _linear_modes(n)
     lateral = np.abs(modes[1::3, :6]).sum(axis=0) > 0.9 * np.abs(modes[:, :6]).sum(axis=0)
     j_out, j_in = int(np.argmax(lateral)), int(np.argmin(lateral))
     assert periods[j_out] == pytest.approx(7.15, rel=0.01)
     assert periods[j_in] == pytest.approx(4.66, rel=0.01)
-    swing = _free_decay(n, (0.0, 0.0, 0.0), (0.0, 0.5, 0.0)) @ mass @ modes[:, j_out]
+    swing = _free_decay(n, (0.0, 0.0, 0.0), (0.0, 0.2, 0.0)) @ mass @ modes[:, j_out]
     heave = _free_decay(n, (0.0, 0.0, 0.3), (0.0, 0.0, 0.0)) @ mass @ modes[:, j_in]
     assert _period(swing, DT) == pytest.approx(periods[j_out], rel=0.02)
     assert _period(heave, DT) == pytest.approx(periods[j_in], rel=0.02)
