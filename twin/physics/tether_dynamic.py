@@ -40,10 +40,11 @@ running line, and rebuilding the state for a new mesh would be an interpolation 
 Sub-steps. RK4 at the largest step below ``substep_s`` that keeps MoorDyn stable on the
 shortest segment the run can have (the reel fully reeled in): ``1.2 l_min / c`` with
 c = sqrt(EA / m) the axial wave speed, rounded so a 20 ms tick is a whole number of steps;
-fixed for the run (MoorDyn's SetDt mid-run was seen to destabilise it). With the defaults,
-0.165 ms: the reel's 0.3 m segments set it; this is where the reel's cost comes from. The
-internal axial damping is 0.4 of critical (``ZETA``; MoorDyn's customary 0.8 overdamps the
-short reel segments and diverges when the reel goes slack unless the step is ~40 % shorter).
+fixed for the run (a per-tick ``SetDt`` following the reel's length diverged in a reel-in
+that the fixed step survived; not investigated further). With the defaults, 0.164 ms: the
+reel's 0.3 m segments set it; this is where the reel's cost comes from. The internal axial
+damping is 0.4 of critical (``ZETA``; MoorDyn's customary 0.8 overdamps the short reel
+segments and diverges when the reel goes slack unless the step is ~40 % shorter).
 
 Initial state. Not MoorDyn's initial-condition solver (its damped relaxation takes ~10 s of
 CPU and stops while the line still creeps): ``Init_NoIC``, then the nodes are put on the
@@ -57,10 +58,15 @@ the reel length (which it does not serialise) and the last A, B and length; a re
 continues bit for bit.
 
 MoorDyn 2.7.2's wrapper: its setters (``SetLineUnstretchedLength``, ``...Vel``,
-``ExternalWaveKinSet``, ``Deserialize``, ``SetDt``) return None without taking a reference,
-and on Python 3.11 the interpreter aborts ("none_dealloc") after ~18,000 calls. Each call goes
-through :func:`_call`, which gives None back the references a setter was measured to drop
-(once per process, :func:`_none_losses`; zero where None is immortal or the wrapper is fixed).
+``Deserialize``, ``SetDt``; ``ExternalWaveKinSet`` was measured not to) return None without
+taking a reference, and on Python 3.11 the interpreter aborts ("none_dealloc") once None's
+count runs out (~9,000 calls in a test process, two per tick here). Each call goes through
+:func:`_call`, which gives None back the references a setter was measured to drop (once per
+process, :func:`_none_losses`; zero where None is immortal or the wrapper is fixed).
+
+Where it lives is the winch service's choice (it owns A, B and the length each tick); this
+module is a pure plant with no bus or clock of its own. ``sample()`` is meaningful after the
+first ``step`` (MoorDyn computes the tensions in its steps).
 """
 
 from __future__ import annotations
@@ -644,9 +650,9 @@ class DynamicTether:
             raise ValueError(f"not a DynamicTether snapshot: {exc}") from exc
         old = self._system
         self.layout = lay
-        self._calm_fed = False
         self._open(a, b)
-        self._md.Close(old)
+        if old is not None:
+            self._md.Close(old)
         self._deserialize(data)
         self.t, self.a, self.b, self.length_m, self._reel_m = t, a, b, length, reel
 
