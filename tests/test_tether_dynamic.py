@@ -157,6 +157,36 @@ def test_snap_at_4_s_heave_of_1_m() -> None:
     assert peak > 5.0 * static
 
 
+def test_50_hz_ticks_are_interpolated_like_finer_ones() -> None:
+    """A heaving 1 m at 5 s (near the first mode, up to 3x the static T_A): ticks of 20 ms
+    give the T_A of 5 ms ticks, A moving linearly inside each (first harmonic within 3 %,
+    every sample within 5 % of the peak)."""
+    params = dyn(segments=15, reel_segment_m=1.0, reel_travel_m=1.0)
+
+    def run(dt: float) -> np.ndarray:
+        plant = tdy.DynamicTether(params, A, B, L, None)
+        every, out = round(DT / dt), []
+        for k in range(1, round(8.0 / dt) + 1):
+            a = (A[0], A[1], A[2] + math.sin(2 * math.pi * k * dt / 5.0))
+            s = plant.step(a, B, L, dt, 0.0, with_shape=False)
+            if k % every == 0:
+                out.append(s.tension_a_n)
+        plant.close()
+        return np.array(out)
+
+    fine, coarse = run(0.005), run(DT)
+    t = np.arange(1, len(fine) + 1)[-250:] * DT
+
+    def h1(x: np.ndarray) -> float:
+        x = x[-250:]  # the last 5 s: one heave period
+        w = 2 * math.pi / 5.0
+        return 2.0 * math.hypot(np.mean(x * np.cos(w * t)), np.mean(x * np.sin(w * t)))
+
+    assert fine.max() > 2.5 * fine[0]
+    assert h1(coarse) == pytest.approx(h1(fine), rel=0.03)
+    assert np.abs(coarse - fine).max() < 0.05 * fine.max()
+
+
 def test_settles_to_the_quasi_static_drag_solution() -> None:
     """Calm start, then a steady Beaufort 5 crosswind fed to the nodes: after 14 s the line
     is where the quasi-static drag solver puts it (T_A, T_B and the pull on B within 1 %)."""
