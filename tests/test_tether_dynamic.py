@@ -24,8 +24,6 @@ from twin.physics import tether_drag as td
 from twin.physics import tether_dynamic as tdy
 from twin.physics.tether import PlantTether, TetherParams
 
-pytest.importorskip("moordyn")
-
 A = (0.0, 0.0, 0.8)
 B = (23.0, 0.0, 50.8)  # the scenario's station: dx 23 m, dy 50 m
 L = 57.67
