@@ -1,6 +1,6 @@
 """Campaign engine ratios, measured side by side in one run (issue 16).
 
-    python bench/bench_campaign.py [--duration 60] [--missions 12] [--mission-s 20]
+    python bench/bench_campaign.py [--duration 60] [--missions 8] [--mission-s 60]
                                    [--scenario sea-state-4] [--json PATH]
 
 1. the in-process runner (twin/runtime/inproc.py) against the distributed lockstep twin (twin
@@ -9,7 +9,10 @@
 2. the distributed lockstep twin with the recorder at 50 Hz: its real-time factor;
 3. the in-process runner's real-time factor at 50 Hz;
 4. campaign throughput (missions/s) on a LocalCluster of 2 workers against 1, the same
-   missions each time (wall time of ``run_campaign``, cluster start included).
+   missions each time (wall time of ``run_campaign``, cluster start included; and once each
+   worker's first mission is done, which holds its start-up), beside the
+   machine's own ceiling: two pure-Python loops in two processes against one (a VM's two
+   cores do not give 2x).
 
 Figures are single runs on whatever else the machine is doing: say the load beside them.
 """
@@ -75,19 +78,51 @@ def _campaign(base: str, missions: int, mission_s: float, workers: int) -> dict[
         sets={},
         matrix={},
     )
+    done_at: list[float] = []
     with tempfile.TemporaryDirectory() as out:
-        result = run_campaign(camp, out, workers=workers, console=Console(quiet=True))
+        result = run_campaign(
+            camp,
+            out,
+            workers=workers,
+            console=Console(quiet=True),
+            on_row=lambda _row: done_at.append(time.perf_counter()),
+        )
     if result.failed:
         raise SystemExit(f"{result.failed} campaign missions failed")
-    return {"missions_per_s": missions / result.wall_s, "wall_s": result.wall_s}
+    # After each worker's first mission (its start-up: imports, numba's cache, the table).
+    steady = (missions - workers) / (done_at[-1] - done_at[workers - 1])
+    return {
+        "missions_per_s": missions / result.wall_s,
+        "steady_missions_per_s": steady,
+        "wall_s": result.wall_s,
+    }
+
+
+def _burn(loops: int) -> float:
+    """Wall time of a pure-Python loop (s)."""
+    started = time.perf_counter()
+    x = 0
+    for i in range(loops):
+        x += i * i
+    return time.perf_counter() - started
+
+
+def _parallel_ceiling(loops: int = 20_000_000) -> dict[str, float]:
+    """Throughput of the same loop in two processes at once against one alone."""
+    import multiprocessing
+
+    alone = _burn(loops)
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        both = max(pool.map(_burn, [loops, loops]))
+    return {"alone_s": alone, "two_at_once_s": both, "ratio": 2.0 * alone / both}
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="sea-state-4")
     p.add_argument("--duration", type=float, default=60.0, help="sim s of the single runs")
-    p.add_argument("--missions", type=int, default=12, help="campaign missions per run")
-    p.add_argument("--mission-s", type=float, default=20.0, help="sim s per mission")
+    p.add_argument("--missions", type=int, default=8, help="campaign missions per run")
+    p.add_argument("--mission-s", type=float, default=60.0, help="sim s per mission")
     p.add_argument("--json", metavar="PATH", help="write the figures as JSON")
     args = p.parse_args()
     sc = scenario.load(args.scenario).with_run(duration_s=args.duration, mode="lockstep")
@@ -97,6 +132,7 @@ def main() -> int:
         figures["distributed_recorded"] = _distributed(sc, rec)
     figures["campaign_1"] = _campaign(args.scenario, args.missions, args.mission_s, 1)
     figures["campaign_2"] = _campaign(args.scenario, args.missions, args.mission_s, 2)
+    figures["two_processes"] = _parallel_ceiling()
     ratios = {
         "inproc_vs_distributed_ticks": figures["inproc"]["ticks_per_s"]
         / figures["distributed"]["ticks_per_s"],
@@ -104,6 +140,9 @@ def main() -> int:
         / figures["distributed"]["ticks_per_cpu_s"],
         "campaign_2_vs_1_workers": figures["campaign_2"]["missions_per_s"]
         / figures["campaign_1"]["missions_per_s"],
+        "campaign_2_vs_1_workers_steady": figures["campaign_2"]["steady_missions_per_s"]
+        / figures["campaign_1"]["steady_missions_per_s"],
+        "machine_2_vs_1_processes": figures["two_processes"]["ratio"],
         "inproc_rtf_50hz": figures["inproc"]["rtf"],
         "distributed_recorded_rtf_50hz": figures["distributed_recorded"]["rtf"],
     }
@@ -120,6 +159,10 @@ def main() -> int:
     per_cpu = ratios["inproc_vs_distributed_ticks_per_cpu_s"]
     t.add_row("in-process / distributed ticks per CPU s", f"{per_cpu:.2f}x", "")
     t.add_row("campaign 2 workers / 1", f"{ratios['campaign_2_vs_1_workers']:.2f}x", ">= 1.8x")
+    steady = ratios["campaign_2_vs_1_workers_steady"]
+    t.add_row("  after each worker's first mission", f"{steady:.2f}x", "")
+    ceiling = ratios["machine_2_vs_1_processes"]
+    t.add_row("  the machine: 2 processes / 1 (pure Python)", f"{ceiling:.2f}x", "")
     t.add_row("in-process real-time factor", f"{ratios['inproc_rtf_50hz']:.1f}x", "")
     t.add_row(
         "distributed + recorder RTF", f"{ratios['distributed_recorded_rtf_50hz']:.1f}x", ">= 20x"

@@ -70,7 +70,7 @@ def static(
     max_s: float = 400.0,
 ) -> MoorDynStatic:
     """Settle the line A -> B (world m) in the sheared wind (velocity at station_m, m/s)."""
-    import moordyn  # the bench/test extra
+    import moordyn
 
     rho = 1.225 * scale**2
     dt_s = 1e-3 * min(1.0, 30.0 / segments)  # CFL ~0.18 at 30 segments of 1.9 m

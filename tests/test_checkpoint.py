@@ -9,7 +9,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from twin.runtime.checkpoint import flatten, rng_state, set_rng_state, unflatten
+from twin.runtime.checkpoint import (
+    bytes_words,
+    flatten,
+    rng_state,
+    set_rng_state,
+    unflatten,
+    words_bytes,
+)
 from twin.runtime.summary import RunningStats
 
 _NAMES = st.text("abcxyz_", min_size=1, max_size=6).filter(lambda s: s != "n")
@@ -72,8 +79,17 @@ def _run(services, ticks, latest, first=0):
     return out_log
 
 
-@pytest.mark.parametrize("victim", ["disturbance", "winch", "uav", "planner"])
-def test_a_restored_service_continues_exactly(victim: str) -> None:
+@pytest.mark.parametrize(
+    ("victim", "sets"),
+    [
+        ("disturbance", ()),
+        ("winch", ()),
+        ("winch", ("tether.model=dynamic",)),  # MoorDyn's own state, as checkpoint words
+        ("uav", ()),
+        ("planner", ()),
+    ],
+)
+def test_a_restored_service_continues_exactly(victim: str, sets: tuple[str, ...]) -> None:
     """Checkpoint a service, restore it into a fresh instance: from then on it publishes
     exactly what the original would have, given the same inputs (a restart at tick c + 1
     whose initial step republishes the state at c)."""
@@ -85,7 +101,8 @@ def test_a_restored_service_continues_exactly(victim: str) -> None:
     from twin.services.winch import Winch
 
     classes = {"disturbance": Disturbance, "winch": Winch, "uav": Uav, "planner": Planner}
-    sc = scenario.load("slow-winch")  # gusts, taut and fouled spells: every state matters
+    # Gusts, taut and fouled spells: every state matters.
+    sc = scenario.load("slow-winch").with_overrides(sets)
     services = [cls(sc) for cls in classes.values()]
     latest: dict = {}
     _run(services, 300, latest)
@@ -121,3 +138,17 @@ def test_a_restart_without_a_usable_checkpoint_starts_fresh(name: str) -> None:
         (event,) = svc.take_events()
         assert event.kind == "restart-fresh" and "initial state" in event.text
         assert svc.checkpoint() == fresh.checkpoint()
+
+
+@given(st.binary(max_size=200))
+def test_bytes_travel_as_exact_words(data: bytes) -> None:
+    words = bytes_words(data)
+    assert all(w == int(w) and 0 <= w < 2**48 for w in words)
+    assert words_bytes(unflatten(flatten({"b": words}))["b"]) == data
+
+
+def test_words_that_are_no_bytes_encoding_are_refused() -> None:
+    good = bytes_words(b"tether")
+    for bad in ([], [7.0, *good[1:]], [6.0, 0.5], [6.0, 2.0**48], [-1.0]):
+        with pytest.raises(ValueError):
+            words_bytes(bad)

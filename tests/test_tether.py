@@ -9,6 +9,7 @@ import pytest
 
 from twin.physics import catenary
 from twin.physics.tether import PlantTether, TetherParams, regime
+from twin.physics.tether_drag import WindProfile
 
 WG = 0.042 * 9.81
 
@@ -72,3 +73,22 @@ def test_per_tick_shape_and_stretch_match_the_vectorised_library() -> None:
         assert s.lowest_point[2] - 0.8 == pytest.approx(float(lowest[1]), abs=1e-10)
         want = catenary.solve_elastic(dx, dy, length, 2e5)
         assert s.stretch_m == pytest.approx(float(want.stretch), rel=1e-9)
+
+
+@pytest.mark.parametrize("length_m", [55.0, 58.0, 70.0])  # lowest point at A, and inside
+def test_min_tension_is_the_least_along_the_line(length_m: float) -> None:
+    """The least tension over 2,000 points of the elastic catenary, T = sqrt(H^2 + V(s)^2),
+    and the wind's RK4 nodes: never above an end's; a taut-ish line is never slack."""
+    p = TetherParams()
+    a, b = (0.0, 0.0, 0.8), (23.0, 0.0, 50.8)
+    s = PlantTether(p).solve(a, b, length_m, 0.0)
+    w = p.lam_kg_m * catenary.G
+    h = s.a_m * w
+    v_a = s.tension_a_n * math.sin(s.alpha_rad)
+    arc = np.linspace(0.0, length_m, 2001)
+    assert s.min_segment_tension_n == pytest.approx(np.hypot(h, v_a + w * arc).min(), rel=1e-6)
+    assert (s.alpha_rad < 0.0) == (s.min_segment_tension_n < s.tension_a_n - 1e-9)
+    assert not s.slack
+    wind = WindProfile((9.35, 0.0, 0.0), 50.8, 0.11)
+    d = PlantTether(p).solve(a, b, length_m, 0.0, wind=wind)
+    assert 0.0 < d.min_segment_tension_n <= min(d.tension_a_n, d.tension_b_n) + 1e-9

@@ -47,8 +47,8 @@ def test_params_validate_the_dynamic_fields() -> None:
     ):
         with pytest.raises(ValueError, match=field):
             TetherParams(**bad).validate()
-    sample = PlantTether(TetherParams()).solve(A, B, L, 0.0)
-    assert math.isnan(sample.min_segment_tension_n) and not sample.slack
+    sample = PlantTether(TetherParams()).solve(A, B, L, 0.0)  # tight: least tension at A
+    assert sample.min_segment_tension_n == sample.tension_a_n and not sample.slack
 
 
 def test_static_limit_is_the_elastic_catenary() -> None:
@@ -349,3 +349,63 @@ print("ok", drift)
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     assert run.stdout.startswith("ok")
+
+
+def test_a_line_started_with_moving_ends_does_not_jerk() -> None:
+    """A heaving up at 0.5 m/s (and surging 0.3 m/s) when the line is built: started moving as
+    the static line does, it follows the quasi-static tensions within 3 % from the first
+    tick; started at rest, the same motion snaps it (the twin's boat is never at rest)."""
+    va = np.array((0.3, 0.0, 0.5))
+    qs = PlantTether(dyn())
+    worst = {}
+    for start, kw in (
+        ("moving", {"va_world": tuple(va), "vb_world": (0.0, 0.0, 0.0)}),
+        ("rest", {}),
+    ):
+        plant = tdy.DynamicTether(dyn(), A, B, L, None, **kw)
+        errors = []
+        for k in range(1, 11):
+            a = tuple(np.array(A) + va * DT * k)
+            s, q = plant.step(a, B, L, DT, 0.0, False), qs.solve(a, B, L, 0.0, False)
+            errors.append(abs(s.tension_b_n / q.tension_b_n - 1.0))
+            errors.append(abs(s.tension_a_n / q.tension_a_n - 1.0))
+        plant.close()
+        worst[start] = max(errors)
+    assert worst["moving"] < 0.03, worst
+    assert worst["rest"] > 0.3, worst  # what the moving start removes
+
+
+def _tether_states(sets: tuple[str, ...], duration_s: float) -> list:
+    """Every ``tether/state`` of an in-process sea-state-4 run (the winch service's plant)."""
+    from twin import msgs
+    from twin.runtime import inproc, scenario
+
+    sc = scenario.load("sea-state-4").with_overrides(sets).with_run(duration_s=duration_s)
+    out = []
+
+    def tap(suffix: str, payload: bytes) -> None:
+        if suffix == "tether/state":
+            out.append(msgs.TetherState.FromString(payload))
+
+    inproc.run(sc, tap)
+    return out
+
+
+def test_the_twin_steps_the_dynamic_plant_in_the_winch_service() -> None:
+    """``--set tether.model=dynamic``: the closed loop with the boat, the UAV and the drum.
+    The mean tension is the quasi-static one; the line starts on it without a snap (the boat
+    already moves); every state says its least tension and slack flag."""
+    dynamic = _tether_states(("tether.model=dynamic",), 8.0)
+    quasi = _tether_states((), 8.0)
+    assert len(dynamic) == len(quasi) == 401
+    t_b = np.array([m.tension_b_n for m in dynamic])
+    q_b = np.array([m.tension_b_n for m in quasi])
+    assert abs(t_b.mean() / q_b.mean() - 1.0) < 0.02
+    # No snap at the start (a line started at the nominal ends, or at rest while the boat
+    # moves, peaked at 514 N and 105 N there).
+    assert t_b[:25].max() < 1.2 * q_b[:25].max()
+    for m in dynamic:
+        # EA x strain of the least-strained segment (the end tensions add damping, weight)
+        assert 0.0 <= m.min_segment_tension_n <= max(m.tension_a_n, m.tension_b_n)
+        assert m.slack == (m.min_segment_tension_n <= tdy.SLACK_N)
+    assert not any(m.slack for m in quasi)

@@ -17,6 +17,8 @@ from twin.physics import catenary, tether_drag
 from twin.physics.tether_drag import WindProfile
 
 REGIMES = ("slack", "semi-slack", "taut", "fouled")
+SLACK_N = 0.01
+"""A segment at or below this tension (N) is slack."""
 
 
 @dataclass(frozen=True)
@@ -91,9 +93,10 @@ class TetherSample:
     ``force_on_uav`` is the pull of the tether on B; ``shape`` holds world points from A to
     B; ``clearance_m`` is the lowest point's height above the sea surface at the boat. In a
     wind, ``a_m`` is the horizontal tension at A over the weight per metre, and alpha, beta
-    are the tension's angles above the horizontal at A and B. The dynamic plant adds
-    ``min_segment_tension_n`` (the lowest segment tension; nan: not computed, the
-    quasi-static plant) and ``slack`` (a segment at ~zero tension).
+    are the tension's angles above the horizontal at A and B. ``min_segment_tension_n`` is
+    the lowest tension along the line (quasi-static: at the lowest point, or the RK4 nodes
+    of the drag solve; dynamic: over the segments) and ``slack`` says it is at most
+    :data:`SLACK_N` (a segment that can snap taut again: the dynamic plant's).
     """
 
     dx_m: float
@@ -110,8 +113,8 @@ class TetherSample:
     shape: list[tuple[float, float, float]]
     lowest_point: tuple[float, float, float]
     stretch_m: float
-    min_segment_tension_n: float = math.nan
-    slack: bool = False
+    min_segment_tension_n: float
+    slack: bool
 
 
 def regime(alpha_rad: float, chord_m: float, length_m: float, clearance_m: float) -> str:
@@ -199,6 +202,7 @@ class PlantTether:
         lowest = tether_drag.hermite(sol, tether_drag.lowest_arc_m(sol))
         clearance = lowest[2] - sea_surface_z_m
         shape = tether_drag.points(sol, length_m, self.params.shape_points) if with_shape else []
+        min_t = min(math.hypot(*t) for t in sol.tensions)  # at the RK4 nodes
         return TetherSample(
             dx_m=dx,
             dy_m=dy,
@@ -214,6 +218,8 @@ class PlantTether:
             shape=shape,
             lowest_point=lowest,
             stretch_m=sol.stretch_m,
+            min_segment_tension_n=min_t,
+            slack=min_t <= SLACK_N,
         )
 
     def _solve_calm(self, a_world, b_world, length_m, sea_surface_z_m, with_shape) -> TetherSample:
@@ -234,6 +240,7 @@ class PlantTether:
         lx, lz = catenary.elastic_point(s_low, h, v, p.ea_n, self.w)
         lowest = (a_world[0] + lx * ux, a_world[1] + lx * uy, a_world[2] + lz)
         clearance = lowest[2] - sea_surface_z_m
+        min_t = math.hypot(h, v + self.w * s_low)  # T = sqrt(H^2 + V^2) is least where V is
         shape: list[tuple[float, float, float]] = []
         if with_shape:
             ax, ay, az = a_world
@@ -260,4 +267,6 @@ class PlantTether:
             stretch_m=float(
                 catenary.elastic_stretch(h, v, length_m, p.ea_n, self.w, catenary.SCALAR)
             ),
+            min_segment_tension_n=min_t,
+            slack=min_t <= SLACK_N,
         )

@@ -85,7 +85,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.physics import catenary, tether_drag
-from twin.physics.tether import TetherParams, TetherSample, regime
+from twin.physics.tether import SLACK_N, TetherParams, TetherSample, regime
 from twin.physics.tether_drag import WindProfile
 
 DEPTH_OFFSET_M = -300.0
@@ -98,8 +98,6 @@ ZETA = 0.4
 """The line's internal axial damping, a fraction of each segment's critical damping."""
 REEL_MIN_FRACTION = 0.6
 """Shortest reel segment (fully reeled in) over the longest (``reel_segment_m``)."""
-SLACK_N = 0.01
-"""A segment at or below this tension (N) is slack."""
 MIN_MAIN_M = 1.0
 
 Vec = tuple[float, float, float]
@@ -225,6 +223,15 @@ class Layout:
 
     def to_dict(self) -> dict:
         return dict(vars(self))
+
+
+def _layout_value(name: str, value: float) -> float | int:
+    """A Layout field from a snapshot (which may carry every number as a float)."""
+    if name in ("reel_segments", "segments"):
+        if value != int(value):
+            raise ValueError(f"layout {name}={value!r} is not a whole number")
+        return int(value)
+    return float(value)
 
 
 def layout(params: TetherParams, length_m: float) -> Layout:
@@ -376,12 +383,21 @@ class DynamicTether:
         length_m: float,
         wind: WindProfile | None,
         g: float = catenary.G,
+        tick_s: float = 0.02,
+        va_world=None,
+        vb_world=None,
     ) -> None:
+        """``tick_s``: the run's tick (s), a whole number of MoorDyn's steps. ``va_world``,
+        ``vb_world``: the ends' velocities now (m/s; None: at rest): the line starts moving
+        with them, so ends already in motion do not jerk a line at rest."""
         params.validate()
+        if not (math.isfinite(tick_s) and 0.0 < tick_s <= 1.0):
+            raise ValueError(f"tick_s={tick_s!r} must be in (0, 1] s")
+        self.tick_s = float(tick_s)
         a, b = _finite_vec("a_world", a_world), _finite_vec("b_world", b_world)
         if not (math.isfinite(length_m) and length_m > 0.0):
             raise ValueError(f"length_m={length_m!r} must be finite and > 0")
-        import moordyn  # the dynamic model's extra
+        import moordyn  # here: only a dynamic plant loads MoorDyn-C
 
         self._md = moordyn
         self.params = params
@@ -394,13 +410,22 @@ class DynamicTether:
         self.a, self.b, self.length_m = a, b, float(length_m)
         self._open(a, b)
         self._set_initial_shape(a, b, wind)
+        if va_world is not None or vb_world is not None:
+            zero = (0.0, 0.0, 0.0)
+            self._set_initial_velocity(
+                a,
+                b,
+                _finite_vec("va_world", zero if va_world is None else va_world),
+                _finite_vec("vb_world", zero if vb_world is None else vb_world),
+                wind,
+            )
 
     # --- building ------------------------------------------------------------------------
 
     def _open(self, a: np.ndarray, b: np.ndarray) -> None:
         """Create and initialise (no IC) MoorDyn for ``self.layout``, lines straight-ish."""
         p, lay, md = self.params, self.layout, self._md
-        self._dt_s = substep_s(p, lay)
+        self._dt_s = substep_s(p, lay, self.tick_s)
         if lay.reel_segments:
             j = a + (b - a) * (lay.reel_initial_m / (lay.reel_initial_m + lay.main_m))
             points = [("Coupled", tuple(a)), ("Free", tuple(j)), ("Coupled", tuple(b))]
@@ -467,6 +492,23 @@ class DynamicTether:
     def _set_initial_shape(self, a: np.ndarray, b: np.ndarray, wind: WindProfile | None) -> None:
         """Nodes on the lumped chain's static equilibrium (calm: exactly; wind: to ~1 % of a
         node's drag), written into MoorDyn's serialised state."""
+        target = self._equilibrium(a, b, wind)
+        current = self._nodes_md()
+        data = self._md.Serialize(self._system)
+        for old, new in zip(current[1:-1], target[1:-1], strict=True):
+            new_md = (new[0], new[1], new[2] + DEPTH_OFFSET_M)
+            key = np.asarray(old, dtype="<f8").tobytes()
+            if key not in data:
+                raise RuntimeError("a node's position is not in MoorDyn's serialised state")
+            data = data.replace(key, np.asarray(new_md, dtype="<f8").tobytes())
+        self._deserialize(data)
+        got = self._nodes_md()
+        got[:, 2] -= DEPTH_OFFSET_M
+        if np.abs(got - target).max() > 1e-9:
+            raise RuntimeError("MoorDyn did not take the initial node positions")
+
+    def _equilibrium(self, a: np.ndarray, b: np.ndarray, wind: WindProfile | None) -> np.ndarray:
+        """The lumped chain's static equilibrium between A and B, nodes (world, m)."""
         p = self.params
         s = self._arc_m()
         seg = np.diff(s)
@@ -485,19 +527,29 @@ class DynamicTether:
                 (a[0] + nodes[:, 0] * ux, a[1] + nodes[:, 0] * uy, a[2] + nodes[:, 1])
             )
         target[0], target[-1] = a, b
-        current = self._nodes_md()
-        data = self._md.Serialize(self._system)
-        for old, new in zip(current[1:-1], target[1:-1], strict=True):
-            new_md = (new[0], new[1], new[2] + DEPTH_OFFSET_M)
-            key = np.asarray(old, dtype="<f8").tobytes()
-            if key not in data:
+        return target
+
+    def _set_initial_velocity(
+        self, a: np.ndarray, b: np.ndarray, va: np.ndarray, vb: np.ndarray, wind
+    ) -> None:
+        """Every free node (J included) moving as the static line does while the ends move
+        at va, vb (the equilibrium's rate over one tick: a linear field in arc length still
+        jerked the line, measured), written into MoorDyn's serialised state: it holds each
+        free node as [r, v], so the velocity sits right after the first copy of the node's
+        position. Checked by serialising again (MoorDyn's velocity getters only change at
+        its next step)."""
+        h = self.tick_s
+        target = self._equilibrium(a + va * h, b + vb * h, wind) - self._equilibrium(a, b, wind)
+        target /= h
+        data = bytearray(self._md.Serialize(self._system))
+        for node, v in zip(self._nodes_md()[1:-1], target[1:-1], strict=True):
+            at = data.find(np.asarray(node, dtype="<f8").tobytes())
+            if at < 0:
                 raise RuntimeError("a node's position is not in MoorDyn's serialised state")
-            data = data.replace(key, np.asarray(new_md, dtype="<f8").tobytes())
-        self._deserialize(data)
-        got = self._nodes_md()
-        got[:, 2] -= DEPTH_OFFSET_M
-        if np.abs(got - target).max() > 1e-9:
-            raise RuntimeError("MoorDyn did not take the initial node positions")
+            data[at + 24 : at + 48] = np.asarray(v, dtype="<f8").tobytes()
+        self._deserialize(bytes(data))
+        if self._md.Serialize(self._system) != data:
+            raise RuntimeError("MoorDyn did not take the initial node velocities")
 
     def _deserialize(self, data: bytes) -> None:
         md, system = self._md, self._system
@@ -617,6 +669,14 @@ class DynamicTether:
             slack=min_t <= SLACK_N,
         )
 
+    @property
+    def length_range_m(self) -> tuple[float, float]:
+        """The paid-out lengths the reel can take (m): the initial one +- reel_travel_m."""
+        lay = self.layout
+        if not lay.reel_segments:
+            return (MIN_MAIN_M, math.inf)
+        return (lay.main_m + lay.reel_min_m, lay.main_m + lay.reel_max_m)
+
     def segment_lengths_m(self) -> np.ndarray:
         """Unstretched segment lengths now, A to B."""
         return np.diff(self._arc_m())
@@ -642,7 +702,7 @@ class DynamicTether:
         try:
             if snap.get("version") != 1:
                 raise ValueError(f"unknown snapshot version {snap.get('version')!r}")
-            lay = Layout(**snap["layout"])
+            lay = Layout(**{k: _layout_value(k, v) for k, v in snap["layout"].items()})
             data = base64.b64decode(snap["moordyn"], validate=True)
             a, b = _finite_vec("a", snap["a"]), _finite_vec("b", snap["b"])
             t, length, reel = float(snap["t"]), float(snap["length_m"]), float(snap["reel_m"])

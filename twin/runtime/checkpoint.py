@@ -88,6 +88,34 @@ def set_rng_state(rng: np.random.Generator, words: Sequence[float]) -> None:
     }
 
 
+_WORD_BYTES = 6
+"""Bytes per double in :func:`bytes_words`: 48-bit integers are exact in a double."""
+
+
+def bytes_words(data: bytes) -> list[float]:
+    """Opaque bytes (an engine's own serialised state) as doubles: the length, then the
+    bytes six to a word, each word an integer below 2**48 (exact, never a NaN pattern)."""
+    words = [float(len(data))]
+    for i in range(0, len(data), _WORD_BYTES):
+        words.append(float(int.from_bytes(data[i : i + _WORD_BYTES].ljust(_WORD_BYTES, b"\0"))))
+    return words
+
+
+def words_bytes(words: Sequence[float]) -> bytes:
+    """Inverse of :func:`bytes_words`; ValueError if the words are not such an encoding."""
+    if not words:
+        raise ValueError("no words: not a bytes encoding")
+    n = int(words[0])
+    if words[0] != n or not 0 <= n <= _WORD_BYTES * (len(words) - 1) < n + _WORD_BYTES:
+        raise ValueError(f"{len(words) - 1} words cannot hold {words[0]!r} bytes")
+    out = bytearray()
+    for w in words[1:]:
+        if w != int(w) or not 0 <= w < 2 ** (8 * _WORD_BYTES):
+            raise ValueError(f"{w!r} is not a {_WORD_BYTES}-byte word")
+        out += int(w).to_bytes(_WORD_BYTES)
+    return bytes(out[:n])
+
+
 def attrs_snapshot(obj: object, names: Sequence[str]) -> dict:
     """Named attributes of a model: floats, or arrays/sequences as lists of floats."""
     out = {}

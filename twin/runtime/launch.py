@@ -36,6 +36,10 @@ def print_summary(summary: dict[str, object], console: Console) -> None:
             f"{summary['tension_b_max_n']:.1f} / {summary['tension_b_mean_n']:.1f} N",
         ),
         (
+            "winch-end tension max / slack-segment time",
+            f"{summary['tension_a_max_n']:.1f} N / {summary['time_segment_slack_s']:.2f} s",
+        ),
+        (
             "length tracking error max / rms",
             f"{summary['length_error_max_m']:.3f} / {summary['length_error_rms_m']:.3f} m",
         ),

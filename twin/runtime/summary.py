@@ -184,6 +184,8 @@ def report(record: RunRecord) -> dict[str, object]:
         "time_slack_s": _stat(record, "winch", "time_slack_s"),
         "tension_b_max_n": _stat(record, "winch", "tension_b_max_n"),
         "tension_b_mean_n": _stat(record, "winch", "tension_b_mean_n"),
+        "tension_a_max_n": _stat(record, "winch", "tension_a_max_n"),
+        "time_segment_slack_s": _stat(record, "winch", "time_segment_slack_s"),
         "length_error_max_m": err_max,
         "length_error_rms_m": _stat(record, "winch", "length_error_rms_m"),
         "heave_max_m": _stat(record, "disturbance", "heave_max_m"),

@@ -51,6 +51,7 @@ RANGES: dict[type[Message], tuple[tuple[str, float, float], ...]] = {
         ("length_m", 0.0, 1e4),
         ("tension_a_n", 0.0, 1e7),
         ("tension_b_n", 0.0, 1e7),
+        ("min_segment_tension_n", 0.0, 1e7),
         ("alpha_rad", -math.pi / 2, math.pi / 2),
         ("beta_rad", -math.pi / 2, math.pi / 2),
         ("force_on_uav", -1e7, 1e7),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import math
 import sys
 from collections.abc import Mapping
@@ -12,12 +13,13 @@ from twin import msgs, topology
 from twin.physics import tether_drag
 from twin.physics.reference import nominal_length, station
 from twin.physics.sea import power_law_speed
-from twin.physics.tether import PlantTether
+from twin.physics.tether import PlantTether, TetherSample
 from twin.physics.tether_drag import WindProfile
+from twin.physics.tether_dynamic import DynamicTether
 from twin.physics.winch import Winch as WinchModel
 from twin.physics.winch import WinchMode
 from twin.runtime import scenario
-from twin.runtime.checkpoint import flatten, unflatten
+from twin.runtime.checkpoint import bytes_words, flatten, unflatten, words_bytes
 from twin.runtime.service import Service, main, vec3, xyz
 from twin.runtime.summary import RunningStats
 
@@ -58,6 +60,14 @@ class Winch(Service):
     paid-out length, in the wind (``env/wind``, sheared over height); its tension at A,
     from the previous step, loads the drum. Without a command yet the winch holds its
     initial length. Entering the taut or fouled regime raises an event.
+
+    The tether plant is ``[tether] model``: "quasi-static" (solved anew each tick) or
+    "dynamic" (:class:`~twin.physics.tether_dynamic.DynamicTether`, MoorDyn, stepped once a
+    tick; a segment going slack raises an event). The dynamic plant lives here, inside the
+    winch, not in a service of its own: the drum's length and the line's tension at A are one
+    loop within the tick (the drum steps on the tension the line had, the line on the length
+    the drum paid out), which a bus hop between two services would make a tick late; and a
+    restart then carries both in one checkpoint.
     """
 
     name = "winch"
@@ -69,13 +79,18 @@ class Winch(Service):
         length = sc.tether.initial_length_m or nominal_length(sc.planner, sc.tether.lam_kg_m)
         self.model = WinchModel(sc.winch, initial_length_m=length)
         self.tether = PlantTether(sc.tether)
-        if sc.tether.drag and sc.run.ticks >= COMPILED_MIN_TICKS:
+        self.dynamic: DynamicTether | None = None  # model "dynamic": built at the first step
+        self.slack = False
+        self._reel_limited = False
+        quasi_static = sc.tether.model == "quasi-static"
+        if quasi_static and sc.tether.drag and sc.run.ticks >= COMPILED_MIN_TICKS:
             tether_drag.use_compiled()  # the same results, bit for bit
         rate = sc.tether.shape_rate_hz
         self.shape_every = max(1, round(sc.run.rate_hz / rate)) if rate > 0 else 0
         # Where the boat, the UAV and the sea were last seen (the nominal state at first).
         self.a = (0.0, 0.0, sc.tether.freeboard_m)
         self.b = station(sc.planner, self.a)
+        self.va = self.vb = (0.0, 0.0, 0.0)
         self.sea_z = 0.0
         self.wind = mean_wind(sc)
         self.tension_a_n = 0.0
@@ -84,6 +99,8 @@ class Winch(Service):
         self.time_in = {"slack": 0.0, "semi-slack": 0.0, "taut": 0.0, "fouled": 0.0}
         self.tension_b = RunningStats()
         self.length_error = RunningStats()
+        self.tension_a_max_n = 0.0  # at the winch: what a snap does to the drum
+        self.time_segment_slack_s = 0.0  # with a slack segment (the dynamic plant's snaps)
         self.rate_max_mps = 0.0  # the speed and torque this mission asked of the winch
         self.torque_max_nm = 0.0
 
@@ -93,6 +110,8 @@ class Winch(Service):
             "time_taut_s": self.time_in["taut"],
             "time_slack_s": self.time_in["slack"],
             "tension_b_max_n": self.tension_b.max,
+            "tension_a_max_n": self.tension_a_max_n,
+            "time_segment_slack_s": self.time_segment_slack_s,
             "tension_b_mean_n": self.tension_b.mean,
             "length_error_max_m": self.length_error.max,
             "length_error_rms_m": self.length_error.rms,
@@ -106,6 +125,9 @@ class Winch(Service):
             {
                 "model": self.model.snapshot(),
                 "tether": self.tether.snapshot(),
+                **({"dynamic": self._dynamic_snapshot()} if self.dynamic is not None else {}),
+                "slack": self.slack,
+                "reel_limited": self._reel_limited,
                 "tension_a_n": self.tension_a_n,
                 "regime": list(_REGIMES).index(self.regime) if self.regime else -1,
                 "in_failsafe": self._in_failsafe,
@@ -119,6 +141,8 @@ class Winch(Service):
                 "wind_height_m": self.wind.station_height_m,
                 "rate_max_mps": self.rate_max_mps,
                 "torque_max_nm": self.torque_max_nm,
+                "tension_a_max_n": self.tension_a_max_n,
+                "time_segment_slack_s": self.time_segment_slack_s,
             }
         )
 
@@ -126,6 +150,10 @@ class Winch(Service):
         snap = unflatten(values)
         self.model.restore(snap["model"])
         self.tether.restore(snap["tether"])
+        if "dynamic" in snap:
+            self._restore_dynamic(snap["dynamic"])
+        self.slack = bool(snap.get("slack", False))
+        self._reel_limited = bool(snap.get("reel_limited", False))
         self.tension_a_n = snap["tension_a_n"]
         regime = int(snap["regime"])
         self.regime = list(_REGIMES)[regime] if regime >= 0 else ""
@@ -138,6 +166,70 @@ class Winch(Service):
             tuple(snap["wind"]), snap["wind_height_m"], self.scenario.wind.shear_exponent
         )
         self.rate_max_mps, self.torque_max_nm = snap["rate_max_mps"], snap["torque_max_nm"]
+        self.tension_a_max_n = snap.get("tension_a_max_n", 0.0)
+        self.time_segment_slack_s = snap.get("time_segment_slack_s", 0.0)
+
+    def _dynamic_snapshot(self) -> dict:
+        """The dynamic plant's snapshot as checkpoint numbers (MoorDyn's bytes as words)."""
+        snap = dict(self.dynamic.snapshot())
+        snap["moordyn"] = bytes_words(base64.b64decode(snap["moordyn"]))
+        return snap
+
+    def _restore_dynamic(self, snap: Mapping) -> None:
+        """A dynamic plant carrying on from :meth:`_dynamic_snapshot`."""
+        snap = dict(snap)
+        snap["moordyn"] = base64.b64encode(words_bytes(snap["moordyn"])).decode("ascii")
+        snap["version"] = int(snap["version"])
+        sc = self.scenario
+        self.close_dynamic()
+        self.dynamic = DynamicTether(
+            sc.tether, snap["a"], snap["b"], snap["length_m"], None, tick_s=sc.run.dt_s
+        )
+        self.dynamic.restore(snap)
+
+    def close_dynamic(self) -> None:
+        """Free the dynamic plant's MoorDyn system, if there is one."""
+        if self.dynamic is not None:
+            self.dynamic.close()
+            self.dynamic = None
+
+    def _tether_sample(
+        self, initial: bool, dt_s: float, a, b, length_m: float, sea_z: float, with_shape: bool
+    ) -> TetherSample:
+        """The tether this tick, from the scenario's plant.
+
+        The dynamic line starts on its equilibrium where the boat and the UAV first are, at
+        the first step with inputs, moving with them. The initial step has none (its A and B
+        are nominal), so it is the quasi-static line's; starting the line there would jerk its
+        ends onto the real ones within a tick (a 500 N snap, measured). Until the line has
+        stepped once, the sample is the quasi-static one it starts on.
+        """
+        if initial or self.scenario.tether.model == "quasi-static":
+            return self.tether.solve(a, b, length_m, sea_z, with_shape, self.wind)
+        if self.dynamic is None:
+            self.dynamic = DynamicTether(
+                self.scenario.tether,
+                a,
+                b,
+                length_m,
+                self.wind,
+                tick_s=dt_s,
+                va_world=self.va,
+                vb_world=self.vb,
+            )  # on the lumped line's equilibrium: the quasi-static tensions to ~1 %
+            return self.tether.solve(a, b, length_m, sea_z, with_shape, self.wind)
+        lo, hi = self.dynamic.length_range_m
+        plant_length = min(max(length_m, lo), hi)
+        if plant_length != length_m and not self._reel_limited:
+            self._reel_limited = True  # said once: the reel's travel is a scenario setting
+            self.event(
+                "reel-limit",
+                f"paid-out {length_m:.2f} m is beyond the dynamic tether's reel "
+                f"[{lo:.2f}, {hi:.2f}] m ([tether] reel_travel_m): the line keeps "
+                f"{plant_length:.2f} m",
+                msgs.SEVERITY_ERROR,
+            )
+        return self.dynamic.step(a, b, plant_length, dt_s, sea_z, with_shape, self.wind)
 
     def _failsafe(self, tick: int, t_s: float, cmd, uav) -> int:
         """The mode to run: the command's, or a fail-safe (each change is an event).
@@ -172,6 +264,8 @@ class Winch(Service):
         cmd = inputs.get("winch/command")
         a = self.a = xyz(usv.winch_point) if usv else self.a
         b = self.b = xyz(uav.position) if uav else self.b
+        self.va = xyz(usv.winch_velocity) if usv else self.va  # where the dynamic line starts
+        self.vb = xyz(uav.velocity) if uav else self.vb
         sea_z = self.sea_z = usv.sea_surface_z_m if usv else self.sea_z
         if (air := inputs.get("env/wind")) is not None:
             exponent = self.scenario.wind.shear_exponent
@@ -191,11 +285,23 @@ class Winch(Service):
         with_shape = bool(self.shape_every) and (
             tick % self.shape_every == 0 or tick == self.first_tick
         )
-        sample = self.tether.solve(a, b, m.length_m, sea_z, with_shape, self.wind)
+        sample = self._tether_sample(
+            tick == self.first_tick, dt_s, a, b, m.length_m, sea_z, with_shape
+        )
         self.tension_a_n = sample.tension_a_n
+        if sample.slack != self.slack:
+            self.slack = sample.slack
+            if sample.slack:
+                self.event(
+                    "segment-slack",
+                    f"a tether segment went slack (T_A {sample.tension_a_n:.1f} N, "
+                    f"T_B {sample.tension_b_n:.1f} N): it snaps taut again",
+                )
         if tick > self.first_tick:
             self.time_in[sample.regime] += dt_s
             self.tension_b.add(sample.tension_b_n)
+            self.tension_a_max_n = max(self.tension_a_max_n, sample.tension_a_n)
+            self.time_segment_slack_s += dt_s if sample.slack else 0.0
             if cmd is not None:
                 self.length_error.add(abs(m.length_m - cmd.length_ref_m))
         if sample.regime != self.regime:
@@ -234,6 +340,8 @@ class Winch(Service):
             shape=[{"x": x, "y": y, "z": z} for x, y, z in sample.shape],
             lowest_point=vec3(sample.lowest_point),
             stretch_m=sample.stretch_m,
+            min_segment_tension_n=sample.min_segment_tension_n,
+            slack=sample.slack,
         )
         # Published in this order: the UAV waits for the tether, nobody for the winch state.
         return {"tether/state": tether, "winch/state": winch}

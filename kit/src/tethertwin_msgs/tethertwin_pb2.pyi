@@ -181,7 +181,7 @@ class WinchState(_message.Message):
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., length_m: _Optional[float] = ..., rate_mps: _Optional[float] = ..., accel_mps2: _Optional[float] = ..., motor_torque_nm: _Optional[float] = ..., motor_power_w: _Optional[float] = ..., tension_n: _Optional[float] = ..., length_ref_m: _Optional[float] = ..., mode: _Optional[_Union[WinchMode, str]] = ..., saturated: _Optional[bool] = ...) -> None: ...
 
 class TetherState(_message.Message):
-    __slots__ = ("header", "dx_m", "dy_m", "length_m", "a_m", "tension_a_n", "tension_b_n", "alpha_rad", "beta_rad", "clearance_m", "regime", "force_on_uav", "shape", "lowest_point", "stretch_m")
+    __slots__ = ("header", "dx_m", "dy_m", "length_m", "a_m", "tension_a_n", "tension_b_n", "alpha_rad", "beta_rad", "clearance_m", "regime", "force_on_uav", "shape", "lowest_point", "stretch_m", "min_segment_tension_n", "slack")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     DX_M_FIELD_NUMBER: _ClassVar[int]
     DY_M_FIELD_NUMBER: _ClassVar[int]
@@ -197,6 +197,8 @@ class TetherState(_message.Message):
     SHAPE_FIELD_NUMBER: _ClassVar[int]
     LOWEST_POINT_FIELD_NUMBER: _ClassVar[int]
     STRETCH_M_FIELD_NUMBER: _ClassVar[int]
+    MIN_SEGMENT_TENSION_N_FIELD_NUMBER: _ClassVar[int]
+    SLACK_FIELD_NUMBER: _ClassVar[int]
     header: Header
     dx_m: float
     dy_m: float
@@ -212,7 +214,9 @@ class TetherState(_message.Message):
     shape: _containers.RepeatedCompositeFieldContainer[Vector3]
     lowest_point: Vector3
     stretch_m: float
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., dx_m: _Optional[float] = ..., dy_m: _Optional[float] = ..., length_m: _Optional[float] = ..., a_m: _Optional[float] = ..., tension_a_n: _Optional[float] = ..., tension_b_n: _Optional[float] = ..., alpha_rad: _Optional[float] = ..., beta_rad: _Optional[float] = ..., clearance_m: _Optional[float] = ..., regime: _Optional[_Union[TetherRegime, str]] = ..., force_on_uav: _Optional[_Union[Vector3, _Mapping]] = ..., shape: _Optional[_Iterable[_Union[Vector3, _Mapping]]] = ..., lowest_point: _Optional[_Union[Vector3, _Mapping]] = ..., stretch_m: _Optional[float] = ...) -> None: ...
+    min_segment_tension_n: float
+    slack: bool
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., dx_m: _Optional[float] = ..., dy_m: _Optional[float] = ..., length_m: _Optional[float] = ..., a_m: _Optional[float] = ..., tension_a_n: _Optional[float] = ..., tension_b_n: _Optional[float] = ..., alpha_rad: _Optional[float] = ..., beta_rad: _Optional[float] = ..., clearance_m: _Optional[float] = ..., regime: _Optional[_Union[TetherRegime, str]] = ..., force_on_uav: _Optional[_Union[Vector3, _Mapping]] = ..., shape: _Optional[_Iterable[_Union[Vector3, _Mapping]]] = ..., lowest_point: _Optional[_Union[Vector3, _Mapping]] = ..., stretch_m: _Optional[float] = ..., min_segment_tension_n: _Optional[float] = ..., slack: _Optional[bool] = ...) -> None: ...
 
 class UavState(_message.Message):
     __slots__ = ("header", "position", "velocity", "attitude_rpy", "thrust_n", "electrical_power_w", "energy_j", "landed")
