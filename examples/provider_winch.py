@@ -119,6 +119,7 @@ class Drum:
             clearance_m=clearance,
             regime=regime,
             force_on_uav=tm.Vector3(x=-h * ux, y=-h * uy, z=-v_b),
+            min_segment_tension_n=h if v_a < 0 else t_a,  # at the lowest point, where V = 0
         )
 
     def account(self, tether, ref: float, dt_s: float) -> None:

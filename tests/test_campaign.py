@@ -173,3 +173,12 @@ def test_distributed_mission_with_set_overrides_equals_inproc(tmp_path: Path) ->
     default = run_mission(spec.Mission({}, m.seed, scenario.load("sea-state-4")
                                        .with_run(seed=m.seed, duration_s=1)))  # fmt: skip
     assert default["heave_max_m"] != alone["heave_max_m"]  # the overrides took effect
+
+
+@pytest.mark.parametrize("name", spec.packaged())
+def test_packaged_campaigns_load_and_every_mission_is_a_valid_scenario(name: str) -> None:
+    camp = spec.load(name)
+    missions = camp.missions()
+    assert missions and len({m.key for m in missions}) == len(missions)
+    for m in missions:
+        m.scenario.tether.validate()  # resolved with the matrix values, validated

@@ -21,9 +21,9 @@ def add_cli(sub: argparse._SubParsersAction) -> None:
         help="many closed-loop missions over a matrix of scenario keys, on Dask",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
-            "twin campaign SPEC.toml (or a packaged name: heave-design): run every mission "
-            "of the spec (each cell of its matrix of scenario keys, times its seeds) on Dask "
-            "distributed, in-process "
+            "twin campaign SPEC.toml (or a packaged name: heave-design, tether-plants): run every "
+            "mission of the spec (each cell of its matrix of scenario keys, times its seeds) on "
+            "Dask distributed, in-process "
             "(twin/runtime/inproc.py), and write DIR/results.parquet, one row per mission: every "
             "summary figure, the matrix keys, seed, scenario_hash and error. Missions already "
             "in the results are not run again.\n\n"
