@@ -6,7 +6,10 @@
 - :mod:`~twin.runtime.scenario`: scenario files, validated;
 - :mod:`~twin.runtime.checkpoint`: a service's state as named floats;
 - :mod:`~twin.runtime.process` and :mod:`~twin.runtime.liveness`: child processes;
-- :mod:`~twin.runtime.launch`: ``twin launch`` (the supervisor, its console and summary);
+- :mod:`~twin.runtime.launch`: ``twin launch``, its console summary;
+- :mod:`~twin.runtime.supervisor`: one run: router, start-up, liveness, the clock loop, outcome;
+  with :mod:`~twin.runtime.children` (the processes it starts), :mod:`~twin.runtime.restarts`
+  (the loss policy) and :mod:`~twin.runtime.clock` (grants and acknowledgements);
 - :mod:`~twin.runtime.summary`: the run summary from the last health reports;
 - :mod:`~twin.runtime.inproc`: the same services stepping in one process (campaigns).
 """

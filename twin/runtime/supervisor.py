@@ -40,6 +40,7 @@ from twin.runtime.bus import (
     write_endpoint,
 )
 from twin.runtime.children import Children
+from twin.runtime.clock import Grants
 from twin.runtime.liveness import HUNG_AFTER_S, ProcessWatch, exit_reason
 from twin.runtime.restarts import Restart, Restarts
 from twin.runtime.summary import Fault, RunRecord, outcome, report
@@ -141,12 +142,9 @@ class Supervisor:
         self.restarts = Restarts(sc.supervision)
         self._endpoint_path: Path | None = None
         self.run_record = RunRecord(dt_s=sc.run.dt_s)
-        self._clocked: set[str] = set()
-        self._acked: dict[str, int] = {}
+        self.clock = Grants(sc.run)
         self._stopping = False
         self._started = 0.0
-        self._granted = 0
-        self._stop_sent = False
         self._event_seq = 0
         self._sent_events: dict[int, bytes] = {}  # seq -> payload, to tell ours from forgeries
         self.clock_wall_s = 0.0
@@ -155,7 +153,6 @@ class Supervisor:
         self._acks: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._tokens: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
-        self._clock_seq = 0
         self.checkpoints: dict[str, msgs.Checkpoint] = {}
         self._drills = sc.faults.drills
         self._to_continue: list[tuple[float, subprocess.Popen]] = []  # (when, stopped drill)
@@ -237,11 +234,6 @@ class Supervisor:
                 f"{escape(ev.kind[:40])}: {escape(ev.text[:TEXT_CHARS])} (#{n})"
             )
 
-    @property
-    def _granted_s(self) -> float:
-        """Sim time of the newest granted tick (s)."""
-        return self._granted * self.sc.run.dt_s
-
     def _supervise(self) -> None:
         """What the clock loop does while it waits: reports, tokens, the children's health,
         stopped drills to resume."""
@@ -257,7 +249,7 @@ class Supervisor:
 
     def _drill(self, bus: Bus) -> None:
         """Inject the scenario's faults (``[faults]``, ``--inject``) due by the granted time."""
-        t_s = self._granted_s
+        t_s = self.clock.granted_s
         while self._drills and self._drills[0].at_s <= t_s + 1e-9:
             d = self._drills.pop(0)
             proc = self.children.procs.get(d.target)
@@ -318,13 +310,12 @@ class Supervisor:
         (its initial step); in real time it is simply used again."""
         fault.action = "came back"
         fault.recovered_after_s = now - self._started - fault.wall_s
-        fault.resumed_tick = self._granted
-        self._clocked.add(name)
-        self._acked[name] = self._granted
+        fault.resumed_tick = self.clock.granted
+        self.clock.admit(name)
         how = (
-            f"in the clock set again from tick {self._granted}"
+            f"in the clock set again from tick {self.clock.granted}"
             if self.lockstep
-            else f"used again from tick {self._granted}"
+            else f"used again from tick {self.clock.granted}"
         )
         self._back(
             name,
@@ -335,21 +326,21 @@ class Supervisor:
         """Say a service is back; re-send the clock, which it may have missed meanwhile."""
         self.console.print(f"[green]{text}")
         self._put_event("service-back", name, text, msgs.SEVERITY_INFO)
-        if self._clock_seq and not self._stop_sent:
-            self._put_clock(self.bus, self._granted, False)
+        if self.clock.sent and not self.clock.stop_sent:
+            self._put_clock(self.bus, self.clock.granted, False)
 
     def _token_down(self, name: str) -> None:
         """A token vanished: an external provider is lost; a child's process is asked first."""
         if self._stopping or name in self.restarts.names():
             return
-        external = name not in self.children.procs and name in self._clocked
+        external = name not in self.children.procs and name in self.clock.clocked
         if name in self._watches or external:
             self._link_gone.setdefault(name, time.monotonic())  # _check_children decides
 
     def _check_children(self, now: float) -> None:
         """Declare lost each child that exited, stayed stopped, hung, or lost its link."""
         if self._stopping:  # children leave at the end: take them out of the wait only
-            self._clocked -= {n for n, w in self._watches.items() if w.proc.poll() is not None}
+            self.clock.clocked -= {n for n, w in self._watches.items() if w.proc.poll() is not None}
             return
         for name, watch in list(self._watches.items()):
             reason = watch.verdict(now)
@@ -386,7 +377,7 @@ class Supervisor:
     def _lost(self, name: str, reason: str) -> None:
         """A service is lost: out of the clock set, killed if it still runs, then the policy
         (``supervision.on_loss``; the recorder is always restarted at once)."""
-        self._clocked.discard(name)
+        self.clock.clocked.discard(name)
         self._watches.pop(name, None)
         self._link_gone.pop(name, None)
         self._link_told.discard(name)
@@ -397,8 +388,8 @@ class Supervisor:
             proc.wait()
         fault = Fault(
             service=name,
-            tick=self._granted,
-            sim_time_s=self._granted_s,
+            tick=self.clock.granted,
+            sim_time_s=self.clock.granted_s,
             wall_s=time.monotonic() - self._started,
             action="",
             reason=reason,
@@ -428,7 +419,7 @@ class Supervisor:
         ev = msgs.Event(severity=severity, kind=kind, service=service, text=text)
         h = ev.header
         h.seq, h.source = self._event_seq, "supervisor"
-        h.tick, h.sim_time_s = self._granted, self._granted_s
+        h.tick, h.sim_time_s = self.clock.granted, self.clock.granted_s
         payload = ev.SerializeToString()
         self._sent_events[h.seq] = payload
         self._event_seq += 1
@@ -445,7 +436,7 @@ class Supervisor:
         one's newest checkpoint and is granted from there on. A lost recorder is waited for
         too, so that it misses as little as possible.
         """
-        self._collect_acks(self._granted, stop)
+        self._collect_acks(self.clock.granted, stop)
         while self.restarts.queue and not stop:
             self._advance_restarts()
             self._supervise()  # one lost meanwhile joins the queue
@@ -472,8 +463,7 @@ class Supervisor:
                 if r.resume is None:  # the recorder
                     text = f"{name} restarted (#{fault.restarts}), {after}: the next segment"
                 else:
-                    self._clocked.add(name)
-                    self._acked[name] = self._granted
+                    self.clock.admit(name)
                     text = (
                         f"{name} restarted (#{fault.restarts}) at tick {r.resume.tick} from its "
                         f"checkpoint of tick {r.resume.checkpoint_tick}, {after}"
@@ -505,30 +495,13 @@ class Supervisor:
             return
         cp = self.checkpoints.get(name)
         self.children.start(
-            name, *self.restarts.resume_args(r, self._granted, cp, self._resume_dir)
+            name, *self.restarts.resume_args(r, self.clock.granted, cp, self._resume_dir)
         )
 
     # -- clock ---------------------------------------------------------------------------
 
     def _put_clock(self, bus: Bus, tick: int, stop: bool) -> None:
-        run = self.sc.run
-        t = tick * run.dt_s
-        mode = msgs.CLOCK_MODE_LOCKSTEP if run.mode == "lockstep" else msgs.CLOCK_MODE_REALTIME
-        clock = msgs.Clock(tick=tick, sim_time_s=t, dt_s=run.dt_s, mode=mode, stop=stop)
-        h = clock.header
-        h.seq, h.tick, h.sim_time_s, h.source = self._clock_seq, tick, t, "supervisor"
-        self._clock_seq += 1
-        self._stop_sent |= stop
-        bus.put("clock", clock)
-
-    def _abort_tick(self) -> int:
-        """Where the stop clock of a run that ends before its last tick goes.
-
-        A service finishes on the first stop grant it steps, so the stop goes one tick past
-        the grant (tick 0 before any): each steps it on the inputs of the granted ticks, which
-        are all there, instead of stepping on to tick N on input timeouts.
-        """
-        return min(self._granted + 1, self.sc.run.ticks) if self._clock_seq else 0
+        bus.put("clock", self.clock.message(tick, stop))
 
     def _state_of(self, name: str, now: float) -> str:
         """A late service's state, for the ack-timeout message."""
@@ -546,14 +519,12 @@ class Supervisor:
         name = self._named_by_key(suffix, ack.service)
         if name is None:
             return
-        if name not in self._acked:
-            self._reject("ack from a service not clocked", suffix)
-        elif ack.tick > self._granted:
-            self._reject("ack beyond the grant", f"{suffix} of tick {ack.tick}")
-        else:
-            self._acked[name] = max(self._acked[name], ack.tick)
-            if name in self._watches:
-                self._watches[name].progress()
+        refused = self.clock.take(name, ack.tick)
+        if refused is not None:
+            where = suffix if refused.endswith("not clocked") else f"{suffix} of tick {ack.tick}"
+            self._reject(refused, where)
+        elif name in self._watches:
+            self._watches[name].progress()
 
     def _collect_acks(self, until_tick: int, stop: StopFlag) -> None:
         """Take acks until every clocked service has acknowledged ``until_tick``.
@@ -565,7 +536,7 @@ class Supervisor:
         """
         timeout_s = 2.0 * self.sc.run.input_timeout_s + 1.0
         deadline = time.monotonic() + timeout_s
-        while not stop and any(self._acked[s] < until_tick for s in self._clocked):
+        while not stop and self.clock.late(until_tick):
             self._supervise()
             try:
                 suffix, payload = self._acks.get(timeout=0.05)
@@ -573,7 +544,7 @@ class Supervisor:
                 now = time.monotonic()
                 if now < deadline:
                     continue
-                late = sorted(s for s in self._clocked if self._acked[s] < until_tick)
+                late = self.clock.late(until_tick)
                 self.run_record.add_event("ack-timeout")
                 states = ", ".join(f"{s} ({self._state_of(s, now)})" for s in late)
                 self.console.print(f"[yellow]tick {until_tick}: still waiting for {states}")
@@ -593,8 +564,7 @@ class Supervisor:
         run = self.sc.run
         n = run.ticks
         lockstep = run.mode == "lockstep"
-        self._clocked = set(self.children.clocked())
-        self._acked = {s: -1 for s in self._clocked}
+        self.clock.start(self.children.clocked())
         step = max(1, min(run.grant, run.window)) if lockstep else 1
         progress = Progress(
             TextColumn("[bold]{task.description}"),
@@ -626,14 +596,14 @@ class Supervisor:
                     self._advance_restarts()
                 last = tick == n or bool(stop) or self._stop_reason is not None
                 self._put_clock(bus, tick, last)
-                granted = self._granted = tick
+                granted = self.clock.granted = tick
                 if self._drills and not last:
                     self._drill(bus)
                 self._stopping |= last
                 now = time.monotonic()
                 if now - last_update > 0.2 or last:
                     self._supervise()  # also when no ack had to be waited for
-                    done = min(self._acked.values(), default=tick) if lockstep else tick
+                    done = self.clock.done(tick) if lockstep else tick
                     sim = max(done, 0) * run.dt_s
                     progress.update(
                         task, completed=done, sim=sim, rtf=sim / max(now - started, 1e-9)
@@ -798,8 +768,8 @@ class Supervisor:
                 failure = self._run_twin(bus, stop)
             finally:
                 self._stopping = True
-                if not self._stop_sent:
-                    self._put_clock(bus, self._abort_tick(), True)
+                if not self.clock.stop_sent:
+                    self._put_clock(bus, self.clock.abort_tick(), True)
                 codes = self.children.stop_all()
                 self.children.stop_foxglove()
                 self.children.stop_viewer()
