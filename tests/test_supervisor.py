@@ -50,3 +50,23 @@ def test_an_event_posing_as_the_supervisor_is_refused() -> None:
     sup._take_observed()
     assert sup.run_record.rejected == {"event posing as the supervisor's": 1}
     assert "service-lost" not in sup.run_record.events
+
+
+def test_the_clock_books_refuse_what_was_not_granted() -> None:
+    from twin.runtime.clock import Grants
+
+    clock = Grants(scenario.load("calm").run)
+    assert clock.abort_tick() == 0  # no clock sent: the stop goes at tick 0
+    clock.start(["winch", "uav"])
+    first = clock.message(5, stop=False)
+    clock.granted = 5
+    assert (first.tick, first.header.seq, clock.sent) == (5, 0, 1)
+    assert clock.take("planner", 3) == "ack from a service not clocked"
+    assert clock.take("winch", 6) == "ack beyond the grant"
+    assert clock.take("winch", 5) is None and clock.take("winch", 2) is None  # never back
+    assert clock.late(5) == ["uav"] and clock.done(5) == -1
+    clock.clocked.discard("uav")  # lost: no longer waited for
+    assert clock.late(5) == [] and clock.done(5) == 5
+    clock.admit("uav")  # back, from the newest grant
+    assert clock.acked["uav"] == 5 and clock.abort_tick() == 6
+    assert clock.message(6, stop=True).header.seq == 1 and clock.stop_sent
