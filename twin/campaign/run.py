@@ -133,7 +133,10 @@ def _client(workers: int | None, scheduler: str | None):
         threads_per_worker=1,  # the models are pure Python: one process per core
         processes=True,
         dashboard_address=None,
-        silence_logs=logging.ERROR,
+        # A worker's failed heartbeat while the cluster closes logs an ERROR traceback after
+        # a campaign that went well; a mission's real failure is its row, a lost worker Dask's
+        # retry or the row's "dask:" error.
+        silence_logs=logging.CRITICAL,
     )
     return Client(cluster), cluster
 
