@@ -136,6 +136,8 @@ class Winch(Service):
                 "length_error": self.length_error.snapshot(),
                 "a": self.a,
                 "b": self.b,
+                "va": self.va,
+                "vb": self.vb,
                 "sea_z": self.sea_z,
                 "wind": self.wind.velocity,
                 "wind_height_m": self.wind.station_height_m,
@@ -162,6 +164,8 @@ class Winch(Service):
         self.tension_b.restore(snap["tension_b"])
         self.length_error.restore(snap["length_error"])
         self.a, self.b, self.sea_z = tuple(snap["a"]), tuple(snap["b"]), snap["sea_z"]
+        self.va = tuple(snap.get("va", (0.0, 0.0, 0.0)))
+        self.vb = tuple(snap.get("vb", (0.0, 0.0, 0.0)))
         self.wind = WindProfile(
             tuple(snap["wind"]), snap["wind_height_m"], self.scenario.wind.shear_exponent
         )
