@@ -30,6 +30,7 @@ ENTITIES_PER_TICK = {
     "/world/tether/reference": "planner/reference",
     "/plots/tension/A": "tether/state",
     "/plots/tension/B": "tether/state",
+    "/plots/tension/least": "tether/state",
     "/plots/tension/A_pred": "planner/reference",
     "/plots/tension/B_pred": "planner/reference",
     "/plots/length/paid_out": "winch/state",

@@ -232,7 +232,14 @@ def columns_of(by_key: dict[str, list[Any]], run: dict[str, str] | None = None) 
     if items := by_key.get("tether/state"):
         cols.tether = {
             **_base(items),
-            **_scalars(items, "tension_a_n", "tension_b_n", "clearance_m", "length_m"),
+            **_scalars(
+                items,
+                "tension_a_n",
+                "tension_b_n",
+                "min_segment_tension_n",
+                "clearance_m",
+                "length_m",
+            ),
             "lowest": _vec(items, "lowest_point"),
             "regime": np.fromiter((m.regime for m in items), np.int64, len(items)),
             "shape_n": np.fromiter((len(m.shape) for m in items), np.int64, len(items)),
@@ -342,6 +349,7 @@ _SERIES = {
     # entity: (name with unit, colour)
     "plots/tension/A": ("T_A (N)", [255, 140, 0]),
     "plots/tension/B": ("T_B (N)", [220, 30, 30]),
+    "plots/tension/least": ("least along the line (N)", [140, 60, 200]),
     "plots/tension/A_pred": ("T_A planned (N)", [255, 200, 120]),
     "plots/tension/B_pred": ("T_B planned (N)", [250, 130, 130]),
     "plots/length/paid_out": ("paid out (m)", [30, 120, 220]),
@@ -506,6 +514,7 @@ def send(
         columns("world/tether/lowest_point", t, k, lowest)
         series("plots/tension/A", tether, tether["tension_a_n"])
         series("plots/tension/B", tether, tether["tension_b_n"])
+        series("plots/tension/least", tether, tether["min_segment_tension_n"])
         series("plots/clearance/clearance", tether, tether["clearance_m"])
     if ref:
         series("plots/tension/A_pred", ref, ref["tension_a_pred_n"])
@@ -603,7 +612,7 @@ def blueprint(cols: Columns | None = None, live: bool = False) -> Any:
     clearance = rrb.ScalarAxis(range=CLEARANCE_RANGE_M, zoom_lock=False)
     tabs = rrb.Tabs(
         rrb.Vertical(
-            _plot("plots/tension", "tension at A and B vs planned (N)"),
+            _plot("plots/tension", "tension at A, B and least vs planned (N)"),
             _plot("plots/length", "tether length vs reference (m)"),
             name="tether",
         ),
