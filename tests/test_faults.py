@@ -6,7 +6,6 @@ and the exit code is the outcome."""
 from __future__ import annotations
 
 import itertools
-import json
 import os
 import signal
 import subprocess
@@ -21,7 +20,7 @@ from _shared import busy_machine, free_router, new_twin_id
 from mcap.reader import make_reader
 
 from twin import msgs
-from twin.runtime.bus import Bus, BusConfig
+from twin.runtime.bus import Bus
 from twin.runtime.liveness import STOPPED_AFTER_S, ProcessWatch, exit_reason, read_stat
 
 pytestmark = [pytest.mark.timeout(240), pytest.mark.usefixtures("busy_machine")]
@@ -29,27 +28,14 @@ pytestmark = [pytest.mark.timeout(240), pytest.mark.usefixtures("busy_machine")]
 
 def test_killed_planner_is_reported_and_the_winch_holds(router, twin_id, tmp_path) -> None:
     _, endpoint = router
-    out = tmp_path / "summary.json"
-    cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--connect"]
-    cmd += [endpoint, "--duration", "10", "--no-progress", "--no-record", "--on-loss", "continue"]
-    cmd += ["--summary-json", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    with Bus(BusConfig(twin_id=twin_id, connect=[endpoint])) as bus:
-        ticks: list[int] = []
-        bus.subscribe(
-            "clock", lambda _s, payload: ticks.append(msgs.Clock.FromString(payload).tick)
-        )
-        deadline = time.monotonic() + 120
-        while not any(t >= 25 for t in ticks) and time.monotonic() < deadline:
-            time.sleep(0.05)  # into the run: a kill during start-up fails the start instead
-        assert ticks, "the run did not start"
-        pids = pids_matching("twin.services.planner", twin_id)
-        assert len(pids) == 1
-        os.kill(pids[0], signal.SIGKILL)
-        text, _ = proc.communicate(timeout=150)
-    summary = json.loads(out.read_text())
+    twin = TwinUnderTest(
+        endpoint, twin_id, tmp_path, "--duration", "10", "--no-record", "--on-loss", "continue"
+    )
+    twin.wait_sim(0.5)  # into the run: a kill during start-up fails the start instead
+    twin.signal("planner", signal.SIGKILL)
+    code, text, summary = twin.finish()
     # The clock reached the end, but without the planner: degraded, not complete.
-    assert_outcome(proc.returncode, text, summary, "degraded")
+    assert_outcome(code, text, summary, "degraded")
     assert summary["clock_completed"] and summary["ticks"] == 500
     assert_faults(summary, ["planner"])
     assert summary["faults"][0]["reason"] == "killed by SIGKILL"
