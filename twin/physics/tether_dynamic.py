@@ -117,6 +117,12 @@ def quiet() -> Iterator[None]:
             os.close(saved)
 
 
+def line_mass_kg_m(lam_kg_m: float, diameter_m: float, rho: float) -> float:
+    """MoorDyn's mass per metre for the tether: its own plus the displaced fluid's, which
+    cancels the buoyancy MoorDyn applies, so the weight is the tether's in air."""
+    return lam_kg_m + rho * math.pi * diameter_m**2 / 4.0
+
+
 def input_file(
     *,
     points: Sequence[tuple[str, Vec]],
@@ -135,7 +141,7 @@ def input_file(
     position) numbered from 1; ``lines``: (point A, point B, unstretched m, segments); every
     line is the tether (its mass carries the fluid's buoyancy; internal damping ``zeta`` of
     critical). World z is shifted by ``DEPTH_OFFSET_M``."""
-    mass = lam_kg_m + rho * math.pi * diameter_m**2 / 4.0  # cancels the fluid's buoyancy
+    mass = line_mass_kg_m(lam_kg_m, diameter_m, rho)
     line_type = f"{float(diameter_m)!r} {mass:.12f} {float(ea_n)!r} {-float(zeta)!r} 0 "
     line_type += f"{float(cd)!r} 0 0 0"
     point_rows = "\n".join(
@@ -236,7 +242,7 @@ def _layout_value(name: str, value: float) -> float | int:
 
 def layout(params: TetherParams, length_m: float) -> Layout:
     """The reel and the time step for a run starting at ``length_m`` (module docstring)."""
-    mass = params.lam_kg_m + tether_drag.RHO_AIR_KG_M3 * math.pi * params.diameter_m**2 / 4
+    mass = line_mass_kg_m(params.lam_kg_m, params.diameter_m, tether_drag.RHO_AIR_KG_M3)
     c = math.sqrt(params.ea_n / mass)
     if params.reel_segment_m > 0.0:
         travel = params.reel_travel_m
@@ -267,6 +273,25 @@ def substep_s(params: TetherParams, lay: Layout, tick_s: float = 0.02) -> float:
     return tick_s / math.ceil(tick_s / dt - 1e-9)
 
 
+def _newton(residual, x0, tol: float, what: str) -> np.ndarray:
+    """Newton on ``residual(x)`` (a forward-difference Jacobian each iteration) from ``x0``
+    until every component of the residual is below ``tol``; ArithmeticError naming ``what``
+    after 50 iterations."""
+    x = np.asarray(x0, dtype=float).copy()
+    for _ in range(50):
+        miss = residual(x)
+        if np.abs(miss).max() < tol:
+            return x
+        jac = np.empty((len(miss), len(x)))
+        for j in range(len(x)):
+            h = 1e-7 * max(abs(x[j]), 1.0)
+            xp = x.copy()
+            xp[j] += h
+            jac[:, j] = (residual(xp) - miss) / h
+        x = x - np.linalg.solve(jac, miss)
+    raise ArithmeticError(f"{what} did not converge")
+
+
 def chain_equilibrium(
     dx: float, dz: float, seg_m: np.ndarray, ea_n: float, w: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -289,20 +314,12 @@ def chain_equilibrium(
         return steps, t
 
     target = np.array([max(dx, 1e-6), dz])
-    for _ in range(50):
-        steps, t = end(x)
-        miss = steps.sum(axis=0) - target
-        if np.abs(miss).max() < 1e-11 * (1.0 + np.abs(target).max()):
-            break
-        jac = np.empty((2, 2))
-        for k in range(2):
-            h = 1e-7 * max(abs(x[k]), 1.0)
-            xp = x.copy()
-            xp[k] += h
-            jac[:, k] = (end(xp)[0].sum(axis=0) - target - miss) / h
-        x = x - np.linalg.solve(jac, miss)
-    else:
-        raise ArithmeticError("the chain's static equilibrium did not converge")
+    x = _newton(
+        lambda t0: end(t0)[0].sum(axis=0) - target,
+        x,
+        1e-11 * (1.0 + np.abs(target).max()),
+        "the chain's static equilibrium",
+    )
     steps, t = end(x)
     nodes = np.vstack(([0.0, 0.0], np.cumsum(steps, axis=0)))
     return nodes, t
@@ -348,20 +365,13 @@ def drag_chain_equilibrium(
             t = t + np.array([0.0, 0.0, lumps[i]]) - k * half * math.sqrt(un @ un) * un
         return nodes
 
-    x = np.asarray(guess, dtype=float).copy()
-    for _ in range(50):
-        nodes = shoot(x)
-        miss = nodes[-1] - b
-        if np.abs(miss).max() < 1e-11 * (1.0 + np.abs(b - a).max()):
-            return nodes
-        jac = np.empty((3, 3))
-        for j in range(3):
-            h = 1e-7 * max(abs(x[j]), 1.0)
-            xp = x.copy()
-            xp[j] += h
-            jac[:, j] = (shoot(xp)[-1] - b - miss) / h
-        x = x - np.linalg.solve(jac, miss)
-    raise ArithmeticError("the chain's equilibrium in the wind did not converge")
+    x = _newton(
+        lambda t0: shoot(t0)[-1] - b,
+        guess,
+        1e-11 * (1.0 + np.abs(b - a).max()),
+        "the chain's equilibrium in the wind",
+    )
+    return shoot(x)
 
 
 def _finite_vec(name: str, value) -> np.ndarray:
@@ -409,16 +419,16 @@ class DynamicTether:
         self.t = 0.0
         self.a, self.b, self.length_m = a, b, float(length_m)
         self._open(a, b)
-        self._set_initial_shape(a, b, wind)
+        rest = self._equilibrium(a, b, wind)
+        self._set_initial_shape(rest)
         if va_world is not None or vb_world is not None:
             zero = (0.0, 0.0, 0.0)
-            self._set_initial_velocity(
-                a,
-                b,
-                _finite_vec("va_world", zero if va_world is None else va_world),
-                _finite_vec("vb_world", zero if vb_world is None else vb_world),
-                wind,
-            )
+            va = _finite_vec("va_world", zero if va_world is None else va_world)
+            vb = _finite_vec("vb_world", zero if vb_world is None else vb_world)
+            # The equilibrium's rate over one tick: a linear field in arc length still
+            # jerked the line (measured).
+            moved = self._equilibrium(a + va * self.tick_s, b + vb * self.tick_s, wind)
+            self._set_initial_velocity((moved - rest) / self.tick_s)
 
     # --- building ------------------------------------------------------------------------
 
@@ -489,10 +499,9 @@ class DynamicTether:
         reel = np.linspace(0.0, self._reel_m, lay.reel_segments + 1)
         return np.concatenate((reel, self._reel_m + main[1:]))
 
-    def _set_initial_shape(self, a: np.ndarray, b: np.ndarray, wind: WindProfile | None) -> None:
-        """Nodes on the lumped chain's static equilibrium (calm: exactly; wind: to ~1 % of a
-        node's drag), written into MoorDyn's serialised state."""
-        target = self._equilibrium(a, b, wind)
+    def _set_initial_shape(self, target: np.ndarray) -> None:
+        """Nodes at ``target`` (world, m: the lumped chain's static equilibrium, calm exactly,
+        wind to ~1 % of a node's drag), written into MoorDyn's serialised state."""
         current = self._nodes_md()
         data = self._md.Serialize(self._system)
         for old, new in zip(current[1:-1], target[1:-1], strict=True):
@@ -529,18 +538,11 @@ class DynamicTether:
         target[0], target[-1] = a, b
         return target
 
-    def _set_initial_velocity(
-        self, a: np.ndarray, b: np.ndarray, va: np.ndarray, vb: np.ndarray, wind
-    ) -> None:
-        """Every free node (J included) moving as the static line does while the ends move
-        at va, vb (the equilibrium's rate over one tick: a linear field in arc length still
-        jerked the line, measured), written into MoorDyn's serialised state: it holds each
-        free node as [r, v], so the velocity sits right after the first copy of the node's
-        position. Checked by serialising again (MoorDyn's velocity getters only change at
-        its next step)."""
-        h = self.tick_s
-        target = self._equilibrium(a + va * h, b + vb * h, wind) - self._equilibrium(a, b, wind)
-        target /= h
+    def _set_initial_velocity(self, target: np.ndarray) -> None:
+        """Every free node (J included) moving at ``target`` (m/s, A to B), written into
+        MoorDyn's serialised state: it holds each free node as [r, v], so the velocity sits
+        right after the first copy of the node's position. Checked by serialising again
+        (MoorDyn's velocity getters only change at its next step)."""
         data = bytearray(self._md.Serialize(self._system))
         for node, v in zip(self._nodes_md()[1:-1], target[1:-1], strict=True):
             at = data.find(np.asarray(node, dtype="<f8").tobytes())

@@ -185,17 +185,12 @@ class Winch(Service):
         snap["moordyn"] = base64.b64encode(words_bytes(snap["moordyn"])).decode("ascii")
         snap["version"] = int(snap["version"])
         sc = self.scenario
-        self.close_dynamic()
+        if self.dynamic is not None:
+            self.dynamic.close()  # frees its MoorDyn system now, not at garbage collection
         self.dynamic = DynamicTether(
             sc.tether, snap["a"], snap["b"], snap["length_m"], None, tick_s=sc.run.dt_s
         )
         self.dynamic.restore(snap)
-
-    def close_dynamic(self) -> None:
-        """Free the dynamic plant's MoorDyn system, if there is one."""
-        if self.dynamic is not None:
-            self.dynamic.close()
-            self.dynamic = None
 
     def _tether_sample(
         self, initial: bool, dt_s: float, a, b, length_m: float, sea_z: float, with_shape: bool
