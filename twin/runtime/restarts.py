@@ -41,9 +41,6 @@ class Restarts:
         self.queue: list[Restart] = []
         self._count: dict[str, int] = {}
 
-    def __bool__(self) -> bool:
-        return bool(self.queue)
-
     def names(self) -> set[str]:
         """The services being restarted now."""
         return {r.fault.service for r in self.queue}

@@ -646,7 +646,7 @@ class Supervisor:
             pending = [w for w in wanted if w.split("/")[-1] not in heard]
             if bus.wait_alive(pending, timeout_s=0.5):
                 return None
-            dead = [n for n, p in self.children.procs.items() if p.poll() is not None]
+            dead = self.children.exited()
             if dead:
                 why = f"{', '.join(dead)} exited during start-up (see above)"
                 self.console.print(f"[red]{why}")
