@@ -19,6 +19,7 @@ from _recording import ROOT
 
 from twin import msgs
 from twin.runtime.bus import Bus
+from twin.runtime.process import STACKS_SIGNAL
 from twin.runtime.service import service_command
 
 START_TIMEOUT_S = 120.0
@@ -53,10 +54,27 @@ def start_recorder(
     return proc
 
 
+STOP_TIMEOUT_S = 60.0
+"""Wall time for a recorder to finish its file after SIGTERM."""
+
+
 def stop_recorder(proc: subprocess.Popen) -> tuple[int, str]:
-    """SIGTERM (the file is finished cleanly); returns the exit code and its output."""
+    """SIGTERM (the file is finished cleanly); returns the exit code and its output.
+
+    A recorder still running after STOP_TIMEOUT_S is asked for its threads' stacks
+    (:data:`twin.runtime.process.STACKS_SIGNAL`), killed, and the test fails with them.
+    """
     proc.send_signal(signal.SIGTERM)
-    out, _ = proc.communicate(timeout=60)
+    try:
+        out, _ = proc.communicate(timeout=STOP_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(STACKS_SIGNAL)
+        time.sleep(2.0)
+        proc.kill()
+        out, _ = proc.communicate()
+        raise AssertionError(
+            f"recorder still running {STOP_TIMEOUT_S} s after SIGTERM:\n{out}"
+        ) from None
     return proc.returncode, out
 
 

@@ -287,6 +287,33 @@ def test_inbox_keeps_everything_in_order_past_its_capacity(
     assert inbox.take() == []
 
 
+def test_an_inbox_never_takes_its_own_sessions_puts(client: Client) -> None:
+    """Its own put into a full queue would block the thread that empties it for good (a
+    recorder's health put under a flood): an inbox gets other sessions' samples only."""
+    a, b = client(), client()
+    inbox = b.inbox("ack/*", capacity=4)
+    a.declare_token("alive/one")
+    b.declare_token("alive/two")
+    ready(b, a)
+    done = threading.Event()
+
+    def publish() -> None:
+        own = b.publisher("ack/two")
+        for i in range(50):  # far more than the queue holds, none taken meanwhile
+            own.put(Ack(header=Header(seq=i, source="two"), tick=i))
+        done.set()
+
+    threading.Thread(target=publish, daemon=True).start()
+    assert done.wait(60), "a put into the session's own full inbox blocked"
+    a.publisher("ack/one").put(Ack(header=Header(seq=0, source="one"), tick=7))
+    got: list[tuple[str, int]] = []
+    deadline = time.monotonic() + 30
+    while not got and time.monotonic() < deadline:
+        got = [(suffix, Ack.FromString(p).tick) for suffix, p in inbox.take()]
+        time.sleep(0.01)
+    assert got == [("ack/one", 7)]
+
+
 def test_close_is_idempotent(client: Client) -> None:
     a = client()
     a.close()

@@ -103,8 +103,9 @@ def test_channels_schemas_and_counts_match_the_run(recorded) -> None:
                 by_source[source] = by_source.get(source, 0) + len(seq)
         for name in scenario.SERVICES:
             assert by_source[name] == summary["services"][name]["published"], name
-        # The recorder's own last health: everything it received was written.
-        assert summary["services"]["recorder"]["published"] == twin_messages
+        # The recorder's own last health: everything it received was written (and then that
+        # health itself, which the recorder records as it publishes it).
+        assert summary["services"]["recorder"]["published"] == twin_messages - 1
         assert summary["services"]["recorder"]["dropped"] == 0
         run = {m.name: m.metadata for m in reader.iter_metadata()}
     meta = run[recording.RUN_METADATA]

@@ -6,8 +6,11 @@ defects 1 and 6); the file is read back.
 
 from __future__ import annotations
 
+import itertools
 import math
+import signal
 import subprocess
+import threading
 import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -125,6 +128,47 @@ def test_one_message_never_stops_the_recorder(name: str, bad_messages: BadMessag
     assert epoch <= found[0][0] <= epoch + round(followed_by * 0.02 * 1e9)
     # The scene is made of the good messages only.
     assert s.by_topic["foxglove/transforms/uav"].messages == good
+
+
+def test_sigterm_under_a_flood_finishes_the_file(tmp_path: Path) -> None:
+    """A publisher faster than the recorder keeps its queue from ever emptying (the queue
+    full, the link held back): SIGTERM still finishes the file, after DRAIN_MAX_S of draining
+    at most, while the flood goes on."""
+    out = tmp_path / "flood.mcap"
+    twin_id = new_twin_id()
+    flooding = threading.Event()
+    with (
+        free_router(twin_id) as (_, endpoint),
+        Bus(BusConfig(twin_id=twin_id, mode="client", connect=[endpoint])) as bus,
+    ):
+        bus.declare_token("alive/uav")
+        health = HealthWatch(bus)
+        proc = start_recorder(bus, endpoint, twin_id, out)
+        pub = bus.publisher("uav/state")
+
+        def flood() -> None:
+            for seq in itertools.count():
+                if not flooding.is_set():
+                    return
+                pub.put(uav_state(seq))
+
+        flooding.set()
+        thread = threading.Thread(target=flood, daemon=True)
+        thread.start()
+        try:
+            health.wait(lambda h: h.received >= 5000)
+            rc, log = stop_recorder(proc)
+            flooded_to_the_end = thread.is_alive()
+        finally:
+            flooding.clear()
+            thread.join(timeout=60)
+    assert rc == 0 and "Traceback" not in log, log
+    assert flooded_to_the_end
+    s = recording.scan(out)
+    assert s.complete and not s.damage
+    assert s.meta(recording.RECORDER_METADATA)["reason"] == f"signal {int(signal.SIGTERM)}"
+    uav = s.by_topic["uav/state"]
+    assert uav.messages >= 5000 and uav.sources["uav"].gaps == 0
 
 
 @pytest.fixture

@@ -6,6 +6,7 @@ Both run a real `twin launch` on a busy machine: they wait on what the run does,
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -21,6 +22,7 @@ from mcap.reader import make_reader
 
 from twin import msgs, recording
 from twin.runtime.bus import loopback_endpoint
+from twin.runtime.process import STACKS_SIGNAL
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
 START_S = 240.0
@@ -51,6 +53,11 @@ def _recorder_pid(twin_id: str) -> int:
     pids = pids_matching("twin.services.recorder", twin_id)
     assert len(pids) == 1, pids
     return pids[0]
+
+
+def _running(pid: int, twin_id: str) -> bool:
+    """Whether the recorder ``pid`` still runs (a zombie has no command line)."""
+    return pid in pids_matching("twin.services.recorder", twin_id)
 
 
 def _stop(proc: subprocess.Popen) -> str:
@@ -132,15 +139,21 @@ def test_sigterm_finishes_the_file(tmp_path: Path) -> None:
             )
             while got.get(timeout=START_S) < 1.0:  # a second of sim time recorded
                 pass
-            os.kill(_recorder_pid(twin_id), signal.SIGTERM)
+            recorder = _recorder_pid(twin_id)
+            os.kill(recorder, signal.SIGTERM)
+            # That one process: the launcher starts a new recorder (the next segment) at once.
             deadline = time.monotonic() + 60
-            while pids_matching("twin.services.recorder", twin_id) and time.monotonic() < deadline:
+            while _running(recorder, twin_id) and time.monotonic() < deadline:
                 time.sleep(0.05)
-        _stop(proc)
+            if _running(recorder, twin_id):  # where it is, in the launcher's output
+                with contextlib.suppress(ProcessLookupError):  # it may end just now
+                    os.kill(recorder, STACKS_SIGNAL)
+                time.sleep(2.0)
+        launcher_out = _stop(proc)
     finally:
         if proc.poll() is None:
             proc.kill()
     s = recording.scan(out)
-    assert s.complete and s.has_summary and not s.error
+    assert s.complete and s.has_summary and not s.error, launcher_out[-20000:]
     assert s.meta(recording.RECORDER_METADATA)["reason"] == f"signal {int(signal.SIGTERM)}"
     assert s.by_topic["tether/state"].messages > 0

@@ -824,6 +824,10 @@ class Inbox:
             suffix = self._suffix_of(str(sample.key_expr))
             self.gate.offer(suffix, sample_zid(sample), sample.payload.to_bytes())
 
+    def undeclare(self) -> None:
+        """Stop the subscription (what is queued can still be taken)."""
+        self._sub.undeclare()
+
     def take(self, max_n: int = 5000) -> list[tuple[str, bytes]]:
         """Up to ``max_n`` queued trusted (suffix, payload) pairs, oldest first; [] when empty."""
         self.gate.flush()
@@ -897,6 +901,7 @@ class Bus:
         # Zenoh undeclares an entity when its Python object is dropped: hold them all.
         self._entities: list[Any] = []
         self._publishers: dict[str, Publisher] = {}
+        self._inboxes: list[Inbox] = []
         self.trust = Trust(self._prefix)
         self._gates: list[_Gate] = []
         self._flushing = threading.Event()
@@ -912,6 +917,13 @@ class Bus:
     def close(self) -> None:
         """Close the session (undeclares everything). Idempotent."""
         self._flushing.set()
+        with self._lock:
+            inboxes, self._inboxes = self._inboxes, []
+        # First: a delivery blocked on a full inbox holds Zenoh's close up until its
+        # timeout (measured: 15 s, then an error); undeclared, it is dropped at once.
+        for inbox in inboxes:
+            if not self.closed:
+                inbox.undeclare()
         self._finalizer()
         _open_sessions.discard(self._finalizer)
         with self._lock:
@@ -1084,6 +1096,10 @@ class Bus:
         of everything (the recorder), where those cost more than the work. A full queue
         holds the link back (nothing is dropped). Filtered as :meth:`subscribe` is.
 
+        Other sessions' samples only: this session's own put into a full queue would block
+        the very thread that empties it (measured: a recorder's health put under a flood,
+        stuck for good). Record your own puts yourself.
+
         ``history``: a zenoh.ext advanced subscriber that also fetches what the advanced
         publishers' caches hold (at once, from publishers that appear later, and every
         :data:`RECOVERY_QUERY_S` for samples found missing): what a restarted recorder
@@ -1102,10 +1118,14 @@ class Bus:
                     periodic_queries=datetime.timedelta(seconds=RECOVERY_QUERY_S)
                 ),
                 subscriber_detection=True,
+                allowed_origin=zenoh.Locality.REMOTE,
             )
         else:
-            sub = self._session.declare_subscriber(key, queue)
-        return Inbox(self._keep(sub), pattern_suffix, self._suffix, self._gate)
+            sub = self._session.declare_subscriber(key, queue, allowed_origin=zenoh.Locality.REMOTE)
+        inbox = Inbox(self._keep(sub), pattern_suffix, self._suffix, self._gate)
+        with self._lock:
+            self._inboxes.append(inbox)
+        return inbox
 
     def query_caches(self, inbox: Inbox, timeout_s: float = CACHE_QUERY_S) -> int:
         """Ask every advanced publisher's cache on the inbox's keys for all it holds and queue

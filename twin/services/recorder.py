@@ -20,11 +20,12 @@ scene can be made of, as ``rejected``; if writing failed, ``last_error`` and the
 single message stops it: each is written raw, whatever it holds.
 
 It ends the file cleanly (summary, index, per-key figures) after the clock's ``stop`` once
-the twin has been quiet for ``--quiet-s`` (0.5 s), on SIGINT/SIGTERM, or when its launcher
-dies (``--parent-pid``). The open chunk is written out every ``--flush-s`` (0.2 s), so a
-SIGKILL loses at most that much (``twin recover`` completes such a file). If the disk fills
-up, the file is cut back to its last whole record and closed, the error is logged and
-reported, and it goes on counting until the run ends (exit code 1).
+the twin has been quiet for ``--quiet-s`` (0.5 s), on SIGINT/SIGTERM (writing what is queued
+for at most DRAIN_MAX_S), or when its launcher dies (``--parent-pid``). The open chunk is
+written out every ``--flush-s`` (0.2 s), so a SIGKILL loses at most that much (``twin
+recover`` completes such a file). If the disk fills up, the file is cut back to its last
+whole record and closed, the error is logged and reported, and it goes on counting until
+the run ends (exit code 1).
 
 Exit codes: 0 recorded to the end, 1 the recording failed on the way (disk full, I/O
 error), 2 it could not start (bad scenario, a target that cannot be written).
@@ -45,7 +46,7 @@ from google.protobuf.message import DecodeError
 
 from twin import msgs, recording
 from twin.runtime import scenario
-from twin.runtime.bus import PIN_WAIT_S, TOKEN_QUERY_S, Bus, Inbox
+from twin.runtime.bus import PIN_WAIT_S, TOKEN_QUERY_S, Bus, Inbox, Publisher
 from twin.runtime.process import StopFlag, die_with_parent
 from twin.runtime.service import bus_config, parser
 
@@ -56,7 +57,12 @@ POLL_S = 0.002
 """Sleep when nothing is queued: a batch then holds ~20 messages at full lockstep speed."""
 LINGER_MAX_S = 5.0
 """After the clock's stop, exit at the latest this long (wall) even if messages keep coming."""
+DRAIN_MAX_S = 5.0
+"""On stopping, write what is queued for at most this long (wall s), then finish the file."""
 INBOX_CAPACITY = 65536
+BATCH_MAX = 1000
+"""Messages written between two looks at the clock and health: 5000 (~0.5 s of CPU under a
+flood) kept a starved recorder from reporting for 3 s, and it was taken for hung (seen on CI)."""
 HOLD_MAX_S = 5.0
 """Longest a sample from the cache subscription waits for the live queue to drain (s)."""
 
@@ -164,6 +170,13 @@ def _health(
     return health
 
 
+def _put_health(pub: Publisher, rec: recording.Recorder, health: msgs.Health) -> None:
+    """Publish the recorder's health and record it: its inboxes never get its own puts."""
+    payload = health.SerializeToString()
+    pub.put(payload)
+    rec.write(f"health/{NAME}", payload)
+
+
 def subscribe_history(bus: Bus) -> Inbox:
     """Everything of the twin through the bus's history inbox: what the advanced publishers'
     caches hold, also from a publisher that appears later (e.g. a restarted service).
@@ -194,7 +207,7 @@ class Held:
     def take(self, live_drained: bool, now: float) -> list[tuple[str, bytes]]:
         """Queue what arrived; return what was held before the live queue was drained (or
         for HOLD_MAX_S under a flood that never drains it)."""
-        self._held.extend((now, k, p) for k, p in self._inbox.take(5000))
+        self._held.extend((now, k, p) for k, p in self._inbox.take(BATCH_MAX))
         out = []
         while self._held and (live_drained or now - self._held[0][0] > HOLD_MAX_S):
             if self._held[0][0] >= now:  # arrived with this batch: its live copy may follow
@@ -216,12 +229,12 @@ def _record_queued(
     """Write what is queued: live samples first, then those only the publishers' caches
     gave (see :class:`Held`). Returns the live samples and how many came from the caches.
 
-    At most 5000 live ones at a time: flushing and health go on under a flood.
+    At most BATCH_MAX live ones at a time: flushing and health go on under a flood.
     """
-    batch = inbox.take(5000)
+    batch = inbox.take(BATCH_MAX)
     for suffix, payload in batch:
         rec.write(suffix, payload)
-    cached = history.take(len(batch) < 5000, time.monotonic())
+    cached = history.take(len(batch) < BATCH_MAX, time.monotonic())
     for suffix, payload in cached:
         rec.write(suffix, payload, recovered=True)
     return batch, len(cached)
@@ -242,9 +255,11 @@ def _ask_caches_in_thread(bus: Bus, cached: Inbox) -> None:
     threading.Thread(target=_ask_caches, args=(bus, cached), daemon=True).start()
 
 
-def _drain(rec: recording.Recorder, inbox: Inbox, history: Held) -> None:
-    """Write everything queued now (see :func:`_record_queued`)."""
-    while any(_record_queued(rec, inbox, history)):
+def _drain(rec: recording.Recorder, inbox: Inbox, history: Held, deadline: float) -> None:
+    """Write what is queued (see :func:`_record_queued`) until the queues are empty or the
+    ``deadline`` (monotonic s). A twin still publishing (a signal mid-run), with the recorder
+    its slowest reader holding the link back, never lets them empty before the run ends."""
+    while any(_record_queued(rec, inbox, history)) and time.monotonic() < deadline:
         pass
 
 
@@ -253,7 +268,7 @@ def _record_held(rec: recording.Recorder, inbox: Inbox, history: Held, cached: I
     judged (bounded: a sample is judged at the latest after PIN_WAIT_S and one token query)."""
     deadline = time.monotonic() + PIN_WAIT_S + TOKEN_QUERY_S
     while True:
-        _drain(rec, inbox, history)
+        _drain(rec, inbox, history, deadline)
         if not (cached.gate.holding or inbox.gate.holding) or time.monotonic() > deadline:
             return
         time.sleep(POLL_S)
@@ -356,9 +371,9 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
                 batch, recovered = _record_queued(rec, inbox, history)
                 if not batch and not recovered:
                     time.sleep(POLL_S)
+                if batch:  # never its own health (see _put_health)
+                    last_input = time.monotonic()
                 for suffix, payload in batch:
-                    if suffix != f"health/{NAME}":
-                        last_input = time.monotonic()
                     if suffix == "clock" and (clock := _clock(payload)) is not None:
                         tick, t_s = clock.tick, clock.sim_time_s
                         if not asked:  # every service is up: its caches hold its start
@@ -377,8 +392,10 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
                     reported_failure = True
                     _report_failure(bus, rec, tick)
                 if now >= next_health:
-                    health_pub.put(
-                        _health(rec, health_seq, t_s, tick, (loop_total, loop_max, batches))
+                    _put_health(
+                        health_pub,
+                        rec,
+                        _health(rec, health_seq, t_s, tick, (loop_total, loop_max, batches)),
                     )
                     health_seq += 1
                     next_health = now + sc.run.health_period_s
@@ -389,13 +406,15 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
                     break
             else:
                 reason = f"signal {stop.signum}" if stop.signum else "stopped"
-            _drain(rec, inbox, history)  # what is already queued belongs to the run
+            # What is already queued belongs to the run; what keeps coming is cut off.
+            _drain(rec, inbox, history, time.monotonic() + DRAIN_MAX_S)
             if first_segment or rec.lacking:  # the caches may hold what is not here yet
                 _ask_caches(bus, cached)
                 _record_held(rec, inbox, history, cached)
             for suffix, payload in history.rest():
                 rec.write(suffix, payload, recovered=True)
-            health_pub.put(_health(rec, health_seq, t_s, tick, (loop_total, loop_max, batches)))
+            loop = (loop_total, loop_max, batches)
+            _put_health(health_pub, rec, _health(rec, health_seq, t_s, tick, loop))
         finally:
             files = rec.close(reason)
             if rec.failure and not reported_failure:
