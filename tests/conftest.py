@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import compileall
+import faulthandler
+import os
+import tempfile
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import _shared
 import pytest
@@ -12,6 +17,13 @@ from _shared import free_router, new_twin_id
 from twin.runtime.bus import Bus, BusConfig
 
 WaitUntil = Callable[..., bool]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Byte-compile the package once: the suite starts several hundred Python processes, and
+    with PYTHONDONTWRITEBYTECODE set (as on CI machines) each would compile it from source
+    again (~0.1 s of CPU a start)."""
+    compileall.compile_dir(Path(__file__).resolve().parents[1] / "twin", quiet=1)
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -24,6 +36,42 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         defs = info.name2fixturedefs.values() if info is not None else ()
         if any(d and d[-1].scope == "module" for d in defs):
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
+#: A test still running this long after its pytest-timeout is stuck where that timeout's
+#: signal cannot reach (a C library's endless loop holding the GIL; seen once, in MoorDyn's
+#: Serialize): faulthandler's own C thread then writes every thread's stack to HANG_DIR and
+#: ends the worker, so the run fails with them instead of stalling until CI gives up.
+NATIVE_HANG_MARGIN_S = 60.0
+HANG_DIR = Path(tempfile.gettempdir()) / "tethertwin-hangs"
+
+
+def _timeout_s(item: pytest.Item) -> float:
+    """The test's pytest-timeout (its marker's, else the ini's; 0: none)."""
+    marker = item.get_closest_marker("timeout")
+    return float(marker.args[0] if marker and marker.args else item.config.getini("timeout"))
+
+
+_hang_log = None
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
+    global _hang_log
+    limit = _timeout_s(item) + NATIVE_HANG_MARGIN_S
+    if limit > NATIVE_HANG_MARGIN_S:
+        if _hang_log is None:
+            HANG_DIR.mkdir(exist_ok=True)
+            _hang_log = open(HANG_DIR / f"{os.getpid()}.txt", "w")
+        _hang_log.seek(0)
+        _hang_log.truncate()
+        _hang_log.write(f"{item.nodeid}: still running after {limit:.0f} s\n")
+        _hang_log.flush()
+        faulthandler.dump_traceback_later(limit, exit=True, file=_hang_log)
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
 
 
 @pytest.fixture

@@ -19,6 +19,7 @@ from _shared import busy_machine, free_router, new_twin_id
 
 from twin import msgs
 from twin.runtime.bus import Bus, BusConfig, loopback_endpoint
+from twin.runtime.process import STACKS_SIGNAL
 from twin.runtime.service import service_command
 
 pytestmark = pytest.mark.timeout(600)
@@ -174,7 +175,11 @@ def test_sigint_stops_everything(twin_id: str) -> None:
         with connect_when_up(endpoint, twin_id, timeout_s=120) as bus:
             names = [f"alive/{s}" for s in ("disturbance", "winch", "uav", "planner")]
             assert bus.wait_alive(names, timeout_s=240), "services did not come up"
+            # A service asked for its stacks prints them and runs on.
+            (winch,) = pids_matching("twin.services.winch", twin_id)
+            os.kill(winch, STACKS_SIGNAL)
             time.sleep(1.0)
+            assert bus.alive("alive/winch", timeout_s=5.0)
             proc.send_signal(signal.SIGINT)
             out, _ = proc.communicate(timeout=30)
     finally:
@@ -182,6 +187,7 @@ def test_sigint_stops_everything(twin_id: str) -> None:
             proc.kill()
     assert proc.returncode == 1, out  # stopped before the end: not completed
     assert "run summary" in out
+    assert "(most recent call first)" in out and "twin/runtime/service.py" in out, out
     deadline = time.monotonic() + 5
     while pids_matching(twin_id) and time.monotonic() < deadline:
         time.sleep(0.1)

@@ -1,6 +1,7 @@
 """Child processes: stop on a signal, stop children in order, never outlive the launcher.
 
-- :class:`StopFlag`: SIGINT/SIGTERM set a flag that a main loop polls;
+- :class:`StopFlag`: SIGINT/SIGTERM set a flag that a main loop polls; SIGUSR2 prints every
+  thread's stack to stderr (:data:`STACKS_SIGNAL`), for a process that seems hung;
 - :func:`stop_processes`: a grace period, then SIGTERM, then SIGKILL;
 - :func:`die_with_parent`: the kernel sends SIGTERM when the launcher dies.
 
@@ -9,18 +10,24 @@ How a child's state is read (exited, stopped, hung or starved) is :mod:`twin.run
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import subprocess
 import time
 from types import FrameType
 
+STACKS_SIGNAL = signal.SIGUSR2
+"""Prints the Python stack of every thread to stderr, at once, even with the main thread stuck
+in native code (``kill -USR2 <pid>``; :mod:`faulthandler`, so no Python handler has to run)."""
+
 
 class StopFlag:
     """Set by SIGINT/SIGTERM (or :meth:`set`); the main loop polls it.
 
     The handler only sets a flag: waiting on a ``threading.Event`` set from a handler
-    deadlocked in trials with Zenoh threads around. Install it from the main thread.
+    deadlocked in trials with Zenoh threads around. Install it from the main thread. It also
+    arms :data:`STACKS_SIGNAL`: a process that does not stop can say where it is.
     """
 
     def __init__(self, signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> None:
@@ -29,6 +36,11 @@ class StopFlag:
         self.signum: int | None = None
         for sig in signals:
             signal.signal(sig, self._handler)
+        # A process started from a thread that blocks them (a Zenoh thread, see
+        # bus._signals_blocked) inherits that mask through exec: its handlers would never run.
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, signals)
+        # fd 2 itself: sys.stderr may be a stream without one (pytest's capture, a log).
+        faulthandler.register(STACKS_SIGNAL, file=2, all_threads=True)
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
         self.signum = signum
