@@ -2,6 +2,8 @@
 
     python bench/bench_tether_dynamic.py [--ticks 500]          # CPU per 20 ms tick
     python bench/bench_tether_dynamic.py --table [--json PATH]  # ~10 min of CPU
+    python bench/bench_tether_dynamic.py --irregular [--seconds 600]  # ~10 min of CPU
+    python bench/bench_tether_dynamic.py --held                 # ~1 min
 
 Speed: CPU time (process_time) per 50 Hz tick of ``DynamicTether.step`` at the scenario's
 station (dx 23 m, dy 50 m, L 57.67 m; the default 30-segment main line and 25-segment reel,
@@ -14,6 +16,14 @@ length (the planner's robust length, 5 % limit, at the instantaneous dy, as
 ``twin.physics.reference`` computes it). For T_A and T_B: the peak ratio max(dynamic) /
 max(quasi-static) over the measured periods, and the first-harmonic amplitude of each (at
 the heave frequency) and their ratio; also whether a segment went slack.
+
+Irregular (issue 15's comparison): the scenario's sea state 4 (JONSWAP, Hs 1.875 m, Tp 8 s)
+heaving A for ``--seconds``, B fixed, calm air, fixed or compensating length as above: for T_A
+and T_B the std, max and correlation of dynamic with quasi-static, and the slack fraction.
+
+Held: A heaving 1 m at 4, 5 and 8 s, the plant fed its 50 Hz samples interpolated (the plant's
+coupling) or held (each sample reached within 0.2 ms and held for the rest of the tick),
+against 5 ms ticks: the first harmonic of T_A.
 """
 
 from __future__ import annotations
@@ -78,29 +88,51 @@ def _harmonic(x: np.ndarray, t: np.ndarray, period: float) -> float:
     return float(2.0 * math.hypot(np.mean(x * np.cos(w * t)), np.mean(x * np.sin(w * t))))
 
 
+def _lengths(za: np.ndarray, compensate: bool) -> np.ndarray:
+    """The fixed length, or the planner's robust length at the instantaneous dy, shifted to
+    start at L."""
+    if not compensate:
+        return np.full_like(za, L)
+    return catenary.robust_length(B[0] - A[0], B[2] - za, 0.05) - (
+        float(catenary.robust_length(23.0, 50.0, 0.05)) - L
+    )
+
+
+def _sea_heave(seconds: float, seed: int = 1) -> np.ndarray:
+    """A's height at every tick 1..N of the packaged sea state 4 (m, world)."""
+    heave = sea.BoatHeave(sea.WaveField(sea.SeaParams(), seed))
+    return A[2] + heave.heave(np.arange(1, round(seconds / DT) + 1) * DT)
+
+
+def _drive(za: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """The default dynamic plant, started still at A = (A_x, A_y, za[0]), B and lengths[0],
+    and the quasi-static one, both driven through A's heights za[1:] and lengths[1:] with
+    B fixed, calm air: per tick T_A, T_B (dynamic), T_A, T_B (quasi-static), slack (0/1)."""
+    plant = DynamicTether(
+        TetherParams(model="dynamic"), (A[0], A[1], float(za[0])), B, float(lengths[0]), None
+    )
+    qs = PlantTether(TetherParams())
+    rows = []
+    for z, length in zip(za[1:], lengths[1:], strict=True):
+        a = (A[0], A[1], float(z))
+        s = plant.step(a, B, float(length), DT, 0.0, with_shape=False)
+        q = qs.solve(a, B, float(length), 0.0, False)
+        rows.append((s.tension_a_n, s.tension_b_n, q.tension_a_n, q.tension_b_n, s.slack))
+    plant.close()
+    return np.array(rows, dtype=float)
+
+
 def run_case(period: float, amplitude: float, compensate: bool) -> dict:
     """One heave case (module docstring); ratios dynamic / quasi-static."""
     n_ramp, n_meas = round(2 * period / DT), round(2 * period / DT)
-    plant = DynamicTether(TetherParams(model="dynamic"), A, B, L, None)
-    qs = PlantTether(TetherParams())
-    k_all = np.arange(1, n_ramp + n_meas + 1)
+    k_all = np.arange(0, n_ramp + n_meas + 1)  # tick 0: the start, A at rest at A[2]
     t = k_all * DT
     env = np.where(k_all <= n_ramp, np.sin(0.5 * math.pi * np.minimum(k_all / n_ramp, 1)) ** 2, 1)
     za = A[2] + amplitude * env * np.sin(2 * math.pi * t / period)
-    dy = B[2] - za
-    lengths = catenary.robust_length(B[0] - A[0], dy, 0.05) if compensate else np.full_like(dy, L)
-    lengths = lengths - (float(catenary.robust_length(23.0, 50.0, 0.05)) - L) * compensate
-    rows, slack = [], False
-    for k, z, length in zip(k_all, za, lengths, strict=True):
-        a = (A[0], A[1], float(z))
-        s = plant.step(a, B, float(length), DT, 0.0, with_shape=False)
-        if k > n_ramp:
-            q = qs.solve(a, B, float(length), 0.0, False)
-            rows.append((s.tension_a_n, s.tension_b_n, q.tension_a_n, q.tension_b_n))
-            slack |= s.slack
-    plant.close()
-    x = np.array(rows)
-    tm = t[n_ramp:]
+    lengths = _lengths(za, compensate)
+    x = _drive(za, lengths)[n_ramp:]  # row i is tick i + 1: the measured ticks n_ramp + 1 ...
+    slack = bool(x[:, 4].any())
+    tm = t[n_ramp + 1 :]
     out = {"period_s": period, "amplitude_m": amplitude, "compensating": compensate}
     for end, (d, q) in (("a", (0, 2)), ("b", (1, 3))):
         out[f"peak_{end}"] = float(x[:, d].max() / x[:, q].max())
@@ -134,14 +166,99 @@ def table() -> list[dict]:
     return results
 
 
+def irregular(seconds: float) -> list[dict]:
+    """Sea state 4 at A, fixed and compensating length (module docstring)."""
+    za = _sea_heave(seconds)
+    results = []
+    for compensate in (False, True):
+        lengths = _lengths(za, compensate)
+        t0 = time.process_time()
+        rows = _drive(za, lengths)
+        x = rows[round(10.0 / DT) :]  # after the start's first 10 s
+        slack_fraction = float(rows[:, 4].mean())
+        r = {"compensating": compensate, "seconds": seconds, "slack_fraction": slack_fraction}
+        for end, (d, q) in (("a", (0, 2)), ("b", (1, 3))):
+            r[f"std_{end}_dyn_n"], r[f"std_{end}_qs_n"] = float(x[:, d].std()), float(x[:, q].std())
+            r[f"max_{end}_dyn_n"], r[f"max_{end}_qs_n"] = float(x[:, d].max()), float(x[:, q].max())
+            r[f"corr_{end}"] = float(np.corrcoef(x[:, d], x[:, q])[0, 1])
+        r["cpu_s"] = time.process_time() - t0
+        results.append(r)
+        print(
+            f"{'compensating' if compensate else 'fixed'}: "
+            + "  ".join(
+                f"T_{e.upper()} std {r[f'std_{e}_dyn_n']:.2f}/{r[f'std_{e}_qs_n']:.2f} N, "
+                f"max {r[f'max_{e}_dyn_n']:.1f}/{r[f'max_{e}_qs_n']:.1f} N, "
+                f"corr {r[f'corr_{e}']:.2f}"
+                for e in ("a", "b")
+            )
+            + f"  slack {100 * r['slack_fraction']:.2f} %  [{r['cpu_s']:.0f} s]",
+            flush=True,
+        )
+    return results
+
+
+def held() -> list[dict]:
+    """The T_A harmonic with A's samples interpolated, held, and at 5 ms (module docstring)."""
+    seconds = 24.0
+
+    def run(period: float, amplitude: float, tick: float, hold: bool) -> float:
+        plant = DynamicTether(TetherParams(model="dynamic"), A, B, L, None, tick_s=tick)
+        t = np.arange(1, round(seconds / tick) + 1) * tick
+        za = A[2] + amplitude * np.minimum(t / 8.0, 1.0) * np.sin(2 * math.pi * t / period)
+        t_a = []
+        for z in za:
+            a = (A[0], A[1], float(z))
+            if hold:  # reach the sample at once, then keep it for the tick
+                plant.step(a, B, L, 2e-4, 0.0, with_shape=False)
+                s = plant.step(a, B, L, tick - 2e-4, 0.0, with_shape=False)
+            else:
+                s = plant.step(a, B, L, tick, 0.0, with_shape=False)
+            t_a.append(s.tension_a_n)
+        plant.close()
+        last = t > seconds - 2 * period
+        return _harmonic(np.array(t_a)[last], t[last], period)
+
+    results = []
+    for period, amplitude in ((4.0, 1.0), (5.0, 1.0), (8.0, 1.0)):
+        fine, smooth, stepped = (
+            run(period, amplitude, tick, hold)
+            for tick, hold in ((0.005, False), (DT, False), (DT, True))
+        )
+        results.append(
+            {
+                "period_s": period,
+                "amplitude_m": amplitude,
+                "h1_a_5ms_n": fine,
+                "h1_a_interpolated_n": smooth,
+                "h1_a_held_n": stepped,
+            }
+        )
+        print(
+            f"T_A first harmonic, {amplitude:g} m at {period:g} s: 5 ms ticks {fine:.3f} N; "
+            f"50 Hz interpolated {smooth:.3f} N ({100 * (smooth / fine - 1):+.1f} %); "
+            f"50 Hz held {stepped:.3f} N ({100 * (stepped / fine - 1):+.1f} %)",
+            flush=True,
+        )
+    return results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=500)
     parser.add_argument("--table", action="store_true", help="the amplification table")
+    parser.add_argument(
+        "--irregular", action="store_true", help="sea state 4, fixed and compensating"
+    )
+    parser.add_argument("--held", action="store_true", help="held against interpolated samples")
+    parser.add_argument("--seconds", type=float, help="simulated s (--irregular: 600)")
     parser.add_argument("--json", type=Path, help="write the results here")
     args = parser.parse_args()
     if args.table:
         results: object = table()
+    elif args.irregular:
+        results = irregular(args.seconds or 600.0)
+    elif args.held:
+        results = held()
     else:
         results = bench_speed(args.ticks)
         for name, dyn, qs in results:

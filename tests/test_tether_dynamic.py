@@ -391,13 +391,26 @@ def _tether_states(sets: tuple[str, ...], duration_s: float) -> list:
     return out
 
 
-def test_the_twin_steps_the_dynamic_plant_in_the_winch_service() -> None:
+@pytest.fixture(scope="module")
+def twin_runs() -> dict[str, list]:
+    """``tether/state`` of 10 s in-process sea-state-4 runs, read by two tests: the
+    quasi-static plant, the dynamic one, and the dynamic one with the UAV fed the raw pull."""
+    return {
+        name: _tether_states(sets, 10.0)
+        for name, sets in (
+            ("quasi-static", ()),
+            ("dynamic", ("tether.model=dynamic",)),
+            ("raw pull", ("tether.model=dynamic", "tether.coupling_cutoff_hz=0")),
+        )
+    }
+
+
+def test_the_twin_steps_the_dynamic_plant_in_the_winch_service(twin_runs) -> None:
     """``--set tether.model=dynamic``: the closed loop with the boat, the UAV and the drum.
     The mean tension is the quasi-static one; the line starts on it without a snap (the boat
     already moves); every state says its least tension and slack flag."""
-    dynamic = _tether_states(("tether.model=dynamic",), 8.0)
-    quasi = _tether_states((), 8.0)
-    assert len(dynamic) == len(quasi) == 401
+    dynamic, quasi = twin_runs["dynamic"], twin_runs["quasi-static"]
+    assert len(dynamic) == len(quasi) == 501
     t_b = np.array([m.tension_b_n for m in dynamic])
     q_b = np.array([m.tension_b_n for m in quasi])
     assert abs(t_b.mean() / q_b.mean() - 1.0) < 0.02
@@ -409,3 +422,27 @@ def test_the_twin_steps_the_dynamic_plant_in_the_winch_service() -> None:
         assert 0.0 <= m.min_segment_tension_n <= max(m.tension_a_n, m.tension_b_n)
         assert m.slack == (m.min_segment_tension_n <= tdy.SLACK_N)
     assert not any(m.slack for m in quasi)
+
+
+def _above_1_hz(x: np.ndarray) -> float:
+    """The fraction of x's variance at frequencies above 1 Hz (50 Hz samples)."""
+    power = np.abs(np.fft.rfft(x - x.mean())) ** 2
+    return float(power[np.fft.rfftfreq(len(x), DT) > 1.0].sum() / power.sum())
+
+
+def test_the_uavs_coupling_filter_keeps_the_closed_loop_stable(twin_runs) -> None:
+    """The UAV and the dynamic line exchange their state a tick late each way: fed the raw
+    pull, the loop locks into a 6-7 Hz oscillation (measured: 99 % of T_B's variance above
+    1 Hz, 9x the quasi-static spread); through the default 2 Hz coupling low-pass the spread
+    stays near the quasi-static one and the sea's band carries most of it."""
+    settled = slice(150, None)  # after the first 3 s: the start's pay-out transient
+
+    def t_b(name: str) -> np.ndarray:
+        return np.array([m.tension_b_n for m in twin_runs[name]])[settled]
+
+    quasi_spread = t_b("quasi-static").std()
+    spread = {
+        n: (_above_1_hz(t_b(n)), t_b(n).std() / quasi_spread) for n in ("dynamic", "raw pull")
+    }
+    assert spread["dynamic"][0] < 0.5 and spread["dynamic"][1] < 2.0, spread
+    assert spread["raw pull"][0] > 0.8 and spread["raw pull"][1] > 4.0, spread  # what it removes

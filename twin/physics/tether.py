@@ -42,7 +42,10 @@ class TetherParams:
     step (s; the plant takes a shorter one where the shortest segment needs it); the reel at
     the winch, a variable-length line of segments of at most reel_segment_m (m; 0: no reel,
     pay-out rescales the whole line, for comparison only) covering reel_travel_m (m) of
-    pay-out and reel-in about the initial length (beyond it a length is refused).
+    pay-out and reel-in about the initial length (beyond it a length is refused);
+    coupling_cutoff_hz, the cutoff (Hz; 0: off) of the low-pass the line's pull passes
+    before the simulated UAV feels it (``twin.physics.coupling``: the tick-delayed exchange
+    cannot carry the line's 3–8 Hz axial modes stably; the reported tensions are the line's).
     """
 
     lam_kg_m: float = catenary.LAMBDA_KG_M
@@ -59,6 +62,7 @@ class TetherParams:
     substep_s: float = 1e-3
     reel_segment_m: float = 0.5
     reel_travel_m: float = 2.5
+    coupling_cutoff_hz: float = 2.0
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
@@ -74,6 +78,7 @@ class TetherParams:
             ("substep_s", 1e-6, 0.02),
             ("reel_segment_m", 0.0, 5.0),
             ("reel_travel_m", 0.01, 50.0),
+            ("coupling_cutoff_hz", 0.0, 100.0),
         ):
             value = getattr(self, name)
             if not (lo <= value <= hi):

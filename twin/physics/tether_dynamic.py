@@ -17,7 +17,8 @@ the tick. ``drag`` off or no wind: still air (the line keeps the drag of its own
 Coupling. A and B are MoorDyn coupled points. ``step`` passes their positions at the start
 of the tick and the tick's mean velocities: MoorDyn moves them linearly over the tick (it
 extrapolates ``x + v (t - t0)``) while it sub-steps with RK4, so the 50 Hz samples are
-interpolated, not held (holding them biases the T_A harmonic by +48 %, issue 15). The force
+interpolated, not held (held, the T_A harmonic of a 1 m heave errs +20 % at 5 s, +196 % at 4 s;
+interpolated, -4 % and +2 %, against 5 ms ticks: docs/analysis.md). The force
 on the UAV and the tensions are the line's own: the end segment's tension (with its internal
 damping) plus the end node's half-segment weight and drag, without the end node's inertia
 (which MoorDyn adds to the coupled point's force).
@@ -65,8 +66,10 @@ count runs out (~9,000 calls in a test process, two per tick here). Each call go
 process, :func:`_none_losses`; zero where None is immortal or the wrapper is fixed).
 
 Where it lives is the winch service's choice (it owns A, B and the length each tick); this
-module is a pure plant with no bus or clock of its own. ``sample()`` is meaningful after the
-first ``step`` (MoorDyn computes the tensions in its steps).
+module is a pure plant with no bus or clock of its own. The simulated UAV feels
+``force_on_uav`` through the low-pass of :mod:`twin.physics.coupling`: exchanged a tick late
+each way, the raw pull and the UAV's motion lock into a 6-7 Hz oscillation. ``sample()`` is
+meaningful after the first ``step`` (MoorDyn computes the tensions in its steps).
 """
 
 from __future__ import annotations
@@ -502,6 +505,8 @@ class DynamicTether:
     def _set_initial_shape(self, target: np.ndarray) -> None:
         """Nodes at ``target`` (world, m: the lumped chain's static equilibrium, calm exactly,
         wind to ~1 % of a node's drag), written into MoorDyn's serialised state."""
+        if not np.isfinite(target).all():
+            raise ArithmeticError("the line's initial shape is not finite")
         current = self._nodes_md()
         data = self._md.Serialize(self._system)
         for old, new in zip(current[1:-1], target[1:-1], strict=True):
@@ -513,7 +518,7 @@ class DynamicTether:
         self._deserialize(data)
         got = self._nodes_md()
         got[:, 2] -= DEPTH_OFFSET_M
-        if np.abs(got - target).max() > 1e-9:
+        if not np.abs(got - target).max() <= 1e-9:  # "not <=": a NaN is a miss too
             raise RuntimeError("MoorDyn did not take the initial node positions")
 
     def _equilibrium(self, a: np.ndarray, b: np.ndarray, wind: WindProfile | None) -> np.ndarray:
@@ -543,6 +548,8 @@ class DynamicTether:
         MoorDyn's serialised state: it holds each free node as [r, v], so the velocity sits
         right after the first copy of the node's position. Checked by serialising again
         (MoorDyn's velocity getters only change at its next step)."""
+        if not np.isfinite(target).all():
+            raise ArithmeticError("the line's initial velocities are not finite")
         data = bytearray(self._md.Serialize(self._system))
         for node, v in zip(self._nodes_md()[1:-1], target[1:-1], strict=True):
             at = data.find(np.asarray(node, dtype="<f8").tobytes())

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from twin import topology
+from twin.physics.coupling import check_cutoff
 from twin.physics.reference import PlannerParams
 from twin.physics.sea import DriftParams, SeaParams, WindParams
 from twin.physics.tether import TetherParams
@@ -251,6 +252,16 @@ class Scenario:
     faults: FaultsParams = field(default_factory=FaultsParams)
     #: The ``--set KEY=VALUE`` overrides applied (``text`` is then the resolved file).
     overrides: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        # A check across tables (each table checks its own keys): the UAV's coupling filter
+        # runs at the tick rate.
+        cutoff = self.tether.coupling_cutoff_hz
+        if self.tether.model == "dynamic" and cutoff:
+            try:
+                check_cutoff(cutoff, self.run.dt_s, "tether.coupling_cutoff_hz")
+            except ValueError as exc:
+                raise ScenarioError(f"{self.path}: {exc} (or 0: off)") from None
 
     def with_changes(self, section: str, **changes: Any) -> Scenario:
         """A copy with keys of one scalar table overridden (None: kept), validated."""

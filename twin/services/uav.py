@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from google.protobuf.message import Message
 
 from twin import msgs, topology
+from twin.physics.coupling import ForceLowPass
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether
 from twin.physics.uav import Uav as UavModel
@@ -18,7 +19,8 @@ from twin.runtime.service import Service, main, vec3, xyz
 
 class Uav(Service):
     """Steps the point-mass multirotor toward ``uav/setpoint`` (the initial station until one
-    arrives), with the wind of ``env/wind`` and the force of ``tether/state`` at B."""
+    arrives), with the wind of ``env/wind`` and the force of ``tether/state`` at B (with the
+    dynamic tether, through the coupling low-pass of ``twin.physics.coupling``)."""
 
     name = "uav"
     inputs = topology.reads(name)
@@ -33,17 +35,26 @@ class Uav(Service):
         length = sc.tether.initial_length_m or nominal_length(sc.planner, sc.tether.lam_kg_m)
         self.model.trim(PlantTether(sc.tether).solve(a0, self.station, length, 0.0).force_on_uav)
         self.power_max_w = 0.0
+        cutoff = sc.tether.coupling_cutoff_hz
+        self.coupling = (
+            ForceLowPass(cutoff, sc.run.dt_s) if sc.tether.model == "dynamic" and cutoff else None
+        )
 
     def stats(self) -> dict[str, float]:
         return {"energy_j": self.model.energy_j, "power_max_w": self.power_max_w}
 
     def checkpoint(self) -> dict[str, float]:
-        return flatten({"model": self.model.snapshot(), "power_max_w": self.power_max_w})
+        coupling = {"coupling": self.coupling.snapshot()} if self.coupling else {}
+        return flatten(
+            {"model": self.model.snapshot(), "power_max_w": self.power_max_w, **coupling}
+        )
 
     def restore(self, values: Mapping[str, float]) -> None:
         snap = unflatten(values)
         self.model.restore(snap["model"])
         self.power_max_w = snap["power_max_w"]
+        if self.coupling:
+            self.coupling.restore(snap["coupling"])
 
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
@@ -52,12 +63,13 @@ class Uav(Service):
             sp = inputs.get("uav/setpoint")
             wind = inputs.get("env/wind")
             tether = inputs.get("tether/state")
+            pull = xyz(tether.force_on_uav) if tether else (0.0, 0.0, 0.0)
             state = self.model.step(
                 dt_s,
                 xyz(sp.position) if sp else self.station,
                 xyz(sp.velocity_ff) if sp else (0.0, 0.0, 0.0),
                 xyz(wind.velocity) if wind else (0.0, 0.0, 0.0),
-                xyz(tether.force_on_uav) if tether else (0.0, 0.0, 0.0),
+                self.coupling(pull) if self.coupling else pull,
                 sp.yaw_rad if sp else None,
             )
             self.power_max_w = max(self.power_max_w, state.electrical_power_w)
