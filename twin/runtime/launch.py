@@ -47,7 +47,7 @@ def print_summary(summary: dict[str, object], console: Console) -> None:
         (
             "heave tolerance (mean) / used",
             f"{summary['heave_tolerance_mean_m']:.2f} m / "
-            f"{summary['heave_tolerance_used'] or 0:.2f}",
+            + (f"{used:.2f}" if (used := summary["heave_tolerance_used"]) is not None else "-"),
         ),
         (
             "UAV energy / peak power",

@@ -191,7 +191,8 @@ def report(record: RunRecord) -> dict[str, object]:
         "heave_max_m": _stat(record, "disturbance", "heave_max_m"),
         "heave_tolerance_mean_m": tol,
         # The length error in units of the reference's heave margin: 1.0 = margin used up.
-        "heave_tolerance_used": err_max / tol if tol > 0 else None,
+        # Under a millimetre there is no margin (the slack length's is zero up to rounding).
+        "heave_tolerance_used": err_max / tol if tol > 1e-3 else None,
         "uav_energy_wh": _stat(record, "uav", "energy_j") / 3600.0,
         "uav_power_max_w": _stat(record, "uav", "power_max_w"),
         "winch_energy_wh": _stat(record, "winch", "energy_j") / 3600.0,

@@ -233,6 +233,10 @@ class Supervisor:
                 f"[yellow]t={ev.header.sim_time_s:8.2f} s {escape(ev.service[:40])}: "
                 f"{escape(ev.kind[:40])}: {escape(ev.text[:TEXT_CHARS])} (#{n})"
             )
+        if ev.kind == "step-failed" and self.sc.run.mode == "lockstep" and not self._stop_reason:
+            # A step that failed published nothing for its tick, and its readers wait for a
+            # live provider (it is slow, not gone): the run cannot go on, so it ends, failed.
+            self._stop_reason = f"{ev.service[:40]} {ev.text[:TEXT_CHARS]}"
 
     def _supervise(self) -> None:
         """What the clock loop does while it waits: reports, tokens, the children's health,
@@ -530,13 +534,14 @@ class Supervisor:
         """Take acks until every clocked service has acknowledged ``until_tick``.
 
         The clock only waits: a slow service is never dropped for being slow. A death,
-        stop or hang takes it out of the clock set (:meth:`_check_children`); a silence
+        stop or hang takes it out of the clock set (:meth:`_check_children`), a failed step
+        ends the wait (:meth:`_on_event`: the run ends, failed); a silence
         longer than twice the input timeout is said (``ack-timeout``), with what the late
         ones are doing.
         """
         timeout_s = 2.0 * self.sc.run.input_timeout_s + 1.0
         deadline = time.monotonic() + timeout_s
-        while not stop and self.clock.late(until_tick):
+        while not stop and self._stop_reason is None and self.clock.late(until_tick):
             self._supervise()
             try:
                 suffix, payload = self._acks.get(timeout=0.05)
