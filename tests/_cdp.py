@@ -16,6 +16,7 @@ class DevTools:
     """One page's DevTools websocket: ``call(method, **params)`` returns the result."""
 
     def __init__(self, port: int, timeout_s: float = 30.0) -> None:
+        self.port, self.timeout_s = port, timeout_s
         deadline = time.monotonic() + timeout_s
         while True:
             try:
@@ -100,3 +101,9 @@ class DevTools:
     def close(self) -> None:
         """Close the socket."""
         self.sock.close()
+
+    def reconnect(self) -> None:
+        """A new connection to the page: after a reply that never came, the old stream may
+        be cut in the middle of a frame."""
+        self.close()
+        self.__init__(self.port, self.timeout_s)

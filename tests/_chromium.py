@@ -21,7 +21,9 @@ from _cdp import DevTools
 from twin.runtime.bus import free_port
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-WIDTH, HEIGHT = 1600, 1000
+WIDTH, HEIGHT = 960, 600
+SHOT_WAIT_S = 30.0
+"""A screenshot not back in this long (wall s) is given up and asked for again."""
 
 
 def stop_group(proc: subprocess.Popen | None, sig: int = signal.SIGTERM) -> None:
@@ -91,6 +93,9 @@ def chromium(
             "--use-angle=swiftshader",
             "--enable-unsafe-swiftshader",
             "--ignore-gpu-blocklist",
+            # The viewer's 43 MB of wasm run as first compiled (Liftoff): optimising it all
+            # again cost half of each test's time (78 -> 42 s for the replay viewer, idle).
+            "--js-flags=--no-wasm-tier-up",
             f"--remote-debugging-port={port}",
             "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
             f"--user-data-dir={profile}",
@@ -126,18 +131,12 @@ def screenshot_until(
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         time.sleep(every_s)
-        png = base64.b64decode(dt.call("Page.captureScreenshot", format="png")["data"])
+        dt.sock.settimeout(max(1.0, min(SHOT_WAIT_S, deadline - time.monotonic())))
+        try:
+            png = base64.b64decode(dt.call("Page.captureScreenshot", format="png")["data"])
+        except TimeoutError:  # a page too busy to paint on a loaded machine: not yet
+            dt.reconnect()
+            continue
         if done(png):
             break
     return png
-
-
-def small_png(png: bytes, width: int = 1200) -> bytes:
-    """A screenshot scaled down and quantised for the docs (a few hundred kB at most)."""
-    from PIL import Image
-
-    im = Image.open(io.BytesIO(png)).convert("RGB")
-    im = im.resize((width, round(im.height * width / im.width)), Image.LANCZOS)
-    out = io.BytesIO()
-    im.quantize(colors=256, method=Image.Quantize.FASTOCTREE).save(out, format="PNG", optimize=True)
-    return out.getvalue()

@@ -182,7 +182,9 @@ def test_twin_messages_decode_on_sim_time(live: Session) -> None:
     assert times[-1] <= DURATION_S + 1e-9
     assert all(0.0 < st.position.z < 200.0 for st in states)  # flying, not in the sea
     assert all(math.isfinite(st.electrical_power_w) and st.thrust_n > 0 for st in states)
-    tethers = [msgs.TetherState.FromString(d) for _, d in live.frames["tether/state"]]
+    counts = {t: len(f) for t, f in live.frames.items()}
+    tethers = [msgs.TetherState.FromString(d) for _, d in live.frames.get("tether/state", [])]
+    assert tethers, (counts, sorted(live.channels), live.output[-3000:])
     assert {t.header.source for t in tethers} == {"winch"} and tethers[-1].length_m > 0
 
 

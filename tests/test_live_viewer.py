@@ -70,6 +70,35 @@ def _usv(tick: int) -> bytes:
     return m.SerializeToString()
 
 
+def _stamped(cls: type, tick: int, source: str, **fields) -> bytes:
+    m = cls(**fields)
+    m.header.seq, m.header.tick, m.header.sim_time_s = tick, tick, tick * 0.02
+    m.header.source = source
+    return m.SerializeToString()
+
+
+def test_the_stop_waits_for_every_keys_last_tick(tmp_path: Path) -> None:
+    """A provider late with the stop's tick (descheduled on a busy machine for longer than
+    QUIET_S) still gets it shown: the viewer waits up to LINGER_S of quiet for it."""
+    live = viewer.LiveViewer(viewer.ViewerOptions(twin_id="t", save=str(tmp_path / "s.rrd")))
+    for tick in range(6):
+        live.on_sample("usv/state", _usv(tick))
+        live.on_sample("planner/reference", _stamped(msgs.PlannerReference, tick, "planner"))
+    live.on_sample("usv/state", _usv(6))  # the planner's tick 6 is late
+    stop = msgs.Clock(header=msgs.Header(seq=6, tick=6, sim_time_s=0.12), tick=6, stop=True)
+    live.on_sample("clock", stop.SerializeToString())
+    assert live.step()
+    live._last_arrival -= 2 * viewer.QUIET_S  # quiet for longer than QUIET_S
+    assert not live.finished()
+    live._last_arrival -= viewer.LINGER_S  # and longer than LINGER_S: it gives up
+    assert live.finished()
+    live.on_sample("planner/reference", _stamped(msgs.PlannerReference, 6, "planner"))
+    assert live.step() and not live.finished()  # it just came
+    live._last_arrival -= 2 * viewer.QUIET_S
+    assert live.finished()  # every key has shown tick 6
+    live.close()
+
+
 def test_full_queue_drops_and_counts(tmp_path: Path) -> None:
     ep, twin_id = loopback_endpoint(), "test-live-queue"
     save = tmp_path / "q.rrd"
@@ -123,7 +152,7 @@ def test_live_web_viewer_shows_the_run(tmp_path: Path) -> None:
             assert url or run.poll() is None, "twin launch ended before the viewer served"
         url = url.split(": ", 1)[1].strip()
         assert url.startswith("http://127.0.0.1:")
-        with chromium(url, tmp_path / "chrome", width=960, height=600) as dt:
+        with chromium(url, tmp_path / "chrome") as dt:
 
             def shown(png: bytes) -> bool:
                 sea, colours = sea_fraction(png)

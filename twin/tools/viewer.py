@@ -30,13 +30,21 @@ from twin import msgs
 from twin.recording import rerun_scene
 from twin.runtime.bus import Bus, BusConfig, free_port
 from twin.runtime.process import StopFlag
+from twin.runtime.scenario import PROVIDES
 
 BATCH_S = 0.2
 """Wall time between two batches sent to Rerun (s)."""
 QUEUE_MESSAGES = 50_000
 """Messages the queue holds (about 10 s of a 50 Hz lockstep run at 10x): beyond, dropped."""
 QUIET_S = 0.5
-"""After the clock's stop, end once nothing arrived for this long (s of wall time)."""
+"""After the clock's stop, end once nothing arrived for this long (s of wall time)..."""
+LINGER_S = 5.0
+"""...once every per-tick key seen has shown the stop's tick; else (a provider that died, or
+one that never steps that tick) once nothing arrived for this long: a provider descheduled
+on a busy machine for more than QUIET_S no longer loses its last message (seen on CI)."""
+PER_TICK = tuple(k for k in rerun_scene.WANTED if any(k in v for v in PROVIDES.values()))
+"""The keys shown that their providers publish once a tick (scenario.PROVIDES), so at the
+stop's tick too."""
 TOKEN = "alive/viewer"
 """The viewer's liveliness token: declared once it is subscribed."""
 SERVER_UP_S = 20.0
@@ -97,6 +105,8 @@ class LiveViewer:
         self._rec: Any = None
         self._previous: rerun_scene.Columns | None = None
         self._stop_seen = False
+        self._stop_tick = 0
+        self._newest_tick: dict[str, int] = {}  # per-tick key -> newest tick shown
         self._last_arrival = time.monotonic()
 
     # -- bus side (Zenoh threads: never block) --------------------------------------------
@@ -166,7 +176,8 @@ class LiveViewer:
 
     def _see_stop(self, clocks: list[bytes]) -> None:
         for c in rerun_scene.decoded(msgs.Clock, clocks):
-            self._stop_seen |= c.stop
+            if c.stop:
+                self._stop_seen, self._stop_tick = True, c.tick
 
     def step(self) -> bool:
         """Send what the queue holds as one batch; True if anything came."""
@@ -177,6 +188,10 @@ class LiveViewer:
         self._see_stop(raw.pop("clock", []))
         wanted = rerun_scene.WANTED.items()
         by_key = {k: rerun_scene.decoded(cls, raw.get(k, ())) for k, cls in wanted}
+        for key in PER_TICK:
+            if by_key[key]:
+                newest = max(m.header.tick for m in by_key[key])
+                self._newest_tick[key] = max(newest, self._newest_tick.get(key, newest))
         if not any(by_key.values()):
             return True  # clocks only (or nothing decodable): nothing to show yet
         cols = rerun_scene.columns_of(by_key)
@@ -189,8 +204,12 @@ class LiveViewer:
         return True
 
     def finished(self) -> bool:
-        """The clock said stop and nothing arrived since for :data:`QUIET_S`."""
-        return self._stop_seen and time.monotonic() - self._last_arrival > QUIET_S
+        """The clock said stop and nothing arrived since for :data:`QUIET_S` (for
+        :data:`LINGER_S` while a per-tick key seen has not shown the stop's tick)."""
+        if not self._stop_seen:
+            return False
+        behind = any(t < self._stop_tick for t in self._newest_tick.values())
+        return time.monotonic() - self._last_arrival > (LINGER_S if behind else QUIET_S)
 
     def close(self) -> None:
         """Flush the stream and stop the server this viewer started."""
