@@ -2,7 +2,7 @@
 
     python bench/bench_tether_coupling.py --coupling [--seconds 60] [--cutoffs 2]  # ~5 min
     python bench/bench_tether_coupling.py --replay [--seconds 60]                 # ~3 min
-    python bench/bench_tether_coupling.py --start [--seconds 60]                  # ~9 min
+    python bench/bench_tether_coupling.py --start [--seconds 60] [--build-up 10]  # ~9 min
 
 Coupling: the UAV model (``twin.physics.uav``) holding station on the dynamic line, A heaving
 in the packaged sea state 4, the compensating length (the planner's robust length at the
@@ -19,7 +19,8 @@ at its start. Is the pay-out (MoorDyn rescaling segments) what raises the peaks?
 
 Start: in-process twin runs of sea state 4 with Hs 1, 2, 3 m, seeds 1-3, both plants: the
 peak T_B and T_A and the ticks with a slack segment over the whole run (what the summary and
-``twin campaign tether-plants`` report) and after its first 5 s (the start's chase left out).
+``twin campaign tether-plants`` report) and after its first 5 s (the start's chase left out);
+``--build-up S``: the sea grows from calm over S seconds (``[sea] build_up_s``).
 """
 
 from __future__ import annotations
@@ -175,17 +176,18 @@ def _tension_states(sc: scenario.Scenario) -> np.ndarray:
     return np.array(states, dtype=float)
 
 
-def start(seconds: float) -> list[dict]:
+def start(seconds: float, build_up_s: float) -> list[dict]:
     """Whole-run against after-5-s peaks of the twin with either plant (docstring)."""
     results = []
     for hs in (1.0, 2.0, 3.0):
         for model in ("quasi-static", "dynamic"):
             for seed in (1, 2, 3):
                 sets = [f"tether.model={model}", f"sea.hs_m={hs!r}"]
+                sets.append(f"sea.build_up_s={build_up_s!r}")
                 sc = scenario.load("sea-state-4").with_overrides(sets)
                 x = _tension_states(sc.with_run(duration_s=seconds, seed=seed))
                 late = x[round(5.0 / DT) :]
-                r = {"hs_m": hs, "model": model, "seed": seed}
+                r = {"hs_m": hs, "model": model, "seed": seed, "build_up_s": build_up_s}
                 for name, part in (("run", x), ("after_5_s", late)):
                     r[f"max_b_n_{name}"] = float(part[:, 1].max())
                     r[f"max_a_n_{name}"] = float(part[:, 0].max())
@@ -208,6 +210,9 @@ def main() -> None:
     parser.add_argument("--start", action="store_true", help="peaks with and without the start")
     parser.add_argument("--seconds", type=float, default=60.0, help="simulated s")
     parser.add_argument(
+        "--build-up", type=float, default=0.0, help="--start: the sea's build-up (s)"
+    )
+    parser.add_argument(
         "--cutoffs", type=float, nargs="+", default=[2.0], help="low-pass cutoffs (Hz)"
     )
     parser.add_argument("--json", type=Path, help="write the results here")
@@ -217,7 +222,7 @@ def main() -> None:
     elif args.replay:
         results = replay(args.seconds)
     elif args.start:
-        results = start(args.seconds)
+        results = start(args.seconds, args.build_up)
     else:
         parser.error("say --coupling, --replay or --start")
     if args.json:

@@ -19,6 +19,7 @@ from twin.physics.sea import (
     WindParams,
     beaufort_mean_speed,
     beaufort_range,
+    build_up,
     dryden_length_scales_m,
     dryden_sigma_ratios,
     jonswap,
@@ -101,6 +102,20 @@ def test_elevation_rate_is_the_time_derivative() -> None:
     np.testing.assert_allclose(wf.elevation_rate(t, 7.0, 2.0), fd, atol=1e-6)
     fd2 = (wf.elevation_rate(t + h) - wf.elevation_rate(t - h)) / (2 * h)
     np.testing.assert_allclose(wf.elevation_accel(t), fd2, atol=1e-6)
+
+
+def test_build_up_rises_smoothly_from_calm_to_the_full_sea() -> None:
+    t = np.linspace(-2.0, 14.0, 1601)
+    factor, rate = build_up(t, 10.0)
+    assert factor[t <= 0.0].max() == 0.0 and factor[t >= 10.0].min() == 1.0
+    assert np.all(np.diff(factor) >= 0.0) and np.all((factor >= 0.0) & (factor <= 1.0))
+    np.testing.assert_allclose(factor[t == 5.0], 0.5)  # sin^2(pi/4): halfway at half time
+    h = 1e-6
+    fd = (build_up(t + h, 10.0)[0] - build_up(t - h, 10.0)[0]) / (2 * h)
+    np.testing.assert_allclose(rate, fd, atol=1e-6)  # also zero at both ends: no kink
+    assert abs(build_up(0.0, 10.0)[1]) < 1e-12 and abs(build_up(10.0, 10.0)[1]) < 1e-12
+    off = build_up(t, 0.0)
+    assert np.all(off[0] == 1.0) and np.all(off[1] == 0.0)
 
 
 def test_deep_water_dispersion_and_heading() -> None:
@@ -350,6 +365,7 @@ def test_wind_follows_the_dryden_recursion_as_height_and_dt_change() -> None:
         (SeaParams(n_components=200.0), "n_components"),  # type: ignore[arg-type]
         (SeaParams(heave_natural_period_s=-2.0), "heave_natural_period_s"),
         (SeaParams(hs_m=float("nan")), "hs_m"),
+        (SeaParams(build_up_s=-1.0), "build_up_s"),
         (DriftParams(time_constant_s=0.0), "time_constant_s"),
         (DriftParams(amplitude_m=-1.0), "amplitude_m"),
         (WindParams(turbulence_intensity=0.9), "turbulence_intensity"),
@@ -375,3 +391,43 @@ def test_models_validate_on_construction() -> None:
         WindModel().step(0.0, 50.0)
     with pytest.raises(ValueError, match="tp"):
         jonswap(np.array([1.0]), 2.0, -8.0)
+
+
+# ---------------------------------------------------------------- the build-up in the twin
+
+
+def _start(build_up_s: float) -> tuple[np.ndarray, list[float]]:
+    """(t, heave, heave rate) of every ``usv/state`` and the sim times the drum was
+    saturated, in 7 s of an in-process twin in a Hs 3 m sea (seed 3: the boat at t = 0 is
+    heaving fast, and without a build-up the drum chases it at its limits)."""
+    from twin import msgs
+    from twin.runtime import inproc, scenario
+
+    sets = ["sea.hs_m=3.0", f"sea.build_up_s={build_up_s!r}"]
+    sc = scenario.load("sea-state-4").with_overrides(sets).with_run(duration_s=7.0, seed=3)
+    usv, saturated = [], []
+
+    def tap(suffix: str, payload: bytes) -> None:
+        if suffix == "usv/state":
+            m = msgs.UsvState.FromString(payload)
+            usv.append((m.header.sim_time_s, m.heave_m, m.winch_velocity.z))
+        elif suffix == "winch/state" and (m := msgs.WinchState.FromString(payload)).saturated:
+            saturated.append(m.header.sim_time_s)
+
+    inproc.run(sc, tap)
+    return np.array(usv), saturated
+
+
+def test_a_sea_built_up_starts_the_twin_at_rest_and_then_is_the_same_sea() -> None:
+    full, full_saturated = _start(0.0)
+    grown, grown_saturated = _start(5.0)
+    t, heave, rate = grown.T
+    assert heave[0] == 0.0 and rate[0] == 0.0  # calm and still at t = 0
+    assert abs(full[0, 1]) > 1.0  # this seed's boat starts 1.4 m below its mean
+    # The published rate is the derivative of the published heave, the build-up's included.
+    fd = (heave[2:] - heave[:-2]) / (t[2:] - t[:-2])
+    np.testing.assert_allclose(rate[1:-1], fd, atol=0.01)
+    after = t >= 5.0
+    np.testing.assert_array_equal(grown[after], full[after])  # then the same sea, exactly
+    assert any(s < 1.0 for s in full_saturated)  # the drum chased the sea at its limits...
+    assert not grown_saturated  # ...and does not when the sea builds up

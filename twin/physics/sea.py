@@ -123,6 +123,9 @@ class SeaParams:
     [omega_min_factor, omega_max_factor] * omega_p. heading_rad: direction the waves travel
     toward, from +x toward +y. heave_natural_period_s: None = the boat follows the surface;
     otherwise its heave is the surface through a 2nd-order low-pass (natural period, damping).
+    build_up_s: the sea grows from calm over this long (s, sin^2; 0: it is there at t = 0,
+    the boat already heaving and moving at up to ~1.5 m/s while the winch, the line and the
+    UAV start at rest), as sea-keeping codes ramp their waves in (:func:`build_up`).
     """
 
     hs_m: float = 1.875
@@ -134,6 +137,7 @@ class SeaParams:
     omega_max_factor: float = 5.0
     heave_natural_period_s: float | None = None
     heave_damping_ratio: float = 0.5
+    build_up_s: float = 0.0
 
     def validate(self) -> None:
         """Raise ValueError naming the first field outside its allowed range."""
@@ -148,6 +152,24 @@ class SeaParams:
         if self.heave_natural_period_s is not None:
             _check(o, "heave_natural_period_s", self.heave_natural_period_s, 0.1, 30.0)
         _check(o, "heave_damping_ratio", self.heave_damping_ratio, 0.05, 2.0)
+        _check(o, "build_up_s", self.build_up_s, 0.0, 3600.0)
+
+
+def build_up(t_s: npt.ArrayLike, build_up_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The factor a sea building up over ``build_up_s`` (s) multiplies its waves by at time
+    ``t_s`` (s), and its rate (1/s): sin^2(pi t / (2 T)) for 0 <= t < T, 1 after, 0 before.
+
+    Smooth at both ends (its rate is zero there), so a heave r(t) h(t) starts at rest:
+    d/dt (r h) = r' h + r h'. ``build_up_s`` 0: 1 everywhere.
+    """
+    t = np.asarray(t_s, dtype=float)
+    if build_up_s <= 0.0:
+        return np.ones_like(t), np.zeros_like(t)
+    x = np.clip(t / build_up_s, 0.0, 1.0)
+    factor = np.sin(0.5 * math.pi * x) ** 2
+    inside = (t > 0.0) & (t < build_up_s)
+    rate = np.where(inside, 0.5 * math.pi / build_up_s * np.sin(math.pi * x), 0.0)
+    return factor, rate
 
 
 def _derivative_terms(

@@ -10,7 +10,7 @@ import numpy as np
 from google.protobuf.message import Message
 
 from twin import msgs, topology
-from twin.physics.sea import BoatDrift, BoatHeave, WaveField, WindModel
+from twin.physics.sea import BoatDrift, BoatHeave, WaveField, WindModel, build_up
 from twin.runtime import scenario
 from twin.runtime.checkpoint import flatten, unflatten
 from twin.runtime.service import Service, main, vec3
@@ -19,7 +19,8 @@ from twin.runtime.service import Service, main, vec3
 class Disturbance(Service):
     """Publishes ``usv/state`` (winch point A) and ``env/wind`` (at the station height).
 
-    Heave: the sea surface at the boat (random-phase JONSWAP components, seeded). Drift: a
+    Heave: the sea surface at the boat (random-phase JONSWAP components, seeded; built up
+    from calm over ``[sea] build_up_s``, a function of time, so a restart resumes it). Drift: a
     bounded second-order Gauss-Markov process. Wind: sheared mean, Dryden turbulence and
     1-cos gusts, evaluated at the planner's station height above the sea.
     """
@@ -61,8 +62,10 @@ class Disturbance(Service):
             (px, py), (vx, vy) = self.drift.step(dt_s)
         else:  # the initial step: the drift as it stands (at rest at the origin at tick 0)
             (px, py), (vx, vy) = self.drift.position.tolist(), self.drift.velocity.tolist()
-        surface = float(self.heave.heave(t_s, px, py))
-        rate = float(self.heave.heave_rate(t_s, px, py))
+        grow, grow_rate = build_up(t_s, self.scenario.sea.build_up_s)
+        heave = float(self.heave.heave(t_s, px, py))
+        surface = float(grow) * heave
+        rate = float(grow) * float(self.heave.heave_rate(t_s, px, py)) + float(grow_rate) * heave
         freeboard = self.scenario.tether.freeboard_m
         usv = msgs.UsvState(
             winch_point=vec3((px, py, freeboard + surface)),
