@@ -17,6 +17,7 @@ class DevTools:
 
     def __init__(self, port: int, timeout_s: float = 30.0) -> None:
         self.port, self.timeout_s = port, timeout_s
+        self._setup: list[tuple[str, dict[str, Any]]] = []
         deadline = time.monotonic() + timeout_s
         while True:
             try:
@@ -102,8 +103,17 @@ class DevTools:
         """Close the socket."""
         self.sock.close()
 
+    def setup(self, method: str, **params: Any) -> dict[str, Any]:
+        """:meth:`call`, sent again on every :meth:`reconnect` (a session's settings, such as
+        its device metrics, end with the session)."""
+        self._setup.append((method, params))
+        return self.call(method, **params)
+
     def reconnect(self) -> None:
-        """A new connection to the page: after a reply that never came, the old stream may
-        be cut in the middle of a frame."""
+        """A new connection to the page, with the :meth:`setup` calls made again: after a
+        reply that never came, the old stream may be cut in the middle of a frame."""
+        setup = self._setup
         self.close()
         self.__init__(self.port, self.timeout_s)
+        for method, params in setup:
+            self.setup(method, **params)

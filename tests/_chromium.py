@@ -1,6 +1,6 @@
 """Headless Chromium looking at a web page (Rerun's web viewer): start it, take screenshots
 over the DevTools protocol until the page shows what is wanted, and stop it and its whole
-process group. Used by the web-viewer tests and to make the screenshots in docs/img/."""
+process group. Used by the web-viewer tests."""
 
 from __future__ import annotations
 
@@ -109,7 +109,7 @@ def chromium(
     dt = None
     try:
         dt = DevTools(port, timeout_s=120.0)  # software WebGL on a busy machine is slow
-        dt.call(
+        dt.setup(
             "Emulation.setDeviceMetricsOverride",
             width=width,
             height=height,

@@ -47,9 +47,16 @@ HANG_DIR = Path(tempfile.gettempdir()) / "tethertwin-hangs"
 
 
 def _timeout_s(item: pytest.Item) -> float:
-    """The test's pytest-timeout (its marker's, else the ini's; 0: none)."""
+    """The test's pytest-timeout as pytest-timeout takes it (0: none): its marker's, else
+    ``--timeout``, else PYTEST_TIMEOUT, else the ini's."""
     marker = item.get_closest_marker("timeout")
-    return float(marker.args[0] if marker and marker.args else item.config.getini("timeout"))
+    if marker and (marker.args or "timeout" in marker.kwargs):
+        value = marker.args[0] if marker.args else marker.kwargs["timeout"]
+    elif (option := item.config.getoption("timeout", None)) is not None:
+        value = option
+    else:
+        value = os.environ.get("PYTEST_TIMEOUT") or item.config.getini("timeout") or 0
+    return float(value or 0)
 
 
 _hang_log = None

@@ -287,6 +287,16 @@ def test_inbox_keeps_everything_in_order_past_its_capacity(
     assert inbox.take() == []
 
 
+def test_a_bus_closes_after_its_inbox_was_undeclared(client: Client) -> None:
+    """Undeclaring twice is no error, and the session closes whatever its inboxes said."""
+    bus = client()
+    inbox = bus.inbox("ack/*")
+    inbox.undeclare()
+    inbox.undeclare()
+    bus.close()
+    assert bus.closed
+
+
 def test_an_inbox_never_takes_its_own_sessions_puts(client: Client) -> None:
     """Its own put into a full queue would block the thread that empties it for good (a
     recorder's health put under a flood): an inbox gets other sessions' samples only."""

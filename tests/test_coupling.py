@@ -13,6 +13,7 @@ from twin import msgs
 from twin.physics.coupling import ForceLowPass
 from twin.runtime import scenario
 from twin.runtime.checkpoint import flatten, unflatten
+from twin.runtime.service import xyz
 from twin.services.uav import Uav
 
 DT = 0.02
@@ -119,3 +120,17 @@ def test_the_uav_filters_only_the_dynamic_lines_pull_and_restores_it() -> None:
     fresh = Uav(dynamic)
     fresh.restore(unflatten(flatten(unflatten(filtered.checkpoint()))))
     assert _steps(filtered, 60, 40) == _steps(fresh, 60, 40)
+
+
+def test_the_uav_filter_starts_on_the_first_real_pull() -> None:
+    """Steps without a ``tether/state`` yet (real time: the line's first sample not there)
+    feel no pull and leave the filter unstarted: it settles on the first real pull instead of
+    on zero, which would pass the line's whole 40 N in as a step."""
+    uav = Uav(scenario.load("sea-state-4").with_overrides(["tether.model=dynamic"]))
+    for k in range(1, 4):
+        uav.step(k, k * DT, DT, {})
+    assert uav.coupling.snapshot() == {"state": []}
+    uav.step(4, 4 * DT, DT, {"tether/state": _tether_state(0)})
+    settled = ForceLowPass(uav.scenario.tether.coupling_cutoff_hz, DT)
+    settled(xyz(_tether_state(0).force_on_uav))
+    assert uav.coupling.snapshot() == settled.snapshot()

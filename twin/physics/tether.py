@@ -64,6 +64,13 @@ class TetherParams:
     reel_travel_m: float = 2.5
     coupling_cutoff_hz: float = 2.0
 
+    @property
+    def uav_coupling_hz(self) -> float | None:
+        """The cutoff of the low-pass the simulated UAV feels the line's pull through (Hz),
+        or None: off, or the quasi-static line (which has no axial modes to excite)."""
+        on = self.model == "dynamic" and self.coupling_cutoff_hz > 0.0
+        return self.coupling_cutoff_hz if on else None
+
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
         if self.model not in ("quasi-static", "dynamic"):

@@ -816,6 +816,7 @@ class Inbox:
         self.pattern_suffix = pattern_suffix
         self._suffix_of = suffix_of
         self._ready: list[tuple[str, bytes]] = []
+        self._undeclared = False
         self.gate = gate(lambda s, p: self._ready.append((s, p)))
 
     def offer(self, sample: zenoh.Sample) -> None:
@@ -825,8 +826,11 @@ class Inbox:
             self.gate.offer(suffix, sample_zid(sample), sample.payload.to_bytes())
 
     def undeclare(self) -> None:
-        """Stop the subscription (what is queued can still be taken)."""
-        self._sub.undeclare()
+        """Stop the subscription and drop what it queued (Zenoh refuses to take from an
+        undeclared subscriber). Idempotent."""
+        if not self._undeclared:
+            self._undeclared = True
+            self._sub.undeclare()
 
     def take(self, max_n: int = 5000) -> list[tuple[str, bytes]]:
         """Up to ``max_n`` queued trusted (suffix, payload) pairs, oldest first; [] when empty."""
@@ -921,15 +925,17 @@ class Bus:
             inboxes, self._inboxes = self._inboxes, []
         # First: a delivery blocked on a full inbox holds Zenoh's close up until its
         # timeout (measured: 15 s, then an error); undeclared, it is dropped at once.
-        for inbox in inboxes:
-            if not self.closed:
-                inbox.undeclare()
-        self._finalizer()
-        _open_sessions.discard(self._finalizer)
-        with self._lock:
-            self._entities.clear()
-            self._publishers.clear()
-            self._gates.clear()
+        try:
+            for inbox in inboxes:
+                if not self.closed:
+                    inbox.undeclare()
+        finally:  # whatever the undeclare said, the session closes
+            self._finalizer()
+            _open_sessions.discard(self._finalizer)
+            with self._lock:
+                self._entities.clear()
+                self._publishers.clear()
+                self._gates.clear()
 
     def __enter__(self) -> Bus:
         return self

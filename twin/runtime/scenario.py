@@ -256,8 +256,7 @@ class Scenario:
     def __post_init__(self) -> None:
         # A check across tables (each table checks its own keys): the UAV's coupling filter
         # runs at the tick rate.
-        cutoff = self.tether.coupling_cutoff_hz
-        if self.tether.model == "dynamic" and cutoff:
+        if cutoff := self.tether.uav_coupling_hz:
             try:
                 check_cutoff(cutoff, self.run.dt_s, "tether.coupling_cutoff_hz")
             except ValueError as exc:

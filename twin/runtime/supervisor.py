@@ -534,8 +534,9 @@ class Supervisor:
         """Take acks until every clocked service has acknowledged ``until_tick``.
 
         The clock only waits: a slow service is never dropped for being slow. A death,
-        stop or hang takes it out of the clock set (:meth:`_check_children`), a failed step
-        ends the wait (:meth:`_on_event`: the run ends, failed); a silence
+        stop or hang takes it out of the clock set (:meth:`_check_children`); a stop reason
+        ends the wait (a failed step, :meth:`_on_event`, or a loss the policy stops on: the
+        run is ending, and what is still acked would not change how); a silence
         longer than twice the input timeout is said (``ack-timeout``), with what the late
         ones are doing.
         """

@@ -35,10 +35,8 @@ class Uav(Service):
         length = sc.tether.initial_length_m or nominal_length(sc.planner, sc.tether.lam_kg_m)
         self.model.trim(PlantTether(sc.tether).solve(a0, self.station, length, 0.0).force_on_uav)
         self.power_max_w = 0.0
-        cutoff = sc.tether.coupling_cutoff_hz
-        self.coupling = (
-            ForceLowPass(cutoff, sc.run.dt_s) if sc.tether.model == "dynamic" and cutoff else None
-        )
+        cutoff = sc.tether.uav_coupling_hz
+        self.coupling = ForceLowPass(cutoff, sc.run.dt_s) if cutoff else None
 
     def stats(self) -> dict[str, float]:
         return {"energy_j": self.model.energy_j, "power_max_w": self.power_max_w}
@@ -64,12 +62,14 @@ class Uav(Service):
             wind = inputs.get("env/wind")
             tether = inputs.get("tether/state")
             pull = xyz(tether.force_on_uav) if tether else (0.0, 0.0, 0.0)
+            if tether and self.coupling:  # only real pulls: it starts settled on the first
+                pull = self.coupling(pull)
             state = self.model.step(
                 dt_s,
                 xyz(sp.position) if sp else self.station,
                 xyz(sp.velocity_ff) if sp else (0.0, 0.0, 0.0),
                 xyz(wind.velocity) if wind else (0.0, 0.0, 0.0),
-                self.coupling(pull) if self.coupling else pull,
+                pull,
                 sp.yaw_rad if sp else None,
             )
             self.power_max_w = max(self.power_max_w, state.electrical_power_w)

@@ -30,7 +30,7 @@ from twin import msgs
 from twin.recording import rerun_scene
 from twin.runtime.bus import Bus, BusConfig, free_port
 from twin.runtime.process import StopFlag
-from twin.runtime.scenario import PROVIDES
+from twin.runtime.scenario import PROVIDES_KEYS
 
 BATCH_S = 0.2
 """Wall time between two batches sent to Rerun (s)."""
@@ -42,7 +42,7 @@ LINGER_S = 5.0
 """...once every per-tick key seen has shown the stop's tick; else (a provider that died, or
 one that never steps that tick) once nothing arrived for this long: a provider descheduled
 on a busy machine for more than QUIET_S no longer loses its last message (seen on CI)."""
-PER_TICK = tuple(k for k in rerun_scene.WANTED if any(k in v for v in PROVIDES.values()))
+PER_TICK = tuple(k for k in rerun_scene.WANTED if k in PROVIDES_KEYS)
 """The keys shown that their providers publish once a tick (scenario.PROVIDES), so at the
 stop's tick too."""
 TOKEN = "alive/viewer"
