@@ -219,6 +219,25 @@ def _drag_n(p: UavParams, v_rel: np.ndarray) -> np.ndarray:
     return 0.5 * p.air_density_kgm3 * p.drag_area_m2 * float(np.linalg.norm(v_rel)) * v_rel
 
 
+def test_trim_in_a_steady_wind_balances_its_drag_too() -> None:
+    """Trimmed for the pull alone, a UAV in Beaufort 5 is pushed off station by the drag
+    (as the twin's UAV sagged 0.45 m in its first seconds); trimmed for both, it stays."""
+    from twin.physics.uav import Uav
+
+    force, wind, home = np.array([-3.8, 0.0, -38.0]), np.array([11.4, -0.8, 0.0]), (23, 0, 50.8)
+    p = UavParams()
+    trimmed, pull_only = Uav(position=home), Uav(position=home)
+    trimmed.trim(force, wind)
+    pull_only.trim(force)
+    for _ in range(100):
+        state = trimmed.step(0.02, home, (0, 0, 0), wind, force)
+        pushed = pull_only.step(0.02, home, (0, 0, 0), wind, force)
+    assert np.allclose(state.position, home, atol=1e-6)
+    expected = np.linalg.norm(7.5 * 9.81 * np.array([0, 0, 1]) - force - _drag_n(p, wind))
+    assert state.thrust_n == pytest.approx(float(expected))
+    assert np.linalg.norm(pushed.position - home) > 1e-2
+
+
 def test_the_controller_keeps_its_limits_and_comes_to_rest_in_force_balance() -> None:
     """Against truths the controller does not compute: thrust stays in the set the limits
     allow (a convex set, so the thrust lag cannot leave it), the integral stays capped, and

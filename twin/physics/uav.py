@@ -177,6 +177,12 @@ def _limit_thrust(p: UavParams, f_des: _Vec3) -> tuple[_Vec3, bool]:
     return (fx, fy, fz), limited
 
 
+def _drag_per_mps(p: UavParams, rx: float, ry: float, rz: float) -> float:
+    """The quadratic drag's force per m/s of the air-relative velocity (rx, ry, rz) (N s/m):
+    the drag is this times that velocity."""
+    return 0.5 * p.air_density_kgm3 * p.drag_area_m2 * math.hypot(rx, ry, rz)
+
+
 def _substep(
     p: UavParams,
     h: float,
@@ -217,7 +223,7 @@ def _substep(
     tx, ty, tz = s.thrust
     tx, ty, tz = tx + blend * (fx - tx), ty + blend * (fy - ty), tz + blend * (fz - tz)
     rx, ry, rz = wind[0] - vx, wind[1] - vy, wind[2] - vz
-    drag = 0.5 * p.air_density_kgm3 * p.drag_area_m2 * math.hypot(rx, ry, rz)
+    drag = _drag_per_mps(p, rx, ry, rz)
     aex = (drag * rx + f_ext[0]) / m
     aey = (drag * ry + f_ext[1]) / m
     aez = (drag * rz + f_ext[2]) / m
@@ -341,10 +347,16 @@ class Uav:
         """Carry on from a :meth:`snapshot`."""
         restore_attrs(self, self._STATE, snap)
 
-    def trim(self, external_force_n: npt.ArrayLike) -> None:
-        """Start in equilibrium under a steady external force (N, world), e.g. the tether's:
-        thrust balances weight and force, and the disturbance observer already knows it."""
+    def trim(
+        self, external_force_n: npt.ArrayLike, wind_mps: npt.ArrayLike = (0.0, 0.0, 0.0)
+    ) -> None:
+        """Start in equilibrium, at rest, under a steady external force (N, world; e.g. the
+        tether's) and a steady wind (m/s, world) whose drag adds to it: thrust balances
+        weight and both, and the disturbance observer already knows them."""
         fx, fy, fz = _vec3("Uav.trim", "external_force_n", external_force_n)
+        wx, wy, wz = _vec3("Uav.trim", "wind_mps", wind_mps)
+        drag = _drag_per_mps(self.params, wx, wy, wz)
+        fx, fy, fz = fx + drag * wx, fy + drag * wy, fz + drag * wz
         p = self.params
         m = p.mass_kg
         thrust, _ = _limit_thrust(p, (-fx, -fy, m * G - fz))

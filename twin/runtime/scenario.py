@@ -27,8 +27,9 @@ from typing import Any
 from twin import topology
 from twin.physics.coupling import check_cutoff
 from twin.physics.reference import PlannerParams
-from twin.physics.sea import DriftParams, SeaParams, WindParams
+from twin.physics.sea import DriftParams, SeaParams, WindParams, power_law_speed
 from twin.physics.tether import TetherParams
+from twin.physics.tether_drag import WindProfile
 from twin.physics.uav import UavParams
 from twin.physics.winch import WinchParams
 
@@ -261,6 +262,20 @@ class Scenario:
                 check_cutoff(cutoff, self.run.dt_s, "tether.coupling_cutoff_hz")
             except ValueError as exc:
                 raise ScenarioError(f"{self.path}: {exc} (or 0: off)") from None
+
+    @property
+    def station_height_m(self) -> float:
+        """The UAV's station above the mean sea surface (m): where the wind is evaluated."""
+        return self.tether.freeboard_m + self.planner.height_m
+
+    def mean_wind(self) -> WindProfile:
+        """The mean wind at the station height (world, m/s; sheared over height): the
+        tether's and the UAV's wind before any ``env/wind``."""
+        w = self.wind
+        h = self.station_height_m
+        speed = float(power_law_speed(w.speed_10m_mps, h, w.reference_height_m, w.shear_exponent))
+        velocity = (speed * math.cos(w.direction_rad), speed * math.sin(w.direction_rad), 0.0)
+        return WindProfile(velocity, h, w.shear_exponent)
 
     def with_changes(self, section: str, **changes: Any) -> Scenario:
         """A copy with keys of one scalar table overridden (None: kept), validated."""

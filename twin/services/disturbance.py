@@ -36,7 +36,7 @@ class Disturbance(Service):
         self.heave = BoatHeave(self.waves)
         self.drift = BoatDrift(sc.drift, np.random.default_rng(drift_seed))
         self.wind = WindModel(sc.wind, np.random.default_rng(wind_seed))
-        self.wind_height_m = sc.tether.freeboard_m + sc.planner.height_m
+        self.wind_height_m = sc.station_height_m
         self.heave_max_m = 0.0
         self.wind_max_mps = 0.0
 

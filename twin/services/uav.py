@@ -31,9 +31,13 @@ class Uav(Service):
         a0 = (0.0, 0.0, sc.tether.freeboard_m)
         self.station = station(sc.planner, a0)
         self.model = UavModel(sc.uav, position=self.station)
-        # Start trimmed for the tether's pull at the nominal state, as the winch starts there.
+        # Start trimmed as the winch starts: the nominal line's pull in the mean wind, and the
+        # mean wind's drag (trimmed for the calm line alone, it sagged 0.45 m in the first
+        # seconds of a Beaufort 5 run, the line's tension ringing with it).
         length = sc.tether.initial_length_m or nominal_length(sc.planner, sc.tether.lam_kg_m)
-        self.model.trim(PlantTether(sc.tether).solve(a0, self.station, length, 0.0).force_on_uav)
+        wind = sc.mean_wind()
+        line = PlantTether(sc.tether).solve(a0, self.station, length, 0.0, False, wind)
+        self.model.trim(line.force_on_uav, wind.velocity)
         self.power_max_w = 0.0
         cutoff = sc.tether.uav_coupling_hz
         self.coupling = ForceLowPass(cutoff, sc.run.dt_s) if cutoff else None

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import base64
-import math
 import sys
 from collections.abc import Mapping
 
@@ -12,7 +11,6 @@ from google.protobuf.message import Message
 from twin import msgs, topology
 from twin.physics import tether_drag
 from twin.physics.reference import nominal_length, station
-from twin.physics.sea import power_law_speed
 from twin.physics.tether import PlantTether, TetherSample
 from twin.physics.tether_drag import WindProfile
 from twin.physics.tether_dynamic import DynamicTether
@@ -41,16 +39,6 @@ COMMAND_TIMEOUT_S = 0.5
 COMPILED_MIN_TICKS = 3000
 """Runs at least this long solve the tether in the wind with the compiled kernel
 (``tether_drag.use_compiled``): its ~1 s of CPU to load pays back in ~1000 ticks."""
-
-
-def mean_wind(sc: scenario.Scenario) -> WindProfile:
-    """The scenario's mean wind at the station height: the tether's wind before any
-    ``env/wind`` (the disturbance service evaluates the wind at that height too)."""
-    w = sc.wind
-    height = sc.tether.freeboard_m + sc.planner.height_m
-    speed = float(power_law_speed(w.speed_10m_mps, height, w.reference_height_m, w.shear_exponent))
-    velocity = (speed * math.cos(w.direction_rad), speed * math.sin(w.direction_rad), 0.0)
-    return WindProfile(velocity, height, w.shear_exponent)
 
 
 class Winch(Service):
@@ -92,7 +80,7 @@ class Winch(Service):
         self.b = station(sc.planner, self.a)
         self.va = self.vb = (0.0, 0.0, 0.0)
         self.sea_z = 0.0
-        self.wind = mean_wind(sc)
+        self.wind = sc.mean_wind()
         self.tension_a_n = 0.0
         self.regime = ""
         self._in_failsafe = False
