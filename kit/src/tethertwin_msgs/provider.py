@@ -59,6 +59,10 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 RETRY_S = 0.5
 FREE_RUN_AFTER_S = 1.0
 """Real time: no clock for this long (wall s), and the provider steps on its own clock."""
+CATCH_UP_S = 0.05
+"""Free-running, a step late by up to this much (wall s: sleep and poll jitter) keeps the
+schedule; the ticks of a longer stall are skipped, not sent in a burst (0.25 s of catch-up,
+12 steps at once after a busy machine's stall, read as 55 Hz in a 3 s conformance check)."""
 HEALTH_S = 1.0
 WAIT_TOLD_S = 2.0
 """Lockstep: an input waited for this long is said once (the clock waits; nothing is lost)."""
@@ -353,7 +357,7 @@ class Provider:
                 clock = self.clock
                 tick, t_s = (clock.tick, clock.sim_time_s) if clock else (0, 0.0)
                 self._step(tick, t_s, self.dt_free_s, dict(self.latest), ack=False)
-                next_free = max(next_free + self.dt_free_s, now - 0.25)  # no burst after a stall
+                next_free = max(next_free + self.dt_free_s, now - CATCH_UP_S)
             if now >= next_health and self.clock is not None:  # the recorder is up by then
                 self._health()
                 next_health = now + HEALTH_S
