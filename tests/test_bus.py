@@ -21,6 +21,7 @@ import zenoh
 
 from twin.msgs import Ack, Event, Header, Health, UavState, UsvState, Vector3, WindState
 from twin.runtime.bus import (
+    CACHE_QUERY_S,
     PIN_WAIT_S,
     RECONCILE_S,
     Bus,
@@ -565,6 +566,34 @@ def test_a_token_removal_zenoh_lost_is_found_by_two_full_token_queries() -> None
     assert not trust.token(f"alive/recorder/{zid_a}", True, queried=True)
     late = time.monotonic() + 10.0  # a holder pinned after the query was asked: left alone
     assert not trust.reconcile(other, late - 20.0) and not trust.reconcile(other, late)
+
+
+def test_query_caches_of_more_than_a_reply_channel_never_blocks(
+    client: Client, wait_until: WaitUntil
+) -> None:
+    """This session's own cache of 300 (a reply channel holds 256): its replies come before
+    ``get`` returns, and with a channel ``get`` itself blocked for good (as on a busy
+    machine any cache's may: a recorder stuck at its end, seen on CI)."""
+    bus = client()
+    bus.declare_token("alive/uav")
+    assert bus.wait_alive(["alive/uav"], timeout_s=5.0)
+    uav = bus.publisher("uav/state")
+    for seq in range(300):
+        uav.put(UavState(header=Header(seq=seq, source="uav")))
+    inbox = bus.inbox("**")
+    done: list[int] = []
+    threading.Thread(target=lambda: done.append(bus.query_caches(inbox)), daemon=True).start()
+    assert wait_until(lambda: bool(done), timeout_s=CACHE_QUERY_S + 10), "query_caches blocked"
+    assert done == [300]
+    got: list[int] = []
+    assert wait_until(
+        lambda: (
+            got.extend(UavState.FromString(p).header.seq for _, p in inbox.take())
+            or len(got) >= 300
+        ),
+        timeout_s=PIN_WAIT_S + 10,
+    )
+    assert got == list(range(300))
 
 
 def test_query_caches_gives_every_cached_sample_of_trusted_publishers(

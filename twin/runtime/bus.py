@@ -84,6 +84,8 @@ CACHE_SAMPLES = 500
 RECOVERY_QUERY_S = 1.0
 #: Wall time (s) a query of the publishers' caches may take (:meth:`Bus.query_caches`).
 CACHE_QUERY_S = 10.0
+#: Wall time (s) past a query's own timeout that its caller waits for Zenoh to end it.
+QUERY_GRACE_S = 5.0
 #: Period (s) of an advanced publisher's heartbeat: subscribers detect a lost last sample.
 HEARTBEAT_S = 0.5
 #: Wall time (s) a sample waits for its provider's token before it is judged without one.
@@ -1143,22 +1145,32 @@ class Bus:
         launches with a recorder SIGKILL at load average 13 lost samples that way). Replies
         are taken until all caches answered or ``timeout_s``; they repeat what was delivered
         already.
+
+        The replies are offered to the inbox as they come, in Zenoh's thread: with a reply
+        channel (256 deep) a full one blocked ``get`` itself whenever its 257th reply came
+        before ``get`` returned: always for this session's own cache, and on a busy machine
+        for any (seen on CI: a recorder stuck at its end for good).
         """
         self._check_open()
         selector = self.key(f"{inbox.pattern_suffix}/@adv/**")
-        replies = self._session.get(
+        done = threading.Event()
+        count = [0]
+
+        def on_reply(reply: zenoh.Reply) -> None:
+            if reply.ok is not None:
+                inbox.offer(reply.ok)
+                count[0] += 1
+
+        self._session.get(
             selector,
+            zenoh.handlers.Callback(on_reply, done.set, indirect=False),
             target=zenoh.QueryTarget.ALL,
             consolidation=zenoh.ConsolidationMode.NONE,
             accept_replies=zenoh.ReplyKeyExpr.ANY,
             timeout=timeout_s,
         )
-        n = 0
-        for reply in replies:
-            if reply.ok is not None:
-                inbox.offer(reply.ok)
-                n += 1
-        return n
+        done.wait(timeout_s + QUERY_GRACE_S)  # Zenoh ends the query at its timeout
+        return count[0]
 
     def foreign(self) -> dict[str, int]:
         """Samples dropped per key because their session is not the key's provider."""
