@@ -928,8 +928,8 @@ class Bus:
         # First: a delivery blocked on a full inbox holds Zenoh's close up until its
         # timeout (measured: 15 s, then an error); undeclared, it is dropped at once.
         try:
-            for inbox in inboxes:
-                if not self.closed:
+            if not self.closed:
+                for inbox in inboxes:
                     inbox.undeclare()
         finally:  # whatever the undeclare said, the session closes
             self._finalizer()

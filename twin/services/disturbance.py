@@ -62,10 +62,11 @@ class Disturbance(Service):
             (px, py), (vx, vy) = self.drift.step(dt_s)
         else:  # the initial step: the drift as it stands (at rest at the origin at tick 0)
             (px, py), (vx, vy) = self.drift.position.tolist(), self.drift.velocity.tolist()
-        grow, grow_rate = build_up(t_s, self.scenario.sea.build_up_s)
-        heave = float(self.heave.heave(t_s, px, py))
-        surface = float(grow) * heave
-        rate = float(grow) * float(self.heave.heave_rate(t_s, px, py)) + float(grow_rate) * heave
+        surface = float(self.heave.heave(t_s, px, py))
+        rate = float(self.heave.heave_rate(t_s, px, py))
+        if t_s < (build_up_s := self.scenario.sea.build_up_s):  # after it the factor is 1
+            grow, grow_rate = build_up(t_s, build_up_s)
+            surface, rate = float(grow) * surface, float(grow) * rate + float(grow_rate) * surface
         freeboard = self.scenario.tether.freeboard_m
         usv = msgs.UsvState(
             winch_point=vec3((px, py, freeboard + surface)),
