@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 from pathlib import Path
 
 import zenoh
 
 from twin.runtime.bus import Bus, BusConfig
+from twin.runtime.process import STACKS_SIGNAL
 
 
 def connect_when_up(endpoint: str, twin_id: str, timeout_s: float = 30.0) -> Bus:
@@ -35,3 +38,11 @@ def pids_matching(*needles: str) -> list[int]:
         if all(any(n.encode() in part for part in cmdline) for n in needles):
             found.append(int(entry.name))
     return found
+
+
+def ask_for_stacks(pid: int, wait_s: float = 2.0) -> None:
+    """Have a twin process that does not stop print its threads' stacks to its stderr
+    (:data:`twin.runtime.process.STACKS_SIGNAL`) and give it ``wait_s`` to write them."""
+    with contextlib.suppress(ProcessLookupError):  # it may end just now
+        os.kill(pid, STACKS_SIGNAL)
+    time.sleep(wait_s)

@@ -15,11 +15,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from _net import ask_for_stacks
 from _recording import ROOT
 
 from twin import msgs
 from twin.runtime.bus import Bus
-from twin.runtime.process import STACKS_SIGNAL
 from twin.runtime.service import service_command
 
 START_TIMEOUT_S = 120.0
@@ -68,8 +68,7 @@ def stop_recorder(proc: subprocess.Popen) -> tuple[int, str]:
     try:
         out, _ = proc.communicate(timeout=STOP_TIMEOUT_S)
     except subprocess.TimeoutExpired:
-        proc.send_signal(STACKS_SIGNAL)
-        time.sleep(2.0)
+        ask_for_stacks(proc.pid)
         proc.kill()
         out, _ = proc.communicate()
         raise AssertionError(

@@ -6,7 +6,6 @@ Both run a real `twin launch` on a busy machine: they wait on what the run does,
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import queue
@@ -16,13 +15,12 @@ import time
 from pathlib import Path
 
 import pytest
-from _net import connect_when_up, pids_matching
+from _net import ask_for_stacks, connect_when_up, pids_matching
 from _recording import ROOT, run_twin, twin_cmd
 from mcap.reader import make_reader
 
 from twin import msgs, recording
 from twin.runtime.bus import loopback_endpoint
-from twin.runtime.process import STACKS_SIGNAL
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
 START_S = 240.0
@@ -146,9 +144,7 @@ def test_sigterm_finishes_the_file(tmp_path: Path) -> None:
             while _running(recorder, twin_id) and time.monotonic() < deadline:
                 time.sleep(0.05)
             if _running(recorder, twin_id):  # where it is, in the launcher's output
-                with contextlib.suppress(ProcessLookupError):  # it may end just now
-                    os.kill(recorder, STACKS_SIGNAL)
-                time.sleep(2.0)
+                ask_for_stacks(recorder)
         launcher_out = _stop(proc)
     finally:
         if proc.poll() is None:
