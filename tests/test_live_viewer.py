@@ -9,6 +9,7 @@ held back); and headless Chromium looking at the live web viewer while a run goe
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import time
@@ -18,6 +19,7 @@ import pytest
 from _chromium import CHROMIUM, chromium, plotted_pixels, screenshot_until, sea_fraction
 from _net import pids_matching
 from _recording import ROOT, run_twin, twin_cmd
+from _shared import new_twin_id
 from rerun.chunk import RrdReader
 
 from twin import msgs
@@ -38,10 +40,23 @@ def _rows(path: Path) -> tuple[dict[str, int], dict[str, set[str]]]:
     return rows, timelines
 
 
+def _shown_line(out: str) -> re.Match:
+    line = re.search(
+        r"viewer: (\d+) messages shown as (\d+) rows in \d+ batches; "
+        r"dropped (\d+) \(queue full\), (\d+) undecodable",
+        out,
+    )
+    assert line, out
+    return line
+
+
+@pytest.mark.usefixtures("busy_machine")
 def test_live_run_shows_what_the_recording_holds(tmp_path: Path) -> None:
+    """Every sample of a run, on every entity: many batches, whose boundaries cut through
+    ticks (one key's tick k in one batch, another's in the next), lose no row."""
     src, live = tmp_path / "run.mcap", tmp_path / "live.rrd"
     proc = run_twin(
-        *("launch", "--scenario", "calm", "--duration", "4", "--twin-id", "test-live"),
+        *("launch", "--scenario", "calm", "--duration", "20", "--twin-id", new_twin_id("live")),
         *("--no-progress", "--record", str(src), "--viewer", str(live)),
         check_rc=None,
     )
@@ -49,14 +64,18 @@ def test_live_run_shows_what_the_recording_holds(tmp_path: Path) -> None:
     # 4: the recording incomplete (a recorder matter, seen on an overloaded machine): the
     # comparison below still holds against what the recording has.
     assert proc.returncode in (0, 4), out
-    assert "dropped 0 (queue full)" in proc.stdout and "viewer: not up" not in out, out
+    assert "viewer: not up" not in out, out
+    shown = _shown_line(proc.stdout)
     replayed = tmp_path / "replay.rrd"
     replay.convert(src, save=replayed)
     live_rows, live_tl = _rows(live)
     replay_rows, replay_tl = _rows(replayed)
-    # Every entity of the replay, with every sample of the run, on both timelines.
+    assert (int(shown[3]), int(shown[4])) == (0, 0), out  # nothing dropped, so no row missing
+    assert int(shown[2]) == sum(live_rows.values())  # the rows it says it sent are in the file
+    # Every entity of the replay, with every sample of the run (1,001 ticks), on both timelines.
     assert live_rows == replay_rows and len(live_rows) >= 25, out
-    assert live_rows["/world/uav"] == 201 and live_rows["/world/tether/flown"] == 41
+    for entity in ("/world/uav", "/world/wind", "/world/tether/reference", "/world/winch_point"):
+        assert live_rows[entity] == 1001, (entity, live_rows[entity])
     assert all(tl == {replay.TIMELINE, "tick"} for tl in live_tl.values())
     assert live_tl == replay_tl
     reader = RrdReader(live)

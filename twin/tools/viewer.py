@@ -1,11 +1,18 @@
 """``twin viewer``: a live run in Rerun, the same scene as ``twin replay``.
 
-A read-only bus client (it declares no token and publishes nothing, so it is in no clock
-set and cannot slow the lockstep clock): Zenoh callbacks only put the payload into a
-bounded queue; when the queue is full the message is dropped and counted. The main thread
-takes the queue every :data:`BATCH_S` of wall time, decodes the batch into columns and sends
-them with :mod:`twin.recording.rerun_scene` (entities, styles, blueprint and timelines of ``twin
+A read-only bus client (it publishes nothing and is in no clock set, so it cannot slow the
+lockstep clock): Zenoh callbacks only put the payload into a bounded queue; when the queue is
+full the message is dropped and counted. The main thread takes the queue every
+:data:`BATCH_S` of wall time, decodes it and sends what is complete as columns with
+:mod:`twin.recording.rerun_scene` (entities, styles, blueprint and timelines of ``twin
 replay``). Sim time (``header.sim_time_s``) is its timeline.
+
+Complete means every per-tick key has reached the tick: some entities join keys of one tick
+(the wind arrow sits on the UAV) or of the tick before (the reference tether on A and B), and
+a batch whose end cut between two keys' samples of one tick lost those rows. A tick is held
+back until every per-tick key heard lately has shown it (:data:`HOLD_S`), and everything held
+is sent at the end, so nothing is dropped but what the queue drops (counted) and what does
+not decode (counted).
 
 Where it shows: ``spawn`` a native viewer (needs a display), ``web`` Rerun's web viewer served
 on 127.0.0.1 only (never opens a browser here), or a URL of a running viewer
@@ -17,6 +24,7 @@ how many messages it showed and dropped.
 from __future__ import annotations
 
 import argparse
+import math
 import queue
 import socket
 import subprocess
@@ -30,7 +38,7 @@ from twin import msgs
 from twin.recording import rerun_scene
 from twin.runtime.bus import Bus, BusConfig, free_port
 from twin.runtime.process import StopFlag
-from twin.runtime.scenario import PROVIDES_KEYS
+from twin.runtime.scenario import PROVIDES, PROVIDES_KEYS
 
 BATCH_S = 0.2
 """Wall time between two batches sent to Rerun (s)."""
@@ -45,6 +53,10 @@ on a busy machine for more than QUIET_S no longer loses its last message (seen o
 PER_TICK = tuple(k for k in rerun_scene.WANTED if k in PROVIDES_KEYS)
 """The keys shown that their providers publish once a tick (scenario.PROVIDES), so at the
 stop's tick too."""
+HOLD_S = 5.0
+"""A per-tick key holds newer ticks back while it was heard within this long (wall s; a
+provider counts as heard when its token appears, so a key not yet seen holds too). In lockstep
+no key runs ahead of a slow one by more than a tick; this bounds the wait for a lost one."""
 TOKEN = "alive/viewer"
 """The viewer's liveliness token: declared once it is subscribed."""
 SERVER_UP_S = 20.0
@@ -69,10 +81,12 @@ class ViewerOptions:
 
 @dataclass
 class ViewerResult:
-    """What the viewer did: messages taken from the bus, dropped (queue full), rows sent."""
+    """What the viewer did: messages taken from the bus, dropped (queue full), not shown
+    because they do not decode (or have no usable sim time), rows sent."""
 
     received: int = 0
     dropped: int = 0
+    undecodable: int = 0
     rows: int = 0
     batches: int = 0
     stopped_by_clock: bool = False
@@ -106,7 +120,9 @@ class LiveViewer:
         self._previous: rerun_scene.Columns | None = None
         self._stop_seen = False
         self._stop_tick = 0
-        self._newest_tick: dict[str, int] = {}  # per-tick key -> newest tick shown
+        self._newest_tick: dict[str, int] = {}  # per-tick key -> newest tick received
+        self._heard: dict[str, float] = {}  # per-tick key -> when it (or its provider) was last
+        self._held: dict[str, list[Any]] = {k: [] for k in rerun_scene.WANTED}
         self._last_arrival = time.monotonic()
 
     # -- bus side (Zenoh threads: never block) --------------------------------------------
@@ -117,6 +133,15 @@ class LiveViewer:
             self._queue.put_nowait((suffix, payload))
         except queue.Full:
             self.result.dropped += 1
+
+    def on_token(self, name: str, alive: bool) -> None:
+        """A provider came up: its per-tick keys hold newer ticks back from now on."""
+        provider = name.removeprefix("alive/")
+        if alive and provider in PROVIDES:
+            now = time.monotonic()
+            for key in PROVIDES[provider]:
+                if key in PER_TICK:
+                    self._heard.setdefault(key, now)
 
     # -- Rerun side ------------------------------------------------------------------------
 
@@ -179,29 +204,58 @@ class LiveViewer:
             if c.stop:
                 self._stop_seen, self._stop_tick = True, c.tick
 
-    def step(self) -> bool:
-        """Send what the queue holds as one batch; True if anything came."""
-        raw = self._take()
-        if not raw:
-            return False
-        self._last_arrival = time.monotonic()
-        self._see_stop(raw.pop("clock", []))
-        wanted = rerun_scene.WANTED.items()
-        by_key = {k: rerun_scene.decoded(cls, raw.get(k, ())) for k, cls in wanted}
-        for key in PER_TICK:
-            if by_key[key]:
-                newest = max(m.header.tick for m in by_key[key])
+    def _hold(self, raw: dict[str, list[bytes]]) -> None:
+        """Decode a batch into the held messages; note each per-tick key's newest tick."""
+        now = time.monotonic()
+        for key, cls in rerun_scene.WANTED.items():
+            payloads = raw.get(key, ())
+            got = rerun_scene.decoded(cls, payloads)
+            self.result.undecodable += len(payloads) - len(got)
+            self._held[key] += got
+            if got and key in PER_TICK:
+                newest = max(m.header.tick for m in got)
                 self._newest_tick[key] = max(newest, self._newest_tick.get(key, newest))
-        if not any(by_key.values()):
-            return True  # clocks only (or nothing decodable): nothing to show yet
-        cols = rerun_scene.columns_of(by_key)
+                self._heard[key] = now
+
+    def _complete_tick(self) -> float:
+        """The newest tick every per-tick key heard within :data:`HOLD_S` has reached."""
+        now = time.monotonic()
+        heard = [k for k, t in self._heard.items() if now - t <= HOLD_S]
+        return min((self._newest_tick.get(k, -1) for k in heard), default=math.inf)
+
+    def _release(self, upto: float) -> dict[str, list[Any]]:
+        """The held messages up to tick ``upto`` (the per-tick keys'; all others), in order."""
+        out: dict[str, list[Any]] = {}
+        for key, held in self._held.items():
+            limit = upto if key in PER_TICK else math.inf  # events join nothing
+            ready = [m for m in held if m.header.tick <= limit]
+            if ready:
+                self._held[key] = [m for m in held if m.header.tick > limit]
+                out[key] = sorted(ready, key=lambda m: (m.header.sim_time_s, m.header.tick))
+        return out
+
+    def step(self, flush: bool = False) -> bool:
+        """Take the queue and send what is complete (``flush``: all held) as one batch;
+        True if anything came."""
+        raw = self._take()
+        if raw:
+            self._last_arrival = time.monotonic()
+            self._see_stop(raw.pop("clock", []))
+            self._hold(raw)
+        by_key = self._release(math.inf if flush else self._complete_tick())
+        if by_key:
+            self._send(rerun_scene.columns_of(by_key))
+        return bool(raw)
+
+    def _send(self, cols: rerun_scene.Columns) -> None:
+        """One batch to Rerun; the stream is opened (and framed) on the first."""
         if self._rec is None:
             self._rec = self._open_stream(cols)
         sent = rerun_scene.send(cols, self._rec, before=self._previous)
         self.result.rows += sum(sent.values())
         self.result.batches += 1
-        self._previous = cols
-        return True
+        if cols.usv or cols.uav:  # where the next batch's first references find A and B
+            self._previous = cols
 
     def finished(self) -> bool:
         """The clock said stop and nothing arrived since for :data:`QUIET_S` (for
@@ -228,13 +282,14 @@ class LiveViewer:
             with Bus(cfg) as bus:
                 for key in (*rerun_scene.WANTED, "clock"):
                     bus.subscribe(key, self.on_sample)
+                bus.watch_liveliness("alive/*", self.on_token)
                 # After the subscriptions: whoever sees it (twin launch --viewer waits for
                 # it, briefly) knows they are in place. No supervisor watches this name.
                 bus.declare_token(TOKEN)
                 while not stop and not self.finished():
                     if not self.step():
                         stop.wait(BATCH_S)
-                self.step()
+                self.step(flush=True)
             self.result.stopped_by_clock = self._stop_seen
             if self.server is not None and self.opts.mode == "web" and self.opts.serve_after_stop:
                 print("the run has ended; still serving until Ctrl-C", flush=True)
@@ -278,7 +333,8 @@ def _viewer(args: argparse.Namespace) -> int:
         return 1
     print(
         f"viewer: {r.received} messages shown as {r.rows} rows in {r.batches} batches; "
-        f"dropped {r.dropped} (queue full)" + (f"; saved {opts.save}" if opts.save else ""),
+        f"dropped {r.dropped} (queue full), {r.undecodable} undecodable"
+        + (f"; saved {opts.save}" if opts.save else ""),
         flush=True,
     )
     return 0
