@@ -1,7 +1,9 @@
 """The live Foxglove bridge (twin/tools/foxglove.py), seen by a client of the Foxglove WebSocket
 protocol: a real-time run of `twin launch --foxglove PORT`, and a `websockets` client that
 negotiates the subprotocol, reads serverInfo and advertise, subscribes, and decodes the binary
-messageData frames with the protobuf classes. Bad input, drops and refusals without a twin."""
+messageData frames with the protobuf classes. Bad input, drops and refusals without a twin; and
+clients that misbehave (one that stops reading, one that floods bad frames) against `twin
+foxglove` on a router of the test's own."""
 
 from __future__ import annotations
 
@@ -10,11 +12,14 @@ import itertools
 import json
 import math
 import re
+import signal
 import socket
 import struct
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,11 +28,16 @@ from _shared import new_twin_id
 from foxglove import Context
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import descriptor_pb2
+from websockets.client import ClientProtocol
 from websockets.exceptions import ConnectionClosed
+from websockets.frames import Frame, Opcode
+from websockets.protocol import State
 from websockets.sync.client import connect
+from websockets.typing import Subprotocol
+from websockets.uri import parse_uri
 
 from twin import cli, msgs
-from twin.runtime.bus import free_port
+from twin.runtime.bus import Bus, free_port
 from twin.tools.foxglove import Bridge, SampleQueue
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -279,3 +289,178 @@ def test_a_taken_port_or_no_router_is_refused_in_one_line(
     code = cli.main(["foxglove", "--port", "0", "--connect", f"tcp/127.0.0.1:{free_port()}"])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("twin foxglove: error: cannot join tcp/127.0.0.1:")
+
+
+# -- clients that misbehave ----------------------------------------------------------------------
+
+
+class BareClient:
+    """A Foxglove client on a bare socket (the frames made and parsed by websockets' sans-I/O
+    protocol): it reads only when asked, so it can stop reading, as a stalled tab would."""
+
+    def __init__(self, port: int) -> None:
+        self.sock = socket.socket()
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before: the window
+        self.sock.settimeout(10)
+        self.sock.connect(("127.0.0.1", port))
+        uri = parse_uri(f"ws://127.0.0.1:{port}")
+        self.proto = ClientProtocol(uri, subprotocols=[Subprotocol(p) for p in SUBPROTOCOLS])
+        self.proto.send_request(self.proto.connect())
+        self._flush()
+        while self.proto.state is State.CONNECTING:
+            self._receive()
+        assert self.proto.state is State.OPEN, self.proto.handshake_exc
+
+    @property
+    def port(self) -> int:
+        return self.sock.getsockname()[1]
+
+    def _flush(self) -> None:
+        self.sock.sendall(b"".join(self.proto.data_to_send()))
+
+    def _receive(self) -> None:
+        data = self.sock.recv(65536)
+        self.proto.receive_data(data) if data else self.proto.receive_eof()
+
+    def send(self, message: str | bytes) -> None:
+        if isinstance(message, str):
+            self.proto.send_text(message.encode())
+        else:
+            self.proto.send_binary(message)
+        self._flush()
+
+    def frames(self, timeout_s: float = 60.0) -> Iterator[Frame]:
+        """Every frame from the server, read as it comes, until it closes the connection."""
+        deadline = time.monotonic() + timeout_s
+        while self.proto.state is not State.CLOSED:
+            assert time.monotonic() < deadline, "the server said nothing wanted in time"
+            self._receive()
+            yield from (e for e in self.proto.events_received() if isinstance(e, Frame))
+
+    def subscribe(self, topic: str) -> None:
+        """Subscribe to ``topic`` once advertised, and read until a message on it came."""
+        channel = None
+        for f in self.frames():
+            if f.opcode is Opcode.BINARY and f.data[0] == 1:
+                return  # messageData: subscribed
+            if f.opcode is not Opcode.TEXT:
+                continue
+            msg = json.loads(f.data)
+            advertised = {c["topic"]: c["id"] for c in msg.get("channels", ())}
+            # Asked again after an "Unknown channel ID": the SDK advertises a channel a moment
+            # before it takes subscriptions to it.
+            if topic in advertised or (msg["op"] == "status" and channel is not None):
+                channel = advertised.get(topic, channel)
+                sub = {"id": 1, "channelId": channel}
+                self.send(json.dumps({"op": "subscribe", "subscriptions": [sub]}))
+        raise AssertionError(f"the server closed before a message on {topic} came")
+
+
+def _start_bridge(endpoint: str, twin_id: str, *extra: str) -> tuple[subprocess.Popen, int]:
+    """``twin foxglove`` on a free port: the process and its port, once it serves."""
+    cmd = [sys.executable, "-m", "twin.tools.foxglove", "--connect", endpoint]
+    cmd += ["--twin-id", twin_id, "--port", "0", *extra]
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    for line in proc.stdout:
+        if served := re.search(r"live on ws://127\.0\.0\.1:(\d+)", line):
+            return proc, int(served[1])
+    raise AssertionError(f"the bridge exited with code {proc.wait()} before it served")
+
+
+def _stop(proc: subprocess.Popen) -> str:
+    """SIGTERM, and the rest of its output once it has exited (killed if not in 30 s)."""
+    proc.send_signal(signal.SIGTERM)
+    try:
+        return proc.communicate(timeout=30)[0]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+def _unsent_bytes(local_port: int, remote_port: int) -> int:
+    """Bytes queued in this machine's TCP socket ``local_port`` -> ``remote_port``, unsent."""
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        _sl, local, remote, _st, queues, *_ = line.split()
+        if (int(local.split(":")[1], 16), int(remote.split(":")[1], 16)) == (
+            local_port,
+            remote_port,
+        ):
+            return int(queues.split(":")[0], 16)
+    return 0
+
+
+def _stuck(local_port: int, remote_port: int) -> bool:
+    """That socket holds unsent bytes that do not move: a writer to it is blocked (20 MB were
+    sent to it, more than its buffers hold)."""
+    before = _unsent_bytes(local_port, remote_port)
+    time.sleep(0.5)
+    return before > 0 and _unsent_bytes(local_port, remote_port) == before
+
+
+def _tether(tick: int, points: int = 2000) -> bytes:
+    """A tether state with a long shape (~50 kB): a few fill a socket's buffers."""
+    m = msgs.TetherState(header=_header(tick, tick * 0.02, "winch"), length_m=100.0)
+    for i in range(points):
+        p = m.shape.add()
+        p.x, p.z = i * 0.05, 10.0
+    return m.SerializeToString()
+
+
+def test_a_client_that_stops_reading_cannot_hold_the_stop(
+    router: tuple[Bus, str], twin_id: str, wait_until
+) -> None:
+    """The SDK's stop waits for each client's close frame to be written: for a client that
+    reads nothing, for ever. The bridge drops it and exits with its counts."""
+    bus, endpoint = router
+    bridge, port = _start_bridge(endpoint, twin_id, "--scene-hz", "0.001")
+    bus.declare_token("alive/winch")
+    tether = bus.publisher("tether/state")
+    publishing = threading.Thread(target=lambda: [tether.put(_tether(k)) for k in range(400)])
+    try:
+        client = BareClient(port)
+        publishing.start()  # ~20 MB, at Zenoh's pace
+        client.subscribe("tether/state")  # then it reads no more
+        publishing.join()
+        assert wait_until(lambda: _stuck(port, client.port), timeout_s=60)
+        started = time.monotonic()
+        out = _stop(bridge)
+    finally:
+        if bridge.poll() is None:
+            _stop(bridge)
+        publishing.join()
+    assert bridge.returncode == 0, out
+    stats = _stats_at_exit(out)
+    assert stats["clients_dropped"] == 1 and stats["bridged"] > 1, out
+    assert time.monotonic() - started < 30  # communicate's bound: it exited, it did not hang
+
+
+def test_a_flood_of_bad_frames_is_counted_in_a_few_lines(
+    router: tuple[Bus, str], twin_id: str
+) -> None:
+    """Each frame for a channel nobody advertised is an error of the SDK's: shown at the 1st,
+    2nd, 4th, ... of its kind with its count, and every one counted."""
+    _, endpoint = router
+    bridge, port = _start_bridge(endpoint, twin_id)
+    try:
+        client = BareClient(port)
+        for _ in range(20_000):
+            client.send(struct.pack("<BI", 1, 99) + b"junk")  # clientMessageData, channel 99
+        client.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": 7}]}))
+        client.proto.send_close()
+        client._flush()
+        for _ in client.frames():  # until the server closed: it has read every frame
+            pass
+        out = _stop(bridge)
+    finally:
+        if bridge.poll() is None:
+            _stop(bridge)
+    assert bridge.returncode == 0, out
+    assert _stats_at_exit(out)["client_errors"] == 20_001, out
+    lines = out.splitlines()
+    assert len(lines) < 40, out  # 20,001 before
+    unknown = [line for line in lines if "Received message for unknown channel" in line]
+    assert len(unknown) == 15 and unknown[-1].endswith("(this kind so far: 16384)"), out
+    assert sum("subscribe to unknown channel" in line for line in lines) == 1

@@ -22,6 +22,11 @@ and the publishers are never held back. A payload that does not decode as its ke
 or whose header has no usable sim time, is counted (``undecodable``) and not bridged. The
 counts are in ``bridge/health`` and in the line printed at exit (SIGINT/SIGTERM: the server
 is stopped and its port freed).
+
+Clients cannot flood the console or hold the stop: what the server logs about them (bad
+frames, unknown channels) is counted and shown at the 1st, 2nd, 4th, ... of each kind
+(:class:`ClientNoise`), and a client that stopped reading is dropped at the stop
+(:func:`stop_server`).
 """
 
 from __future__ import annotations
@@ -29,6 +34,10 @@ from __future__ import annotations
 import argparse
 import collections
 import logging
+import os
+import re
+import socket
+import struct
 import sys
 import threading
 import time
@@ -64,6 +73,13 @@ TOKEN = f"alive/{NAME}"
 """The bridge's liveliness token, declared once it serves (it publishes nothing)."""
 EXIT_REFUSED = 2
 """Exit code when the bridge cannot start: the port is taken, the host does not resolve."""
+STOP_S = 1.0
+"""Wall time the server gets to close its clients' connections when it stops. A client that
+stopped reading cannot be sent its close frame once its socket's buffers are full, and the
+SDK waits for that without a bound (seen: SIGTERM ignored for over 40 s): it is dropped."""
+MAX_NOISE_KINDS = 64
+"""Kinds of client problems counted by name; more (text a client chose) share one kind."""
+_NUMBERS = re.compile(r"\d+")
 
 
 class SampleQueue:
@@ -93,6 +109,12 @@ class SampleQueue:
             n = min(max_n, len(self._items))
             return [self._items.popleft() for _ in range(n)]
 
+    def discard(self, taken: int = 0) -> None:
+        """Drop and count what is queued, and ``taken`` samples taken but not bridged."""
+        with self._lock:
+            self.dropped += taken + len(self._items)
+            self._items.clear()
+
 
 @dataclass
 class BridgeStats:
@@ -109,11 +131,43 @@ class BridgeStats:
     unknown_key: int = 0
     """Samples on a key no message type is known for (not bridged)."""
     dropped: int = 0
-    """Samples dropped because the bridge was behind (queue full)."""
+    """Samples dropped because the bridge was behind (queue full, or unbridged at the stop)."""
     foreign: int = 0
     """Samples the bus dropped: not from their key's provider (twin.runtime.bus pinning)."""
     scene_skipped: int = 0
     """Messages no scene could be made of (NaN or infinity where the scene needs a number)."""
+    client_errors: int = 0
+    """Problems the server had with clients (bad frames, unknown channels, ...)."""
+    clients_dropped: int = 0
+    """Clients dropped at the stop because they did not read (their close could not be sent)."""
+
+
+class ClientNoise(logging.Filter):
+    """The SDK's warnings and errors (about its clients), thinned out like the services'
+    rejected input: each kind (the text without its numbers) is let through at its 1st, 2nd,
+    4th, 8th, ... time, with its count; all are counted (``total``). A handler's filter: the
+    SDK logs to loggers of its own under ``foxglove.``."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.total = 0
+        self._kinds: dict[str, int] = {}
+        self._lock = threading.Lock()  # the SDK logs from several threads
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno < logging.WARNING or not record.name.startswith(f"{NAME}."):
+            return True
+        text = record.getMessage()
+        kind = _NUMBERS.sub("#", text)
+        with self._lock:
+            self.total += 1
+            if kind not in self._kinds and len(self._kinds) >= MAX_NOISE_KINDS:
+                kind = "(other kinds)"
+            n = self._kinds[kind] = self._kinds.get(kind, 0) + 1
+        if n & (n - 1):
+            return False
+        record.msg, record.args = f"{text} (this kind so far: {n})", ()
+        return True
 
 
 class Bridge:
@@ -198,13 +252,66 @@ def start_server(context: Context, host: str, port: int, twin_id: str) -> foxglo
     )
 
 
-def _run_loop(bridge: Bridge, queue: SampleQueue, bus: Bus, server, stop: StopFlag) -> None:
-    """Take queued samples into the bridge until stopped; time and health on the way."""
+def stop_server(server: foxglove.WebSocketServer) -> int:
+    """Stop the server, in about :data:`STOP_S` at most; returns how many clients were dropped
+    for not reading."""
+    port = server.port  # first: while stop() runs, the server cannot be read
+    stopping = threading.Thread(target=server.stop, name="foxglove-stop", daemon=True)
+    stopping.start()
+    stopping.join(STOP_S)
+    if not stopping.is_alive():
+        return 0
+    dropped = drop_clients(port)
+    stopping.join(STOP_S)
+    if stopping.is_alive():
+        log.warning("the server did not stop in %.0f s; exiting without it", 2 * STOP_S)
+    return dropped
+
+
+def drop_clients(port: int) -> int:
+    """Reset this process's TCP connections on local ``port`` (the server's clients): a write
+    blocked on one fails at once, and its socket closes with a reset, its buffers freed.
+    Linux: the sockets are found in /proc/self/fd (the SDK gives no handle on them)."""
+    dropped = 0
+    for name in os.listdir("/proc/self/fd"):
+        try:
+            fd = os.dup(int(name))
+        except OSError:  # closed meanwhile
+            continue
+        try:
+            sock = socket.socket(fileno=fd)
+        except OSError:  # not a socket
+            os.close(fd)
+            continue
+        with sock:  # closes the duplicate only
+            if _is_connection_on(sock, port):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+                sock.shutdown(socket.SHUT_RDWR)
+                dropped += 1
+    return dropped
+
+
+def _is_connection_on(sock: socket.socket, port: int) -> bool:
+    """A connected TCP socket whose local port is ``port`` (not the listener: it has no peer)."""
+    if sock.family not in (socket.AF_INET, socket.AF_INET6) or sock.type != socket.SOCK_STREAM:
+        return False
+    try:
+        sock.getpeername()
+    except OSError:
+        return False
+    return sock.getsockname()[1] == port
+
+
+def _run_loop(
+    bridge: Bridge, queue: SampleQueue, bus: Bus, server, stop: StopFlag, noise: ClientNoise
+) -> None:
+    """Take queued samples into the bridge until stopped; time and health on the way. What
+    is still unbridged at the stop is dropped (counted)."""
     next_time = next_health = time.monotonic()
+    left = 0
     while not stop:
         batch = queue.take()
-        for suffix, payload in batch:
-            bridge.handle(suffix, payload)
+        left = _bridge_until_stopped(bridge, batch, stop)
         if not batch:
             time.sleep(POLL_S)
         now = time.monotonic()
@@ -212,18 +319,31 @@ def _run_loop(bridge: Bridge, queue: SampleQueue, bus: Bus, server, stop: StopFl
             server.broadcast_time(bridge.last_log_ns)
             next_time = now + TIME_PERIOD_S
         if now >= next_health:
-            _sync_counts(bridge, queue, bus)
+            _sync_counts(bridge, queue, bus, noise)
             bridge.publish_health()
             next_health = now + HEALTH_PERIOD_S
+    queue.discard(left)
 
 
-def _sync_counts(bridge: Bridge, queue: SampleQueue, bus: Bus) -> None:
-    """Counts kept elsewhere (the queue's drops, the bus's foreign samples) into the stats."""
+def _bridge_until_stopped(bridge: Bridge, batch: list[tuple[str, bytes]], stop: StopFlag) -> int:
+    """Bridge the batch, or its part before a stop (a batch of large messages takes
+    seconds: the stop does not wait for it); returns how many were left."""
+    for i, (suffix, payload) in enumerate(batch):
+        if stop:
+            return len(batch) - i
+        bridge.handle(suffix, payload)
+    return 0
+
+
+def _sync_counts(bridge: Bridge, queue: SampleQueue, bus: Bus, noise: ClientNoise) -> None:
+    """Counts kept elsewhere (the queue's drops, the bus's foreign samples, the clients'
+    errors) into the stats."""
     bridge.stats.dropped = queue.dropped
     bridge.stats.foreign = sum(bus.foreign().values())
+    bridge.stats.client_errors = noise.total
 
 
-def serve(args: argparse.Namespace, stop: StopFlag) -> int:
+def serve(args: argparse.Namespace, stop: StopFlag, noise: ClientNoise) -> int:
     """Bridge the twin at ``args.connect`` to Foxglove clients until SIGINT/SIGTERM."""
     connect = args.connect or default_connect(args.twin_id)
     try:
@@ -251,10 +371,10 @@ def serve(args: argparse.Namespace, stop: StopFlag) -> int:
                 args.host,
                 server.port,
             )
-            _run_loop(bridge, queue, bus, server, stop)
-            _sync_counts(bridge, queue, bus)
+            _run_loop(bridge, queue, bus, server, stop, noise)
         finally:
-            server.stop()
+            bridge.stats.clients_dropped = stop_server(server)
+            _sync_counts(bridge, queue, bus, noise)
     counts = ", ".join(f"{k} {v}" for k, v in asdict(bridge.stats).items())
     log.info("stopped: %s (CPU %.1f s)", counts, time.process_time())
     return 0
@@ -329,11 +449,14 @@ def add_foxglove_cli(sub: argparse._SubParsersAction) -> None:
 
 def run_cli(args: argparse.Namespace) -> int:
     """``twin foxglove``: 0 stopped cleanly, 2 could not start."""
-    logging.basicConfig(level=logging.INFO, format=f"{NAME}: %(message)s")
+    noise = ClientNoise()
+    console = logging.StreamHandler()
+    console.addFilter(noise)
+    logging.basicConfig(level=logging.INFO, format=f"{NAME}: %(message)s", handlers=[console])
     stop = StopFlag()
     if args.parent_pid:
         die_with_parent(args.parent_pid)
-    return serve(args, stop)
+    return serve(args, stop, noise)
 
 
 def main(argv: list[str] | None = None) -> int:
