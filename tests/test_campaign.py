@@ -1,4 +1,5 @@
-"""Campaigns: --set overrides, specs, Dask runs checked against single in-process runs.
+"""Campaigns: --set overrides, specs, Dask runs checked against single in-process runs;
+specs refused before anything is built or run.
 
 Real Dask: a two-worker LocalCluster, and ``dask scheduler`` plus ``dask worker`` started
 as processes on loopback. Missions are tiny (1 s of sim time).
@@ -10,6 +11,7 @@ import dataclasses
 import math
 import subprocess
 import sys
+import tracemalloc
 from pathlib import Path
 
 import pytest
@@ -182,3 +184,103 @@ def test_packaged_campaigns_load_and_every_mission_is_a_valid_scenario(name: str
     assert missions and len({m.key for m in missions}) == len(missions)
     for m in missions:
         m.scenario.tether.validate()  # resolved with the matrix values, validated
+
+
+# -- bad specs: sizes, duplicates, no tick, names ------------------------------------------
+
+
+_MILLION_CELLS = "".join(f'"sea.{k}" = {list(range(1, 101))}\n' for k in ("hs_m", "tp_s", "gamma"))
+
+
+@pytest.mark.parametrize(
+    "campaign, matrix",
+    [("seeds = 99999999999999999", ""), ("seeds = 20000000", ""), ("seeds = 1", _MILLION_CELLS)],
+)
+def test_the_mission_count_is_checked_before_anything_is_built(
+    campaign: str, matrix: str, tmp_path: Path, capsys
+) -> None:
+    path = tmp_path / "huge.toml"
+    path.write_text(f"[campaign]\n{campaign}\n[matrix]\n{matrix}")
+    tracemalloc.start()
+    try:
+        with pytest.raises(spec.SpecError, match=f"more than a campaign's {spec.MAX_MISSIONS}"):
+            spec.load(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 2_000_000  # bytes: was a tuple of every seed (870 MB for 2e7), or a MemoryError
+    assert main(["campaign", str(path)]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+def _loads_while(resolving) -> int:
+    """How many scenario files (texts) ``resolving()`` loads and validates."""
+    calls = 0
+
+    def count(frame, event, _arg) -> None:
+        nonlocal calls
+        calls += event == "call" and frame.f_code is scenario.loads.__code__
+
+    sys.setprofile(count)
+    try:
+        resolving()
+    finally:
+        sys.setprofile(None)
+    return calls
+
+
+def test_missions_resolve_once_per_cell_sharing_their_first_keys(
+    tmp_path: Path,
+) -> None:
+    text = SPEC.replace(
+        "[matrix]", '"run.rate_hz" = 25\n[matrix]\n"planner.offset_ratio" = [0.4, 0.46, 0.5]'
+    )
+    one_seed = _spec(tmp_path, text.replace("seeds = 2", "seeds = 1"))
+    many_seeds = _spec(tmp_path, text.replace("seeds = 2", "seeds = 6"))
+    cells = 12
+    assert len(one_seed.missions()) == cells and many_seeds.size == 6 * cells
+    loads = _loads_while(one_seed.missions)
+    assert loads == _loads_while(many_seeds.missions)  # per cell, not per mission
+    assert loads <= 4 * cells  # was 2 [set] + 3 matrix keys + 1 = 6 a cell
+
+
+def test_a_cell_listed_twice_or_a_seed_matrix_is_refused(tmp_path: Path, capsys) -> None:
+    for values in ("[1.0, 1.0]", "[1, 1.0]"):  # two rows of one hash, before
+        twice = SPEC.replace('"sea.hs_m" = [0.5, 1.5]', f'"sea.hs_m" = {values}')
+        with pytest.raises(spec.SpecError, match=r"tiny.toml: \[matrix\] the cells sea.hs_m"):
+            _spec(tmp_path, twice).missions()
+    seeds = SPEC + '"run.seed" = [5, 6]\n'  # both rows said seed 1; the cell for 6 was gone
+    with pytest.raises(spec.SpecError, match=r"matrix\.run\.seed: .*campaign\.seeds"):
+        _spec(tmp_path, seeds)
+    fixed = SPEC.replace("[matrix]", '"run.duration_s" = 5\n[matrix]')
+    with pytest.raises(spec.SpecError, match=r"set\.run\.duration_s: .*campaign\.duration_s"):
+        _spec(tmp_path, fixed)
+    both = SPEC.replace("[matrix]", '"sea.hs_m" = 2.0\n[matrix]')  # the matrix overrode it
+    with pytest.raises(spec.SpecError, match=r"matrix\.sea\.hs_m: also in \[set\]"):
+        _spec(tmp_path, both)
+    (tmp_path / "seeds.toml").write_text(seeds)
+    assert main(["campaign", str(tmp_path / "seeds.toml")]) == 2
+    assert "give the seeds as campaign.seeds" in capsys.readouterr().err
+
+
+def test_bad_input_is_one_line_and_exit_2_naming_the_spec(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    cases = {
+        "no tick": (SPEC.replace("duration_s = 1", "duration_s = 0.001"), [], "0 ticks at 50 Hz"),
+        "escape": ('[campaign]\nname = "../escape"\n', [], "campaign.name: must be one folder"),
+        "key": (SPEC.replace("hs_m", "nope"), [], "[matrix] sea.nope = 0.5: sea.nope: unknown"),
+    }
+    for name, (text, extra, said) in cases.items():
+        path = work / f"{name}.toml"
+        path.write_text(text)
+        assert main(["campaign", str(path), *extra]) == 2, name
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and said in err, (name, err)
+        assert f"{path}: " in err, err  # the spec, not its base:
+        assert "sea-state-4.toml" not in err, err
+    assert not (tmp_path / "escape").exists()
+    assert sorted(p.name for p in work.iterdir()) == sorted(f"{n}.toml" for n in cases)
