@@ -1,23 +1,33 @@
 """Campaigns: --set overrides, specs, Dask runs checked against single in-process runs;
-specs refused before anything is built or run.
+specs, results files and arguments refused before anything is built or run; failed
+missions in the results; Ctrl-C.
 
 Real Dask: a two-worker LocalCluster, and ``dask scheduler`` plus ``dask worker`` started
-as processes on loopback. Missions are tiny (1 s of sim time).
+as processes on loopback; Ctrl-C is a SIGINT to a real ``twin campaign``'s process group.
+Missions are tiny (1 s of sim time), but for the one that is interrupted.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import io
 import math
+import os
+import re
+import signal
 import subprocess
 import sys
+import time
 import tracemalloc
 from pathlib import Path
 
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from rich.console import Console
 
-from twin.campaign import report, spec
+from twin.campaign import report, run, spec
 from twin.campaign.run import KEY, figures, read_results, run_campaign, run_mission
 from twin.cli import main
 from twin.runtime import inproc, scenario
@@ -229,7 +239,7 @@ def _loads_while(resolving) -> int:
     return calls
 
 
-def test_missions_resolve_once_per_cell_sharing_their_first_keys(
+def test_missions_resolve_once_per_cell_sharing_their_first_keys_with_progress(
     tmp_path: Path,
 ) -> None:
     text = SPEC.replace(
@@ -242,6 +252,10 @@ def test_missions_resolve_once_per_cell_sharing_their_first_keys(
     loads = _loads_while(one_seed.missions)
     assert loads == _loads_while(many_seeds.missions)  # per cell, not per mission
     assert loads <= 4 * cells  # was 2 [set] + 3 matrix keys + 1 = 6 a cell
+    shown = io.StringIO()
+    console = Console(file=shown, force_terminal=True, width=100)
+    assert len(run.resolve(many_seeds, console)) == 6 * cells
+    assert "resolving tiny" in shown.getvalue() and "72/72" in shown.getvalue()
 
 
 def test_a_cell_listed_twice_or_a_seed_matrix_is_refused(tmp_path: Path, capsys) -> None:
@@ -270,6 +284,7 @@ def test_bad_input_is_one_line_and_exit_2_naming_the_spec(
     work.mkdir()
     monkeypatch.chdir(work)
     cases = {
+        "scheduler": (SPEC, ["--scheduler", "garbage://x"], "--scheduler garbage://x: unknown"),
         "no tick": (SPEC.replace("duration_s = 1", "duration_s = 0.001"), [], "0 ticks at 50 Hz"),
         "escape": ('[campaign]\nname = "../escape"\n', [], "campaign.name: must be one folder"),
         "key": (SPEC.replace("hs_m", "nope"), [], "[matrix] sea.nope = 0.5: sea.nope: unknown"),
@@ -280,7 +295,125 @@ def test_bad_input_is_one_line_and_exit_2_naming_the_spec(
         assert main(["campaign", str(path), *extra]) == 2, name
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and said in err, (name, err)
-        assert f"{path}: " in err, err  # the spec, not its base:
+        assert f"{path}: " in err or name == "scheduler", err  # the spec, not its base:
         assert "sea-state-4.toml" not in err, err
     assert not (tmp_path / "escape").exists()
     assert sorted(p.name for p in work.iterdir()) == sorted(f"{n}.toml" for n in cases)
+
+
+# -- results files that are not, Ctrl-C ---------------------------------------------------
+
+
+def _twin(*args: str, cwd: Path) -> subprocess.Popen:
+    """``twin ARGS`` (the venv's console script) in its own process group, as a terminal
+    runs it (a Ctrl-C there goes to the whole group: the Dask workers too)."""
+    exe = Path(sys.executable).with_name("twin")
+    return subprocess.Popen(
+        [str(exe), *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def test_ctrl_c_saves_the_missions_done_and_says_how_to_resume(tmp_path: Path) -> None:
+    # 8 missions of 30 s, one worker: the results file is first written with a row that
+    # comes SAVE_EVERY_S (5 s) in, with more missions still to run.
+    (tmp_path / "long.toml").write_text("[campaign]\nduration_s = 30\nseeds = 8\n")
+    proc = _twin("campaign", "long.toml", "--out", "out", "--workers", "1", cwd=tmp_path)
+    results = tmp_path / "out" / run.RESULTS
+    deadline = time.monotonic() + 240
+    while not results.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, out + err
+    said = re.search(r"interrupted: (\d) of 8 missions saved; run the same command to resume", out)
+    assert said, out + err
+    assert "Traceback" not in out + err and "KeyboardInterrupt" not in out + err
+    saved = read_results(results)
+    assert 1 <= len(saved) == int(said[1]) < 8 and not any(r["error"] for r in saved)
+
+
+def _damaged(kind: str, path: Path) -> None:
+    """A results.parquet that is not one: truncated, random bytes, empty, another table."""
+    if kind == "another table":
+        pq.write_table(pa.table({"x": [1, 2]}), path)
+        return
+    whole = io.BytesIO()
+    pq.write_table(pa.table({KEY: ["a"], "seed": [1], "error": [""]}), whole)
+    data = {
+        "truncated": whole.getvalue()[:-20],
+        "random bytes": np.random.default_rng(1).bytes(4096),
+        "empty": b"",
+    }[kind]
+    path.write_bytes(data)
+
+
+@pytest.mark.parametrize("kind", ["truncated", "random bytes", "empty", "another table"])
+def test_a_damaged_results_file_is_one_line_exit_2_and_left_untouched(
+    kind: str, tmp_path: Path, capsys
+) -> None:
+    results = tmp_path / "out" / run.RESULTS
+    results.parent.mkdir()
+    _damaged(kind, results)
+    before = results.read_bytes()
+    (tmp_path / "tiny.toml").write_text(SPEC)
+    for argv in (
+        ["campaign", str(tmp_path / "tiny.toml"), "--out", str(results.parent)],
+        ["campaign", "report", str(results)],
+    ):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and str(results) in err, err
+        assert results.read_bytes() == before
+    assert sorted(p.name for p in results.parent.iterdir()) == [run.RESULTS]
+
+
+# -- failed missions in the results and the report ----------------------------------------
+
+# The drum holds 80 m of line: a station 50 m up at r = 1.2 needs 81.7 m, so that mission
+# fails as it starts (a real failure, at run time, after validation). It is the first cell,
+# and one worker runs the missions in the order submitted, so it is the first row in. At
+# 30 m up r = 1.2 flies.
+FAILING_FIRST = """
+[campaign]
+scenario = "sea-state-4"
+duration_s = 1
+seeds = 1
+[matrix]
+"planner.offset_ratio" = [1.2, 0.46]
+"planner.height_m" = [50, 30]
+"""
+
+
+@pytest.fixture(scope="module")
+def failing_first(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[dict]]:
+    """A real campaign whose first mission fails: its results file and the rows in the
+    order they came."""
+    tmp = tmp_path_factory.mktemp("failing-first")
+    came: list[dict] = []
+    result = run_campaign(
+        _spec(tmp, FAILING_FIRST), tmp / "out", workers=1, console=_quiet(), on_row=came.append
+    )
+    assert (result.run, result.failed) == (4, 1)
+    return result.path, came
+
+
+def test_a_failed_first_mission_keeps_every_figure(failing_first) -> None:
+    path, came = failing_first
+    assert "initial_length_m" in came[0]["error"]  # the failed one was the first row in
+    table = pq.read_table(path)
+    types = {f.name: f.type for f in table.schema}
+    ran = [r for r in came if not r["error"]]
+    names = set(ran[0]) - {"seed", KEY, "error", "mission_wall_s", report.R, "planner.height_m"}
+    assert {"tension_b_max_n", "time_fouled_s", "uav_power_mean_w"} <= names  # the figures
+    assert all(types.get(name) == pa.float64() for name in names), types  # were 7 columns
+    assert types[report.R] == pa.float64() and types["planner.height_m"] == pa.int64()
+    assert types["seed"] == pa.int64() and types["error"] == pa.string()
+    by_key = {r[KEY]: r for r in table.to_pylist()}
+    for row in ran:  # every figure of the missions that ran is in the file, as it came
+        assert all(by_key[row[KEY]][k] == v for k, v in row.items()), row
+    assert all(by_key[came[0][KEY]][name] is None for name in names)  # the failed one: none

@@ -9,9 +9,10 @@ from pathlib import Path
 from rich.console import Console
 
 from twin.argtypes import bounded_int
+from twin.campaign.spec import MAX_MISSIONS
 from twin.runtime.scenario import ScenarioError
 
-EXIT_OK, EXIT_FAILED_MISSIONS, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAILED_MISSIONS, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def add_cli(sub: argparse._SubParsersAction) -> None:
@@ -26,12 +27,14 @@ def add_cli(sub: argparse._SubParsersAction) -> None:
             "Dask distributed, in-process "
             "(twin/runtime/inproc.py), and write DIR/results.parquet, one row per mission: every "
             "summary figure, the matrix keys, seed, scenario_hash and error. Missions already "
-            "in the results are not run again.\n\n"
+            "in the results are not run again; Ctrl-C saves the rows so far, and the same "
+            f"command resumes. At most {MAX_MISSIONS:,} missions, each resolved before any "
+            "runs.\n\n"
             "twin campaign report RESULTS: figures (PNG) and report.md from a results file."
         ),
         epilog="exit codes: 0 every mission ran, 1 some failed (their rows say why), "
-        "2 bad spec or arguments.\nspec format: twin/campaigns/heave-design.toml, "
-        "docs/analysis.md",
+        "2 bad spec, arguments or results file (left as it is), 130 interrupted (Ctrl-C)."
+        "\nspec format: twin/campaigns/heave-design.toml, docs/analysis.md",
     )
     p.add_argument("spec", metavar="SPEC.toml|report", help="the campaign spec, or 'report'")
     p.add_argument("results", nargs="?", metavar="RESULTS", help="(report) a results.parquet")
@@ -72,21 +75,30 @@ def _campaign(args: argparse.Namespace) -> int:
         return _refuse(f"unexpected argument {args.results!r} (did you mean: report?)")
     from twin.campaign import run, spec
 
+    console = Console()
     try:
         camp = spec.load(args.spec)
-        camp.missions()  # every mission resolved and validated before anything starts
-    except (spec.SpecError, ScenarioError) as exc:
+        out = Path(args.out or Path("campaigns") / camp.name)
+        result = run.run_campaign(
+            camp,
+            out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            distributed=args.distributed,
+            console=console,
+        )
+    except (spec.SpecError, ScenarioError, run.CampaignError) as exc:
         return _refuse(str(exc))
-    out = Path(args.out or Path("campaigns") / camp.name)
-    console = Console()
-    result = run.run_campaign(
-        camp,
-        out,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        distributed=args.distributed,
-        console=console,
-    )
+    except KeyboardInterrupt:  # before the missions ran, or while saving (atomic: no half file)
+        console.print("[yellow]interrupted; run the same command to resume")
+        return EXIT_INTERRUPTED
+    if result.interrupted:
+        again = f" ({result.failed} failed, to run again)" if result.failed else ""
+        console.print(
+            f"[yellow]interrupted: {result.saved} of {result.total} missions saved{again}; "
+            "run the same command to resume"
+        )
+        return EXIT_INTERRUPTED
     color = "red" if result.failed else "green"
     console.print(
         f"[{color}]{result.run} missions run, {result.failed} failed, {result.skipped} "
@@ -97,6 +109,7 @@ def _campaign(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     from twin.campaign import report
+    from twin.campaign.run import CampaignError
 
     if args.results is None:
         return _refuse("twin campaign report RESULTS: the results.parquet is missing")
@@ -106,7 +119,7 @@ def _report(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else results.parent
     try:
         written = report.write_report(results, out)
-    except report.ReportError as exc:
+    except (report.ReportError, CampaignError) as exc:
         return _refuse(str(exc))
     Console().print(f"report: {written}")
     return EXIT_OK

@@ -9,7 +9,8 @@ A mission runs in the worker's process with the in-process runner (:mod:`twin.ru
 or with ``distributed=True`` as a full Zenoh twin (``twin launch``, no recording), for
 cross-checks. A mission that fails is a row with its error; the campaign goes on. Rows are
 keyed by the hash of the resolved scenario: a mission already in the results without an
-error is not run again (resume); a failed one is tried again.
+error is not run again (resume); a failed one is tried again. Ctrl-C saves the rows that came
+in and ends the campaign; the same command resumes it.
 """
 
 from __future__ import annotations
@@ -18,8 +19,11 @@ import io
 import logging
 import math
 import os
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,6 +35,7 @@ from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
     Progress,
+    ProgressColumn,
     TextColumn,
     TimeElapsedColumn,
     TimeRemainingColumn,
@@ -47,6 +52,19 @@ KEY = "scenario_hash"
 START_TIMEOUT_S = 300.0
 """--distributed: wall time a mission's services get to come up (a loaded worker is slow)."""
 _NOT_FIGURES = {"seed"}  # the mission's own column (an int), not a result
+MISSION_COLUMNS = {
+    "seed": pa.int64(),
+    KEY: pa.string(),
+    "error": pa.string(),
+    "mission_wall_s": pa.float64(),
+}
+"""A row's own columns besides its cell's and its figures (float64, null in a failed row)."""
+_REQUIRED = ("seed", KEY, "error")  # what makes a Parquet file a campaign's results
+
+
+class CampaignError(ValueError):
+    """A campaign that cannot start: results that are not a campaign's, a scheduler that
+    cannot be reached. The message is one line and names the file or address."""
 
 
 def figures(summary: dict[str, Any]) -> dict[str, float]:
@@ -97,29 +115,75 @@ def run_mission(mission: Mission, distributed: bool = False) -> dict[str, Any]:
     return row
 
 
-def read_results(path: str | Path) -> list[dict[str, Any]]:
-    """The rows of a results file ([] when there is none)."""
+def ran(row: dict[str, Any]) -> bool:
+    """Whether a row is a mission that ran: no error, and its figures (a file written from a
+    failed first row, before the one schema, lost every figure column)."""
+    return not row["error"] and row.get("sim_time_s") is not None
+
+
+def read_table(path: str | Path) -> pa.Table | None:
+    """A results file's table (None when there is none); CampaignError, in one line, for a
+    file that is not a campaign's results (it is only read, never changed)."""
     path = Path(path)
-    return pq.read_table(path).to_pylist() if path.exists() else []
+    if not path.exists():
+        return None
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as exc:
+        why = " ".join(str(exc).split())  # pyarrow's reasons can end in a newline
+        raise CampaignError(f"{path}: not a readable Parquet file ({why})") from None
+    missing = [c for c in _REQUIRED if c not in table.column_names]
+    if missing:
+        raise CampaignError(f"{path}: not a campaign's results (no column {', '.join(missing)})")
+    return table
 
 
-def write_results(rows: list[dict[str, Any]], path: str | Path) -> None:
-    """Write the rows (atomically: a crash leaves the previous file)."""
+def read_results(path: str | Path) -> list[dict[str, Any]]:
+    """The rows of a results file ([] when there is none; CampaignError if not results)."""
+    table = read_table(path)
+    return [] if table is None else table.to_pylist()
+
+
+def results_schema(
+    spec: Spec, rows: list[dict[str, Any]], old: pa.Schema | None = None
+) -> pa.Schema:
+    """One schema for every row, whichever row comes first: the matrix keys (typed by the
+    spec's values), the mission's own columns, an older file's other columns (its types),
+    and every figure any row has (float64; null where a row has none, as a failed one)."""
+    cell = [(k, pa.array(list(v)).type) for k, v in spec.matrix.items()]
+    known = pa.schema([*cell, *MISSION_COLUMNS.items()])
+    if old is not None:  # an older spec's keys stay; 1 and 1.5 in one column are float64
+        known = pa.unify_schemas([old, known], promote_options="permissive")
+    types = {f.name: f.type for f in known}
+    names = dict.fromkeys([*types, *(k for row in rows for k in row)])
+    return pa.schema([(name, types.get(name, pa.float64())) for name in names])
+
+
+def write_results(rows: list[dict[str, Any]], path: str | Path, schema: pa.Schema) -> None:
+    """Write the rows in ``schema`` (atomically: a crash leaves the previous file)."""
     path = Path(path)
     tmp = path.with_suffix(".parquet.tmp")
-    pq.write_table(pa.Table.from_pylist(rows), tmp)
+    pq.write_table(pa.Table.from_pylist(rows, schema=schema), tmp)
     os.replace(tmp, path)
 
 
 @dataclass
 class CampaignResult:
-    """How a campaign went: the results file, missions run, failed and skipped (resumed)."""
+    """How a campaign went: the results file, missions run, failed and skipped (resumed),
+    the wall time (s), the spec's missions and whether Ctrl-C ended it early."""
 
     path: Path
     run: int
     failed: int
     skipped: int
     wall_s: float
+    total: int = 0
+    interrupted: bool = False
+
+    @property
+    def saved(self) -> int:
+        """Missions whose rows are saved and that will not run again (failed ones will)."""
+        return self.skipped + self.run - self.failed
 
 
 def _client(workers: int | None, scheduler: str | None):
@@ -127,30 +191,71 @@ def _client(workers: int | None, scheduler: str | None):
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler), None
-    cluster = LocalCluster(
-        n_workers=workers or os.cpu_count() or 1,
-        threads_per_worker=1,  # the models are pure Python: one process per core
-        processes=True,
-        dashboard_address=None,
-        # A worker's failed heartbeat while the cluster closes logs an ERROR traceback after
-        # a campaign that went well; a mission's real failure is its row, a lost worker Dask's
-        # retry or the row's "dask:" error.
-        silence_logs=logging.CRITICAL,
-    )
+        try:
+            return Client(scheduler), None
+        except (ValueError, OSError) as exc:  # a malformed address; nothing answering in 30 s
+            raise CampaignError(f"--scheduler {scheduler}: {exc}") from None
+    with _workers_deaf_to_ctrl_c():
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,  # the models are pure Python: one process per core
+            processes=True,
+            dashboard_address=None,
+            # A worker's failed heartbeat while the cluster closes logs an ERROR traceback
+            # after a campaign that went well; a mission's real failure is its row, a lost
+            # worker Dask's retry or the row's "dask:" error.
+            silence_logs=logging.CRITICAL,
+        )
     return Client(cluster), cluster
 
 
-def _progress(console: Console) -> Progress:
+@contextmanager
+def _workers_deaf_to_ctrl_c() -> Iterator[None]:
+    """SIGINT ignored while the LocalCluster spawns its workers, which keep that: a Ctrl-C at
+    the terminal goes to the whole process group, and each worker printed its own
+    KeyboardInterrupt traceback. They end when this process does (Dask's parent-alive pipe).
+    A Ctrl-C in that second or two is not seen."""
+    if threading.current_thread() is not threading.main_thread():  # signal's rule
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _shut(client, cluster) -> bool:
+    """Close the client and the cluster; True if a Ctrl-C came meanwhile (the rows are saved
+    by then, and the cluster's processes end with this one)."""
+    try:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    except KeyboardInterrupt:
+        return True
+    return False
+
+
+def _progress(console: Console, *columns: ProgressColumn, transient: bool = False) -> Progress:
     return Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
-        TextColumn("[red]{task.fields[failed]} failed"),
+        *columns,
         TimeRemainingColumn(),
         TimeElapsedColumn(),
         console=console,
+        transient=transient,
     )
+
+
+def resolve(spec: Spec, console: Console) -> list[Mission]:
+    """Every mission of ``spec``, resolved and validated, with a progress bar (a matrix of
+    10^4 cells takes a minute or two)."""
+    with _progress(console, transient=True) as progress:
+        task = progress.add_task(f"resolving {spec.name}", total=spec.size)
+        return spec.missions(lambda n: progress.advance(task, n))
 
 
 def run_campaign(
@@ -163,52 +268,75 @@ def run_campaign(
     console: Console | None = None,
     on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> CampaignResult:
-    """Run every mission of ``spec`` not yet in ``out_dir/results.parquet``; write its rows."""
-    from dask.distributed import as_completed
+    """Run every mission of ``spec`` not yet in ``out_dir/results.parquet``; write its rows.
 
+    Before anything runs, the results file is read (CampaignError if it is not a campaign's;
+    it is left as it is), every mission resolved (SpecError) and the cluster reached
+    (CampaignError). Ctrl-C while the missions run saves the rows so far and returns
+    (``interrupted``)."""
     console = console or Console()
     started = time.perf_counter()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / RESULTS
-    old = read_results(path)
-    done = {r[KEY] for r in old if not r.get("error")}
-    rows = [r for r in old if not r.get("error")]  # failed ones are tried again
-    every = spec.missions()
+    path = Path(out_dir) / RESULTS
+    old = read_table(path)
+    old_schema = None if old is None else old.schema
+    # A failed mission (or one whose figures were lost) runs again: its old row goes.
+    rows = [] if old is None else [r for r in old.to_pylist() if ran(r)]
+    every = resolve(spec, console)
+    done = {r[KEY] for r in rows}
     missions = [m for m in every if m.key not in done]
     skipped = len(every) - len(missions)
-    failed = 0
     if skipped:
         console.print(f"{skipped} missions already in {path}: not run again")
     if not missions:
-        return CampaignResult(path, 0, 0, skipped, time.perf_counter() - started)
+        return CampaignResult(path, 0, 0, skipped, time.perf_counter() - started, len(every))
     client, cluster = _client(workers, scheduler)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    kept = len(rows)
+
+    def save() -> None:
+        write_results(rows, path, results_schema(spec, rows, old_schema))
+
+    interrupted = False
     try:
-        futures = [
-            client.submit(run_mission, m, distributed, key=f"mission-{m.key}", pure=False)
-            for m in missions
-        ]
-        by_key = {f.key: m for f, m in zip(futures, missions, strict=True)}
         saved = time.monotonic()
-        with _progress(console) as progress:
-            task = progress.add_task(spec.name, total=len(missions), failed=0)
-            for future in as_completed(futures):
-                row = _row_of(future, by_key[future.key])
-                failed += bool(row["error"])
-                rows.append(row)
-                if on_row is not None:
-                    on_row(row)
-                progress.update(task, advance=1, failed=failed)
-                future.release()
-                if time.monotonic() - saved > SAVE_EVERY_S:
-                    write_results(rows, path)
-                    saved = time.monotonic()
-        write_results(rows, path)
+        for row in _rows(client, missions, distributed, console, spec.name):
+            rows.append(row)
+            if on_row is not None:
+                on_row(row)
+            if time.monotonic() - saved > SAVE_EVERY_S:
+                save()
+                saved = time.monotonic()
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    return CampaignResult(path, len(missions), failed, skipped, time.perf_counter() - started)
+        save()
+        interrupted |= _shut(client, cluster)
+    new = rows[kept:]
+    failed = sum(bool(r["error"]) for r in new)
+    wall_s = time.perf_counter() - started
+    return CampaignResult(path, len(new), failed, skipped, wall_s, len(every), interrupted)
+
+
+def _rows(
+    client, missions: list[Mission], distributed: bool, console: Console, name: str
+) -> Iterator[dict[str, Any]]:
+    """Every mission on the cluster; each row as it comes, with a progress bar."""
+    from dask.distributed import as_completed
+
+    futures = [
+        client.submit(run_mission, m, distributed, key=f"mission-{m.key}", pure=False)
+        for m in missions
+    ]
+    by_key = {f.key: m for f, m in zip(futures, missions, strict=True)}
+    failed = 0
+    with _progress(console, TextColumn("[red]{task.fields[failed]} failed")) as progress:
+        task = progress.add_task(name, total=len(missions), failed=0)
+        for future in as_completed(futures):
+            row = _row_of(future, by_key[future.key])
+            future.release()
+            failed += bool(row["error"])
+            progress.update(task, advance=1, failed=failed)
+            yield row
 
 
 def _row_of(future, mission: Mission) -> dict[str, Any]:
