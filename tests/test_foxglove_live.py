@@ -20,19 +20,17 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+from _foxglove import ROOT, SUBPROTOCOLS, Session, launch_watched
 from _shared import new_twin_id
 from foxglove import Context
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import descriptor_pb2
 from websockets.client import ClientProtocol
-from websockets.exceptions import ConnectionClosed
 from websockets.frames import Frame, Opcode
 from websockets.protocol import State
-from websockets.sync.client import connect
 from websockets.typing import Subprotocol
 from websockets.uri import parse_uri
 
@@ -40,86 +38,8 @@ from twin import cli, msgs
 from twin.runtime.bus import Bus, free_port
 from twin.tools.foxglove import Bridge, SampleQueue
 
-ROOT = Path(__file__).resolve().parents[1]
-SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]  # the same protocol, renamed
-WANTED = ("uav/state", "tether/state", "foxglove/scene", "bridge/health")
 DURATION_S = 6.0
 pytestmark = pytest.mark.timeout(300)
-
-
-@dataclass
-class Session:
-    """What a Foxglove client saw of one live run, and how the run ended."""
-
-    subprotocol: str | None = None
-    server_info: dict = field(default_factory=dict)
-    channels: dict[str, dict] = field(default_factory=dict)  # topic -> advertised channel
-    frames: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)  # (log ns, data)
-    server_times_ns: list[int] = field(default_factory=list)
-    output: str = ""
-    exit_code: int | None = None
-    port_free_after: bool = False
-
-
-def _connect(port: int, deadline: float, launcher: subprocess.Popen):
-    """A client connection, retried while the bridge starts (it comes up beside the twin)."""
-    while True:
-        try:
-            return connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, open_timeout=5)
-        except OSError:
-            assert launcher.poll() is None and time.monotonic() < deadline, "no bridge came up"
-            time.sleep(0.2)
-
-
-def _subscribe_new(ws, s: Session, subs: dict[int, str]) -> None:
-    """Subscribe to each wanted topic once it is advertised (subscription id -> topic)."""
-    new = [t for t in WANTED if t in s.channels and t not in subs.values()]
-    if new:
-        ids = {len(subs) + i + 1: t for i, t in enumerate(new)}
-        ws.send(
-            json.dumps(
-                {
-                    "op": "subscribe",
-                    "subscriptions": [
-                        {"id": i, "channelId": s.channels[t]["id"]} for i, t in ids.items()
-                    ],
-                }
-            )
-        )
-        subs.update(ids)
-
-
-def _read(ws, s: Session, subs: dict[int, str]) -> None:
-    """One frame: JSON control messages, binary messageData (op 1) and time (op 2)."""
-    msg = ws.recv(timeout=1.0)
-    if isinstance(msg, str):
-        d = json.loads(msg)
-        if d["op"] == "serverInfo":
-            s.server_info = d
-        elif d["op"] == "advertise":
-            s.channels.update({c["topic"]: c for c in d["channels"]})
-        return
-    if msg[0] == 1:
-        _op, sub_id, log_ns = struct.unpack_from("<BIQ", msg)
-        s.frames.setdefault(subs[sub_id], []).append((log_ns, msg[13:]))
-    elif msg[0] == 2:
-        s.server_times_ns.append(struct.unpack_from("<BQ", msg)[1])
-
-
-def _watch(port: int, launcher: subprocess.Popen, s: Session) -> None:
-    """Read the live run until the launcher has stopped the bridge."""
-    ws = _connect(port, time.monotonic() + 240, launcher)
-    s.subprotocol = ws.subprotocol
-    subs: dict[int, str] = {}
-    with ws:
-        while True:
-            try:
-                _read(ws, s, subs)
-            except TimeoutError:
-                pass
-            except ConnectionClosed:
-                return  # the run ended: the launcher stopped the bridge
-            _subscribe_new(ws, s, subs)
 
 
 def _port_free(port: int) -> bool:
@@ -138,18 +58,7 @@ def live() -> Session:
     cmd = [sys.executable, "-m", "twin.cli", "launch", "--realtime", "--no-record"]
     cmd += ["--duration", str(DURATION_S), "--no-progress", "--foxglove", str(port)]
     cmd += ["--twin-id", new_twin_id("fox")]
-    launcher = subprocess.Popen(
-        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-    )
-    s = Session()
-    try:
-        _watch(port, launcher, s)
-        s.output, _ = launcher.communicate(timeout=120)
-    finally:
-        if launcher.poll() is None:
-            launcher.kill()
-            launcher.communicate()
-    s.exit_code = launcher.returncode
+    s = launch_watched(cmd, port)
     s.port_free_after = _port_free(port)
     return s
 
@@ -221,7 +130,8 @@ def test_run_unharmed_bridge_counts_and_stops_cleanly(live: Session) -> None:
     assert live.port_free_after  # SIGTERM stopped the server: its port is free again
 
 
-def test_a_bridge_that_cannot_serve_never_fails_the_run() -> None:
+def test_a_bridge_that_cannot_serve_is_a_reason_not_a_stop() -> None:
+    """The run goes on to its end without it, and says the view asked for never came."""
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         sock.listen()
@@ -233,9 +143,10 @@ def test_a_bridge_that_cannot_serve_never_fails_the_run() -> None:
         cmd += ["--twin-id", new_twin_id("fox")]
         run = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     out = run.stdout + run.stderr
-    assert run.returncode == 0, out
+    assert run.returncode == 3, out  # degraded: the clock reached the end
     assert f"twin foxglove: error: cannot serve on 127.0.0.1:{port}" in out
-    assert "the live Foxglove bridge ended with exit code 2" in out and "run complete" in out
+    assert "foxglove: not up (exited with code 2); the run goes on without it" in out
+    assert "foxglove lost (not up: exited with code 2): the run went on without it" in out
 
 
 # -- without a twin ----------------------------------------------------------------------------

@@ -16,12 +16,15 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from _foxglove import launch_watched
 from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+from rerun.chunk import RrdReader
 
-from twin import secure
+from twin import msgs, secure
 from twin.runtime.bus import Bus, BusConfig, free_port, make_config, start_router, tls_endpoint
 from twin.runtime.scenario import PROVIDES
+from twin.tools import foxglove, viewer
 
 Router = tuple[Bus, str]
 Connect = Callable[..., Bus]
@@ -125,7 +128,7 @@ def assert_refused(cfg: BusConfig) -> None:
 def test_init_writes_ca_router_and_service_certificates(tls_dir: Path) -> None:
     ca = x509.load_pem_x509_certificate((tls_dir / "ca.pem").read_bytes())
     assert ca.extensions.get_extension_for_class(x509.BasicConstraints).value.ca
-    for name in [*secure.DEFAULT_SERVICES, "router"]:
+    for name in [*secure.DEFAULT_IDENTITIES, "router"]:
         cert = x509.load_pem_x509_certificate((tls_dir / f"{name}.pem").read_bytes())
         cert.verify_directly_issued_by(ca)
         cn = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value
@@ -145,7 +148,7 @@ def test_init_writes_ca_router_and_service_certificates(tls_dir: Path) -> None:
     # The ACL is the JSON written after the comment header, and it is what acl_config makes.
     text = (tls_dir / "acl.json5").read_text()
     body = "\n".join(line for line in text.splitlines() if not line.startswith("//"))
-    assert json.loads(body) == secure.acl_config(secure.DEFAULT_SERVICES)
+    assert json.loads(body) == secure.acl_config(secure.DEFAULT_IDENTITIES)
 
 
 def test_init_refuses_to_replace_a_ca_unless_forced(tmp_path: Path) -> None:
@@ -183,8 +186,15 @@ def test_acl_table() -> None:
     )
     assert puts("supervisor") == {"clock"} | own("supervisor")
     assert puts("recorder") == {"health/recorder"}
+    # The views put nothing: no put rule at all, their token and the common reading only.
+    policies = {p["id"]: p["rules"] for p in acl["policies"]}
+    for name in secure.READ_ONLY:
+        assert secure.allowed_puts(name) == [] and f"put-{name}" not in rules
+        assert policies[f"policy-{name}"] == ["read", "deliver", f"alive-{name}"]
+    assert {f"alive/{n}" for n in secure.READ_ONLY} == {viewer.TOKEN, foxglove.TOKEN}
     for name in secure.DEFAULT_SERVICES:
         assert rules[f"put-{name}"]["flows"] == ["ingress"]
+    for name in secure.DEFAULT_IDENTITIES:
         assert rules[f"alive-{name}"]["key_exprs"] == [
             f"tethertwin/*/alive/{name}",
             f"tethertwin/*/alive/{name}/*",
@@ -193,7 +203,7 @@ def test_acl_table() -> None:
     for name, keys in PROVIDES.items():
         assert puts(name) >= {*keys, f"state/{name}", f"health/{name}", f"ack/{name}"}
     assert {s["id"]: s["cert_common_names"] for s in acl["subjects"]} == {
-        n: [n] for n in secure.DEFAULT_SERVICES
+        n: [n] for n in secure.DEFAULT_IDENTITIES
     }
     # A device bridge gets only the common keys; a twin id narrows every key.
     one = secure.acl_config(["bridge"], twin_id="t1")
@@ -360,6 +370,25 @@ def test_recorder_reads_everything_and_writes_only_its_health(connect: Connect) 
     assert usv.empty()
 
 
+@pytest.mark.parametrize("view", secure.READ_ONLY)
+def test_a_view_reads_everything_and_puts_nothing(connect: Connect, view: str) -> None:
+    """The viewer's and the bridge's identities: every put refused by the router, a health
+    report of its own name included; their token (what the launcher waits for) passes."""
+    watcher, disturbance, winch = connect(view), connect("disturbance"), connect("winch")
+    everything = collect(watcher, "**")
+    heard = collect(winch, "**")
+    ready(winch, "winch", disturbance, watcher)
+    watcher.declare_token(f"alive/{view}")
+    assert winch.wait_alive([f"alive/{view}"], timeout_s=3.0)
+    for key in ("usv/state", "events", f"health/{view}", "clock"):
+        watcher.put(key, b"from-the-view")
+    disturbance.put("usv/state", b"sea")
+    assert receive_until(everything, ("usv/state", b"sea"))
+    assert receive_until(heard, ("usv/state", b"sea")) == [("usv/state", b"sea")]
+    time.sleep(0.3)
+    assert drain(heard) == []  # none of the view's puts passed the router
+
+
 def test_liveliness_tokens_only_under_ones_own_name(connect: Connect) -> None:
     planner, uav = connect("planner"), connect("uav")
     uav.declare_token("alive/winch")  # impersonation: dropped
@@ -413,12 +442,17 @@ def test_a_certificate_unknown_to_the_acl_gets_nothing(
     assert set(drain(heard_by_stranger)) <= {("events", b"from-stranger")}
 
 
+def _secured_launch(tls_dir: Path, *args: str) -> list[str]:
+    """``twin launch --secure DIR ARGS`` on a twin id of its own, unrecorded."""
+    cmd = [sys.executable, "-m", "twin.cli", "launch", "--secure", str(tls_dir), *args]
+    cmd += ["--twin-id", f"sec-{uuid.uuid4().hex[:8]}", "--no-record", "--no-progress"]
+    return [*cmd, "--start-timeout", "240"]
+
+
 def test_a_secured_twin_restarts_a_killed_service(tmp_path: Path, tls_dir: Path) -> None:
     """Checkpoints pass the ACL (state/<name>), so the killed winch resumes from one."""
     out = tmp_path / "summary.json"
-    cmd = [sys.executable, "-m", "twin.cli", "launch", "--secure", str(tls_dir)]
-    cmd += ["--twin-id", f"sec-{uuid.uuid4().hex[:8]}", "--duration", "8", "--seed", "7"]
-    cmd += ["--inject", "3 kill winch", "--no-record", "--no-progress", "--start-timeout", "240"]
+    cmd = _secured_launch(tls_dir, "--duration", "8", "--seed", "7", "--inject", "3 kill winch")
     proc = subprocess.run(
         [*cmd, "--summary-json", str(out)], capture_output=True, text=True, timeout=600
     )
@@ -429,3 +463,35 @@ def test_a_secured_twin_restarts_a_killed_service(tmp_path: Path, tls_dir: Path)
     assert fault["checkpoint_tick"] >= 0  # resumed from a checkpoint, not from scratch
     assert summary["tension_b_max_n"] > 1.0
     assert "Traceback" not in proc.stdout + proc.stderr
+
+
+def test_a_secured_twin_is_watched_live(tmp_path: Path, tls_dir: Path) -> None:
+    """Both views join as their read-only identities: the viewer's file has the run, and a
+    Foxglove client gets the run's messages through the bridge."""
+    port, rrd = free_port(), tmp_path / "live.rrd"
+    cmd = _secured_launch(tls_dir, "--realtime", "--duration", "4", "--viewer", str(rrd))
+    seen = launch_watched([*cmd, "--foxglove", str(port)], port)
+    assert seen.exit_code == 0, seen.output
+    assert "not up" not in seen.output and "Traceback" not in seen.output, seen.output
+    states = [msgs.UavState.FromString(data) for _, data in seen.frames["uav/state"]]
+    assert len(states) >= 50 and {s.header.source for s in states} == {"uav"}
+    rows = sum(c.num_rows for c in RrdReader(rrd).stream() if c.entity_path == "/world/uav")
+    assert rows >= 150, seen.output  # 201 ticks in 4 s; a busy machine's real time may skip
+
+
+def test_views_that_never_come_up_are_reasons_of_the_run(tmp_path: Path) -> None:
+    """A TLS directory without the views' certificates (made before they had any): the run
+    goes on to its end, and its outcome names each view asked for and why it is missing."""
+    old = tmp_path / "old"
+    secure.init(old, services=secure.DEFAULT_SERVICES)
+    out = tmp_path / "summary.json"
+    cmd = _secured_launch(old, "--duration", "2", "--viewer", str(tmp_path / "live.rrd"))
+    cmd += ["--foxglove", str(free_port()), "--summary-json", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    summary = json.loads(out.read_text())
+    assert proc.returncode == 3 and summary["clock_completed"], proc.stdout + proc.stderr
+    assert sorted(summary["outcome"]["reasons"]) == [
+        "foxglove lost (not up: exited with code 2): the run went on without it",
+        "viewer lost (not up: exited with code 1): the run went on without it",
+    ]
+    assert "TLS files missing for 'viewer'" in proc.stderr

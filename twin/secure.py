@@ -8,10 +8,12 @@
   and IP addresses) as subject alternative names; clients check the router against them.
 - ``<service>.pem`` / ``<service>.key`` for every service: client certificates whose subject
   common name is the service name. The router requires one (mutual TLS) and its access
-  control knows the client by that name.
+  control knows the client by that name. The live views (the Rerun viewer and the Foxglove
+  bridge, :data:`READ_ONLY`) get theirs too.
 - ``acl.json5``: the router's ``access_control`` section (Zenoh 1.x): default deny; every
   service may subscribe to and receive everything under ``tethertwin/<twin>/`` and may put
-  only its own keys (:data:`PUTS`) and declare only its own liveliness token.
+  only its own keys (:data:`PUTS`) and declare only its own liveliness token; the views put
+  nothing.
 
 Keys are written 0600, the directory is created 0700. :class:`twin.runtime.bus.BusConfig` with
 ``tls_dir=DIR`` (and ``identity=<service>`` for a client) uses the files; see docs/security.md.
@@ -41,8 +43,13 @@ from twin import topology
 from twin.runtime.bus import ACL_FILE, CA_NAME, ROOT, ROUTER_IDENTITY, check_twin_id, tls_files
 from twin.topology import SUPERVISOR
 
-#: Services ``twin secure init`` makes certificates for by default.
+#: Identities that only watch: ``twin viewer`` and ``twin foxglove`` (their tokens are
+#: ``alive/<name>``). They subscribe and put nothing at all.
+READ_ONLY = ("viewer", "foxglove")
+#: The twin's own processes: the simulated services, the recorder, the supervisor.
 DEFAULT_SERVICES = ("disturbance", "winch", "uav", "planner", "recorder", "supervisor")
+#: Identities ``twin secure init`` makes certificates for by default.
+DEFAULT_IDENTITIES = (*DEFAULT_SERVICES, *READ_ONLY)
 #: Names the router's certificate is valid for by default.
 DEFAULT_HOSTS = ("127.0.0.1", "localhost")
 CA_DAYS = 3650
@@ -221,8 +228,11 @@ def cert_pem(cert: x509.Certificate) -> bytes:
 def allowed_puts(service: str) -> list[str]:
     """Key suffixes ``service`` may put: its data keys, then its own health, ack and events.
 
-    A service not in :data:`PUTS` (a device bridge, say) gets only the common ones.
+    A service not in :data:`PUTS` (a device bridge, say) gets only the common ones; a view
+    (:data:`READ_ONLY`) none.
     """
+    if service in READ_ONLY:
+        return []
     own = [f"health/{service}"]
     if service not in LISTEN_ONLY:
         own += [f"ack/{service}", "events"]
@@ -231,14 +241,15 @@ def allowed_puts(service: str) -> list[str]:
     return list(dict.fromkeys([*PUTS.get(service, ()), *own]))
 
 
-def acl_config(services: Sequence[str] = DEFAULT_SERVICES, twin_id: str = "*") -> dict[str, Any]:
+def acl_config(services: Sequence[str] = DEFAULT_IDENTITIES, twin_id: str = "*") -> dict[str, Any]:
     """The router's ``access_control`` section (Zenoh 1.x) for these services.
 
     Default deny. Every subject (a client certificate's common name) may declare subscribers
     and liveliness subscribers, query liveliness and receive puts and tokens on every key of
     the twin, and query advanced publishers' caches; each may put only :func:`allowed_puts`
-    (with their advanced publishers' machinery under ``<key>/@adv/``) and declare only
-    ``alive/<name>`` (with its zid chunk, ``alive/<name>/<zid>``, twin.runtime.bus).
+    (with their advanced publishers' machinery under ``<key>/@adv/``; a view nothing) and
+    declare only ``alive/<name>`` (with its zid chunk, ``alive/<name>/<zid>``,
+    twin.runtime.bus).
     ``twin_id`` "*" matches every twin on the router; a twin id restricts the ACL to it.
     """
     if twin_id != "*":
@@ -274,26 +285,8 @@ def acl_config(services: Sequence[str] = DEFAULT_SERVICES, twin_id: str = "*") -
     subjects: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
     for name in services:
-        puts = [f"{prefix}/{s}" for s in allowed_puts(name)]
-        rules.append(
-            {
-                "id": f"put-{name}",
-                "permission": "allow",
-                "flows": ["ingress"],
-                "messages": ["put"],
-                "key_exprs": puts,
-            }
-        )
-        rules.append(
-            {
-                # An advanced publisher's cache queryable, replies, token and heartbeat.
-                "id": f"cache-{name}",
-                "permission": "allow",
-                "flows": ["ingress"],
-                "messages": ["put", "reply", "declare_queryable", "liveliness_token"],
-                "key_exprs": [*puts, *(f"{k}/{ADV}" for k in puts)],
-            }
-        )
+        own = _put_rules(name, [f"{prefix}/{k}" for k in allowed_puts(name)])
+        rules += own
         rules.append(
             {
                 "id": f"alive-{name}",
@@ -307,7 +300,7 @@ def acl_config(services: Sequence[str] = DEFAULT_SERVICES, twin_id: str = "*") -
         policies.append(
             {
                 "id": f"policy-{name}",
-                "rules": ["read", "deliver", f"put-{name}", f"cache-{name}", f"alive-{name}"],
+                "rules": ["read", "deliver", *(r["id"] for r in own), f"alive-{name}"],
                 "subjects": [name],
             }
         )
@@ -318,6 +311,29 @@ def acl_config(services: Sequence[str] = DEFAULT_SERVICES, twin_id: str = "*") -
         "subjects": subjects,
         "policies": policies,
     }
+
+
+def _put_rules(name: str, puts: list[str]) -> list[dict[str, Any]]:
+    """The rules that let ``name`` put these keys (none for a view: a rule needs a key)."""
+    if not puts:
+        return []
+    return [
+        {
+            "id": f"put-{name}",
+            "permission": "allow",
+            "flows": ["ingress"],
+            "messages": ["put"],
+            "key_exprs": puts,
+        },
+        {
+            # An advanced publisher's cache queryable, replies, token and heartbeat.
+            "id": f"cache-{name}",
+            "permission": "allow",
+            "flows": ["ingress"],
+            "messages": ["put", "reply", "declare_queryable", "liveliness_token"],
+            "key_exprs": [*puts, *(f"{k}/{ADV}" for k in puts)],
+        },
+    ]
 
 
 def acl_text(acl: dict[str, Any]) -> str:
@@ -345,7 +361,7 @@ def _write(path: Path, data: bytes, mode: int) -> None:
 
 def init(
     directory: str | Path,
-    services: Sequence[str] = DEFAULT_SERVICES,
+    services: Sequence[str] = DEFAULT_IDENTITIES,
     hosts: Sequence[str] = DEFAULT_HOSTS,
     *,
     twin_id: str = "*",
@@ -426,7 +442,7 @@ def _init_cli(args: argparse.Namespace) -> int:
         f"{', '.join(args.hosts)})"
     )
     for name in args.services:
-        puts = ", ".join(allowed_puts(name))
+        puts = ", ".join(allowed_puts(name)) or "nothing: it only watches"
         print(f"  {name} host: ca.pem {name}.pem {name}.key   (may put: {puts})")
     print("  ca.key: keep it off the twin's machines; it only signs new certificates")
     print(f"run: twin launch --secure {root}   (each service: twin service NAME --secure DIR)")
@@ -451,7 +467,9 @@ def add_secure_cli(subparsers: Any) -> argparse.ArgumentParser:
         "for --hosts (router.pem, router.key), one client certificate per service whose "
         "common name is the service name (NAME.pem, NAME.key), and the router's access "
         "control (acl.json5: default deny; each service may put only its own keys, e.g. "
-        "only the planner may put winch/command; everyone may subscribe). Keys are written "
+        "only the planner may put winch/command; the viewer and foxglove identities, "
+        "for twin viewer and twin foxglove, put nothing; everyone may subscribe). Keys are "
+        "written "
         "0600. Copy ca.pem + NAME.pem + NAME.key to the host of service NAME, ca.pem + "
         "router.* + acl.json5 to the router's host, and keep ca.key elsewhere. Then run "
         "twin launch --secure DIR.",
@@ -461,9 +479,9 @@ def add_secure_cli(subparsers: Any) -> argparse.ArgumentParser:
     i.add_argument(
         "--services",
         type=_csv,
-        default=list(DEFAULT_SERVICES),
+        default=list(DEFAULT_IDENTITIES),
         metavar="A,B,...",
-        help=f"identities to make client certificates for (default {','.join(DEFAULT_SERVICES)})",
+        help=f"identities to make client certificates for (default {','.join(DEFAULT_IDENTITIES)})",
     )
     i.add_argument(
         "--hosts",

@@ -3,7 +3,9 @@
 Each is a fresh Python process (never forked from a process with a Zenoh session) loading the
 one resolved scenario file, with PR_SET_PDEATHSIG set by the child (``--parent-pid``), so a
 SIGKILLed launcher leaves no orphans. The viewer and the Foxglove bridge only read: they are
-never in the clock set, never restarted, and their exit codes are never the run's.
+never in the clock set, never restarted, and their exit codes are never the run's; but a view
+asked for that never came up is one of the run's reasons (:meth:`Children.wait_views`). With
+``--secure`` they join as their read-only identities (twin.secure.READ_ONLY).
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rich.console import Console
-from rich.markup import escape
 
 from twin import recording
 from twin.runtime import scenario
@@ -110,33 +111,52 @@ class Children:
             self.start(name)
         self._start_viewer()
 
-    # -- the live viewer and bridge: children outside the clock set, never failing the run --
+    # -- the live viewer and bridge: children outside the clock set -----------------------
+
+    def _view_command(self, module: str, *args: str) -> list[str]:
+        """A view's command: the twin, the router, TLS with --secure, the launcher's pid."""
+        cmd = [sys.executable, "-m", module, *args, "--twin-id", self.opts.twin_id]
+        cmd += ["--connect", self.endpoint, "--parent-pid", str(os.getpid())]
+        return cmd + (["--secure", self.opts.secure] if self.opts.secure else [])
 
     def _start_viewer(self) -> None:
         """``twin viewer`` for ``--viewer``, not in :attr:`children` (not supervised)."""
         choice = self.opts.viewer
         if choice is None:
             return
-        cmd = [sys.executable, "-m", "twin.cli", "viewer", "--twin-id", self.opts.twin_id]
-        cmd += ["--connect", self.endpoint, "--exit-at-stop", "--parent-pid", str(os.getpid())]
+        cmd = self._view_command("twin.cli", "viewer", "--exit-at-stop")
         if choice.endswith(".rrd"):
             cmd += ["--save", choice]
         elif choice != "auto":
             cmd += ["--mode", choice]
-        try:
-            self.viewer = subprocess.Popen(
-                cmd, env=dict(os.environ, PYTHONUNBUFFERED="1"), stdin=subprocess.DEVNULL
-            )
-        except OSError as exc:
-            self.console.print(f"[yellow]viewer: not started: {escape(str(exc))}")
+        self.viewer = subprocess.Popen(
+            cmd, env=dict(os.environ, PYTHONUNBUFFERED="1"), stdin=subprocess.DEVNULL
+        )
 
-    def wait_viewer(self, bus: Bus) -> None:
-        """Give the viewer a moment to subscribe before tick 0; go on without it if not."""
-        proc = self.viewer
-        if proc is None:
-            return
-        if not bus.wait_alive(["alive/viewer"], timeout_s=VIEWER_UP_S) or proc.poll() is not None:
-            self.console.print("[yellow]viewer: not up: the run goes on without it")
+    def wait_views(self, bus: Bus, stop: StopFlag) -> list[tuple[str, str]]:
+        """Wait for the views asked for to come up (the bridge for --start-timeout, the
+        viewer for :data:`VIEWER_UP_S`), so they see the run from its first tick; (view,
+        why) of each that did not. The run goes on without them."""
+        missing = []
+        for name, proc, token, timeout_s in self._views():
+            why = _view_down(proc, bus, token, timeout_s, stop)
+            if why is not None:
+                self.console.print(f"[yellow]{name}: not up ({why}); the run goes on without it")
+                missing.append((name, why))
+        return missing
+
+    def _views(self) -> list[tuple[str, subprocess.Popen, str, float]]:
+        """(name, process, token, wait) of each view started."""
+        views = []
+        if self.foxglove is not None:
+            from twin.tools import foxglove  # here: only a launch with --foxglove imports it
+
+            views.append((foxglove.NAME, self.foxglove, foxglove.TOKEN, self.opts.start_timeout_s))
+        if self.viewer is not None:
+            from twin.tools import viewer
+
+            views.append((viewer.NAME, self.viewer, viewer.TOKEN, VIEWER_UP_S))
+        return views
 
     def stop_viewer(self) -> None:
         """Let the viewer send the end of the run, then stop it; its exit code is not ours."""
@@ -144,33 +164,11 @@ class Children:
             stop_processes({"viewer": self.viewer}, VIEWER_UP_S)
 
     def _start_foxglove(self, port: int) -> None:
-        """The live Foxglove bridge as a child; it only reads, so the run never waits for it,
-        and whatever becomes of it (a port taken, a crash) never fails the run."""
-        if self.opts.secure:
-            self.console.print("[yellow]--foxglove: not with --secure yet; no live bridge")
-            return
-        cmd = [sys.executable, "-m", "twin.tools.foxglove", "--twin-id", self.opts.twin_id]
-        cmd += ["--connect", self.endpoint, "--port", str(port)]
-        cmd += ["--parent-pid", str(os.getpid())]
+        """The live Foxglove bridge as a child; it only reads, so the run never waits for it
+        (but for it to serve, :meth:`wait_views`)."""
+        cmd = self._view_command("twin.tools.foxglove", "--port", str(port))
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.foxglove = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
-
-    def wait_foxglove(self, bus: Bus, stop: StopFlag) -> None:
-        """Wait (--start-timeout at most) for the live bridge's token, declared once it
-        serves, so a viewer can see the run from its first tick; a bridge that exited or is
-        slower is not waited for."""
-        from twin.tools.foxglove import TOKEN  # here: only a launch with --foxglove imports it
-
-        proc = self.foxglove
-        deadline = time.monotonic() + self.opts.start_timeout_s
-        while proc is not None and proc.poll() is None and not stop:
-            if bus.wait_alive([TOKEN], timeout_s=0.5):
-                return
-            if time.monotonic() >= deadline:
-                self.console.print(
-                    "[yellow]the live Foxglove bridge is not serving: not waited for"
-                )
-                return
 
     def stop_foxglove(self) -> None:
         """SIGTERM the bridge (at the end of the run), SIGKILL after GRACE_S; say so if it
@@ -209,3 +207,18 @@ class Children:
         if self.sc.overrides:
             path = Path(directory) / f"{self.sc.name}.toml"
             path.write_text(self.sc.text)
+
+
+def _view_down(
+    proc: subprocess.Popen, bus: Bus, token: str, timeout_s: float, stop: StopFlag
+) -> str | None:
+    """Why a view is not up (its token not seen in ``timeout_s``), or None: up, or stopped."""
+    deadline = time.monotonic() + timeout_s
+    while not stop:
+        if proc.poll() is not None:
+            return f"exited with code {proc.returncode}"
+        if bus.wait_alive([token], timeout_s=0.5):
+            return None
+        if time.monotonic() >= deadline:
+            return f"not up after {timeout_s:.0f} s"
+    return None

@@ -750,8 +750,10 @@ class Supervisor:
         not_started = self._wait_started(bus, wanted, stop)
         if not_started is not None:
             return f"failed to start: {not_started}"
-        self.children.wait_foxglove(bus, stop)
-        self.children.wait_viewer(bus)
+        for view, why in self.children.wait_views(bus, stop):  # asked for: not up is a reason
+            wall_s = time.monotonic() - self._started
+            fault = Fault(view, 0, 0.0, wall_s, "the run went on without it", f"not up: {why}")
+            self.run_record.faults.append(fault)
         if self.run_clock(bus, stop):
             return None
         if self._stop_reason is not None:

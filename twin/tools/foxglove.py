@@ -346,9 +346,12 @@ def _sync_counts(bridge: Bridge, queue: SampleQueue, bus: Bus, noise: ClientNois
 def serve(args: argparse.Namespace, stop: StopFlag, noise: ClientNoise) -> int:
     """Bridge the twin at ``args.connect`` to Foxglove clients until SIGINT/SIGTERM."""
     connect = args.connect or default_connect(args.twin_id)
+    identity = NAME if args.secure else None
     try:
-        bus = Bus(BusConfig(twin_id=args.twin_id, connect=connect))
-    except (ValueError, zenoh.ZError) as exc:  # a bad twin id or endpoint, no router there
+        bus = Bus(
+            BusConfig(twin_id=args.twin_id, connect=connect, tls_dir=args.secure, identity=identity)
+        )
+    except (ValueError, OSError, zenoh.ZError) as exc:  # bad id or endpoint, no router or files
         print(f"twin foxglove: error: cannot join {', '.join(connect)}: {exc}", file=sys.stderr)
         return EXIT_REFUSED
     with bus:
@@ -422,6 +425,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="samples the bridge may fall behind by before it drops new ones (counted); "
         "default %(default)s",
+    )
+    p.add_argument(
+        "--secure",
+        metavar="DIR",
+        help="the twin's TLS directory (twin secure init DIR): join with mutual TLS as the "
+        f"read-only identity {NAME!r} ({NAME}.pem, {NAME}.key)",
     )
     p.add_argument(
         "--parent-pid",

@@ -34,6 +34,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import zenoh
+
 from twin import msgs
 from twin.recording import rerun_scene
 from twin.runtime.bus import Bus, BusConfig, free_port
@@ -57,7 +59,9 @@ HOLD_S = 5.0
 """A per-tick key holds newer ticks back while it was heard within this long (wall s; a
 provider counts as heard when its token appears, so a key not yet seen holds too). In lockstep
 no key runs ahead of a slow one by more than a tick; this bounds the wait for a lost one."""
-TOKEN = "alive/viewer"
+NAME = "viewer"
+"""Its identity with ``--secure`` (a read-only one in the ACL, twin.secure.READ_ONLY)."""
+TOKEN = f"alive/{NAME}"
 """The viewer's liveliness token: declared once it is subscribed."""
 SERVER_UP_S = 20.0
 """Wall time to wait for a started Rerun server's port (s)."""
@@ -69,6 +73,8 @@ class ViewerOptions:
 
     twin_id: str = "default"
     connect: list[str] = field(default_factory=list)
+    #: the twin's TLS directory (twin secure init): mutual TLS as :data:`NAME`
+    tls_dir: str | None = None
     #: None (only --save), "spawn", "web" or the URL of a running viewer.
     mode: str | None = None
     save: str | None = None
@@ -277,7 +283,13 @@ class LiveViewer:
         """Subscribe and show until the run stops (or a signal); returns what it did."""
         rerun_scene.analytics_off()
         self.url = self.start_sink()
-        cfg = BusConfig(twin_id=self.opts.twin_id, connect=self.opts.connect)
+        secure = self.opts.tls_dir
+        cfg = BusConfig(
+            twin_id=self.opts.twin_id,
+            connect=self.opts.connect,
+            tls_dir=secure,
+            identity=NAME if secure else None,
+        )
         try:
             with Bus(cfg) as bus:
                 for key in (*rerun_scene.WANTED, "clock"):
@@ -315,6 +327,7 @@ def _viewer(args: argparse.Namespace) -> int:
     opts = ViewerOptions(
         twin_id=twin_id,
         connect=args.connect or ["tcp/127.0.0.1:7447"],
+        tls_dir=args.secure,
         mode=args.mode,
         save=args.save,
         web_port=args.web_port,
@@ -328,7 +341,7 @@ def _viewer(args: argparse.Namespace) -> int:
     viewer = LiveViewer(opts)
     try:
         r = viewer.run(stop)
-    except OSError as exc:
+    except (OSError, zenoh.ZError) as exc:  # no display or server; no router or TLS files
         print(f"twin viewer: error: {exc}", file=sys.stderr)
         return 1
     print(
@@ -382,6 +395,12 @@ def add_viewer_cli(sub: argparse._SubParsersAction) -> None:
         "--exit-at-stop",
         action="store_true",
         help="with web: stop serving when the run ends (what twin launch --viewer does)",
+    )
+    p.add_argument(
+        "--secure",
+        metavar="DIR",
+        help="the twin's TLS directory (twin secure init DIR): join with mutual TLS as the "
+        f"read-only identity {NAME!r} ({NAME}.pem, {NAME}.key)",
     )
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
     p.set_defaults(func=_viewer)

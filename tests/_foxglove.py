@@ -1,0 +1,113 @@
+"""A Foxglove client of a live run: a `websockets` client that negotiates the subprotocol,
+reads serverInfo and advertise, subscribes to the wanted topics as they are advertised, and
+keeps the binary messageData and time frames, until the launcher stops the bridge. Used by
+the Foxglove bridge's tests and the secured twin's."""
+
+from __future__ import annotations
+
+import json
+import struct
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+ROOT = Path(__file__).resolve().parents[1]
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]  # the same protocol, renamed
+WANTED = ("uav/state", "tether/state", "foxglove/scene", "bridge/health")
+
+
+@dataclass
+class Session:
+    """What a Foxglove client saw of one live run, and how the run ended."""
+
+    subprotocol: str | None = None
+    server_info: dict = field(default_factory=dict)
+    channels: dict[str, dict] = field(default_factory=dict)  # topic -> advertised channel
+    frames: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)  # (log ns, data)
+    server_times_ns: list[int] = field(default_factory=list)
+    output: str = ""
+    exit_code: int | None = None
+    port_free_after: bool = False
+
+
+def _connect(port: int, deadline: float, launcher: subprocess.Popen):
+    """A client connection, retried while the bridge starts (it comes up beside the twin)."""
+    while True:
+        try:
+            return connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, open_timeout=5)
+        except OSError:
+            assert launcher.poll() is None and time.monotonic() < deadline, "no bridge came up"
+            time.sleep(0.2)
+
+
+def _subscribe_new(ws, s: Session, subs: dict[int, str]) -> None:
+    """Subscribe to each wanted topic once it is advertised (subscription id -> topic)."""
+    new = [t for t in WANTED if t in s.channels and t not in subs.values()]
+    if new:
+        ids = {len(subs) + i + 1: t for i, t in enumerate(new)}
+        ws.send(
+            json.dumps(
+                {
+                    "op": "subscribe",
+                    "subscriptions": [
+                        {"id": i, "channelId": s.channels[t]["id"]} for i, t in ids.items()
+                    ],
+                }
+            )
+        )
+        subs.update(ids)
+
+
+def _read(ws, s: Session, subs: dict[int, str]) -> None:
+    """One frame: JSON control messages, binary messageData (op 1) and time (op 2)."""
+    msg = ws.recv(timeout=1.0)
+    if isinstance(msg, str):
+        d = json.loads(msg)
+        if d["op"] == "serverInfo":
+            s.server_info = d
+        elif d["op"] == "advertise":
+            s.channels.update({c["topic"]: c for c in d["channels"]})
+        return
+    if msg[0] == 1:
+        _op, sub_id, log_ns = struct.unpack_from("<BIQ", msg)
+        s.frames.setdefault(subs[sub_id], []).append((log_ns, msg[13:]))
+    elif msg[0] == 2:
+        s.server_times_ns.append(struct.unpack_from("<BQ", msg)[1])
+
+
+def watch(port: int, launcher: subprocess.Popen, s: Session) -> None:
+    """Read the live run until the launcher has stopped the bridge."""
+    ws = _connect(port, time.monotonic() + 240, launcher)
+    s.subprotocol = ws.subprotocol
+    subs: dict[int, str] = {}
+    with ws:
+        while True:
+            try:
+                _read(ws, s, subs)
+            except TimeoutError:
+                pass
+            except ConnectionClosed:
+                return  # the run ended: the launcher stopped the bridge
+            _subscribe_new(ws, s, subs)
+
+
+def launch_watched(cmd: list[str], port: int) -> Session:
+    """Run ``twin launch ... --foxglove PORT`` (``cmd``), watched by one client from start to
+    end: what it saw, the launcher's output and exit code."""
+    launcher = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    s = Session()
+    try:
+        watch(port, launcher, s)
+        s.output, _ = launcher.communicate(timeout=120)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+            launcher.communicate()
+    s.exit_code = launcher.returncode
+    return s
