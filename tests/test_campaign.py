@@ -1,6 +1,5 @@
 """Campaigns: --set overrides, specs, Dask runs checked against single in-process runs;
-specs, results files and arguments refused before anything is built or run; failed
-missions in the results; Ctrl-C.
+failed missions in the results and the report; bad specs, results files and arguments.
 
 Real Dask: a two-worker LocalCluster, and ``dask scheduler`` plus ``dask worker`` started
 as processes on loopback; Ctrl-C is a SIGINT to a real ``twin campaign``'s process group.
@@ -25,6 +24,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from PIL import Image
 from rich.console import Console
 
 from twin.campaign import report, run, spec
@@ -130,9 +130,10 @@ def test_two_worker_local_cluster_campaign_equals_inproc_runs_and_resumes(tmp_pa
     assert (again.run, again.skipped) == (0, 4) and len(read_results(result.path)) == 4
     written = report.write_report(result.path, tmp_path / "report")
     text = written.read_text()
-    assert "P(fouled)" in text and "| 1.5 | slack | 1 |" in text
+    assert "P(fouled)" in text and "| 1.5 | slack | 1 | 0 |" in text
     for png in ("fouling.png", "winch.png"):
         assert (tmp_path / "report" / png).stat().st_size > 10_000
+        assert not _red_pixels(tmp_path / "report" / png)  # no failure to mark
 
 
 def _wait_for_workers(address: str, n: int, timeout_s: float = 120.0) -> None:
@@ -417,3 +418,67 @@ def test_a_failed_first_mission_keeps_every_figure(failing_first) -> None:
     for row in ran:  # every figure of the missions that ran is in the file, as it came
         assert all(by_key[row[KEY]][k] == v for k, v in row.items()), row
     assert all(by_key[came[0][KEY]][name] is None for name in names)  # the failed one: none
+
+
+def _red_pixels(png: Path) -> int:
+    """Pixels of pure red, the report's colour for failed missions (matplotlib's line
+    colours are not): how many."""
+    rgb = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    return int(((rgb[..., 0] > 240) & (rgb[..., 1] < 30) & (rgb[..., 2] < 30)).sum())
+
+
+def test_a_file_that_lost_its_figures_runs_those_missions_again(
+    failing_first, tmp_path: Path, capsys
+) -> None:
+    path, came = failing_first
+    lost = tmp_path / "out" / run.RESULTS
+    lost.parent.mkdir()
+    pq.write_table(pa.Table.from_pylist(came), lost)  # as written before: the first row's columns
+    assert "tension_b_max_n" not in pq.read_table(lost).column_names
+    assert main(["campaign", "report", str(lost)]) == 2
+    assert "3 missions without an error have no figures" in capsys.readouterr().err
+    again = run_campaign(_spec(tmp_path, FAILING_FIRST), lost.parent, workers=1, console=_quiet())
+    assert (again.run, again.failed, again.skipped) == (4, 1, 0)  # not "done": run again
+    peaks = {r[KEY]: r["tension_b_max_n"] for r in read_results(lost)}
+    assert peaks == {r[KEY]: r["tension_b_max_n"] for r in read_results(path)}
+
+
+def test_report_counts_failed_missions_per_cell_and_never_ranks_one_best(
+    failing_first, tmp_path: Path
+) -> None:
+    path, _ = failing_first
+    # r alone: r = 1.2 pools a mission that ran at 30 m (peak T_B 31.5 N) and the failed one
+    # at 50 m; 0.46's two ran (25.2 and 43.4 N, mean 34.3). Leaving the failure out, 1.2
+    # would be "best".
+    text = report.write_report(path, tmp_path / "by-r", by=[report.R]).read_text()
+    assert "| 1.2 | 1 | **1** |" in text and "| 0.46 **best** | 2 | 0 |" in text
+    assert "1.2 **best**" not in text and "- all: r = 0.46" in text
+    assert text.count("| 1.2 | 1 | **1** |") == 3  # in each table: fouling, offsets, winch
+    assert "1 failed, in 1 of the cells" in text and "Winch.initial_length_m" in text
+    for png in ("fouling.png", "offsets.png", "winch.png"):
+        assert _red_pixels(tmp_path / "by-r" / png) > 20, png  # the failed cell's ×
+    every = report.write_report(path, tmp_path / "all").read_text()
+    assert "| 1.2 | 50 | 0 | **1** | - | - | - | - | - |" in every  # none ran: no figure
+    assert "- planner.height_m = 50: r = 0.46" in every  # 1.2's only mission there failed
+
+
+def test_report_rows_are_cells_of_every_matrix_key_or_the_by_keys(
+    failing_first, tmp_path: Path, capsys
+) -> None:
+    path, _ = failing_first
+    rows = read_results(path)
+    keys = report.matrix_keys(rows)
+    assert keys == [report.R, "planner.height_m"]  # not only Hs, strategy and r
+    cells = report.fouling_table(rows, keys)
+    every = [(0.46, 30), (0.46, 50), (1.2, 30), (1.2, 50)]
+    assert [tuple(e["cell"].values()) for e in cells] == every
+    assert [(e["n"], e["failed"]) for e in cells] == [(1, 0), (1, 0), (1, 0), (0, 1)]
+    out = tmp_path / "by-height"
+    argv = ["campaign", "report", str(path), "--out", str(out), "--by", "planner.height_m"]
+    assert main(argv) == 0
+    text = (out / "report.md").read_text()
+    assert "| planner.height_m | ran | failed |" in text and "| 50 | 1 | **1** |" in text
+    assert "offsets.png" not in text  # r pooled: no figure against r
+    assert main([*argv[:-1], "sea.hs_m"]) == 2
+    err = capsys.readouterr().err
+    assert "--by sea.hs_m: not a matrix key" in err and "planner.height_m" in err

@@ -30,7 +30,9 @@ def add_cli(sub: argparse._SubParsersAction) -> None:
             "in the results are not run again; Ctrl-C saves the rows so far, and the same "
             f"command resumes. At most {MAX_MISSIONS:,} missions, each resolved before any "
             "runs.\n\n"
-            "twin campaign report RESULTS: figures (PNG) and report.md from a results file."
+            "twin campaign report RESULTS [--by KEY ...]: figures (PNG) and report.md from a "
+            "results file, a row per cell of the matrix (or per value of the --by keys), failed "
+            "missions counted in every table and figure."
         ),
         epilog="exit codes: 0 every mission ran, 1 some failed (their rows say why), "
         "2 bad spec, arguments or results file (left as it is), 130 interrupted (Ctrl-C)."
@@ -56,6 +58,13 @@ def add_cli(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="run each mission as a full Zenoh twin (twin launch) instead of in-process",
     )
+    p.add_argument(
+        "--by",
+        action="append",
+        metavar="KEY",
+        help="(report) group by this matrix key, e.g. --by sea.hs_m --by planner.method "
+        "(repeat it; default: every matrix key, a row per cell)",
+    )
     p.set_defaults(func=_campaign)
 
 
@@ -73,6 +82,8 @@ def _campaign(args: argparse.Namespace) -> int:
         return _report(args)
     if args.results is not None:
         return _refuse(f"unexpected argument {args.results!r} (did you mean: report?)")
+    if args.by:
+        return _refuse("--by is an option of twin campaign report")
     from twin.campaign import run, spec
 
     console = Console()
@@ -118,7 +129,7 @@ def _report(args: argparse.Namespace) -> int:
         return _refuse(f"{results}: no such results file")
     out = Path(args.out) if args.out else results.parent
     try:
-        written = report.write_report(results, out)
+        written = report.write_report(results, out, args.by)
     except (report.ReportError, CampaignError) as exc:
         return _refuse(str(exc))
     Console().print(f"report: {written}")

@@ -1,35 +1,48 @@
-"""``twin campaign report RESULTS``: what a tether-system designer asks of a campaign.
+"""``twin campaign report RESULTS [--by KEY ...]``: what a tether-system designer asks of a
+campaign.
 
-From the rows of a results.parquet (failed missions left out, and counted):
+A row of every table is a cell of the matrix: the missions grouped by every matrix key (the
+results' ``TABLE.KEY`` columns), or by the ``--by`` keys only. Failed missions are counted in
+each cell (``failed``), marked in every figure (a red × with how many; at the axis' foot when
+none of the cell's missions ran) and left out of the figures' values; a cell with a failure
+is never ranked best. Per cell:
 
 - the probability that a mission fouls (any time with the tether in the sea) and that it
-  goes taut, against Hs, per length strategy, with Wilson 95 % intervals over the seeds;
-- peak and mean T_B, and the UAV's peak and mean power, against r per sea state (one line
-  per strategy), mean over seeds with a 95 % interval; the best r per sea state marked
-  beside the paper's 0.46 and our static optimum 0.479;
-- the winch speed and torque the strategy needed against Hs (the worst over seeds).
+  goes taut, against Hs, with Wilson 95 % intervals over the seeds;
+- peak and mean T_B, and the UAV's peak and mean power, against r (a row of panels per sea
+  state, a line per value of the other keys), mean over seeds with a 95 % interval; the best
+  r of each line (least time fouled or taut, then the lowest peak T_B, among the r without a
+  failed mission) marked beside the paper's 0.46 and our static optimum 0.479;
+- the winch speed and torque the mission needed against Hs (the worst and mean over seeds);
+- and a list of the failed missions with their errors.
 
-Each is a PNG and a table in report.md. Columns missing from the campaign (say, no
-``planner.offset_ratio`` matrix) leave out the figures that need them.
+Each is a PNG and a table in report.md. Without Hs among the keys the figures' x axis is the
+first key; without r, the offsets figure is left out.
 """
 
 from __future__ import annotations
 
 import math
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from twin.campaign.run import read_results
+from twin.campaign.run import ran, read_results
 
 HS, METHOD, R = "sea.hs_m", "planner.method", "planner.offset_ratio"
 PAPER_R, STATIC_R = 0.46, 0.479
 Z95 = 1.959964
+_HEADS = {HS: "Hs (m)", METHOD: "strategy", R: "r"}
+"""Table headings of the usual keys (any other key is its own heading)."""
+_SHORT = {HS: "Hs", R: "r"}
+"""Legend names of the usual keys (a strategy names itself: 'robust')."""
+FAILED_LISTED = 50
+"""The most failed missions report.md lists one by one (the tables count all of them)."""
 
 
 class ReportError(ValueError):
-    """Results that cannot be reported on (empty, or not a campaign's)."""
+    """Results that cannot be reported on (empty, or asked by a key they do not have)."""
 
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -43,8 +56,10 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
 
 
 def mean_ci(values: list[float], z: float = Z95) -> tuple[float, float]:
-    """Mean and the half-width of its normal 95 % interval (0 for one value)."""
+    """Mean and the half-width of its normal 95 % interval (0 for one value, NaN for none)."""
     n = len(values)
+    if n == 0:
+        return math.nan, math.nan
     mean = sum(values) / n
     if n < 2:
         return mean, 0.0
@@ -52,25 +67,57 @@ def mean_ci(values: list[float], z: float = Z95) -> tuple[float, float]:
     return mean, z * math.sqrt(var / n)
 
 
-def _group(rows: Iterable[dict[str, Any]], *keys: str) -> dict[tuple, list[dict[str, Any]]]:
-    """Rows by the values of ``keys`` (a missing column groups as 'all'), sorted."""
+def matrix_keys(rows: list[dict[str, Any]]) -> list[str]:
+    """The matrix keys of a results file: its ``TABLE.KEY`` columns, in column order."""
+    return [k for k in rows[0] if "." in k] if rows else []
+
+
+def _hashable(value: Any) -> Any:
+    """A cell's value as a dict key (an array value comes as a list)."""
+    return tuple(value) if isinstance(value, list) else value
+
+
+def _order(values: tuple) -> tuple:
+    """Numbers in numeric order, before anything else in text order."""
+    return tuple((0, v, "") if isinstance(v, int | float) else (1, 0, str(v)) for v in values)
+
+
+def _group(rows: Iterable[dict[str, Any]], keys: list[str]) -> dict[tuple, list[dict[str, Any]]]:
+    """Rows by the values of ``keys``, sorted."""
     out: dict[tuple, list[dict[str, Any]]] = defaultdict(list)
     for row in rows:
-        out[tuple(row.get(k, "all") for k in keys)].append(row)
-    return dict(sorted(out.items(), key=lambda kv: tuple(map(str, kv[0]))))
+        out[tuple(_hashable(row[k]) for k in keys)].append(row)
+    return dict(sorted(out.items(), key=lambda kv: _order(kv[0])))
 
 
-def fouling_table(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per (Hs, strategy): missions, P(fouled) and P(taut) with Wilson intervals."""
+def _per_cell(
+    rows: list[dict[str, Any]],
+    keys: list[str],
+    figures: Callable[[list[dict[str, Any]]], dict[str, Any]],
+) -> list[dict[str, Any]]:
+    """A table entry per cell: its values, missions that ran (n), failed, and ``figures`` of
+    the missions that ran."""
     table = []
-    for (hs, method), group in _group(rows, HS, METHOD).items():
-        n = len(group)
-        entry = {"hs_m": hs, "method": method, "n": n}
-        for what, column in (("fouled", "time_fouled_s"), ("taut", "time_taut_s")):
-            k = sum(r[column] > 0 for r in group)
-            entry[f"p_{what}"], entry[f"{what}_ci"] = k / n, wilson(k, n)
-        table.append(entry)
+    for values, cell_rows in _group(rows, keys).items():
+        done = [r for r in cell_rows if ran(r)]
+        entry = {"cell": dict(zip(keys, values, strict=True)), "n": len(done)}
+        table.append(entry | {"failed": len(cell_rows) - len(done)} | figures(done))
     return table
+
+
+def _fouling(done: list[dict[str, Any]]) -> dict[str, Any]:
+    """P(fouled) and P(taut) of the missions that ran (NaN for none), Wilson intervals."""
+    n = len(done)
+    entry: dict[str, Any] = {}
+    for what, column in (("fouled", "time_fouled_s"), ("taut", "time_taut_s")):
+        k = sum(r[column] > 0 for r in done)
+        entry[f"p_{what}"], entry[f"{what}_ci"] = (k / n if n else math.nan), wilson(k, n)
+    return entry
+
+
+def fouling_table(rows: list[dict[str, Any]], keys: list[str]) -> list[dict[str, Any]]:
+    """Per cell: missions, failed, P(fouled) and P(taut) with Wilson intervals."""
+    return _per_cell(rows, keys, _fouling)
 
 
 _R_FIGURES = (
@@ -81,50 +128,54 @@ _R_FIGURES = (
 )
 
 
-def offset_table(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per (Hs, strategy, r): mean and 95 % half-width of each figure over seeds, and the
-    time out of the operating region (fouled + taut, s)."""
-    table = []
-    for (hs, method, r), group in _group(rows, HS, METHOD, R).items():
-        entry = {"hs_m": hs, "method": method, "r": r, "n": len(group)}
-        for column, _ in _R_FIGURES:
-            entry[column] = mean_ci([g[column] for g in group])
-        bad = [g["time_fouled_s"] + g["time_taut_s"] for g in group]
-        entry["out_of_region_s"] = mean_ci(bad)
-        table.append(entry)
-    return table
+def _offsets(done: list[dict[str, Any]]) -> dict[str, Any]:
+    """Mean and 95 % half-width of each _R_FIGURES figure and of the time fouled + taut (s)."""
+    entry = {column: mean_ci([g[column] for g in done]) for column, _ in _R_FIGURES}
+    entry["out_of_region_s"] = mean_ci([g["time_fouled_s"] + g["time_taut_s"] for g in done])
+    return entry
 
 
-def best_offsets(table: list[dict[str, Any]]) -> dict[tuple, float]:
-    """Per (Hs, strategy): the r with the least time fouled or taut, then the lowest
-    mean peak T_B (the closed-loop counterpart of the paper's heave-robust choice)."""
+def offset_table(rows: list[dict[str, Any]], keys: list[str]) -> list[dict[str, Any]]:
+    """Per cell: mean and 95 % half-width of each figure over seeds, and the time out of the
+    operating region (fouled + taut, s)."""
+    return _per_cell(rows, keys, _offsets)
+
+
+def _line(cell: dict[str, Any], *leave: str) -> tuple:
+    """The cell's values without the ``leave`` keys: the line (or panel) it belongs to."""
+    return tuple(v for k, v in cell.items() if k not in leave)
+
+
+def best_offsets(table: list[dict[str, Any]]) -> dict[tuple, Any]:
+    """Per line (a cell's values but r): the r with the least time fouled or taut, then the
+    lowest mean peak T_B (the closed-loop counterpart of the paper's heave-robust choice),
+    among the r whose missions all ran. A line where every r had a failure has none."""
     best: dict[tuple, tuple] = {}
     for e in table:
+        if e["failed"] or not e["n"]:
+            continue
         score = (e["out_of_region_s"][0], e["tension_b_max_n"][0])
-        key = (e["hs_m"], e["method"])
-        if key not in best or score < best[key][0]:
-            best[key] = (score, e["r"])
-    return {k: v[1] for k, v in best.items()}
+        line = _line(e["cell"], R)
+        if line not in best or score < best[line][0]:
+            best[line] = (score, e["cell"][R])
+    return {line: r for line, (_, r) in best.items()}
 
 
-def winch_table(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per (Hs, strategy): the worst and mean peak winch speed (m/s) and torque (N m)."""
-    table = []
-    for (hs, method), group in _group(rows, HS, METHOD).items():
-        speed = [g["winch_rate_max_mps"] for g in group]
-        torque = [g["winch_torque_max_nm"] for g in group]
-        table.append(
-            {
-                "hs_m": hs,
-                "method": method,
-                "n": len(group),
-                "speed_max_mps": max(speed),
-                "speed_mean_mps": sum(speed) / len(speed),
-                "torque_max_nm": max(torque),
-                "torque_mean_nm": sum(torque) / len(torque),
-            }
-        )
-    return table
+def _winch(done: list[dict[str, Any]]) -> dict[str, Any]:
+    """Worst and mean peak winch speed (m/s) and motor torque (N m); NaN for none."""
+    speed = [g["winch_rate_max_mps"] for g in done]
+    torque = [g["winch_torque_max_nm"] for g in done]
+    return {
+        "speed_max_mps": max(speed, default=math.nan),
+        "speed_mean_mps": mean_ci(speed)[0],
+        "torque_max_nm": max(torque, default=math.nan),
+        "torque_mean_nm": mean_ci(torque)[0],
+    }
+
+
+def winch_table(rows: list[dict[str, Any]], keys: list[str]) -> list[dict[str, Any]]:
+    """Per cell: the worst and mean peak winch speed (m/s) and torque (N m)."""
+    return _per_cell(rows, keys, _winch)
 
 
 # -- figures -----------------------------------------------------------------------------
@@ -139,166 +190,306 @@ def _plt():
     return plt
 
 
-def _by_method(table: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+def _x_key(keys: list[str], preferred: str) -> str | None:
+    """A figure's x axis: ``preferred`` if it is a key, else the first key (None: no keys)."""
+    return preferred if preferred in keys else next(iter(keys), None)
+
+
+def _x(cell: dict[str, Any], key: str | None) -> Any:
+    """A cell's place on the x axis: its number, else its value as text (a category)."""
+    value = cell.get(key, "all")
+    return value if isinstance(value, int | float) else str(value)
+
+
+def _legend(cell: dict[str, Any], *leave: str) -> str:
+    """A line's name: the values of the cell's keys but ``leave`` ('all' for none)."""
+    parts = [
+        f"{_SHORT.get(k, k)} = {v}" if k != METHOD else str(v)
+        for k, v in cell.items()
+        if k not in leave
+    ]
+    return ", ".join(parts) or "all"
+
+
+def _lines(table: list[dict[str, Any]], *leave: str) -> dict[str, list[dict[str, Any]]]:
+    """Entries by line: one per value of the keys but ``leave`` (the x axis, the panel)."""
     out: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for e in table:
-        out[str(e["method"])].append(e)
+        out[_legend(e["cell"], *leave)].append(e)
     return out
 
 
-def plot_fouling(table: list[dict[str, Any]], path: Path) -> None:
-    """P(fouled) and P(taut) against Hs, one line per strategy, Wilson error bars."""
+_MARKERS = "os^vD<>ph8"  # not "x": a red × marks failed missions
+
+
+def _styles(labels: Iterable[str]) -> dict[str, dict[str, str]]:
+    """A colour and marker per line, the same in every panel: ten colours, then the next
+    marker (a matrix of 45 cells draws 15 lines against Hs)."""
+    return {
+        label: {"color": f"C{i % 10}", "marker": _MARKERS[i // 10 % len(_MARKERS)]}
+        for i, label in enumerate(labels)
+    }
+
+
+def _mark_failed(ax, entries: list[dict[str, Any]], xs: list[Any], ys: list[float]) -> None:
+    """A red × at each cell with failed missions, with how many; at the axis' foot when no
+    mission of the cell ran (it has no value to stand on)."""
+    for e, x, y in zip(entries, xs, ys, strict=True):
+        if not e["failed"]:
+            continue
+        at = (ax.xaxis.convert_units(x), 0.03 if math.isnan(y) else y)
+        where = ax.get_xaxis_transform() if math.isnan(y) else ax.transData
+        ax.plot(*at, "x", color="red", ms=9, mew=2, transform=where, zorder=5)
+        ax.annotate(
+            f"{e['failed']} failed",
+            at,
+            xycoords=where,
+            xytext=(4, 4),
+            textcoords="offset points",
+            color="red",
+            fontsize=7,
+        )
+
+
+_FAILED_NOTE = "red ×: a cell with failed missions (how many; at the foot: none ran)"
+
+
+def _finish(fig, legend_ax, path: Path, dpi: int, title: str = "") -> None:
+    """The lines' legend right of ``legend_ax``, the failures' note, saved and closed."""
+    legend_ax.legend(fontsize=7, title=title or None, loc="upper left", bbox_to_anchor=(1.02, 1))
+    fig.suptitle(_FAILED_NOTE, fontsize=9)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")
+    _plt().close(fig)
+
+
+def plot_fouling(table: list[dict[str, Any]], keys: list[str], path: Path) -> None:
+    """P(fouled) and P(taut) against Hs (else the first key), a line per value of the other
+    keys, Wilson error bars, failed missions marked."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    x_key = _x_key(keys, HS)
+    lines = _lines(table, x_key)
+    styles = _styles(lines)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True, layout="constrained")
     for ax, what in zip(axes, ("fouled", "taut"), strict=True):
-        for method, entries in _by_method(table).items():
-            hs = [e["hs_m"] for e in entries]
+        for label, entries in lines.items():
+            xs = [_x(e["cell"], x_key) for e in entries]
             p = [e[f"p_{what}"] for e in entries]
             lo = [e[f"p_{what}"] - e[f"{what}_ci"][0] for e in entries]
             hi = [e[f"{what}_ci"][1] - e[f"p_{what}"] for e in entries]
-            ax.errorbar(hs, p, yerr=[lo, hi], marker="o", capsize=3, label=method)
-        ax.set(xlabel="Hs (m)", title=f"P({what}) per mission", ylim=(-0.02, 1.02))
+            ax.errorbar(xs, p, yerr=[lo, hi], capsize=3, label=label, **styles[label])
+            _mark_failed(ax, entries, xs, p)
+        ax.set(xlabel=_HEADS.get(x_key, x_key or ""), title=f"P({what}) per mission")
+        ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("probability (Wilson 95 %)")
-    axes[0].legend(title="length strategy")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, axes[-1], path, 110)
 
 
-def plot_offsets(table: list[dict[str, Any]], best: dict[tuple, float], path: Path) -> None:
-    """Each figure of _R_FIGURES against r: a row per sea state, a line per strategy."""
+def plot_offsets(
+    table: list[dict[str, Any]], keys: list[str], best: dict[tuple, Any], path: Path
+) -> None:
+    """Each figure of _R_FIGURES against r: a row of panels per sea state, a line per value
+    of the other keys, its best r starred, failed missions marked."""
     plt = _plt()
-    seas = sorted({e["hs_m"] for e in table}, key=str)
+    seas = sorted({e["cell"].get(HS, "all") for e in table}, key=lambda v: _order((v,)))
+    styles = _styles(_lines(table, R, HS))
     fig, axes = plt.subplots(
-        len(seas), len(_R_FIGURES), figsize=(4 * len(_R_FIGURES), 3 * len(seas)), squeeze=False
+        len(seas),
+        len(_R_FIGURES),
+        figsize=(4 * len(_R_FIGURES), 3 * len(seas)),
+        squeeze=False,
+        layout="constrained",
     )
     for i, hs in enumerate(seas):
-        for method, entries in _by_method([e for e in table if e["hs_m"] == hs]).items():
-            r = [e["r"] for e in entries]
-            for j, (column, label) in enumerate(_R_FIGURES):
+        panel = [e for e in table if e["cell"].get(HS, "all") == hs]
+        for label, entries in _lines(panel, R, HS).items():
+            r = [e["cell"][R] for e in entries]
+            chosen = best.get(_line(entries[0]["cell"], R))
+            for j, (column, heading) in enumerate(_R_FIGURES):
                 ax = axes[i][j]
                 mean = [e[column][0] for e in entries]
                 err = [e[column][1] for e in entries]
-                ax.errorbar(r, mean, yerr=err, marker="o", capsize=2, label=method)
-                ax.set(xlabel="r = dx/dy", ylabel=label, title=f"Hs {hs} m")
-                if (hs, method) in best:
-                    ax.axvline(best[(hs, method)], color="green", ls="-", lw=0.8, alpha=0.6)
+                ax.errorbar(r, mean, yerr=err, capsize=2, label=label, **styles[label])
+                if chosen is not None:
+                    ax.plot(chosen, mean[r.index(chosen)], "*", ms=13, color=styles[label]["color"])
+                _mark_failed(ax, entries, r, mean)
+                ax.set(xlabel="r = dx/dy", ylabel=heading, title=f"Hs {hs} m" * (HS in keys))
         for ax in axes[i]:
             ax.axvline(PAPER_R, color="k", ls="--", lw=0.8)
             ax.axvline(STATIC_R, color="grey", ls=":", lw=0.8)
             ax.grid(alpha=0.3)
-    axes[0][0].legend(title="strategy (green: best r)", fontsize=8)
-    fig.suptitle("closed loop against r (dashed: paper 0.46, dotted: static optimum 0.479)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    fig.supxlabel("dashed: the paper's r = 0.46; dotted: the static optimum 0.479", fontsize=9)
+    _finish(fig, axes[0][-1], path, 100, title="★ best r (no failed mission)")
 
 
-def plot_winch(table: list[dict[str, Any]], path: Path) -> None:
-    """Peak winch speed and torque needed against Hs, per strategy (worst and mean)."""
+def plot_winch(table: list[dict[str, Any]], keys: list[str], path: Path) -> None:
+    """Peak winch speed and torque needed against Hs (else the first key), a line per value
+    of the other keys (worst solid, mean dotted), failed missions marked."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for method, entries in _by_method(table).items():
-        hs = [e["hs_m"] for e in entries]
+    x_key = _x_key(keys, HS)
+    lines = _lines(table, x_key)
+    styles = _styles(lines)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+    for label, entries in lines.items():
+        xs = [_x(e["cell"], x_key) for e in entries]
         for ax, what in zip(axes, ("speed", "torque"), strict=True):
             unit = "mps" if what == "speed" else "nm"
-            (line,) = ax.plot(hs, [e[f"{what}_max_{unit}"] for e in entries], "o-", label=method)
-            ax.plot(hs, [e[f"{what}_mean_{unit}"] for e in entries], "x:", color=line.get_color())
-    axes[0].set(xlabel="Hs (m)", ylabel="peak winch speed (m/s)", title="speed (o worst, x mean)")
-    axes[1].set(xlabel="Hs (m)", ylabel="peak motor torque (N m)", title="torque (o worst, x mean)")
+            worst = [e[f"{what}_max_{unit}"] for e in entries]
+            ax.plot(xs, worst, "-", label=label, **styles[label])
+            ax.plot(xs, [e[f"{what}_mean_{unit}"] for e in entries], ":", **styles[label])
+            _mark_failed(ax, entries, xs, worst)
+    head = _HEADS.get(x_key, x_key or "")
+    axes[0].set(
+        xlabel=head, ylabel="peak winch speed (m/s)", title="speed (solid worst, dotted mean)"
+    )
+    axes[1].set(
+        xlabel=head, ylabel="peak motor torque (N m)", title="torque (solid worst, dotted mean)"
+    )
     for ax in axes:
         ax.grid(alpha=0.3)
-    axes[0].legend(title="length strategy")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, axes[-1], path, 110)
 
 
 # -- report.md ---------------------------------------------------------------------------
 
 
+def _num(value: float, digits: int) -> str:
+    return "-" if math.isnan(value) else f"{value:.{digits}f}"
+
+
 def _ci(pair: tuple[float, float], digits: int = 1) -> str:
-    return f"{pair[0]:.{digits}f} ± {pair[1]:.{digits}f}"
+    return "-" if math.isnan(pair[0]) else f"{pair[0]:.{digits}f} ± {pair[1]:.{digits}f}"
 
 
-def _md_fouling(table: list[dict[str, Any]]) -> list[str]:
-    lines = [
-        "| Hs (m) | strategy | missions | P(fouled) [95 %] | P(taut) [95 %] |",
-        "|---" * 5 + "|",
-    ]
+def _head(keys: list[str], *columns: str) -> list[str]:
+    """A markdown table's heading: the keys, missions that ran and failed, ``columns``."""
+    names = [*(_HEADS.get(k, k) for k in keys), "ran", "failed", *columns]
+    return ["| " + " | ".join(names) + " |", "|---" * len(names) + "|"]
+
+
+def _row(e: dict[str, Any], *cells: str, best: bool = False) -> str:
+    """A markdown table's row: the cell's values (r marked if ``best``), ran, failed (bold
+    when any), ``cells``."""
+    values = [f"{v} **best**" if best and k == R else str(v) for k, v in e["cell"].items()]
+    failed = f"**{e['failed']}**" if e["failed"] else "0"
+    return "| " + " | ".join([*values, str(e["n"]), failed, *cells]) + " |"
+
+
+def _md_fouling(table: list[dict[str, Any]], keys: list[str]) -> list[str]:
+    lines = _head(keys, "P(fouled) [95 %]", "P(taut) [95 %]")
     for e in table:
         f, t = e["fouled_ci"], e["taut_ci"]
         lines.append(
-            f"| {e['hs_m']} | {e['method']} | {e['n']} | {e['p_fouled']:.2f} [{f[0]:.2f}, "
-            f"{f[1]:.2f}] | {e['p_taut']:.2f} [{t[0]:.2f}, {t[1]:.2f}] |"
+            _row(
+                e,
+                f"{_num(e['p_fouled'], 2)} [{f[0]:.2f}, {f[1]:.2f}]",
+                f"{_num(e['p_taut'], 2)} [{t[0]:.2f}, {t[1]:.2f}]",
+            )
         )
     return lines
 
 
-def _md_offsets(table: list[dict[str, Any]], best: dict[tuple, float]) -> list[str]:
-    head = "| Hs (m) | strategy | r | n | peak T_B (N) | mean T_B (N) | peak P (W) | mean P (W) "
-    lines = [head + "| fouled+taut (s) |", "|---" * 9 + "|"]
+def _md_offsets(table: list[dict[str, Any]], keys: list[str], best: dict[tuple, Any]) -> list[str]:
+    heads = ["peak T_B (N)", "mean T_B (N)", "peak P (W)", "mean P (W)", "fouled+taut (s)"]
+    lines = _head(keys, *heads)
     for e in table:
-        mark = " **best**" if best.get((e["hs_m"], e["method"])) == e["r"] else ""
-        cells = " | ".join(_ci(e[c]) for c, _ in _R_FIGURES)
-        lines.append(
-            f"| {e['hs_m']} | {e['method']} | {e['r']}{mark} | {e['n']} | {cells} | "
-            f"{_ci(e['out_of_region_s'], 2)} |"
-        )
+        cells = [_ci(e[c]) for c, _ in _R_FIGURES] + [_ci(e["out_of_region_s"], 2)]
+        lines.append(_row(e, *cells, best=best.get(_line(e["cell"], R)) == e["cell"][R]))
     lines += [
         "",
-        "Best r per sea state and strategy (least time fouled or taut, then the lowest peak "
-        f"T_B), beside the paper's {PAPER_R} and the static optimum {STATIC_R}:",
+        "Best r per line (least time fouled or taut, then the lowest peak T_B, among the r "
+        f"without a failed mission), beside the paper's {PAPER_R} and the static optimum "
+        f"{STATIC_R}:",
         "",
     ]
-    lines += [f"- Hs {hs} m, {method}: r = {r}" for (hs, method), r in best.items()]
-    return lines
-
-
-def _md_winch(table: list[dict[str, Any]]) -> list[str]:
-    lines = [
-        "| Hs (m) | strategy | missions | peak speed, worst / mean (m/s) | "
-        "peak torque, worst / mean (N m) |",
-        "|---" * 5 + "|",
-    ]
-    for e in table:
+    for line in dict.fromkeys(_line(e["cell"], R) for e in table):
+        names = dict(zip([k for k in keys if k != R], line, strict=True))
+        where = ", ".join(f"{k} = {v}" for k, v in names.items()) or "all"
+        chosen = best.get(line)
         lines.append(
-            f"| {e['hs_m']} | {e['method']} | {e['n']} | {e['speed_max_mps']:.3f} / "
-            f"{e['speed_mean_mps']:.3f} | {e['torque_max_nm']:.2f} / {e['torque_mean_nm']:.2f} |"
+            f"- {where}: r = {chosen}"
+            if chosen is not None
+            else f"- {where}: none (every r had a failed mission)"
         )
     return lines
 
 
-def write_report(results: str | Path, out: str | Path) -> Path:
-    """Figures (PNG) and report.md for a results.parquet, into ``out``; returns report.md."""
+def _md_winch(table: list[dict[str, Any]], keys: list[str]) -> list[str]:
+    lines = _head(keys, "peak speed, worst / mean (m/s)", "peak torque, worst / mean (N m)")
+    for e in table:
+        speed = f"{_num(e['speed_max_mps'], 3)} / {_num(e['speed_mean_mps'], 3)}"
+        torque = f"{_num(e['torque_max_nm'], 2)} / {_num(e['torque_mean_nm'], 2)}"
+        lines.append(_row(e, speed, torque))
+    return lines
+
+
+def _md_failed(rows: list[dict[str, Any]]) -> list[str]:
+    """The failed missions, their whole cell, seed and error (the first FAILED_LISTED)."""
+    failed = [r for r in rows if not ran(r)]
+    keys = matrix_keys(rows)
+    names = [*keys, "seed", "error"]
+    lines = ["| " + " | ".join(names) + " |", "|---" * len(names) + "|"]
+    for r in failed[:FAILED_LISTED]:
+        error = " ".join(str(r["error"]).split()).replace("|", "\\|")[:300]
+        lines.append("| " + " | ".join([*(str(r[k]) for k in keys), str(r["seed"]), error]) + " |")
+    if len(failed) > FAILED_LISTED:
+        lines += ["", f"... and {len(failed) - FAILED_LISTED} more (results.parquet, `error`)."]
+    return lines
+
+
+def _keys(rows: list[dict[str, Any]], by: list[str] | None, results: Path) -> list[str]:
+    """The grouping keys: ``by`` (each a matrix key of the results), else every matrix key."""
+    known = matrix_keys(rows)
+    for key in by or ():
+        if key not in known:
+            raise ReportError(
+                f"--by {key}: not a matrix key of {results} (its keys: "
+                f"{', '.join(known) or 'none'})"
+            )
+    return list(dict.fromkeys(by)) if by else known
+
+
+def write_report(results: str | Path, out: str | Path, by: list[str] | None = None) -> Path:
+    """Figures (PNG) and report.md for a results.parquet, into ``out``, a row per cell of
+    ``by`` (default: every matrix key); returns report.md."""
+    results = Path(results)
     rows = read_results(results)
-    good = [r for r in rows if not r.get("error")]
-    if not good:
-        raise ReportError(f"{results}: no successful missions ({len(rows)} rows)")
+    if not rows:
+        raise ReportError(f"{results}: no missions")
+    if lost := sum(not r["error"] and not ran(r) for r in rows):
+        raise ReportError(
+            f"{results}: {lost} missions without an error have no figures (the file was "
+            "written from a failed first row): run the campaign again, it runs them again"
+        )
+    keys = _keys(rows, by, results)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    failed = len(rows) - len(good)
+    done = [r for r in rows if ran(r)]
+    fouling = fouling_table(rows, keys)
+    bad_cells = sum(bool(e["failed"]) for e in fouling)
     md = [
-        f"# Campaign report: {Path(results)}",
+        f"# Campaign report: {results}",
         "",
-        f"{len(good)} missions ({failed} failed, left out); "
-        f"{sum(r['sim_time_s'] for r in good):.0f} s of sim time.",
+        f"{len(rows)} missions, {len(fouling)} cells by {', '.join(keys) or 'nothing'}: "
+        f"{len(done)} ran ({sum(r['sim_time_s'] for r in done):.0f} s of sim time), "
+        f"{len(rows) - len(done)} failed, in {bad_cells} of the cells (counted in every "
+        "table, a red × in every figure, listed at the end).",
     ]
-    fouling = fouling_table(good)
-    plot_fouling(fouling, out / "fouling.png")
-    md += ["", "## Fouling and taut probability against Hs", "", "![](fouling.png)", ""]
-    md += _md_fouling(fouling)
-    if any(R in r for r in good):
-        offsets = offset_table(good)
+    plot_fouling(fouling, keys, out / "fouling.png")
+    md += ["", "## Fouling and taut probability", "", "![](fouling.png)", ""]
+    md += _md_fouling(fouling, keys)
+    if R in keys:
+        offsets = offset_table(rows, keys)
         best = best_offsets(offsets)
-        plot_offsets(offsets, best, out / "offsets.png")
+        plot_offsets(offsets, keys, best, out / "offsets.png")
         md += ["", "## Tension and UAV power against r", "", "![](offsets.png)", ""]
-        md += _md_offsets(offsets, best)
-    winch = winch_table(good)
-    plot_winch(winch, out / "winch.png")
-    md += ["", "## Winch speed and torque needed against Hs", "", "![](winch.png)", ""]
-    md += _md_winch(winch)
+        md += _md_offsets(offsets, keys, best)
+    winch = winch_table(rows, keys)
+    plot_winch(winch, keys, out / "winch.png")
+    md += ["", "## Winch speed and torque needed", "", "![](winch.png)", ""]
+    md += _md_winch(winch, keys)
+    if len(done) < len(rows):
+        md += ["", "## Failed missions", "", *_md_failed(rows)]
     path = out / "report.md"
     path.write_text("\n".join(md) + "\n")
     return path
