@@ -16,11 +16,14 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+import pytest
 from _cdp import DevTools
 
 from twin.runtime.bus import free_port
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+needs_chromium = pytest.mark.needs_chromium
+"""A screenshot test: skipped without Chromium, failed without it in CI (tests/conftest.py)."""
 WIDTH, HEIGHT = 960, 600
 SHOT_WAIT_S = 30.0
 """A screenshot not back in this long (wall s) is given up and asked for again."""
@@ -65,14 +68,6 @@ def plotted_pixels(png: bytes) -> int:
     plots = im[int(0.08 * h) : int(0.75 * h), int(0.58 * w) :]
     spread = plots.max(axis=-1) - plots.min(axis=-1)
     return int((spread > 80).sum())
-
-
-def red_pixels(png: bytes) -> int:
-    """Pixels of the fouled/taut tether's red (and the error level's) anywhere on the page."""
-    from PIL import Image
-
-    im = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-    return int(((im[..., 0] > 200) & (im[..., 1] < 40) & (im[..., 2] < 40)).sum())
 
 
 @contextmanager

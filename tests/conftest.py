@@ -12,6 +12,7 @@ from pathlib import Path
 
 import _shared
 import pytest
+from _chromium import CHROMIUM
 from _shared import free_router, new_twin_id
 
 from twin.runtime.bus import Bus, BusConfig
@@ -24,6 +25,17 @@ def pytest_configure(config: pytest.Config) -> None:
     with PYTHONDONTWRITEBYTECODE set (as on CI machines) each would compile it from source
     again (~0.1 s of CPU a start)."""
     compileall.compile_dir(Path(__file__).resolve().parents[1] / "twin", quiet=1)
+    config.addinivalue_line("markers", "needs_chromium: a screenshot test (tests/_chromium.py)")
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """A screenshot test without Chromium is skipped, saying why; in CI (``CI`` true), where
+    .ci/run installs it, that is a failure: a skip there passed silently on every submission."""
+    if CHROMIUM is None and item.get_closest_marker("needs_chromium"):
+        why = "headless Chromium is not installed (apt-get install chromium)"
+        if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+            pytest.fail(f"{why}, in CI: .ci/run installs it", pytrace=False)
+        pytest.skip(why)
 
 
 @pytest.hookimpl(tryfirst=True)

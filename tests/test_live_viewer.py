@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from _chromium import CHROMIUM, chromium, plotted_pixels, screenshot_until, sea_fraction
+from _chromium import chromium, needs_chromium, plotted_pixels, screenshot_until, sea_fraction
 from _net import pids_matching
 from _recording import ROOT, run_twin, twin_cmd
 from _shared import new_twin_id
@@ -149,7 +149,7 @@ def test_full_queue_drops_and_counts(tmp_path: Path) -> None:
     assert rows["/world/winch_point"] == 20 and rows["/plots/heave/heave"] == 20
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium is not installed")
+@needs_chromium
 def test_live_web_viewer_shows_the_run(tmp_path: Path) -> None:
     cmd = twin_cmd(
         *("launch", "--scenario", "calm", "--realtime", "--duration", "600"),

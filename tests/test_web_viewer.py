@@ -1,7 +1,8 @@
 """`twin replay --web` as a person sees it: headless Chromium renders the web viewer (WebGL on
 SwiftShader); the screenshot, taken over the DevTools protocol once the data has loaded, shows
-the sea surface in the 3-D view and the time-series panels. And how it stops: a SIGTERM ends
-the Rerun server too, which only serves (it never opens a browser on the serving host)."""
+the sea surface in the 3-D view and the series plotted in the time-series panels. And how it
+stops: a SIGTERM ends the Rerun server too, which only serves (it never opens a browser on the
+serving host)."""
 
 from __future__ import annotations
 
@@ -15,16 +16,20 @@ from pathlib import Path
 
 import _synthetic
 import pytest
-from _chromium import CHROMIUM, chromium, screenshot_until, sea_fraction, stop_group
+from _chromium import (
+    chromium,
+    needs_chromium,
+    plotted_pixels,
+    screenshot_until,
+    sea_fraction,
+    stop_group,
+)
 from _net import pids_matching
 from _recording import ROOT
 
 from twin.runtime.bus import free_port
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
-needs_chromium = pytest.mark.skipif(
-    CHROMIUM is None, reason="headless Chromium is not installed (apt-get install chromium)"
-)
 
 
 def _port_open(port: int) -> bool:
@@ -99,11 +104,12 @@ def test_web_viewer_shows_the_scene(tmp_path: Path) -> None:
 
             def shown(png: bytes) -> bool:
                 sea, colours = sea_fraction(png)
-                return sea > 0.05 and colours > 200
+                return sea > 0.05 and colours > 200 and plotted_pixels(png) > 500
 
             png = screenshot_until(dt, shown, timeout_s=200)  # a 43 MB wasm on a busy machine
         (tmp_path / "web.png").write_bytes(png)
         sea, colours = sea_fraction(png)
         assert sea > 0.05 and colours > 200, f"nothing rendered (sea {sea:.3f}, {colours} colours)"
+        assert plotted_pixels(png) > 500, "the scene, but no plotted series"
     finally:
         stop_group(web, signal.SIGINT)
