@@ -147,7 +147,7 @@ class LiveViewer:
             now = time.monotonic()
             for key in PROVIDES[provider]:
                 if key in PER_TICK:
-                    self._heard.setdefault(key, now)
+                    self._heard[key] = now
 
     # -- Rerun side ------------------------------------------------------------------------
 
@@ -226,7 +226,8 @@ class LiveViewer:
     def _complete_tick(self) -> float:
         """The newest tick every per-tick key heard within :data:`HOLD_S` has reached."""
         now = time.monotonic()
-        heard = [k for k, t in self._heard.items() if now - t <= HOLD_S]
+        # A copy first (one C call): Zenoh's thread may add a key meanwhile.
+        heard = [k for k, t in list(self._heard.items()) if now - t <= HOLD_S]
         return min((self._newest_tick.get(k, -1) for k in heard), default=math.inf)
 
     def _release(self, upto: float) -> dict[str, list[Any]]:
@@ -359,7 +360,7 @@ def add_viewer_cli(sub: argparse._SubParsersAction) -> None:
         "viewer",
         help="watch a running twin live in Rerun (the scene and plots of twin replay)",
         description=(
-            "Subscribe to a twin's keys (read-only: no token, nothing published, never in the "
+            "Subscribe to a twin's keys (read-only: nothing published, never in the "
             "lockstep clock set) and show them in Rerun with the layout of twin replay, on "
             "sim time. It never slows the clock: a full queue drops messages and counts them "
             "(printed at the end). It ends after the run's clock stops; a web server keeps "
