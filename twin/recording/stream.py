@@ -28,7 +28,6 @@ from mcap.records import (
     Statistics,
 )
 from mcap.records import Header as McapHeader
-from mcap.records import Message as McapMessage
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x03, 0x04, 0x05, 0x06
@@ -38,7 +37,7 @@ _RECORD_TYPES: dict[int, Any] = {
     0x02: Footer,
     0x03: Schema,
     0x04: Channel,
-    0x05: McapMessage,
+    0x05: None,  # read in place (_message): mcap's Message.read needs the record's length
     0x06: Chunk,
     0x07: MessageIndex,
     0x08: None,  # chunk index, attachment index, ...: rebuilt by any writer, not needed here
@@ -50,8 +49,9 @@ _RECORD_TYPES: dict[int, Any] = {
     0x0E: None,
     0x0F: None,
 }
-#: The compression name after a chunk's fixed fields; a resync looks for it to find a chunk.
-_ZSTD_NAME = struct.pack("<I", 4) + b"zstd"
+#: The compression names after a chunk's fixed fields; a resync looks for them to find a
+#: chunk (an uncompressed chunk's empty name, four zero bytes, would match anywhere).
+_CHUNK_NAMES = tuple(struct.pack("<I", len(n)) + n for n in (b"zstd", b"lz4"))
 _CHUNK_HEAD = 9 + 8 + 8 + 8 + 4  # opcode, length, start, end, uncompressed size, CRC
 _RECORD = struct.Struct("<BQ")
 _MESSAGE = struct.Struct("<HIQQ")
@@ -136,9 +136,18 @@ def _parse(op: int, body: bytes | memoryview) -> Any:
         return None
     stream = ReadDataStream(io.BytesIO(body))
     rec = cls.read(stream)
-    if op != _OP_MESSAGE and stream.count != len(body):
+    if stream.count != len(body):
         raise ValueError(f"{len(body) - stream.count} stray bytes in a {cls.__name__} record")
     return rec
+
+
+def _message(raw: bytes, off: int, end: int) -> tuple[int, int, int, int, bytes]:
+    """(channel id, log_time, publish_time, sequence, data) of the message record at ``off``
+    (a file written without chunks holds its messages so)."""
+    if end - off < 9 + _MESSAGE.size:
+        raise ValueError("message record too short")
+    cid, seq, log_time, pub_time = _MESSAGE.unpack_from(raw, off + 9)
+    return cid, log_time, pub_time, seq, raw[off + 9 + _MESSAGE.size : end]
 
 
 def _index_matches(index: MessageIndex, chunk: dict[int, dict[int, int]]) -> bool:
@@ -155,8 +164,12 @@ class FastReader:
 
     - a chunk whose CRC, size or compression is bad is skipped (its message index says
       how many messages it held);
-    - a record whose framing is broken (unknown opcode, fields that do not parse, a length
-      past the end) makes it resync on the next chunk that frames;
+    - a record whose framing is broken (opcode 0, fields that do not parse, a length past
+      the end) makes it resync on the next chunk that frames;
+    - a record of an opcode it does not know is skipped (the spec's rule for a later
+      version's records and an application's own), unless message indexes follow it;
+    - messages are read inside chunks (zstd, lz4 or none) and outside (a file written
+      without chunks), with or without CRCs, indexes, statistics or a summary;
     - message indexes, which have no CRC, are checked against the chunk before them;
     - a file cut off mid-record (a killed recorder) ends there;
     - the summary (checked against its CRC) supplies channels and schemas that only a lost
@@ -164,11 +177,13 @@ class FastReader:
 
     Each problem is a :class:`Damage` in :attr:`damage`. A file without the MCAP magic
     raises :class:`NotMcapError`. Channels, schemas, metadata, attachments, statistics and
-    the footer met on the way are collected on the reader.
+    the footer met on the way are collected on the reader. ``head`` reads only that many
+    bytes from the start (the opening records of a big file).
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, head: int | None = None) -> None:
         self.path = Path(path)
+        self.head = head
         self.header: McapHeader | None = None
         self.channels: dict[int, Channel] = {}
         self.schemas: dict[int, Schema] = {}
@@ -255,7 +270,7 @@ class FastReader:
         while off + 9 <= foot:
             op, length = _RECORD.unpack_from(raw, off)
             end = off + 9 + length
-            if end > foot or op not in _RECORD_TYPES:
+            if end > foot:
                 return
             if op in (_OP_CHANNEL, _OP_SCHEMA):
                 self._keep(_parse(op, raw[off + 9 : end]))
@@ -264,13 +279,37 @@ class FastReader:
     @staticmethod
     def _next_chunk(raw: bytes, start: int) -> int:
         """Offset of the next chunk record at or after ``start`` that fits the file, or -1."""
+        found = [FastReader._next_named(raw, start, name) for name in _CHUNK_NAMES]
+        return min((f for f in found if f >= 0), default=-1)
+
+    @staticmethod
+    def _next_named(raw: bytes, start: int, name: bytes) -> int:
+        """Offset of the next chunk compressed with ``name`` that fits the file, or -1."""
         pos = start + _CHUNK_HEAD
-        while (pos := raw.find(_ZSTD_NAME, pos)) >= 0:
+        while (pos := raw.find(name, pos)) >= 0:
             off = pos - _CHUNK_HEAD
             if raw[off] == _OP_CHUNK and off + 9 + _RECORD.unpack_from(raw, off)[1] <= len(raw):
                 return off
             pos += 1
         return -1
+
+    def _unknown(self, raw: bytes, off: int, end: int, op: int) -> Damage | None:
+        """A record of an opcode this reader does not know, which frames: skipped, as the
+        spec asks of a later version's records and an application's own (0x80-0xFF). One
+        that message indexes follow was a chunk (a bit flipped in its opcode): its messages
+        are lost, and the Damage returned counts them."""
+        if end >= len(raw) or raw[end] != _OP_MESSAGE_INDEX:
+            return None
+        self.chunks_seen += 1
+        lost = Damage(
+            "chunk",
+            off,
+            end,
+            f"record opcode 0x{op:02x} where a chunk was (message indexes follow it)",
+            chunk=self.chunks_seen - 1,
+        )
+        self.damage.append(lost)
+        return lost
 
     def messages(
         self, topics: Iterable[str] | None = None
@@ -283,7 +322,8 @@ class FastReader:
         """
         self._topics = set(topics) if topics is not None else None
         self._wanted = set() if topics is not None else None
-        raw = self.path.read_bytes()
+        with open(self.path, "rb") as f:
+            raw = f.read() if self.head is None else f.read(self.head)
         if not raw.startswith(MAGIC):
             raise NotMcapError(f"{self.path}: not an MCAP file")
         self._summary(raw)
@@ -312,12 +352,18 @@ class FastReader:
         while off < n:
             op, length = _RECORD.unpack_from(raw, off) if off + 9 <= n else (0, n)
             end = off + 9 + length
+            if op and op not in _RECORD_TYPES and end <= n:
+                chunk, lost = None, self._unknown(raw, off, end, op)
+                off = end
+                continue
             try:
-                if op not in _RECORD_TYPES:
-                    raise ValueError(f"unknown record opcode 0x{op:02x}")
+                if not op:
+                    raise ValueError("record opcode 0x00")
                 if end > n:
                     raise ValueError("file ends mid-record")
-                rec = _parse(op, raw[off + 9 : end])
+                rec = (
+                    _message(raw, off, end) if op == _OP_MESSAGE else _parse(op, raw[off + 9 : end])
+                )
             except Exception as exc:  # framing broken: resync on the next chunk
                 nxt = self._next_chunk(raw, off + 1)
                 kind = "tail" if nxt < 0 and end > n else "bytes"
@@ -356,13 +402,10 @@ class FastReader:
                     )
             else:
                 chunk = lost = None
-                self._keep(rec)
-                if op == _OP_MESSAGE and (
-                    self._wanted is None
-                    or rec.channel_id in self._wanted
-                    or rec.channel_id not in self.channels
-                ):
-                    yield rec.channel_id, rec.log_time, rec.publish_time, rec.sequence, rec.data
+                if op != _OP_MESSAGE:
+                    self._keep(rec)
+                elif self._wanted is None or rec[0] in self._wanted or rec[0] not in self.channels:
+                    yield rec
                 if op == _OP_FOOTER:
                     if raw[end:] != MAGIC:
                         self.damage.append(Damage("tail", end, n, "no closing magic", messages=0))
