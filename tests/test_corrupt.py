@@ -1,5 +1,6 @@
 """Damaged recordings (issue 10, defect 7): recover keeps every intact chunk and names what was
-lost; info, replay and play never raise, whatever the bytes; a file that is not MCAP says so.
+lost; info, replay and play never raise, whatever the bytes (and exit 0 only if they read
+something); a file that is not MCAP says so.
 
 The chunks of a real recording (written by the recorder's writer) are counted independently
 here, from the undamaged file's summary, and each mutation's surviving chunks are worked out
@@ -27,7 +28,7 @@ from mcap.reader import make_reader
 from mcap.records import Chunk
 
 from twin import recording
-from twin.recording import play
+from twin.recording import play, rerun_scene
 from twin.recording import rerun as replay
 from twin.tools import info
 
@@ -231,7 +232,10 @@ def test_fuzz_recover_keeps_every_intact_chunk(original: Original, tmp_path: Pat
     missing = set(want) - set(got)
     damage = [d.describe() for d in recording.scan(path).damage]
     assert not missing, (kind, arg, len(missing), damage)
-    assert codes["info"] in (0, 1) and codes["replay"] == 0 and codes["play"] == 0
+    assert codes["info"] in (0, 1)
+    # What survived is replayed and played; with nothing to read, neither says 0.
+    assert codes["replay"] == (0 if any(t in rerun_scene.WANTED for t, _p in got) else 1)
+    assert codes["play"] == (0 if got else 1)
     if len(got) < sum(len(m) for _a, _b, m, _d in orig.chunks):
         assert codes["recover"] == 1 and codes["info"] == 1  # never "nothing lost"
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import _synthetic
 import pytest
+from _recorder import uav_state
 from _recording import launch_recorded
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
@@ -244,3 +245,15 @@ def test_a_late_older_sample_is_no_repeat_and_a_true_repeat_is() -> None:
     assert lost == [0, 1, 0, 0, 0]  # 2 is missing (said once, when 1 came); 0 fills the start
     assert (stats.first_seq, stats.last_seq, stats.messages) == (0, 4, 5)
     assert (stats.gaps, stats.repeats) == (1, 1)  # the second 4
+
+
+def test_the_audit_names_a_gap_in_a_file_closed_cleanly(tmp_path: Path) -> None:
+    """An intact file with one gap: the reason is the gap, not "not closed cleanly"."""
+    path = tmp_path / "gap.mcap"
+    with recording.Recorder(path, recording.run_metadata(scenario_name="gap")) as rec:
+        for seq in (*range(10), *range(11, 20)):
+            rec.write("uav/state", uav_state(seq).SerializeToString())
+    assert recording.scan(path).complete
+    check = recording.audit(path)
+    assert not check["complete"] and check["gaps"] == 1
+    assert check["reason"] == "uav/state from uav: seq 10 missing (1)"

@@ -1,5 +1,6 @@
 """Crash safety: a recorder SIGKILLed mid-run loses at most about a second of its file; `twin
-info` reads the rest, `twin recover` makes a complete file. SIGTERM finishes the file cleanly.
+info` reads the rest (and, while the recorder lives, says it is still being written), `twin
+recover` makes a complete file. SIGTERM finishes the file cleanly.
 
 Both run a real `twin launch` on a busy machine: they wait on what the run does, not on time.
 """
@@ -79,9 +80,14 @@ def test_sigkilled_recorder_loses_at_most_a_second(tmp_path: Path) -> None:
             seen: list[tuple[float, float]] = [clocks.get(timeout=START_S)]
             while seen[-1][0] - seen[0][0] < 3.0:  # ~3 s of wall time after tick 0
                 seen.append(clocks.get(timeout=START_S))
+            recorder = _recorder_pid(twin_id)
+            live = run_twin("info", str(out), check_rc=3)  # 3: being written, nothing missing
+            live_text = " ".join(live.stdout.split())
+            assert f"still being written (process {recorder} (" in live_text, live_text
+            assert "recorder killed?" not in live_text and "missing (" not in live_text
             lost: queue.SimpleQueue[str] = queue.SimpleQueue()
             bus.subscribe("events", lambda _s, p: lost.put(msgs.Event.FromString(p).service))
-            os.kill(_recorder_pid(twin_id), signal.SIGKILL)
+            os.kill(recorder, signal.SIGKILL)
             killed_at = time.monotonic()
             while lost.get(timeout=60) != "recorder":  # reported on the bus
                 pass

@@ -19,7 +19,13 @@ received (the payload bytes are never decoded and re-encoded), one MCAP channel 
 Crash safety: the open chunk is closed and written out every ``flush_s`` (0.2 s by default),
 so a SIGKILLed recorder loses at most that much; the file then lacks its summary and index
 but reads with :func:`scan` (``twin info``) and is made whole by :func:`recover`
-(``twin recover``). Long runs rotate into numbered files (``rotate_s`` of sim time each).
+(``twin recover``). Long runs rotate into numbered files (``rotate_s`` of sim time each); a
+file deleted or renamed mid-run is noticed within ``flush_s`` and the recording goes on in
+the next segment, which names it (``tethertwin.lost``).
+
+Readers take every layout the MCAP spec allows (chunked or not, zstd, lz4 or none, with or
+without indexes, statistics, summary or CRCs), whoever wrote the file; a file from another
+system is told apart (:mod:`~twin.recording.foreign`).
 
 One module a job, bottom up (none imports one listed after it):
 
@@ -30,6 +36,7 @@ One module a job, bottom up (none imports one listed after it):
 - :mod:`~twin.recording.writer`: :class:`Recorder`;
 - :mod:`~twin.recording.stream`: :class:`FastReader`, records past damage;
 - :mod:`~twin.recording.reader`: scans, payloads and run info of a recording;
+- :mod:`~twin.recording.foreign`: files from other systems, told apart and described;
 - :mod:`~twin.recording.recover`: ``twin recover``;
 - :mod:`~twin.recording.audit`: is a run's recording complete?
 
@@ -42,6 +49,7 @@ out, on top of these and imported only by their commands (they load Rerun or Zen
 from twin.recording.audit import audit, describe_audit, recorded_per_service
 from twin.recording.files import (
     RecordingTargetError,
+    being_written,
     check_target,
     default_file,
     next_segment,
@@ -50,11 +58,15 @@ from twin.recording.files import (
     resolve_output,
     segment_path,
 )
+from twin.recording.foreign import NotTwinRecordingError, holdings, is_foreign, require_twin
 from twin.recording.format import (
+    BEFORE_METADATA,
     FOXGLOVE_PREFIX,
+    LOST_METADATA,
     RECORDER_METADATA,
     RECOVERED_METADATA,
     RUN_METADATA,
+    describe_lost,
     epoch_of,
     git_revision,
     parse_header,
@@ -78,18 +90,21 @@ from twin.recording.reader import (
     Scan,
     iter_payloads,
     recording_epoch_ns,
+    recording_parts,
     run_info,
     scan,
     scan_recording,
 )
 from twin.recording.recover import recover
-from twin.recording.seqs import KeyCounts, SeqBook, SeqRanges, SeqStats
+from twin.recording.seqs import EarlySources, KeyCounts, SeqBook, SeqRanges, SeqStats
 from twin.recording.stream import MAGIC, Damage, FastReader, NotMcapError, require_mcap
 from twin.recording.writer import FLUSH_S, Recorder
 
 __all__ = [
+    "BEFORE_METADATA",
     "FLUSH_S",
     "FOXGLOVE_PREFIX",
+    "LOST_METADATA",
     "MAGIC",
     "RECORDER_METADATA",
     "RECOVERED_METADATA",
@@ -103,10 +118,12 @@ __all__ = [
     "ChannelScan",
     "Damage",
     "Dedup",
+    "EarlySources",
     "FastReader",
     "Foxglove3D",
     "KeyCounts",
     "NotMcapError",
+    "NotTwinRecordingError",
     "Recorder",
     "RecordingScan",
     "RecordingTargetError",
@@ -115,11 +132,15 @@ __all__ = [
     "SeqRanges",
     "SeqStats",
     "audit",
+    "being_written",
     "check_target",
     "default_file",
     "describe_audit",
+    "describe_lost",
     "epoch_of",
     "git_revision",
+    "holdings",
+    "is_foreign",
     "iter_payloads",
     "next_segment",
     "parse_header",
@@ -127,9 +148,11 @@ __all__ = [
     "recorded_per_service",
     "recording_epoch_ns",
     "recording_files",
+    "recording_parts",
     "recover",
     "remove_segments",
     "require_mcap",
+    "require_twin",
     "resolve_output",
     "run_info",
     "run_metadata",

@@ -6,12 +6,18 @@ exit code 4 when incomplete); ``twin info`` shows the same figures for any recor
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+
+from rich.markup import escape
 
 from twin.recording.reader import scan_recording
 from twin.recording.seqs import SeqBook
 from twin.runtime import scenario
+
+#: Losses named in the one-line ``reason`` (the rest are in ``losses``).
+REASON_LOSSES = 2
 
 
 def audit(first: str | Path, health: dict[str, dict[str, float]] | None = None) -> dict[str, Any]:
@@ -21,8 +27,11 @@ def audit(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
     output (its keys and events, by the header's source, without acks and health; a sample in
     two segments once) is compared with the ``published`` count it reports; ``missing`` is
     the sum of what is short. ``complete`` is True only when nothing is missing: no sequence
-    gap on any key (from seq 0), no unreadable part of a file, the last file finished, and
-    every service's output all there. ``losses`` names each loss in one line.
+    gap on any key (from seq 0, but for what a source sent before the recording began), no
+    file deleted or renamed mid-run, no unreadable part of a file, the last file finished,
+    and every service's output all there. ``losses`` names each loss in one line,
+    ``reason`` the first of them (what the run's outcome says); ``notes`` what is no loss
+    (the sequences sent before the recording began).
     """
     rs = scan_recording(first)
     keys: dict[str, dict[str, int]] = {}
@@ -31,7 +40,16 @@ def audit(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
         k = keys.setdefault(topic, {"messages": 0, "gaps": 0})
         k["messages"] += r.count
         k["gaps"] += sum(b - a + 1 for a, b in missing_seq.get(topic, {}).get(source, []))
-    per_source = recorded_per_service(rs.seqs)
+    owner = _owners(rs.seqs)
+    per_source = _by_service({k: r.count for k, r in rs.seqs.items()}, owner)
+    early = _by_service(
+        {
+            (topic, src): sum(b - a + 1 for a, b in ranges)
+            for topic, srcs in rs.before_recording().items()
+            for src, ranges in srcs.items()
+        },
+        owner,
+    )
     services = {}
     missing = 0
     losses = rs.losses()
@@ -41,17 +59,21 @@ def audit(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
         published = int(h.get("published", 0))
         recorded = per_source.get(name, 0)
         services[name] = {"published": published, "recorded": recorded}
-        if published > recorded:
-            missing += published - recorded
+        if published > recorded + early.get(name, 0):
+            missing += published - recorded - early.get(name, 0)
             losses.append(f"{name}: published {published}, recorded {recorded}")
     files = rs.files
+    losses = losses if files else [f"{first}: no recording (no such file, nor a segment of it)"]
     return {
-        "path": str(files[0]) if files else str(first),
+        "path": str(first),
         "files": [str(f) for f in files],
         "bytes": sum(f.stat().st_size for f in files),
         "complete": bool(files) and not losses,
         "errors": [f"{s.path.name}: {s.error}" for s in rs.scans if s.error],
-        "losses": losses if files else [f"{first}: no recording"],
+        "losses": losses,
+        "reason": "; ".join(losses[:REASON_LOSSES])
+        + (f"; and {len(losses) - REASON_LOSSES} more" if len(losses) > REASON_LOSSES else ""),
+        "notes": rs.notes(),
         "missing_seq": missing_seq,
         "messages": rs.messages,
         "duplicates": rs.duplicates,
@@ -63,26 +85,37 @@ def audit(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
     }
 
 
+_PROVIDER = {k: name for name, ks in scenario.PROVIDES.items() for k in ks}
+
+
 def recorded_per_service(seqs: SeqBook) -> dict[str, int]:
     """Messages recorded per service, by who provides the key, never by the name in
     ``header.source`` (a device may call itself anything): a data key counts for its
     provider (:data:`twin.runtime.scenario.PROVIDES`), ``state/<name>`` for ``<name>``, an event for
     the service whose data keys carry its source (else the source up to ``#``, the name of
     a restarted process ``<name>#<n>``). Clock, acks and health are not counted."""
-    provider = {k: name for name, ks in scenario.PROVIDES.items() for k in ks}
-    owner = {src: provider[topic] for topic, src in seqs if topic in provider}
-    counts: dict[str, int] = {}
-    for (topic, source), r in seqs.items():
-        if topic in provider:
-            service = provider[topic]
+    return _by_service({k: r.count for k, r in seqs.items()}, _owners(seqs))
+
+
+def _owners(seqs: SeqBook) -> dict[str, str]:
+    """The service of each source that publishes one of its data keys."""
+    return {src: _PROVIDER[topic] for topic, src in seqs if topic in _PROVIDER}
+
+
+def _by_service(counts: Mapping[tuple[str, str], int], owner: dict[str, str]) -> dict[str, int]:
+    """Counts by (topic, source) summed per service (see :func:`recorded_per_service`)."""
+    out: dict[str, int] = {}
+    for (topic, source), n in counts.items():
+        if topic in _PROVIDER:
+            service = _PROVIDER[topic]
         elif topic.startswith("state/"):
             service = topic.partition("/")[2]
         elif topic == "events":
             service = owner.get(source, source.split("#")[0])
         else:
             continue
-        counts[service] = counts.get(service, 0) + r.count
-    return counts
+        out[service] = out.get(service, 0) + n
+    return out
 
 
 def describe_audit(rec: dict[str, Any]) -> str:
@@ -101,7 +134,9 @@ def describe_audit(rec: dict[str, Any]) -> str:
     )
     losses = rec.get("losses", [])
     for line in losses[:8]:
-        text += f"\n  [red]lost:[/] {line}"
+        text += f"\n  [red]lost:[/] {escape(line)}"
     if len(losses) > 8:
         text += f"\n  [red]... and {len(losses) - 8} more[/] (twin info {rec['path']})"
+    for line in rec.get("notes", []):
+        text += f"\n  note: {escape(line)}"
     return text

@@ -1,7 +1,8 @@
 """What a tethertwin recording holds, as data: names, the message header, the run record.
 
 - the metadata record names (``tethertwin.run``, ``tethertwin.recorder``,
-  ``tethertwin.recovered``) and the prefix of the derived Foxglove topics;
+  ``tethertwin.recovered``, ``tethertwin.before_recording``, ``tethertwin.lost``) and the
+  prefix of the derived Foxglove topics;
 - :func:`parse_header`: the ``Header`` of any twin message without decoding the rest (the
   recorder stamps each message's log time from it), and :func:`plausible_time`;
 - :func:`schema_data`: a channel's protobuf schema (a serialised ``FileDescriptorSet``);
@@ -27,6 +28,12 @@ from twin import __version__, msgs
 RUN_METADATA = "tethertwin.run"
 RECORDER_METADATA = "tethertwin.recorder"
 RECOVERED_METADATA = "tethertwin.recovered"
+BEFORE_METADATA = "tethertwin.before_recording"
+"""One record per source whose first sequence numbers went out before the recording began
+(:class:`twin.recording.seqs.EarlySources`): ``key``, ``source``, ``first_seq``."""
+LOST_METADATA = "tethertwin.lost"
+"""One record per file of the recording deleted or renamed mid-run (``path``, ``what``,
+``now``, ``messages``, ``first_s``, ``last_s``), in every segment written after it."""
 PROFILE = ""  # protobuf has no MCAP profile of its own
 LIBRARY = f"tethertwin/{__version__}"
 """The MCAP header's ``library`` of the files tethertwin writes."""
@@ -189,3 +196,13 @@ def epoch_of(run: dict[str, str]) -> int:
     """The ``start_epoch_ns`` of a ``tethertwin.run`` record (0 if absent or damaged)."""
     value = run.get("start_epoch_ns", "")
     return int(value) if value.isdigit() and len(value) < 20 else 0
+
+
+def describe_lost(lost: dict[str, str]) -> str:
+    """One line about a ``tethertwin.lost`` record: which file, what became of it, what it held."""
+    held = f"its {lost.get('messages', '?')} messages, sim time {lost.get('first_s', '?')}.."
+    held += f"{lost.get('last_s', '?')} s"
+    name = Path(lost.get("path", "?")).name
+    if lost.get("what") == "deleted":
+        return f"{name} was deleted mid-run (or moved to another file system) with {held}"
+    return f"{name} was renamed mid-run to {lost.get('now') or '?'}, with {held}"

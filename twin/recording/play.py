@@ -83,10 +83,11 @@ class Player:
     """Publishes a recording onto Zenoh; owns the replacement processes it starts."""
 
     def __init__(self, path: str | Path, opts: PlayOptions) -> None:
-        self.files = recording.recording_files(path)
+        self.files = recording.recording_parts(path)
         if not self.files:
             raise FileNotFoundError(path)
         recording.require_mcap(self.files[0])
+        recording.require_twin(self.files[0])
         self.opts = opts
         self.run, text = recording.run_info(self.files[0])
         self.twin_id = opts.twin_id or self.run.get("twin_id") or "default"
@@ -283,6 +284,12 @@ def _play(args: argparse.Namespace) -> int:
     bad = {n: c for n, c in result.exit_codes.items() if c not in (0, None)}
     if bad:
         print(f"exit codes: {bad}", file=sys.stderr)
+    if not result.published + result.skipped:
+        print(
+            f"twin play: error: read no message of {args.file} (twin info {args.file} says why)",
+            file=sys.stderr,
+        )
+        return 1
     return 0 if result.completed and not bad else 1
 
 

@@ -8,6 +8,9 @@ by one of three doors:
 - :func:`iter_payloads`: the messages themselves, segment after segment, each once
   (``twin replay``, ``twin play``);
 - :func:`run_info`: the ``tethertwin.run`` record and the scenario a file starts with.
+
+:func:`recording_parts` says which files those are: the segments, and a file renamed mid-run
+where it is now.
 """
 
 from __future__ import annotations
@@ -21,14 +24,28 @@ from mcap.records import Attachment, Channel, Metadata, Schema, Statistics
 from twin import msgs
 from twin.recording.files import recording_files
 from twin.recording.format import (
+    BEFORE_METADATA,
     FOXGLOVE_PREFIX,
+    LOST_METADATA,
     RUN_METADATA,
+    describe_lost,
     epoch_of,
     parse_header,
     plausible_time,
 )
-from twin.recording.seqs import SeqBook, SeqStats
+from twin.recording.seqs import SeqBook, SeqRanges, SeqStats
 from twin.recording.stream import Damage, FastReader, merged_metadata
+
+#: Bytes of a file read for what the recorder writes before the first message (the run
+#: record, the scenario, the lost files): a few kB, in a recording of any size.
+OPENING_BYTES = 1 << 20
+
+
+def _opening(path: str | Path) -> FastReader:
+    """A reader that has read a file's opening records, up to its first message."""
+    reader = FastReader(path, head=OPENING_BYTES)
+    next(reader.messages(), None)
+    return reader
 
 
 def run_info(path: str | Path) -> tuple[dict[str, str], str | None]:
@@ -37,8 +54,7 @@ def run_info(path: str | Path) -> tuple[dict[str, str], str | None]:
     The recorder writes both before the first message, so reading stops at the first one.
     Raises :class:`twin.recording.NotMcapError` for a file that is not MCAP.
     """
-    reader = FastReader(path)
-    next(reader.messages(), None)
+    reader = _opening(path)
     run = merged_metadata(reader.metadata, RUN_METADATA)
     tomls = [a for a in reader.attachments if a.media_type == "application/toml"]
     return run, tomls[0].data.decode("utf-8", errors="replace") if tomls else None
@@ -209,6 +225,13 @@ def scan(path: str | Path, on_message: Callable[[str, msgs.Header], None] | None
     return result
 
 
+Ranges = list[tuple[int, int]]
+
+
+def _seq_text(ranges: Ranges) -> str:
+    return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in ranges)
+
+
 @dataclass
 class RecordingScan:
     """Every segment of a recording read as one set of messages.
@@ -216,6 +239,11 @@ class RecordingScan:
     ``seqs`` holds, per (topic, source), the sequence numbers recorded; a message in two
     segments (a restarted recorder recovers what publishers cached, some of which the old
     one had written) counts once, and ``duplicates`` says how many were dropped so.
+    ``early`` holds the recorder's ``tethertwin.before_recording`` verdicts by (topic,
+    source): the seqs below ``first_seq`` went out before the recording began, and are no
+    loss. ``lost_files`` are the ``tethertwin.lost`` records: files deleted or renamed
+    mid-run. ``writing`` (set by ``twin info``) says why the last file is still being
+    written: its missing end is then no loss.
     """
 
     files: list[Path]
@@ -224,18 +252,43 @@ class RecordingScan:
     duplicates: int = 0
     derived: int = 0
     no_header: int = 0
+    early: dict[tuple[str, str], dict[str, str]] = field(default_factory=dict)
+    lost_files: list[dict[str, str]] = field(default_factory=list)
+    writing: str = ""
 
     @property
     def messages(self) -> int:
         """Distinct twin messages with a usable header, plus those without one."""
         return sum(r.count for r in self.seqs.values()) + self.no_header
 
-    def missing(self) -> dict[str, dict[str, list[tuple[int, int]]]]:
-        """Per topic and source, the sequence ranges no segment holds."""
-        out: dict[str, dict[str, list[tuple[int, int]]]] = {}
+    def _split(self, key: tuple[str, str], r: SeqRanges) -> tuple[Ranges, Ranges]:
+        """The ranges a key and source lacks from seq 0: (sent before the recording began,
+        missing)."""
+        first = self.early.get(key, {}).get("first_seq", "0")
+        below = int(first) if first.isdigit() else 0
+        early, missing = [], []
+        for a, b in r.missing():
+            if a < below:
+                early.append((a, min(b, below - 1)))
+            if b >= below:
+                missing.append((max(a, below), b))
+        return early, missing
+
+    def missing(self) -> dict[str, dict[str, Ranges]]:
+        """Per topic and source, the sequence ranges no segment holds (those sent before the
+        recording began aside)."""
+        out: dict[str, dict[str, Ranges]] = {}
         for (topic, source), r in sorted(self.seqs.items()):
-            if gaps := r.missing():
+            if gaps := self._split((topic, source), r)[1]:
                 out.setdefault(topic, {})[source] = gaps
+        return out
+
+    def before_recording(self) -> dict[str, dict[str, Ranges]]:
+        """Per topic and source, the sequence ranges sent before the recording began."""
+        out: dict[str, dict[str, Ranges]] = {}
+        for (topic, source), r in sorted(self.seqs.items()):
+            if early := self._split((topic, source), r)[0]:
+                out.setdefault(topic, {})[source] = early
         return out
 
     @property
@@ -246,22 +299,52 @@ class RecordingScan:
         )
 
     def losses(self) -> list[str]:
-        """Every loss as one line: missing sequence ranges, unreadable parts of a file."""
+        """Every loss as one line: missing sequence ranges, files deleted or renamed mid-run,
+        unreadable parts of a file, a last file without its end."""
         lines = []
+        for lost in self.lost_files:  # first: the cause of what is missing after it
+            where = ""
+            if lost.get("what") == "renamed":
+                read = Path(lost.get("now", "")) in self.files
+                where = ": read from there" if read else ", which is not there now"
+            lines.append(describe_lost(lost) + where)
         for topic, srcs in self.missing().items():
             for source, ranges in srcs.items():
-                text = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in ranges)
                 n = sum(b - a + 1 for a, b in ranges)
-                lines.append(f"{topic} from {source or '?'}: seq {text} missing ({n})")
+                lines.append(f"{topic} from {source or '?'}: seq {_seq_text(ranges)} missing ({n})")
         last = len(self.scans) - 1
         for i, s in enumerate(self.scans):
             epoch = epoch_of(s.meta(RUN_METADATA))
             for d in s.lost:
-                if d.kind == "tail" and i < last:
-                    continue  # a killed segment's cut-off end: what it held shows as seqs
+                if d.kind == "tail" and (i < last or self.writing):
+                    continue  # a killed segment's cut-off end (what it held shows as seqs),
+                    # or the last chunk of a file still being written
                 lines.append(f"{s.path.name}: {d.describe(epoch)}")
-        if self.scans and not self.scans[-1].finished and not self.scans[-1].lost:
-            lines.append(f"{self.scans[-1].path.name}: ends without a footer (recorder killed?)")
+        if self.scans and not self.scans[-1].finished and not self.writing:
+            if not self.scans[-1].lost:
+                lines.append(
+                    f"{self.scans[-1].path.name}: ends without a footer (recorder killed?)"
+                )
+        return lines
+
+    def notes(self) -> list[str]:
+        """What is not where it might be expected but is no loss, one line each: sequences
+        sent before the recording began, a last file still being written."""
+        lines = []
+        for topic, srcs in self.before_recording().items():
+            for source, ranges in srcs.items():
+                v = self.early[(topic, source)]
+                lines.append(
+                    f"{topic} from {source or '?'}: seq {_seq_text(ranges)} went out before the "
+                    f"recording began (its first recorded one came {v.get('after_s', '?')} s "
+                    f"after the recorder subscribed, within its {v.get('interval_s', '?')} s "
+                    "interval): not a loss"
+                )
+        if self.writing and self.scans:
+            lines.append(
+                f"{self.scans[-1].path.name}: still being written ({self.writing}): read as far "
+                "as it is now"
+            )
         return lines
 
 
@@ -298,9 +381,34 @@ class Dedup:
         return new
 
 
+def recording_parts(first: str | Path) -> list[Path]:
+    """Every file of the recording that starts at ``first``, in order: its segments
+    (:func:`recording_files`) and, before the first segment that names it in a
+    ``tethertwin.lost`` record, a file renamed mid-run, if it is still where it went and
+    holds the same run (the same start epoch)."""
+    segments = recording_files(first)
+    parts: list[Path] = []
+    for f in segments:
+        try:
+            opening = _opening(f)
+        except (OSError, ValueError):
+            parts.append(f)  # unreadable: the scan says so
+            continue
+        epoch = epoch_of(merged_metadata(opening.metadata, RUN_METADATA))
+        for m in opening.metadata:
+            moved = Path(m.metadata.get("now", "")) if m.name == LOST_METADATA else None
+            if moved is None or m.metadata.get("what") != "renamed" or not moved.is_file():
+                continue
+            if moved not in parts and moved not in segments and recording_epoch_ns(moved) == epoch:
+                parts.append(moved)
+        parts.append(f)
+    return parts
+
+
 def scan_recording(first: str | Path) -> RecordingScan:
-    """Scan every segment of the recording that starts at ``first``, as one set."""
-    files = recording_files(first)
+    """Scan every file of the recording that starts at ``first`` (:func:`recording_parts`),
+    as one set."""
+    files = recording_parts(first)
     result = RecordingScan(files=files, scans=[], seqs=SeqBook())
 
     def count(topic: str, header: msgs.Header) -> None:
@@ -314,6 +422,12 @@ def scan_recording(first: str | Path) -> RecordingScan:
             if ch.topic.startswith(FOXGLOVE_PREFIX):
                 result.derived += ch.messages
             result.no_header += ch.no_header + ch.bad_time
+        for m in s.metadata:
+            if m.name == BEFORE_METADATA:
+                key = (m.metadata.get("key", ""), m.metadata.get("source", ""))
+                result.early[key] = dict(m.metadata)
+            elif m.name == LOST_METADATA and dict(m.metadata) not in result.lost_files:
+                result.lost_files.append(dict(m.metadata))
     return result
 
 

@@ -29,7 +29,7 @@ reference_shapes = rerun_scene.reference_shapes
 
 def load(path: str | Path) -> Columns:
     """Decode the keys ``twin replay`` shows, from every file of the recording at ``path``."""
-    files = recording.recording_files(path)
+    files = recording.recording_parts(path)
     if not files:
         raise FileNotFoundError(path)
     return load_files(files)
@@ -72,10 +72,11 @@ def convert(
     import rerun as rr
 
     started = time.perf_counter()
-    files = recording.recording_files(path)
+    files = recording.recording_parts(path)
     if not files:
         raise FileNotFoundError(path)
     recording.require_mcap(files[0])
+    recording.require_twin(files[0])
     dedup = recording.Dedup()
     cols = load_files(files[:1], dedup)
     rid = recording_id or f"{Path(path).stem}"
@@ -154,9 +155,18 @@ def _replay(args: argparse.Namespace) -> int:
     rerun_scene.analytics_off()
     try:
         cols, sent, wall = convert(src, save=out, connect=args.connect)
-    except (OSError, ValueError) as exc:  # not MCAP, unreadable, cannot write the .rrd
+    except (OSError, ValueError) as exc:  # not MCAP, not the twin's, cannot write the .rrd
         print(f"twin replay: error: {exc}", file=sys.stderr)
         return 2
+    if not cols.messages:  # an empty .rrd would look like a replay of nothing that happened
+        if out is not None:
+            out.unlink(missing_ok=True)
+        print(
+            f"twin replay: error: {src}: no message to show: it holds none of the keys replay "
+            f"shows, or none could be read (twin info {src} says which)",
+            file=sys.stderr,
+        )
+        return 1
     rows = sum(sent.values())
     print(
         f"{src}: {cols.messages} messages -> {rows} rows on {len(sent)} entities "

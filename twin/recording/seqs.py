@@ -5,12 +5,15 @@
 - :class:`KeyCounts`: one key as the recorder saw it (its ``tethertwin.recorder`` figures);
 - :class:`SeqRanges`: the sequence numbers met from one publisher on one key, as disjoint
   ranges, and :class:`SeqBook`, those of every (key, source): what tells a duplicate (a
-  message in two segments, or met live and from a publisher's cache) from a new one.
+  message in two segments, or met live and from a publisher's cache) from a new one;
+- :class:`EarlySources`: which sources' first sequence numbers went out before the recording
+  began (not a loss).
 """
 
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -137,3 +140,76 @@ class SeqBook(dict[tuple[str, str], SeqRanges]):
         if r is None:
             r = self[(key, source)] = SeqRanges()
         return r.add(seq)
+
+
+#: Intervals of a source's later messages its cadence is taken from (their median: one
+#: irregular step, a device's schedule restarting at the first clock, does not decide it).
+JUDGE_N = 5
+#: Of a source's interval, what its first message may come later than one interval after
+#: the subscription and still be judged early: a busy machine's scheduling delays a publisher
+#: and the recorder by tens of ms, and without it a predecessor sent that little before the
+#: subscription made a false loss.
+SLACK = 0.1
+
+
+class EarlySources:
+    """Sources whose first sequence numbers went out before the recording began.
+
+    A plain publisher keeps no cache, so what it published before the recorder subscribed
+    (a device's health from its start, before the run's first clock) is in no file. That is
+    no loss, and the source's own cadence shows it: when its first message taken (seq N > 0)
+    came sooner after the subscription than one of its intervals (the median of its next
+    JUDGE_N, per seq; SLACK more for scheduling jitter), seq N - 1 went out before the
+    subscription, and every seq before it sooner still. Times are when the recorder took a
+    message, never before it came: a late take only makes a verdict less likely, and
+    messages taken together (a fast source's batch) make its interval 0, no verdict. A
+    message lost after the subscription makes the first one come at least an interval after
+    it, and it stays a loss (unless it went out within the slack of the subscription, a few
+    hundredths of an interval, where no rule can tell).
+
+    ``started`` is when the subscription came up (monotonic s); None judges nothing (a
+    continued recording: what it lacks may be what no recorder was up for).
+    """
+
+    def __init__(self, started: float | None) -> None:
+        self.started = started
+        #: (key, source) -> its (seq, take time) so far, from its first message on
+        self.pending: dict[tuple[str, str], list[tuple[int, float]]] = {}
+
+    def first(self, key: str, source: str, seq: int, now: float) -> None:
+        """A source's first message on ``key``: judged later, unless its seq is 0."""
+        if self.started is not None and seq > 0:
+            self.pending[(key, source)] = [(seq, now)]
+
+    def later(self, key: str, source: str, seq: int, now: float) -> dict[str, str] | None:
+        """A later message of a source: its verdict once JUDGE_N intervals are in (see
+        :meth:`_verdict`), else None."""
+        seen = self.pending.get((key, source))
+        if seen is None or seq <= seen[-1][0]:
+            return None
+        seen.append((seq, now))
+        return self._verdict(key, source) if len(seen) > JUDGE_N else None
+
+    def rest(self) -> list[dict[str, str]]:
+        """The verdicts of every source still pending (the recording ends)."""
+        return [v for k in list(self.pending) if (v := self._verdict(*k)) is not None]
+
+    def _verdict(self, key: str, source: str) -> dict[str, str] | None:
+        """The ``tethertwin.before_recording`` record of a source whose seqs before its first
+        one went out before the recording began, or None (then they are missing)."""
+        seen = self.pending.pop((key, source))
+        steps = sorted((t1 - t0) / (s1 - s0) for (s0, t0), (s1, t1) in itertools.pairwise(seen))
+        if not steps:
+            return None
+        interval = steps[(len(steps) - 1) // 2]  # the lower median: never the larger
+        first, t_first = seen[0]
+        after = t_first - self.started
+        if after >= interval * (1 + SLACK):
+            return None
+        return {
+            "key": key,
+            "source": source,
+            "first_seq": str(first),
+            "after_s": f"{after:.3f}",
+            "interval_s": f"{interval:.3f}",
+        }

@@ -7,10 +7,15 @@ what could not be. ``info`` on the first file of a recording with several segmen
 or written by a restarted recorder) also gives the totals over all of them, a message in
 two segments counted once, and exactly which sequence numbers no segment holds.
 
+A file whose last segment some live process still writes (the recorder of a run under
+way) is said to be so, and read as far as it is. A file from another system (no twin
+channel, no run record) is refused, saying what it holds.
+
 Exit codes, both commands: 0 everything is there (info: complete, nothing missing;
 recover: nothing was lost), 1 readable but something is missing or damaged (recover: the
 new file was written without it), 2 not readable at all (no such file, not an MCAP file,
-the output cannot be written).
+not a twin recording, the output cannot be written); info: 3 still being written, nothing
+missing so far.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from typing import Any
 
 from rich import box
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from twin import recording
@@ -30,6 +36,13 @@ from twin import recording
 
 def _sim_s(ns: int, epoch_ns: int) -> float:
     return (ns - epoch_ns) / 1e9
+
+
+def _as_lists(ranges: dict[str, dict[str, list[tuple[int, int]]]]) -> dict[str, Any]:
+    """Sequence ranges per topic and source, as JSON has them."""
+    return {
+        t: {src: [list(r) for r in rs] for src, rs in srcs.items()} for t, srcs in ranges.items()
+    }
 
 
 def _recording(rs: recording.RecordingScan) -> dict[str, Any]:
@@ -48,23 +61,31 @@ def _recording(rs: recording.RecordingScan) -> dict[str, Any]:
         "messages": rs.messages,
         "derived_messages": rs.derived,
         "duplicates": rs.duplicates,
-        "missing": {
-            topic: {src: [list(r) for r in ranges] for src, ranges in srcs.items()}
-            for topic, srcs in rs.missing().items()
-        },
+        "missing": _as_lists(rs.missing()),
         "gaps": rs.gaps,
+        "before_recording": _as_lists(rs.before_recording()),
         "losses": rs.losses(),
+        "notes": rs.notes(),
+        "writing": rs.writing,
     }
 
 
 def describe(path: str | Path) -> dict[str, Any]:
     """Everything ``twin info`` shows, as plain data (what ``--json`` prints).
 
-    Raises :class:`twin.recording.NotMcapError` (a ValueError) for a file that is not MCAP.
+    ``path`` is the recording's first file; if it is gone, its other files are described
+    (a file deleted or renamed mid-run). Raises :class:`twin.recording.NotMcapError` for a
+    file that is not MCAP, :class:`twin.recording.NotTwinRecordingError` for one from another
+    system (both ValueErrors).
     """
-    recording.require_mcap(path)
     rs = recording.scan_recording(path)
+    if not rs.files:
+        recording.require_mcap(path)  # no such file
     s = rs.scans[0]
+    if recording.is_foreign(s):
+        raise recording.NotTwinRecordingError(recording.holdings(s))
+    if not rs.scans[-1].finished:
+        rs.writing = recording.being_written(rs.scans[-1].path)
     run = s.meta(recording.RUN_METADATA)
     end = s.meta(recording.RECORDER_METADATA)
     epoch = recording.epoch_of(run) or s.first_ns
@@ -89,7 +110,7 @@ def describe(path: str | Path) -> dict[str, Any]:
     twin = [c for c in channels if not c["derived"]]
     files = rs.files
     return {
-        "path": str(path),
+        "path": str(s.path),
         "bytes": s.size,
         "library": s.library,
         "complete": s.complete,
@@ -120,6 +141,8 @@ def print_info(d: dict[str, Any], console: Console) -> None:
     """The human form of :func:`describe`."""
     if d["complete"]:
         state = "[green]complete[/] (summary and index present)"
+    elif d["recording"]["writing"] and len(d["recording"]["segments"]) == 1:
+        state = f"[yellow]still being written[/] ({escape(d['recording']['writing'])})"
     elif d["damage"]:
         state = (
             f"[red]damaged[/]: {len(d['damage'])} unreadable part(s), read past them; "
@@ -205,20 +228,40 @@ def _print_recording(r: dict[str, Any], console: Console) -> None:
         for seg in r["segments"]:
             state = "complete" if seg["complete"] else seg["error"] or "no footer"
             console.print(f"  {seg['path']}: {seg['messages']} messages, {state}")
+    for line in r["notes"]:
+        console.print(f"[yellow]note:[/] {escape(line)}")
     if not r["losses"]:
-        console.print("[green]nothing missing[/]: every sequence from 0, on every key and source")
+        so_far = " so far" if r["writing"] else ""
+        early = (
+            ", but for what went out before the recording began" if r["before_recording"] else ""
+        )
+        console.print(
+            f"[green]nothing missing{so_far}[/]: every sequence from 0{early}, on every key "
+            "and source"
+        )
         return
     console.print(f"[red]missing[/] ({r['gaps']} by sequence numbers):")
     for line in r["losses"]:
-        console.print(f"  {line}")
+        console.print(f"  {escape(line)}")
+
+
+#: ``twin info``'s exit code for a recording still being written with nothing missing so far.
+STILL_WRITTEN = 3
+#: Exit codes from the least to the most severe, for several files (not their numeric order).
+SEVERITY = (0, STILL_WRITTEN, 1, 2)
 
 
 def exit_code(d: dict[str, Any]) -> int:
-    """``twin info``'s exit code for one description: 0 complete and nothing missing, else 1."""
+    """``twin info``'s exit code for one description: 0 complete and nothing missing, 3
+    still being written and nothing missing so far, else 1."""
     r = d["recording"]
+    if r["losses"]:
+        return 1
+    if r["writing"]:
+        return STILL_WRITTEN
     last_finished = r["segments"][-1]["finished"]
     damaged = any(seg["error"] for seg in r["segments"])
-    return 0 if last_finished and not damaged and not r["losses"] else 1
+    return 0 if last_finished and not damaged else 1
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -227,15 +270,15 @@ def _info(args: argparse.Namespace) -> int:
     for path in args.files:
         try:
             d = describe(path)
-        except (OSError, ValueError) as exc:  # no such file, not MCAP
-            console.print(f"[red]twin info: {exc}", markup=True)
-            status = 2
+        except (OSError, ValueError) as exc:  # no such file, not MCAP, not a twin recording
+            console.print(f"[red]twin info:[/] {escape(str(exc))}")
+            status = max(status, 2, key=SEVERITY.index)
             continue
         if args.json:
             print(json.dumps(d, indent=2))
         else:
             print_info(d, console)
-        status = max(status, exit_code(d))
+        status = max(status, exit_code(d), key=SEVERITY.index)
     return status
 
 
