@@ -3,7 +3,8 @@
 Payloads are stored as received, one channel per key; log time = the run's start epoch plus
 the message's own sim time (``header.sim_time_s``); the open chunk is written out every
 ``flush_s``, so a SIGKILLed recorder loses at most that much; ``rotate_s`` of sim time makes
-a new segment (see :mod:`twin.recording.files`). The layout is in :mod:`twin.recording`.
+a new segment (see :mod:`twin.recording.files`), and so does a file deleted or renamed
+mid-run. The layout is in :mod:`twin.recording`.
 """
 
 from __future__ import annotations
@@ -24,11 +25,13 @@ from mcap.records import Metadata
 from mcap.writer import CompressionType, Writer
 
 from twin import msgs
-from twin.recording.files import segment_path
+from twin.recording.files import segment_path, whereabouts
 from twin.recording.format import (
+    BEFORE_METADATA,
     CHUNK_BYTES,
     FOXGLOVE_PREFIX,
     LIBRARY,
+    LOST_METADATA,
     PROFILE,
     RECORDER_METADATA,
     RUN_METADATA,
@@ -37,7 +40,7 @@ from twin.recording.format import (
     schema_data,
 )
 from twin.recording.foxglove import SCENE_HZ, Foxglove3D
-from twin.recording.seqs import KeyCounts, SeqBook, SeqStats
+from twin.recording.seqs import EarlySources, KeyCounts, SeqBook, SeqStats
 
 FLUSH_S = 0.2
 """Default time between flushes of the open chunk (s, monotonic): what a SIGKILL can lose."""
@@ -52,14 +55,14 @@ class _File:
     """
 
     def __init__(self, path: Path) -> None:
-        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         self.good = 0
 
     def write(self, data: bytes) -> int:
         view = memoryview(data)
         done = 0
         while done < len(view):
-            done += os.write(self._fd, view[done:])
+            done += os.write(self.fd, view[done:])
         self.good += done
         return done
 
@@ -71,13 +74,13 @@ class _File:
 
     def cut_back(self) -> None:
         """Drop whatever a failed write left after the last whole record."""
-        os.ftruncate(self._fd, self.good)
-        os.lseek(self._fd, self.good, os.SEEK_SET)
+        os.ftruncate(self.fd, self.good)
+        os.lseek(self.fd, self.good, os.SEEK_SET)
 
     def close(self) -> None:
-        if self._fd >= 0:
-            os.close(self._fd)
-            self._fd = -1
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
 
 
 def _metadata_record(name: str, data: dict[str, str]) -> bytes:
@@ -103,6 +106,15 @@ class Recorder:
     (``no_header``, ``bad_time``). If writing fails (disk full, I/O error) the file is cut
     back to its last whole record and closed; :attr:`failure` says why and
     :attr:`failed_at_s` up to which sim time the file holds; messages are still counted.
+
+    Every ``flush_s`` :meth:`tick` also looks whether the open file is still where it was
+    written. Deleted (or moved to another file system), it is given up; renamed, it is
+    finished where it is now (complete, with all it held). Either way the recording goes on
+    in the next free segment, which, like every one after it, carries a ``tethertwin.lost``
+    record of the file; :attr:`lost` lists them. Given ``started`` (when the live
+    subscription came up, on ``clock``), it judges which sources' first sequence numbers
+    went out before then (:class:`EarlySources`) and writes each verdict as a
+    ``tethertwin.before_recording`` record, also repeated in every later segment.
     """
 
     def __init__(
@@ -119,6 +131,7 @@ class Recorder:
         scene_period_s: float = 1.0 / SCENE_HZ,
         first_segment: int = 0,
         clock: Callable[[], float] = time.monotonic,
+        started: float | None = None,
     ) -> None:
         if rotate_s is not None and not rotate_s > 0:
             raise ValueError(f"rotate_s must be > 0, got {rotate_s!r}")
@@ -153,7 +166,11 @@ class Recorder:
         self.duplicates = 0
         self._segment = -1  # the rotate_s slot of the open file: set by its first message
         self._dirty = False
-        self._last_flush = clock()
+        self._last_flush = self._last_look = clock()
+        self._early = EarlySources(started)
+        #: Records every later segment repeats: sources judged early, files lost.
+        self._notes: list[tuple[str, dict[str, str]]] = []
+        self.lost: list[dict[str, str]] = []
         self.first_segment = first_segment
         self._guarded(self._open, first_segment)
 
@@ -162,8 +179,11 @@ class Recorder:
     def _open(self, index: int) -> None:
         path = segment_path(self.first_path, index)
         self._file_index = index
+        self._file_messages = 0
+        self._file_ns = [self._last_log_ns] * 2  # the log times of its first and last message
         self.files.append(path)
-        self._stream = _File(path)  # closed in _finish_file or _fail
+        path.parent.mkdir(parents=True, exist_ok=True)  # it may have gone with a lost file
+        self._stream = _File(path)  # closed in _finish_file, _look or _fail
         self._writer = Writer(
             self._stream, chunk_size=self.chunk_size, compression=CompressionType.ZSTD
         )
@@ -182,6 +202,8 @@ class Recorder:
                 media_type="application/toml",
                 data=self.scenario_text.encode("utf-8"),
             )
+        for name, data in self._notes:
+            self._writer.add_metadata(name, data)
 
     def _stats(self, reason: str) -> dict[str, str]:
         return {
@@ -207,7 +229,46 @@ class Recorder:
     def _rotate(self, segment: int) -> None:
         self._finish_file("rotated")
         self._segment = segment
-        self._open(self._file_index + 1)
+        self._open(self._free_index())
+
+    def _free_index(self) -> int:
+        """The next segment index with no file (one lost file's new name may be taken)."""
+        index = self._file_index + 1
+        while segment_path(self.first_path, index).exists():
+            index += 1
+        return index
+
+    def _note(self, name: str, data: dict[str, str]) -> None:
+        """A record for the open file and every later segment."""
+        self._notes.append((name, data))
+        self._guarded(self._writer.add_metadata, name, data)
+
+    def _look(self) -> None:
+        """If the open file was deleted or renamed, note it and write on in a new segment."""
+        now = whereabouts(self._stream.fd, self.files[-1])
+        if now is None:
+            return
+        t0, t1 = ((ns - self.epoch_ns) / 1e9 for ns in self._file_ns)
+        lost = {
+            "path": str(self.files[-1]),
+            "what": "deleted" if now == "" else "renamed",
+            "now": now,
+            "segment": str(self._file_index),
+            "messages": str(self._file_messages),
+            "first_s": f"{t0:.2f}",
+            "last_s": f"{t1:.2f}",
+            "detected_utc": datetime.now(UTC).isoformat(),
+        }
+        if now:  # renamed: the file is whole where it is now
+            if now != "?":
+                self.files[-1] = Path(now)
+            self._finish_file(f"renamed mid-run to {now}")
+        else:  # nothing can read it any more
+            self._stream.close()
+            self.files.pop()
+        self.lost.append(lost)
+        self._notes.append((LOST_METADATA, lost))
+        self._open(self._free_index())
 
     def _guarded(self, action: Callable[..., Any], *args: Any) -> None:
         """Run a writing step; a failure (disk full, ...) ends the file instead of raising."""
@@ -265,7 +326,7 @@ class Recorder:
 
     # -- writing -------------------------------------------------------------------------
 
-    def _stamp(self, stats: KeyCounts, header: msgs.Header | None) -> int | None:
+    def _stamp(self, suffix: str, stats: KeyCounts, header: msgs.Header | None) -> int | None:
         """The log time of a message (None if its header cannot give one), counting it."""
         if header is None:
             stats.no_header += 1
@@ -277,6 +338,11 @@ class Recorder:
         src = stats.sources.get(header.source)
         if src is None:
             src = stats.sources[header.source] = SeqStats()
+            self._early.first(suffix, header.source, header.seq, self._clock())
+        elif self._early.pending:
+            verdict = self._early.later(suffix, header.source, header.seq, self._clock())
+            if verdict is not None:
+                self._note(BEFORE_METADATA, verdict)
         src.see(header.seq)
         if self.rotate_s is not None:
             segment = int(t // self.rotate_s)
@@ -316,7 +382,7 @@ class Recorder:
         if stats is None:
             stats = self.keys[suffix] = KeyCounts()
         stats.received += 1
-        log_ns = self._stamp(stats, header)
+        log_ns = self._stamp(suffix, stats, header)
         if self.failure:
             return
         try:
@@ -334,6 +400,10 @@ class Recorder:
             cid = self._channel_id(suffix, msgs.message_type_for(suffix))
         self._writer.add_message(cid, at, payload, at, seq & 0xFFFFFFFF)
         self.written += 1
+        if not self._file_messages:
+            self._file_ns[0] = at
+        self._file_messages += 1
+        self._file_ns[1] = max(self._file_ns[1], at)
         self._dirty = True
         if self.foxglove is None or log_ns is None:
             return  # nothing is derived from a message without a time of its own
@@ -349,6 +419,9 @@ class Recorder:
     def tick(self, now: float | None = None) -> bool:
         """Flush if ``flush_s`` passed since the last flush; returns True when it flushed."""
         now = self._clock() if now is None else now
+        if now - self._last_look >= self.flush_s and not self.finished:
+            self._last_look = now
+            self._guarded(self._look)
         if self._dirty and now - self._last_flush >= self.flush_s:
             self.flush()
             self._last_flush = now
@@ -366,6 +439,8 @@ class Recorder:
     def close(self, reason: str = "stopped") -> list[Path]:
         """Write the summary and index of the current file; returns every file written."""
         if not self.finished:
+            for verdict in self._early.rest():
+                self._note(BEFORE_METADATA, verdict)
             self._guarded(self._finish_file, reason)
             self.finished = True
         return list(self.files)

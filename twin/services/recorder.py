@@ -25,7 +25,10 @@ for at most DRAIN_MAX_S), or when its launcher dies (``--parent-pid``). The open
 written out every ``--flush-s`` (0.2 s), so a SIGKILL loses at most that much (``twin
 recover`` completes such a file). If the disk fills up, the file is cut back to its last
 whole record and closed, the error is logged and reported, and it goes on counting until
-the run ends (exit code 1).
+the run ends (exit code 1). A file deleted or renamed under it is noticed within
+``--flush-s``, said (a ``recording-lost`` event: where the messages are) and written on in
+the next segment. What a device with plain publishers sent before the subscription was up is
+judged by the source's cadence (:class:`twin.recording.EarlySources`): no loss.
 
 Exit codes: 0 recorded to the end, 1 the recording failed on the way (disk full, I/O
 error), 2 it could not start (bad scenario, a target that cannot be written).
@@ -332,6 +335,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
         inbox = bus.inbox("**", INBOX_CAPACITY)
+        subscribed = time.monotonic()  # what a plain publisher sent before is in no file
         cached = subscribe_history(bus)
         history = Held(cached)
         rec = recording.Recorder(
@@ -346,9 +350,9 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
             foxglove=not args.no_foxglove,
             scene_period_s=scene_period,
             first_segment=first_segment,
+            started=None if first_segment else subscribed,
         )
-        if rec.failure:
-            log.error("%s", rec.failure)
+        news = News(bus, rec)
         health_pub = bus.publisher(f"health/{NAME}")
         # After the subscription: whoever sees the token can rely on it.
         bus.declare_token(f"alive/{NAME}")
@@ -356,7 +360,6 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         if first_segment:  # what was missed while down, before the caches move on
             _ask_caches_in_thread(bus, cached)
         asked = bool(first_segment)
-        reported_failure = bool(rec.failure)
         reason = "interrupted"
         health_seq = 0
         next_health = time.monotonic()
@@ -388,9 +391,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
                     batches += 1
                 now = time.monotonic()
                 rec.tick(now)
-                if rec.failure and not reported_failure:
-                    reported_failure = True
-                    _report_failure(bus, rec, tick)
+                news.tell(tick, t_s)
                 if now >= next_health:
                     _put_health(
                         health_pub,
@@ -417,8 +418,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
             _put_health(health_pub, rec, _health(rec, health_seq, t_s, tick, loop))
         finally:
             files = rec.close(reason)
-            if rec.failure and not reported_failure:
-                _report_failure(bus, rec, tick)
+            news.tell(tick, t_s)
     total = sum(k.received for k in rec.keys.values())
     log.info(
         "%s: %d messages received, %d written, %d lost by sequence gaps, %d file(s): %s",
@@ -435,20 +435,44 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     return 0
 
 
-def _report_failure(bus: Bus, rec: recording.Recorder, tick: int) -> None:
-    """Log a failed recording and tell the twin (an error event)."""
-    log.error("%s", rec.failure)
-    t_s = rec.failed_at_s or 0.0
-    bus.put(
-        "events",
-        msgs.Event(
-            header=msgs.Header(seq=0, tick=tick, sim_time_s=t_s, source=_source(rec)),
+class News:
+    """What went wrong with the recording, told once each: logged (the console), sent as an
+    ``events`` error (``recording-failed``: writing stopped; ``recording-lost``: a file was
+    deleted or renamed mid-run, and where the recording goes on) and, while the file is
+    open, recorded in it."""
+
+    def __init__(self, bus: Bus, rec: recording.Recorder) -> None:
+        self._bus, self._rec = bus, rec
+        self._seq = 0
+        self._failed = False
+        self._lost = 0
+        self.tell(0, 0.0)
+
+    def tell(self, tick: int, t_s: float) -> None:
+        """Tell what is new since the last call."""
+        rec = self._rec
+        for lost in rec.lost[self._lost :]:
+            self._lost += 1
+            on = f"; recording on in {rec.files[-1]}" if not rec.failure else ""
+            self._put("recording-lost", recording.describe_lost(lost) + on, tick, t_s)
+        if rec.failure and not self._failed:
+            self._failed = True
+            self._put("recording-failed", rec.failure, tick, rec.failed_at_s or 0.0)
+
+    def _put(self, kind: str, text: str, tick: int, t_s: float) -> None:
+        log.error("%s", text)
+        rec = self._rec
+        payload = msgs.Event(
+            header=msgs.Header(seq=self._seq, tick=tick, sim_time_s=t_s, source=_source(rec)),
             severity=msgs.SEVERITY_ERROR,
-            kind="recording-failed",
+            kind=kind,
             service=NAME,
-            text=rec.failure,
-        ),
-    )
+            text=text,
+        ).SerializeToString()
+        self._seq += 1
+        self._bus.put("events", payload)
+        if not rec.finished:
+            rec.write("events", payload)
 
 
 def main(argv: list[str] | None = None) -> int:
