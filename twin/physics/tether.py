@@ -13,12 +13,19 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from twin.physics import catenary, tether_drag
+import numpy as np
+
+from twin.physics import catenary, tether_drag, tether_lumped
 from twin.physics.tether_drag import WindProfile
 
 REGIMES = ("slack", "semi-slack", "taut", "fouled")
 SLACK_N = 0.01
 """A segment at or below this tension (N) is slack."""
+SHOT_AGAIN_N = 1.0
+"""Least tension (N) along the line below which the chain (``tether_lumped``) stands in for
+the shot: there the shot's 16 RK4 steps are too coarse (25 % on a 0.58 N T_A) and its start
+too sensitive (it fails, from either end). In the packaged scenarios the least tension
+stays above 3 N, where the shot answers as before."""
 
 
 @dataclass(frozen=True)
@@ -153,6 +160,14 @@ class PlantTether:
         # The drag solver's warm start: T_A (N) and its Jacobian (m/N), empty before a solve.
         self._drag_guess: tuple[float, ...] = ()
         self._drag_jac: tuple[float, ...] = ()
+        # The chain's nodes (n + 1, 3) while the chain stands in for the shot, else None;
+        # the last shot's solution, the chain's start when the shot first fails.
+        self._chain: np.ndarray | None = None
+        self._last_shot: tether_drag.DragSolution | None = None
+        self.chain_solves = 0
+        """Solves the chain answered (the shot failed): how often the fallback ran."""
+        self.unsettled = 0
+        """Chain solves that stopped short of equilibrium (its least-force state was used)."""
 
     def snapshot(self) -> dict:
         """The warm starts (H, V_A in N; T_A in N and its Jacobian), for a checkpoint."""
@@ -160,6 +175,9 @@ class PlantTether:
             "guess": list(self._guess or ()),
             "drag_guess": list(self._drag_guess),
             "drag_jac": list(self._drag_jac),
+            "chain": [] if self._chain is None else self._chain.ravel().tolist(),
+            "chain_solves": self.chain_solves,
+            "unsettled": self.unsettled,
         }
 
     def restore(self, snap: Mapping) -> None:
@@ -168,6 +186,11 @@ class PlantTether:
         self._guess = (guess[0], guess[1]) if len(guess) == 2 else None
         self._drag_guess = tuple(float(v) for v in snap.get("drag_guess", ()))
         self._drag_jac = tuple(float(v) for v in snap.get("drag_jac", ()))
+        chain = [float(v) for v in snap.get("chain", ())]
+        self._chain = np.reshape(chain, (-1, 3)) if chain else None
+        self._last_shot = None  # only a start for the chain: the chain then starts cold
+        self.chain_solves = int(snap.get("chain_solves", 0))
+        self.unsettled = int(snap.get("unsettled", 0))
 
     def drags(self, wind: WindProfile | None) -> bool:
         """True when this wind loads the tether (drag on, a line with area, some wind)."""
@@ -199,22 +222,136 @@ class PlantTether:
         return self._solve_calm(a_world, b_world, length_m, sea_surface_z_m, with_shape)
 
     def _solve_drag(self, a, b, length_m, sea_surface_z_m, with_shape, wind) -> TetherSample:
-        """The tether in the wind: 3-D, out of the vertical plane in a crosswind."""
+        """The tether in the wind: 3-D, out of the vertical plane in a crosswind.
+
+        The shot (``tether_drag``) where it converges (warm, else cold from either end) with
+        a least tension of at least :data:`SHOT_AGAIN_N`. Where it does not (a line blown
+        back over the boat, or folded), the chain (``tether_lumped``) answers, warm-started
+        from the last tick's chain or shot, until its own least tension is back above that;
+        then the shot is tried from the chain's T_A each tick, and takes over again once it
+        passes.
+        """
+        chain = None
+        if self._chain is None:
+            sol = self._shot(a, b, length_m, wind)
+            self._last_shot = sol or self._last_shot  # the chain's start where it is too slack
+            sol = self._taut_enough(sol)
+        else:
+            chain = tether_lumped.solve(a, b, length_m, self.line, wind, self._chain)
+            sol = self._shot_from(chain, a, b, length_m, wind)
+        if sol is None and chain is None:
+            chain = tether_lumped.solve(a, b, length_m, self.line, wind, self._shot_nodes())
+            sol = self._shot_from(chain, a, b, length_m, wind)
+        if sol is None:
+            return self._chain_sample(chain, a, b, length_m, sea_surface_z_m, with_shape)
+        self._chain, self._last_shot = None, sol
+        self._drag_guess, self._drag_jac = sol.tension_a, sol.jacobian
+        return self._shot_sample(sol, a, b, length_m, sea_surface_z_m, with_shape)
+
+    def _shot_from(self, chain, a, b, length_m, wind) -> tether_drag.DragSolution | None:
+        """The shot from the chain's T_A where the chain's line is taut enough, else None."""
+        if chain.min_tension_n < SHOT_AGAIN_N:
+            return None
         try:
-            sol = tether_drag.solve(
+            sol = tether_drag.solve(a, b, length_m, self.line, wind, chain.tension_a)
+        except ArithmeticError:
+            return None
+        return self._taut_enough(sol)
+
+    @staticmethod
+    def _taut_enough(sol: tether_drag.DragSolution | None) -> tether_drag.DragSolution | None:
+        """The shot where its least tension is at least SHOT_AGAIN_N, else None: below, its 16
+        RK4 steps are too coarse (a 0.58 N T_A blown back over the boat comes out 0.72 N)."""
+        if sol is None or min(math.hypot(*t) for t in sol.tensions) < SHOT_AGAIN_N:
+            return None
+        return sol
+
+    def _shot(self, a, b, length_m, wind) -> tether_drag.DragSolution | None:
+        """The shot, warm-started where there is a last tick, else cold; None where it fails."""
+        try:
+            return tether_drag.solve(
                 a, b, length_m, self.line, wind, self._drag_guess or None, self._drag_jac
             )
         except ArithmeticError:  # a jump too large for the warm start: start cold
-            sol = tether_drag.solve(a, b, length_m, self.line, wind)
-        self._drag_guess, self._drag_jac = sol.tension_a, sol.jacobian
-        (tax, tay, taz), (tbx, tby, tbz) = sol.tension_a, sol.tension_b
+            pass
+        try:
+            return tether_drag.solve(a, b, length_m, self.line, wind)
+        except ArithmeticError:
+            return None
+
+    def _shot_nodes(self) -> np.ndarray | None:
+        """The chain's start from the last shot (this tick's where it converged but was too
+        slack): its line at the chain's nodes, or None."""
+        sol, n = self._last_shot, tether_lumped.SEGMENTS
+        if sol is None:
+            return None
+        length_m = sol.step_m * (len(sol.nodes) - 1)
+        return np.array(tether_drag.points(sol, length_m, n + 1))
+
+    def _chain_sample(self, chain, a, b, length_m, sea_surface_z_m, with_shape) -> TetherSample:
+        """A :class:`TetherSample` of the chain (its nodes at equal unstretched arc length)."""
+        self._chain = chain.nodes
+        self._drag_guess, self._drag_jac = chain.tension_a, ()
+        self.chain_solves += 1
+        self.unsettled += not chain.converged
+        nodes = chain.nodes
+        lowest = tuple(float(c) for c in nodes[int(np.argmin(nodes[:, 2]))])
+        shape: list[tuple[float, float, float]] = []
+        if with_shape:
+            s = np.linspace(0.0, 1.0, len(nodes))
+            at = np.linspace(0.0, 1.0, self.params.shape_points)
+            points = np.column_stack([np.interp(at, s, nodes[:, k]) for k in range(3)])
+            shape = [tuple(p) for p in points.tolist()]
+        return self._sample(
+            chain.tension_a,
+            chain.tension_b,
+            a,
+            b,
+            length_m,
+            sea_surface_z_m,
+            lowest,
+            shape,
+            chain.stretch_m,
+            chain.min_tension_n,
+        )
+
+    def _shot_sample(self, sol, a, b, length_m, sea_surface_z_m, with_shape) -> TetherSample:
+        """A :class:`TetherSample` of the shot (Hermite between its RK4 nodes)."""
+        lowest = tether_drag.hermite(sol, tether_drag.lowest_arc_m(sol))
+        shape = tether_drag.points(sol, length_m, self.params.shape_points) if with_shape else []
+        min_t = min(math.hypot(*t) for t in sol.tensions)  # at the RK4 nodes
+        return self._sample(
+            sol.tension_a,
+            sol.tension_b,
+            a,
+            b,
+            length_m,
+            sea_surface_z_m,
+            lowest,
+            shape,
+            sol.stretch_m,
+            min_t,
+        )
+
+    def _sample(
+        self,
+        tension_a,
+        tension_b,
+        a,
+        b,
+        length_m,
+        sea_surface_z_m,
+        lowest,
+        shape,
+        stretch_m,
+        min_t,
+    ) -> TetherSample:
+        """The sample of a line in the wind from its end tensions (N, world) and shape."""
+        (tax, tay, taz), (tbx, tby, tbz) = tension_a, tension_b
         alpha = math.atan2(taz, math.hypot(tax, tay))
         dx = max(math.hypot(b[0] - a[0], b[1] - a[1]), 1e-6)
         dy = b[2] - a[2]
-        lowest = tether_drag.hermite(sol, tether_drag.lowest_arc_m(sol))
         clearance = lowest[2] - sea_surface_z_m
-        shape = tether_drag.points(sol, length_m, self.params.shape_points) if with_shape else []
-        min_t = min(math.hypot(*t) for t in sol.tensions)  # at the RK4 nodes
         return TetherSample(
             dx_m=dx,
             dy_m=dy,
@@ -229,7 +366,7 @@ class PlantTether:
             force_on_uav=(-tbx, -tby, -tbz),
             shape=shape,
             lowest_point=lowest,
-            stretch_m=sol.stretch_m,
+            stretch_m=stretch_m,
             min_segment_tension_n=min_t,
             slack=min_t <= SLACK_N,
         )
