@@ -198,6 +198,9 @@ def report(record: RunRecord) -> dict[str, object]:
         "winch_energy_wh": _stat(record, "winch", "energy_j") / 3600.0,
         "winch_rate_max_mps": _stat(record, "winch", "rate_max_mps"),
         "winch_torque_max_nm": _stat(record, "winch", "torque_max_nm"),
+        "time_winch_overload_s": _stat(record, "winch", "time_overload_s"),
+        "time_tether_chain_s": _stat(record, "winch", "time_tether_chain_s"),
+        "time_tether_unsettled_s": _stat(record, "winch", "time_tether_unsettled_s"),
         "events": dict(sorted(record.events.items())),
         "services": {
             name: record.counters(name) for name in sorted({*record.health, *record.retired})
@@ -233,10 +236,8 @@ def recording_complete(check: Mapping[str, object]) -> bool:
 
 
 def _recording_reason(check: Mapping[str, object]) -> str:
-    what = [] if check["complete"] else ["not closed cleanly"]
-    what += [f"{check['missing']} messages missing"] if check["missing"] else []
-    what += [f"{check['gaps']} sequence gaps"] if check["gaps"] else []
-    return f"recording {check['path']} incomplete: {', '.join(what)}"
+    """What is wrong with the recording: the audit's reason names the gap or the file."""
+    return f"recording {check['path']} incomplete: {check['reason']}"
 
 
 def outcome(
