@@ -139,14 +139,14 @@ def test_first_natural_periods_match_the_linearised_line() -> None:
 
 
 def test_snap_at_4_s_heave_of_1_m() -> None:
-    """Fixed length, A heaving 1 m at 4 s: the line near the winch goes slack and snaps back,
-    T_A beyond 5x its static value (issue 15: 30-43 N, 7-10x)."""
+    """Fixed length, A heaving 1 m at 4 s (with the sea under it): the line near the winch goes
+    slack and snaps back, T_A beyond 5x its static value (issue 15: 30-43 N, 7-10x)."""
     plant = tdy.DynamicTether(dyn(), A, B, L, None)
     static = plant.step(A, B, L, DT, 0.0).tension_a_n
     peak, slack, lowest = 0.0, False, math.inf
     for k in range(1, int(13.0 / DT)):  # it builds up: the peak comes in the third cycle
         a = (A[0], A[1], A[2] + math.sin(2 * math.pi * k * DT / 4.0))
-        s = plant.step(a, B, L, DT, 0.0)
+        s = plant.step(a, B, L, DT, a[2] - A[2])
         peak = max(peak, s.tension_a_n)
         slack |= s.slack
         lowest = min(lowest, s.min_segment_tension_n)
@@ -156,9 +156,9 @@ def test_snap_at_4_s_heave_of_1_m() -> None:
 
 
 def test_50_hz_ticks_are_interpolated_like_finer_ones() -> None:
-    """A heaving 1 m at 5 s (near the first mode, up to 3x the static T_A): ticks of 20 ms
-    give the T_A of 5 ms ticks, A moving linearly inside each (first harmonic within 3 %,
-    every sample within 5 % of the peak)."""
+    """A heaving 1 m at 5 s with the sea (near the first mode, up to 3x the static T_A):
+    ticks of 20 ms give the T_A of 5 ms ticks, A and the sea moving linearly inside each
+    (first harmonic within 3 %, every sample within 5 % of the peak)."""
     params = dyn(segments=15, reel_segment_m=1.0, reel_travel_m=1.0)
 
     def run(dt: float) -> np.ndarray:
@@ -166,7 +166,7 @@ def test_50_hz_ticks_are_interpolated_like_finer_ones() -> None:
         every, out = round(DT / dt), []
         for k in range(1, round(8.0 / dt) + 1):
             a = (A[0], A[1], A[2] + math.sin(2 * math.pi * k * dt / 5.0))
-            s = plant.step(a, B, L, dt, 0.0, with_shape=False)
+            s = plant.step(a, B, L, dt, a[2] - A[2], with_shape=False)
             if k % every == 0:
                 out.append(s.tension_a_n)
         plant.close()
@@ -212,14 +212,16 @@ def test_settles_to_the_quasi_static_drag_solution() -> None:
 
 
 def test_reel_keeps_short_segments_over_its_travel() -> None:
-    """Over the run's length range every reel segment is 0.3-0.5 m, the main line's mesh
-    does not change, and a length beyond the travel is refused."""
+    """Over a mesh's length range every reel segment is 0.3-0.5 m and the main line's mesh
+    does not change; a length beyond it re-lays the line about the present length, its reel
+    back in the middle of its travel; a pay-out beyond that in one tick is refused."""
     for length in (50.0, 57.67, 70.0):
         lay = tdy.layout(dyn(), length)
         assert lay.reel_max_m / lay.reel_segments == pytest.approx(0.5)
         assert lay.reel_min_m / lay.reel_segments == pytest.approx(0.3)
         assert lay.main_m + lay.reel_initial_m == pytest.approx(length)
         assert lay.reel_max_m - lay.reel_initial_m == pytest.approx(2.5)
+        assert (lay.length_lo_m, lay.length_hi_m) == pytest.approx((length - 2.5, length + 2.5))
     plant = tdy.DynamicTether(dyn(reel_travel_m=0.5, segments=10), A, B, L, None)
     main = plant.segment_lengths_m()[-10:]
     for length in (L - 0.5, L + 0.5):
@@ -227,8 +229,15 @@ def test_reel_keeps_short_segments_over_its_travel() -> None:
         seg = plant.segment_lengths_m()
         assert seg[:-10].max() <= 0.5 + 1e-12 and seg[:-10].min() >= 0.3 - 1e-12
         assert np.array_equal(seg[-10:], main)
-    with pytest.raises(ValueError, match="reel's range"):
-        plant.step(A, B, L + 0.6, DT, 0.0)
+    assert plant.relays == 0
+    plant.step(A, B, L + 0.6, DT, 0.0)
+    seg = plant.segment_lengths_m()
+    assert plant.relays == 1 and seg.sum() == pytest.approx(L + 0.6)
+    assert np.allclose(seg[:-10], 0.4 + 0.1 / len(seg[:-10]))  # laid at L + 0.5, then 0.1 m
+    assert seg[-1] == pytest.approx((L + 0.5 - plant.layout.reel_initial_m) / 10)
+    with pytest.raises(ValueError, match="more than the reel's travel"):
+        plant.step(A, B, L + 1.7, DT, 0.0)
+    assert plant.relays == 1 and plant.segment_lengths_m().sum() == pytest.approx(L + 0.6)
     plant.close()
 
 
@@ -272,28 +281,33 @@ def test_reeling_in_through_the_reel_adds_no_spike() -> None:
 
 
 def test_restored_plant_continues_bit_for_bit() -> None:
-    """snapshot -> JSON -> restore into a plant built elsewhere: the next steps are equal."""
+    """snapshot -> JSON -> restore into a plant built elsewhere: the next steps are equal, with
+    the sea heaving the boat and the line's frame, and re-lays before and after the snapshot
+    (2 m/s of pay-out through a reel of 0.5 m of travel)."""
     air = td.WindProfile((4.0, 3.0, 0.0), STATION_M)
-    params = dyn(reel_segment_m=1.0, reel_travel_m=1.0, segments=12)
+    params = dyn(reel_segment_m=1.0, reel_travel_m=0.5, segments=12)
 
     def motion(k: int):
         t = k * DT
-        a = (0.0, 0.1 * math.sin(t), 0.8 + 0.5 * math.sin(1.5 * t))
-        return a, (23.0, 0.0, 50.8 + 0.1 * math.cos(t)), L + 0.4 * math.sin(0.7 * t)
+        sea_z = 0.5 * math.sin(1.5 * t)
+        a = (0.0, 0.1 * math.sin(t), 0.8 + sea_z)
+        return a, (23.0, 0.0, 50.8 + 0.1 * math.cos(t)), L + 2.0 * t, DT, sea_z
 
     first = tdy.DynamicTether(params, A, B, L, air)
     for k in range(1, 31):
-        first.step(*motion(k), DT, 0.0, wind=air)
+        first.step(*motion(k), wind=air)
     snap = json.loads(json.dumps(first.snapshot()))
     second = tdy.DynamicTether(params, (1.0, 0.0, 0.0), (20.0, 0.0, 40.0), 55.0, None)
     second.restore(snap)
+    relaid = first.relays
     for k in range(31, 61):
-        s1 = first.step(*motion(k), DT, 0.0, wind=air)
-        s2 = second.step(*motion(k), DT, 0.0, wind=air)
+        s1 = first.step(*motion(k), wind=air)
+        s2 = second.step(*motion(k), wind=air)
         assert s1 == s2
+    assert relaid >= 2 and second.relays == first.relays >= relaid + 2
     with pytest.raises(ValueError, match="snapshot"):
-        second.restore({"version": 1, "moordyn": "%%"})
-    assert second.step(*motion(61), DT, 0.0, wind=air) == first.step(*motion(61), DT, 0.0, wind=air)
+        second.restore({"version": 2, "moordyn": "%%"})
+    assert second.step(*motion(61), wind=air) == first.step(*motion(61), wind=air)
     first.close()
     second.close()
 
@@ -308,6 +322,7 @@ def test_bad_input_is_refused_and_the_state_kept() -> None:
         dict(a_world=(math.nan, 0.0, 0.8)),
         dict(b_world=(23.0, math.inf, 50.8)),
         dict(length_m=0.0),
+        dict(length_m=0.2),
         dict(length_m=-3.0),
         dict(length_m=math.nan),
         dict(dt_s=0.0),

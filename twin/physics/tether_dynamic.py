@@ -5,9 +5,25 @@ module builds its input file, owns its state, couples it explicitly once per tic
 nodes into the same :class:`~twin.physics.tether.TetherSample` as the quasi-static plant.
 
 Air. MoorDyn applies drag and buoyancy only below its surface z = 0, so air is its fluid: the
-line hangs ``DEPTH_OFFSET_M`` (300 m) below that surface (the seabed 2 km down), the fluid has
-air's density, and the line's mass per metre carries that fluid's buoyancy so its weight is the
-tether's weight in air (no added mass, Ca = 0; normal drag Cd only, as the quasi-static drag).
+line hangs ``DEPTH_OFFSET_M`` (300 m) below that surface, the fluid has air's density, and the
+line's mass per metre carries that fluid's buoyancy so its weight is the tether's weight in air
+(no added mass, Ca = 0; normal drag Cd only, as the quasi-static drag).
+
+The sea. MoorDyn's seabed is the sea surface under the boat (``sea_surface_z_m``, the height
+the clearance is measured from), extended flat under the whole line: a line that reaches the
+sea rests on it instead of falling through it as through air (:func:`sea_contact`: a stiff,
+critically damped vertical contact without friction; the line slides on the sea freely and
+feels the wind there, not the water; the waves' slope along the line is not modelled). Such a
+line is fouled (its clearance <= 0, by the contact's 27 um). MoorDyn's seabed cannot move,
+so MoorDyn's frame heaves with the sea: world z = MoorDyn z - ``DEPTH_OFFSET_M`` + the sea's
+height, the frame moving at the tick's sea rate (constant over a tick, so the frame is
+inertial within it); at a tick whose rate differs from the last, every free node's velocity
+is shifted by the difference (a Galilean change of frame written into MoorDyn's state,
+~0.15 ms of CPU), and the coupled ends and the air are given in the moving frame. The
+issue-15 snap (A heaving 1 m with the sea) peaks as in a fixed frame to 1e-8 N. A seabed fixed
+at the mean sea surface was measured to be wrong: a boat's trough takes A below it and the
+line's first metres into it (Hs 3 m, 120 s: T_A peaked at 2,604 N, 12.5 N with the heaving
+one; ``bench/bench_tether_dynamic.py --sea``).
 
 Wind. Fed each tick through MoorDyn's external kinematics (``WaveKin 1``): the tick's
 :class:`~twin.physics.tether_drag.WindProfile` (steady, sheared; it may change every tick,
@@ -27,21 +43,25 @@ Pay-out: the reel. A short reel line of ``n`` segments runs from A to a free poi
 the main line (``segments`` segments of fixed unstretched length) starts. Only the reel's
 unstretched length changes: within a tick MoorDyn ramps it at the tick's rate
 (``SetLineUnstretchedLengthVel``, integrated inside its steps), so the main line keeps its
-mesh and no spurious tangential inertia is added to it. The reel is sized once per run:
-it covers ``reel_travel_m`` of pay-out either way from the initial length, with segments from
-0.6 ``reel_segment_m`` (fully reeled in) to ``reel_segment_m`` (fully paid out):
-``n = ceil(2 travel / (0.4 reel_segment_m))``, initial reel ``n reel_segment_m - travel``
-(defaults 0.5 m, 2.5 m: 25 segments of 0.3-0.5 m, a 10 m reel). Limits: a length outside the
-initial one +- ``reel_travel_m`` is refused (ValueError, state kept) - heave compensation
-moves the length by ~2 m in sea state 4; a wider travel costs more segments. The initial
-length must leave at least 1 m of main line. No re-meshing: MoorDyn cannot add nodes to a
-running line, and rebuilding the state for a new mesh would be an interpolation of our own.
-``reel_segment_m = 0``: no reel, pay-out rescales every segment of one line (comparison only).
+mesh and no spurious tangential inertia is added to it. A mesh (:func:`layout`) is laid about
+a length: its reel covers ``reel_travel_m`` of pay-out either way, with segments from 0.6
+``reel_segment_m`` (fully reeled in) to ``reel_segment_m`` (fully paid out):
+``n = ceil(2 travel / (0.4 reel_segment_m))``, the reel laid at ``n reel_segment_m - travel``
+(defaults 0.5 m, 2.5 m: 25 segments of 0.3-0.5 m, a 10 m reel). A length beyond the mesh's
+travel re-lays the line (:meth:`DynamicTether.step`): a new MoorDyn system with the mesh laid
+about the present length, its state the old one's carried onto the new mesh (:func:`remesh`),
+so the plant follows any length from ``SHORTEST_M`` up. A re-lay costs ~4 ms of CPU (a tick's
+worth) and leaves no mark on the tensions: in a 10 m reel-in, T_A's second difference at a
+re-lay 0.03 N, 0.1 N at other ticks; the state merely interpolated, 9.6 N, a snap to 12.7 N
+from 3.9 N (``bench/bench_tether_dynamic.py --relay``). Lines too short for a reel and 1 m of
+main line have none: every segment (at least 4) rescales, over +-25 % of the length.
+``reel_segment_m = 0``: no reel (comparison only).
 
 Sub-steps. RK4 at the largest step below ``substep_s`` that keeps MoorDyn stable on the
-shortest segment the run can have (the reel fully reeled in): ``1.2 l_min / c`` with
-c = sqrt(EA / m) the axial wave speed, rounded so a 20 ms tick is a whole number of steps;
-fixed for the run (a per-tick ``SetDt`` following the reel's length diverged in a reel-in
+shortest segment the mesh can have (the reel fully reeled in): ``1.2 l_min / c`` with
+c = sqrt(EA / m) the axial wave speed, and on the sea (1 / the contact's angular frequency,
+1.7 ms), rounded so a 20 ms tick is a whole number of steps;
+fixed for the mesh (a per-tick ``SetDt`` following the reel's length diverged in a reel-in
 that the fixed step survived; not investigated further). With the defaults, 0.164 ms: the
 reel's 0.3 m segments set it; this is where the reel's cost comes from. The internal axial
 damping is 0.4 of critical (``ZETA``; MoorDyn's customary 0.8 overdamps the short reel
@@ -52,11 +72,13 @@ CPU and stops while the line still creeps): ``Init_NoIC``, then the nodes are pu
 lumped-mass line's static equilibrium, by shooting the discrete chain (calm air: exactly,
 :func:`chain_equilibrium`; in a wind, :func:`drag_chain_equilibrium`, to ~1 % of a node's
 drag: the line then settles within a few seconds, the wind's drag damping its swing with a
-~1.2 s time constant), written into MoorDyn's serialised state (``Serialize``/``Deserialize``).
+~1.2 s time constant; nodes it puts below the sea start on it), written into MoorDyn's
+serialised state (``Serialize``/``Deserialize``: each free node's row [r, v] in the
+integrator's state, and every copy of its position).
 
 Checkpoints: :meth:`DynamicTether.snapshot` carries MoorDyn's own serialisation (base64) plus
-the reel length (which it does not serialise) and the last A, B and length; a restored plant
-continues bit for bit.
+what it does not serialise (the mesh, the reel's length and rate, the frame's height and rate)
+and the last A, B and length; a restored plant continues bit for bit.
 
 MoorDyn 2.7.2's wrapper: its setters (``SetLineUnstretchedLength``, ``...Vel``,
 ``Deserialize``, ``SetDt``; ``ExternalWaveKinSet`` was measured not to) return None without
@@ -92,7 +114,8 @@ from twin.physics.tether import SLACK_N, TetherParams, TetherSample, regime
 from twin.physics.tether_drag import WindProfile
 
 DEPTH_OFFSET_M = -300.0
-"""World z = 0 (the sea surface) sits this far below MoorDyn's fluid surface."""
+"""The sea surface under the boat (MoorDyn's seabed) sits this far below MoorDyn's fluid
+surface."""
 CFL = 1.2
 """Time step times the axial wave speed over the shortest segment. Measured: with ZETA 0.4,
 stable at 1.4 through a reel-in that leaves the reel slack; with MoorDyn's usual 0.8
@@ -102,6 +125,11 @@ ZETA = 0.4
 REEL_MIN_FRACTION = 0.6
 """Shortest reel segment (fully reeled in) over the longest (``reel_segment_m``)."""
 MIN_MAIN_M = 1.0
+"""The shortest main line a mesh with a reel leaves."""
+MIN_TRAVEL_M = 0.25
+"""The least reel travel worth a reel: a line too short for it rescales every segment."""
+SHORTEST_M = 0.25
+"""The shortest line the plant represents (m)."""
 
 Vec = tuple[float, float, float]
 
@@ -126,6 +154,23 @@ def line_mass_kg_m(lam_kg_m: float, diameter_m: float, rho: float) -> float:
     return lam_kg_m + rho * math.pi * diameter_m**2 / 4.0
 
 
+def sea_contact(params: TetherParams) -> tuple[float, float, float]:
+    """The sea surface as MoorDyn's seabed: its stiffness kBot (Pa/m), its damping cBot
+    (Pa s/m) and the angular frequency (rad/s) of a node on it.
+
+    The stiffness is MoorDyn's default for a seabed, 3e6 Pa/m: the tether's weight sinks it
+    27 um, and a line paid out onto it lands 1.1 mm deep (``bench/bench_tether_dynamic.py
+    --sea``; water's own hydrostatic stiffness, rho_w g = 1e4 Pa/m, let it 35 cm under). The
+    damping is critical for a node on that spring, so a landing line does not bounce:
+    MoorDyn's default, 3e5 Pa s/m, is 30x that, and the plant's RK4 step of 0.16 ms is
+    unstable with it (NaN 2.7 s into that landing, measured).
+    """
+    kbot = 3.0e6
+    mass = line_mass_kg_m(params.lam_kg_m, params.diameter_m, tether_drag.RHO_AIR_KG_M3)
+    omega = math.sqrt(kbot * params.diameter_m / mass)
+    return kbot, 2.0 * omega * mass / params.diameter_m, omega
+
+
 def input_file(
     *,
     points: Sequence[tuple[str, Vec]],
@@ -139,11 +184,14 @@ def input_file(
     dt_s: float,
     options: Mapping[str, object],
     zeta: float = 0.8,
+    seabed: tuple[float, float] | None = None,
 ) -> str:
     """A MoorDyn input file for tether lines in air. ``points``: (Fixed|Coupled|Free, world
     position) numbered from 1; ``lines``: (point A, point B, unstretched m, segments); every
     line is the tether (its mass carries the fluid's buoyancy; internal damping ``zeta`` of
-    critical). World z is shifted by ``DEPTH_OFFSET_M``."""
+    critical). World z is shifted by ``DEPTH_OFFSET_M``. ``seabed``: (kBot, cBot) of a
+    contact at world z = 0 (MoorDyn's seabed there, no friction); None: the seabed 2 km down.
+    MoorDyn moves its seabed down to any point given below it: give none there."""
     mass = line_mass_kg_m(lam_kg_m, diameter_m, rho)
     line_type = f"{float(diameter_m)!r} {mass:.12f} {float(ea_n)!r} {-float(zeta)!r} 0 "
     line_type += f"{float(cd)!r} 0 0 0"
@@ -155,6 +203,11 @@ def input_file(
         f"{i} tether {pa} {pb} {float(length)!r} {n} -"
         for i, (pa, pb, length, n) in enumerate(lines, start=1)
     )
+    if seabed is None:
+        bottom = "2000       WtrDpth"
+    else:
+        kbot, cbot = seabed
+        bottom = f"{-DEPTH_OFFSET_M!r} WtrDpth\n{float(kbot)!r} kBot\n{float(cbot)!r} cBot"
     option_rows = "\n".join(f"{value} {name}" for name, value in options.items())
     return f"""--------------------- MoorDyn Input File ------------------------------------
 tethertwin: the tether in air
@@ -172,7 +225,7 @@ ID   LineType   AttachA  AttachB  UnstrLen  NumSegs  LineOutputs
 {line_rows}
 ---------------------- OPTIONS -----------------------------------------
 0          writeLog
-2000       WtrDpth
+{bottom}
 {float(rho)!r}      rho
 {float(g)!r}       g
 RK4        tScheme
@@ -214,13 +267,15 @@ def _call(name: str, fn, *args):
     return result
 
 
-# --- layout and the static chain -----------------------------------------------------------
+# --- meshes and the static chain -----------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class Layout:
-    """The run's mesh: reel segments (0: no reel), its length at the start, main-line length
-    and segments, and the axial wave speed sqrt(EA / m) (m/s) that bounds the time step."""
+    """A mesh of the line: reel segments (0: no reel, every segment rescales), the reel's
+    length as laid, its shortest and longest, the main line's length and segments, the
+    paid-out lengths the mesh takes (m; beyond them the line is re-laid), and the axial wave
+    speed sqrt(EA / m) (m/s) that bounds the time step."""
 
     reel_segments: int
     reel_initial_m: float
@@ -228,6 +283,8 @@ class Layout:
     reel_max_m: float
     main_m: float
     segments: int
+    length_lo_m: float
+    length_hi_m: float
     wave_speed_mps: float
 
     def to_dict(self) -> dict:
@@ -243,36 +300,50 @@ def _layout_value(name: str, value: float) -> float | int:
     return float(value)
 
 
+def _main_segments(params: TetherParams, shortest_m: float) -> int:
+    """The main line's segments: ``segments``, fewer on a line so short that they would be
+    shorter than the reel's shortest (which sets the time step), but at least 4 (a line of
+    2 lumps half its weight in one node: its tension errs ~20 % at 0.5 m)."""
+    if params.reel_segment_m == 0.0:
+        return params.segments
+    fit = math.floor(shortest_m / (REEL_MIN_FRACTION * params.reel_segment_m))
+    return min(params.segments, max(4, fit))
+
+
 def layout(params: TetherParams, length_m: float) -> Layout:
-    """The reel and the time step for a run starting at ``length_m`` (module docstring)."""
+    """The mesh laid about ``length_m`` (module docstring: the reel). The reel's travel is
+    ``reel_travel_m``, less on a line that could not keep ``MIN_MAIN_M`` of main line; with less
+    than ``MIN_TRAVEL_M`` of it (or ``reel_segment_m = 0``), no reel."""
+    if not length_m >= SHORTEST_M:
+        raise ValueError(f"length_m={length_m!r} is below the plant's shortest line {SHORTEST_M}")
     mass = line_mass_kg_m(params.lam_kg_m, params.diameter_m, tether_drag.RHO_AIR_KG_M3)
     c = math.sqrt(params.ea_n / mass)
-    if params.reel_segment_m > 0.0:
-        travel = params.reel_travel_m
-        n = math.ceil(2.0 * travel / ((1.0 - REEL_MIN_FRACTION) * params.reel_segment_m) - 1e-9)
-        reel_max = n * params.reel_segment_m
+    seg = params.reel_segment_m
+    travel = min(params.reel_travel_m, (length_m - MIN_MAIN_M - seg) / 4.0)
+    if seg > 0.0 and travel >= MIN_TRAVEL_M:
+        # reel0 = n seg - travel < 4 travel + seg: the main line keeps MIN_MAIN_M
+        n = math.ceil(2.0 * travel / ((1.0 - REEL_MIN_FRACTION) * seg) - 1e-9)
+        reel_max = n * seg
         reel0 = reel_max - travel
         reel_min = reel0 - travel
         main = length_m - reel0
-    else:
-        n, reel0, reel_min, reel_max, main = 0, 0.0, 0.0, 0.0, length_m
-    if main < MIN_MAIN_M:
-        raise ValueError(
-            f"length_m={length_m!r} leaves {main:.3g} m of main line after a {reel0:.3g} m "
-            f"reel: at least {MIN_MAIN_M} m (shorten reel_travel_m)"
-        )
-    return Layout(n, reel0, reel_min, reel_max, main, params.segments, c)
+        segments = _main_segments(params, main)
+        lo, hi = length_m - travel, length_m + travel
+        return Layout(n, reel0, reel_min, reel_max, main, segments, lo, hi, c)
+    travel = min(params.reel_travel_m, 0.25 * length_m)
+    segments = _main_segments(params, length_m - travel)
+    return Layout(0, 0.0, 0.0, 0.0, length_m, segments, length_m - travel, length_m + travel, c)
 
 
 def substep_s(params: TetherParams, lay: Layout, tick_s: float = 0.02) -> float:
-    """MoorDyn's step for the run: the largest below ``substep_s`` with CFL ``CFL`` on the
-    shortest segment the run can have, a 50 Hz tick a whole number of it."""
-    shortest = lay.main_m / lay.segments
+    """MoorDyn's step for the mesh: the largest below ``substep_s`` with CFL ``CFL`` on the
+    shortest segment it can have and stable on the sea, a 50 Hz tick a whole number of it."""
     if lay.reel_segments:
-        shortest = min(shortest, lay.reel_min_m / lay.reel_segments)
+        shortest = min(lay.main_m / lay.segments, lay.reel_min_m / lay.reel_segments)
     else:
-        shortest = (lay.main_m - params.reel_travel_m) / lay.segments
-    dt = min(params.substep_s, CFL * shortest / lay.wave_speed_mps)
+        shortest = lay.length_lo_m / lay.segments
+    on_sea = 1.0 / sea_contact(params)[2]  # RK4 is stable to 2.8 / omega
+    dt = min(params.substep_s, CFL * shortest / lay.wave_speed_mps, on_sea)
     return tick_s / math.ceil(tick_s / dt - 1e-9)
 
 
@@ -377,11 +448,142 @@ def drag_chain_equilibrium(
     return shoot(x)
 
 
+# --- re-laying the line on a new mesh --------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A mesh of the line at an instant: every node's unstretched arc length from A (m), the
+    part of it that is the reel (m: its nodes slide along the line as it pays out, the rest are
+    material points; no reel: the whole line) and the reel's pay-out rate (m/s), and each
+    segment's internal damping coefficient (N s: MoorDyn's damping force is it x the segment's
+    stretching rate / its unstretched length)."""
+
+    arc_m: np.ndarray
+    reel_m: float
+    reel_rate_mps: float
+    damping_ns: np.ndarray
+
+    def drift(self, s: np.ndarray) -> np.ndarray:
+        """How fast the nodes at arc lengths ``s`` slide toward A along the line, in
+        unstretched metres per second: a reel node at s follows s / reel of the reel's length,
+        so it slides by (1 - s / reel) of the pay-out against the line's material."""
+        return self.reel_rate_mps * np.maximum(1.0 - s / self.reel_m, 0.0)
+
+
+def _chords(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each segment's stretched length (m) and unit vector, nodes ``x`` (M+1, 3)."""
+    d = np.diff(x, axis=0)
+    length = np.sqrt((d * d).sum(axis=1))
+    return length, d / length[:, None]
+
+
+def _node_tangents(x: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """dx/ds at every node (the mean of its segments'; the end segment's at an end)."""
+    d = np.diff(x, axis=0) / np.diff(s)[:, None]
+    return np.vstack((d[:1], 0.5 * (d[:-1] + d[1:]), d[-1:]))
+
+
+def _along(s_new: np.ndarray, s_old: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Node values (N, 3) interpolated linearly in arc length."""
+    return np.column_stack([np.interp(s_new, s_old, values[:, k]) for k in range(3)])
+
+
+def _pulls(mesh: Mesh, x: np.ndarray, v: np.ndarray, ea_n: float) -> np.ndarray:
+    """Each segment's pull (N, vectors from A to B), as MoorDyn's: its tension (0 slack)
+    plus its internal damping."""
+    length, e = _chords(x)
+    l0 = np.diff(mesh.arc_m)
+    stretching = (e * np.diff(v, axis=0)).sum(axis=1)
+    pull = ea_n * np.maximum(length / l0 - 1.0, 0.0) + mesh.damping_ns * stretching / l0
+    return pull[:, None] * e
+
+
+def _node_loads(old: Mesh, pulls: np.ndarray, s_new: np.ndarray) -> np.ndarray:
+    """The change of pull across each interior node of the new mesh (N): the old line's,
+    per metre of the line each node carries (half of each adjacent segment), interpolated."""
+    carried = 0.5 * (np.diff(old.arc_m)[1:] + np.diff(old.arc_m)[:-1])
+    per_m = np.diff(pulls, axis=0) / carried[:, None]
+    l0 = np.diff(s_new)
+    return _along(s_new[1:-1], old.arc_m[1:-1], per_m) * (0.5 * (l0[1:] + l0[:-1]))[:, None]
+
+
+def remesh(
+    old: Mesh, x_old: np.ndarray, v_old: np.ndarray, new: Mesh, ea_n: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The line's state on a new mesh of the same line (the same unstretched length), the ends
+    where they are: ``x``, ``v`` the nodes' positions (m) and velocities (m/s), A to B, in any
+    one frame. Returns the new nodes' positions and velocities.
+
+    Velocities: the line's material velocity (a reel node's own corrected for its slide along
+    the line, :meth:`Mesh.drift`), interpolated along the arc, with the new nodes' slide.
+
+    Positions are not interpolated: a new node on an old chord has no kink to carry its weight
+    (a 1.6 m segment at 6 N sags 2 cm between the nodes that carry it), and a new segment across
+    an old node is shorter than the line it replaces, a strain error of newtons at EA = 2e5 N
+    (interpolated, a re-lay in a 10 m reel-in snapped T_A from 3.9 to 12.7 N:
+    ``bench/bench_tether_dynamic.py --relay``). The new line carries the old one's loads: the
+    change of pull across each node (its weight, drag, contact and inertia) per metre is
+    interpolated along the arc, and the nodes are shot from A, each segment stretched by its
+    pull less its own damping, the first segment's pull found by Newton so that the line ends
+    at B (a chain at rest comes out on the new chain's own equilibrium, to 1e-9 m). A segment
+    whose pull is no more than its damping is slack: it keeps its interpolated chord (at most
+    its unstretched length). A pull against the interpolated chord is a damping force
+    outweighing the tension.
+    """
+    s_old, s_new = old.arc_m, np.clip(new.arc_m, old.arc_m[0], old.arc_m[-1])
+    tangent = _node_tangents(x_old, s_old)
+    material = v_old + old.drift(s_old)[:, None] * tangent
+    v = _along(s_new, s_old, material) - new.drift(s_new)[:, None] * _along(s_new, s_old, tangent)
+    guess = _along(s_new, s_old, x_old)
+    pulls = _pulls(old, x_old, v_old, ea_n)
+    rise = np.vstack((np.zeros(3), np.cumsum(_node_loads(old, pulls, s_new), axis=0)))
+    l0 = np.diff(s_new)
+    damping = new.damping_ns / l0  # x the stretching rate along the pull: its damping
+    spread = np.diff(v, axis=0)
+    length, along = _chords(guess)
+    slack_chords = np.diff(guess, axis=0) * np.minimum(1.0, l0 / length)[:, None]
+
+    def shoot(first: np.ndarray) -> np.ndarray:
+        pull = first + rise
+        # A segment's pull is along it, or against it where damping outweighs its tension
+        signed = np.copysign(np.sqrt((pull * pull).sum(axis=1)), (pull * along).sum(axis=1))
+        e = pull / signed[:, None]
+        tension = signed - damping * (e * spread).sum(axis=1)
+        steps = (l0 * (1.0 + tension / ea_n))[:, None] * e
+        steps[tension <= 0.0] = slack_chords[tension <= 0.0]
+        return x_old[0] + np.vstack((np.zeros(3), np.cumsum(steps, axis=0)))
+
+    reach = 1e-11 * (1.0 + np.abs(x_old[-1] - x_old[0]).max())
+    try:
+        first = _newton(lambda p: shoot(p)[-1] - x_old[-1], pulls[0], reach, "the re-laid line")
+    except (ArithmeticError, np.linalg.LinAlgError):
+        return guess, v  # slack from end to end: no pull to shoot with
+    x = shoot(first)
+    x[-1] = x_old[-1]
+    return x, v
+
+
 def _finite_vec(name: str, value) -> np.ndarray:
     v = np.asarray(value, dtype=float)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{name}={value!r} must be three finite coordinates (m)")
     return v
+
+
+def _state_words(words: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where MoorDyn's serialised state (``words``, uint64) holds each node (``nodes``, their
+    positions now, each unique): the first word of its position's first copy (a free node's
+    row [r, v] in the integrator's state), and (node, word) for every copy of its position."""
+    bits = np.ascontiguousarray(nodes, dtype="<f8").view("<u8")
+    rows, copies = [], []
+    for k, (x, y, z) in enumerate(bits):
+        at = np.nonzero((words[:-2] == x) & (words[1:-1] == y) & (words[2:] == z))[0]
+        if not len(at):
+            raise RuntimeError("a node's position is not in MoorDyn's serialised state")
+        rows.append(at[0])
+        copies.extend((k, i) for i in at)
+    return np.array(rows), np.array(copies)
 
 
 class DynamicTether:
@@ -399,31 +601,44 @@ class DynamicTether:
         tick_s: float = 0.02,
         va_world=None,
         vb_world=None,
+        sea_surface_z_m: float = 0.0,
     ) -> None:
         """``tick_s``: the run's tick (s), a whole number of MoorDyn's steps. ``va_world``,
         ``vb_world``: the ends' velocities now (m/s; None: at rest): the line starts moving
-        with them, so ends already in motion do not jerk a line at rest."""
+        with them, so ends already in motion do not jerk a line at rest.
+        ``sea_surface_z_m``: the sea under the boat now (world m)."""
         params.validate()
         if not (math.isfinite(tick_s) and 0.0 < tick_s <= 1.0):
             raise ValueError(f"tick_s={tick_s!r} must be in (0, 1] s")
         self.tick_s = float(tick_s)
         a, b = _finite_vec("a_world", a_world), _finite_vec("b_world", b_world)
-        if not (math.isfinite(length_m) and length_m > 0.0):
-            raise ValueError(f"length_m={length_m!r} must be finite and > 0")
+        if not (math.isfinite(length_m) and length_m >= SHORTEST_M):
+            raise ValueError(f"length_m={length_m!r} must be finite and >= {SHORTEST_M} m")
+        if not math.isfinite(sea_surface_z_m):
+            raise ValueError(f"sea_surface_z_m={sea_surface_z_m!r} must be finite")
         import moordyn  # here: only a dynamic plant loads MoorDyn-C
 
         self._md = moordyn
         self.params = params
         self.g = g
         self.w = params.lam_kg_m * g
+        self._seabed = sea_contact(params)[:2]
         self.layout = layout(params, length_m)
         self._system = None
         self._tmp = tempfile.TemporaryDirectory(prefix="tethertwin-moordyn-")
         self.t = 0.0
         self.a, self.b, self.length_m = a, b, float(length_m)
+        self._sea_m, self._sea_rate = float(sea_surface_z_m), 0.0  # MoorDyn's frame
+        self._reel_rate = 0.0  # m/s over the last tick
+        self.relays = 0
         self._open(a, b)
         rest = self._equilibrium(a, b, wind)
-        self._set_initial_shape(rest)
+        if not np.isfinite(rest).all():
+            raise ArithmeticError("the line's initial shape is not finite")
+        # The equilibrium in air may pass below the sea: it starts on it instead (pushed out
+        # from inside, the contact would fling it)
+        rest[1:-1, 2] = np.maximum(rest[1:-1, 2], self._sea_m)
+        moving = np.zeros_like(rest)
         if va_world is not None or vb_world is not None:
             zero = (0.0, 0.0, 0.0)
             va = _finite_vec("va_world", zero if va_world is None else va_world)
@@ -431,26 +646,34 @@ class DynamicTether:
             # The equilibrium's rate over one tick: a linear field in arc length still
             # jerked the line (measured).
             moved = self._equilibrium(a + va * self.tick_s, b + vb * self.tick_s, wind)
-            self._set_initial_velocity((moved - rest) / self.tick_s)
+            moving = (moved - rest) / self.tick_s
+            if not np.isfinite(moving).all():
+                raise ArithmeticError("the line's initial velocities are not finite")
+        self._write_free_state(self._to_md(rest)[1:-1], moving[1:-1], check=True)
 
     # --- building ------------------------------------------------------------------------
 
     def _open(self, a: np.ndarray, b: np.ndarray) -> None:
-        """Create and initialise (no IC) MoorDyn for ``self.layout``, lines straight-ish."""
+        """Create and initialise (no IC) MoorDyn for ``self.layout``, lines straight-ish, and
+        find where its serialised state holds the free nodes."""
         p, lay, md = self.params, self.layout, self._md
         self._dt_s = substep_s(p, lay, self.tick_s)
+        # In the file only, over the sea (MoorDyn would lower its seabed to a point below
+        # it; Init_NoIC is given the real ends): heights above the sea
+        lifted = [np.array((x, y, max(z - self._sea_m, 0.01))) for x, y, z in (a, b)]
         if lay.reel_segments:
-            j = a + (b - a) * (lay.reel_initial_m / (lay.reel_initial_m + lay.main_m))
-            points = [("Coupled", tuple(a)), ("Free", tuple(j)), ("Coupled", tuple(b))]
+            f = lay.reel_initial_m / (lay.reel_initial_m + lay.main_m)
+            j = lifted[0] + (lifted[1] - lifted[0]) * f
+            points = [("Coupled", lifted[0]), ("Free", j), ("Coupled", lifted[1])]
             lines = [
                 (1, 2, lay.reel_initial_m, lay.reel_segments),
                 (2, 3, lay.main_m, lay.segments),
             ]
         else:
-            points = [("Coupled", tuple(a)), ("Coupled", tuple(b))]
+            points = [("Coupled", lifted[0]), ("Coupled", lifted[1])]
             lines = [(1, 2, lay.main_m, lay.segments)]
         text = input_file(
-            points=points,
+            points=[(kind, tuple(q)) for kind, q in points],
             lines=lines,
             ea_n=p.ea_n,
             lam_kg_m=p.lam_kg_m,
@@ -461,6 +684,7 @@ class DynamicTether:
             dt_s=self._dt_s,
             options={"WaveKin": 1, "TmaxIC": 0},
             zeta=ZETA,
+            seabed=self._seabed,
         )
         path = Path(self._tmp.name) / "tether.txt"
         path.write_text(text)
@@ -478,6 +702,11 @@ class DynamicTether:
         self._reel = self._lines[0] if lay.reel_segments else None
         self._main = self._lines[-1]
         self._counts = [n for _, _, _, n in lines]
+        self._free = [
+            (line, i)
+            for k, (line, n) in enumerate(zip(self._lines, self._counts, strict=True))
+            for i in range(1, n if k == len(self._lines) - 1 else n + 1)
+        ]  # the free nodes A to B: each line's interior, J once
         self._n_kin = len(md.ExternalWaveKinGetCoordinates(system))
         zeros = [[0.0, 0.0, 0.0]] * self._n_kin
         _none_losses("ext_wave_set", lambda: md.ExternalWaveKinSet(system, zeros, zeros, 0.0))
@@ -487,39 +716,90 @@ class DynamicTether:
         _none_losses("ulen", lambda: md.SetLineUnstretchedLength(line, ulen))
         _none_losses("ulenv", lambda: md.SetLineUnstretchedLengthVel(line, 0.0))
         self._reel_m = lay.reel_initial_m if lay.reel_segments else lay.main_m
-        self._calm_fed = True  # the kinematics are zero
+        self._still_fed = True  # the kinematics are zero
+        self._words = np.frombuffer(md.Serialize(system), dtype="<u8").copy()
+        # The ends' copies too: MoorDyn's wind coordinates read them before its next step
+        ends = self._to_md(np.vstack((a, b)))
+        rows, copies = _state_words(self._words, np.vstack((self._free_md()[0], ends)))
+        self._rows = rows[:-2, None] + np.arange(6)
+        self._copy_node, self._copy_words = copies[:, 0], copies[:, 1:] + np.arange(3)
+        self._written: tuple[np.ndarray, np.ndarray] | None = None
 
-    @staticmethod
-    def _coupled(a: np.ndarray, b: np.ndarray) -> list[float]:
-        return [a[0], a[1], a[2] + DEPTH_OFFSET_M, b[0], b[1], b[2] + DEPTH_OFFSET_M]
+    # --- MoorDyn's frame and state -------------------------------------------------------
+
+    def _to_md(self, points: np.ndarray) -> np.ndarray:
+        """World points (N, 3) in MoorDyn's frame now (its seabed the sea under the boat)."""
+        out = np.array(points, dtype=float, ndmin=2)
+        out[:, 2] += DEPTH_OFFSET_M - self._sea_m
+        return out
+
+    def _coupled(self, a: np.ndarray, b: np.ndarray) -> list[float]:
+        (a_md, b_md) = self._to_md(np.vstack((a, b)))
+        return [*a_md, *b_md]
+
+    def _free_md(self) -> tuple[np.ndarray, np.ndarray]:
+        """The free nodes' positions and velocities (MoorDyn's frame) as MoorDyn's getters
+        give them: its state after a step (after a write, only their next step updates them)."""
+        md = self._md
+        pos = np.array([md.GetLineNodePos(line, i) for line, i in self._free], dtype=float)
+        vel = np.array([md.GetLineNodeVel(line, i) for line, i in self._free], dtype=float)
+        return pos, vel
+
+    def _free_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The free nodes' positions and velocities now (MoorDyn's frame)."""
+        return self._written if self._written is not None else self._free_md()
+
+    def _write_free_state(self, pos: np.ndarray, vel: np.ndarray, check: bool = False) -> None:
+        """Free nodes at ``pos`` moving at ``vel`` (MoorDyn's frame), written into MoorDyn's
+        serialised state: each node's row [r, v] in the integrator's state (the one MoorDyn
+        steps from) and every copy of its position and of the ends' (what its getters read
+        until the next step). The rest of the last state written is kept: MoorDyn recomputes
+        it from these rows in its next step, after the reel's length is set again.
+        ``check``: read the positions back."""
+        words = self._words.view("<f8")
+        words[self._rows] = np.hstack((pos, vel))
+        nodes = np.vstack((pos, self._to_md(np.vstack((self.a, self.b)))))
+        words[self._copy_words] = nodes[self._copy_node]
+        self._deserialize(self._words.tobytes())
+        self._written = (np.array(pos, dtype=float), np.array(vel, dtype=float))
+        if check and not np.abs(self._free_md()[0] - pos).max() <= 1e-9:  # a NaN misses too
+            raise RuntimeError("MoorDyn did not take the node positions")
+
+    def _deserialize(self, data: bytes) -> None:
+        md, system = self._md, self._system
+        _none_losses("deserialize", lambda: md.Deserialize(system, data))
+        _call("deserialize", md.Deserialize, system, data)
+
+    def _nodes_md(self) -> np.ndarray:
+        """Every node, A to B (J once), in MoorDyn's frame."""
+        md = self._md
+        rows = []
+        for k, (line, n) in enumerate(zip(self._lines, self._counts, strict=True)):
+            rows.extend(md.GetLineNodePos(line, i) for i in range(1 if k else 0, n + 1))
+        return np.array(rows, dtype=float)
 
     def _arc_m(self) -> np.ndarray:
         """Unstretched arc length of every node from A (reel then main line)."""
         lay = self.layout
-        main = np.linspace(0.0, lay.main_m, lay.segments + 1)
         if not lay.reel_segments:
-            return main * (self._reel_m / lay.main_m)
+            return np.linspace(0.0, self._reel_m, lay.segments + 1)
         reel = np.linspace(0.0, self._reel_m, lay.reel_segments + 1)
-        return np.concatenate((reel, self._reel_m + main[1:]))
+        return np.concatenate(
+            (reel, self._reel_m + np.linspace(0.0, lay.main_m, lay.segments + 1)[1:])
+        )
 
-    def _set_initial_shape(self, target: np.ndarray) -> None:
-        """Nodes at ``target`` (world, m: the lumped chain's static equilibrium, calm exactly,
-        wind to ~1 % of a node's drag), written into MoorDyn's serialised state."""
-        if not np.isfinite(target).all():
-            raise ArithmeticError("the line's initial shape is not finite")
-        current = self._nodes_md()
-        data = self._md.Serialize(self._system)
-        for old, new in zip(current[1:-1], target[1:-1], strict=True):
-            new_md = (new[0], new[1], new[2] + DEPTH_OFFSET_M)
-            key = np.asarray(old, dtype="<f8").tobytes()
-            if key not in data:
-                raise RuntimeError("a node's position is not in MoorDyn's serialised state")
-            data = data.replace(key, np.asarray(new_md, dtype="<f8").tobytes())
-        self._deserialize(data)
-        got = self._nodes_md()
-        got[:, 2] -= DEPTH_OFFSET_M
-        if not np.abs(got - target).max() <= 1e-9:  # "not <=": a NaN is a miss too
-            raise RuntimeError("MoorDyn did not take the initial node positions")
+    def _mesh(self) -> Mesh:
+        """The mesh now, and MoorDyn's damping coefficients (set from its file's lengths)."""
+        lay = self.layout
+        critical = self.params.ea_n / lay.wave_speed_mps  # sqrt(EA m), m = EA / c^2
+        if lay.reel_segments:
+            n, m = lay.reel_segments, lay.segments
+            damping = np.concatenate(
+                (np.full(n, lay.reel_initial_m / n), np.full(m, lay.main_m / m))
+            )
+        else:
+            damping = np.full(lay.segments, lay.main_m / lay.segments)
+        return Mesh(self._arc_m(), self._reel_m, self._reel_rate, ZETA * critical * damping)
 
     def _equilibrium(self, a: np.ndarray, b: np.ndarray, wind: WindProfile | None) -> np.ndarray:
         """The lumped chain's static equilibrium between A and B, nodes (world, m)."""
@@ -543,35 +823,37 @@ class DynamicTether:
         target[0], target[-1] = a, b
         return target
 
-    def _set_initial_velocity(self, target: np.ndarray) -> None:
-        """Every free node (J included) moving at ``target`` (m/s, A to B), written into
-        MoorDyn's serialised state: it holds each free node as [r, v], so the velocity sits
-        right after the first copy of the node's position. Checked by serialising again
-        (MoorDyn's velocity getters only change at its next step)."""
-        if not np.isfinite(target).all():
-            raise ArithmeticError("the line's initial velocities are not finite")
-        data = bytearray(self._md.Serialize(self._system))
-        for node, v in zip(self._nodes_md()[1:-1], target[1:-1], strict=True):
-            at = data.find(np.asarray(node, dtype="<f8").tobytes())
-            if at < 0:
-                raise RuntimeError("a node's position is not in MoorDyn's serialised state")
-            data[at + 24 : at + 48] = np.asarray(v, dtype="<f8").tobytes()
-        self._deserialize(bytes(data))
-        if self._md.Serialize(self._system) != data:
-            raise RuntimeError("MoorDyn did not take the initial node velocities")
+    # --- re-laying -----------------------------------------------------------------------
 
-    def _deserialize(self, data: bytes) -> None:
-        md, system = self._md, self._system
-        _none_losses("deserialize", lambda: md.Deserialize(system, data))
-        _call("deserialize", md.Deserialize, system, data)
-
-    def _nodes_md(self) -> np.ndarray:
-        """Every node, A to B (J once), in MoorDyn's frame."""
+    def _relay(self, length_m: float) -> None:
+        """The line re-laid on the mesh laid about its present length (a new MoorDyn system
+        carrying the old one's state, :func:`remesh`), which must take ``length_m``; the plant
+        is kept as it was if it does not (ValueError)."""
+        new = layout(self.params, self.length_m)
+        if not new.length_lo_m <= length_m <= new.length_hi_m:
+            raise ValueError(
+                f"length_m={length_m!r} is more than the reel's travel from the present "
+                f"{self.length_m:.3f} m: [{new.length_lo_m:.3f}, {new.length_hi_m:.3f}] m"
+            )
         md = self._md
-        rows = []
-        for k, (line, n) in enumerate(zip(self._lines, self._counts, strict=True)):
-            rows.extend(md.GetLineNodePos(line, i) for i in range(1 if k else 0, n + 1))
-        return np.array(rows, dtype=float)
+        pos, vel = self._free_state()
+        ends = ((self._lines[0], 0), (self._main, self._counts[-1]))
+        x = np.vstack([md.GetLineNodePos(*ends[0]), pos, md.GetLineNodePos(*ends[1])])
+        v = np.vstack([md.GetLineNodeVel(*ends[0]), vel, md.GetLineNodeVel(*ends[1])])
+        mesh = self._mesh()
+        saved = dict(vars(self))  # _open replaces what it sets: the old system stays whole
+        try:
+            self.layout = new
+            self._open(self.a, self.b)
+            x, v = remesh(mesh, x, v, self._mesh(), self.params.ea_n)
+            self._write_free_state(x[1:-1], v[1:-1], check=True)
+        except Exception:
+            if self._system is not saved["_system"]:
+                md.Close(self._system)
+            vars(self).update(saved)
+            raise
+        md.Close(saved["_system"])
+        self.relays += 1
 
     # --- stepping ------------------------------------------------------------------------
 
@@ -585,57 +867,69 @@ class DynamicTether:
         with_shape: bool = True,
         wind: WindProfile | None = None,
     ) -> TetherSample:
-        """Advance dt_s from the last call's A, B and length to these (A and B move linearly
-        over the tick, the reel's length ramps); wind None or calm: still air. Bad input
+        """Advance dt_s from the last call's A, B, length and sea to these (A, B and the sea
+        under the boat move linearly over the tick, the reel's length ramps); wind None or
+        calm: still air. A length beyond the mesh's travel re-lays the line first. Bad input
         raises ValueError and leaves the plant as it was."""
         a, b = _finite_vec("a_world", a_world), _finite_vec("b_world", b_world)
-        if not (math.isfinite(length_m) and length_m > 0.0):
-            raise ValueError(f"length_m={length_m!r} must be finite and > 0")
+        if not (math.isfinite(length_m) and length_m >= SHORTEST_M):
+            raise ValueError(f"length_m={length_m!r} must be finite and >= {SHORTEST_M} m")
         if not (math.isfinite(dt_s) and 0.0 < dt_s <= 1.0):
             raise ValueError(f"dt_s={dt_s!r} must be in (0, 1] s")
         if not math.isfinite(sea_surface_z_m):
             raise ValueError(f"sea_surface_z_m={sea_surface_z_m!r} must be finite")
-        lay, md = self.layout, self._md
-        if lay.reel_segments:
-            reel_end = length_m - lay.main_m
-            if not (lay.reel_min_m - 1e-9 <= reel_end <= lay.reel_max_m + 1e-9):
-                lo, hi = lay.main_m + lay.reel_min_m, lay.main_m + lay.reel_max_m
-                raise ValueError(
-                    f"length_m={length_m!r} is outside the reel's range [{lo:.3f}, {hi:.3f}] m "
-                    "(reel_travel_m about the initial length)"
-                )
-        else:
-            reel_end = length_m
+        if not self.layout.length_lo_m <= length_m <= self.layout.length_hi_m:
+            self._relay(length_m)
+        md = self._md
+        reel_end = length_m - self.layout.main_m if self.layout.reel_segments else length_m
+        reel_rate = (reel_end - self._reel_m) / dt_s
+        sea_rate = (sea_surface_z_m - self._sea_m) / dt_s
+        self._move_frame(sea_rate)
         line = self._reel or self._main
         _call("ulen", md.SetLineUnstretchedLength, line, self._reel_m)
-        _call("ulenv", md.SetLineUnstretchedLengthVel, line, (reel_end - self._reel_m) / dt_s)
+        _call("ulenv", md.SetLineUnstretchedLengthVel, line, reel_rate)
         self._feed_wind(wind)
-        va, vb = (a - self.a) / dt_s, (b - self.b) / dt_s
+        frame = np.array((0.0, 0.0, sea_rate))
+        va, vb = (a - self.a) / dt_s - frame, (b - self.b) / dt_s - frame
         md.Step(self._system, self._coupled(self.a, self.b), [*va, *vb], self.t, dt_s)
+        self._written = None
         self.t += dt_s
-        self.a, self.b, self.length_m, self._reel_m = a, b, float(length_m), reel_end
+        self.a, self.b, self.length_m = a, b, float(length_m)
+        self._reel_m, self._reel_rate, self._sea_m = reel_end, reel_rate, float(sea_surface_z_m)
         return self.sample(sea_surface_z_m, with_shape)
 
+    def _move_frame(self, rate_mps: float) -> None:
+        """MoorDyn's frame to heave at ``rate_mps`` this tick (world z): every free node's
+        velocity in it shifted by the change of rate."""
+        if rate_mps != self._sea_rate:
+            pos, vel = self._free_state()
+            self._write_free_state(pos, vel - (0.0, 0.0, rate_mps - self._sea_rate))
+            self._sea_rate = rate_mps
+
     def _feed_wind(self, wind: WindProfile | None) -> None:
+        """The air's velocity at every node for this tick, in MoorDyn's frame (still air moves
+        against the frame's heave)."""
         md = self._md
         calm = wind is None or wind.calm or not self.params.drag
-        if calm and self._calm_fed:
+        still = calm and self._sea_rate == 0.0
+        if still and self._still_fed:
             return
-        if calm:
-            u = [[0.0, 0.0, 0.0]] * self._n_kin
-        else:
-            z = np.array(md.ExternalWaveKinGetCoordinates(self._system))[:, 2] - DEPTH_OFFSET_M
+        u = np.zeros((self._n_kin, 3))
+        if not calm:
+            z = np.array(md.ExternalWaveKinGetCoordinates(self._system))[:, 2]
+            z += self._sea_m - DEPTH_OFFSET_M
             f = tether_drag.profile_factor(z, wind.station_height_m, wind.exponent)
-            u = (f[:, None] * np.asarray(wind.velocity, dtype=float)).tolist()
+            u = f[:, None] * np.asarray(wind.velocity, dtype=float)
+        u[:, 2] -= self._sea_rate
         zeros = [[0.0, 0.0, 0.0]] * self._n_kin
-        _call("ext_wave_set", md.ExternalWaveKinSet, self._system, u, zeros, self.t)
-        self._calm_fed = calm
+        _call("ext_wave_set", md.ExternalWaveKinSet, self._system, u.tolist(), zeros, self.t)
+        self._still_fed = still
 
     def sample(self, sea_surface_z_m: float = 0.0, with_shape: bool = True) -> TetherSample:
         """The tether now, as :meth:`twin.physics.tether.PlantTether.solve` gives it."""
         md, p = self._md, self.params
         nodes = self._nodes_md()
-        nodes[:, 2] -= DEPTH_OFFSET_M
+        nodes[:, 2] += self._sea_m - DEPTH_OFFSET_M
         first, last = self._lines[0], self._main
         n_last = self._counts[-1]
         t_a = np.add(md.GetLineNodeTen(first, 0), md.GetLineNodeWeight(first, 0))
@@ -680,23 +974,33 @@ class DynamicTether:
 
     @property
     def length_range_m(self) -> tuple[float, float]:
-        """The paid-out lengths the reel can take (m): the initial one +- reel_travel_m."""
-        lay = self.layout
-        if not lay.reel_segments:
-            return (MIN_MAIN_M, math.inf)
-        return (lay.main_m + lay.reel_min_m, lay.main_m + lay.reel_max_m)
+        """The paid-out lengths the plant follows (m): from its shortest line up."""
+        return (SHORTEST_M, math.inf)
 
     def segment_lengths_m(self) -> np.ndarray:
         """Unstretched segment lengths now, A to B."""
         return np.diff(self._arc_m())
 
+    def sea_push_n(self) -> float:
+        """The sea's upward push on the line now (N): the part of its weight the sea carries
+        (MoorDyn's seabed force on every node, at its last sub-step; 0 clear of the sea)."""
+        md = self._md
+        return float(
+            sum(
+                md.GetLineNodeSeabedForce(line, i)[2]
+                for line, n in zip(self._lines, self._counts, strict=True)
+                for i in range(n + 1)
+            )
+        )
+
     # --- checkpoints ---------------------------------------------------------------------
 
     def snapshot(self) -> dict:
-        """JSON-friendly: MoorDyn's serialised state (base64), the reel length it does not
-        serialise, the time and the last A, B and length, and the layout to rebuild it."""
+        """JSON-friendly: MoorDyn's serialised state (base64), the mesh to rebuild it and what
+        MoorDyn does not serialise (the reel's length and rate, its frame's height and rate),
+        the time and the last A, B and length."""
         return {
-            "version": 1,
+            "version": 2,
             "layout": self.layout.to_dict(),
             "moordyn": base64.b64encode(self._md.Serialize(self._system)).decode("ascii"),
             "t": self.t,
@@ -704,26 +1008,39 @@ class DynamicTether:
             "b": self.b.tolist(),
             "length_m": self.length_m,
             "reel_m": self._reel_m,
+            "reel_rate_mps": self._reel_rate,
+            "sea_m": self._sea_m,
+            "sea_rate_mps": self._sea_rate,
+            "relays": self.relays,
         }
 
     def restore(self, snap: Mapping) -> None:
         """Carry on exactly from a :meth:`snapshot` (of a plant with the same params)."""
         try:
-            if snap.get("version") != 1:
+            if snap.get("version") != 2:
                 raise ValueError(f"unknown snapshot version {snap.get('version')!r}")
             lay = Layout(**{k: _layout_value(k, v) for k, v in snap["layout"].items()})
             data = base64.b64decode(snap["moordyn"], validate=True)
             a, b = _finite_vec("a", snap["a"]), _finite_vec("b", snap["b"])
-            t, length, reel = float(snap["t"]), float(snap["length_m"]), float(snap["reel_m"])
+            numbers = [
+                float(snap[k])
+                for k in ("t", "length_m", "reel_m", "reel_rate_mps", "sea_m", "sea_rate_mps")
+            ]
+            relays = int(snap["relays"])
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"not a DynamicTether snapshot: {exc}") from exc
         old = self._system
         self.layout = lay
+        self._sea_m = numbers[4]  # the frame the ends are given in
         self._open(a, b)
         if old is not None:
             self._md.Close(old)
         self._deserialize(data)
-        self.t, self.a, self.b, self.length_m, self._reel_m = t, a, b, length, reel
+        self._words = np.frombuffer(data, dtype="<u8").copy()
+        state = self._words.view("<f8")[self._rows]
+        self._written = (state[:, :3], state[:, 3:])  # the integrator's: MoorDyn steps from it
+        self.t, self.length_m, self._reel_m, self._reel_rate, self._sea_m, self._sea_rate = numbers
+        self.a, self.b, self.relays = a, b, relays
 
     def close(self) -> None:
         """Free MoorDyn's system (idempotent)."""
