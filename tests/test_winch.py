@@ -58,6 +58,7 @@ def test_limits_hold_at_every_step() -> None:
         assert abs(accel_fd) <= p.max_accel_mps2 + 1e-6
         assert abs(s.motor_torque_nm) <= p.max_torque_nm + 1e-12
         assert p.min_length_m <= s.length_m <= p.capacity_m
+        assert not s.overloaded  # within what the motor holds: the limits mean what they say
         hit_speed |= abs(s.rate_mps) > 0.99 * p.max_speed_mps
         hit_accel |= abs(s.accel_mps2) > 0.99 * p.max_accel_mps2
         hit_torque |= abs(s.motor_torque_nm) > 0.99 * p.max_torque_nm
@@ -74,8 +75,36 @@ def test_torque_limit_and_drum_balance_under_overload() -> None:
     # J * a / r = T r - tau_max - friction (friction ~0 at rest).
     expected = (200.0 * p.drum_radius_m - p.max_torque_nm) * p.drum_radius_m / p.inertia_kgm2
     assert s.accel_mps2 == pytest.approx(expected, rel=0.02)
+    assert s.overloaded
     out = _run(w, 500, 40.0, 200.0)
     assert out[-1].length_m > 40.0
+    # Back-driven, the line runs past the speed limit: said, not hidden.
+    assert max(abs(o.rate_mps) for o in out) > p.max_speed_mps and all(o.overloaded for o in out)
+
+
+def test_the_service_says_when_the_line_back_drives_the_drum() -> None:
+    """Issue 22: a Beaufort 7 headwind at r = 0.3 pulls T_A past the motor's 160 N; the line
+    ran at 4-5 m/s against max_speed_mps 2, unsaid. Now a winch-overload event per spell and
+    its time in the summary (and so in campaign rows)."""
+    from twin.runtime import inproc, scenario
+
+    sc = scenario.load("sea-state-4").with_overrides(
+        [
+            "wind.beaufort=7",
+            f"wind.direction_rad={math.pi}",
+            "planner.offset_ratio=0.3",
+            "run.duration_s=8",
+        ]
+    )
+    summary = inproc.run(sc).summary
+    assert summary["winch_rate_max_mps"] > sc.winch.max_speed_mps
+    assert summary["tension_a_max_n"] > sc.winch.max_torque_nm / sc.winch.drum_radius_m
+    assert summary["time_winch_overload_s"] > 0.0
+    assert (
+        1 <= summary["events"]["winch-overload"] <= summary["time_winch_overload_s"] / sc.run.dt_s
+    )
+    calm = inproc.run(scenario.load("sea-state-4").with_overrides(["run.duration_s=8"])).summary
+    assert calm["time_winch_overload_s"] == 0.0 and "winch-overload" not in calm["events"]
 
 
 def _track_sine(p: WinchParams, seconds: float = 40.0) -> np.ndarray:

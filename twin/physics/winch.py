@@ -96,7 +96,10 @@ class WinchStep:
     """Winch output after a step. Values are at the end of the step, except
     electrical_power_w: the mean over the step (energy / dt), W, negative when
     regenerating. saturated: a torque, acceleration or speed limit, or an end stop, was
-    active during the step."""
+    active during the step. overloaded: the line back-drove the drum during the step: its
+    pull, less friction, was beyond the motor's torque (it pays out whatever the motor
+    does), or the line ran faster than max_speed_mps (only a load can make it: the
+    controller never asks for more)."""
 
     length_m: float
     rate_mps: float
@@ -106,6 +109,7 @@ class WinchStep:
     saturated: bool
     length_ref_m: float
     mode: WinchMode
+    overloaded: bool = False
 
 
 class Winch:
@@ -199,7 +203,7 @@ class Winch:
         friction_nm = self._friction_nm
         length, rate, a, tau = self.length_m, self.rate_mps, self.accel_mps2, self.motor_torque_nm
         integral = self._integral_mps2
-        saturated = False
+        saturated = overloaded = False
         energy = 0.0
         for _ in range(n):
             # Position loop: P near the target, sqrt (constant-deceleration) law far away.
@@ -228,6 +232,7 @@ class Winch:
                 integral += ki * ev * h
             a = (tau + tau_load) * r / j
             v_new = v + a * h
+            overloaded |= tau_load > tau_max or abs(v_new) > v_max * (1.0 + 1e-9)
             l_new = length + 0.5 * (v + v_new) * h
             # End stops: the line cannot go below the minimum nor past the drum capacity.
             if l_new < l_min or l_new > l_cap:
@@ -254,4 +259,5 @@ class Winch:
             saturated=saturated,
             length_ref_m=l_ref,
             mode=mode,
+            overloaded=overloaded,
         )

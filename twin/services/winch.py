@@ -91,6 +91,9 @@ class Winch(Service):
         self.time_segment_slack_s = 0.0  # with a slack segment (the dynamic plant's snaps)
         self.rate_max_mps = 0.0  # the speed and torque this mission asked of the winch
         self.torque_max_nm = 0.0
+        self.overloaded = False
+        self.time_overload_s = 0.0  # the line back-driving the drum (WinchStep.overloaded)
+        self._unsettled_seen, self._was_unsettled = 0, False  # the chain's count a tick ago
 
     def stats(self) -> dict[str, float]:
         return {
@@ -106,6 +109,10 @@ class Winch(Service):
             "energy_j": self.model.energy_j,
             "rate_max_mps": self.rate_max_mps,
             "torque_max_nm": self.torque_max_nm,
+            "time_overload_s": self.time_overload_s,
+            # The quasi-static line's fallback (the chain) and its solves short of equilibrium.
+            "time_tether_chain_s": self.tether.chain_solves * self.scenario.run.dt_s,
+            "time_tether_unsettled_s": self.tether.unsettled * self.scenario.run.dt_s,
         }
 
     def checkpoint(self) -> dict[str, float]:
@@ -133,6 +140,8 @@ class Winch(Service):
                 "torque_max_nm": self.torque_max_nm,
                 "tension_a_max_n": self.tension_a_max_n,
                 "time_segment_slack_s": self.time_segment_slack_s,
+                "overloaded": self.overloaded,
+                "time_overload_s": self.time_overload_s,
             }
         )
 
@@ -160,6 +169,9 @@ class Winch(Service):
         self.rate_max_mps, self.torque_max_nm = snap["rate_max_mps"], snap["torque_max_nm"]
         self.tension_a_max_n = snap.get("tension_a_max_n", 0.0)
         self.time_segment_slack_s = snap.get("time_segment_slack_s", 0.0)
+        self.overloaded = bool(snap.get("overloaded", False))
+        self.time_overload_s = snap.get("time_overload_s", 0.0)
+        self._unsettled_seen = self.tether.unsettled
 
     def _dynamic_snapshot(self) -> dict:
         """The dynamic plant's snapshot as checkpoint numbers (MoorDyn's bytes as words)."""
@@ -189,7 +201,9 @@ class Winch(Service):
         the first step with inputs, moving with them. The initial step has none (its A and B
         are nominal), so it is the quasi-static line's; starting the line there would jerk its
         ends onto the real ones within a tick (a 500 N snap, measured). Until the line has
-        stepped once, the sample is the quasi-static one it starts on.
+        stepped once, the sample is the quasi-static one it starts on. The line follows any
+        length the drum pays out (it re-lays its mesh beyond its reel's travel) down to its
+        shortest line, which only a drum's ``min_length_m`` below it reaches.
         """
         if initial or self.scenario.tether.model == "quasi-static":
             return self.tether.solve(a, b, length_m, sea_z, with_shape, self.wind)
@@ -203,17 +217,17 @@ class Winch(Service):
                 tick_s=dt_s,
                 va_world=self.va,
                 vb_world=self.vb,
+                sea_surface_z_m=sea_z,
             )  # on the lumped line's equilibrium: the quasi-static tensions to ~1 %
             return self.tether.solve(a, b, length_m, sea_z, with_shape, self.wind)
         lo, hi = self.dynamic.length_range_m
         plant_length = min(max(length_m, lo), hi)
         if plant_length != length_m and not self._reel_limited:
-            self._reel_limited = True  # said once: the reel's travel is a scenario setting
+            self._reel_limited = True  # said once: the drum's min_length_m is a setting
             self.event(
                 "reel-limit",
-                f"paid-out {length_m:.2f} m is beyond the dynamic tether's reel "
-                f"[{lo:.2f}, {hi:.2f}] m ([tether] reel_travel_m): the line keeps "
-                f"{plant_length:.2f} m",
+                f"paid-out {length_m:.2f} m is outside the lengths the dynamic tether "
+                f"represents [{lo:.2f}, {hi:.2f}] m: the line keeps {plant_length:.2f} m",
                 msgs.SEVERITY_ERROR,
             )
         return self.dynamic.step(a, b, plant_length, dt_s, sea_z, with_shape, self.wind)
@@ -243,6 +257,34 @@ class Winch(Service):
             self.event("failsafe", why, msgs.SEVERITY_ERROR)
         return mode
 
+    def _unsettled(self, sample: TetherSample) -> None:
+        """An event as the quasi-static line's chain first stops short of equilibrium (its
+        nearest state is used; the time is ``time_tether_unsettled_s``)."""
+        now = self.tether.unsettled > self._unsettled_seen
+        self._unsettled_seen = self.tether.unsettled
+        if now and not self._was_unsettled:
+            self.event(
+                "tether-unsettled",
+                f"the tether's chain did not settle (T_A {sample.tension_a_n:.2f} N, least "
+                f"tension {sample.min_segment_tension_n:.2f} N): its nearest state is used",
+                msgs.SEVERITY_ERROR,
+            )
+        self._was_unsettled = now
+
+    def _overload(self, overloaded: bool, dt_s: float, m: WinchModel) -> None:
+        """Count the time the line back-drives the drum; an event as it starts."""
+        self.time_overload_s += dt_s if overloaded else 0.0
+        if overloaded and not self.overloaded:
+            p = m.params
+            self.event(
+                "winch-overload",
+                f"the line back-drives the drum: T_A {self.tension_a_n:.1f} N against the "
+                f"motor's {p.max_torque_nm / p.drum_radius_m:.0f} N, line at "
+                f"{m.rate_mps:+.2f} m/s (limit {p.max_speed_mps:.2f})",
+                msgs.SEVERITY_ERROR,
+            )
+        self.overloaded = overloaded
+
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
     ) -> dict[str, Message]:
@@ -267,6 +309,7 @@ class Winch(Service):
             ref, saturated, power = st.length_ref_m, st.saturated, st.electrical_power_w
             self.rate_max_mps = max(self.rate_max_mps, abs(m.rate_mps))
             self.torque_max_nm = max(self.torque_max_nm, abs(m.motor_torque_nm))
+            self._overload(st.overloaded, dt_s, m)
         else:
             ref, saturated, power = m.length_m, False, 0.0
         with_shape = bool(self.shape_every) and (
@@ -276,6 +319,7 @@ class Winch(Service):
             tick == self.first_tick, dt_s, a, b, m.length_m, sea_z, with_shape
         )
         self.tension_a_n = sample.tension_a_n
+        self._unsettled(sample)
         if sample.slack != self.slack:
             self.slack = sample.slack
             if sample.slack:
