@@ -21,6 +21,21 @@ from twin.runtime.supervisor import LaunchOptions, LaunchResult, Supervisor
 __all__ = ["LaunchOptions", "LaunchResult", "launch", "print_summary"]
 
 
+def _envelope_rows(summary: dict[str, object]) -> list[tuple[str, str]]:
+    """Rows for where the run left a model's envelope, only when it did."""
+    rows = []
+    if (t := summary.get("outside_model_from_s")) is not None:
+        rows.append(("outside the model from", f"{t:.2f} s (the line met the sea: air here)"))
+    if summary.get("time_winch_overload_s"):
+        rows.append(("winch back-driven (overload)", f"{summary['time_winch_overload_s']:.2f} s"))
+    if summary.get("time_tether_chain_s"):
+        chain = f"{summary['time_tether_chain_s']:.2f} s"
+        if summary.get("time_tether_unsettled_s"):
+            chain += f", {summary['time_tether_unsettled_s']:.2f} s short of equilibrium"
+        rows.append(("tether on its chain (slack line)", chain))
+    return rows
+
+
 def print_summary(summary: dict[str, object], console: Console) -> None:
     """The run summary as two tables: physics, then messages per service."""
     t = Table(title=f"run summary: {summary['scenario']} (seed {summary['seed']})")
@@ -54,6 +69,7 @@ def print_summary(summary: dict[str, object], console: Console) -> None:
             f"{summary['uav_energy_wh']:.1f} Wh / {summary['uav_power_max_w']:.0f} W",
         ),
         ("winch energy", f"{summary['winch_energy_wh']:.2f} Wh"),
+        *_envelope_rows(summary),
         ("events", ", ".join(f"{k} x{v}" for k, v in summary["events"].items()) or "none"),
     ]
     for row in rows:

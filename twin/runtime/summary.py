@@ -172,6 +172,14 @@ def _stat(record: RunRecord, service: str, name: str) -> float:
     return combined(name, [*record.untaken.get(service, ()), *([now] if now else [])])
 
 
+def _first(record: RunRecord, service: str, name: str) -> float | None:
+    """The earliest of a sim time each process reports (negative: never), or None."""
+    now = record.health.get(service)
+    reports = [*record.untaken.get(service, ()), *([now] if now else [])]
+    times = [float(h.stats[name]) for h in reports if h.stats.get(name, -1.0) >= 0.0]
+    return min(times, default=None)
+
+
 def report(record: RunRecord) -> dict[str, object]:
     """The summary as plain data. Units: s, N, m, Wh, W."""
     tol = _stat(record, "planner", "heave_tol_mean_m")
@@ -201,6 +209,7 @@ def report(record: RunRecord) -> dict[str, object]:
         "time_winch_overload_s": _stat(record, "winch", "time_overload_s"),
         "time_tether_chain_s": _stat(record, "winch", "time_tether_chain_s"),
         "time_tether_unsettled_s": _stat(record, "winch", "time_tether_unsettled_s"),
+        "outside_model_from_s": _first(record, "winch", "outside_model_from_s"),
         "events": dict(sorted(record.events.items())),
         "services": {
             name: record.counters(name) for name in sorted({*record.health, *record.retired})

@@ -93,6 +93,10 @@ class Winch(Service):
         self.torque_max_nm = 0.0
         self.overloaded = False
         self.time_overload_s = 0.0  # the line back-driving the drum (WinchStep.overloaded)
+        # Sim time the quasi-static line first reached the sea (-1: never, or the dynamic
+        # plant, which rests it on the sea): the quasi-static sea is air, so every figure
+        # from then on is outside that model (docs/analysis.md).
+        self.outside_model_from_s = -1.0
         self._unsettled_seen, self._was_unsettled = 0, False  # the chain's count a tick ago
 
     def stats(self) -> dict[str, float]:
@@ -110,6 +114,7 @@ class Winch(Service):
             "rate_max_mps": self.rate_max_mps,
             "torque_max_nm": self.torque_max_nm,
             "time_overload_s": self.time_overload_s,
+            "outside_model_from_s": self.outside_model_from_s,
             # The quasi-static line's fallback (the chain) and its solves short of equilibrium.
             "time_tether_chain_s": self.tether.chain_solves * self.scenario.run.dt_s,
             "time_tether_unsettled_s": self.tether.unsettled * self.scenario.run.dt_s,
@@ -142,6 +147,7 @@ class Winch(Service):
                 "time_segment_slack_s": self.time_segment_slack_s,
                 "overloaded": self.overloaded,
                 "time_overload_s": self.time_overload_s,
+                "outside_model_from_s": self.outside_model_from_s,
             }
         )
 
@@ -172,6 +178,7 @@ class Winch(Service):
         self.overloaded = bool(snap.get("overloaded", False))
         self.time_overload_s = snap.get("time_overload_s", 0.0)
         self._unsettled_seen = self.tether.unsettled
+        self.outside_model_from_s = snap.get("outside_model_from_s", -1.0)
 
     def _dynamic_snapshot(self) -> dict:
         """The dynamic plant's snapshot as checkpoint numbers (MoorDyn's bytes as words)."""
@@ -335,6 +342,9 @@ class Winch(Service):
             self.time_segment_slack_s += dt_s if sample.slack else 0.0
             if cmd is not None:
                 self.length_error.add(abs(m.length_m - cmd.length_ref_m))
+        quasi_static = self.scenario.tether.model == "quasi-static"
+        if sample.regime == "fouled" and quasi_static and self.outside_model_from_s < 0.0:
+            self.outside_model_from_s = t_s
         if sample.regime != self.regime:
             if sample.regime in ("taut", "fouled"):
                 self.event(
