@@ -3,7 +3,7 @@
 
 Usage::
 
-    python bench/bench_tether.py [--ticks 3000] [--moordyn]
+    python bench/bench_tether.py [--ticks 3000] [--moordyn] [--fallback] [--fold]
 
 Both plants solve the same sequence: the sea-state-4 station with the boat heaving and
 drifting and the UAV wandering around its station (0.3 m), the wind of the scenario's
@@ -11,6 +11,12 @@ disturbance model (Beaufort 5 toward the UAV, Dryden turbulence, gusts) at 50 Hz
 shape at 10 Hz as in the winch service. Each plant's CPU time per tick (process time,
 best of --repeats, interleaved so load changes hit both alike) and the ratio. With
 --moordyn, the issue-15 cases against MoorDyn's static equilibrium (30 segments) too.
+
+--fallback: the same sequence in issue 22's headwind (Beaufort 5 from the UAV toward the
+boat, the slack length at r = 0.6, and the default robust length at r = 0.46): how often
+the chain (``twin.physics.tether_lumped``) stands in for the shot, and the cost of a tick
+on each. --fold: the frozen tick the shot failed at, against the continuous line (256 RK4
+steps), the 16-step shot, and MoorDyn's static equilibrium at 50 segments (~2 min).
 """
 
 from __future__ import annotations
@@ -23,17 +29,21 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.physics import sea
-from twin.physics.tether import PlantTether
+from twin.physics import sea, tether_drag, tether_lumped
+from twin.physics.reference import nominal_length, station
+from twin.physics.tether import PlantTether, regime
 from twin.physics.tether_drag import WindProfile
 from twin.runtime import scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 
-def _inputs(ticks: int) -> list[tuple]:
-    """(A, B, length, sea level, with_shape, wind) per tick, from the scenario's models."""
-    sc = scenario.load("sea-state-4")
+def _inputs(ticks: int, sets: tuple[str, ...] = ()) -> list[tuple]:
+    """(A, B, length, sea level, with_shape, wind) per tick, from the scenario's models (the
+    packaged sea-state-4 with ``sets``, ``--set``'s TABLE.KEY=VALUE)."""
+    sc = scenario.load("sea-state-4").with_overrides(list(sets))
+    a0 = (0.0, 0.0, sc.tether.freeboard_m)
+    station_b, length0 = station(sc.planner, a0), nominal_length(sc.planner, sc.tether.lam_kg_m)
     dt = sc.run.dt_s
     heave = sea.BoatHeave(sea.WaveField(sc.sea, 1))
     wind_model = sea.WindModel(sc.wind, 2)
@@ -46,9 +56,9 @@ def _inputs(ticks: int) -> list[tuple]:
         z = float(heave.heave(t))
         velocity, _, _ = wind_model.step(dt, height)
         a = (0.0, 0.0, sc.tether.freeboard_m + z)
-        b = tuple(float(v) for v in (23.0, 0.0, height) + wander[k])
+        b = tuple(float(v) for v in np.add(station_b, wander[k]))
         air = WindProfile(tuple(float(v) for v in velocity), height, sc.wind.shear_exponent)
-        rows.append((a, b, 57.67 + 0.5 * z, z, k % 5 == 0, air))
+        rows.append((a, b, length0 + 0.5 * z, z, k % 5 == 0, air))
     return rows
 
 
@@ -99,11 +109,94 @@ def bench_moordyn() -> list[tuple[str, float, float, float, float]]:
     return out
 
 
+HEADWIND = (f"wind.direction_rad={math.pi}",)
+FALLBACK_CASES = (
+    ("headwind, slack, r 0.6", (*HEADWIND, "planner.method=slack", "planner.offset_ratio=0.6")),
+    ("headwind, robust, r 0.46", HEADWIND),
+    ("sea-state-4 as packaged", ()),
+)
+
+
+def bench_fallback(ticks: int) -> list[tuple[str, float, float, float]]:
+    """(case, share of ticks on the chain, CPU us a shot tick, CPU us a chain tick)."""
+    out = []
+    for name, sets in FALLBACK_CASES:
+        tether = PlantTether(scenario.load("sea-state-4").tether)
+        spent = {True: [], False: []}
+        for a, b, length, sea_z, with_shape, air in _inputs(ticks, sets):
+            before, start = tether.chain_solves, time.process_time()
+            tether.solve(a, b, length, sea_z, with_shape, air)
+            spent[tether.chain_solves > before].append(time.process_time() - start)
+        mean = {k: 1e6 * sum(v) / len(v) if v else math.nan for k, v in spent.items()}
+        out.append((name, len(spent[True]) / ticks, mean[False], mean[True]))
+    return out
+
+
+def bench_fold() -> list[tuple[str, float, float, float, str]]:
+    """(solver, T_A N, T_B N, least tension N, regime) at the frozen tick the shot failed."""
+    import _moordyn
+
+    a = (0.005698183270512755, 0.0007005797013076315, 0.9303150001932885)
+    b = (29.95589482107991, 0.030599273987055416, 50.787192639392615)
+    length, wind = 61.830664650402056, (-11.66791467973049, 0.8417813550451271, -0.84149242199596)
+    air = WindProfile(wind, 50.8)
+    line = PlantTether(scenario.load("sea-state-4").tether).line
+    chain = tether_lumped.solve(a, b, length, line, air)
+    fine = tether_drag.DragLine(line.w, line.ea_n, line.k, 256)
+    shots = [
+        (name, tether_drag.solve(a, b, length, dl, air, chain.tension_a))
+        for name, dl in (("shot, 16 RK4 steps", line), ("shot, 256 RK4 steps", fine))
+    ]
+    md = _moordyn.static(a, b, length, wind, 50.8, segments=50)
+    seg = np.diff(md.nodes, axis=0)
+    md_least = float((2e5 * (np.linalg.norm(seg, axis=1) / (length / 50) - 1.0)).min())
+
+    def row(name, t_a, t_b, least, lowest_z):
+        alpha = math.atan2(t_a[2], math.hypot(t_a[0], t_a[1]))
+        chord = math.dist(a, b)
+        return (
+            name,
+            math.hypot(*t_a),
+            math.hypot(*t_b),
+            least,
+            regime(alpha, chord, length, lowest_z),
+        )
+
+    out = [
+        row(
+            "chain, 100 segments",
+            chain.tension_a,
+            chain.tension_b,
+            chain.min_tension_n,
+            float(chain.nodes[:, 2].min()),
+        )
+    ]
+    for name, sol in shots:
+        least = min(math.hypot(*t) for t in sol.tensions)
+        out.append(row(name, sol.tension_a, sol.tension_b, least, min(p[2] for p in sol.nodes)))
+    out.append(
+        row(
+            "MoorDyn, 50 segments",
+            md.tension_a,
+            md.tension_b,
+            md_least,
+            float(md.nodes[:, 2].min()),
+        )
+    )
+    return out
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ticks", type=int, default=3000, help="ticks per plant (50 Hz)")
     parser.add_argument("--repeats", type=int, default=3, help="best of this many")
     parser.add_argument("--moordyn", action="store_true", help="compare with MoorDyn too")
+    parser.add_argument(
+        "--fallback", action="store_true", help="the chain's share and cost in a headwind"
+    )
+    parser.add_argument(
+        "--fold", action="store_true", help="the fold band against MoorDyn (~2 min)"
+    )
     args = parser.parse_args()
     cost = bench_cost(args.ticks, args.repeats)
     print(
@@ -118,6 +211,14 @@ def main() -> int:
                 f"{name} | {ta:.2f} / {ta_ref:.2f} ({ta / ta_ref - 1:+.2%}) | "
                 f"{tb:.2f} / {tb_ref:.2f} ({tb / tb_ref - 1:+.2%})"
             )
+    if args.fallback:
+        print("case | ticks on the chain | CPU a shot tick / a chain tick")
+        for name, share, shot_us, chain_us in bench_fallback(args.ticks):
+            print(f"{name} | {share:.1%} | {shot_us:.0f} us / {chain_us:.0f} us")
+    if args.fold:
+        print("solver | T_A (N) | T_B (N) | least tension (N) | regime")
+        for name, t_a, t_b, least, reg in bench_fold():
+            print(f"{name} | {t_a:.3f} | {t_b:.3f} | {least:.3f} | {reg}")
     return 0
 
 
