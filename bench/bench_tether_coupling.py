@@ -82,9 +82,17 @@ def coupling(seconds: float, cutoffs: list[float]) -> list[dict]:
     results = []
     for name, cutoff in cases:
         a0 = (A[0], A[1], float(za[0]))
-        plant = DynamicTether(TetherParams(model="dynamic"), a0, B, float(lengths[0]), None)
+        # The sea under the boat, which the dynamic line rests on: the winch point's heave.
+        plant = DynamicTether(
+            TetherParams(model="dynamic"),
+            a0,
+            B,
+            float(lengths[0]),
+            None,
+            sea_surface_z_m=a0[2] - A[2],
+        )
         uav = Uav(UavParams(), position=B)
-        s = plant.step(a0, B, float(lengths[0]), DT, 0.0, with_shape=False)
+        s = plant.step(a0, B, float(lengths[0]), DT, a0[2] - A[2], with_shape=False)
         uav.trim(s.force_on_uav)
         lp = ForceLowPass(cutoff, DT) if cutoff else None
         b, t_b = B, []
@@ -97,12 +105,12 @@ def coupling(seconds: float, cutoffs: list[float]) -> list[dict]:
                     uav.restore(saved[0])
                     plant.restore(saved[1])
                     b_new = uav.step(DT, B, (0, 0, 0), wind, force).position
-                    s = plant.step(a, b_new, float(length), DT, 0.0, with_shape=False)
+                    s = plant.step(a, b_new, float(length), DT, a[2] - A[2], with_shape=False)
                     force = s.force_on_uav
             else:  # both step on the other's previous output
                 pull = lp(s.force_on_uav) if lp else s.force_on_uav
                 b_new = uav.step(DT, B, (0, 0, 0), wind, pull).position
-                s = plant.step(a, b, float(length), DT, 0.0, with_shape=False)
+                s = plant.step(a, b, float(length), DT, a[2] - A[2], with_shape=False)
                 b = tuple(b_new)
             t_b.append(s.tension_b_n)
         plant.close()
@@ -120,7 +128,9 @@ def _quasi_static_run(seconds: float) -> tuple[scenario.Scenario, list[dict]]:
         if suffix == "usv/state":
             m = msgs.UsvState.FromString(payload)
             p, v = m.winch_point, m.winch_velocity
-            rows.setdefault(m.header.tick, {}).update(a=(p.x, p.y, p.z), va=(v.x, v.y, v.z))
+            rows.setdefault(m.header.tick, {}).update(
+                a=(p.x, p.y, p.z), va=(v.x, v.y, v.z), sea=m.sea_surface_z_m
+            )
         elif suffix == "uav/state":
             m = msgs.UavState.FromString(payload)
             p, v = m.position, m.velocity
@@ -150,13 +160,20 @@ def replay(seconds: float) -> list[dict]:
     ):
         r0 = ticks[0]
         plant = DynamicTether(
-            params, r0["a"], r0["b"], r0["length"], r0["wind"], va_world=r0["va"], vb_world=r0["vb"]
+            params,
+            r0["a"],
+            r0["b"],
+            r0["length"],
+            r0["wind"],
+            va_world=r0["va"],
+            vb_world=r0["vb"],
+            sea_surface_z_m=r0["sea"],
         )
         t_b = []
         t0 = time.process_time()
         for r in ticks[1:]:
             length = r0["length"] if hold else r["length"]
-            s = plant.step(r["a"], r["b"], length, DT, 0.0, False, r["wind"])
+            s = plant.step(r["a"], r["b"], length, DT, r["sea"], False, r["wind"])
             t_b.append(s.tension_b_n)
         plant.close()
         results.append(_stats(name, t_b, time.process_time() - t0))

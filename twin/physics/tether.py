@@ -49,7 +49,8 @@ class TetherParams:
     step (s; the plant takes a shorter one where the shortest segment needs it); the reel at
     the winch, a variable-length line of segments of at most reel_segment_m (m; 0: no reel,
     pay-out rescales the whole line, for comparison only) covering reel_travel_m (m) of
-    pay-out and reel-in about the initial length (beyond it a length is refused);
+    pay-out and reel-in about the present length (beyond it the line is re-laid about the
+    length it has: any length the drum pays out is followed);
     coupling_cutoff_hz, the cutoff (Hz; 0: off) of the low-pass the line's pull passes
     before the simulated UAV feels it (``twin.physics.coupling``: the tick-delayed exchange
     cannot carry the line's 3–8 Hz axial modes stably; the reported tensions are the line's).
