@@ -105,6 +105,7 @@ def test_the_service_says_when_the_line_back_drives_the_drum() -> None:
     )
     calm = inproc.run(scenario.load("sea-state-4").with_overrides(["run.duration_s=8"])).summary
     assert calm["time_winch_overload_s"] == 0.0 and "winch-overload" not in calm["events"]
+    assert calm["time_tether_chain_s"] == 0.0  # the packaged scenario's line: the shot's
 
 
 def _track_sine(p: WinchParams, seconds: float = 40.0) -> np.ndarray:
