@@ -248,3 +248,41 @@ def test_one_step_is_its_substeps_taken_one_at_a_time() -> None:
         )
         assert one._integral_mps2 == many._integral_mps2
     assert one.energy_j == pytest.approx(many.energy_j, rel=1e-12)
+
+
+# The drum's state after _compiled_run, as the Python model before it was compiled
+# computed it (commit fb662ff), in float.hex: the compiled substeps give the same bits.
+_BEFORE_COMPILED = (
+    "0x1.79b054041d7dep+5",
+    "-0x1.0000000000000p+1",
+    "0x0.0p+0",
+    "-0x1.a147ae147ae14p+0",
+    "0x1.e74546479c52cp+7",
+    "-0x1.6dab91f8042d8p-1",
+    "0x1.7cae1ee7f21f3p+13",
+)
+
+
+def _compiled_run() -> list[float]:
+    """400 steps of 20 ms: tracking a heave with tension kicks, then holding, then
+    reeling in against the speed limit."""
+    w = Winch(WinchParams(), initial_length_m=50.0)
+    power = 0.0
+    for k in range(400):
+        mode = WinchMode.TRACK if k < 250 else WinchMode.HOLD if k < 320 else WinchMode.REEL_IN
+        ref, ff = 50.0 + 3.0 * math.sin(0.05 * k), 0.4 * math.cos(0.05 * k)
+        st = w.step(0.02, ref, ff, 30.0 + 200.0 * (k % 97 == 0), mode)
+        power += st.electrical_power_w
+    return [
+        w.length_m,
+        w.rate_mps,
+        w.accel_mps2,
+        w.motor_torque_nm,
+        w.energy_j,
+        w._integral_mps2,
+        power,
+    ]
+
+
+def test_compiled_step_gives_the_python_models_bits() -> None:
+    assert [v.hex() for v in _compiled_run()] == list(_BEFORE_COMPILED)

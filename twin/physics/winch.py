@@ -12,15 +12,96 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from enum import StrEnum
+from typing import NamedTuple
 
+from twin.physics._kernels import jit
 from twin.physics.checks import check_range as _check
 from twin.runtime.checkpoint import attrs_snapshot, restore_attrs
 
+_FRICTION_SMOOTH_RADPS = 0.5  # tanh width of Coulomb friction: no stick-slip chatter
 
-def _clamp(x: float, lo: float, hi: float) -> float:
-    """x limited to [lo, hi] (lo <= hi), as min(max(x, lo), hi) but ~5x faster: builtin
-    min and max are slow on two floats, and a substep clamps four times."""
+
+@jit
+def _clamp(x, lo, hi):
+    """x limited to [lo, hi] (lo <= hi), as min(max(x, lo), hi)."""
     return lo if x < lo else hi if x > hi else x
+
+
+class _Drum(NamedTuple):
+    """The parameters a substep uses, as plain floats (SI, at the drum)."""
+
+    r: float
+    j: float
+    a_dec: float  # the position loop's deceleration, half the acceleration limit (m/s^2)
+    v_max: float
+    a_max: float
+    tau_max: float
+    kp_pos: float
+    kp: float
+    ki: float
+    l_min: float
+    l_cap: float
+    eff: float
+    k_cu: float
+    visc: float
+    coul: float
+
+
+@jit
+def _friction_nm(d, omega):
+    """Friction torque opposing drum rotation (N m, sign of omega (rad/s))."""
+    return d.visc * omega + d.coul * math.tanh(omega / _FRICTION_SMOOTH_RADPS)
+
+
+@jit
+def _substeps(d, n, h, l_ref, v_ff, tau_tension, length, rate, a, tau, integral):
+    """n substeps of h (s) toward l_ref (m) with feed-forward v_ff (m/s) against the
+    tension's pay-out torque tau_tension (N m), from (length m, rate m/s, a m/s^2, tau N m,
+    integral m/s^2): (length, rate, a, tau, integral, energy J, saturated, overloaded)."""
+    saturated = overloaded = False
+    energy = 0.0
+    for _ in range(n):
+        # Position loop: P near the target, sqrt (constant-deceleration) law far away.
+        e = l_ref - length
+        v_pos = math.copysign(min(d.kp_pos * abs(e), math.sqrt(2 * d.a_dec * abs(e))), e)
+        v_ref = v_ff + v_pos
+        if abs(v_ref) > d.v_max:
+            v_ref = math.copysign(d.v_max, v_ref)
+            saturated = True
+        # Speed loop: PI -> acceleration, kept inside the accel limit and so that the
+        # next speed stays inside the speed limit.
+        v = rate
+        ev = v_ref - v
+        a_des = d.kp * ev + integral
+        a_hi = _clamp((d.v_max - v) / h, -d.a_max, d.a_max)
+        a_lo = _clamp((-d.v_max - v) / h, -d.a_max, d.a_max)
+        a_cmd = _clamp(a_des, a_lo, a_hi)
+        # Inverse drum model: torque that gives a_cmd against tension and friction.
+        omega = v / d.r
+        tau_load = tau_tension - _friction_nm(d, omega)
+        tau_cmd = d.j * a_cmd / d.r - tau_load
+        tau = _clamp(tau_cmd, -d.tau_max, d.tau_max)
+        clipped = a_cmd != a_des or tau != tau_cmd
+        saturated |= clipped
+        if not clipped:  # conditional integration: no wind-up while limited
+            integral += d.ki * ev * h
+        a = (tau + tau_load) * d.r / d.j
+        v_new = v + a * h
+        overloaded |= tau_load > d.tau_max or abs(v_new) > d.v_max * (1.0 + 1e-9)
+        l_new = length + 0.5 * (v + v_new) * h
+        # End stops: the line cannot go below the minimum nor past the drum capacity.
+        if l_new < d.l_min or l_new > d.l_cap:
+            l_new = _clamp(l_new, d.l_min, d.l_cap)
+            v_new = 0.0
+            a = (v_new - v) / h
+            saturated = True
+        # Electrical power: drive efficiency on mechanical power, plus copper loss.
+        p_mech = tau * omega
+        p_el = p_mech / d.eff if p_mech >= 0 else p_mech * d.eff
+        p_el += d.k_cu * tau * tau
+        energy += p_el * h
+        length, rate = l_new, v_new
+    return length, rate, a, tau, integral, energy, saturated, overloaded
 
 
 class WinchMode(StrEnum):
@@ -113,9 +194,8 @@ class WinchStep:
 
 
 class Winch:
-    """Drum + motor + controller. ``step`` sub-steps at <= max_substep_s for stability."""
-
-    _FRICTION_SMOOTH_RADPS = 0.5  # tanh width of Coulomb friction: no stick-slip chatter
+    """Drum + motor + controller. ``step`` sub-steps at <= max_substep_s for stability,
+    compiled (``_substeps``)."""
 
     def __init__(self, params: WinchParams | None = None, initial_length_m: float = 50.0):
         self.params = params or WinchParams()
@@ -130,6 +210,23 @@ class Winch:
         self._integral_mps2 = 0.0  # speed-loop integrator state (acceleration)
         self._mode = WinchMode.TRACK
         self._hold_length_m = self.length_m
+        self._drum = _Drum(
+            p.drum_radius_m,
+            p.inertia_kgm2,
+            0.5 * p.max_accel_mps2,
+            p.max_speed_mps,
+            p.max_accel_mps2,
+            p.max_torque_nm,
+            p.pos_gain_per_s,
+            p.speed_kp_per_s,
+            p.speed_ki_per_s2,
+            p.min_length_m,
+            p.capacity_m,
+            p.efficiency,
+            p.copper_loss_w_per_nm2,
+            p.viscous_friction_nms,
+            p.coulomb_friction_nm,
+        )
 
     _STATE = (
         "length_m",
@@ -149,13 +246,6 @@ class Winch:
         """Carry on from a :meth:`snapshot`."""
         restore_attrs(self, self._STATE, snap)
         self._mode = list(WinchMode)[int(snap["mode"])]
-
-    def _friction_nm(self, omega: float) -> float:
-        """Friction torque opposing drum rotation (N m, sign of omega)."""
-        p = self.params
-        return p.viscous_friction_nms * omega + p.coulomb_friction_nm * math.tanh(
-            omega / self._FRICTION_SMOOTH_RADPS
-        )
 
     def step(
         self,
@@ -190,62 +280,19 @@ class Winch:
         l_ref = min(max(l_ref, p.min_length_m), p.capacity_m)
 
         n = max(1, math.ceil(dt / p.max_substep_s - 1e-9))
-        h = dt / n
-        r, j = p.drum_radius_m, p.inertia_kgm2
-        a_dec = 0.5 * p.max_accel_mps2
-        tau_tension = tension_n * r  # the tension's pay-out torque, constant over the step
-        # Parameters and state in locals: a substep is a few dozen float operations, so
-        # attribute look-ups would be a good part of its cost.
-        v_max, a_max, tau_max = p.max_speed_mps, p.max_accel_mps2, p.max_torque_nm
-        kp_pos, kp, ki = p.pos_gain_per_s, p.speed_kp_per_s, p.speed_ki_per_s2
-        l_min, l_cap = p.min_length_m, p.capacity_m
-        eff, k_cu = p.efficiency, p.copper_loss_w_per_nm2
-        friction_nm = self._friction_nm
-        length, rate, a, tau = self.length_m, self.rate_mps, self.accel_mps2, self.motor_torque_nm
-        integral = self._integral_mps2
-        saturated = overloaded = False
-        energy = 0.0
-        for _ in range(n):
-            # Position loop: P near the target, sqrt (constant-deceleration) law far away.
-            e = l_ref - length
-            v_pos = math.copysign(min(kp_pos * abs(e), math.sqrt(2 * a_dec * abs(e))), e)
-            v_ref = v_ff + v_pos
-            if abs(v_ref) > v_max:
-                v_ref = math.copysign(v_max, v_ref)
-                saturated = True
-            # Speed loop: PI -> acceleration, kept inside the accel limit and so that the
-            # next speed stays inside the speed limit.
-            v = rate
-            ev = v_ref - v
-            a_des = kp * ev + integral
-            a_hi = _clamp((v_max - v) / h, -a_max, a_max)
-            a_lo = _clamp((-v_max - v) / h, -a_max, a_max)
-            a_cmd = _clamp(a_des, a_lo, a_hi)
-            # Inverse drum model: torque that gives a_cmd against tension and friction.
-            omega = v / r
-            tau_load = tau_tension - friction_nm(omega)
-            tau_cmd = j * a_cmd / r - tau_load
-            tau = _clamp(tau_cmd, -tau_max, tau_max)
-            clipped = a_cmd != a_des or tau != tau_cmd
-            saturated |= clipped
-            if not clipped:  # conditional integration: no wind-up while limited
-                integral += ki * ev * h
-            a = (tau + tau_load) * r / j
-            v_new = v + a * h
-            overloaded |= tau_load > tau_max or abs(v_new) > v_max * (1.0 + 1e-9)
-            l_new = length + 0.5 * (v + v_new) * h
-            # End stops: the line cannot go below the minimum nor past the drum capacity.
-            if l_new < l_min or l_new > l_cap:
-                l_new = _clamp(l_new, l_min, l_cap)
-                v_new = 0.0
-                a = (v_new - v) / h
-                saturated = True
-            # Electrical power: drive efficiency on mechanical power, plus copper loss.
-            p_mech = tau * omega
-            p_el = p_mech / eff if p_mech >= 0 else p_mech * eff
-            p_el += k_cu * tau * tau
-            energy += p_el * h
-            length, rate = l_new, v_new
+        length, rate, a, tau, integral, energy, saturated, overloaded = _substeps(
+            self._drum,
+            n,
+            dt / n,
+            l_ref,
+            v_ff,
+            tension_n * p.drum_radius_m,  # the tension's pay-out torque, constant over the step
+            self.length_m,
+            self.rate_mps,
+            self.accel_mps2,
+            self.motor_torque_nm,
+            self._integral_mps2,
+        )
         self.length_m, self.rate_mps, self.accel_mps2 = length, rate, a
         self.motor_torque_nm = tau
         self._integral_mps2 = integral
