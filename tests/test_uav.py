@@ -302,3 +302,45 @@ def test_state_vectors_are_arrays_the_model_reads_back() -> None:
     u.position = [10.0, 0.0, 50.0]
     assert u.step(0.02, HOME, ZERO, ZERO, ZERO).position[0] == pytest.approx(10.0, abs=1e-3)
     assert isinstance(u.position, np.ndarray) and u.position.shape == (3,)
+
+
+# The model's state after _compiled_run, as the Python model before it was compiled
+# computed it (commit fb662ff), in float.hex: the compiled substeps give the same bits.
+_BEFORE_COMPILED = (
+    "0x1.961a70b91c2a1p+4",
+    "-0x1.a70ab89483b7ap+4",
+    "0x1.0b498ad228d0fp+5",
+    "-0x1.511bbd7ebf447p+0",
+    "-0x1.65e50ae0389d5p+1",
+    "-0x1.1d0498f5c9bd1p+1",
+    "-0x1.fcef3a921d644p+5",
+    "0x1.f71f55d3cb43ap+3",
+    "0x1.d60448d1b19dap+6",
+    "-0x1.80178b83630d8p+1",
+    "0x1.aa74e105fbb3ap+12",
+    "0x1.70f6246e960fdp+10",
+    "0x1.a0208a7ad6bcep-1",
+    "-0x1.c8b6abcfb62f0p+3",
+    "0x1.87bc7c4e5a467p+0",
+    "0x1.79279b7cd92b7p-1",
+    "0x1.fd0b3709b7c87p-2",
+    "-0x1.85fe354ef3362p+2",
+)
+
+
+def _compiled_run() -> list[float]:
+    """300 steps through the speed and tilt limits, a wrapping yaw and a growing pull."""
+    u = Uav(UavParams(pos_integral_gain_per_s3=0.5), position=(0.0, 0.0, 30.0), yaw_rad=0.3)
+    u.trim((-5.0, 1.0, -20.0), (6.0, 0.0, 0.0))
+    for k in range(300):
+        sp = (40.0 * math.sin(0.01 * k), -25.0, 30.0 + 10.0 * math.cos(0.03 * k))
+        wind = (7.0, 2.0 * math.sin(0.1 * k), 0.3)
+        yaw = 3.0 if k < 150 else -3.0
+        s = u.step(0.02, sp, (0.5, 0.0, 0.1), wind, (-3.0, 0.0, -20.0 - k / 10), yaw)
+    vectors = (s.position, s.velocity, s.thrust_vector_n)
+    tail = (s.yaw_rad, s.energy_j, s.electrical_power_w, *u._integral_ms, *u._dist_hat_mps2)
+    return [*np.concatenate(vectors).tolist(), *tail]
+
+
+def test_compiled_step_gives_the_python_models_bits() -> None:
+    assert [v.hex() for v in _compiled_run()] == list(_BEFORE_COMPILED)

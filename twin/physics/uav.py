@@ -7,6 +7,7 @@ B, N, world frame). Electrical power from momentum theory.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -15,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from twin.physics._kernels import hypot, jit, remainder
 from twin.physics.checks import check_range as _check
 from twin.runtime.checkpoint import attrs_snapshot, restore_attrs
 
@@ -106,12 +108,7 @@ class UavParams:
 
 def induced_power_w(thrust_n: float, params: UavParams) -> float:
     """Momentum-theory power (W) to produce thrust_n, shared by n rotors, plus avionics."""
-    p = params
-    disk = p.n_rotors * p.rotor_disk_area_m2
-    t = max(thrust_n, 0.0)
-    return t**1.5 / (p.figure_of_merit * math.sqrt(2.0 * p.air_density_kgm3 * disk)) + (
-        p.avionics_power_w
-    )
+    return _power_w(_Airframe.of(params), thrust_n)
 
 
 @dataclass(frozen=True)
@@ -139,36 +136,64 @@ class UavState:
         return math.atan2(math.hypot(t[0], t[1]), t[2])
 
 
-class _Motion(NamedTuple):
-    """What ``Uav.step`` integrates, on plain floats: world-frame vectors (m, m/s, N,
-    m s, m/s^2), yaw (rad), energy (J), time (s)."""
+class _Airframe(NamedTuple):
+    """The parameters a substep uses, as plain floats (SI; see :class:`UavParams`)."""
 
-    pos: _Vec3
-    vel: _Vec3
-    thrust: _Vec3
-    integral: _Vec3
-    dist_hat: _Vec3
-    yaw: float
-    energy: float
-    time: float
+    m: float
+    kp: float
+    v_cmd_max: float  # max_speed_cmd_mps
+    kv: float
+    ki: float
+    i_max: float  # max_integral_accel_mps2
+    f_min: float
+    f_max: float
+    tan_tilt: float  # tan(max_tilt_rad)
+    drag: float  # 0.5 rho CdA, N s^2/m^2
+    power_div: float  # FM sqrt(2 rho n A): induced power is T^1.5 over this
+    avionics_w: float
+    observer: bool  # observer_time_constant_s is not None
+    two: float = 2.0
+    """The exponent of the squares in the tilt limit, an argument: CPython's x**2 is libm's
+    pow(x, 2.0), not always x * x, and LLVM would fold a literal 2.0 into x * x."""
+
+    @classmethod
+    def of(cls, p: UavParams) -> _Airframe:
+        """The substep's parameters from ``p``."""
+        disk = p.n_rotors * p.rotor_disk_area_m2
+        return cls(
+            p.mass_kg,
+            p.pos_gain_per_s,
+            p.max_speed_cmd_mps,
+            p.vel_gain_per_s,
+            p.pos_integral_gain_per_s3,
+            p.max_integral_accel_mps2,
+            p.min_thrust_n,
+            p.max_thrust_n,
+            math.tan(p.max_tilt_rad),
+            0.5 * p.air_density_kgm3 * p.drag_area_m2,
+            p.figure_of_merit * math.sqrt(2.0 * p.air_density_kgm3 * disk),
+            p.avionics_power_w,
+            p.observer_time_constant_s is not None,
+        )
 
 
-def _floats(value: npt.ArrayLike) -> _Vec3:
-    """A 3-vector attribute (an array, or any sequence it was set to) as plain floats."""
-    x, y, z = np.asarray(value, dtype=float).tolist()
-    return x, y, z
+@jit
+def _power_w(c, thrust_n):
+    """Momentum-theory power (W) to produce thrust_n (N), plus avionics."""
+    return max(thrust_n, 0.0) ** 1.5 / c.power_div + c.avionics_w
 
 
-def _limit_thrust(p: UavParams, f_des: _Vec3) -> tuple[_Vec3, bool]:
-    """Project a desired thrust vector (N) into the feasible set (vertical first).
+@jit
+def _limit_thrust(c, fx, fy, fz_des):
+    """Project a desired thrust vector (N) into the feasible set (vertical first): the
+    thrust (N) and whether it was limited.
 
     The set {f_z >= min_thrust, |f_h| <= f_z tan(max_tilt), |f| <= max_thrust} is
     convex, so the first-order lag (a convex blend) never leaves it either.
     """
-    fx, fy, fz_des = f_des
-    fz = min(max(fz_des, p.min_thrust_n), p.max_thrust_n)
-    h_max = min(fz * math.tan(p.max_tilt_rad), math.sqrt(max(p.max_thrust_n**2 - fz**2, 0.0)))
-    h = math.hypot(fx, fy)
+    fz = min(max(fz_des, c.f_min), c.f_max)
+    h_max = min(fz * c.tan_tilt, math.sqrt(max(c.f_max**c.two - fz**c.two, 0.0)))
+    h = hypot(fx, fy)
     limited = fz != fz_des
     if h > h_max:
         scale = h_max / h
@@ -177,84 +202,95 @@ def _limit_thrust(p: UavParams, f_des: _Vec3) -> tuple[_Vec3, bool]:
     return (fx, fy, fz), limited
 
 
-def _drag_per_mps(p: UavParams, rx: float, ry: float, rz: float) -> float:
+@jit
+def _drag_per_mps(c, rx, ry, rz):
     """The quadratic drag's force per m/s of the air-relative velocity (rx, ry, rz) (N s/m):
     the drag is this times that velocity."""
-    return 0.5 * p.air_density_kgm3 * p.drag_area_m2 * math.hypot(rx, ry, rz)
+    return c.drag * hypot(rx, ry, rz)
 
 
-def _substep(
-    p: UavParams,
-    h: float,
-    s: _Motion,
-    sp_pos: _Vec3,
-    sp_vel: _Vec3,
-    wind: _Vec3,
-    f_ext: _Vec3,
-    yaw_sp: float,
-) -> _Motion:
-    """The motion after h (s) of semi-implicit Euler, component by component on floats."""
-    m = p.mass_kg
-    px, py, pz = s.pos
-    vx, vy, vz = s.vel
-    ix, iy, iz = s.integral
-    dx, dy, dz = s.dist_hat
+@jit
+def _substep(c, h, lags, s, sp_pos, sp_vel, wind, f_ext, yaw_sp):
+    """The motion ``s`` (:data:`_MOTION`) after h (s) of semi-implicit Euler, component by
+    component; lags: the thrust's, the observer's and the yaw's blend over h."""
+    m = c.m
+    px, py, pz, vx, vy, vz, tx, ty, tz, ix, iy, iz, dx, dy, dz, yaw, energy, time = s
     ex, ey, ez = sp_pos[0] - px, sp_pos[1] - py, sp_pos[2] - pz
-    kp = p.pos_gain_per_s
-    vpx, vpy, vpz = kp * ex, kp * ey, kp * ez
-    n = math.hypot(vpx, vpy, vpz)
-    if n > p.max_speed_cmd_mps:
-        scale = p.max_speed_cmd_mps / n
+    vpx, vpy, vpz = c.kp * ex, c.kp * ey, c.kp * ez
+    n = hypot(vpx, vpy, vpz)
+    if n > c.v_cmd_max:
+        scale = c.v_cmd_max / n
         vpx, vpy, vpz = vpx * scale, vpy * scale, vpz * scale
     vcx, vcy, vcz = sp_vel[0] + vpx, sp_vel[1] + vpy, sp_vel[2] + vpz
-    kv, ki = p.vel_gain_per_s, p.pos_integral_gain_per_s3
-    ax = kv * (vcx - vx) + ki * ix - dx
-    ay = kv * (vcy - vy) + ki * iy - dy
-    az = kv * (vcz - vz) + ki * iz - dz
-    (fx, fy, fz), limited = _limit_thrust(p, (m * ax, m * ay, m * (az + G)))
-    integral = s.integral
+    ax = c.kv * (vcx - vx) + c.ki * ix - dx
+    ay = c.kv * (vcy - vy) + c.ki * iy - dy
+    az = c.kv * (vcz - vz) + c.ki * iz - dz
+    (fx, fy, fz), limited = _limit_thrust(c, m * ax, m * ay, m * (az + G))
     # Conditional integration with a cap: no wind-up while the thrust is limited.
     if not limited:
         nix, niy, niz = ix + ex * h, iy + ey * h, iz + ez * h
-        if ki * math.hypot(nix, niy, niz) <= p.max_integral_accel_mps2:
-            integral = (nix, niy, niz)
-    tau = p.thrust_time_constant_s
-    blend = 1.0 if tau == 0.0 else -math.expm1(-h / tau)
-    tx, ty, tz = s.thrust
+        if c.ki * hypot(nix, niy, niz) <= c.i_max:
+            ix, iy, iz = nix, niy, niz
+    blend, ob, yb = lags
     tx, ty, tz = tx + blend * (fx - tx), ty + blend * (fy - ty), tz + blend * (fz - tz)
     rx, ry, rz = wind[0] - vx, wind[1] - vy, wind[2] - vz
-    drag = _drag_per_mps(p, rx, ry, rz)
+    drag = _drag_per_mps(c, rx, ry, rz)
     aex = (drag * rx + f_ext[0]) / m
     aey = (drag * ry + f_ext[1]) / m
     aez = (drag * rz + f_ext[2]) / m
-    dist_hat = s.dist_hat
-    if p.observer_time_constant_s is not None:
+    if c.observer:
         # What an IMU minus the known thrust would show: the external acceleration.
-        ob = -math.expm1(-h / p.observer_time_constant_s)
-        dist_hat = (dx + ob * (aex - dx), dy + ob * (aey - dy), dz + ob * (aez - dz))
+        dx, dy, dz = dx + ob * (aex - dx), dy + ob * (aey - dy), dz + ob * (aez - dz)
     vx, vy, vz = vx + (tx / m + aex) * h, vy + (ty / m + aey) * h, vz + (tz / m + aez - G) * h
-    tau_yaw = p.yaw_time_constant_s
-    yb = 1.0 if tau_yaw == 0.0 else -math.expm1(-h / tau_yaw)
     # Shortest way round to the yaw setpoint.
-    dyaw = math.remainder(yaw_sp - s.yaw, 2 * math.pi)
-    return _Motion(
-        pos=(px + vx * h, py + vy * h, pz + vz * h),
-        vel=(vx, vy, vz),
-        thrust=(tx, ty, tz),
-        integral=integral,
-        dist_hat=dist_hat,
-        yaw=math.remainder(s.yaw + yb * dyaw, 2 * math.pi),
-        energy=s.energy + induced_power_w(math.hypot(tx, ty, tz), p) * h,
-        time=s.time + h,
+    dyaw = remainder(yaw_sp - yaw, 2 * math.pi)
+    return (
+        *(px + vx * h, py + vy * h, pz + vz * h),
+        *(vx, vy, vz),
+        *(tx, ty, tz),
+        *(ix, iy, iz),
+        *(dx, dy, dz),
+        remainder(yaw + yb * dyaw, 2 * math.pi),
+        energy + _power_w(c, hypot(tx, ty, tz)) * h,
+        time + h,
     )
+
+
+@jit
+def _substeps(c, n, h, lags, s, sp_pos, sp_vel, wind, f_ext, yaw_sp):
+    """The motion ``s`` after n substeps of h (s): one step's whole integration."""
+    for _ in range(n):
+        s = _substep(c, h, lags, s, sp_pos, sp_vel, wind, f_ext, yaw_sp)
+    return s
+
+
+def _lag(h: float, tau: float | None) -> float:
+    """The share of the way a first-order lag of time constant tau (s) goes in h (s); all
+    of it for tau 0 (no lag)."""
+    return 1.0 if not tau else -math.expm1(-h / tau)
+
+
+_MOTION = (
+    "position",
+    "velocity",
+    "thrust_vector_n",
+    "_integral_ms",
+    "_dist_hat_mps2",
+    "yaw_rad",
+    "energy_j",
+    "time_s",
+)
+"""What a substep integrates, as 18 floats in this order: world-frame vectors (m, m/s, N,
+m s, m/s^2), yaw (rad), energy (J), time (s)."""
 
 
 class Uav:
     """Point-mass multirotor with a position controller; ``step`` sub-steps at
     <= max_substep_s (semi-implicit Euler).
 
-    The vectors are (3,) arrays between steps; ``step`` integrates them as plain floats,
-    as numpy's per-call overhead on 3-vectors is ~10x the arithmetic of a substep.
+    The vectors are (3,) arrays between steps; ``step`` integrates them as plain floats in
+    one compiled call (``_substeps``), as numpy's per-call overhead on 3-vectors is ~10x
+    the arithmetic of a substep.
     """
 
     def __init__(
@@ -278,26 +314,19 @@ class Uav:
         self._integral_ms = np.zeros(3)  # integral of position error, m s
         self._dist_hat_mps2 = np.zeros(3)  # observer estimate of external acceleration
         self.energy_j = 0.0
+        self._airframe = _Airframe.of(p)
 
-    def _motion(self) -> _Motion:
-        """The state attributes as plain floats, for ``step`` to integrate."""
-        return _Motion(
-            pos=_floats(self.position),
-            vel=_floats(self.velocity),
-            thrust=_floats(self.thrust_vector_n),
-            integral=_floats(self._integral_ms),
-            dist_hat=_floats(self._dist_hat_mps2),
-            yaw=self.yaw_rad,
-            energy=self.energy_j,
-            time=self.time_s,
-        )
+    def _motion(self) -> tuple[float, ...]:
+        """The state attributes as the 18 floats of :data:`_MOTION`, for ``step``."""
+        vectors = (np.asarray(getattr(self, name), dtype=float).tolist() for name in _MOTION[:5])
+        scalars = (float(getattr(self, name)) for name in _MOTION[5:])
+        return (*itertools.chain.from_iterable(vectors), *scalars)
 
-    def _set_motion(self, s: _Motion) -> None:
+    def _set_motion(self, s: tuple[float, ...]) -> None:
         """Put an integrated state back into the attributes (vectors as new arrays)."""
-        self.position, self.velocity = np.array(s.pos), np.array(s.vel)
-        self.thrust_vector_n = np.array(s.thrust)
-        self._integral_ms, self._dist_hat_mps2 = np.array(s.integral), np.array(s.dist_hat)
-        self.yaw_rad, self.energy_j, self.time_s = s.yaw, s.energy, s.time
+        for k, name in enumerate(_MOTION[:5]):
+            setattr(self, name, np.array(s[3 * k : 3 * k + 3]))
+        self.yaw_rad, self.energy_j, self.time_s = s[15:]
 
     def step(
         self,
@@ -321,9 +350,15 @@ class Uav:
             self._yaw_sp = float(yaw_sp_rad)
         p = self.params
         n = max(1, math.ceil(dt / p.max_substep_s - 1e-9))
-        s = self._motion()
-        for _ in range(n):
-            s = _substep(p, dt / n, s, sp_pos, sp_vel, wind, f_ext, self._yaw_sp)
+        h = dt / n
+        # The observer's lag is unused without it (its time constant None).
+        lags = tuple(
+            _lag(h, tau)
+            for tau in (p.thrust_time_constant_s, p.observer_time_constant_s, p.yaw_time_constant_s)
+        )
+        s = _substeps(
+            self._airframe, n, h, lags, self._motion(), sp_pos, sp_vel, wind, f_ext, self._yaw_sp
+        )
         self._set_motion(s)
         return self.state()
 
@@ -355,18 +390,18 @@ class Uav:
         weight and both, and the disturbance observer already knows them."""
         fx, fy, fz = _vec3("Uav.trim", "external_force_n", external_force_n)
         wx, wy, wz = _vec3("Uav.trim", "wind_mps", wind_mps)
-        drag = _drag_per_mps(self.params, wx, wy, wz)
+        drag = _drag_per_mps(self._airframe, wx, wy, wz)
         fx, fy, fz = fx + drag * wx, fy + drag * wy, fz + drag * wz
         p = self.params
         m = p.mass_kg
-        thrust, _ = _limit_thrust(p, (-fx, -fy, m * G - fz))
+        thrust, _ = _limit_thrust(self._airframe, -fx, -fy, m * G - fz)
         self.thrust_vector_n = np.array(thrust)
         if p.observer_time_constant_s is not None:
             self._dist_hat_mps2 = np.array([fx / m, fy / m, fz / m])
 
     def state(self) -> UavState:
         """The present state (arrays are copies)."""
-        tx, ty, tz = _floats(self.thrust_vector_n)
+        tx, ty, tz = np.asarray(self.thrust_vector_n, dtype=float).tolist()
         thrust = math.hypot(tx, ty, tz)
         b3x, b3y, b3z = tx / thrust, ty / thrust, tz / thrust
         # Thrust axis b3 = Rz(yaw) Ry(pitch) Rx(roll) e_z; undo yaw, then read pitch, roll.
@@ -384,6 +419,6 @@ class Uav:
             yaw_rad=self.yaw_rad,
             thrust_n=thrust,
             thrust_vector_n=np.array(self.thrust_vector_n, dtype=float),
-            electrical_power_w=induced_power_w(thrust, self.params),
+            electrical_power_w=_power_w(self._airframe, thrust),
             energy_j=self.energy_j,
         )
