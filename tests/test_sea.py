@@ -431,3 +431,31 @@ def test_a_sea_built_up_starts_the_twin_at_rest_and_then_is_the_same_sea() -> No
     np.testing.assert_array_equal(grown[after], full[after])  # then the same sea, exactly
     assert any(s < 1.0 for s in full_saturated)  # the drum chased the sea at its limits...
     assert not grown_saturated  # ...and does not when the sea builds up
+
+
+# Heave, heave rate, elevation and its acceleration at three points, as numpy's
+# ``cos(phase) @ coef`` computed them before the one-point sum was compiled (commit
+# fb662ff), in float.hex: the compiled sum goes through the same BLAS dot, the same bits.
+_BEFORE_COMPILED = (
+    "0x1.37d8d25061d9bp-3",
+    "0x1.e3ab945c98233p-4",
+    "0x1.2ae8b15937662p-3",
+    "-0x1.4ccf78b76c8bcp+0",
+    "0x1.4c9f3333a8981p-3",
+    "0x1.31b892aebe69dp-1",
+    "0x1.1d74b8e53a2c8p-2",
+    "-0x1.1c5e0f5fa6a7ep-2",
+    "-0x1.cdc5c1d9b5d92p-4",
+    "0x1.1fac9ab8dd686p-4",
+    "-0x1.f7b2ea18ce9aap-4",
+    "-0x1.3ea4764ff1d0ep-3",
+)
+
+
+def test_compiled_point_sum_gives_numpys_bits() -> None:
+    w = WaveField(SeaParams(heave_natural_period_s=1.5, heading_rad=0.4), 7)
+    b = BoatHeave(w)
+    fns = (b.heave, b.heave_rate, w.elevation, w.elevation_accel)
+    points = [(12.5 + 37.1 * i, 1.5 - i, 0.25 * i) for i in range(3)]
+    got = [float(f(*point)).hex() for point in points for f in fns]
+    assert got == list(_BEFORE_COMPILED)
