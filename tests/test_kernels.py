@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import math
 
+import numba.core.caching
 import numpy as np
 import pytest
 
-from twin.physics._kernels import hypot, remainder
+from twin.physics._kernels import hypot, jit, remainder
 
 
 @pytest.mark.parametrize("scale", [1e-320, 1e-310, 1e-300, 1e-5, 1.0, 50.0, 1e5, 1e300])
@@ -32,3 +33,14 @@ def test_remainder_is_cpythons_bit_for_bit(y: float) -> None:
     got = [remainder(x, y) for x in xs]
     want = [math.remainder(x, y) for x in xs]
     assert [v.hex() for v in got] == [v.hex() for v in want]
+
+
+def test_jit_compiles_in_memory_where_no_cache_is_writable(monkeypatch) -> None:
+    monkeypatch.setattr(numba.core.caching.CacheImpl, "_locator_classes", [])
+
+    def double(x):
+        return 2.0 * x
+
+    with pytest.raises(RuntimeError, match="no locator"):  # what numba's cache=True does
+        numba.njit(cache=True)(double)
+    assert jit(double)(1.5) == 3.0

@@ -15,8 +15,15 @@ import math
 import numba
 import numpy as np
 
-jit = numba.njit(cache=True)
-"""Compile a model's kernel: nopython, no fast-math, cached on disk."""
+
+def jit(fn):
+    """``fn`` compiled at its first call: nopython, no fast-math, cached on disk (beside its
+    module, else in numba's user-wide cache), or in memory only where neither is writable."""
+    try:
+        return numba.njit(cache=True)(fn)
+    except RuntimeError:  # numba found no writable cache directory: compile each process
+        return numba.njit(fn)
+
 
 _T27 = 134217729.0  # 2^27 + 1: Veltkamp's split of a double into two 26-bit halves
 
