@@ -1,24 +1,22 @@
-"""The tether drag's RK4 kernel (``twin.physics.tether_drag``), plain Python or compiled.
+"""The tether drag's RK4 kernel (``twin.physics.tether_drag``), compiled.
 
-Plain floats in, a filled table out. :func:`compiled` has numba compile it to machine code
-(cached on disk beside this file): ~15x faster per shot than CPython, with the same IEEE
-operations in the same order (no fast-math), so the results are the same bit for bit. Numba
-is imported only then: its import and the cache's load cost ~1 s of CPU, which a process
-pays only when it asks for the compiled kernel.
+Plain floats in, a filled table out, compiled by numba (``_kernels.jit``, cached on disk):
+~15x faster per shot than CPython, with the same IEEE operations in the same order (no
+fast-math), so the results are the Python function's (``integrate.py_func``) bit for bit.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 
-import numpy as np
+from twin.physics._kernels import jit
 
 MIN_HEIGHT_M = 1.0
 """Below this height the power law uses this height (as ``sea.power_law_speed``); a
 compile-time constant to numba."""
 
 
+@jit
 def _rhs(z, tx, ty, tz, ea, k, w, wx, wy, wz, zs, ex, low):
     """(dr/ds, dT/ds, d(stretch)/ds) as 7 floats at height z (m), tension (tx, ty, tz) N.
 
@@ -36,6 +34,7 @@ def _rhs(z, tx, ty, tz, ea, k, w, wx, wy, wz, zs, ex, low):
     return e * kx, e * ky, e * kz, -c * nx, -c * ny, w - c * nz, tn / ea
 
 
+@jit
 def integrate(x, y, z, tx, ty, tz, h, ea, k, w, wx, wy, wz, zs, ex, low, out):
     """RK4 from (x, y, z) with tension (tx, ty, tz), steps of h (m) of unstretched length:
     fills out (steps + 1, 9) with each node's position, dr/ds and T; returns the stretch (m).
@@ -71,22 +70,6 @@ def integrate(x, y, z, tx, ty, tz, h, ea, k, w, wx, wy, wz, zs, ex, low, out):
     return st
 
 
-@functools.cache
 def compiled():
-    """:func:`integrate` compiled with numba, or None without numba."""
-    global _rhs
-    try:
-        import numba
-    except ImportError:
-        return None
-    jit = numba.njit(cache=True)
-    # Rebound first: the compiled integrate calls the compiled right-hand side (from Python,
-    # integrate then calls it too, with the same results).
-    _rhs = jit(_rhs)
-    fast = jit(integrate)
-    # One shot now: loads the machine code from the cache (or compiles it), ~1 s of CPU
-    # that would otherwise land in the first tick of a run.
-    start_and_tension = (0.0, 0.0, 1.0, 1.0, 0.0, 1.0)
-    line_and_wind = (1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.1, 1.0)
-    fast(*start_and_tension, *line_and_wind, np.empty((2, 9)))
-    return fast
+    """:func:`integrate`, for callers from when it was compiled on request only."""
+    return integrate

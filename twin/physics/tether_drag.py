@@ -15,8 +15,8 @@ pull of the part beyond s, w = lam g, e = 1 + |T| / EA):
 
 are integrated with fixed-step RK4 from a tension T_A at A (shooting); Newton on T_A puts
 the end on B. Plain floats: a per-tick path, where numpy's overhead on 3-vectors would
-cost ~10x the arithmetic. The RK4 kernel (``_drag_kernel``) runs as Python, or compiled by
-numba after :func:`use_compiled` (the same results bit for bit). ``profile_factor`` and
+cost ~10x the arithmetic. The RK4 kernel (``_drag_kernel``) is compiled by numba (the
+Python function's results bit for bit), in every run. ``profile_factor`` and
 ``normal_drag`` are the vectorised forms of the same loads (numpy in and out), for analysis
 and tests.
 """
@@ -110,19 +110,10 @@ def normal_drag(
     return k * e * np.linalg.norm(u_n, axis=-1, keepdims=True) * u_n
 
 
-_integrate = _drag_kernel.integrate
-"""The RK4 kernel in use: Python, or compiled after :func:`use_compiled`."""
-
-
 def use_compiled(on: bool = True) -> bool:
-    """Integrate the shots with the numba-compiled kernel (``on``) or in Python: the same
-    results bit for bit, ~15x faster per shot, after ~1 s of CPU for numba's import and
-    cache (compiling it the first time on a machine: a few seconds). Returns whether the
-    compiled kernel is in use (False without numba)."""
-    global _integrate
-    fast = _drag_kernel.compiled() if on else None
-    _integrate = fast or _drag_kernel.integrate
-    return fast is not None
+    """True: the shots are always integrated by the compiled kernel now (``on`` is unused),
+    for callers from when it was compiled on request only."""
+    return True
 
 
 def _shoot(a: Vec, t_a: Vec, length_m: float, line: DragLine, wind: WindProfile):
@@ -136,7 +127,7 @@ def _shoot(a: Vec, t_a: Vec, length_m: float, line: DragLine, wind: WindProfile)
     line_and_wind = (length_m / line.steps, line.ea_n, line.k, line.w, *wind.velocity, zs)
     args = (*a, *t_a, *line_and_wind, wind.exponent, MIN_HEIGHT_M / zs)
     out = np.empty((line.steps + 1, 9))
-    st = _integrate(*map(float, args), out)  # floats: one compiled signature
+    st = _drag_kernel.integrate(*map(float, args), out)  # floats: one compiled signature
     end = (float(out[-1, 0]), float(out[-1, 1]), float(out[-1, 2]))
     if not math.isfinite(end[0] + end[1] + end[2] + st):
         raise OverflowError("the shot blew up")
