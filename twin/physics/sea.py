@@ -182,17 +182,12 @@ def _derivative_terms(
 
 
 @jit
-def _point_sum(t, d, omega, wavenumber, phase, coef, sine, scratch):
-    """sum_i coef_i * fn(w_i t - k_i d + phase_i), fn sin if ``sine`` else cos, at one time
-    t (s) and distance d (m) along the heading; scratch: a buffer of the components' size.
-
-    The terms go through one buffer into BLAS's dot, as numpy's ``fn(...) @ coef`` does: the
-    same sum, in the same order, bit for bit.
-    """
+def _point_terms(t, d, omega, wavenumber, phase, sine, out):
+    """out_i = fn(w_i t - k_i d + phase_i), fn sin if ``sine`` else cos, at one time t (s)
+    and distance d (m) along the heading."""
     for i in range(omega.size):
         a = t * omega[i] - d * wavenumber[i] + phase[i]
-        scratch[i] = math.sin(a) if sine else math.cos(a)
-    return np.dot(scratch, coef)
+        out[i] = math.sin(a) if sine else math.cos(a)
 
 
 class WaveField:
@@ -245,13 +240,12 @@ class WaveField:
         t, x, y; d = x cos h + y sin h is the distance along the heading."""
         coef, fn = term
         if isinstance(t, float | int) and isinstance(x, float | int) and isinstance(y, float | int):
-            # One point (the per-tick case): compiled, without numpy's per-call overhead,
-            # which was ~5x the arithmetic at this size.
+            # One point (the per-tick case): the terms compiled, without numpy's per-call
+            # overhead (~5x their arithmetic), summed by numpy's dot as before, the same bits.
             d = float(x * self._cos_h + y * self._sin_h)
-            w, k = self.omega, self.wavenumber
-            return np.asarray(
-                _point_sum(float(t), d, w, k, phase, coef, fn is np.sin, self._scratch)
-            )
+            out = self._scratch
+            _point_terms(float(t), d, self.omega, self.wavenumber, phase, fn is np.sin, out)
+            return np.asarray(out @ coef)
         tb, xb, yb = np.broadcast_arrays(
             np.asarray(t, dtype=float), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         )
