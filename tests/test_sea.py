@@ -459,3 +459,35 @@ def test_compiled_point_sum_gives_numpys_bits() -> None:
     points = [(12.5 + 37.1 * i, 1.5 - i, 0.25 * i) for i in range(3)]
     got = [float(f(*point)).hex() for point in points for f in fns]
     assert got == list(_BEFORE_COMPILED)
+
+
+# The drift and the wind after _drift_and_wind_run, as the Python steps before they were
+# compiled computed them (commit fb662ff), in float.hex: the same bits.
+_DRIFT_AND_WIND_BEFORE_COMPILED = (
+    "-0x1.f7cd4aa5d0275p-1",
+    "-0x1.0b89821a7a6f2p+0",
+    "-0x1.c1895665d1befp-2",
+    "0x1.07aad96f78c08p-4",
+    "0x1.5349fd38cf3e7p+3",
+    "0x1.1d3e85754304cp+3",
+    "-0x1.bd2ee1ebb675cp-2",
+    "0x1.d0d6b5cca5561p+3",
+    "0x0.0p+0",
+    "-0x1.db516cdbc97e6p-2",
+    "-0x1.2070428c9c170p-7",
+    "-0x1.fa57f0609557cp-2",
+)
+
+
+def test_compiled_drift_and_wind_steps_give_the_python_steps_bits() -> None:
+    d = BoatDrift(DriftParams(amplitude_m=2.0, time_constant_s=5.0, max_offset_m=1.5), 11)
+    w = WindModel(WindParams(beaufort=6, direction_rad=0.7, gust_rate_per_s=0.2), 12)
+    bounded = gusts = 0
+    for k in range(2000):  # 40 s, the height changing halfway
+        (x, y), (vx, vy) = d.step(0.02)
+        vel, mean, gust = w.step(0.02, 30.0 + 10.0 * (k >= 1000))
+        bounded += max(abs(x), abs(y)) == 1.5
+        gusts += gust
+    assert bounded and gusts  # not vacuous: the bound and a gust were reached
+    got = [x, y, vx, vy, *vel.tolist(), mean, float(gust), *w._n.tolist()]
+    assert [float(v).hex() for v in got] == list(_DRIFT_AND_WIND_BEFORE_COMPILED)

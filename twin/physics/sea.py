@@ -398,37 +398,45 @@ class BoatDrift:
         _check("BoatDrift.step", "dt", dt, 1e-6, 3600.0)
         if dt != self._dt_cached:
             self._discretise(dt)
-        # Plain floats: numpy's per-call overhead on these 2x2 products is ~10x the arithmetic.
-        f, l = self._f.tolist(), self._l.tolist()
-        bound = self.params.max_offset_m
-        (x0, v0), (x1, v1) = (
-            _bounded(*_transition(x, v, z, f, l), bound)
-            for x, v, z in zip(
-                np.asarray(self.position, dtype=float).tolist(),
-                np.asarray(self.velocity, dtype=float).tolist(),
-                self._rng.standard_normal((2, 2)).tolist(),  # two unit normals per axis
-                strict=True,
-            )
+        # Compiled: numpy's per-call overhead on these 2x2 products is ~10x the arithmetic.
+        x0, x1, v0, v1 = _drift_step(
+            self._f,
+            self._l,
+            self.params.max_offset_m,
+            np.asarray(self.position, dtype=float),
+            np.asarray(self.velocity, dtype=float),
+            self._rng.standard_normal((2, 2)),  # two unit normals per axis
         )
         self.position, self.velocity = np.array([x0, x1]), np.array([v0, v1])
         return self.position.copy(), self.velocity.copy()
 
 
-def _transition(
-    x: float, v: float, z: list[float], f: list[list[float]], l: list[list[float]]
-) -> tuple[float, float]:
+@jit
+def _transition(x, v, z, f, l):
     """F (x, v) + L z: one axis's exact step from (x (m), v (m/s)), z two unit normals."""
-    (f00, f01), (f10, f11) = f
-    (l00, l01), (l10, l11) = l
-    z0, z1 = z
-    return x * f00 + v * f01 + (z0 * l00 + z1 * l01), x * f10 + v * f11 + (z0 * l10 + z1 * l11)
+    return (
+        x * f[0, 0] + v * f[0, 1] + (z[0] * l[0, 0] + z[1] * l[0, 1]),
+        x * f[1, 0] + v * f[1, 1] + (z[0] * l[1, 0] + z[1] * l[1, 1]),
+    )
 
 
-def _bounded(x: float, v: float, bound: float) -> tuple[float, float]:
-    """(x, v) clipped to |x| <= bound (m), the outward velocity (m/s) zeroed at the bound."""
+@jit
+def _bounded(x, v, bound):
+    """(x, v) clipped to |x| <= bound (m), the outward velocity (m/s) zeroed at the bound;
+    the clip as Python's min(max(x, -bound), bound), signed zeros too."""
     if abs(x) > bound and x * v > 0.0:
         v = 0.0
-    return min(max(x, -bound), bound), v
+    x = -bound if -bound > x else x
+    return bound if bound < x else x, v
+
+
+@jit
+def _drift_step(f, l, bound, position, velocity, z):
+    """Both axes' bounded exact step: (x, y (m), v_x, v_y (m/s)); f, l the 2x2 transition
+    and noise gain, z (2, 2) unit normals, a row per axis."""
+    x0, v0 = _bounded(*_transition(position[0], velocity[0], z[0], f, l), bound)
+    x1, v1 = _bounded(*_transition(position[1], velocity[1], z[1], f, l), bound)
+    return x0, x1, v0, v1
 
 
 # --------------------------------------------------------------------------------------
@@ -544,6 +552,34 @@ class WindParams:
         return beaufort_mean_speed(self.beaufort)
 
 
+_Vec3 = tuple[float, float, float]
+
+
+@jit
+def _turbulence_step(phis, gains, n, z):
+    """The unit-variance turbulence states after the exact step n_i <- phi_i n_i +
+    sqrt(1 - phi_i^2) z_i, z three unit normals."""
+    return (
+        phis[0] * n[0] + gains[0] * z[0],
+        phis[1] * n[1] + gains[1] * z[1],
+        phis[2] * n[2] + gains[2] * z[2],
+    )
+
+
+@jit
+def _wind_velocity(u_mean, gust, sigmas, n, axes):
+    """Wind velocity (m/s, world): mean u_mean (m/s) and gust (m/s) along the wind, and
+    turbulence sigma_i n_i (m/s) along the (u, v, w) axes, each a world unit 3-vector."""
+    e_u, e_v, e_w = axes
+    tu, tv, tw = sigmas[0] * n[0], sigmas[1] * n[1], sigmas[2] * n[2]
+    a = u_mean + tu + gust
+    return (
+        a * e_u[0] + tv * e_v[0] + tw * e_w[0],
+        a * e_u[1] + tv * e_v[1] + tw * e_w[1],
+        a * e_u[2] + tv * e_v[2] + tw * e_w[2],
+    )
+
+
 class WindModel:
     """Wind velocity (world, m/s) at the UAV: sheared mean + Dryden turbulence + gusts.
 
@@ -576,7 +612,8 @@ class WindModel:
         self._e_w = (0.0, 0.0, 1.0)
         self._gust_start = self._next_gust_start(0.0)
         self._step_key: tuple[float, float] | None = None
-        self._step_coefs: tuple[float, list[float], list[float], list[float]] = (0.0, [], [], [])
+        zero = (0.0, 0.0, 0.0)
+        self._step_coefs: tuple[float, _Vec3, _Vec3, _Vec3] = (0.0, zero, zero, zero)
 
     _STATE = ("time_s", "_n")
 
@@ -621,9 +658,7 @@ class WindModel:
         phase = (t - self._gust_start) / p.gust_duration_s
         return 0.5 * p.gust_amplitude_mps * (1.0 - math.cos(2.0 * math.pi * phase)), True
 
-    def _coefficients(
-        self, dt: float, height_m: float
-    ) -> tuple[float, list[float], list[float], list[float]]:
+    def _coefficients(self, dt: float, height_m: float) -> tuple[float, _Vec3, _Vec3, _Vec3]:
         """(mean speed U (m/s), [phi_i], [sqrt(1 - phi_i^2)], [sigma_i] (m/s)) of the exact
         step x_i <- phi_i x_i + sqrt(1 - phi_i^2) z_i of each unit-variance component, over
         dt (s) at height_m (m); turbulence component i is sigma_i x_i."""
@@ -632,9 +667,9 @@ class WindModel:
         lengths = dryden_length_scales_m(height_m)
         ratios = dryden_sigma_ratios(height_m)
         v_tau = max(u_mean, self._MIN_SPEED_FOR_TAU)
-        phis = [math.exp(-dt * v_tau / length) for length in lengths]
-        gains = [math.sqrt(1.0 - phi * phi) for phi in phis]
-        sigmas = [ratio * p.turbulence_intensity * u_mean for ratio in ratios]
+        phis = tuple(math.exp(-dt * v_tau / length) for length in lengths)
+        gains = tuple(math.sqrt(1.0 - phi * phi) for phi in phis)
+        sigmas = tuple(ratio * p.turbulence_intensity * u_mean for ratio in ratios)
         return u_mean, phis, gains, sigmas
 
     def step(self, dt: float, height_m: float) -> tuple[np.ndarray, float, bool]:
@@ -650,20 +685,9 @@ class WindModel:
             self._step_coefs = self._coefficients(dt, height_m)
             self._step_key = (dt, height_m)
         u_mean, phis, gains, sigmas = self._step_coefs
-        # Plain floats: numpy's per-call overhead on 3-vectors is ~10x the arithmetic.
-        z = self._rng_turb.standard_normal(3).tolist()
-        n = [
-            phi * n_i + gain * z_i
-            for phi, n_i, gain, z_i in zip(
-                phis, np.asarray(self._n, dtype=float).tolist(), gains, z, strict=True
-            )
-        ]
+        z = self._rng_turb.standard_normal(3)
+        n = _turbulence_step(phis, gains, np.asarray(self._n, dtype=float), z)
         self._n = np.array(n)
-        tu, tv, tw = (sigma * n_i for sigma, n_i in zip(sigmas, n, strict=True))
         gust, active = self._gust(self.time_s)
-        a = u_mean + tu + gust
-        vel = [
-            a * eu + tv * ev + tw * ew
-            for eu, ev, ew in zip(self._e_u, self._e_v, self._e_w, strict=True)
-        ]
+        vel = _wind_velocity(u_mean, gust, sigmas, n, (self._e_u, self._e_v, self._e_w))
         return np.array(vel), u_mean, active
