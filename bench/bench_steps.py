@@ -7,10 +7,13 @@ planner) step in one process, each on the others' outputs of the previous tick, 
 runner would give them. Per tick it times each service's ``step()`` (the model code on the
 critical path of every lockstep tick), the ``SerializeToString()`` of its outputs with
 their headers filled in, and the decode and validation (``twin.runtime.validate.decode``) of each
-output once per service that reads it (charged to the producer). Figures are
-microseconds per tick, the mean over the ticks of the run with the lowest total step time
-of ``--repeats`` (the least disturbed by other load), with the step's median and 99th
-percentile over its ticks. Tick 0 (the initial step) is left out.
+output once per service that reads it (charged to the producer). Times are this process's
+CPU time (``time.process_time``: other load on a shared machine does not count, its cache
+misses do). A reading costs ~2 us here (a system call): the median of back-to-back readings
+is taken off every timed interval. Figures are microseconds per tick, the mean over
+the ticks of the run with the lowest total step time of ``--repeats`` (the least disturbed
+by other load), with the step's median and 99th percentile over its ticks. Tick 0 (the
+initial step) is left out.
 """
 
 from __future__ import annotations
@@ -38,6 +41,12 @@ from twin.services.winch import Winch
 SERVICES = (Disturbance, Winch, Uav, Planner)
 
 
+def clock_overhead_s(samples: int = 2001) -> float:
+    """What ``time.process_time`` shows between two back-to-back readings (s), the median."""
+    clock = time.process_time
+    return statistics.median(-clock() + clock() for _ in range(samples))
+
+
 def run(sc: scenario.Scenario, ticks: int) -> dict[str, dict[str, object]]:
     """One in-process run of ``ticks`` ticks: per service, per-tick step times (s) and the
     summed serialise and decode times (s)."""
@@ -48,28 +57,29 @@ def run(sc: scenario.Scenario, ticks: int) -> dict[str, dict[str, object]]:
     decoding: dict[str, float] = defaultdict(float)
     latest: dict[str, Message] = {}
     dt = sc.run.dt_s
+    c = clock_overhead_s()
     for k in range(ticks):
         payloads: dict[str, tuple[str, bytes]] = {}
         for s in services:
             inputs = {key: latest[key] for key in s.inputs if key in latest} if k else {}
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             out = s.step(k, k * dt, dt, inputs)
-            t1 = time.perf_counter()
+            t1 = time.process_time()
             for key, m in out.items():
                 h = m.header
                 h.seq, h.tick, h.sim_time_s, h.source = k, k, k * dt, s.name
                 payloads[key] = (s.name, m.SerializeToString())
-            t2 = time.perf_counter()
+            t2 = time.process_time()
             s.take_events()
             if k:
-                steps[s.name].append(t1 - t0)
-                serialise[s.name] += t2 - t1
+                steps[s.name].append(t1 - t0 - c)
+                serialise[s.name] += t2 - t1 - c
         for key, (name, payload) in payloads.items():
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             latest[key] = decode(msgs.message_type_for(key), payload)
             if k:
                 # Each reader decodes its own copy off the bus.
-                decoding[name] += (time.perf_counter() - t0) * readers[key]
+                decoding[name] += (time.process_time() - t0 - c) * readers[key]
     return {
         s.name: {"step": steps[s.name], "ser": serialise[s.name], "dec": decoding[s.name]}
         for s in services
