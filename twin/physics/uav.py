@@ -108,7 +108,8 @@ class UavParams:
 
 def induced_power_w(thrust_n: float, params: UavParams) -> float:
     """Momentum-theory power (W) to produce thrust_n, shared by n rotors, plus avionics."""
-    return _power_w(_Airframe.of(params), thrust_n)
+    a = _Airframe.of(params)
+    return _power_w(thrust_n, a.power_div, a.avionics_w)
 
 
 @dataclass(frozen=True)
@@ -178,9 +179,10 @@ class _Airframe(NamedTuple):
 
 
 @jit
-def _power_w(c, thrust_n):
-    """Momentum-theory power (W) to produce thrust_n (N), plus avionics."""
-    return max(thrust_n, 0.0) ** 1.5 / c.power_div + c.avionics_w
+def _power_w(thrust_n, power_div, avionics_w):
+    """Momentum-theory power (W) to produce thrust_n (N): T^1.5 / power_div, plus avionics_w
+    (W); see :class:`_Airframe`."""
+    return max(thrust_n, 0.0) ** 1.5 / power_div + avionics_w
 
 
 @jit
@@ -251,14 +253,16 @@ def _substep(c, h, lags, s, sp_pos, sp_vel, wind, f_ext, yaw_sp):
         *(ix, iy, iz),
         *(dx, dy, dz),
         remainder(yaw + yb * dyaw, 2 * math.pi),
-        energy + _power_w(c, hypot(tx, ty, tz)) * h,
+        energy + _power_w(hypot(tx, ty, tz), c.power_div, c.avionics_w) * h,
         time + h,
     )
 
 
 @jit
-def _substeps(c, n, h, lags, s, sp_pos, sp_vel, wind, f_ext, yaw_sp):
-    """The motion ``s`` after n substeps of h (s): one step's whole integration."""
+def _substeps(airframe, n, h, lags, s, sp_pos, sp_vel, wind, f_ext, yaw_sp):
+    """The motion ``s`` after n substeps of h (s): one step's whole integration; airframe:
+    an :class:`_Airframe`'s values as a plain tuple, which numba takes in ~1.4 us less."""
+    c = _Airframe(*airframe)
     for _ in range(n):
         s = _substep(c, h, lags, s, sp_pos, sp_vel, wind, f_ext, yaw_sp)
     return s
@@ -357,7 +361,16 @@ class Uav:
             for tau in (p.thrust_time_constant_s, p.observer_time_constant_s, p.yaw_time_constant_s)
         )
         s = _substeps(
-            self._airframe, n, h, lags, self._motion(), sp_pos, sp_vel, wind, f_ext, self._yaw_sp
+            tuple(self._airframe),
+            n,
+            h,
+            lags,
+            self._motion(),
+            sp_pos,
+            sp_vel,
+            wind,
+            f_ext,
+            self._yaw_sp,
         )
         self._set_motion(s)
         return self.state()
@@ -410,6 +423,7 @@ class Uav:
         by = -s * b3x + c * b3y
         roll = math.atan2(-by, math.hypot(bx, b3z))
         pitch = math.atan2(bx, b3z)
+        a = self._airframe
         return UavState(
             time_s=self.time_s,
             position=np.array(self.position, dtype=float),
@@ -419,6 +433,6 @@ class Uav:
             yaw_rad=self.yaw_rad,
             thrust_n=thrust,
             thrust_vector_n=np.array(self.thrust_vector_n, dtype=float),
-            electrical_power_w=_power_w(self._airframe, thrust),
+            electrical_power_w=_power_w(thrust, a.power_div, a.avionics_w),
             energy_j=self.energy_j,
         )
