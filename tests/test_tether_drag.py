@@ -188,14 +188,13 @@ def test_against_moordyn_static_equilibrium(direction) -> None:
 
 
 def test_the_compiled_kernel_is_the_python_kernel_bit_for_bit() -> None:
-    """numba's RK4 kernel (campaigns, long runs) equals the plain-Python one exactly, over
-    winds, heights below the shear's floor and tensions (no fast-math, same operations)."""
-    pytest.importorskip("numba")
+    """numba's RK4 kernel (every run's) equals the plain-Python one exactly, over winds,
+    heights below the shear's floor and tensions (no fast-math, same operations)."""
     import types
 
     from twin.physics import _drag_kernel as k
 
-    fast = k.compiled()
+    fast = k.integrate
     rhs = getattr(k._rhs, "py_func", k._rhs)  # the Python function under the compiled one
     python = types.FunctionType(k.integrate.__code__, {**vars(k), "_rhs": rhs})
     rng = np.random.default_rng(7)

@@ -68,8 +68,3 @@ def integrate(x, y, z, tx, ty, tz, h, ea, k, w, wx, wy, wz, zs, ex, low, out):
     out[n, 3], out[n, 4], out[n, 5] = ax, ay, az
     out[n, 6], out[n, 7], out[n, 8] = tx, ty, tz
     return st
-
-
-def compiled():
-    """:func:`integrate`, for callers from when it was compiled on request only."""
-    return integrate

@@ -110,12 +110,6 @@ def normal_drag(
     return k * e * np.linalg.norm(u_n, axis=-1, keepdims=True) * u_n
 
 
-def use_compiled(on: bool = True) -> bool:
-    """True: the shots are always integrated by the compiled kernel now (``on`` is unused),
-    for callers from when it was compiled on request only."""
-    return True
-
-
 def _shoot(a: Vec, t_a: Vec, length_m: float, line: DragLine, wind: WindProfile):
     """Integrate from A with tension t_a (N): (end point, nodes table, stretch m).
 

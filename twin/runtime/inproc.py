@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from google.protobuf.message import Message
 
 from twin import msgs
-from twin.physics import tether_drag
 from twin.runtime import scenario
 from twin.runtime.bus import _serialise
 from twin.runtime.service import ServiceRunner, checkpoint_ticks
@@ -109,7 +108,6 @@ def run(sc: scenario.Scenario, tap: Tap | None = None) -> InprocResult:
 
     The scenario's clock mode is ignored: one process has no wall clock to follow.
     """
-    tether_drag.use_compiled()  # once per process; bit-identical to the Python kernel
     started = time.perf_counter()
     record = RunRecord(dt_s=sc.run.dt_s)
 

@@ -9,7 +9,6 @@ from collections.abc import Mapping
 from google.protobuf.message import Message
 
 from twin import msgs, topology
-from twin.physics import tether_drag
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether, TetherSample
 from twin.physics.tether_drag import WindProfile
@@ -36,9 +35,6 @@ _REGIMES = {
 
 COMMAND_TIMEOUT_S = 0.5
 """Sim seconds without a fresh winch command before the winch holds its length."""
-COMPILED_MIN_TICKS = 3000
-"""Runs at least this long solve the tether in the wind with the compiled kernel
-(``tether_drag.use_compiled``): its ~1 s of CPU to load pays back in ~1000 ticks."""
 
 
 class Winch(Service):
@@ -70,9 +66,6 @@ class Winch(Service):
         self.dynamic: DynamicTether | None = None  # model "dynamic": built at the first step
         self.slack = False
         self._reel_limited = False
-        quasi_static = sc.tether.model == "quasi-static"
-        if quasi_static and sc.tether.drag and sc.run.ticks >= COMPILED_MIN_TICKS:
-            tether_drag.use_compiled()  # the same results, bit for bit
         rate = sc.tether.shape_rate_hz
         self.shape_every = max(1, round(sc.run.rate_hz / rate)) if rate > 0 else 0
         # Where the boat, the UAV and the sea were last seen (the nominal state at first).
