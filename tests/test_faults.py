@@ -20,6 +20,7 @@ from _shared import busy_machine, free_router, new_twin_id
 from mcap.reader import make_reader
 
 from twin import msgs
+from twin.runtime import scenario
 from twin.runtime.bus import Bus
 from twin.runtime.liveness import STOPPED_AFTER_S, ProcessWatch, exit_reason, read_stat
 
@@ -184,18 +185,21 @@ def test_each_service_killed_is_restarted_from_its_checkpoint(router, twin_id, t
 
 @dataclass
 class DrillRun:
-    """What ``drill_run`` saw: the launch's end, and per fault the wall time from the fault to
-    its service-lost event; ``stopped_pid``: the SIGSTOPped planner's process."""
+    """What ``drill_run`` saw: the launch's end, the CPU the hung UAV's main thread used
+    until it was reported, the wall time from the planner's stop to its service-lost event,
+    and the SIGSTOPped planner's process."""
 
     code: int
     out: str
     summary: dict
-    hang_reported_after_s: float
+    hang_cpu_s: float
     stop_reported_after_s: float
     stopped_pid: int
 
 
 DRILLS = ("2 kill winch", "4 hang uav", "6 flood tether/state 500")
+HANG_TIMEOUT_S = scenario.load("sea-state-4").supervision.hang_timeout_s
+"""CPU the UAV's watchdog lets its main loop use without coming round."""
 
 
 @pytest.fixture(scope="module")
@@ -208,12 +212,24 @@ def drill_run(tmp_path_factory: pytest.TempPathFactory) -> DrillRun:
     with busy_machine(), free_router(twin_id) as (_, endpoint):
         twin = TwinUnderTest(endpoint, twin_id, tmp_path, "--duration", "12", "--no-record", *args)
         twin.wait_sim(4.0)
-        hung_at = time.monotonic()
-        hang_after = twin.wait_lost_and_back("uav", hung_at)
+        hang_cpu_s = _cpu_until_lost(twin, "uav")
         twin.wait_sim(8.0)
         pid, at = twin.stop_for("planner", 6.0)
         stop_after = twin.wait_lost_and_back("planner", at)
-        return DrillRun(*twin.finish(), hang_after, stop_after, pid)
+        return DrillRun(*twin.finish(), hang_cpu_s, stop_after, pid)
+
+
+def _cpu_until_lost(twin: TwinUnderTest, service: str) -> float:
+    """CPU time the service's main thread uses from now until its service-lost event (as
+    last seen in /proc); returns once it is restarted."""
+    pid, since = twin.pid(service), time.monotonic()
+    first = last = read_stat(pid).cpu_s
+    while not [ev for _, ev in twin.events_of("service-lost", since) if ev.service == service]:
+        last = getattr(read_stat(pid), "cpu_s", last)  # None once it is gone
+        assert time.monotonic() < since + 120.0, f"{service} not lost"
+        time.sleep(0.02)
+    twin.wait_lost_and_back(service, since)
+    return last - first
 
 
 def test_a_stopped_service_is_reported_within_5_s_once_and_replaced(drill_run: DrillRun):
@@ -236,10 +252,9 @@ def test_drills_kill_hang_and_flood_from_the_command_line(drill_run: DrillRun):
     assert_outcome(code, out, summary, "complete")
     assert "hanging at t=" in out
     # Found by whichever comes first: its watchdog (0.9 s of CPU, then it exits; the exit is
-    # seen at once) or the supervisor (CPU going without acks for 3 s). On a busy machine
-    # the spinning thread gets a third of a core, so the two are close.
-    reported_after = drill_run.hang_reported_after_s
-    assert reported_after < 5.0, reported_after
+    # seen at once) or the supervisor (that CPU without acks for 3 s, the clock waiting for
+    # it): once it has used its watchdog's CPU, however long a busy machine makes that take.
+    assert drill_run.hang_cpu_s < HANG_TIMEOUT_S + 0.5, drill_run.hang_cpu_s
     # The planner's stop (test_a_stopped_service_...) comes after the drills.
     assert_faults(summary, ["winch", "uav", "planner"])
     winch, uav = ((f["service"], f["action"], f["reason"]) for f in summary["faults"][:2])
@@ -328,9 +343,10 @@ def _child(code: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL)
 
 
-def test_liveness_tells_stopped_hung_starved_and_exited_apart() -> None:
-    """Real processes on a busy machine: a stopped one (state T), one spinning without
-    progress (hung), and one asleep without progress (a starved or waiting one: never lost)."""
+def test_liveness_tells_stopped_hung_waiting_and_exited_apart() -> None:
+    """Real processes on a busy machine, each one the clock waits for: a stopped one (state
+    T), one spinning without progress (hung), and one asleep without progress (waiting:
+    never lost)."""
     procs = {
         "stopped": _child("import time; time.sleep(60)"),
         "spinning": _child("while True: pass"),
@@ -343,7 +359,7 @@ def test_liveness_tells_stopped_hung_starved_and_exited_apart() -> None:
         deadline = time.monotonic() + 30
         while len(verdicts) < 2 and time.monotonic() < deadline:
             for name, watch in watches.items():
-                verdict = watch.verdict(time.monotonic())
+                verdict = watch.verdict(time.monotonic(), holds_clock=True)
                 if verdict is not None:
                     verdicts.setdefault(name, verdict)
             time.sleep(0.05)
@@ -351,7 +367,7 @@ def test_liveness_tells_stopped_hung_starved_and_exited_apart() -> None:
         assert verdicts["stopped"].startswith("stopped (state T) for")
         assert verdicts["spinning"].startswith("hung: its main thread used")
         assert read_stat(procs["asleep"].pid).state == "S"
-        assert "starved" in watches["asleep"].describe(time.monotonic())
+        assert watches["asleep"].describe(time.monotonic()).startswith("waiting (asleep)")
         procs["asleep"].kill()
         procs["asleep"].wait()
         assert watches["asleep"].verdict(time.monotonic()) == "killed by SIGKILL"

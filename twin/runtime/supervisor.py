@@ -41,7 +41,7 @@ from twin.runtime.bus import (
 )
 from twin.runtime.children import Children
 from twin.runtime.clock import Grants
-from twin.runtime.liveness import HUNG_AFTER_S, ProcessWatch, exit_reason
+from twin.runtime.liveness import HUNG_AFTER_S, HUNG_CPU_S, ProcessWatch, exit_reason
 from twin.runtime.restarts import Restart, Restarts
 from twin.runtime.summary import Fault, RunRecord, outcome, report
 from twin.runtime.validate import InvalidMessage, decode
@@ -163,6 +163,8 @@ class Supervisor:
         self._link_told: set[str] = set()
         self._away: dict[str, Fault] = {}  # external providers lost, until they are back
         self._hung_after_s = max(HUNG_AFTER_S, 2.0 * sc.run.health_period_s)
+        # What a service's own watchdog lets a step use is no hang here either.
+        self._hung_cpu_s = max(HUNG_CPU_S, sc.supervision.hang_timeout_s)
         self._lines = EventLines(console)
         self._stop_reason: str | None = None
         self._resume_dir = ""
@@ -299,7 +301,7 @@ class Supervisor:
         now = time.monotonic()
         proc = self.children.procs.get(name)
         if proc is not None and name not in self._watches and proc.poll() is None:
-            self._watches[name] = ProcessWatch(proc, self._hung_after_s)
+            self._watch(name, proc)
         since = self._link_gone.pop(name, None)
         if since is not None and name in self._link_told:
             self._link_told.discard(name)
@@ -333,6 +335,10 @@ class Supervisor:
         if self.clock.sent and not self.clock.stop_sent:
             self._put_clock(self.bus, self.clock.granted, False)
 
+    def _watch(self, name: str, proc: subprocess.Popen) -> None:
+        """Watch a child's process from now on (its token is up)."""
+        self._watches[name] = ProcessWatch(proc, self._hung_after_s, self._hung_cpu_s)
+
     def _token_down(self, name: str) -> None:
         """A token vanished: an external provider is lost; a child's process is asked first."""
         if self._stopping or name in self.restarts.names():
@@ -347,7 +353,7 @@ class Supervisor:
             self.clock.clocked -= {n for n, w in self._watches.items() if w.proc.poll() is not None}
             return
         for name, watch in list(self._watches.items()):
-            reason = watch.verdict(now)
+            reason = watch.verdict(now, self._holds_clock(name))
             if reason is None and name in self._link_gone:
                 reason = self._link_verdict(name, watch, now)
             if reason is not None:
@@ -360,6 +366,10 @@ class Supervisor:
                     f"its liveliness token is gone for {now - since:.1f} s "
                     "(external: no process here to ask)",
                 )
+
+    def _holds_clock(self, name: str) -> bool:
+        """Lockstep: the clock waits for its ack of a granted tick."""
+        return self.lockstep and self.clock.sent > 0 and name in self.clock.late(self.clock.granted)
 
     def _link_verdict(self, name: str, watch: ProcessWatch, now: float) -> str | None:
         """A child whose token is gone while its process runs: waited for, then let go."""
@@ -460,7 +470,7 @@ class Supervisor:
             proc = self.children.procs[name]
             if name in self._tokens_up:
                 self.restarts.queue.remove(r)
-                self._watches[name] = ProcessWatch(proc, self._hung_after_s)
+                self._watch(name, proc)
                 fault.action = "restarted"
                 fault.recovered_after_s = now - self._started - fault.wall_s
                 after = f"{fault.recovered_after_s:.2f} s after the loss"
