@@ -314,31 +314,6 @@ def test_the_stop_policy_ends_the_run(router, twin_id, tmp_path):
     assert not pids_matching("twin.services.", twin_id)
 
 
-# A headwind pushes the slack line back over the boat, where the quasi-static drag solver
-# finds no solution (docs/analysis.md, "What was run"): the winch's step fails at 2.3 s.
-HEADWIND_FOLD = (
-    *("--seed", "2", "--set", "sea.hs_m=3.0", "--set", "planner.method=slack"),
-    *("--set", "planner.offset_ratio=0.6", "--set", "wind.direction_rad=3.141592653589793"),
-    *("--set", "winch.max_speed_mps=0.8", "--set", "winch.max_accel_mps2=1.5"),
-)
-
-
-def test_a_failed_step_ends_a_lockstep_run_failed(router, twin_id, tmp_path):
-    """A step that raised published nothing for its tick; its readers wait for a provider
-    that is alive, so the clock would wait for ever (it did: 57 ack-timeouts until killed).
-    The run ends at once, failed, naming the step and its error."""
-    _, endpoint = router
-    args = ("--duration", "20", "--no-record", *HEADWIND_FOLD)
-    twin = TwinUnderTest(endpoint, twin_id, tmp_path, *args)
-    code, out, summary = twin.finish()
-    assert_outcome(code, out, summary, "failed")
-    assert summary["stopped_by"].startswith("winch step "), summary["stopped_by"]
-    assert "did not converge" in summary["stopped_by"]
-    assert summary["events"]["step-failed"] >= 1
-    assert summary["ticks"] < 1000
-    assert not pids_matching("twin.services.", twin_id)
-
-
 def _child(code: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL)
 

@@ -30,6 +30,7 @@ import signal
 import sys
 import threading
 import time
+import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +40,7 @@ from google.protobuf.message import Message
 
 from twin import msgs
 from twin.argtypes import bounded_int
+from twin.physics import warm
 from twin.runtime import scenario
 from twin.runtime.bus import SUPERVISOR, Bus, BusConfig, open_when_up
 from twin.runtime.input_gate import InputGate
@@ -156,6 +158,14 @@ class Service:
     def restore(self, values: Mapping[str, float]) -> None:
         """Take up a :meth:`checkpoint` of an earlier process of this service."""
 
+    @classmethod
+    def hint(cls, exc: Exception) -> str:
+        """What to try when building the model or a step raised ``exc``, in a few words ("":
+        nothing to say). By default the notes its raiser attached (``exc.add_note("try
+        ...")``, PEP 678): the model knows best. A service overrides this for what it knows
+        of its models (e.g. by the exception's type)."""
+        return "; ".join(getattr(exc, "__notes__", ()))
+
     def event(self, kind: str, text: str, severity: int = msgs.SEVERITY_WARNING) -> None:
         """Queue an event for the bus and the recording (published after this step)."""
         self._events.append(msgs.Event(severity=severity, kind=kind, service=self.name, text=text))
@@ -164,6 +174,13 @@ class Service:
         """Events queued since the last call."""
         events, self._events = self._events, []
         return events
+
+
+def failure(service_cls: type[Service], exc: Exception) -> str:
+    """One line for a model that raised: the exception, and what to try if the service says."""
+    line = " ".join(f"{type(exc).__name__}: {exc}".split())  # its own newlines too
+    hint = service_cls.hint(exc)
+    return f"{line}; {hint}" if hint else line
 
 
 @dataclass
@@ -263,6 +280,8 @@ class ServiceRunner:
         self._joined_at: dict[str, int] = {}
         self._finishing = False
         self._wrong_dt_said = False
+        self._traceback_told = False  # a failed step's traceback goes out once (events)
+        self._failed = False  # lockstep: a step raised, so the run ends
         self._seq: dict[str, int] = {}
         self._pubs = {
             s: bus.publisher(s) for s in (*service.outputs, "events", f"state/{service.name}")
@@ -487,9 +506,7 @@ class ServiceRunner:
         try:
             outputs = self.service.step(tick, t_s, dt_s, inputs)
         except Exception as exc:  # a model bug must not take the twin down: report it
-            log.exception("%s: step %d failed", self.service.name, tick)
-            self.counters.last_error = f"step {tick}: {type(exc).__name__}: {exc}"
-            self.service.event("step-failed", self.counters.last_error, msgs.SEVERITY_ERROR)
+            self._step_failed(tick, exc)
             outputs = {}
         for suffix, msg in outputs.items():
             self._publish(suffix, msg, tick, t_s)
@@ -507,6 +524,18 @@ class ServiceRunner:
         c.steps += 1
         c.loop_time_sum_s += elapsed
         c.loop_time_max_s = max(c.loop_time_max_s, elapsed)
+
+    def _step_failed(self, tick: int, exc: Exception) -> None:
+        """Report a step that raised in its ``step-failed`` event: a first line (what failed,
+        what to try) that the launcher shows and health carries, then, the first time, the
+        traceback, for the recording rather than the console."""
+        self._failed = self.lockstep  # its tick never comes: the readers would wait for ever
+        self.counters.last_error = f"step {tick}: {failure(type(self.service), exc)}"
+        text = self.counters.last_error
+        if not self._traceback_told:
+            self._traceback_told = True
+            text += "\n\n" + "".join(traceback.format_exception(exc))
+        self.service.event("step-failed", text, msgs.SEVERITY_ERROR)
 
     def step_ready(self, tick: int) -> bool:
         """Lockstep without a clock (``twin.runtime.inproc``): take what has arrived, then step
@@ -563,6 +592,8 @@ class ServiceRunner:
             self._count_foreign()
             if self._leaving:
                 self._apply_losses()
+            if self._failed:  # steps nothing more, and stays (its token held) until stopped:
+                grants.clear()  # its readers wait for its tick, not step on without it
             while grants and not finished:
                 grant = grants[0]
                 dt_s = grant.dt_s
@@ -766,8 +797,14 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
     if bus is None:
         return 0
     with bus:
+        try:
+            warm.warm_up()  # before the token: the supervisor's wait covers numba's loading
+            service = service_cls(sc)
+        except ValueError as exc:  # a model the scenario cannot build: say so in one line
+            print(f"{service_cls.name}: cannot start: {failure(service_cls, exc)}", file=sys.stderr)
+            return 2
         runner = ServiceRunner(
-            service_cls(sc),
+            service,
             bus,
             sc.run,
             args.without,

@@ -53,9 +53,19 @@ RELINK_S = 10.0
 """... and, still gone this long, the child is killed and handled as lost."""
 EVENT_LINES_PER_S = 10
 """Event lines printed per second at most; the rest are counted and said in one line."""
-TEXT_CHARS = 200
-"""Longest event text printed (the recording keeps it whole)."""
+TEXT_CHARS = 500
+"""Longest event line printed, cut at a word (the recording keeps the text whole)."""
 SUPERVISOR_TOKEN = "alive/supervisor"
+
+
+def first_line(text: str) -> str:
+    """An event's first line, for the console (what follows, a traceback, is for the
+    recording), at most TEXT_CHARS long: cut at a word, never inside a number."""
+    line = text.split("\n", 1)[0]
+    if len(line) <= TEXT_CHARS:
+        return line
+    cut = line.rfind(" ", 0, TEXT_CHARS)
+    return line[: cut if cut > 0 else TEXT_CHARS] + " ..."
 
 
 @dataclass
@@ -167,6 +177,7 @@ class Supervisor:
         self._hung_cpu_s = max(HUNG_CPU_S, sc.supervision.hang_timeout_s)
         self._lines = EventLines(console)
         self._stop_reason: str | None = None
+        self._failed_tick: int | None = None  # lockstep: the first step that raised
         self._resume_dir = ""
 
     # -- processes -----------------------------------------------------------------------
@@ -233,12 +244,13 @@ class Supervisor:
         if ev.severity >= msgs.SEVERITY_WARNING and n & (n - 1) == 0:
             self._lines.show(
                 f"[yellow]t={ev.header.sim_time_s:8.2f} s {escape(ev.service[:40])}: "
-                f"{escape(ev.kind[:40])}: {escape(ev.text[:TEXT_CHARS])} (#{n})"
+                f"{escape(ev.kind[:40])}: {escape(first_line(ev.text))} (#{n})"
             )
-        if ev.kind == "step-failed" and self.sc.run.mode == "lockstep" and not self._stop_reason:
+        if ev.kind == "step-failed" and self.lockstep and not self._stop_reason:
             # A step that failed published nothing for its tick, and its readers wait for a
             # live provider (it is slow, not gone): the run cannot go on, so it ends, failed.
-            self._stop_reason = f"{ev.service[:40]} {ev.text[:TEXT_CHARS]}"
+            self._stop_reason = f"{ev.service[:40]} {first_line(ev.text)}"
+            self._failed_tick = ev.header.tick
 
     def _supervise(self) -> None:
         """What the clock loop does while it waits: reports, tokens, the children's health,
@@ -629,10 +641,17 @@ class Supervisor:
                     if lockstep:
                         self._collect_acks(tick, stop)
                     self.clock_wall_s = time.monotonic() - started
-                    self.run_record.ticks = tick
+                    self.run_record.ticks = self._completed(tick)
                     progress.update(task, completed=tick, sim=tick * run.dt_s)
                     return tick == n and self._stop_reason is None
         return False
+
+    def _completed(self, tick: int) -> int:
+        """The last tick the run completed: the stop's, or the one before a failed step (it
+        and those granted after it were never done)."""
+        if self._failed_tick is None:
+            return tick
+        return max(min(tick, self._failed_tick - 1), 0)
 
     def _wait_started(self, bus: Bus, wanted: list[str], stop: StopFlag) -> str | None:
         """Wait for every service; give up early when a child exits or on Ctrl-C.
