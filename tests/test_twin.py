@@ -342,8 +342,10 @@ def test_the_most_severe_outcome_wins() -> None:
 
     lost = Fault("winch", 10, 0.2, 1.0, "continued without it", reason="killed by SIGKILL")
     back = Fault("uav", 20, 0.4, 2.0, "restarted", reason="stopped", recovered_after_s=1.5)
+    # As the audit says them: its reason names what is missing.
     short = {"complete": True, "missing": 3, "gaps": 0, "path": "r.mcap"}
-    whole = {"complete": True, "missing": 0, "gaps": 0, "path": "r.mcap"}
+    short["reason"] = "uav: published 10, recorded 7"
+    whole = {"complete": True, "missing": 0, "gaps": 0, "path": "r.mcap", "reason": ""}
     assert outcome(failure=None, faults=[back], recording=whole)["exit_code"] == 0
     assert outcome(failure=None, faults=[back], recording=short)["status"] == (
         "recording-incomplete"
@@ -352,7 +354,7 @@ def test_the_most_severe_outcome_wins() -> None:
     assert degraded["exit_code"] == 3
     assert degraded["reasons"] == [
         "winch lost (killed by SIGKILL): continued without it",
-        "recording r.mcap incomplete: 3 messages missing",
+        "recording r.mcap incomplete: uav: published 10, recorded 7",
     ]
     failed = outcome(failure="ended early: winch lost", faults=[lost], recording=None)
     assert (failed["status"], failed["exit_code"]) == ("failed", 1)
