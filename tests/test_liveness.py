@@ -47,7 +47,8 @@ def test_a_recorder_busy_with_a_flood_on_a_busy_machine_is_not_hung(tmp_path) ->
         code, out = stop_recorder(proc)
     longest_s, cpu_s, verdict = quiet
     assert verdict is None, (verdict, quiet)
-    # The case of the issue was made: the old rule took exactly this for a hang.
+    # The case of the issue was made: the old rule took exactly this for a hang. (It rests
+    # on Inbox.take pulling the whole flood in one call: bounded, this flood would not.)
     assert longest_s >= HUNG_AFTER_S and cpu_s >= HUNG_CPU_S, quiet
     assert code == 0, out
 
