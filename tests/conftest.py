@@ -15,6 +15,7 @@ import pytest
 from _chromium import CHROMIUM
 from _shared import free_router, new_twin_id
 
+from twin.physics import warm
 from twin.runtime.bus import Bus, BusConfig
 
 WaitUntil = Callable[..., bool]
@@ -23,8 +24,11 @@ WaitUntil = Callable[..., bool]
 def pytest_configure(config: pytest.Config) -> None:
     """Byte-compile the package once: the suite starts several hundred Python processes, and
     with PYTHONDONTWRITEBYTECODE set (as on CI machines) each would compile it from source
-    again (~0.1 s of CPU a start)."""
+    again (~0.1 s of CPU a start). Likewise the models' numba kernels (``twin.physics.warm``):
+    on a fresh clone each service process of the first twins would compile them (~3.5 s of
+    CPU) at once; compiled here, in the first process, they are on disk for every other."""
     compileall.compile_dir(Path(__file__).resolve().parents[1] / "twin", quiet=1)
+    warm.warm_up()
     config.addinivalue_line("markers", "needs_chromium: a screenshot test (tests/_chromium.py)")
 
 
