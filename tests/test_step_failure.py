@@ -48,8 +48,10 @@ def test_a_failed_step_ends_the_run_in_one_line_at_the_last_tick_done(
     tick = event.header.tick
     assert line.startswith(f"step {tick}: ValueError: length_m="), line
     assert traceback.startswith("Traceback (most recent call last):")
-    # The reason as raised, every number whole.
-    assert traceback.rstrip().endswith(line.removeprefix(f"step {tick}: "))
+    # The reason as raised, every number whole, then what the winch says to try.
+    reason, hint = line.removeprefix(f"step {tick}: ").rsplit("; ", 1)
+    assert traceback.rstrip().endswith(reason)
+    assert hint == 'try tether.model = "quasi-static"'  # the winch's hint for its plant
     assert summary["stopped_by"] == f"winch {line}"
     said = _one_line(out)
     assert said.count(": step-failed: ") == 1 and f"winch: step-failed: {line} (#1)" in said

@@ -173,6 +173,13 @@ class Winch(Service):
         self._unsettled_seen = self.tether.unsettled
         self.outside_model_from_s = snap.get("outside_model_from_s", -1.0)
 
+    @classmethod
+    def hint(cls, exc: Exception) -> str:
+        """What to try when the tether plant raised: the other plant."""
+        notes = super().hint(exc)
+        other = "quasi-static" if isinstance(exc, ValueError) else "dynamic"
+        return notes or f'try tether.model = "{other}"'
+
     def _dynamic_snapshot(self) -> dict:
         """The dynamic plant's snapshot as checkpoint numbers (MoorDyn's bytes as words)."""
         snap = dict(self.dynamic.snapshot())
