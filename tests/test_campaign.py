@@ -403,6 +403,11 @@ def failing_first(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[
     return result.path, came
 
 
+def _same(a, b) -> bool:
+    """Equal, or both NaN."""
+    return a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)
+
+
 def test_a_failed_first_mission_keeps_every_figure(failing_first) -> None:
     path, came = failing_first
     assert "initial_length_m" in came[0]["error"]  # the failed one was the first row in
@@ -416,7 +421,8 @@ def test_a_failed_first_mission_keeps_every_figure(failing_first) -> None:
     assert types["seed"] == pa.int64() and types["error"] == pa.string()
     by_key = {r[KEY]: r for r in table.to_pylist()}
     for row in ran:  # every figure of the missions that ran is in the file, as it came
-        assert all(by_key[row[KEY]][k] == v for k, v in row.items()), row
+        # (NaN, as outside_model_from_s of a line that never met the sea, is NaN there too)
+        assert all(_same(by_key[row[KEY]][k], v) for k, v in row.items()), row
     assert all(by_key[came[0][KEY]][name] is None for name in names)  # the failed one: none
 
 
