@@ -6,8 +6,9 @@ blown back over the boat and leaves the winch at ~2 N (before the quasi-static p
 fallback chain, commit ac4b1bb, its shot failed at 5.62 s of this mission: `tether drag did
 not converge from either end`, and the mission was a failed row); and the Beaufort 7
 headwind at r = 0.3, where the line back-drives the winch drum. Hs 3 m, robust, the sea
-built up over 10 s as in twin/campaigns/wind-sweep.toml; 6 s each (4 missions, ~30 s on a
-loaded 2-core machine, most of it the quasi-static chain's mission).
+built up over 10 s as in twin/campaigns/wind-sweep.toml; 6 s each: 4 missions, 14 s on this
+2-core machine idle, 56 s beside a 2-worker campaign (most of it the quasi-static mission on
+the chain, ~20 ms a tick idle).
 """
 
 from __future__ import annotations
