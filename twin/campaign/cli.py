@@ -9,7 +9,7 @@ from pathlib import Path
 from rich.console import Console
 
 from twin.argtypes import bounded_int
-from twin.campaign.spec import MAX_MISSIONS
+from twin.campaign.spec import MAX_MISSIONS, packaged
 from twin.runtime.scenario import ScenarioError
 
 EXIT_OK, EXIT_FAILED_MISSIONS, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -22,7 +22,7 @@ def add_cli(sub: argparse._SubParsersAction) -> None:
         help="many closed-loop missions over a matrix of scenario keys, on Dask",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=(
-            "twin campaign SPEC.toml (or a packaged name: heave-design, tether-plants): run every "
+            f"twin campaign SPEC.toml (or a packaged name: {', '.join(packaged())}): run every "
             "mission of the spec (each cell of its matrix of scenario keys, times its seeds) on "
             "Dask distributed, in-process "
             "(twin/runtime/inproc.py), and write DIR/results.parquet, one row per mission: every "
