@@ -77,9 +77,12 @@ def test_a_model_the_scenario_cannot_build_is_one_line(router, twin_id, tmp_path
 
 
 def _events(path) -> list[msgs.Event]:
+    """The recording's events, each once (the recorder's cache query at the end may record
+    one it already had: the same source and sequence number)."""
     with open(path, "rb") as f:
         reader = make_reader(f)
-        return [msgs.Event.FromString(m.data) for _, _, m in reader.iter_messages(["events"])]
+        events = [msgs.Event.FromString(m.data) for _, _, m in reader.iter_messages(["events"])]
+    return list({(e.service, e.header.seq): e for e in events}.values())
 
 
 class _Drum(Service):
