@@ -48,7 +48,7 @@ def test_health_sent_before_the_recorder_subscribed_is_no_loss(tmp_path: Path, t
             "--twin-id",
             twin_id,
             "--duration",
-            "3",
+            "8",  # the device's cadence is taken from its next reports: enough of them
             "--no-progress",
             "--record",
             str(out),
