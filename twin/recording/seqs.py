@@ -160,14 +160,16 @@ class EarlySources:
     no loss, and the source's own cadence shows it: when its first message taken (seq N > 0)
     came sooner after the subscription than one of its intervals (the median of its next
     JUDGE_N, per seq; SLACK more for scheduling jitter), seq N - 1 went out before the
-    subscription, and every seq before it sooner still. Times are when the recorder took a
-    message, never before it came: a late take only makes a verdict less likely, and
-    messages taken together (a fast source's batch) make its interval 0, no verdict. A
+    subscription, and every seq before it sooner still. Times are when the router took a
+    message in (its stamp, Unix s), so a sample the recorder took late (held until its
+    sender's token was known, or behind a busy machine's scheduling) is judged by when it
+    was sent; unstamped, when the recorder took it, never before it came: a late take only
+    makes a verdict less likely. Messages sent together make the interval 0, no verdict. A
     message lost after the subscription makes the first one come at least an interval after
     it, and it stays a loss (unless it went out within the slack of the subscription, a few
     hundredths of an interval, where no rule can tell).
 
-    ``started`` is when the subscription came up (monotonic s); None judges nothing (a
+    ``started`` is when the subscription came up (Unix s); None judges nothing (a
     continued recording: what it lacks may be what no recorder was up for).
     """
 

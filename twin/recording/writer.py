@@ -112,7 +112,7 @@ class Recorder:
     finished where it is now (complete, with all it held). Either way the recording goes on
     in the next free segment, which, like every one after it, carries a ``tethertwin.lost``
     record of the file; :attr:`lost` lists them. Given ``started`` (when the live
-    subscription came up, on ``clock``), it judges which sources' first sequence numbers
+    subscription came up, Unix s), it judges which sources' first sequence numbers
     went out before then (:class:`EarlySources`) and writes each verdict as a
     ``tethertwin.before_recording`` record, also repeated in every later segment.
     """
@@ -326,7 +326,9 @@ class Recorder:
 
     # -- writing -------------------------------------------------------------------------
 
-    def _stamp(self, suffix: str, stats: KeyCounts, header: msgs.Header | None) -> int | None:
+    def _stamp(
+        self, suffix: str, stats: KeyCounts, header: msgs.Header | None, sent_s: float | None
+    ) -> int | None:
         """The log time of a message (None if its header cannot give one), counting it."""
         if header is None:
             stats.no_header += 1
@@ -338,9 +340,9 @@ class Recorder:
         src = stats.sources.get(header.source)
         if src is None:
             src = stats.sources[header.source] = SeqStats()
-            self._early.first(suffix, header.source, header.seq, self._clock())
+            self._early.first(suffix, header.source, header.seq, sent_s or time.time())
         elif self._early.pending:
-            verdict = self._early.later(suffix, header.source, header.seq, self._clock())
+            verdict = self._early.later(suffix, header.source, header.seq, sent_s or time.time())
             if verdict is not None:
                 self._note(BEFORE_METADATA, verdict)
         src.see(header.seq)
@@ -358,8 +360,13 @@ class Recorder:
         """Note (key, source, seq); False if it was met before."""
         return self._seen.add(suffix, header.source, header.seq)
 
-    def write(self, suffix: str, payload: bytes, *, recovered: bool = False) -> None:
+    def write(
+        self, suffix: str, payload: bytes, *, recovered: bool = False, sent_s: float | None = None
+    ) -> None:
         """Record one payload received on key ``suffix`` (bytes stored as they are).
+
+        ``sent_s``: when it was sent (Unix s; the router's stamp), for judging early sources;
+        None: now.
 
         ``recovered``: it came through the subscription to the publishers' caches (history,
         recovery of a missed sample, and every live sample too), so it is written only if no
@@ -382,7 +389,7 @@ class Recorder:
         if stats is None:
             stats = self.keys[suffix] = KeyCounts()
         stats.received += 1
-        log_ns = self._stamp(suffix, stats, header)
+        log_ns = self._stamp(suffix, stats, header, sent_s)
         if self.failure:
             return
         try:

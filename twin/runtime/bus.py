@@ -734,7 +734,7 @@ class _Gate:
         self._trust = trust
         self._deliver = deliver
         self.lock = threading.Lock()  # taken before the trust's lock, never after
-        self._held: deque[tuple[float, str, str | None, bytes]] = deque()
+        self._held: deque[tuple[float, str, str | None, object]] = deque()
         self._held_keys: dict[str, int] = {}
         self._version = -1  # of the trust table, when the held samples were last judged
 
@@ -743,8 +743,9 @@ class _Gate:
         """True while samples wait for their providers' tokens."""
         return bool(self._held)
 
-    def offer(self, suffix: str, zid: str | None, payload: bytes) -> None:
-        """A received sample: delivered, dropped (counted) or held."""
+    def offer(self, suffix: str, zid: str | None, payload: object) -> None:
+        """A received sample: delivered, dropped (counted) or held. ``payload`` is passed on
+        as it is (its bytes, or what the subscription carries with them)."""
         with self.lock:
             if suffix not in self._held_keys:
                 verdict = self._trust.verdict(suffix, zid)
@@ -794,7 +795,7 @@ class _Gate:
             verdict = self._trust.expire(suffix)
         self._settle(verdict, suffix, zid, payload)
 
-    def _settle(self, verdict: int, suffix: str, zid: str | None, payload: bytes) -> None:
+    def _settle(self, verdict: int, suffix: str, zid: str | None, payload: object) -> None:
         if verdict == _PASS:
             try:
                 self._deliver(suffix, payload)
@@ -804,8 +805,21 @@ class _Gate:
             self._trust.drop(suffix, zid, self._trust.why(suffix))
 
 
+def routed_at_s(sample: zenoh.Sample) -> float | None:
+    """When the router took ``sample`` in (Unix s, its clock), or None if it is unstamped.
+
+    Zenoh's routers stamp what they forward with their hybrid logical clock (NTP64 from the
+    Unix epoch).
+    """
+    ts = sample.timestamp
+    return None if ts is None else ts.get_time_as_ntp64().as_secs_f64()
+
+
 class Inbox:
-    """A subscription whose samples wait in Zenoh's queue (:meth:`Bus.inbox`)."""
+    """A subscription whose samples wait in Zenoh's queue (:meth:`Bus.inbox`).
+
+    ``stamped``: :meth:`take` gives each sample's :func:`routed_at_s` as a third element.
+    """
 
     def __init__(
         self,
@@ -813,19 +827,28 @@ class Inbox:
         pattern_suffix: str,
         suffix_of: Callable[[str], str],
         gate: Callable,
+        stamped: bool = False,
     ) -> None:
         self._sub = sub
         self.pattern_suffix = pattern_suffix
         self._suffix_of = suffix_of
-        self._ready: list[tuple[str, bytes]] = []
+        self._stamped = stamped
+        self._ready: list[tuple] = []
         self._undeclared = False
-        self.gate = gate(lambda s, p: self._ready.append((s, p)))
+        # A stamped sample goes through the filter as (payload, stamp): it holds it opaque.
+        if stamped:
+            self.gate = gate(lambda s, p: self._ready.append((s, *p)))
+        else:
+            self.gate = gate(lambda s, p: self._ready.append((s, p)))
 
     def offer(self, sample: zenoh.Sample) -> None:
         """Queue a sample as if the subscription had received it (filtered the same way)."""
         if sample.kind == zenoh.SampleKind.PUT:  # a delete carries no message
             suffix = self._suffix_of(str(sample.key_expr))
-            self.gate.offer(suffix, sample_zid(sample), sample.payload.to_bytes())
+            data = sample.payload.to_bytes()
+            if self._stamped:
+                data = (data, routed_at_s(sample))
+            self.gate.offer(suffix, sample_zid(sample), data)
 
     def undeclare(self) -> None:
         """Stop the subscription and drop what it queued (Zenoh refuses to take from an
@@ -834,8 +857,9 @@ class Inbox:
             self._undeclared = True
             self._sub.undeclare()
 
-    def take(self, max_n: int = 5000) -> list[tuple[str, bytes]]:
-        """Up to ``max_n`` queued trusted (suffix, payload) pairs, oldest first; [] when empty."""
+    def take(self, max_n: int = 5000) -> list[tuple]:
+        """Up to ``max_n`` queued trusted (suffix, payload) pairs, oldest first; [] when empty.
+        Stamped: (suffix, payload, routed_at_s) triples."""
         self.gate.flush()
         while len(self._ready) < max_n:
             sample = self._sub.try_recv()
@@ -1097,7 +1121,14 @@ class Bus:
             sub = self._session.declare_subscriber(self.key(pattern_suffix), on_sample)
         return self._keep(sub)
 
-    def inbox(self, pattern_suffix: str, capacity: int = 65536, *, history: bool = False) -> Inbox:
+    def inbox(
+        self,
+        pattern_suffix: str,
+        capacity: int = 65536,
+        *,
+        history: bool = False,
+        stamped: bool = False,
+    ) -> Inbox:
         """Samples on ``pattern_suffix`` queued inside Zenoh, taken in batches by polling.
 
         No Python thread and no wake-up per sample, unlike :meth:`subscribe`: for a consumer
@@ -1112,6 +1143,9 @@ class Bus:
         publishers' caches hold (at once, from publishers that appear later, and every
         :data:`RECOVERY_QUERY_S` for samples found missing): what a restarted recorder
         missed while it was down. It repeats samples the live subscription had too.
+
+        ``stamped``: each sample taken comes with when the router took it in (see
+        :class:`Inbox`): when it was sent, however late this process takes it.
         """
         self._check_open()
         key = self.key(pattern_suffix)
@@ -1130,7 +1164,7 @@ class Bus:
             )
         else:
             sub = self._session.declare_subscriber(key, queue, allowed_origin=zenoh.Locality.REMOTE)
-        inbox = Inbox(self._keep(sub), pattern_suffix, self._suffix, self._gate)
+        inbox = Inbox(self._keep(sub), pattern_suffix, self._suffix, self._gate, stamped)
         with self._lock:
             self._inboxes.append(inbox)
         return inbox

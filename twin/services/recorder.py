@@ -228,15 +228,16 @@ class Held:
 
 def _record_queued(
     rec: recording.Recorder, inbox: Inbox, history: Held
-) -> tuple[list[tuple[str, bytes]], int]:
+) -> tuple[list[tuple[str, bytes, float | None]], int]:
     """Write what is queued: live samples first, then those only the publishers' caches
-    gave (see :class:`Held`). Returns the live samples and how many came from the caches.
+    gave (see :class:`Held`). Returns the live samples (suffix, payload, when the router
+    took it in) and how many came from the caches.
 
     At most BATCH_MAX live ones at a time: flushing and health go on under a flood.
     """
     batch = inbox.take(BATCH_MAX)
-    for suffix, payload in batch:
-        rec.write(suffix, payload)
+    for suffix, payload, routed_s in batch:
+        rec.write(suffix, payload, sent_s=routed_s)
     cached = history.take(len(batch) < BATCH_MAX, time.monotonic())
     for suffix, payload in cached:
         rec.write(suffix, payload, recovered=True)
@@ -334,8 +335,10 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     cfg = bus_config(args, NAME)
     scene_period = 1.0 / args.scene_hz if args.scene_hz > 0 else 0.0
     with Bus(cfg) as bus:
-        inbox = bus.inbox("**", INBOX_CAPACITY)
-        subscribed = time.monotonic()  # what a plain publisher sent before is in no file
+        inbox = bus.inbox("**", INBOX_CAPACITY, stamped=True)
+        # What a plain publisher sent before is in no file. Unix s, as the router's stamps
+        # the early sources are judged by: never the time a held or late sample was taken.
+        subscribed = time.time()
         cached = subscribe_history(bus)
         history = Held(cached)
         rec = recording.Recorder(
@@ -376,7 +379,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
                     time.sleep(POLL_S)
                 if batch:  # never its own health (see _put_health)
                     last_input = time.monotonic()
-                for suffix, payload in batch:
+                for suffix, payload, _routed in batch:
                     if suffix == "clock" and (clock := _clock(payload)) is not None:
                         tick, t_s = clock.tick, clock.sim_time_s
                         if not asked:  # every service is up: its caches hold its start
