@@ -28,9 +28,9 @@ import sys
 import time
 import uuid
 
-from twin.msgs import Ack, Clock, Header
-from twin.runtime.bus import Bus, BusConfig, loopback_endpoint, start_router
-from twin.runtime.process import StopFlag
+from twin.bus.process import StopFlag
+from twin.bus.session import Bus, BusConfig, loopback_endpoint, start_router
+from twin.contract.msgs import Ack, Clock, Header
 
 
 def echo_main(endpoint: str, twin_id: str, flood: int) -> int:

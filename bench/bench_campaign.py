@@ -3,7 +3,7 @@
     python bench/bench_campaign.py [--duration 60] [--missions 8] [--mission-s 60]
                                    [--scenario sea-state-4] [--json PATH]
 
-1. the in-process runner (twin/runtime/inproc.py) against the distributed lockstep twin (twin
+1. the in-process runner (twin/coordinator/inproc.py) against the distributed lockstep twin (twin
    launch, no recording): ticks/s of the same scenario, seed and duration, and ticks per
    CPU second (on a shared machine the twin's five processes get more CPU than one);
 2. the distributed lockstep twin with the recorder at 50 Hz: its real-time factor;
@@ -33,8 +33,9 @@ from rich.table import Table
 
 from twin.campaign.run import run_campaign
 from twin.campaign.spec import Spec
-from twin.runtime import inproc, scenario
-from twin.runtime.launch import LaunchOptions, launch
+from twin.contract import scenario
+from twin.coordinator import inproc
+from twin.coordinator.launch import LaunchOptions, launch
 
 
 def _rates(sc: scenario.Scenario, wall_s: float, cpu_s: float) -> dict[str, float]:

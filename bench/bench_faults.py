@@ -30,9 +30,9 @@ from _faults import TwinUnderTest
 from rich.console import Console
 from rich.table import Table
 
-from twin.runtime.bus import loopback_endpoint, start_router
-from twin.runtime.liveness import STOPPED_AFTER_S
-from twin.runtime.scenario import SERVICES
+from twin.bus.session import loopback_endpoint, start_router
+from twin.contract.scenario import SERVICES
+from twin.coordinator.liveness import STOPPED_AFTER_S
 
 FLOOD = 5000
 

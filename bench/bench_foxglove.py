@@ -28,8 +28,9 @@ from pathlib import Path
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from twin import msgs, recording
-from twin.runtime.bus import free_port
+from twin import recording
+from twin.bus.session import free_port
+from twin.contract import msgs
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
@@ -37,7 +38,7 @@ SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 def _launch(args: list[str]) -> tuple[subprocess.Popen, Path]:
     tmp = Path(tempfile.mkdtemp())
     summary = tmp / "summary.json"
-    cmd = [sys.executable, "-m", "twin.cli", "launch", "--no-progress", "--no-record"]
+    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--no-progress", "--no-record"]
     cmd += ["--twin-id", f"bench-{uuid.uuid4().hex[:6]}", "--summary-json", str(summary), *args]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     return proc, summary

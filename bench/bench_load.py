@@ -38,10 +38,10 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from twin import msgs
 from twin.burners import burners
-from twin.runtime.bus import Bus, BusConfig, loopback_endpoint
-from twin.runtime.validate import InvalidMessage, decode
+from twin.bus.session import Bus, BusConfig, loopback_endpoint
+from twin.contract import msgs
+from twin.contract.validate import InvalidMessage, decode
 
 TWIN_ID = "bench-load"
 STOP_TARGET, STOP_S = "winch", 3.0
@@ -130,7 +130,7 @@ def false_losses(summary: dict[str, object]) -> int:
 def launch_command(run: Run, args: argparse.Namespace, rec: Path, out: Path, ep: str) -> list[str]:
     """The ``twin launch`` line of one run."""
     duration = args.realtime_duration if run.kind == "realtime" else args.duration
-    cmd = [sys.executable, "-m", "twin.cli", "launch", "--scenario", args.scenario]
+    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--scenario", args.scenario]
     cmd += ["--duration", repr(duration), "--seed", str(run.seed), "--twin-id", TWIN_ID]
     cmd += ["--no-progress", "--summary-json", str(out), "--record", str(rec), "--listen", ep]
     cmd += ["--realtime"] if run.kind == "realtime" else ["--lockstep"]

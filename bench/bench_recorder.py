@@ -36,10 +36,11 @@ sys.path.insert(0, str(ROOT / "tests"))  # the synthetic run, shared with the te
 
 import _synthetic  # noqa: E402
 
-from twin import msgs, recording  # noqa: E402
-from twin.recording import rerun as replay  # noqa: E402
-from twin.runtime.bus import loopback_endpoint, start_router  # noqa: E402
-from twin.runtime.process import StopFlag  # noqa: E402
+from twin import recording  # noqa: E402
+from twin.bus.process import StopFlag  # noqa: E402
+from twin.bus.session import loopback_endpoint, start_router  # noqa: E402
+from twin.contract import msgs  # noqa: E402
+from twin.viewers import replay  # noqa: E402
 
 
 def recorder_throughput(seconds: float, workdir: Path, foxglove: bool) -> dict:

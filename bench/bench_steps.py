@@ -6,7 +6,7 @@ Runs the lockstep twin without a bus: the four simulated services (disturbance, 
 planner) step in one process, each on the others' outputs of the previous tick, as the
 runner would give them. Per tick it times each service's ``step()`` (the model code on the
 critical path of every lockstep tick), the ``SerializeToString()`` of its outputs with
-their headers filled in, and the decode and validation (``twin.runtime.validate.decode``) of each
+their headers filled in, and the decode and validation (``twin.contract.validate.decode``) of each
 output once per service that reads it (charged to the producer). Times are this process's
 CPU time (``time.process_time``: other load on a shared machine does not count, its cache
 misses do). A reading costs ~2 us here (a system call): the median of back-to-back readings
@@ -30,9 +30,8 @@ from google.protobuf.message import Message
 from rich.console import Console
 from rich.table import Table
 
-from twin import msgs
-from twin.runtime import scenario
-from twin.runtime.validate import decode
+from twin.contract import msgs, scenario
+from twin.contract.validate import decode
 from twin.services.disturbance import Disturbance
 from twin.services.planner import Planner
 from twin.services.uav import Uav

@@ -29,11 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
+from twin.contract import scenario
 from twin.physics import sea, tether_drag, tether_lumped
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether, regime
 from twin.physics.tether_drag import WindProfile
-from twin.runtime import scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 

@@ -4,7 +4,7 @@
     python bench/bench_tether_coupling.py --replay [--seconds 60]                 # ~3 min
     python bench/bench_tether_coupling.py --start [--seconds 60] [--build-up 10]  # ~9 min
 
-Coupling: the UAV model (``twin.physics.uav``) holding station on the dynamic line, A heaving
+Coupling: the UAV model (``twin.physics.airframe``) holding station on the dynamic line, A heaving
 in the packaged sea state 4, the compensating length (the planner's robust length at the
 instantaneous dy), Beaufort 5 on the UAV. The twin's lockstep exchange (each side steps on
 the other's output of the previous tick) with the raw pull and through the coupling low-pass
@@ -38,14 +38,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench_tether_dynamic import DT, A, B, _lengths, _sea_heave
 
-from twin import msgs
+from twin.contract import msgs, scenario
+from twin.coordinator import inproc
 from twin.physics import sea
+from twin.physics.airframe import Uav, UavParams
 from twin.physics.coupling import ForceLowPass
 from twin.physics.tether import TetherParams
 from twin.physics.tether_drag import WindProfile
 from twin.physics.tether_dynamic import DynamicTether
-from twin.physics.uav import Uav, UavParams
-from twin.runtime import inproc, scenario
 
 
 def above_1_hz(x: np.ndarray) -> float:

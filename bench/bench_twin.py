@@ -28,14 +28,14 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from twin import msgs
-from twin.runtime.bus import loopback_endpoint, start_router
+from twin.bus.session import loopback_endpoint, start_router
+from twin.contract import msgs
 
 
 def _launch(twin_id: str, args: list[str]) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "summary.json"
-        cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id]
+        cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--twin-id", twin_id]
         cmd += ["--no-progress", "--summary-json", str(out), *args]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         return json.loads(out.read_text())

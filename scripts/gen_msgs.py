@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
-"""Regenerate the Python protobuf code in ``twin/msgs/`` from ``schemas/*.proto``.
+"""Regenerate the Python protobuf code in ``twin/contract/msgs/`` from ``schemas/*.proto``.
 
 Usage::
 
     python scripts/gen_msgs.py           # rewrite *_pb2.py and *_pb2.pyi in twin/msgs and the kit
     python scripts/gen_msgs.py --check   # exit 1 if the committed files are stale
 
-It also copies ``twin/topology.py`` (who publishes and reads each key, pure data) into the kit,
-which must not import the twin.
+It also copies ``twin/contract/topology.py`` (who publishes and reads each key, pure data) into
+the kit, which must not import the twin.
 
 The generator is ``grpc_tools.protoc`` (pinned through the ``test`` extra), run with
 ``--proto_path=schemas`` so a file ``schemas/tethertwin.proto`` becomes module
@@ -26,11 +26,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA_DIR = ROOT / "schemas"
-OUT_DIR = ROOT / "twin" / "msgs"
+OUT_DIR = ROOT / "twin" / "contract" / "msgs"
 #: The provider kit (kit/, package tethertwin-msgs) carries the same generated module.
 OUT_DIRS = (OUT_DIR, ROOT / "kit" / "src" / "tethertwin_msgs")
 #: Files the kit carries as copies of the twin's (source -> copy).
-COPIES = {ROOT / "twin" / "topology.py": ROOT / "kit" / "src" / "tethertwin_msgs" / "topology.py"}
+COPIES = {
+    ROOT / "twin" / "contract" / "topology.py": ROOT
+    / "kit"
+    / "src"
+    / "tethertwin_msgs"
+    / "topology.py"
+}
 # Only these generated files are managed here; anything else in twin/msgs is hand-written.
 GENERATED_SUFFIXES = ("_pb2.py", "_pb2.pyi")
 

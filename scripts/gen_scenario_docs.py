@@ -11,7 +11,7 @@ import dataclasses
 import inspect
 from pathlib import Path
 
-from twin.runtime import scenario
+from twin.contract import scenario
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 #: The hand-written part: limits and what refusals look like.

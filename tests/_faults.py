@@ -13,8 +13,8 @@ from pathlib import Path
 
 from _net import pids_matching
 
-from twin import msgs
-from twin.runtime.bus import Bus, BusConfig
+from twin.bus.session import Bus, BusConfig
+from twin.contract import msgs
 
 
 class TwinUnderTest:
@@ -42,7 +42,15 @@ class TwinUnderTest:
         self.bus = Bus(BusConfig(twin_id=twin_id, connect=[endpoint]))
         self.bus.subscribe("clock", self._on_clock)
         self.bus.subscribe("events", self._on_event)
-        cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--connect"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "twin.commands.main",
+            "launch",
+            "--twin-id",
+            twin_id,
+            "--connect",
+        ]
         cmd += [endpoint, "--no-progress", "--summary-json", str(self.summary_path)]
         # Starting five Python processes on a loaded machine can take minutes.
         cmd += ["--start-timeout", "240", *args]

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import zenoh
 
-from twin.runtime.bus import Bus, BusConfig
-from twin.runtime.process import STACKS_SIGNAL
+from twin.bus.process import STACKS_SIGNAL
+from twin.bus.session import Bus, BusConfig
 
 
 def connect_when_up(endpoint: str, twin_id: str, timeout_s: float = 30.0) -> Bus:
@@ -42,7 +42,7 @@ def pids_matching(*needles: str) -> list[int]:
 
 def ask_for_stacks(pid: int, wait_s: float = 2.0) -> None:
     """Have a twin process that does not stop print its threads' stacks to its stderr
-    (:data:`twin.runtime.process.STACKS_SIGNAL`) and give it ``wait_s`` to write them."""
+    (:data:`twin.bus.process.STACKS_SIGNAL`) and give it ``wait_s`` to write them."""
     with contextlib.suppress(ProcessLookupError):  # it may end just now
         os.kill(pid, STACKS_SIGNAL)
     time.sleep(wait_s)

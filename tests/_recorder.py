@@ -18,9 +18,9 @@ from pathlib import Path
 from _net import ask_for_stacks
 from _recording import ROOT
 
-from twin import msgs
-from twin.runtime.bus import Bus
-from twin.runtime.service import service_command
+from twin.bus.session import Bus
+from twin.contract import msgs
+from twin.service.runner import service_command
 
 START_TIMEOUT_S = 120.0
 """Wall time for a recorder to come up (a busy machine imports slowly)."""
@@ -62,7 +62,7 @@ def stop_recorder(proc: subprocess.Popen) -> tuple[int, str]:
     """SIGTERM (the file is finished cleanly); returns the exit code and its output.
 
     A recorder still running after STOP_TIMEOUT_S is asked for its threads' stacks
-    (:data:`twin.runtime.process.STACKS_SIGNAL`), killed, and the test fails with them.
+    (:data:`twin.bus.process.STACKS_SIGNAL`), killed, and the test fails with them.
     """
     proc.send_signal(signal.SIGTERM)
     try:

@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def twin_cmd(*args: str) -> list[str]:
     """``twin ARGS`` run with this interpreter from this checkout."""
-    return [sys.executable, "-m", "twin.cli", *args]
+    return [sys.executable, "-m", "twin.commands.main", *args]
 
 
 def run_twin(

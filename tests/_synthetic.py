@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import msgs, recording
+from twin import recording
+from twin.contract import msgs
 
 
 def synthetic_messages(

@@ -15,8 +15,8 @@ import pytest
 from _chromium import CHROMIUM
 from _shared import free_router, new_twin_id
 
+from twin.bus.session import Bus, BusConfig
 from twin.physics import warm
-from twin.runtime.bus import Bus, BusConfig
 
 WaitUntil = Callable[..., bool]
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from twin import analysis
+from twin.commands import catenary as catenary_tool
 from twin.physics import catenary
 from twin.physics import polynomials as poly
-from twin.tools import catenary as catenary_tool
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,7 @@ def paper_sweep() -> Sweep:
 
 
 def run_cli(argv: list[str]) -> int:
-    """A stand-in for twin/cli.py: both subcommands on one parser."""
+    """A stand-in for twin/commands/main.py: both subcommands on one parser."""
     parser = argparse.ArgumentParser(prog="twin")
     sub = parser.add_subparsers(dest="command", required=True)
     analysis.add_cli(sub)

@@ -6,8 +6,8 @@ import argparse
 
 import pytest
 
-from twin import cli
-from twin.runtime import service
+from twin.commands import main as cli
+from twin.service import runner as service
 
 
 @pytest.mark.parametrize(

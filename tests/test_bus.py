@@ -1,4 +1,4 @@
-"""twin.runtime.bus on real Zenoh: an embedded router, client sessions in this process and in fresh
+"""twin.bus.session on real Zenoh: an embedded router, client sessions in this process and in fresh
 subprocesses, loopback only, multicast off."""
 
 from __future__ import annotations
@@ -19,8 +19,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from twin.msgs import Ack, Event, Header, Health, UavState, UsvState, Vector3, WindState
-from twin.runtime.bus import (
+from twin.bus.session import (
     CACHE_QUERY_S,
     PIN_WAIT_S,
     RECONCILE_S,
@@ -36,6 +35,7 @@ from twin.runtime.bus import (
     split_token,
     suffix_of,
 )
+from twin.contract.msgs import Ack, Event, Header, Health, UavState, UsvState, Vector3, WindState
 
 ROOT = Path(__file__).resolve().parents[1]
 Router = tuple[Bus, str]
@@ -46,9 +46,9 @@ WaitUntil = Callable[..., bool]  # the wait_until fixture (conftest.py)
 # argv: endpoint, twin id, mode ("serve" | "raise").
 CHILD = """
 import sys
-from twin.runtime.bus import Bus, BusConfig
-from twin.runtime.process import StopFlag
-from twin.msgs import Header, UavState
+from twin.bus.session import Bus, BusConfig
+from twin.bus.process import StopFlag
+from twin.contract.msgs import Header, UavState
 
 endpoint, twin_id, mode = sys.argv[1:4]
 stop = StopFlag()

@@ -27,11 +27,12 @@ import pytest
 from PIL import Image
 from rich.console import Console
 
+from twin.bus.session import free_port
 from twin.campaign import report, run, spec
 from twin.campaign.run import KEY, figures, read_results, run_campaign, run_mission
-from twin.cli import main
-from twin.runtime import inproc, scenario
-from twin.runtime.bus import free_port
+from twin.commands.main import main
+from twin.contract import scenario
+from twin.coordinator import inproc
 
 SPEC = """
 [campaign]

@@ -1,7 +1,7 @@
 """``twin check``: the verdicts on synthetic streams, the bus path, the CLI's exit codes.
 
-The judging (:func:`twin.tools.check.assess`) is tested on streams built here with known
-flaws; the observing (:func:`twin.tools.check.observe`) on a real router, with a lockstep clock
+The judging (:func:`twin.commands.check.assess`) is tested on streams built here with known
+flaws; the observing (:func:`twin.commands.check.observe`) on a real router, with a lockstep clock
 published by the test and with the simulated twin itself (its own uav service must pass).
 """
 
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import pytest
 
-from twin import msgs
-from twin.tools import check
-from twin.tools.check import KeyStats, Observation, assess
+from twin.commands import check
+from twin.commands.check import KeyStats, Observation, assess
+from twin.contract import msgs
 
 ROOT = Path(__file__).resolve().parents[1]
 LOCKSTEP, REALTIME = msgs.CLOCK_MODE_LOCKSTEP, msgs.CLOCK_MODE_REALTIME
@@ -277,7 +277,7 @@ def test_an_unknown_service_is_a_usage_error(capsys) -> None:
 
 def test_an_unreachable_network_exits_2_without_a_traceback() -> None:
     out = subprocess.run(
-        [sys.executable, "-m", "twin.tools.check", "uav", "--connect", "tcp/127.0.0.1:1"],
+        [sys.executable, "-m", "twin.commands.check", "uav", "--connect", "tcp/127.0.0.1:1"],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -291,8 +291,8 @@ def test_an_unreachable_network_exits_2_without_a_traceback() -> None:
 
 def test_check_a_secured_twin(tmp_path, twin_id) -> None:
     """Mutual TLS: the check presents a certificate of the twin's CA; without one it cannot join."""
-    from twin import secure
-    from twin.runtime.bus import Bus, BusConfig, free_port, start_router
+    from twin.bus.session import Bus, BusConfig, free_port, start_router
+    from twin.commands import secure
 
     tls = tmp_path / "secrets"
     secure.init(tls)

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from twin.runtime.checkpoint import (
+from twin.contract.checkpoint import (
     bytes_words,
     flatten,
     rng_state,
@@ -17,7 +17,7 @@ from twin.runtime.checkpoint import (
     unflatten,
     words_bytes,
 )
-from twin.runtime.summary import RunningStats
+from twin.coordinator.summary import RunningStats
 
 _NAMES = st.text("abcxyz_", min_size=1, max_size=6).filter(lambda s: s != "n")
 _FLOATS = st.floats(allow_nan=False, allow_infinity=False)
@@ -93,8 +93,7 @@ def test_a_restored_service_continues_exactly(victim: str, sets: tuple[str, ...]
     """Checkpoint a service, restore it into a fresh instance: from then on it publishes
     exactly what the original would have, given the same inputs (a restart at tick c + 1
     whose initial step republishes the state at c)."""
-    from twin import msgs
-    from twin.runtime import scenario
+    from twin.contract import msgs, scenario
     from twin.services.disturbance import Disturbance
     from twin.services.planner import Planner
     from twin.services.uav import Uav
@@ -126,8 +125,8 @@ def test_a_restart_without_a_usable_checkpoint_starts_fresh(name: str) -> None:
     """Lost before its first checkpoint (or with a broken one): the initial state, an event."""
     import importlib
 
-    from twin.runtime import scenario
-    from twin.runtime.service import Resume, resumed
+    from twin.contract import scenario
+    from twin.service.runner import Resume, resumed
 
     cls = getattr(importlib.import_module(f"twin.services.{name}"), name.capitalize())
     sc = scenario.load("sea-state-4")

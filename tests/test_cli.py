@@ -11,14 +11,14 @@ from pathlib import Path
 
 import pytest
 
-from twin import cli
-from twin.runtime import scenario
+from twin.commands import main as cli
+from twin.contract import scenario
 
 
 def twin(*args: str, cwd: Path, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
-    """``python -m twin.cli ARGS`` in ``cwd``, output captured."""
+    """``python -m twin.commands.main ARGS`` in ``cwd``, output captured."""
     return subprocess.run(
-        [sys.executable, "-m", "twin.cli", *args],
+        [sys.executable, "-m", "twin.commands.main", *args],
         cwd=cwd,
         capture_output=True,
         text=True,
@@ -39,7 +39,7 @@ LAUNCH = ("launch", "--no-progress", "--duration", "1")
 
 
 def assert_refused_in_process(argv: tuple[str, ...], fragment: str, capsys) -> None:
-    """As :func:`assert_refused`, calling ``twin.cli.main`` here (an escaping exception
+    """As :func:`assert_refused`, calling ``twin.commands.main.main`` here (an escaping exception
     fails the test): the same code without a new interpreter's seconds of imports."""
     try:
         code = cli.main(list(argv))

@@ -28,9 +28,9 @@ from mcap.reader import make_reader
 from mcap.records import Chunk
 
 from twin import recording
-from twin.recording import play, rerun_scene
-from twin.recording import rerun as replay
-from twin.tools import info
+from twin.commands import info, play
+from twin.viewers import replay
+from twin.viewers import scene as rerun_scene
 
 pytestmark = pytest.mark.timeout(300)
 

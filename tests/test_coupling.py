@@ -9,11 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from twin import msgs
+from twin.contract import msgs, scenario
+from twin.contract.checkpoint import flatten, unflatten
 from twin.physics.coupling import ForceLowPass
-from twin.runtime import scenario
-from twin.runtime.checkpoint import flatten, unflatten
-from twin.runtime.service import xyz
+from twin.service.runner import xyz
 from twin.services.uav import Uav
 
 DT = 0.02

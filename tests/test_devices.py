@@ -21,10 +21,10 @@ from pathlib import Path
 import pytest
 
 from tests._net import connect_when_up
-from twin import msgs
+from twin.bus.session import loopback_endpoint
+from twin.contract import msgs
+from twin.contract.validate import decode
 from twin.recording import scan_recording
-from twin.runtime.bus import loopback_endpoint
-from twin.runtime.validate import decode
 
 ROOT = Path(__file__).resolve().parents[1]
 TEMPLATES = {s: ROOT / "examples" / f"provider_{s}.py" for s in ("disturbance", "winch", "uav")}
@@ -59,7 +59,15 @@ def _run(service: str, mode: str, tmp_path: Path, provider_first: bool) -> dict:
     env = _env(tmp_path)
     log = tmp_path / f"{service}.log"
     duration = "20" if mode == "lockstep" else "12"
-    launch = [sys.executable, "-m", "twin.cli", "launch", f"--{mode}", "--twin-id", twin_id]
+    launch = [
+        sys.executable,
+        "-m",
+        "twin.commands.main",
+        "launch",
+        f"--{mode}",
+        "--twin-id",
+        twin_id,
+    ]
     launch += ["--listen", endpoint, "--external", service, "--duration", duration]
     launch += ["--no-progress", "--record", str(tmp_path / "run.mcap")]
     launch += ["--summary-json", str(tmp_path / "summary.json")]

@@ -6,7 +6,7 @@ blown back over the boat and leaves the winch at ~2 N (before the quasi-static p
 fallback chain, commit ac4b1bb, its shot failed at 5.62 s of this mission: `tether drag did
 not converge from either end`, and the mission was a failed row); and the Beaufort 7
 headwind at r = 0.3, where the line back-drives the winch drum. Hs 3 m, robust, the sea
-built up over 10 s as in twin/campaigns/wind-sweep.toml; 6 s each: 4 missions, 14 s on this
+built up over 10 s as in twin/campaign/packaged/wind-sweep.toml; 6 s each: 4 missions, 14 s on this
 2-core machine idle, 56 s beside a 2-worker campaign (most of it the quasi-static mission on
 the chain, ~20 ms a tick idle).
 """
@@ -113,7 +113,7 @@ def test_the_quasi_static_fallback_chain_carries_the_fold(rows) -> None:
 @pytest.mark.parametrize("name", ["wind-sweep", "headwind"])
 def test_each_dynamic_spec_is_its_quasi_static_spec_with_the_dynamic_plant(name: str) -> None:
     """The packaged *-dynamic specs are their quasi-static spec plus tether.model alone."""
-    folder = resources.files("twin.campaigns")
+    folder = resources.files("twin.campaign.packaged")
 
     def data(stem: str) -> dict:
         return tomllib.loads(Path(str(folder / f"{stem}.toml")).read_text())

@@ -1,7 +1,7 @@
 """The example UAV provider passes ``twin check``; broken providers fail it, named.
 
 Real processes on a real Zenoh router on loopback: the example (``examples/provider_uav.py``,
-zenoh and the generated protobuf module only) and ``python -m twin.tools.check``.
+zenoh and the generated protobuf module only) and ``python -m twin.commands.check``.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from twin import msgs
-from twin.runtime.validate import decode
+from twin.contract import msgs
+from twin.contract.validate import decode
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "provider_uav.py"
@@ -32,7 +32,7 @@ def run_check(endpoint: str, twin_id: str, *extra: str) -> subprocess.CompletedP
         [
             sys.executable,
             "-m",
-            "twin.tools.check",
+            "twin.commands.check",
             "uav",
             "--connect",
             endpoint,

@@ -19,10 +19,9 @@ from _net import pids_matching
 from _shared import busy_machine, free_router, new_twin_id
 from mcap.reader import make_reader
 
-from twin import msgs
-from twin.runtime import scenario
-from twin.runtime.bus import Bus
-from twin.runtime.liveness import STOPPED_AFTER_S, ProcessWatch, exit_reason, read_stat
+from twin.bus.session import Bus
+from twin.contract import msgs, scenario
+from twin.coordinator.liveness import STOPPED_AFTER_S, ProcessWatch, exit_reason, read_stat
 
 pytestmark = [pytest.mark.timeout(240), pytest.mark.usefixtures("busy_machine")]
 
@@ -393,7 +392,7 @@ def test_forged_supervision_messages_are_rejected_and_counted(attacked_run: Atta
     or shown (pinning drops them), and the console stays short."""
     code, out, summary = attacked_run.code, attacked_run.out, attacked_run.summary
     assert_outcome(code, out, summary, "complete")
-    # The forger holds no token: pinning (twin/runtime/bus.py) drops it all before the supervisor
+    # The forger holds no token: pinning (twin/bus/session.py) drops it all before the supervisor
     # decodes anything, so nothing of it is counted, shown or believed.
     assert summary["supervisor_rejected"] == {}
     assert_faults(summary, [])

@@ -21,8 +21,8 @@ from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from mcap.writer import CompressionType, IndexType, Writer
 
 from twin import recording
-from twin.recording import rerun as replay
-from twin.tools import info
+from twin.commands import info
+from twin.viewers import replay
 
 pytestmark = pytest.mark.timeout(300)
 

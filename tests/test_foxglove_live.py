@@ -1,5 +1,5 @@
-"""The live Foxglove bridge (twin/tools/foxglove.py), seen by a client of the Foxglove WebSocket
-protocol: a real-time run of `twin launch --foxglove PORT`, and a `websockets` client that
+"""The live Foxglove bridge (twin/viewers/foxglove_live.py), seen by a client of the Foxglove
+WebSocket protocol: a real-time run of `twin launch --foxglove PORT`, and a `websockets` client that
 negotiates the subprotocol, reads serverInfo and advertise, subscribes, and decodes the binary
 messageData frames with the protobuf classes. Bad input, drops and refusals without a twin; and
 clients that misbehave (one that stops reading, one that floods bad frames) against `twin
@@ -34,9 +34,10 @@ from websockets.protocol import State
 from websockets.typing import Subprotocol
 from websockets.uri import parse_uri
 
-from twin import cli, msgs
-from twin.runtime.bus import Bus, free_port
-from twin.tools.foxglove import Bridge, SampleQueue
+from twin.bus.session import Bus, free_port
+from twin.commands import main as cli
+from twin.contract import msgs
+from twin.viewers.foxglove_live import Bridge, SampleQueue
 
 DURATION_S = 6.0
 pytestmark = pytest.mark.timeout(300)
@@ -55,7 +56,7 @@ def _port_free(port: int) -> bool:
 def live() -> Session:
     """A real-time run with the bridge, watched by one Foxglove client from start to end."""
     port = free_port()
-    cmd = [sys.executable, "-m", "twin.cli", "launch", "--realtime", "--no-record"]
+    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--realtime", "--no-record"]
     cmd += ["--duration", str(DURATION_S), "--no-progress", "--foxglove", str(port)]
     cmd += ["--twin-id", new_twin_id("fox")]
     s = launch_watched(cmd, port)
@@ -136,7 +137,15 @@ def test_a_bridge_that_cannot_serve_is_a_reason_not_a_stop() -> None:
         sock.bind(("127.0.0.1", 0))
         sock.listen()
         port = sock.getsockname()[1]
-        cmd = [sys.executable, "-m", "twin.cli", "launch", "--realtime", "--duration", "1"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "twin.commands.main",
+            "launch",
+            "--realtime",
+            "--duration",
+            "1",
+        ]
         cmd += ["--no-record", "--no-progress", "--foxglove", str(port)]
         for service in ("disturbance", "winch", "uav", "planner"):  # the clock alone
             cmd += ["--without", service]
@@ -269,7 +278,7 @@ class BareClient:
 
 def _start_bridge(endpoint: str, twin_id: str, *extra: str) -> tuple[subprocess.Popen, int]:
     """``twin foxglove`` on a free port: the process and its port, once it serves."""
-    cmd = [sys.executable, "-m", "twin.tools.foxglove", "--connect", endpoint]
+    cmd = [sys.executable, "-m", "twin.viewers.foxglove_live", "--connect", endpoint]
     cmd += ["--twin-id", twin_id, "--port", "0", *extra]
     proc = subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True

@@ -24,8 +24,8 @@ from _shared import free_router, new_twin_id
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin import msgs
-from twin.runtime.bus import SUPERVISOR, Bus, BusConfig, loopback_endpoint
+from twin.bus.session import SUPERVISOR, Bus, BusConfig, loopback_endpoint
+from twin.contract import msgs
 
 DURATION_S = "6"
 SEED = "7"
@@ -75,7 +75,7 @@ def launch(tmp_path: Path, *args: str) -> Run:
     endpoint, twin_id = loopback_endpoint(), new_twin_id("hostile")
     out = tmp_path / f"summary-{twin_id}.json"
     log = tmp_path / f"launch-{twin_id}.log"
-    cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id]
+    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--twin-id", twin_id]
     cmd += ["--scenario", str(patient_scenario(tmp_path))]
     cmd += ["--listen", endpoint, "--duration", DURATION_S, "--seed", SEED, "--no-record"]
     cmd += ["--no-progress", "--start-timeout", "240", "--summary-json", str(out), *args]

@@ -16,10 +16,11 @@ import pytest
 from _shared import new_twin_id
 from rich.console import Console
 
+from twin.bus.session import loopback_endpoint
+from twin.contract import scenario
+from twin.coordinator import inproc
+from twin.coordinator.launch import LaunchOptions, launch
 from twin.recording import FOXGLOVE_PREFIX, FastReader, parse_header
-from twin.runtime import inproc, scenario
-from twin.runtime.bus import loopback_endpoint
-from twin.runtime.launch import LaunchOptions, launch
 
 TICKS = 1000
 _NOT_DATA = ("clock", "events")
@@ -105,7 +106,7 @@ def test_inproc_payloads_equal_distributed_byte_for_byte(name: str, distributed)
 
 def test_local_bus_delivers_serialised_bytes_to_subscribers_in_order() -> None:
     """A put reaches every subscriber of its key (and only those) as the serialised bytes."""
-    from twin import msgs
+    from twin.contract import msgs
 
     seen: list[tuple[str, bytes]] = []
     tapped: list[str] = []
@@ -125,7 +126,7 @@ def test_no_seed_gives_a_winch_command_the_winch_must_reject(seed: int) -> None:
     """The planner's rate feed-forward stays within the drum's speed (slow-winch, 0.3 m/s):
     seed 3's first inputs moved the reference 1.5 m in one tick, a 74 m/s feed-forward the
     winch rejected, which stalled the in-process run at tick 2."""
-    from twin import msgs
+    from twin.contract import msgs
 
     sc = scenario.load("slow-winch").with_run(seed=seed, duration_s=10.0)
     rates: list[float] = []

@@ -22,10 +22,10 @@ from _recording import ROOT, run_twin, twin_cmd
 from _shared import new_twin_id
 from rerun.chunk import RrdReader
 
-from twin import msgs
-from twin.recording import rerun as replay
-from twin.runtime.bus import Bus, BusConfig, loopback_endpoint, start_router
-from twin.tools import viewer
+from twin.bus.session import Bus, BusConfig, loopback_endpoint, start_router
+from twin.contract import msgs
+from twin.viewers import live as viewer
+from twin.viewers import replay
 
 pytestmark = pytest.mark.timeout(300)
 

@@ -9,7 +9,7 @@ from types import ModuleType
 import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-import twin.msgs as msgs
+import twin.contract.msgs as msgs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -109,7 +109,7 @@ def test_the_kit_states_the_twins_topology() -> None:
         import tethertwin_msgs as kit
     finally:
         sys.path.pop(0)
-    from twin.runtime import scenario
+    from twin.contract import scenario
     from twin.services import disturbance, planner, uav, winch
 
     assert set(kit.KEYS) == set(msgs.KEYS)

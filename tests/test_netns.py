@@ -42,7 +42,7 @@ import pytest
 from _shared import new_twin_id
 from mcap.reader import make_reader
 
-from twin import msgs
+from twin.contract import msgs
 
 pytestmark = pytest.mark.timeout(150)
 
@@ -89,8 +89,8 @@ DATA_KEYS = (
 # link at a known point of the run and measures the stall. It ends after the stop.
 _OBSERVER = """
 import sys, time
-from twin import msgs
-from twin.runtime.bus import Bus, BusConfig
+from twin.contract import msgs
+from twin.bus.session import Bus, BusConfig
 done = []
 def on_clock(_suffix, payload):
     clock = msgs.Clock.FromString(payload)
@@ -255,7 +255,15 @@ class Run:
 
 def _launch_single_host(tmp: Path, twin_id: str) -> dict:
     out = tmp / "single.json"
-    cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "twin.commands.main",
+        "launch",
+        "--twin-id",
+        twin_id,
+        "--no-progress",
+    ]
     cmd += ["--duration", DURATION_S, "--seed", SEED, "--no-record", "--summary-json", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -289,7 +297,7 @@ def _two_hosts(
     run = Run(tmp)
     timings: dict[str, float] = {}
     try:
-        launch = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id]
+        launch = [sys.executable, "-m", "twin.commands.main", "launch", "--twin-id", twin_id]
         launch += ["--listen", endpoint, "--external", "winch", "--external", "uav"]
         launch += ["--duration", DURATION_S, "--seed", SEED, "--no-progress", *lease]
         launch += ["--record", str(tmp / "run.mcap"), "--summary-json", str(summary_path)]

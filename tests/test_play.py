@@ -12,8 +12,8 @@ from _recording import launch_recorded, run_twin
 from _shared import new_twin_id
 
 from twin import recording
-from twin.recording import play
-from twin.runtime import scenario
+from twin.commands import play
+from twin.contract import scenario
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
 START_TIMEOUT = "240"

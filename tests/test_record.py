@@ -17,9 +17,9 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from twin import msgs, recording
-from twin.recording import rerun as replay
-from twin.runtime import scenario
+from twin import recording
+from twin.contract import msgs, scenario
+from twin.viewers import replay
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 

@@ -21,8 +21,9 @@ from _recorder import HealthWatch, recorder_cmd, start_recorder, stop_recorder, 
 from _recording import ROOT
 from _shared import busy_machine, free_router, new_twin_id
 
-from twin import msgs, recording
-from twin.runtime.bus import Bus, BusConfig
+from twin import recording
+from twin.bus.session import Bus, BusConfig
+from twin.contract import msgs
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 

@@ -17,8 +17,9 @@ import pytest
 from _recorder import HealthWatch, start_recorder, stop_recorder, uav_state
 from _recording import run_twin
 
-from twin import msgs, recording
-from twin.runtime.validate import decode
+from twin import recording
+from twin.contract import msgs
+from twin.contract.validate import decode
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 

@@ -20,8 +20,9 @@ import zenoh.ext
 from _recorder import HealthWatch, start_recorder, stop_recorder, uav_state
 from _recording import run_twin
 
-from twin import msgs, recording
-from twin.runtime.bus import Bus
+from twin import recording
+from twin.bus.session import Bus
+from twin.contract import msgs
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
 

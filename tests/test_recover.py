@@ -20,8 +20,9 @@ from _net import ask_for_stacks, connect_when_up, pids_matching
 from _recording import ROOT, run_twin, twin_cmd
 from mcap.reader import make_reader
 
-from twin import msgs, recording
-from twin.runtime.bus import loopback_endpoint
+from twin import recording
+from twin.bus.session import loopback_endpoint
+from twin.contract import msgs
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
 START_S = 240.0

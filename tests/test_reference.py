@@ -97,7 +97,7 @@ def test_bad_params_name_the_field(field: str, value: object) -> None:
 def test_the_planners_table_cache_is_bit_for_bit(tmp_path, monkeypatch) -> None:
     """A cached table equals a computed one exactly; a damaged entry is computed anew; a
     cache that cannot be written costs only the computation."""
-    from twin import cache
+    from twin.service import cache
     from twin.services.planner import _reference_table as per_process
 
     _reference_table = per_process.__wrapped__  # the disk cache alone, not the process's

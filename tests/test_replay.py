@@ -11,9 +11,10 @@ from _recording import launch_recorded, run_twin
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
-from twin import msgs, recording
-from twin.recording import rerun as replay
-from twin.recording import rerun_scene
+from twin import recording
+from twin.contract import msgs
+from twin.viewers import replay
+from twin.viewers import scene as rerun_scene
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -179,7 +180,7 @@ def test_blueprint_layout() -> None:
 def test_info_wraps_at_80_columns(tmp_path: Path) -> None:
     from rich.console import Console
 
-    from twin.tools import info
+    from twin.commands import info
 
     src = tmp_path / "info.mcap"
     _synthetic.write_synthetic(src, duration_s=1.0)

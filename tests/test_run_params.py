@@ -11,13 +11,13 @@ from pathlib import Path
 import pytest
 from _recorder import start_recorder, stop_recorder
 
-from twin import msgs, recording
-from twin.recording import play
-from twin.runtime import scenario
-from twin.runtime.bus import SUPERVISOR
-from twin.runtime.children import Children
-from twin.runtime.service import parser, service_command
-from twin.runtime.supervisor import LaunchOptions
+from twin import recording
+from twin.bus.session import SUPERVISOR
+from twin.commands import play
+from twin.contract import msgs, scenario
+from twin.coordinator.children import Children
+from twin.coordinator.supervisor import LaunchOptions
+from twin.service.runner import parser, service_command
 
 pytestmark = pytest.mark.timeout(300)
 

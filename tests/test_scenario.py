@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from twin.runtime import scenario
+from twin.contract import scenario
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 

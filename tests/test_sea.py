@@ -400,8 +400,8 @@ def _start(build_up_s: float) -> tuple[np.ndarray, list[float]]:
     """(t, heave, heave rate) of every ``usv/state`` and the sim times the drum was
     saturated, in 7 s of an in-process twin in a Hs 3 m sea (seed 3: the boat at t = 0 is
     heaving fast, and without a build-up the drum chases it at its limits)."""
-    from twin import msgs
-    from twin.runtime import inproc, scenario
+    from twin.contract import msgs, scenario
+    from twin.coordinator import inproc
 
     sets = ["sea.hs_m=3.0", f"sea.build_up_s={build_up_s!r}"]
     sc = scenario.load("sea-state-4").with_overrides(sets).with_run(duration_s=7.0, seed=3)

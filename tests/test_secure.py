@@ -1,5 +1,5 @@
-"""twin.secure and the TLS part of twin.runtime.bus on real Zenoh: mutual TLS, the router's access
-control by certificate common name, refused logins. Loopback only, random free ports."""
+"""twin.commands.secure and the TLS part of twin.bus on real Zenoh: mutual TLS, the router's
+access control by certificate common name, refused logins. Loopback only, random free ports."""
 
 from __future__ import annotations
 
@@ -21,10 +21,12 @@ from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from rerun.chunk import RrdReader
 
-from twin import msgs, secure
-from twin.runtime.bus import Bus, BusConfig, free_port, make_config, start_router, tls_endpoint
-from twin.runtime.scenario import PROVIDES
-from twin.tools import foxglove, viewer
+from twin.bus.session import Bus, BusConfig, free_port, make_config, start_router, tls_endpoint
+from twin.commands import secure
+from twin.contract import msgs
+from twin.contract.scenario import PROVIDES
+from twin.viewers import foxglove_live as foxglove
+from twin.viewers import live as viewer
 
 Router = tuple[Bus, str]
 Connect = Callable[..., Bus]
@@ -444,7 +446,7 @@ def test_a_certificate_unknown_to_the_acl_gets_nothing(
 
 def _secured_launch(tls_dir: Path, *args: str) -> list[str]:
     """``twin launch --secure DIR ARGS`` on a twin id of its own, unrecorded."""
-    cmd = [sys.executable, "-m", "twin.cli", "launch", "--secure", str(tls_dir), *args]
+    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--secure", str(tls_dir), *args]
     cmd += ["--twin-id", f"sec-{uuid.uuid4().hex[:8]}", "--no-record", "--no-progress"]
     return [*cmd, "--start-timeout", "240"]
 

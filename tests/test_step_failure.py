@@ -12,11 +12,10 @@ from _net import pids_matching
 from google.protobuf.message import Message
 from mcap.reader import make_reader
 
-from twin import msgs
-from twin.runtime import scenario
-from twin.runtime.inproc import LocalBus
-from twin.runtime.service import Service, ServiceRunner, failure
-from twin.runtime.supervisor import TEXT_CHARS, first_line
+from twin.contract import msgs, scenario
+from twin.coordinator.inproc import LocalBus
+from twin.coordinator.supervisor import TEXT_CHARS, first_line
+from twin.service.runner import Service, ServiceRunner, failure
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 

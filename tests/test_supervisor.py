@@ -1,6 +1,6 @@
 """The supervisor's own judgement of what reaches it (issue 10, defect 3).
 
-Pinning (twin/runtime/bus.py) keeps strangers out; these are messages from a service's own session
+Pinning (twin/bus/session.py) keeps strangers out; these are messages from a service's own session
 (its certificate, its token) that still lie in their payload. They go through the same
 ``Supervisor`` code as in a run, fed from its queue without a bus.
 """
@@ -11,9 +11,8 @@ import io
 
 from rich.console import Console
 
-from twin import msgs
-from twin.runtime import scenario
-from twin.runtime.supervisor import LaunchOptions, Supervisor
+from twin.contract import msgs, scenario
+from twin.coordinator.supervisor import LaunchOptions, Supervisor
 
 
 def _supervisor() -> Supervisor:
@@ -53,7 +52,7 @@ def test_an_event_posing_as_the_supervisor_is_refused() -> None:
 
 
 def test_the_clock_books_refuse_what_was_not_granted() -> None:
-    from twin.runtime.clock import Grants
+    from twin.coordinator.clock import Grants
 
     clock = Grants(scenario.load("calm").run)
     assert clock.abort_tick() == 0  # no clock sent: the stop goes at tick 0

@@ -14,11 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin import msgs
+from twin.contract import msgs, scenario
 from twin.physics import catenary, sea
 from twin.physics import tether_drag as td
 from twin.physics.tether import PlantTether, TetherParams
-from twin.runtime import scenario
 
 sys.path.insert(0, str(Path(__file__).parent))
 

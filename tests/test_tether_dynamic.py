@@ -392,8 +392,8 @@ def test_a_line_started_with_moving_ends_does_not_jerk() -> None:
 
 def _tether_states(sets: tuple[str, ...], duration_s: float) -> list:
     """Every ``tether/state`` of an in-process sea-state-4 run (the winch service's plant)."""
-    from twin import msgs
-    from twin.runtime import inproc, scenario
+    from twin.contract import msgs, scenario
+    from twin.coordinator import inproc
 
     sc = scenario.load("sea-state-4").with_overrides(sets).with_run(duration_s=duration_s)
     out = []

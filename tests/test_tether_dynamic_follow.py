@@ -180,8 +180,8 @@ def test_a_line_lowered_onto_the_sea_rests_on_it() -> None:
 def _twin(sets: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
     """A 10 s in-process sea-state-4 run: per tick the drum's length, the line's length and
     T_B, and the events' kinds."""
-    from twin import msgs
-    from twin.runtime import inproc, scenario
+    from twin.contract import msgs, scenario
+    from twin.coordinator import inproc
 
     sc = scenario.load("sea-state-4").with_overrides(sets).with_run(duration_s=10.0)
     drum, line, t_b, kinds = [], [], [], []

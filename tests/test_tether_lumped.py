@@ -15,11 +15,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from twin.contract import scenario
+from twin.coordinator import inproc
 from twin.physics import catenary, tether_drag, tether_lumped
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import REGIMES, PlantTether, TetherParams
 from twin.physics.tether_drag import WindProfile
-from twin.runtime import inproc, scenario
 
 PLANT = PlantTether(TetherParams())
 LINE = PLANT.line

@@ -1,5 +1,5 @@
-"""The topology is stated once (twin/topology.py): the README, the services, the ACL and the
-kit must say what it says."""
+"""The topology is stated once (twin/contract/topology.py): docs/interfaces.md, the services, the
+ACL and the kit must say what it says."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from twin import msgs, secure, topology
-from twin.runtime import scenario
+from twin.commands import secure
+from twin.contract import msgs, scenario, topology
 from twin.services.disturbance import Disturbance
 from twin.services.planner import Planner
 from twin.services.uav import Uav
@@ -20,8 +20,8 @@ ROUTES = {r.key: r for r in topology.ROUTES}
 
 
 def readme_key_table() -> dict[str, tuple[str, str, set[str]]]:
-    """README's "Keys and messages" table: key -> (message, publisher, readers)."""
-    text = (ROOT / "README.md").read_text()
+    """docs/interfaces.md's "Keys and messages" table: key -> (message, publisher, readers)."""
+    text = (ROOT / "docs" / "interfaces.md").read_text()
     section = text[text.index("## Keys and messages") :]
     table = section[section.index("| key |") :].split("\n\n")[0].splitlines()[2:]
     rows = {}

@@ -17,10 +17,10 @@ from _faults import assert_faults, assert_outcome
 from _net import connect_when_up, pids_matching
 from _shared import busy_machine, free_router, new_twin_id
 
-from twin import msgs
-from twin.runtime.bus import Bus, BusConfig, loopback_endpoint
-from twin.runtime.process import STACKS_SIGNAL
-from twin.runtime.service import service_command
+from twin.bus.process import STACKS_SIGNAL
+from twin.bus.session import Bus, BusConfig, loopback_endpoint
+from twin.contract import msgs
+from twin.service.runner import service_command
 
 pytestmark = pytest.mark.timeout(600)
 #: The tests that start a twin run with every core busy (issue 11): they must hold there.
@@ -29,7 +29,15 @@ busy = pytest.mark.usefixtures("busy_machine")
 
 def _launch_cmd(twin_id: str, *args: str, record_to: Path | None = None) -> list[str]:
     """``twin launch`` for this twin; not recorded unless ``record_to`` (or --no-record given)."""
-    cmd = [sys.executable, "-m", "twin.cli", "launch", "--twin-id", twin_id, "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "twin.commands.main",
+        "launch",
+        "--twin-id",
+        twin_id,
+        "--no-progress",
+    ]
     cmd += ["--start-timeout", "240"]  # five Python processes starting on a loaded machine
     if "--no-record" not in args:
         cmd += ["--record", str(record_to)] if record_to else ["--no-record"]
@@ -58,7 +66,9 @@ def secure_calm(tmp_path_factory: pytest.TempPathFactory) -> dict:
     tmp_path = tmp_path_factory.mktemp("secure-calm")
     certs = tmp_path / "certs"
     subprocess.run(
-        [sys.executable, "-m", "twin.cli", "secure", "init", str(certs)], check=True, timeout=60
+        [sys.executable, "-m", "twin.commands.main", "secure", "init", str(certs)],
+        check=True,
+        timeout=60,
     )
     args = ("--secure", str(certs), "--scenario", "calm", "--duration", "8", "--no-record")
     with busy_machine():
@@ -187,7 +197,7 @@ def test_sigint_stops_everything(twin_id: str) -> None:
             proc.kill()
     assert proc.returncode == 1, out  # stopped before the end: not completed
     assert "run summary" in out
-    assert "(most recent call first)" in out and "twin/runtime/service.py" in out, out
+    assert "(most recent call first)" in out and "twin/service/runner.py" in out, out
     deadline = time.monotonic() + 5
     while pids_matching(twin_id) and time.monotonic() < deadline:
         time.sleep(0.1)
@@ -267,7 +277,7 @@ def test_invalid_inputs_are_rejected_and_counted(router, twin_id: str, tmp_path:
 
 @pytest.mark.parametrize("name", ["calm", "sea-state-4", "slow-winch"])
 def test_packaged_scenarios_load(name: str) -> None:
-    from twin.runtime import scenario
+    from twin.contract import scenario
 
     sc = scenario.load(name)
     assert sc.run.rate_hz > 0 and sc.name == name
@@ -287,7 +297,7 @@ def test_bad_scenario_is_a_clear_error(tmp_path: Path, twin_id: str) -> None:
 def test_service_help_explains_itself() -> None:
     env = dict(os.environ)
     out = subprocess.run(
-        [sys.executable, "-m", "twin.cli", "service", "winch", "--help"],
+        [sys.executable, "-m", "twin.commands.main", "service", "winch", "--help"],
         capture_output=True,
         text=True,
         env=env,
@@ -338,7 +348,7 @@ def test_secure_twin_runs_normally(secure_calm: dict) -> None:
 
 def test_the_most_severe_outcome_wins() -> None:
     """1 (failed) over 3 (degraded) over 4 (recording incomplete) over 0; every reason kept."""
-    from twin.runtime.summary import Fault, outcome
+    from twin.coordinator.summary import Fault, outcome
 
     lost = Fault("winch", 10, 0.2, 1.0, "continued without it", reason="killed by SIGKILL")
     back = Fault("uav", 20, 0.4, 2.0, "restarted", reason="stopped", recovered_after_s=1.5)

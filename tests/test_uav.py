@@ -1,4 +1,4 @@
-"""Tests of twin.physics.uav: controller response, limits, momentum-theory power, frames.
+"""Tests of twin.physics.airframe: controller response, limits, momentum-theory power, frames.
 
 Truths used: momentum theory written out here (not the model's helper), static force
 balance in hover and in steady wind, rotation matrices built here from the Euler angles.
@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from twin.physics.uav import Uav, UavParams, UavState
+from twin.physics.airframe import Uav, UavParams, UavState
 
 ZERO = np.zeros(3)
 HOME = np.array([0.0, 0.0, 50.0])
@@ -198,7 +198,7 @@ def test_bad_step_inputs_are_rejected() -> None:
 
 
 def test_trim_starts_in_equilibrium_under_a_steady_load() -> None:
-    from twin.physics.uav import Uav
+    from twin.physics.airframe import Uav
 
     force = np.array([-3.8, 0.0, -24.1])  # the tether's pull at the nominal station
     uav = Uav(position=(23.0, 0.0, 50.8))
@@ -222,7 +222,7 @@ def _drag_n(p: UavParams, v_rel: np.ndarray) -> np.ndarray:
 def test_trim_in_a_steady_wind_balances_its_drag_too() -> None:
     """Trimmed for the pull alone, a UAV in Beaufort 5 is pushed off station by the drag
     (as the twin's UAV sagged 0.45 m in its first seconds); trimmed for both, it stays."""
-    from twin.physics.uav import Uav
+    from twin.physics.airframe import Uav
 
     force, wind, home = np.array([-3.8, 0.0, -38.0]), np.array([11.4, -0.8, 0.0]), (23, 0, 50.8)
     p = UavParams()

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from twin import msgs
-from twin.runtime.validate import InvalidMessage, SeqTracker, decode
+from twin.contract import msgs
+from twin.contract.validate import InvalidMessage, SeqTracker, decode
 
 TYPES = sorted({cls for cls in msgs.KEYS.values()}, key=lambda c: c.__name__)
 

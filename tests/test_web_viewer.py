@@ -27,7 +27,7 @@ from _chromium import (
 from _net import pids_matching
 from _recording import ROOT
 
-from twin.runtime.bus import free_port
+from twin.bus.session import free_port
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 
@@ -42,7 +42,7 @@ def test_sigterm_stops_the_served_viewer(tmp_path: Path) -> None:
     src = tmp_path / "term.mcap"
     _synthetic.write_synthetic(src, duration_s=2.0)
     web_port, grpc_port = free_port(), free_port()
-    cmd = [sys.executable, "-m", "twin.cli", "replay", str(src), "--web"]
+    cmd = [sys.executable, "-m", "twin.commands.main", "replay", str(src), "--web"]
     web = subprocess.Popen(
         [*cmd, "--web-port", str(web_port), "--grpc-port", str(grpc_port)],
         cwd=ROOT,
@@ -84,7 +84,7 @@ def test_web_viewer_shows_the_scene(tmp_path: Path) -> None:
     src = tmp_path / "web.mcap"
     _synthetic.write_synthetic(src, duration_s=10.0)
     web_port, grpc_port = free_port(), free_port()
-    cmd = [sys.executable, "-m", "twin.cli", "replay", str(src), "--web"]
+    cmd = [sys.executable, "-m", "twin.commands.main", "replay", str(src), "--web"]
     web = subprocess.Popen(
         [*cmd, "--web-port", str(web_port), "--grpc-port", str(grpc_port)],
         cwd=ROOT,

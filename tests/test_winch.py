@@ -1,4 +1,4 @@
-"""Tests of twin.physics.winch: tracking, limits at every step, modes, power, validation.
+"""Tests of twin.physics.drum: tracking, limits at every step, modes, power, validation.
 
 Truths used: minimum-time motion under speed and acceleration limits, the drum's torque
 balance, the kinematics of a sinusoidal heave, and mechanical power T * v.
@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from twin.physics.winch import Winch, WinchMode, WinchParams, WinchStep
+from twin.physics.drum import Winch, WinchMode, WinchParams, WinchStep
 
 DT = 0.002  # = max_substep_s, so every returned step is one controller/plant step
 
@@ -86,7 +86,8 @@ def test_the_service_says_when_the_line_back_drives_the_drum() -> None:
     """Issue 22: a Beaufort 7 headwind at r = 0.3 pulls T_A past the motor's 160 N; the line
     ran at 4-5 m/s against max_speed_mps 2, unsaid. Now a winch-overload event per spell and
     its time in the summary (and so in campaign rows)."""
-    from twin.runtime import inproc, scenario
+    from twin.contract import scenario
+    from twin.coordinator import inproc
 
     sc = scenario.load("sea-state-4").with_overrides(
         [

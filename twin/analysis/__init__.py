@@ -13,11 +13,10 @@ heave tolerance, checks the paper's claims and draws Figs. 4-9.
 Modules: :mod:`~twin.analysis.sweep` (positions, optima, grid method, heave),
 :mod:`~twin.analysis.fits` (refits, comparison with the paper, claims),
 :mod:`~twin.analysis.pipeline` (:func:`analyse`), :mod:`~twin.analysis.figures`,
-:mod:`~twin.analysis.report` (Markdown and rich tables) and :mod:`~twin.analysis.cli`.
+:mod:`~twin.analysis.report` (Markdown and rich tables) and :mod:`~twin.commands.analysis`.
 Every public name is importable from ``twin.analysis`` itself.
 """
 
-from twin.analysis.cli import add_cli, main
 from twin.analysis.figures import (
     FIGURES,
     draw_figures,
@@ -71,6 +70,7 @@ from twin.analysis.sweep import (
     rob,
     slack_height,
 )
+from twin.commands.analysis import add_cli, main
 
 __all__ = [
     "CONDITIONS",

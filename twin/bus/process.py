@@ -5,7 +5,7 @@
 - :func:`stop_processes`: a grace period, then SIGTERM, then SIGKILL;
 - :func:`die_with_parent`: the kernel sends SIGTERM when the launcher dies.
 
-How a child's state is read (exited, stopped, hung or starved) is :mod:`twin.runtime.liveness`.
+How a child's state is read (exited, stopped, hung or starved) is :mod:`twin.coordinator.liveness`.
 """
 
 from __future__ import annotations

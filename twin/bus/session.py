@@ -63,9 +63,9 @@ import zenoh
 import zenoh.ext
 from google.protobuf.message import Message
 
-from twin.msgs import message_type_for
-from twin.runtime.process import StopFlag
-from twin.topology import PROVIDES, SUPERVISOR
+from twin.bus.process import StopFlag
+from twin.contract.msgs import message_type_for
+from twin.contract.topology import PROVIDES, SUPERVISOR
 
 log = logging.getLogger(__name__)
 
@@ -223,8 +223,8 @@ class BusConfig:
     listen:   endpoints to listen on (router); empty means none, never Zenoh's 0.0.0.0 default.
     lease_ms: link lease (ms): a link silent this long is closed. 5 s by default
               (:data:`LEASE_MS`), so load never closes a live link.
-    tls_dir:  directory written by ``twin secure init`` (twin/secure.py): mutual TLS and, on
-              a router, the access control in ``acl.json5``. ``tcp/`` endpoints become
+    tls_dir:  directory written by ``twin secure init`` (twin/commands/secure.py): mutual TLS
+              and, on a router, the access control in ``acl.json5``. ``tcp/`` endpoints become
               ``tls/`` (same host and port); other protocols are refused, and only TLS links
               are accepted. A router presents ``router.pem`` and requires a client
               certificate from the twin's CA; a client presents ``<identity>.pem`` and checks
@@ -295,7 +295,7 @@ def make_config(cfg: BusConfig) -> zenoh.Config:
     return zc
 
 
-# -- TLS and access control (files written by ``twin secure init``, twin/secure.py) ----------
+# -- TLS and access control (files written by ``twin secure init``, twin/commands/secure.py) --
 
 #: Base name of the CA's files in a tls_dir (``ca.pem``; ``ca.key`` never leaves the operator).
 CA_NAME = "ca"
@@ -394,7 +394,8 @@ def _encoding_for(suffix: str) -> zenoh.Encoding:
 
 
 def _serialise(suffix: str, msg: Payload) -> bytes:
-    """Bytes to put on ``suffix``; a message must be of the type :data:`twin.msgs.KEYS` says."""
+    """Bytes to put on ``suffix``; a message must be of the type
+    :data:`twin.contract.msgs.KEYS` says."""
     if isinstance(msg, Message):
         expected = message_type_for(suffix)
         if expected is not None and not isinstance(msg, expected):
@@ -452,7 +453,7 @@ getattr(threading, "_register_atexit", atexit.register)(_close_open_sessions)
 def provider_of(suffix: str) -> str | None:
     """Whose liveliness token entitles a session to put on ``suffix``.
 
-    ``alive/<service>`` for a service's data keys (:data:`twin.topology.PROVIDES`) and its
+    ``alive/<service>`` for a service's data keys (:data:`twin.contract.topology.PROVIDES`) and its
     own ``ack/``, ``health/`` and ``state/<service>``; ``alive/supervisor`` for ``clock``;
     :data:`ANY` for ``events`` (any pinned holder of a token); None for other keys (not pinned).
     """

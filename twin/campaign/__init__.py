@@ -4,6 +4,6 @@ spec: the campaign file; run: the missions on a Dask cluster, results.parquet;
 report: figures and report.md from the results; cli: the command line.
 """
 
-from twin.campaign.cli import add_cli
+from twin.commands.campaign import add_cli
 
 __all__ = ["add_cli"]

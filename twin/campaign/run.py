@@ -5,7 +5,7 @@ process per core, one thread each), or an existing scheduler (``dask scheduler``
 ``dask worker`` on any machines). Dask does the scheduling, the data movement and the
 re-running of a lost worker's tasks; nothing here is home-made for that.
 
-A mission runs in the worker's process with the in-process runner (:mod:`twin.runtime.inproc`),
+A mission runs in the worker's process with the in-process runner (:mod:`twin.coordinator.inproc`),
 or with ``distributed=True`` as a full Zenoh twin (``twin launch``, no recording), for
 cross-checks. A mission that fails is a row with its error; the campaign goes on. Rows are
 keyed by the hash of the resolved scenario: a mission already in the results without an
@@ -84,7 +84,7 @@ def figures(summary: dict[str, Any]) -> dict[str, float]:
 
 def _distributed_summary(mission: Mission) -> tuple[dict[str, Any], str]:
     """A full Zenoh twin of the mission (no recording): its summary and error ('' if none)."""
-    from twin.runtime.launch import LaunchOptions, launch
+    from twin.coordinator.launch import LaunchOptions, launch
 
     opts = LaunchOptions(
         twin_id=f"campaign-{mission.key}",
@@ -99,7 +99,7 @@ def _distributed_summary(mission: Mission) -> tuple[dict[str, Any], str]:
 
 def run_mission(mission: Mission, distributed: bool = False) -> dict[str, Any]:
     """One mission, on a worker: its row (cell, seed, hash, figures, error)."""
-    from twin.runtime import inproc
+    from twin.coordinator import inproc
 
     row: dict[str, Any] = {**mission.cell, "seed": mission.seed, KEY: mission.key, "error": ""}
     started = time.perf_counter()

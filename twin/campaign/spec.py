@@ -31,8 +31,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from twin.runtime import scenario
-from twin.runtime.scenario import ScenarioError
+from twin.contract import scenario
+from twin.contract.scenario import ScenarioError
 
 _CAMPAIGN_KEYS = ("scenario", "duration_s", "seeds", "name")
 _TABLES = ("campaign", "set", "matrix")
@@ -162,8 +162,8 @@ def _require(ok: bool, where: str, text: str) -> None:
 
 
 def packaged() -> list[str]:
-    """Names of the campaigns shipped with tethertwin (twin/campaigns/)."""
-    folder = resources.files("twin.campaigns")
+    """Names of the campaigns shipped with tethertwin (twin/campaign/packaged/)."""
+    folder = resources.files("twin.campaign.packaged")
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -171,7 +171,7 @@ def resolve(name_or_path: str | Path) -> Path:
     """A spec file's path: a packaged campaign's name, or the path given."""
     path = Path(name_or_path)
     if path.suffix != ".toml" and not path.exists() and str(name_or_path) in packaged():
-        return Path(str(resources.files("twin.campaigns") / f"{name_or_path}.toml"))
+        return Path(str(resources.files("twin.campaign.packaged") / f"{name_or_path}.toml"))
     return path
 
 

@@ -1,2 +1,4 @@
-"""The commands that serve people rather than run the twin: ``twin info`` / ``twin recover``
-(info), ``twin check`` (check), ``twin catenary`` (catenary), ``twin mavlink`` (mavlink)."""
+"""Every ``twin`` subcommand: :mod:`.main` (the entry point and ``launch``, ``service``,
+``replay``), :mod:`.info` (``info``, ``recover``), :mod:`.check`, :mod:`.catenary`,
+:mod:`.play`, :mod:`.secure`, :mod:`.analysis` (``tables``, ``figures``, ``report``),
+:mod:`.campaign`; ``mavlink`` from :mod:`twin.devices.mavlink`."""

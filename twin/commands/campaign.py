@@ -8,9 +8,9 @@ from pathlib import Path
 
 from rich.console import Console
 
-from twin.argtypes import bounded_int
 from twin.campaign.spec import MAX_MISSIONS, packaged
-from twin.runtime.scenario import ScenarioError
+from twin.contract.scenario import ScenarioError
+from twin.service.argtypes import bounded_int
 
 EXIT_OK, EXIT_FAILED_MISSIONS, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -25,7 +25,8 @@ def add_cli(sub: argparse._SubParsersAction) -> None:
             f"twin campaign SPEC.toml (or a packaged name: {', '.join(packaged())}): run every "
             "mission of the spec (each cell of its matrix of scenario keys, times its seeds) on "
             "Dask distributed, in-process "
-            "(twin/runtime/inproc.py), and write DIR/results.parquet, one row per mission: every "
+            "(twin/coordinator/inproc.py), and write DIR/results.parquet, one row per mission: "
+            "every "
             "summary figure, the matrix keys, seed, scenario_hash and error. Missions already "
             "in the results are not run again; Ctrl-C saves the rows so far, and the same "
             f"command resumes. At most {MAX_MISSIONS:,} missions, each resolved before any "
@@ -36,7 +37,7 @@ def add_cli(sub: argparse._SubParsersAction) -> None:
         ),
         epilog="exit codes: 0 every mission ran, 1 some failed (their rows say why), "
         "2 bad spec, arguments or results file (left as it is), 130 interrupted (Ctrl-C)."
-        "\nspec format: twin/campaigns/heave-design.toml, docs/analysis.md",
+        "\nspec format: twin/campaign/packaged/heave-design.toml, docs/analysis.md",
     )
     p.add_argument("spec", metavar="SPEC.toml|report", help="the campaign spec, or 'report'")
     p.add_argument("results", nargs="?", metavar="RESULTS", help="(report) a results.parquet")

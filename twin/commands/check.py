@@ -1,12 +1,12 @@
 """``twin check SERVICE``: is whatever provides a service's keys conformant?
 
 Joins a running twin network for a while, listens to every key the service provides
-(:data:`twin.runtime.scenario.PROVIDES`), to the clock and to the liveliness token
+(:data:`twin.contract.scenario.PROVIDES`), to the clock and to the liveliness token
 ``alive/<service>``, and judges the provider the way the rest of the twin will see it:
 
 ========== ===================================================================================
-decode     every payload parses as the key's message and has a header (``twin.runtime.validate``)
-ranges     every float finite and within ``twin.runtime.validate.RANGES``
+decode     every payload parses as the key's message and has a header (``twin.contract.validate``)
+ranges     every float finite and within ``twin.contract.validate.RANGES``
 stamps     per source: ``seq`` strictly increasing, ``sim_time_s`` non-decreasing
 gaps       sequence gaps (lost messages): a warning, a failure above 1 % of the messages
 rate       within ``--tolerance`` (10 %) of the expected rate (``--rate-hz``; else the
@@ -23,7 +23,7 @@ liveliness the token ``alive/<service>`` is present at the end (lost and back: a
 
 It needs a Zenoh router to listen on: a running twin (by default the one whose endpoint file
 ``twin launch`` wrote, else ``tcp/127.0.0.1:7447``), or, to check a device without the twin,
-any router (``zenohd``, or ``python -c`` with ``twin.runtime.bus.start_router``) with the provider
+any router (``zenohd``, or ``python -c`` with ``twin.bus.session.start_router``) with the provider
 run free (the templates' ``--free-run``): without a clock only decode, ranges, stamps, gaps,
 the wall-clock rate, silence, sources and the token are judged, not lag or lockstep acks.
 
@@ -48,12 +48,11 @@ from google.protobuf.message import Message
 from rich.console import Console
 from rich.table import Table
 
-from twin import msgs
-from twin.runtime import scenario
-from twin.runtime.bus import DEFAULT_ENDPOINT, Bus, BusConfig, check_twin_id, default_connect
-from twin.runtime.process import StopFlag
-from twin.runtime.service import STALE_S
-from twin.runtime.validate import InvalidMessage, decode
+from twin.bus.process import StopFlag
+from twin.bus.session import DEFAULT_ENDPOINT, Bus, BusConfig, check_twin_id, default_connect
+from twin.contract import msgs, scenario
+from twin.contract.validate import InvalidMessage, decode
+from twin.service.runner import STALE_S
 
 DEFAULT_CONNECT = DEFAULT_ENDPOINT
 DEFAULT_RATE_HZ = 50.0
@@ -686,7 +685,7 @@ def _json_default(value: object) -> object:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m twin.tools.check``: the same as ``twin check``."""
+    """``python -m twin.commands.check``: the same as ``twin check``."""
     p = argparse.ArgumentParser(
         prog="twin check",
         description="Check that whatever provides a twin service's keys is conformant.",

@@ -14,11 +14,11 @@ import zenoh
 from rich.console import Console
 
 from twin import __version__, recording
-from twin.runtime import scenario
-from twin.runtime.bus import BusConfig, make_config
-from twin.runtime.launch import LaunchOptions, launch
-from twin.runtime.service import lease_ms
-from twin.tools import foxglove as foxglove_live
+from twin.bus.session import BusConfig, make_config
+from twin.contract import scenario
+from twin.coordinator.launch import LaunchOptions, launch
+from twin.service.runner import lease_ms
+from twin.viewers import foxglove_live
 
 USAGE_ERROR = 2
 """Exit code of a command refused before it started: bad arguments, scenario or target."""
@@ -227,7 +227,7 @@ def _add_set(p: argparse.ArgumentParser) -> None:
 
 
 def _add_launch_viewer(p: argparse.ArgumentParser) -> None:
-    """``twin launch --viewer``: the live Rerun viewer as a child (twin/tools/viewer.py)."""
+    """``twin launch --viewer``: the live Rerun viewer as a child (twin/viewers/live.py)."""
     p.add_argument(
         "--viewer",
         nargs="?",
@@ -331,15 +331,15 @@ def _add_service(sub: argparse._SubParsersAction) -> None:
 _TOOLS = (
     (("analyze",), "twin.analysis", "add_cli"),
     (("campaign",), "twin.campaign", "add_cli"),
-    (("catenary",), "twin.tools.catenary", "add_catenary_cli"),
-    (("info", "recover"), "twin.tools.info", "add_info_cli"),
-    (("replay",), "twin.recording.rerun", "add_replay_cli"),
-    (("play",), "twin.recording.play", "add_play_cli"),
-    (("secure",), "twin.secure", "add_secure_cli"),
-    (("check",), "twin.tools.check", "add_check_cli"),
-    (("mavlink",), "twin.tools.mavlink", "add_mavlink_cli"),
-    (("foxglove",), "twin.tools.foxglove", "add_foxglove_cli"),
-    (("viewer",), "twin.tools.viewer", "add_viewer_cli"),
+    (("catenary",), "twin.commands.catenary", "add_catenary_cli"),
+    (("info", "recover"), "twin.commands.info", "add_info_cli"),
+    (("replay",), "twin.viewers.replay", "add_replay_cli"),
+    (("play",), "twin.commands.play", "add_play_cli"),
+    (("secure",), "twin.commands.secure", "add_secure_cli"),
+    (("check",), "twin.commands.check", "add_check_cli"),
+    (("mavlink",), "twin.devices.mavlink", "add_mavlink_cli"),
+    (("foxglove",), "twin.viewers.foxglove_live", "add_foxglove_cli"),
+    (("viewer",), "twin.viewers.live", "add_viewer_cli"),
 )
 _COMMANDS = {name for names, _, _ in _TOOLS for name in names}
 

@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from twin import msgs, recording
-from twin.runtime import scenario
-from twin.runtime.service import service_command
+from twin import recording
+from twin.contract import msgs, scenario
+from twin.service.runner import service_command
 
 
 def _matcher(patterns: list[str]) -> Any:
@@ -160,9 +160,9 @@ class Player:
 
     def play(self) -> PlayResult:
         """Publish the recording; returns what was done."""
-        from twin.runtime.bus import Bus, BusConfig, free_port, start_router
-        from twin.runtime.process import StopFlag, stop_processes
-        from twin.runtime.validate import InvalidMessage, decode
+        from twin.bus.process import StopFlag, stop_processes
+        from twin.bus.session import Bus, BusConfig, free_port, start_router
+        from twin.contract.validate import InvalidMessage, decode
 
         stop = StopFlag()
         result = PlayResult()

@@ -15,7 +15,7 @@
   only its own keys (:data:`PUTS`) and declare only its own liveliness token; the views put
   nothing.
 
-Keys are written 0600, the directory is created 0700. :class:`twin.runtime.bus.BusConfig` with
+Keys are written 0600, the directory is created 0700. :class:`twin.bus.session.BusConfig` with
 ``tls_dir=DIR`` (and ``identity=<service>`` for a client) uses the files; see docs/security.md.
 
 The pure helpers (:func:`make_ca`, :func:`make_cert`, :func:`acl_config`) do no I/O.
@@ -39,9 +39,9 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from twin import topology
-from twin.runtime.bus import ACL_FILE, CA_NAME, ROOT, ROUTER_IDENTITY, check_twin_id, tls_files
-from twin.topology import SUPERVISOR
+from twin.bus.session import ACL_FILE, CA_NAME, ROOT, ROUTER_IDENTITY, check_twin_id, tls_files
+from twin.contract import topology
+from twin.contract.topology import SUPERVISOR
 
 #: Identities that only watch: ``twin viewer`` and ``twin foxglove`` (their tokens are
 #: ``alive/<name>``). They subscribe and put nothing at all.
@@ -57,7 +57,7 @@ CERT_DAYS = 825
 
 #: Data keys (suffixes under ``tethertwin/<twin>/``) each service may put, beyond its own
 #: ``health/<name>``, ``ack/<name>``, ``events`` and ``state/<name>`` (see :func:`allowed_puts`):
-#: what :data:`twin.topology.ROUTES` says it publishes, the table the twin runs on.
+#: what :data:`twin.contract.topology.ROUTES` says it publishes, the table the twin runs on.
 PUTS: dict[str, tuple[str, ...]] = {
     name: topology.provides(name) for name in (*topology.SERVICES, SUPERVISOR, "recorder")
 }
@@ -249,7 +249,7 @@ def acl_config(services: Sequence[str] = DEFAULT_IDENTITIES, twin_id: str = "*")
     the twin, and query advanced publishers' caches; each may put only :func:`allowed_puts`
     (with their advanced publishers' machinery under ``<key>/@adv/``; a view nothing) and
     declare only ``alive/<name>`` (with its zid chunk, ``alive/<name>/<zid>``,
-    twin.runtime.bus).
+    twin.bus.session).
     ``twin_id`` "*" matches every twin on the router; a twin id restricts the ACL to it.
     """
     if twin_id != "*":
@@ -341,7 +341,7 @@ def acl_text(acl: dict[str, Any]) -> str:
     return (
         "// tethertwin: the Zenoh router's access_control section (written by twin secure init).\n"
         "// Clients are known by their certificate's common name; anything not allowed is\n"
-        "// dropped silently at the router. twin.runtime.bus loads it for a router with tls_dir.\n"
+        "// dropped silently at the router. twin.bus.session loads it for a router with tls_dir.\n"
         + json.dumps(acl, indent=2)
         + "\n"
     )
@@ -504,7 +504,7 @@ def add_secure_cli(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
-if __name__ == "__main__":  # python -m twin.secure init DIR ... (same as twin secure init)
+if __name__ == "__main__":  # python -m twin.commands.secure init DIR ... (same as twin secure init)
     _p = argparse.ArgumentParser(prog="twin")
     add_secure_cli(_p.add_subparsers(dest="command", required=True))
     _args = _p.parse_args(["secure", *sys.argv[1:]])

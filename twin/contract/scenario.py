@@ -24,20 +24,21 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from twin import topology
+from twin.contract import topology
+from twin.physics.airframe import UavParams
 from twin.physics.coupling import check_cutoff
+from twin.physics.drum import WinchParams
 from twin.physics.reference import PlannerParams
 from twin.physics.sea import DriftParams, SeaParams, WindParams, power_law_speed
 from twin.physics.tether import TetherParams
 from twin.physics.tether_drag import WindProfile
-from twin.physics.uav import UavParams
-from twin.physics.winch import WinchParams
 
 SERVICES = topology.SERVICES
 """The simulated services, in the order they are started."""
 MODES = ("lockstep", "realtime")
 PROVIDES = topology.PROVIDES
-"""The keys each service publishes (besides health, events and acks): :mod:`twin.topology`."""
+"""The keys each service publishes (besides health, events and acks):
+:mod:`twin.contract.topology`."""
 PROVIDES_KEYS = tuple(k for keys in PROVIDES.values() for k in keys)
 
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError, Message
 
-from twin import msgs
+from twin.contract import msgs
 
 
 class InvalidMessage(ValueError):

@@ -5,7 +5,7 @@ one resolved scenario file, with PR_SET_PDEATHSIG set by the child (``--parent-p
 SIGKILLed launcher leaves no orphans. The viewer and the Foxglove bridge only read: they are
 never in the clock set, never restarted, and their exit codes are never the run's; but a view
 asked for that never came up is one of the run's reasons (:meth:`Children.wait_views`). With
-``--secure`` they join as their read-only identities (twin.secure.READ_ONLY).
+``--secure`` they join as their read-only identities (twin.commands.secure.READ_ONLY).
 """
 
 from __future__ import annotations
@@ -20,13 +20,13 @@ from typing import TYPE_CHECKING
 from rich.console import Console
 
 from twin import recording
-from twin.runtime import scenario
-from twin.runtime.bus import Bus
-from twin.runtime.process import StopFlag, stop_processes
-from twin.runtime.service import service_command
+from twin.bus.process import StopFlag, stop_processes
+from twin.bus.session import Bus
+from twin.contract import scenario
+from twin.service.runner import service_command
 
 if TYPE_CHECKING:
-    from twin.runtime.supervisor import LaunchOptions
+    from twin.coordinator.supervisor import LaunchOptions
 
 GRACE_S = 5.0
 """Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
@@ -124,7 +124,7 @@ class Children:
         choice = self.opts.viewer
         if choice is None:
             return
-        cmd = self._view_command("twin.cli", "viewer", "--exit-at-stop")
+        cmd = self._view_command("twin.commands.main", "viewer", "--exit-at-stop")
         if choice.endswith(".rrd"):
             cmd += ["--save", choice]
         elif choice != "auto":
@@ -149,11 +149,13 @@ class Children:
         """(name, process, token, wait) of each view started."""
         views = []
         if self.foxglove is not None:
-            from twin.tools import foxglove  # here: only a launch with --foxglove imports it
+            from twin.viewers import (
+                foxglove_live as foxglove,  # here: only a launch with --foxglove imports it
+            )
 
             views.append((foxglove.NAME, self.foxglove, foxglove.TOKEN, self.opts.start_timeout_s))
         if self.viewer is not None:
-            from twin.tools import viewer
+            from twin.viewers import live as viewer
 
             views.append((viewer.NAME, self.viewer, viewer.TOKEN, VIEWER_UP_S))
         return views
@@ -166,7 +168,7 @@ class Children:
     def _start_foxglove(self, port: int) -> None:
         """The live Foxglove bridge as a child; it only reads, so the run never waits for it
         (but for it to serve, :meth:`wait_views`)."""
-        cmd = self._view_command("twin.tools.foxglove", "--port", str(port))
+        cmd = self._view_command("twin.viewers.foxglove_live", "--port", str(port))
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.foxglove = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
 

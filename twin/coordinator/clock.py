@@ -4,13 +4,13 @@ A ``Clock`` message grants every tick up to its own; a service steps each grante
 acknowledges it on ``ack/<name>``. Lockstep keeps the grant at most ``run.window`` ticks ahead
 of the slowest acknowledgement; real time grants one tick per dt of wall time. This module
 keeps the books of that exchange and makes the messages; the supervisor's loop
-(:meth:`twin.runtime.supervisor.Supervisor.run_clock`) decides when to grant.
+(:meth:`twin.coordinator.supervisor.Supervisor.run_clock`) decides when to grant.
 """
 
 from __future__ import annotations
 
-from twin import msgs
-from twin.runtime.scenario import RunParams
+from twin.contract import msgs
+from twin.contract.scenario import RunParams
 
 
 class Grants:

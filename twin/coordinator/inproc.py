@@ -1,6 +1,6 @@
 """The in-process runner: the twin's services stepping in one process, without a bus.
 
-Each service runs in its own :class:`twin.runtime.service.ServiceRunner`, exactly as in a process of
+Each service runs in its own :class:`twin.service.runner.ServiceRunner`, exactly as in a process of
 the distributed twin, on a :class:`LocalBus` instead of Zenoh: a put serialises the message
 and hands the bytes to every subscriber of its key, whose runner decodes, validates and
 sequence-checks them as it would off the network. Lockstep order is the same: each service
@@ -20,11 +20,10 @@ from dataclasses import dataclass
 
 from google.protobuf.message import Message
 
-from twin import msgs
-from twin.runtime import scenario
-from twin.runtime.bus import _serialise
-from twin.runtime.service import ServiceRunner, checkpoint_ticks
-from twin.runtime.summary import RunRecord, report
+from twin.bus.session import _serialise
+from twin.contract import msgs, scenario
+from twin.coordinator.summary import RunRecord, report
+from twin.service.runner import ServiceRunner, checkpoint_ticks
 from twin.services.disturbance import Disturbance
 from twin.services.planner import Planner
 from twin.services.uav import Uav
@@ -53,7 +52,7 @@ class _LocalPublisher:
 
 
 class LocalBus:
-    """The part of :class:`twin.runtime.bus.Bus` a :class:`ServiceRunner` uses, in one process.
+    """The part of :class:`twin.bus.session.Bus` a :class:`ServiceRunner` uses, in one process.
 
     Subscriptions are by exact key suffix. Liveliness and impostors do not exist here:
     every provider is in this process for the whole run.
@@ -92,7 +91,7 @@ class LocalBus:
 
 @dataclass
 class InprocResult:
-    """An in-process run: the summary (``twin.runtime.summary.report``, plus the launch's run
+    """An in-process run: the summary (``twin.coordinator.summary.report``, plus the launch's run
     fields), and its wall time (s)."""
 
     summary: dict[str, object]

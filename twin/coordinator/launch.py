@@ -1,6 +1,6 @@
 """``twin launch``: one run of the twin, its summary printed and written.
 
-The work is the :class:`~twin.runtime.supervisor.Supervisor`'s; this module is the entry
+The work is the :class:`~twin.coordinator.supervisor.Supervisor`'s; this module is the entry
 point and the console summary (physics, messages per service, faults, recording, outcome).
 """
 
@@ -14,9 +14,9 @@ from rich.markup import escape
 from rich.table import Table
 
 from twin import recording
-from twin.runtime import scenario
-from twin.runtime.summary import recording_complete
-from twin.runtime.supervisor import LaunchOptions, LaunchResult, Supervisor
+from twin.contract import scenario
+from twin.coordinator.summary import recording_complete
+from twin.coordinator.supervisor import LaunchOptions, LaunchResult, Supervisor
 
 __all__ = ["LaunchOptions", "LaunchResult", "launch", "print_summary"]
 

@@ -13,10 +13,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from twin import msgs
-from twin.runtime.scenario import SupervisionParams
-from twin.runtime.service import Resume
-from twin.runtime.summary import Fault
+from twin.contract import msgs
+from twin.contract.scenario import SupervisionParams
+from twin.coordinator.summary import Fault
+from twin.service.runner import Resume
 
 RECORDER_MAX_RESTARTS = 10
 """The recorder is restarted at once, every time, up to this many times (no endless loop)."""

@@ -13,7 +13,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from twin import msgs
+from twin.contract import msgs
 
 
 class RunningStats:

@@ -1,11 +1,11 @@
 """The supervisor behind ``twin launch``: router, start-up, liveness, the clock loop, outcome.
 
 It hosts an embedded Zenoh router on a free loopback port (or joins ``--connect``), starts
-the children (:mod:`twin.runtime.children`), waits for their liveliness tokens, drives the
+the children (:mod:`twin.coordinator.children`), waits for their liveliness tokens, drives the
 clock, and on the end or Ctrl-C stops every child: clock ``stop`` first, SIGTERM after a
-grace period, SIGKILL last. What becomes of a lost service is :mod:`twin.runtime.restarts`.
+grace period, SIGKILL last. What becomes of a lost service is :mod:`twin.coordinator.restarts`.
 
-Liveness: for a child it started, the process is the authority (:mod:`twin.runtime.liveness`):
+Liveness: for a child it started, the process is the authority (:mod:`twin.coordinator.liveness`):
 an exit is seen at once, a stop or a hang within seconds, and a vanished token of a process
 that runs on is a link problem, waited out rather than killed. A provider from outside has
 only its token: lost when it goes, taken back into the clock set when it returns.
@@ -26,9 +26,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from twin import msgs, recording
-from twin.runtime import scenario
-from twin.runtime.bus import (
+from twin import recording
+from twin.bus.session import (
     DEFAULT_ENDPOINT,
     Bus,
     BusConfig,
@@ -39,12 +38,13 @@ from twin.runtime.bus import (
     start_router,
     write_endpoint,
 )
-from twin.runtime.children import Children
-from twin.runtime.clock import Grants
-from twin.runtime.liveness import HUNG_AFTER_S, HUNG_CPU_S, ProcessWatch, exit_reason
-from twin.runtime.restarts import Restart, Restarts
-from twin.runtime.summary import Fault, RunRecord, outcome, report
-from twin.runtime.validate import InvalidMessage, decode
+from twin.contract import msgs, scenario
+from twin.contract.validate import InvalidMessage, decode
+from twin.coordinator.children import Children
+from twin.coordinator.clock import Grants
+from twin.coordinator.liveness import HUNG_AFTER_S, HUNG_CPU_S, ProcessWatch, exit_reason
+from twin.coordinator.restarts import Restart, Restarts
+from twin.coordinator.summary import Fault, RunRecord, outcome, report
 
 LINK_GRACE_S = 0.5
 """A child's token gone while its process runs is reported (``link-lost``) after this; an
@@ -88,7 +88,7 @@ class LaunchOptions:
     secure: str | None = None
     #: ``--lease-ms``: Zenoh link lease of the router, the supervisor and the children.
     lease_ms: int = BusConfig.lease_ms
-    #: ``--foxglove PORT``: the live Foxglove bridge (twin/tools/foxglove.py) on this port.
+    #: ``--foxglove PORT``: the live Foxglove bridge (twin/viewers/foxglove_live.py) on this port.
     foxglove_port: int | None = None
     #: ``--viewer``: "auto", "spawn", "web", a viewer's URL or a FILE.rrd; None: no viewer.
     viewer: str | None = None

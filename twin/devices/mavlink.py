@@ -48,7 +48,7 @@ subscriptions. ``health/uav`` once a second counts what came in, what was reject
 
 Bad input never stops the bridge: garbage datagrams and bad CRCs (pymavlink's BAD_DATA),
 NaN/infinite or out-of-range fields, messages from other systems, invalid setpoints (decoded
-and checked like every service's input, ``twin.runtime.validate``) are counted and dropped.
+and checked like every service's input, ``twin.contract.validate``) are counted and dropped.
 """
 
 from __future__ import annotations
@@ -67,11 +67,11 @@ from typing import Any
 
 import zenoh
 
-from twin import msgs
-from twin.runtime.bus import Bus, BusConfig
-from twin.runtime.input_gate import InputGate
-from twin.runtime.process import StopFlag
-from twin.runtime.validate import InvalidMessage, decode
+from twin.bus.process import StopFlag
+from twin.bus.session import Bus, BusConfig
+from twin.contract import msgs
+from twin.contract.validate import InvalidMessage, decode
+from twin.service.input_gate import InputGate
 
 log = logging.getLogger("mavlink")
 
@@ -902,7 +902,7 @@ def run_cli(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m twin.tools.mavlink``: the same as ``twin mavlink``."""
+    """``python -m twin.devices.mavlink``: the same as ``twin mavlink``."""
     p = argparse.ArgumentParser(
         prog="twin mavlink",
         description="Bridge a MAVLink autopilot into a tethertwin as its uav service.",

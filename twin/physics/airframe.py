@@ -16,9 +16,9 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from twin.contract.checkpoint import attrs_snapshot, restore_attrs
 from twin.physics._kernels import hypot, jit, remainder
 from twin.physics.checks import check_range as _check
-from twin.runtime.checkpoint import attrs_snapshot, restore_attrs
 
 G = 9.81  # m/s^2, the project's g (ARCHITECTURE.md)
 

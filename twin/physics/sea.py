@@ -16,10 +16,10 @@ from functools import lru_cache
 import numpy as np
 import numpy.typing as npt
 
+from twin.contract.checkpoint import attrs_snapshot, restore_attrs, rng_state, set_rng_state
 from twin.physics._kernels import jit
 from twin.physics.checks import check_int as _check_int
 from twin.physics.checks import check_range as _check
-from twin.runtime.checkpoint import attrs_snapshot, restore_attrs, rng_state, set_rng_state
 
 G = 9.81  # m/s^2, the project's g (ARCHITECTURE.md)
 KNOT_MPS = 1852.0 / 3600.0  # m/s per knot

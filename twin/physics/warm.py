@@ -11,7 +11,9 @@ and float64 arrays), no state of a run touched.
 
 from __future__ import annotations
 
-from twin.physics import sea, tether, uav, winch
+from twin.physics import airframe as uav
+from twin.physics import drum as winch
+from twin.physics import sea, tether
 
 
 def warm_up() -> None:

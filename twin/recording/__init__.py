@@ -42,8 +42,8 @@ One module a job, bottom up (none imports one listed after it):
 
 Call sites read ``from twin import recording`` and ``recording.scan(...)``. Recordings back
 out, on top of these and imported only by their commands (they load Rerun or Zenoh):
-:mod:`~twin.recording.rerun_scene` (decoded messages -> Rerun, shared with ``twin viewer``),
-:mod:`~twin.recording.rerun` (``twin replay``) and :mod:`~twin.recording.play` (``twin play``).
+:mod:`~twin.viewers.scene` (decoded messages -> Rerun, shared with ``twin viewer``),
+:mod:`~twin.viewers.replay` (``twin replay``) and :mod:`~twin.commands.play` (``twin play``).
 """
 
 from twin.recording.audit import audit, describe_audit, recorded_per_service

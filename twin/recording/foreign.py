@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from twin import msgs
+from twin.contract import msgs
 from twin.recording.format import LIBRARY, RUN_METADATA
 from twin.recording.reader import Scan, run_info, scan
 

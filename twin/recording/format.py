@@ -23,7 +23,8 @@ from pathlib import Path
 from google.protobuf.message import DecodeError, Message
 from mcap_protobuf.schema import build_file_descriptor_set
 
-from twin import __version__, msgs
+from twin import __version__
+from twin.contract import msgs
 
 RUN_METADATA = "tethertwin.run"
 RECORDER_METADATA = "tethertwin.recorder"
@@ -112,7 +113,8 @@ def plausible_time(sim_time_s: float) -> bool:
 def schema_data(cls: type[Message]) -> bytes:
     """The protobuf schema data (a serialised ``FileDescriptorSet``) of a message class:
     the whole of tethertwin.proto for the twin's messages, else the class's own file and its
-    imports (Foxglove's). The MCAP writer and the live bridge (twin/tools/foxglove.py) use it."""
+    imports (Foxglove's). The MCAP writer and the live bridge (twin/viewers/foxglove_live.py)
+    use it."""
     if cls.DESCRIPTOR.file.package == msgs.Header.DESCRIPTOR.file.package:
         return _twin_fd_set()
     return build_file_descriptor_set(cls).SerializeToString()

@@ -24,7 +24,7 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
 from google.protobuf.message import DecodeError, Message
 
-from twin import msgs
+from twin.contract import msgs
 from twin.recording.format import FOXGLOVE_PREFIX
 
 TOPIC_TRANSFORMS = f"{FOXGLOVE_PREFIX}transforms"

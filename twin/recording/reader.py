@@ -21,7 +21,7 @@ from pathlib import Path
 
 from mcap.records import Attachment, Channel, Metadata, Schema, Statistics
 
-from twin import msgs
+from twin.contract import msgs
 from twin.recording.files import recording_files
 from twin.recording.format import (
     BEFORE_METADATA,

@@ -24,7 +24,7 @@ from mcap.data_stream import RecordBuilder
 from mcap.records import Metadata
 from mcap.writer import CompressionType, Writer
 
-from twin import msgs
+from twin.contract import msgs
 from twin.recording.files import segment_path, whereabouts
 from twin.recording.format import (
     BEFORE_METADATA,

@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterable, Mapping
 
 from google.protobuf.message import Message
 
-from twin.runtime.validate import InvalidMessage, SeqTracker, decode
+from twin.contract.validate import InvalidMessage, SeqTracker, decode
 
 MAX_SOURCES = 256
 """Distinct (key, source) pairs tracked; more is a flood, not a twin. A twin has one source per

@@ -4,7 +4,7 @@ A service is a :class:`Service` subclass naming its input and output keys and im
 :meth:`Service.step`. :class:`ServiceRunner` does the rest:
 
 * subscribes to ``clock`` and the inputs; Zenoh callbacks only push payloads into a queue,
-  the main thread decodes and validates them (:mod:`twin.runtime.validate`);
+  the main thread decodes and validates them (:mod:`twin.contract.validate`);
 * lockstep: a clock message grants every tick up to its ``tick``. For each tick k it
   waits for every input stamped k-1 (tick 0 steps on the initial state), steps and
   publishes its outputs stamped k; having stepped a granted tick it acknowledges it on
@@ -38,14 +38,13 @@ from typing import ClassVar
 
 from google.protobuf.message import Message
 
-from twin import msgs
-from twin.argtypes import bounded_int
+from twin.bus.process import StopFlag, die_with_parent
+from twin.bus.session import SUPERVISOR, Bus, BusConfig, open_when_up
+from twin.contract import msgs, scenario
+from twin.contract.validate import InvalidMessage
 from twin.physics import warm
-from twin.runtime import scenario
-from twin.runtime.bus import SUPERVISOR, Bus, BusConfig, open_when_up
-from twin.runtime.input_gate import InputGate
-from twin.runtime.process import StopFlag, die_with_parent
-from twin.runtime.validate import InvalidMessage
+from twin.service.argtypes import bounded_int
+from twin.service.input_gate import InputGate
 
 log = logging.getLogger(__name__)
 
@@ -305,7 +304,7 @@ class ServiceRunner:
         self._queue.put((_IMPOSTOR + suffix, (zid or "").encode()))
 
     def _impostor(self, token: str, zid: str) -> None:
-        """Report a second holder of a token, once: it is never trusted (twin.runtime.bus)."""
+        """Report a second holder of a token, once: it is never trusted (twin.bus.session)."""
         if (token, zid) in self._impostors:
             return
         self._impostors.add((token, zid))
@@ -538,7 +537,7 @@ class ServiceRunner:
         self.service.event("step-failed", text, msgs.SEVERITY_ERROR)
 
     def step_ready(self, tick: int) -> bool:
-        """Lockstep without a clock (``twin.runtime.inproc``): take what has arrived, then step
+        """Lockstep without a clock (``twin.coordinator.inproc``): take what has arrived, then step
         ``tick`` if every input stamped tick - 1 is in. Returns whether it stepped."""
         self._drain(0.0)
         inputs = self._inputs_for(tick)
@@ -739,7 +738,7 @@ def service_command(
     """The command line of service (or recorder) ``name`` in a fresh Python process, with
     :func:`parser`'s options: what ``twin launch``, ``twin play`` and the tests start.
 
-    ``scenario_file`` is the resolved scenario (:func:`twin.runtime.scenario.write_resolved`): the
+    ``scenario_file`` is the resolved scenario (:func:`twin.contract.scenario.write_resolved`): the
     process takes its rate, seed and clock mode from it, never from flags of its own.
     """
     cmd = [sys.executable, "-m", f"twin.services.{name}", "--twin-id", twin_id]

@@ -9,11 +9,10 @@ from collections.abc import Mapping
 import numpy as np
 from google.protobuf.message import Message
 
-from twin import msgs, topology
+from twin.contract import msgs, scenario, topology
+from twin.contract.checkpoint import flatten, unflatten
 from twin.physics.sea import BoatDrift, BoatHeave, WaveField, WindModel, build_up
-from twin.runtime import scenario
-from twin.runtime.checkpoint import flatten, unflatten
-from twin.runtime.service import Service, main, vec3
+from twin.service.runner import Service, main, vec3
 
 
 class Disturbance(Service):

@@ -8,8 +8,9 @@ from collections.abc import Mapping
 
 from google.protobuf.message import Message
 
-from twin import msgs, topology
-from twin.cache import cache_key, cached_arrays
+from twin.contract import msgs, scenario, topology
+from twin.contract.checkpoint import flatten, unflatten
+from twin.coordinator.summary import RunningStats
 from twin.physics import catenary, reference
 from twin.physics.reference import (
     LowPass,
@@ -18,10 +19,8 @@ from twin.physics.reference import (
     station,
     table_columns,
 )
-from twin.runtime import scenario
-from twin.runtime.checkpoint import flatten, unflatten
-from twin.runtime.service import Service, main, vec3, xyz
-from twin.runtime.summary import RunningStats
+from twin.service.cache import cache_key, cached_arrays
+from twin.service.runner import Service, main, vec3, xyz
 
 _METHODS = {
     "robust": msgs.LENGTH_METHOD_ROBUST,

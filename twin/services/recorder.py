@@ -47,11 +47,11 @@ from pathlib import Path
 import zenoh
 from google.protobuf.message import DecodeError
 
-from twin import msgs, recording
-from twin.runtime import scenario
-from twin.runtime.bus import PIN_WAIT_S, TOKEN_QUERY_S, Bus, Inbox, Publisher
-from twin.runtime.process import StopFlag, die_with_parent
-from twin.runtime.service import bus_config, parser
+from twin import recording
+from twin.bus.process import StopFlag, die_with_parent
+from twin.bus.session import PIN_WAIT_S, TOKEN_QUERY_S, Bus, Inbox, Publisher
+from twin.contract import msgs, scenario
+from twin.service.runner import bus_config, parser
 
 log = logging.getLogger("recorder")
 

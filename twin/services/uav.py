@@ -7,14 +7,13 @@ from collections.abc import Mapping
 
 from google.protobuf.message import Message
 
-from twin import msgs, topology
+from twin.contract import msgs, scenario, topology
+from twin.contract.checkpoint import flatten, unflatten
+from twin.physics.airframe import Uav as UavModel
 from twin.physics.coupling import ForceLowPass
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether
-from twin.physics.uav import Uav as UavModel
-from twin.runtime import scenario
-from twin.runtime.checkpoint import flatten, unflatten
-from twin.runtime.service import Service, main, vec3, xyz
+from twin.service.runner import Service, main, vec3, xyz
 
 
 class Uav(Service):

@@ -8,17 +8,16 @@ from collections.abc import Mapping
 
 from google.protobuf.message import Message
 
-from twin import msgs, topology
+from twin.contract import msgs, scenario, topology
+from twin.contract.checkpoint import bytes_words, flatten, unflatten, words_bytes
+from twin.coordinator.summary import RunningStats
+from twin.physics.drum import Winch as WinchModel
+from twin.physics.drum import WinchMode
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether, TetherSample
 from twin.physics.tether_drag import WindProfile
 from twin.physics.tether_dynamic import DynamicTether
-from twin.physics.winch import Winch as WinchModel
-from twin.physics.winch import WinchMode
-from twin.runtime import scenario
-from twin.runtime.checkpoint import bytes_words, flatten, unflatten, words_bytes
-from twin.runtime.service import Service, main, vec3, xyz
-from twin.runtime.summary import RunningStats
+from twin.service.runner import Service, main, vec3, xyz
 
 _MODES = {
     msgs.WINCH_MODE_TRACK: WinchMode.TRACK,

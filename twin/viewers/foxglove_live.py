@@ -49,10 +49,11 @@ from foxglove import Channel, Context, Schema
 from foxglove.websocket import Capability
 from google.protobuf.message import DecodeError, Message
 
-from twin import msgs, recording
-from twin.argtypes import bounded_int
-from twin.runtime.bus import Bus, BusConfig, default_connect
-from twin.runtime.process import StopFlag, die_with_parent
+from twin import recording
+from twin.bus.process import StopFlag, die_with_parent
+from twin.bus.session import Bus, BusConfig, default_connect
+from twin.contract import msgs
+from twin.service.argtypes import bounded_int
 
 log = logging.getLogger("foxglove")
 
@@ -133,7 +134,7 @@ class BridgeStats:
     dropped: int = 0
     """Samples dropped because the bridge was behind (queue full, or unbridged at the stop)."""
     foreign: int = 0
-    """Samples the bus dropped: not from their key's provider (twin.runtime.bus pinning)."""
+    """Samples the bus dropped: not from their key's provider (twin.bus.session pinning)."""
     scene_skipped: int = 0
     """Messages no scene could be made of (NaN or infinity where the scene needs a number)."""
     client_errors: int = 0
@@ -388,7 +389,7 @@ port_number = bounded_int(0, 65535, "a port number")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``twin foxglove`` (and of ``python -m twin.tools.foxglove``)."""
+    """The options of ``twin foxglove`` (and of ``python -m twin.viewers.foxglove_live``)."""
     p.add_argument(
         "--connect",
         action="append",
@@ -469,7 +470,8 @@ def run_cli(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m twin.tools.foxglove`` (what ``twin launch --foxglove`` runs)."""
+    """Entry point of ``python -m twin.viewers.foxglove_live`` (what ``twin launch --foxglove``
+    runs)."""
     p = argparse.ArgumentParser(prog="twin foxglove", description=DESCRIPTION)
     add_arguments(p)
     return run_cli(p.parse_args(argv))

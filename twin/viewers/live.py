@@ -4,7 +4,7 @@ A read-only bus client (it publishes nothing and is in no clock set, so it canno
 lockstep clock): Zenoh callbacks only put the payload into a bounded queue; when the queue is
 full the message is dropped and counted. The main thread takes the queue every
 :data:`BATCH_S` of wall time, decodes it and sends what is complete as columns with
-:mod:`twin.recording.rerun_scene` (entities, styles, blueprint and timelines of ``twin
+:mod:`twin.viewers.scene` (entities, styles, blueprint and timelines of ``twin
 replay``). Sim time (``header.sim_time_s``) is its timeline.
 
 Complete means every per-tick key has reached the tick: some entities join keys of one tick
@@ -36,11 +36,11 @@ from typing import Any
 
 import zenoh
 
-from twin import msgs
-from twin.recording import rerun_scene
-from twin.runtime.bus import Bus, BusConfig, free_port
-from twin.runtime.process import StopFlag
-from twin.runtime.scenario import PROVIDES, PROVIDES_KEYS
+from twin.bus.process import StopFlag
+from twin.bus.session import Bus, BusConfig, free_port
+from twin.contract import msgs
+from twin.contract.scenario import PROVIDES, PROVIDES_KEYS
+from twin.viewers import scene as rerun_scene
 
 BATCH_S = 0.2
 """Wall time between two batches sent to Rerun (s)."""
@@ -60,7 +60,7 @@ HOLD_S = 5.0
 provider counts as heard when its token appears, so a key not yet seen holds too). In lockstep
 no key runs ahead of a slow one by more than a tick; this bounds the wait for a lost one."""
 NAME = "viewer"
-"""Its identity with ``--secure`` (a read-only one in the ACL, twin.secure.READ_ONLY)."""
+"""Its identity with ``--secure`` (a read-only one in the ACL, twin.commands.secure.READ_ONLY)."""
 TOKEN = f"alive/{NAME}"
 """The viewer's liveliness token: declared once it is subscribed."""
 SERVER_UP_S = 20.0
@@ -314,10 +314,10 @@ class LiveViewer:
 
 
 def _viewer(args: argparse.Namespace) -> int:
-    from twin.runtime.bus import check_twin_id
+    from twin.bus.session import check_twin_id
 
     if args.parent_pid:
-        from twin.runtime.process import die_with_parent
+        from twin.bus.process import die_with_parent
 
         die_with_parent(args.parent_pid)
     try:

@@ -2,9 +2,9 @@
 
 ``twin replay`` reads a recording (every file of a rotated one), turns each key into columns
 and sends them to Rerun in bulk (``send_columns``: one call per entity, not one per sample),
-through :mod:`twin.recording.rerun_scene` (entities, styles and blueprint shared with the
+through :mod:`twin.viewers.scene` (entities, styles and blueprint shared with the
 live viewer, ``twin viewer``), all on a ``sim_time`` timeline. Back onto Zenoh is
-:mod:`twin.recording.play`.
+:mod:`twin.commands.play`.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from twin import recording
-from twin.recording import rerun_scene
+from twin.viewers import scene as rerun_scene
 
 APP_ID, TIMELINE = rerun_scene.APP_ID, rerun_scene.TIMELINE
 Columns = rerun_scene.Columns

@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 from google.protobuf.message import DecodeError
 
-from twin import msgs, recording
+from twin import recording
+from twin.contract import msgs
 
 APP_ID = "tethertwin"
 TIMELINE = "sim_time"

@@ -1,10 +1,10 @@
 """tethertwin-msgs: the twin's wire contract for a device project, without the twin.
 
 ``tethertwin_pb2`` is generated from ``schemas/tethertwin.proto`` (the same file as the twin's
-``twin/msgs/tethertwin_pb2.py``; a test keeps them equal). :data:`KEYS` maps each key suffix
-(under ``tethertwin/<twin-id>/``) to its message class, :data:`PROVIDES` the keys of each
+``twin/contract/msgs/tethertwin_pb2.py``; a test keeps them equal). :data:`KEYS` maps each key
+suffix (under ``tethertwin/<twin-id>/``) to its message class, :data:`PROVIDES` the keys of each
 service and :data:`READS` its inputs, all from :mod:`tethertwin_msgs.topology` (a copy of the
-twin's ``twin/topology.py``, kept equal by ``scripts/gen_msgs.py`` and a test).
+twin's ``twin/contract/topology.py``, kept equal by ``scripts/gen_msgs.py`` and a test).
 :mod:`tethertwin_msgs.provider` is the runtime every template in ``examples/`` uses (finding
 the twin, the clock protocol, coming back).
 Depends on ``protobuf`` and ``eclipse-zenoh`` only.
@@ -57,7 +57,7 @@ __all__ = [
 #: Key suffix -> message class (``*``: one chunk, the service's name).
 KEYS = {key: getattr(tethertwin_pb2, name) for key, name in topology.MESSAGES.items()}
 
-#: The data keys each service publishes (the twin's ``twin.runtime.scenario.PROVIDES``).
+#: The data keys each service publishes (the twin's ``twin.contract.scenario.PROVIDES``).
 PROVIDES = topology.PROVIDES
 
 #: The data keys each service reads (a lockstep step k waits for them stamped k - 1).

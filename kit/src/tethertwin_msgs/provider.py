@@ -79,7 +79,7 @@ class Model(Protocol):
 
 
 def endpoint_file(twin_id: str) -> Path:
-    """Where ``twin launch`` writes its router's endpoint (the rule of ``twin.runtime.bus``):
+    """Where ``twin launch`` writes its router's endpoint (the rule of ``twin.bus.session``):
     ``$TETHERTWIN_RUNTIME_DIR``, else ``$XDG_RUNTIME_DIR/tethertwin``, else
     ``<tmp>/tethertwin-<uid>``; the file is ``<twin-id>.endpoint``."""
     if os.environ.get("TETHERTWIN_RUNTIME_DIR"):

@@ -11,8 +11,8 @@ from google.protobuf import descriptor_pb2
 from google.protobuf.descriptor import FileDescriptor
 from google.protobuf.message import Message
 
-from twin.msgs import tethertwin_pb2
-from twin.msgs.tethertwin_pb2 import (
+from twin.contract.msgs import tethertwin_pb2
+from twin.contract.msgs.tethertwin_pb2 import (
     Ack,
     Checkpoint,
     Clock,

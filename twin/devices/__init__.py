@@ -1,0 +1,1 @@
+"""Bridges between the twin and real devices: :mod:`.mavlink` (a flight controller)."""
