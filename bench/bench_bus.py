@@ -28,8 +28,10 @@ import sys
 import time
 import uuid
 
+from twin.bus.config import BusConfig
+from twin.bus.endpoints import loopback_endpoint
 from twin.bus.process import StopFlag
-from twin.bus.session import Bus, BusConfig, loopback_endpoint, start_router
+from twin.bus.session import Bus, start_router
 from twin.contract.msgs import Ack, Clock, Header
 
 

@@ -30,7 +30,8 @@ from _faults import TwinUnderTest
 from rich.console import Console
 from rich.table import Table
 
-from twin.bus.session import loopback_endpoint, start_router
+from twin.bus.endpoints import loopback_endpoint
+from twin.bus.session import start_router
 from twin.contract.scenario import SERVICES
 from twin.coordinator.liveness import STOPPED_AFTER_S
 

@@ -29,7 +29,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from twin import recording
-from twin.bus.session import free_port
+from twin.bus.endpoints import free_port
 from twin.contract import msgs
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]

@@ -39,7 +39,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from twin.burners import burners
-from twin.bus.session import Bus, BusConfig, loopback_endpoint
+from twin.bus.config import BusConfig
+from twin.bus.endpoints import loopback_endpoint
+from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.contract.validate import InvalidMessage, decode
 

@@ -37,8 +37,9 @@ sys.path.insert(0, str(ROOT / "tests"))  # the synthetic run, shared with the te
 import _synthetic  # noqa: E402
 
 from twin import recording  # noqa: E402
+from twin.bus.endpoints import loopback_endpoint  # noqa: E402
 from twin.bus.process import StopFlag  # noqa: E402
-from twin.bus.session import loopback_endpoint, start_router  # noqa: E402
+from twin.bus.session import start_router  # noqa: E402
 from twin.contract import msgs  # noqa: E402
 from twin.viewers import replay  # noqa: E402
 

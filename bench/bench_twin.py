@@ -28,7 +28,8 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from twin.bus.session import loopback_endpoint, start_router
+from twin.bus.endpoints import loopback_endpoint
+from twin.bus.session import start_router
 from twin.contract import msgs
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from _cdp import DevTools
 
-from twin.bus.session import free_port
+from twin.bus.endpoints import free_port
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_chromium = pytest.mark.needs_chromium

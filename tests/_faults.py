@@ -13,7 +13,8 @@ from pathlib import Path
 
 from _net import pids_matching
 
-from twin.bus.session import Bus, BusConfig
+from twin.bus.config import BusConfig
+from twin.bus.session import Bus
 from twin.contract import msgs
 
 

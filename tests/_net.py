@@ -9,8 +9,9 @@ from pathlib import Path
 
 import zenoh
 
+from twin.bus.config import BusConfig
 from twin.bus.process import STACKS_SIGNAL
-from twin.bus.session import Bus, BusConfig
+from twin.bus.session import Bus
 
 
 def connect_when_up(endpoint: str, twin_id: str, timeout_s: float = 30.0) -> Bus:

@@ -12,7 +12,8 @@ from contextlib import contextmanager
 import zenoh
 
 from twin.burners import burners
-from twin.bus.session import Bus, loopback_endpoint, start_router
+from twin.bus.endpoints import loopback_endpoint
+from twin.bus.session import Bus, start_router
 
 #: Burners per core for :func:`busy_machine`: 1 keeps every core busy beside the twin (a load
 #: average of about the cores plus the twin); bench/bench_load.py measures 2 and 4 per core.

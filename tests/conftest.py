@@ -15,7 +15,8 @@ import pytest
 from _chromium import CHROMIUM
 from _shared import free_router, new_twin_id
 
-from twin.bus.session import Bus, BusConfig
+from twin.bus.config import BusConfig
+from twin.bus.session import Bus
 from twin.physics import warm
 
 WaitUntil = Callable[..., bool]

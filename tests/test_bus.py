@@ -19,22 +19,11 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from twin.bus.session import (
-    CACHE_QUERY_S,
-    PIN_WAIT_S,
-    RECONCILE_S,
-    Bus,
-    BusConfig,
-    Trust,
-    _Gate,
-    free_port,
-    key,
-    loopback_endpoint,
-    make_config,
-    provider_of,
-    split_token,
-    suffix_of,
-)
+from twin.bus.config import BusConfig, make_config
+from twin.bus.endpoints import free_port, loopback_endpoint
+from twin.bus.keys import key, suffix_of
+from twin.bus.session import CACHE_QUERY_S, Bus
+from twin.bus.trust import PIN_WAIT_S, RECONCILE_S, Trust, _Gate, provider_of, split_token
 from twin.contract.msgs import Ack, Event, Header, Health, UavState, UsvState, Vector3, WindState
 
 ROOT = Path(__file__).resolve().parents[1]

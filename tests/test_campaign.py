@@ -27,7 +27,7 @@ import pytest
 from PIL import Image
 from rich.console import Console
 
-from twin.bus.session import free_port
+from twin.bus.endpoints import free_port
 from twin.campaign import report, run, spec
 from twin.campaign.run import KEY, figures, read_results, run_campaign, run_mission
 from twin.commands.main import main

@@ -291,7 +291,9 @@ def test_an_unreachable_network_exits_2_without_a_traceback() -> None:
 
 def test_check_a_secured_twin(tmp_path, twin_id) -> None:
     """Mutual TLS: the check presents a certificate of the twin's CA; without one it cannot join."""
-    from twin.bus.session import Bus, BusConfig, free_port, start_router
+    from twin.bus.config import BusConfig
+    from twin.bus.endpoints import free_port
+    from twin.bus.session import Bus, start_router
     from twin.commands import secure
 
     tls = tmp_path / "secrets"

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from tests._net import connect_when_up
-from twin.bus.session import loopback_endpoint
+from twin.bus.endpoints import loopback_endpoint
 from twin.contract import msgs
 from twin.contract.validate import decode
 from twin.recording import scan_recording

@@ -19,7 +19,7 @@ import pytest
 from _recording import run_twin
 
 from twin import recording
-from twin.bus.session import loopback_endpoint
+from twin.bus.endpoints import loopback_endpoint
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 

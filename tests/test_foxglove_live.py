@@ -34,7 +34,8 @@ from websockets.protocol import State
 from websockets.typing import Subprotocol
 from websockets.uri import parse_uri
 
-from twin.bus.session import Bus, free_port
+from twin.bus.endpoints import free_port
+from twin.bus.session import Bus
 from twin.commands import main as cli
 from twin.contract import msgs
 from twin.viewers.foxglove_live import Bridge, SampleQueue

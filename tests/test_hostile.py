@@ -24,8 +24,11 @@ from _shared import free_router, new_twin_id
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin.bus.session import SUPERVISOR, Bus, BusConfig, loopback_endpoint
+from twin.bus.config import BusConfig
+from twin.bus.endpoints import loopback_endpoint
+from twin.bus.session import Bus
 from twin.contract import msgs
+from twin.contract.topology import SUPERVISOR
 
 DURATION_S = "6"
 SEED = "7"

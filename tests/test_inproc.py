@@ -16,7 +16,7 @@ import pytest
 from _shared import new_twin_id
 from rich.console import Console
 
-from twin.bus.session import loopback_endpoint
+from twin.bus.endpoints import loopback_endpoint
 from twin.contract import scenario
 from twin.coordinator import inproc
 from twin.coordinator.launch import LaunchOptions, launch

@@ -22,7 +22,9 @@ from _recording import ROOT, run_twin, twin_cmd
 from _shared import new_twin_id
 from rerun.chunk import RrdReader
 
-from twin.bus.session import Bus, BusConfig, loopback_endpoint, start_router
+from twin.bus.config import BusConfig
+from twin.bus.endpoints import loopback_endpoint
+from twin.bus.session import Bus, start_router
 from twin.contract import msgs
 from twin.viewers import live as viewer
 from twin.viewers import replay

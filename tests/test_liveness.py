@@ -15,7 +15,8 @@ from _recorder import start_recorder, stop_recorder
 from _shared import free_router, new_twin_id
 
 from twin.burners import burners
-from twin.bus.session import Bus, BusConfig
+from twin.bus.config import BusConfig
+from twin.bus.session import Bus
 from twin.coordinator.liveness import HUNG_AFTER_S, HUNG_CPU_S, ProcessWatch, read_stat
 
 pytestmark = pytest.mark.timeout(300)

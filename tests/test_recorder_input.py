@@ -22,7 +22,8 @@ from _recording import ROOT
 from _shared import busy_machine, free_router, new_twin_id
 
 from twin import recording
-from twin.bus.session import Bus, BusConfig
+from twin.bus.config import BusConfig
+from twin.bus.session import Bus
 from twin.contract import msgs
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]

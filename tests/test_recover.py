@@ -21,7 +21,7 @@ from _recording import ROOT, run_twin, twin_cmd
 from mcap.reader import make_reader
 
 from twin import recording
-from twin.bus.session import loopback_endpoint
+from twin.bus.endpoints import loopback_endpoint
 from twin.contract import msgs
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]

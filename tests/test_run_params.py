@@ -12,9 +12,9 @@ import pytest
 from _recorder import start_recorder, stop_recorder
 
 from twin import recording
-from twin.bus.session import SUPERVISOR
 from twin.commands import play
 from twin.contract import msgs, scenario
+from twin.contract.topology import SUPERVISOR
 from twin.coordinator.children import Children
 from twin.coordinator.supervisor import LaunchOptions
 from twin.service.runner import parser, service_command

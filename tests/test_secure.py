@@ -21,7 +21,9 @@ from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from rerun.chunk import RrdReader
 
-from twin.bus.session import Bus, BusConfig, free_port, make_config, start_router, tls_endpoint
+from twin.bus.config import BusConfig, make_config, tls_endpoint
+from twin.bus.endpoints import free_port
+from twin.bus.session import Bus, start_router
 from twin.commands import secure
 from twin.contract import msgs
 from twin.contract.scenario import PROVIDES

@@ -17,8 +17,10 @@ from _faults import assert_faults, assert_outcome
 from _net import connect_when_up, pids_matching
 from _shared import busy_machine, free_router, new_twin_id
 
+from twin.bus.config import BusConfig
+from twin.bus.endpoints import loopback_endpoint
 from twin.bus.process import STACKS_SIGNAL
-from twin.bus.session import Bus, BusConfig, loopback_endpoint
+from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.service.runner import service_command
 

@@ -27,7 +27,7 @@ from _chromium import (
 from _net import pids_matching
 from _recording import ROOT
 
-from twin.bus.session import free_port
+from twin.bus.endpoints import free_port
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 

@@ -1,11 +1,12 @@
-"""The Zenoh layer every tethertwin process uses.
+"""A Zenoh session for one twin (:class:`Bus`), its publishers and inboxes, and the embedded
+router (:func:`start_router`).
 
 One :class:`Bus` is one Zenoh session bound to one twin: keys are ``tethertwin/<twin-id>/<suffix>``
 and every method takes the suffix only. The topology is a star: the launcher hosts an embedded
 router (:func:`start_router`) and each service opens a client session to it, so no zenohd and
 no multicast are needed (containers and CI often have no multicast).
 
-Rules baked in here (see docs "Pitfalls" in ARCHITECTURE.md):
+Rules baked in here (docs/architecture.md, "Pitfalls we measured"):
 
 - Publishing is reliable with congestion control BLOCK: once the queues towards a lagging
   subscriber are full (socket buffers and Zenoh queues, tens of MB), the publisher waits
@@ -26,13 +27,7 @@ Rules baked in here (see docs "Pitfalls" in ARCHITECTURE.md):
 - Open sessions only in the process that uses them: a process forked after opening a session
   hangs. Start services with ``subprocess`` (or multiprocessing's ``spawn``).
 
-Pinning (docs/security.md): each key has a provider (:func:`provider_of`), and only the
-session holding that provider's liveliness token may put on it. Tokens are declared as
-``<suffix>/<zid>`` and every publisher stamps its samples' source info, so a subscriber can
-tell who sent a sample; a sample from any other session is dropped before any callback or
-inbox and counted (:meth:`Bus.foreign`). Callers keep using ``alive/<name>``: the zid chunk
-is added and removed here. The first session seen holding a token is pinned; a second one is
-an impostor (:meth:`Bus.watch_impostors`), never trusted, and cannot hide the pinned one's loss.
+Who may put on which key, and how a sample from anyone else is dropped: :mod:`twin.bus.trust`.
 """
 
 from __future__ import annotations
@@ -41,21 +36,13 @@ import atexit
 import dataclasses
 import datetime
 import itertools
-import json
 import logging
-import os
-import re
 import signal
-import socket
-import tempfile
 import threading
 import time
 import weakref
-from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
-from pathlib import Path
 from types import TracebackType
 from typing import Any
 
@@ -63,22 +50,24 @@ import zenoh
 import zenoh.ext
 from google.protobuf.message import Message
 
+from twin.bus.config import HEARTBEAT_S, LEASE_MS, BusConfig, make_config
+from twin.bus.endpoints import default_connect
+from twin.bus.keys import ROOT, key
 from twin.bus.process import StopFlag
+from twin.bus.trust import (
+    PIN_WAIT_S,
+    TOKEN_QUERY_S,
+    DataCallback,
+    ImpostorCallback,
+    LivelinessCallback,
+    Trust,
+    _Gate,
+    sample_zid,
+    split_token,
+)
 from twin.contract.msgs import message_type_for
-from twin.contract.topology import PROVIDES, SUPERVISOR
 
 log = logging.getLogger(__name__)
-
-ROOT = "tethertwin"
-MODES = ("client", "peer", "router")
-LEASE_MS = 5000
-"""Default link lease (ms): long enough that a busy machine never drops a live link (issue 11).
-A death is found from the process (the launcher) or its closed socket, not from the lease."""
-#: Missed keep-alives per lease before a link is declared dead (lease / 4 between messages).
-KEEP_ALIVE = 4
-
-#: Samples an advanced publisher keeps for late or restarted subscribers: 10 s at 50 Hz.
-CACHE_SAMPLES = 500
 #: Period (s) of a history inbox's queries for samples it may have missed last: only matters
 #: for a sample lost at the very end; gaps before a newer sample are recovered at once.
 RECOVERY_QUERY_S = 1.0
@@ -86,105 +75,8 @@ RECOVERY_QUERY_S = 1.0
 CACHE_QUERY_S = 10.0
 #: Wall time (s) past a query's own timeout that its caller waits for Zenoh to end it.
 QUERY_GRACE_S = 5.0
-#: Period (s) of an advanced publisher's heartbeat: subscribers detect a lost last sample.
-HEARTBEAT_S = 0.5
-#: Wall time (s) a sample waits for its provider's token before it is judged without one.
-PIN_WAIT_S = 1.0
-#: Wall time (s) a token query may take. A held sample is judged without a token only after a
-#: query asked after it came was answered in full: on a busy machine the token watcher and the
-#: query lag, and a provider whose token is merely slow must not be taken for a stranger.
-TOKEN_QUERY_S = 5.0
-#: Wall time (s) between two full token queries that must both miss a pinned holder's token
-#: before it is taken as gone without Zenoh reporting its removal (:meth:`Trust.reconcile`).
-RECONCILE_S = 1.0
-#: Samples one subscription holds while their providers' tokens are unknown (memory bound);
-#: beyond it the oldest is judged at once, as if it had waited PIN_WAIT_S.
-HOLD_MAX = 65536
-#: Provider of ``events``: any session holding a pinned token of the twin.
-ANY = "*"
 
 Payload = Message | bytes | bytearray | memoryview
-DataCallback = Callable[[str, bytes], None]
-LivelinessCallback = Callable[..., None]  # (suffix, alive) or, with_zid, (suffix, alive, zid)
-ImpostorCallback = Callable[[str, str | None], None]
-
-_DATA_PROVIDER = {k: name for name, keys in PROVIDES.items() for k in keys}
-_OWN_KEYS = ("ack", "health", "state")  # <kind>/<service> keys, put by that service
-_ZID = re.compile(r"^[0-9a-f]{1,32}$")
-_PASS, _DROP, _HOLD = range(3)
-
-_FORBIDDEN_IN_ID = set("/*$?#") | set(" \t\n")
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago (the OS picks it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def loopback_endpoint(port: int | None = None) -> str:
-    """``tcp/127.0.0.1:<port>``, on a free port when ``port`` is None."""
-    return f"tcp/127.0.0.1:{free_port() if port is None else port}"
-
-
-# -- finding the twin: the default endpoint and the endpoint file ---------------------------
-
-DEFAULT_PORT = 7447
-"""Zenoh's usual port: the launcher's router listens on it when it is free."""
-DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
-ENDPOINT_DIR_ENV = "TETHERTWIN_RUNTIME_DIR"
-"""Overrides where endpoint files live (tests, several users sharing a directory)."""
-
-
-def endpoint_dir() -> Path:
-    """Where a launcher writes the endpoint of each twin it hosts.
-
-    ``$TETHERTWIN_RUNTIME_DIR``, else ``$XDG_RUNTIME_DIR/tethertwin``, else
-    ``<tmp>/tethertwin-<uid>`` (per user). The same rule is in the provider kit
-    (``kit/src/tethertwin_msgs/provider.py``), which must not import the twin.
-    """
-    if os.environ.get(ENDPOINT_DIR_ENV):
-        return Path(os.environ[ENDPOINT_DIR_ENV])
-    if os.environ.get("XDG_RUNTIME_DIR"):
-        return Path(os.environ["XDG_RUNTIME_DIR"]) / ROOT
-    return Path(tempfile.gettempdir()) / f"{ROOT}-{os.getuid()}"
-
-
-def endpoint_file(twin_id: str) -> Path:
-    """The file holding the router endpoint of twin ``twin_id`` (one line)."""
-    return endpoint_dir() / f"{check_twin_id(twin_id)}.endpoint"
-
-
-def write_endpoint(twin_id: str, endpoint: str) -> Path:
-    """Publish ``endpoint`` as twin ``twin_id``'s (atomically: readers never see half)."""
-    path = endpoint_file(twin_id)
-    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}")
-    tmp.write_text(endpoint + "\n")
-    tmp.replace(path)
-    return path
-
-
-def remove_endpoint(twin_id: str, endpoint: str) -> None:
-    """Remove the endpoint file if it still names ``endpoint`` (not a newer launcher's)."""
-    if read_endpoint(twin_id) == endpoint:
-        endpoint_file(twin_id).unlink(missing_ok=True)
-
-
-def read_endpoint(twin_id: str) -> str | None:
-    """The endpoint a launcher wrote for ``twin_id``, or None when there is no file."""
-    try:
-        text = endpoint_file(twin_id).read_text().strip()
-    except OSError:
-        return None
-    return text or None
-
-
-def default_connect(twin_id: str) -> list[str]:
-    """Where to find twin ``twin_id`` when no ``--connect`` is given: its endpoint file,
-    else :data:`DEFAULT_ENDPOINT`."""
-    return [read_endpoint(twin_id) or DEFAULT_ENDPOINT]
 
 
 def open_when_up(
@@ -211,178 +103,6 @@ def open_when_up(
             return None
         if stop is None:
             time.sleep(0.5)
-
-
-@dataclass
-class BusConfig:
-    """How a process joins the twin's Zenoh network.
-
-    twin_id:  namespace chunk, keys live under ``tethertwin/<twin_id>/``.
-    mode:     "client" (services), "router" (the launcher), or "peer".
-    connect:  endpoints to connect to, e.g. ``["tcp/127.0.0.1:7447"]``.
-    listen:   endpoints to listen on (router); empty means none, never Zenoh's 0.0.0.0 default.
-    lease_ms: link lease (ms): a link silent this long is closed. 5 s by default
-              (:data:`LEASE_MS`), so load never closes a live link.
-    tls_dir:  directory written by ``twin secure init`` (twin/commands/secure.py): mutual TLS
-              and, on a router, the access control in ``acl.json5``. ``tcp/`` endpoints become
-              ``tls/`` (same host and port); other protocols are refused, and only TLS links
-              are accepted. A router presents ``router.pem`` and requires a client
-              certificate from the twin's CA; a client presents ``<identity>.pem`` and checks
-              the router's certificate against ``ca.pem`` and the endpoint's host name or IP.
-              Client and router modes only (a peer could link to peers past the router's ACL).
-    identity: whose certificate a client presents (the service name: the ACL knows it by its
-              common name); required for a client with tls_dir. A router uses ``router``
-              unless told otherwise.
-    cache_samples: publishers are zenoh.ext advanced publishers keeping this many samples
-              per key for subscribers that missed them (a restarted recorder), with publisher
-              detection and a heartbeat; 0 makes plain publishers (source info stamped
-              explicitly, nothing cached).
-    """
-
-    twin_id: str = "default"
-    mode: str = "client"
-    connect: list[str] = field(default_factory=list)
-    listen: list[str] = field(default_factory=list)
-    lease_ms: int = LEASE_MS
-    tls_dir: str | None = None
-    identity: str | None = None
-    cache_samples: int = CACHE_SAMPLES
-
-
-def _validate(cfg: BusConfig) -> None:
-    check_twin_id(cfg.twin_id)
-    if cfg.mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {cfg.mode!r}")
-    if cfg.mode == "client" and not cfg.connect:
-        raise ValueError("a client needs connect endpoints (multicast scouting is off)")
-    if cfg.mode == "router" and not cfg.listen:
-        raise ValueError("a router needs listen endpoints")
-    if cfg.lease_ms < 100:
-        raise ValueError(f"lease_ms must be >= 100, got {cfg.lease_ms}")
-    if cfg.cache_samples < 0:
-        raise ValueError(f"cache_samples must be >= 0, got {cfg.cache_samples}")
-    if cfg.tls_dir is not None:
-        if cfg.mode == "peer":
-            raise ValueError("TLS (tls_dir) supports client and router modes, not peer")
-        if cfg.mode == "client" and not cfg.identity:
-            raise ValueError("a TLS client needs an identity (the service whose certificate)")
-
-
-def make_config(cfg: BusConfig) -> zenoh.Config:
-    """The Zenoh config for ``cfg``: explicit endpoints, no multicast, < 1 s failure detection."""
-    _validate(cfg)
-    zc = zenoh.Config()
-
-    def put(path: str, value: Any) -> None:
-        zc.insert_json5(path, json.dumps(value))
-
-    tls = cfg.tls_dir is not None
-    put("mode", cfg.mode)
-    put("connect/endpoints", [tls_endpoint(e) for e in cfg.connect] if tls else list(cfg.connect))
-    # Explicit, even when empty: a router's default listens on tcp/[::]:7447 (all interfaces).
-    put("listen/endpoints", [tls_endpoint(e) for e in cfg.listen] if tls else list(cfg.listen))
-    put("scouting/multicast/enabled", False)
-    # Without multicast nothing is scouted, and the default delay makes a router's or peer's
-    # open() wait 500 ms for nothing.
-    put("scouting/delay", 0)
-    # Clients learn everything from their router; gossip only helps peers find each other
-    # through a router, so keep it for peer and router modes.
-    put("scouting/gossip/enabled", cfg.mode != "client")
-    put("transport/link/tx/lease", cfg.lease_ms)
-    put("transport/link/tx/keep_alive", KEEP_ALIVE)
-    if tls:
-        _configure_tls(cfg, zc, put)
-    return zc
-
-
-# -- TLS and access control (files written by ``twin secure init``, twin/commands/secure.py) --
-
-#: Base name of the CA's files in a tls_dir (``ca.pem``; ``ca.key`` never leaves the operator).
-CA_NAME = "ca"
-#: Identity (file base name) of the router's certificate.
-ROUTER_IDENTITY = "router"
-#: The router's access_control section (JSON5) in a tls_dir.
-ACL_FILE = "acl.json5"
-
-
-def tls_files(tls_dir: str | Path, identity: str) -> dict[str, Path]:
-    """Paths of ``identity``'s files in ``tls_dir``: {"ca", "cert", "key"} (may not exist)."""
-    root = Path(tls_dir)
-    return {
-        "ca": root / f"{CA_NAME}.pem",
-        "cert": root / f"{identity}.pem",
-        "key": root / f"{identity}.key",
-    }
-
-
-def tls_endpoint(endpoint: str) -> str:
-    """``tcp/host:port`` -> ``tls/host:port``; a ``tls/`` endpoint is kept; others raise."""
-    proto, sep, rest = endpoint.partition("/")
-    if not sep or not rest:
-        raise ValueError(f"endpoint must be <protocol>/<address>, got {endpoint!r}")
-    if proto in ("tcp", "tls"):
-        return f"tls/{rest}"
-    raise ValueError(f"with TLS an endpoint must be tcp/ or tls/, got {endpoint!r}")
-
-
-def _configure_tls(cfg: BusConfig, zc: zenoh.Config, put: Callable[[str, Any], None]) -> None:
-    assert cfg.tls_dir is not None
-    root = Path(cfg.tls_dir).expanduser().resolve()
-    if not root.is_dir():
-        raise FileNotFoundError(
-            f"TLS directory {cfg.tls_dir!r} does not exist (make one with: twin secure init DIR)"
-        )
-    identity = cfg.identity or ROUTER_IDENTITY
-    files = tls_files(root, identity)
-    needed = dict(files)
-    if cfg.mode == "router":
-        needed["acl"] = root / ACL_FILE
-    missing = [str(p) for p in needed.values() if not p.is_file()]
-    if missing:
-        raise FileNotFoundError(
-            f"TLS files missing for {identity!r}: {', '.join(missing)} "
-            "(twin secure init DIR --services ... makes them)"
-        )
-    if files["key"].stat().st_mode & 0o077:
-        log.warning("%s is readable by other users: chmod 600 it", files["key"])
-    # Only TLS links, in and out: a plain tcp/ endpoint or listener cannot slip in.
-    put("transport/link/protocols", ["tls"])
-    put("transport/link/tls/root_ca_certificate", str(files["ca"]))
-    # Mutual TLS: the router requires a certificate from the CA, a client presents its own.
-    put("transport/link/tls/enable_mtls", True)
-    put("transport/link/tls/verify_name_on_connect", True)
-    if cfg.mode == "router":
-        put("transport/link/tls/listen_certificate", str(files["cert"]))
-        put("transport/link/tls/listen_private_key", str(files["key"]))
-    # A client's certificate; also a router's when it links to another router.
-    put("transport/link/tls/connect_certificate", str(files["cert"]))
-    put("transport/link/tls/connect_private_key", str(files["key"]))
-    if cfg.mode == "router":
-        # JSON5 (comments allowed), parsed by Zenoh itself; a broken file fails open() loudly.
-        zc.insert_json5("access_control", needed["acl"].read_text())
-
-
-def check_twin_id(twin_id: str) -> str:
-    """Return ``twin_id`` if it is a single, non-wild key chunk; else raise ValueError."""
-    if not twin_id or _FORBIDDEN_IN_ID & set(twin_id):
-        raise ValueError(f"twin id must be one non-empty key chunk without /*$?#, got {twin_id!r}")
-    return twin_id
-
-
-def key(twin_id: str, suffix: str) -> str:
-    """Full key ``tethertwin/<twin_id>/<suffix>``; ``suffix`` may hold wildcards (* or **)."""
-    check_twin_id(twin_id)
-    if not suffix or suffix.startswith("/") or suffix.endswith("/") or "//" in suffix:
-        raise ValueError(f"key suffix must be chunks separated by single '/', got {suffix!r}")
-    return f"{ROOT}/{twin_id}/{suffix}"
-
-
-def suffix_of(twin_id: str, full_key: str) -> str:
-    """Inverse of :func:`key`: ``tethertwin/<twin_id>/usv/state`` -> ``usv/state``."""
-    prefix = f"{ROOT}/{check_twin_id(twin_id)}/"
-    if not full_key.startswith(prefix) or len(full_key) == len(prefix):
-        raise ValueError(f"{full_key!r} is not a key of twin {twin_id!r}")
-    return full_key[len(prefix) :]
 
 
 def _encoding_for(suffix: str) -> zenoh.Encoding:
@@ -448,362 +168,6 @@ def _close_open_sessions() -> None:
 # a plain atexit hook never gets its turn. threading._register_atexit (CPython 3.9+, what
 # concurrent.futures uses) runs before that join; fall back to atexit elsewhere.
 getattr(threading, "_register_atexit", atexit.register)(_close_open_sessions)
-
-
-def provider_of(suffix: str) -> str | None:
-    """Whose liveliness token entitles a session to put on ``suffix``.
-
-    ``alive/<service>`` for a service's data keys (:data:`twin.contract.topology.PROVIDES`) and its
-    own ``ack/``, ``health/`` and ``state/<service>``; ``alive/supervisor`` for ``clock``;
-    :data:`ANY` for ``events`` (any pinned holder of a token); None for other keys (not pinned).
-    """
-    if suffix == "events":
-        return ANY
-    if suffix == "clock":
-        return f"alive/{SUPERVISOR}"
-    name = _DATA_PROVIDER.get(suffix)
-    if name is None:
-        kind, _, rest = suffix.partition("/")
-        name = rest if kind in _OWN_KEYS and rest and "/" not in rest else None
-    return None if name is None else f"alive/{name}"
-
-
-def split_token(suffix: str) -> tuple[str, str | None]:
-    """``alive/winch/<zid>`` -> (``alive/winch``, zid); a legacy ``alive/winch`` -> (it, None).
-
-    A zid chunk follows at least two chunks (tokens are ``<kind>/<name>``).
-    """
-    head, _, last = suffix.rpartition("/")
-    if "/" in head and _ZID.match(last):
-        return head, last
-    return suffix, None
-
-
-def join_token(name: str, zid: str | None) -> str:
-    """The inverse of :func:`split_token`."""
-    return name if zid is None else f"{name}/{zid}"
-
-
-def sample_zid(sample: zenoh.Sample) -> str | None:
-    """The session (zid) that published ``sample``, or None when it set no source info."""
-    info = sample.source_info
-    return None if info is None else str(info.source_id.zid)
-
-
-class Trust:
-    """Who holds which liveliness token, and so which session may put on which key.
-
-    The first holder seen of a token is pinned; later holders are impostors (reported once,
-    never trusted, not even after the pinned one leaves). When the pinned holder's token
-    goes, the token is free for the next new holder: the provider's restarted process.
-    Tokens without a zid chunk (legacy providers) pin "no source info" (zid None). A holder
-    whose token went stays trusted until a new one is pinned: its last samples may come after.
-
-    Before a provider's token is known, its samples are held (:data:`PIN_WAIT_S`): a sample
-    may overtake its sender's token. A provider never pinned in this session is then taken
-    on trust (legacy, unverified) until a token comes; one pinned before is not (its held
-    samples are dropped and counted).
-    """
-
-    def __init__(self, prefix: str) -> None:
-        self.lock = threading.RLock()
-        self._prefix = prefix
-        self._keys: dict[str, zenoh.KeyExpr] = {}
-        self._holders: dict[str, set[str | None]] = {}
-        self._seen: set[tuple[str, str | None]] = set()  # (token, zid) the watcher reported
-        self._pinned: dict[str, str | None] = {}
-        self._pinned_at: dict[str, float] = {}  # monotonic s when the holder was pinned
-        self._mine: set[str] = set()  # tokens this session declared
-        # Pinned holders missing from a full token query: {token: (zid, first missed at)}.
-        self._absent: dict[str, tuple[str | None, float]] = {}
-        # The last holder of a token that went, trusted until a new holder is pinned: its
-        # last samples (a final ack, health at exit) may arrive after its token's removal.
-        self._former: dict[str, str | None] = {}
-        self._ever: set[str] = set()
-        self._open: set[str] = set()
-        self._impostors: dict[str, set[str | None]] = {}
-        self._watchers: list[tuple[zenoh.KeyExpr, LivelinessCallback, bool]] = []
-        self._impostor_watchers: list[ImpostorCallback] = []
-        self._provider_cache: dict[str, str | None] = {}
-        self._foreign: dict[str, int] = {}
-        #: Samples dropped so far as foreign (read without the lock: one int).
-        self.foreign_total = 0
-        #: Why the newest foreign sample was dropped.
-        self.last_foreign = ""
-        #: Bumped on every change of who is trusted (gates then judge held samples again).
-        self.version = 0
-
-    # -- tokens --------------------------------------------------------------------------
-
-    def token(
-        self, token_suffix: str, alive: bool, mine: bool = False, queried: bool = False
-    ) -> bool:
-        """A token appeared or went; True if that changed anything.
-
-        ``mine``: this session declared it, so it holds the token whoever was seen first.
-        ``queried``: found by a liveliness query, which cannot say when a token went: taken
-        only for a token the watcher never reported (else a stale answer could revive it).
-        """
-        name, zid = split_token(token_suffix)
-        with self.lock:
-            if queried and (name, zid) in self._seen:
-                return False
-            holders = self._holders.setdefault(name, set())
-            if mine and self._pinned.get(name, zid) != zid:
-                self._impostors.setdefault(name, set()).add(self._pinned.pop(name))
-            if mine:
-                self._mine.add(name)
-            if not queried:
-                self._seen.add((name, zid))
-            if alive == (zid in holders):
-                return False  # Zenoh may report a token twice (history and live racing)
-            (holders.add if alive else holders.discard)(zid)
-            if alive and name not in self._pinned and zid not in self._impostors.get(name, ()):
-                self._pin(name, zid)
-            elif alive and self._pinned.get(name, ...) != zid:
-                self._impostors.setdefault(name, set()).add(zid)
-                for cb in list(self._impostor_watchers):
-                    _safely(cb, name, zid)
-            elif not alive and name in self._pinned and self._pinned[name] == zid:
-                self._former[name] = self._pinned.pop(name)
-                self._notify(name, False, zid)
-            self.version += 1
-            return True
-
-    def _pin(self, name: str, zid: str | None) -> None:
-        self._pinned[name] = zid
-        self._pinned_at[name] = time.monotonic()
-        self._former.pop(name, None)
-        self._ever.add(name)
-        self._open -= {name, ANY}
-        self._notify(name, True, zid)
-
-    def _notify(self, name: str, alive: bool, zid: str | None) -> None:
-        for pattern, cb, with_zid in list(self._watchers):
-            if pattern.intersects(self._key(name)):
-                _safely(cb, name, alive, zid) if with_zid else _safely(cb, name, alive)
-
-    def _key(self, name: str) -> zenoh.KeyExpr:
-        ke = self._keys.get(name)
-        if ke is None:
-            ke = self._keys[name] = zenoh.KeyExpr(self._prefix + name)
-        return ke
-
-    def watch(self, pattern: zenoh.KeyExpr, cb: LivelinessCallback, with_zid: bool) -> Callable:
-        """Register a watcher; the pinned tokens alive now are reported first. Returns undo."""
-        entry = (pattern, cb, with_zid)
-        with self.lock:
-            self._watchers.append(entry)
-            for name, zid in list(self._pinned.items()):
-                if pattern.intersects(self._key(name)):
-                    _safely(cb, name, True, zid) if with_zid else _safely(cb, name, True)
-        return lambda: self._watchers.remove(entry) if entry in self._watchers else None
-
-    def watch_impostors(self, cb: ImpostorCallback) -> None:
-        """``cb(token suffix, zid)`` once per impostor, the ones known now first."""
-        with self.lock:
-            self._impostor_watchers.append(cb)
-            for name, zids in self._impostors.items():
-                for zid in zids:
-                    _safely(cb, name, zid)
-
-    def alive(self) -> dict[str, str | None]:
-        """Pinned tokens alive now: {token suffix: holder zid}."""
-        with self.lock:
-            return dict(self._pinned)
-
-    def reconcile(self, present: set[str], asked_at: float) -> bool:
-        """A complete answer to a liveliness query for every token of the twin, asked at
-        ``asked_at`` (monotonic s), holds the token suffixes ``present``. A holder pinned
-        before the query whose token is missing from two such answers :data:`RECONCILE_S`
-        apart has gone, even if the watcher never reported it. Returns True if that changed
-        anything.
-
-        Zenoh may lose a token's removal on a busy machine (a killed recorder's token was
-        still reported alive after 390 s): without this, the stale holder would stay pinned
-        and the next process holding the token would be taken for an impostor. An empty
-        answer proves nothing (zenoh 1.10.2 sometimes gives one to a session with a
-        liveliness watcher), nor does one answer alone; a holder pinned after the query was
-        asked is left alone (the answer may predate it).
-        """
-        if not present:
-            return False
-        with self.lock:
-            absent = {
-                name: zid
-                for name, zid in self._pinned.items()
-                if name not in self._mine
-                and self._pinned_at.get(name, asked_at) < asked_at
-                and join_token(name, zid) not in present
-            }
-            for name in [n for n, (zid, _) in self._absent.items() if absent.get(n, ...) != zid]:
-                del self._absent[name]
-            gone = []
-            for name, zid in absent.items():
-                if asked_at - self._absent.setdefault(name, (zid, asked_at))[1] >= RECONCILE_S:
-                    gone.append((name, zid))
-                    del self._absent[name]
-        for name, zid in gone:
-            log.warning("token %s of %s went without a removal from Zenoh", name, zid)
-            self.token(join_token(name, zid), False)
-        return bool(gone)
-
-    def known(self, name: str) -> bool:
-        """True once any holder of ``name`` was seen."""
-        with self.lock:
-            return name in self._holders
-
-    # -- samples -------------------------------------------------------------------------
-
-    def provider(self, suffix: str) -> str | None:
-        """:func:`provider_of`, cached."""
-        try:
-            return self._provider_cache[suffix]
-        except KeyError:
-            who = self._provider_cache[suffix] = provider_of(suffix)
-            return who
-
-    def verdict(self, suffix: str, zid: str | None) -> int:
-        """_PASS, _DROP or _HOLD (provider unknown yet) for a sample from session ``zid``."""
-        who = self.provider(suffix)
-        if who is None:
-            return _PASS
-        with self.lock:
-            if who == ANY:
-                if zid in self._former.values():
-                    return _PASS
-                if self._pinned:
-                    return _PASS if zid in self._pinned.values() else _HOLD
-                return _PASS if ANY in self._open else _HOLD
-            if who in self._pinned:
-                return _PASS if self._pinned[who] == zid else _DROP
-            if who in self._former and self._former[who] == zid:
-                return _PASS
-            return _PASS if who in self._open else _HOLD
-
-    def expire(self, suffix: str) -> int:
-        """A sample held PIN_WAIT_S: dropped if its provider was ever pinned, else let in."""
-        who = self.provider(suffix)
-        with self.lock:
-            if (self._ever if who == ANY else who in self._ever) or who is None:
-                return _DROP
-            if who not in self._open:
-                self._open.add(who)  # a provider without a token (legacy): unverified from now on
-                self.version += 1
-            return _PASS
-
-    def drop(self, suffix: str, zid: str | None, why: str) -> None:
-        """Count a sample dropped as foreign."""
-        with self.lock:
-            self._foreign[suffix] = self._foreign.get(suffix, 0) + 1
-            self.foreign_total += 1
-            sender = f"session {zid}" if zid else "a session without source info"
-            self.last_foreign = f"{suffix}: from {sender}: {why}"
-
-    def why(self, suffix: str) -> str:
-        """Why a sample on ``suffix`` from another session is not trusted."""
-        who = self.provider(suffix)
-        with self.lock:
-            holder = self._pinned.get(who, ...) if who != ANY else ...
-        if who == ANY:
-            return "it holds no token of this twin"
-        if holder is ...:
-            return f"{who} is held by no session now"
-        return f"{who} is held by session {holder or '(legacy, no source info)'}"
-
-    def foreign(self) -> dict[str, int]:
-        """Samples dropped so far per key."""
-        with self.lock:
-            return dict(self._foreign)
-
-
-def _safely(cb: Callable[..., None], *args: object) -> None:
-    try:
-        cb(*args)
-    except Exception:
-        log.exception("liveliness callback failed on %s", args[0])
-
-
-class _Gate:
-    """One subscription's filter: passes trusted samples in order, holds unknown ones.
-
-    Held samples are judged again when the trust table changes (a token came or went) and
-    once they have waited PIN_WAIT_S; a key's later samples wait behind its held ones.
-    """
-
-    def __init__(self, trust: Trust, deliver: DataCallback) -> None:
-        self._trust = trust
-        self._deliver = deliver
-        self.lock = threading.Lock()  # taken before the trust's lock, never after
-        self._held: deque[tuple[float, str, str | None, object]] = deque()
-        self._held_keys: dict[str, int] = {}
-        self._version = -1  # of the trust table, when the held samples were last judged
-
-    @property
-    def holding(self) -> bool:
-        """True while samples wait for their providers' tokens."""
-        return bool(self._held)
-
-    def offer(self, suffix: str, zid: str | None, payload: object) -> None:
-        """A received sample: delivered, dropped (counted) or held. ``payload`` is passed on
-        as it is (its bytes, or what the subscription carries with them)."""
-        with self.lock:
-            if suffix not in self._held_keys:
-                verdict = self._trust.verdict(suffix, zid)
-                if verdict != _HOLD:
-                    self._settle(verdict, suffix, zid, payload)
-                    return
-            self._held.append((time.monotonic(), suffix, zid, payload))
-            self._held_keys[suffix] = self._held_keys.get(suffix, 0) + 1
-            if len(self._held) > HOLD_MAX:  # the oldest is judged early, as if expired
-                self._expire_oldest()
-            self._flush(expire=False)
-
-    def flush(self, expire: bool = False, asked_at: float = float("inf")) -> None:
-        """Settle what the tokens known now decide; with ``expire`` also what waited too long
-        and came before ``asked_at`` (monotonic s: when the answered token query was asked)."""
-        with self.lock:
-            self._flush(expire, asked_at)
-
-    def _flush(self, expire: bool, asked_at: float = float("inf")) -> None:
-        if self._version != self._trust.version:
-            self._version = self._trust.version
-            self._rejudge()
-        if not expire:
-            return
-        deadline = min(time.monotonic() - PIN_WAIT_S, asked_at)
-        while self._held and self._held[0][0] <= deadline:
-            self._expire_oldest()
-
-    def _rejudge(self) -> None:
-        held, self._held, self._held_keys = self._held, deque(), {}
-        for item in held:
-            _, suffix, zid, payload = item
-            verdict = _HOLD if suffix in self._held_keys else self._trust.verdict(suffix, zid)
-            if verdict == _HOLD:
-                self._held.append(item)
-                self._held_keys[suffix] = self._held_keys.get(suffix, 0) + 1
-            else:
-                self._settle(verdict, suffix, zid, payload)
-
-    def _expire_oldest(self) -> None:
-        _, suffix, zid, payload = self._held.popleft()
-        left = self._held_keys.pop(suffix) - 1
-        if left:
-            self._held_keys[suffix] = left
-        verdict = self._trust.verdict(suffix, zid)
-        if verdict == _HOLD:
-            verdict = self._trust.expire(suffix)
-        self._settle(verdict, suffix, zid, payload)
-
-    def _settle(self, verdict: int, suffix: str, zid: str | None, payload: object) -> None:
-        if verdict == _PASS:
-            try:
-                self._deliver(suffix, payload)
-            except Exception:
-                log.exception("subscriber callback failed on %s", suffix)
-        else:
-            self._trust.drop(suffix, zid, self._trust.why(suffix))
 
 
 def routed_at_s(sample: zenoh.Sample) -> float | None:

@@ -48,8 +48,11 @@ from google.protobuf.message import Message
 from rich.console import Console
 from rich.table import Table
 
+from twin.bus.config import BusConfig
+from twin.bus.endpoints import DEFAULT_ENDPOINT, default_connect
+from twin.bus.keys import check_twin_id
 from twin.bus.process import StopFlag
-from twin.bus.session import DEFAULT_ENDPOINT, Bus, BusConfig, check_twin_id, default_connect
+from twin.bus.session import Bus
 from twin.contract import msgs, scenario
 from twin.contract.validate import InvalidMessage, decode
 from twin.service.runner import STALE_S

@@ -14,7 +14,7 @@ import zenoh
 from rich.console import Console
 
 from twin import __version__, recording
-from twin.bus.session import BusConfig, make_config
+from twin.bus.config import BusConfig, make_config
 from twin.contract import scenario
 from twin.coordinator.launch import LaunchOptions, launch
 from twin.service.runner import lease_ms

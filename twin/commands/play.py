@@ -160,8 +160,10 @@ class Player:
 
     def play(self) -> PlayResult:
         """Publish the recording; returns what was done."""
+        from twin.bus.config import BusConfig
+        from twin.bus.endpoints import free_port
         from twin.bus.process import StopFlag, stop_processes
-        from twin.bus.session import Bus, BusConfig, free_port, start_router
+        from twin.bus.session import Bus, start_router
         from twin.contract.validate import InvalidMessage, decode
 
         stop = StopFlag()

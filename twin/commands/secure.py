@@ -39,7 +39,8 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from twin.bus.session import ACL_FILE, CA_NAME, ROOT, ROUTER_IDENTITY, check_twin_id, tls_files
+from twin.bus.config import ACL_FILE, CA_NAME, ROUTER_IDENTITY, tls_files
+from twin.bus.keys import ROOT, check_twin_id
 from twin.contract import topology
 from twin.contract.topology import SUPERVISOR
 

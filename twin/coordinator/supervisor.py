@@ -27,17 +27,10 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from twin import recording
-from twin.bus.session import (
-    DEFAULT_ENDPOINT,
-    Bus,
-    BusConfig,
-    StopFlag,
-    loopback_endpoint,
-    provider_of,
-    remove_endpoint,
-    start_router,
-    write_endpoint,
-)
+from twin.bus.config import BusConfig
+from twin.bus.endpoints import DEFAULT_ENDPOINT, loopback_endpoint, remove_endpoint, write_endpoint
+from twin.bus.session import Bus, StopFlag, start_router
+from twin.bus.trust import provider_of
 from twin.contract import msgs, scenario
 from twin.contract.validate import InvalidMessage, decode
 from twin.coordinator.children import Children

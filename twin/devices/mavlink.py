@@ -67,8 +67,9 @@ from typing import Any
 
 import zenoh
 
+from twin.bus.config import BusConfig
 from twin.bus.process import StopFlag
-from twin.bus.session import Bus, BusConfig
+from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.contract.validate import InvalidMessage, decode
 from twin.service.input_gate import InputGate

@@ -38,9 +38,11 @@ from typing import ClassVar
 
 from google.protobuf.message import Message
 
+from twin.bus.config import BusConfig
 from twin.bus.process import StopFlag, die_with_parent
-from twin.bus.session import SUPERVISOR, Bus, BusConfig, open_when_up
+from twin.bus.session import Bus, open_when_up
 from twin.contract import msgs, scenario
+from twin.contract.topology import SUPERVISOR
 from twin.contract.validate import InvalidMessage
 from twin.physics import warm
 from twin.service.argtypes import bounded_int

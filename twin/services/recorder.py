@@ -49,7 +49,8 @@ from google.protobuf.message import DecodeError
 
 from twin import recording
 from twin.bus.process import StopFlag, die_with_parent
-from twin.bus.session import PIN_WAIT_S, TOKEN_QUERY_S, Bus, Inbox, Publisher
+from twin.bus.session import Bus, Inbox, Publisher
+from twin.bus.trust import PIN_WAIT_S, TOKEN_QUERY_S
 from twin.contract import msgs, scenario
 from twin.service.runner import bus_config, parser
 

@@ -50,8 +50,10 @@ from foxglove.websocket import Capability
 from google.protobuf.message import DecodeError, Message
 
 from twin import recording
+from twin.bus.config import BusConfig
+from twin.bus.endpoints import default_connect
 from twin.bus.process import StopFlag, die_with_parent
-from twin.bus.session import Bus, BusConfig, default_connect
+from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.service.argtypes import bounded_int
 

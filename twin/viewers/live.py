@@ -36,8 +36,10 @@ from typing import Any
 
 import zenoh
 
+from twin.bus.config import BusConfig
+from twin.bus.endpoints import free_port
 from twin.bus.process import StopFlag
-from twin.bus.session import Bus, BusConfig, free_port
+from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.contract.scenario import PROVIDES, PROVIDES_KEYS
 from twin.viewers import scene as rerun_scene
@@ -314,7 +316,7 @@ class LiveViewer:
 
 
 def _viewer(args: argparse.Namespace) -> int:
-    from twin.bus.session import check_twin_id
+    from twin.bus.keys import check_twin_id
 
     if args.parent_pid:
         from twin.bus.process import die_with_parent
