@@ -20,7 +20,7 @@ from _recording import ROOT
 
 from twin.bus.session import Bus
 from twin.contract import msgs
-from twin.service.runner import service_command
+from twin.service.command import service_command
 
 START_TIMEOUT_S = 120.0
 """Wall time for a recorder to come up (a busy machine imports slowly)."""

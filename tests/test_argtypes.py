@@ -7,7 +7,7 @@ import argparse
 import pytest
 
 from twin.commands import main as cli
-from twin.service import runner as service
+from twin.service import options
 
 
 @pytest.mark.parametrize(
@@ -26,7 +26,7 @@ def test_a_bad_integer_is_refused_in_one_line(argv, said, capsys) -> None:
 
 
 def test_bounds_are_inclusive() -> None:
-    p = service.parser("winch")
+    p = options.parser("winch")
     assert p.parse_args(["--lease-ms", "100"]).lease_ms == 100
     with pytest.raises(argparse.ArgumentTypeError, match="at least 100, got 5"):
-        service.lease_ms("5")
+        options.lease_ms("5")

@@ -126,7 +126,7 @@ def test_a_restart_without_a_usable_checkpoint_starts_fresh(name: str) -> None:
     import importlib
 
     from twin.contract import scenario
-    from twin.service.runner import Resume, resumed
+    from twin.service.resume import Resume, resumed
 
     cls = getattr(importlib.import_module(f"twin.services.{name}"), name.capitalize())
     sc = scenario.load("sea-state-4")

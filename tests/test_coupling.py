@@ -12,7 +12,7 @@ import pytest
 from twin.contract import msgs, scenario
 from twin.contract.checkpoint import flatten, unflatten
 from twin.physics.coupling import ForceLowPass
-from twin.service.runner import xyz
+from twin.service.messages import xyz
 from twin.services.uav import Uav
 
 DT = 0.02

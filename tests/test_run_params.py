@@ -17,7 +17,8 @@ from twin.contract import msgs, scenario
 from twin.contract.topology import SUPERVISOR
 from twin.coordinator.children import Children
 from twin.coordinator.supervisor import LaunchOptions
-from twin.service.runner import parser, service_command
+from twin.service.command import service_command
+from twin.service.options import parser
 
 pytestmark = pytest.mark.timeout(300)
 

@@ -22,7 +22,7 @@ from twin.bus.endpoints import loopback_endpoint
 from twin.bus.process import STACKS_SIGNAL
 from twin.bus.session import Bus
 from twin.contract import msgs
-from twin.service.runner import service_command
+from twin.service.command import service_command
 
 pytestmark = pytest.mark.timeout(600)
 #: The tests that start a twin run with every core busy (issue 11): they must hold there.

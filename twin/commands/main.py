@@ -17,7 +17,7 @@ from twin import __version__, recording
 from twin.bus.config import BusConfig, make_config
 from twin.contract import scenario
 from twin.coordinator.launch import LaunchOptions, launch
-from twin.service.runner import lease_ms
+from twin.service.options import lease_ms
 from twin.viewers import foxglove_live
 
 USAGE_ERROR = 2

@@ -24,7 +24,7 @@ from typing import Any
 
 from twin import recording
 from twin.contract import msgs, scenario
-from twin.service.runner import service_command
+from twin.service.command import service_command
 
 
 def _matcher(patterns: list[str]) -> Any:

@@ -23,7 +23,7 @@ from twin import recording
 from twin.bus.process import StopFlag, stop_processes
 from twin.bus.session import Bus
 from twin.contract import scenario
-from twin.service.runner import service_command
+from twin.service.command import service_command
 
 if TYPE_CHECKING:
     from twin.coordinator.supervisor import LaunchOptions

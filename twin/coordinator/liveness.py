@@ -28,7 +28,7 @@ import subprocess
 import time
 from dataclasses import dataclass
 
-from twin.service.runner import EXIT_HUNG
+from twin.service.watchdog import EXIT_HUNG
 
 STOPPED_AFTER_S = 2.0
 """A child seen stopped (state T) this long (wall) is lost."""

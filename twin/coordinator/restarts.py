@@ -16,7 +16,7 @@ from pathlib import Path
 from twin.contract import msgs
 from twin.contract.scenario import SupervisionParams
 from twin.coordinator.summary import Fault
-from twin.service.runner import Resume
+from twin.service.resume import Resume
 
 RECORDER_MAX_RESTARTS = 10
 """The recorder is restarted at once, every time, up to this many times (no endless loop)."""

@@ -19,34 +19,30 @@ A service is a :class:`Service` subclass naming its input and output keys and im
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
-import json
 import logging
 import math
 import os
 import queue
 import signal
 import sys
-import threading
 import time
 import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import ClassVar
 
 from google.protobuf.message import Message
 
-from twin.bus.config import BusConfig
 from twin.bus.process import StopFlag, die_with_parent
 from twin.bus.session import Bus, open_when_up
 from twin.contract import msgs, scenario
 from twin.contract.topology import SUPERVISOR
 from twin.contract.validate import InvalidMessage
 from twin.physics import warm
-from twin.service.argtypes import bounded_int
 from twin.service.input_gate import InputGate
+from twin.service.options import bus_config, parser
+from twin.service.resume import Resume, resumed
+from twin.service.watchdog import HANG_SIGNAL, Watchdog
 
 log = logging.getLogger(__name__)
 
@@ -57,71 +53,6 @@ LOSS_GRACE_S = 0.5
 """Wall time a provider's token must stay gone before its inputs are no longer waited for."""
 _LIVELINESS = "@alive/"  # queue items for liveliness changes (never a key: keys have no @)
 _IMPOSTOR = "@impostor/"  # queue items for a second holder of a token
-EXIT_HUNG = 3
-"""Exit code of a service whose watchdog found its main loop stuck."""
-HANG_SIGNAL = "SIGUSR1"
-"""Rehearsal aid: this signal makes a service's main loop hang at its next step (a model that
-never returns), for the watchdog to find: ``twin launch --inject "60 hang uav"``."""
-
-
-class Watchdog:
-    """Ends the process when its main loop is stuck: ``timeout_s`` of CPU without a beat.
-
-    A model stuck in a step leaves the process, its Zenoh session and its liveliness token
-    alive, so nobody would see it. Exiting turns the hang into what the supervisor handles:
-    a lost service (reported, then restarted per the scenario's policy).
-
-    It judges by the main thread's CPU time, not wall time: on a busy machine a starved loop
-    gets no CPU and is not stuck, and neither is one blocked in a put that Zenoh holds back
-    (congestion control BLOCK). A loop blocked without CPU counts after ``BLOCKED_MAX_S``
-    of wall time, and not while the watchdog itself was starved or the process stopped.
-    """
-
-    BLOCKED_MAX_S = 30.0
-
-    def __init__(self, timeout_s: float) -> None:
-        self.timeout_s = timeout_s
-        self._clock = time.pthread_getcpuclockid(threading.get_ident())
-        self._last = time.monotonic()
-        self._last_cpu = time.clock_gettime(self._clock)
-        self._done = threading.Event()
-        self._thread = threading.Thread(target=self._watch, name="watchdog", daemon=True)
-
-    def start(self) -> None:
-        """Start watching the calling (main) thread; :meth:`beat` from its loop."""
-        self.beat()
-        self._thread.start()
-
-    def beat(self) -> None:
-        """The main loop is alive."""
-        self._last = time.monotonic()
-        self._last_cpu = time.clock_gettime(self._clock)
-
-    def stop(self) -> None:
-        """Stop watching (the loop is done)."""
-        self._done.set()
-
-    def _watch(self) -> None:
-        period_s = min(0.1, self.timeout_s / 4)
-        blocked_s, woke = 0.0, time.monotonic()
-        while not self._done.wait(period_s):
-            now = time.monotonic()
-            late = now - woke > 4 * period_s + 0.5  # this thread got no CPU either
-            woke = now
-            cpu_s = time.clock_gettime(self._clock) - self._last_cpu
-            if now - self._last < period_s:
-                blocked_s = 0.0
-            elif not late:
-                blocked_s += period_s
-            why = None
-            if cpu_s > self.timeout_s:
-                why = f"spent {cpu_s:.2f} s of CPU"
-            elif blocked_s > self.BLOCKED_MAX_S:
-                why = f"blocked for {blocked_s:.1f} s"
-            if why:
-                log.error("main loop stuck: %s since its last beat; exiting", why)
-                logging.shutdown()
-                os._exit(EXIT_HUNG)  # the kernel closes the session's socket: token gone
 
 
 class Service:
@@ -195,42 +126,6 @@ class Counters:
     loop_time_sum_s: float = 0.0
     loop_time_max_s: float = 0.0
     last_error: str = ""
-
-
-@dataclass(frozen=True)
-class Resume:
-    """Where a restarted process takes over (the ``--resume`` file, written by the launcher).
-
-    tick: the first tick it steps (its initial step, see :attr:`Service.first_tick`);
-    incarnation: restarts so far (it publishes as ``<name>#<incarnation>``); values: the
-    newest checkpoint of the previous process, taken at checkpoint_tick (-1: none).
-    """
-
-    tick: int
-    incarnation: int
-    checkpoint_tick: int = -1
-    values: Mapping[str, float] = dataclasses.field(default_factory=dict)
-
-    @staticmethod
-    def load(path: str) -> Resume:
-        """Read a resume file; ValueError says what is wrong with it."""
-        try:
-            data = json.loads(Path(path).read_text())
-            resume = Resume(
-                tick=int(data["tick"]),
-                incarnation=int(data["incarnation"]),
-                checkpoint_tick=int(data.get("checkpoint_tick", -1)),
-                values={str(k): float(v) for k, v in data.get("values", {}).items()},
-            )
-        except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
-            raise ValueError(f"resume file {path}: {type(exc).__name__}: {exc}") from None
-        if resume.tick < 0 or resume.incarnation < 1:
-            raise ValueError(f"resume file {path}: tick and incarnation must be positive")
-        return resume
-
-    def save(self, path: str | Path) -> None:
-        """Write the resume file."""
-        Path(path).write_text(json.dumps(dataclasses.asdict(self) | {"values": dict(self.values)}))
 
 
 class ServiceRunner:
@@ -644,133 +539,6 @@ class ServiceRunner:
         self.publish_health(max(next_tick - 1, 0), max(next_tick - 1, 0) * dt_s)
 
 
-def resumed(service: Service, resume: Resume) -> Service:
-    """``service`` taking over at ``resume.tick``: from the checkpoint, or from its initial
-    state (an event says so) when there is none or it cannot be restored."""
-    why = "" if resume.values else "no checkpoint (lost before its first one)"
-    if resume.values:
-        try:
-            service.restore(resume.values)
-        except (KeyError, ValueError, TypeError, IndexError) as exc:
-            why = f"its checkpoint of tick {resume.checkpoint_tick} is unusable ({exc!r})"
-            service = type(service)(service.scenario)  # a half-restored model is no model
-    service.first_tick = resume.tick
-    if why:
-        service.event(
-            "restart-fresh",
-            f"restarted at tick {resume.tick} from its initial state: {why}",
-            msgs.SEVERITY_WARNING,
-        )
-    return service
-
-
-lease_ms = bounded_int(100)
-"""argparse type of ``--lease-ms``: an integer of at least 100 ms."""
-
-
-def parser(service_name: str) -> argparse.ArgumentParser:
-    """Command-line options every service takes."""
-    p = argparse.ArgumentParser(
-        prog=f"twin service {service_name}",
-        description=f"Run the {service_name} service of a tethertwin on a Zenoh network. "
-        "It steps on the supervisor's clock (twin launch) and exits when the run ends.",
-    )
-    p.add_argument("--twin-id", default="default", help="twin namespace: keys tethertwin/<id>/...")
-    p.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="Zenoh endpoint to join, e.g. tcp/127.0.0.1:7447 (repeatable; default: the "
-        "endpoint file twin launch writes for --twin-id, else tcp/127.0.0.1:7447)",
-    )
-    p.add_argument(
-        "--listen", action="append", default=[], metavar="ENDPOINT", help="endpoint to listen on"
-    )
-    p.add_argument(
-        "--mode", choices=("client", "peer"), default="client", help="Zenoh session mode"
-    )
-    p.add_argument("--scenario", default="sea-state-4", help="packaged name or TOML path")
-    p.add_argument("--seed", type=int, help="override the scenario's seed")
-    p.add_argument("--clock", choices=scenario.MODES, help="override the scenario's clock mode")
-    p.add_argument("--rate", type=float, help="override the scenario's rate (Hz)")
-    p.add_argument(
-        "--without",
-        action="append",
-        default=[],
-        metavar="SERVICE",
-        help="a service absent from this run: its outputs are not waited for",
-    )
-    p.add_argument(
-        "--secure", metavar="DIR", help="mutual TLS with the certificates in DIR (twin secure init)"
-    )
-    p.add_argument(
-        "--lease-ms",
-        type=lease_ms,
-        default=BusConfig.lease_ms,
-        metavar="MS",
-        help="Zenoh link lease: a link silent this long is closed (default %(default)s; "
-        "across machines use more than the longest network outage to ride out, e.g. 10000)",
-    )
-    p.add_argument(
-        "--resume",
-        metavar="FILE",
-        help="take over from a previous process of this service (written by twin launch "
-        "when it restarts a lost service: start tick and checkpoint)",
-    )
-    p.add_argument(
-        "--parent-pid",
-        type=int,
-        help="exit when this process (the launcher) dies (Linux PR_SET_PDEATHSIG)",
-    )
-    return p
-
-
-def service_command(
-    name: str,
-    scenario_file: str,
-    *,
-    connect: str = "",
-    twin_id: str = "default",
-    without: tuple[str, ...] | list[str] = (),
-    parent_pid: int | None = None,
-    lease_ms: int | None = None,
-    secure: str | None = None,
-) -> list[str]:
-    """The command line of service (or recorder) ``name`` in a fresh Python process, with
-    :func:`parser`'s options: what ``twin launch``, ``twin play`` and the tests start.
-
-    ``scenario_file`` is the resolved scenario (:func:`twin.contract.scenario.write_resolved`): the
-    process takes its rate, seed and clock mode from it, never from flags of its own.
-    """
-    cmd = [sys.executable, "-m", f"twin.services.{name}", "--twin-id", twin_id]
-    cmd += ["--scenario", scenario_file]
-    if connect:
-        cmd += ["--connect", connect]
-    if parent_pid is not None:
-        cmd += ["--parent-pid", str(parent_pid)]
-    if lease_ms is not None:
-        cmd += ["--lease-ms", str(lease_ms)]
-    if secure:
-        cmd += ["--secure", os.path.abspath(secure)]
-    for absent in without:
-        cmd += ["--without", absent]
-    return cmd
-
-
-def bus_config(args: argparse.Namespace, identity: str) -> BusConfig:
-    """The bus of a process started with :func:`parser`'s options (TLS as ``identity``)."""
-    return BusConfig(
-        twin_id=args.twin_id,
-        mode=args.mode,
-        connect=args.connect,
-        listen=args.listen,
-        lease_ms=args.lease_ms,
-        tls_dir=args.secure,
-        identity=identity if args.secure else None,
-    )
-
-
 def checkpoint_ticks(sc: scenario.Scenario) -> int:
     """Ticks between two checkpoints of a service (``supervision.checkpoint_s``)."""
     return max(1, round(sc.supervision.checkpoint_s * sc.run.rate_hz))
@@ -825,14 +593,3 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
         else:
             runner.run(stop)
     return 0
-
-
-def vec3(v: object) -> msgs.Vector3:
-    """A Vector3 message from any 3-sequence (m, m/s, N...)."""
-    x, y, z = v  # type: ignore[misc]
-    return msgs.Vector3(x=float(x), y=float(y), z=float(z))
-
-
-def xyz(v: msgs.Vector3) -> tuple[float, float, float]:
-    """The components of a Vector3 message."""
-    return (v.x, v.y, v.z)

@@ -12,7 +12,8 @@ from google.protobuf.message import Message
 from twin.contract import msgs, scenario, topology
 from twin.contract.checkpoint import flatten, unflatten
 from twin.physics.sea import BoatDrift, BoatHeave, WaveField, WindModel, build_up
-from twin.service.runner import Service, main, vec3
+from twin.service.messages import vec3
+from twin.service.runner import Service, main
 
 
 class Disturbance(Service):

@@ -20,7 +20,8 @@ from twin.physics.reference import (
     table_columns,
 )
 from twin.service.cache import cache_key, cached_arrays
-from twin.service.runner import Service, main, vec3, xyz
+from twin.service.messages import vec3, xyz
+from twin.service.runner import Service, main
 
 _METHODS = {
     "robust": msgs.LENGTH_METHOD_ROBUST,

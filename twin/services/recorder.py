@@ -52,7 +52,7 @@ from twin.bus.process import StopFlag, die_with_parent
 from twin.bus.session import Bus, Inbox, Publisher
 from twin.bus.trust import PIN_WAIT_S, TOKEN_QUERY_S
 from twin.contract import msgs, scenario
-from twin.service.runner import bus_config, parser
+from twin.service.options import bus_config, parser
 
 log = logging.getLogger("recorder")
 

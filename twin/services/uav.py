@@ -13,7 +13,8 @@ from twin.physics.airframe import Uav as UavModel
 from twin.physics.coupling import ForceLowPass
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether
-from twin.service.runner import Service, main, vec3, xyz
+from twin.service.messages import vec3, xyz
+from twin.service.runner import Service, main
 
 
 class Uav(Service):

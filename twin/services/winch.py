@@ -17,7 +17,8 @@ from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether, TetherSample
 from twin.physics.tether_drag import WindProfile
 from twin.physics.tether_dynamic import DynamicTether
-from twin.service.runner import Service, main, vec3, xyz
+from twin.service.messages import vec3, xyz
+from twin.service.runner import Service, main
 
 _MODES = {
     msgs.WINCH_MODE_TRACK: WinchMode.TRACK,
