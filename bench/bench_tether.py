@@ -34,6 +34,7 @@ from twin.physics import sea, tether_drag, tether_lumped
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether, regime
 from twin.physics.tether_drag import WindProfile
+from twin.physics.wind import WindModel, beaufort_mean_speed, power_law_speed
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
@@ -46,7 +47,7 @@ def _inputs(ticks: int, sets: tuple[str, ...] = ()) -> list[tuple]:
     station_b, length0 = station(sc.planner, a0), nominal_length(sc.planner, sc.tether.lam_kg_m)
     dt = sc.run.dt_s
     heave = sea.BoatHeave(sea.WaveField(sc.sea, 1))
-    wind_model = sea.WindModel(sc.wind, 2)
+    wind_model = WindModel(sc.wind, 2)
     height = sc.tether.freeboard_m + sc.planner.height_m
     rng = np.random.default_rng(3)
     wander = np.cumsum(rng.normal(0.0, 0.003, (ticks, 3)), axis=0).clip(-0.3, 0.3)
@@ -90,7 +91,7 @@ def bench_moordyn() -> list[tuple[str, float, float, float, float]]:
     from twin.physics import tether_drag as td
 
     a, b, length, station = (0.0, 0.0, 0.8), (23.0, 0.0, 50.8), 57.67, 50.8
-    speed = float(sea.power_law_speed(sea.beaufort_mean_speed(5), station))
+    speed = float(power_law_speed(beaufort_mean_speed(5), station))
     line = td.DragLine(0.042 * 9.81, 2e5, 0.5 * 1.225 * 1.2 * 0.005)
     out = []
     for name, d in (("toward the UAV", 1.0), ("toward the boat", -1.0), ("crosswind", 0.0)):

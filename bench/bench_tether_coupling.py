@@ -40,12 +40,12 @@ from bench_tether_dynamic import DT, A, B, _lengths, _sea_heave
 
 from twin.contract import msgs, scenario
 from twin.coordinator import inproc
-from twin.physics import sea
 from twin.physics.airframe import Uav, UavParams
 from twin.physics.coupling import ForceLowPass
 from twin.physics.tether import TetherParams
 from twin.physics.tether_drag import WindProfile
 from twin.physics.tether_dynamic import DynamicTether
+from twin.physics.wind import beaufort_mean_speed, power_law_speed
 
 
 def above_1_hz(x: np.ndarray) -> float:
@@ -75,7 +75,7 @@ def coupling(seconds: float, cutoffs: list[float]) -> list[dict]:
     """The UAV on the dynamic line: lockstep raw, lockstep low-passed, implicit (docstring)."""
     za = _sea_heave(seconds, seed=2)
     lengths = _lengths(za, True)
-    wind = (float(sea.power_law_speed(sea.beaufort_mean_speed(5), B[2])), 0.0, 0.0)
+    wind = (float(power_law_speed(beaufort_mean_speed(5), B[2])), 0.0, 0.0)
     cases = [("lockstep, raw pull", None)]
     cases += [(f"lockstep, {fc:g} Hz low-pass", fc) for fc in cutoffs]
     cases += [("implicit (iterated)", None)]

@@ -61,6 +61,7 @@ from twin.physics import catenary, sea, tether_dynamic
 from twin.physics import tether_drag as td
 from twin.physics.tether import PlantTether, TetherParams
 from twin.physics.tether_dynamic import DynamicTether
+from twin.physics.wind import beaufort_mean_speed, power_law_speed
 
 A = (0.0, 0.0, 0.8)
 B = (23.0, 0.0, 50.8)
@@ -74,7 +75,7 @@ def bench_speed(ticks: int) -> list[tuple[str, float, float]]:
     """(case, dynamic µs/tick, quasi-static µs/tick)."""
     station = B[2]
     wind = td.WindProfile(
-        (float(sea.power_law_speed(sea.beaufort_mean_speed(5), station)), 0.0, 0.0), station
+        (float(power_law_speed(beaufort_mean_speed(5), station)), 0.0, 0.0), station
     )
     rows = []
     for name, air, heave in (

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from twin import analysis
+from twin.commands import analysis as analysis_cli
 from twin.commands import catenary as catenary_tool
 from twin.physics import catenary
 from twin.physics import polynomials as poly
@@ -36,7 +37,7 @@ def run_cli(argv: list[str]) -> int:
     """A stand-in for twin/commands/main.py: both subcommands on one parser."""
     parser = argparse.ArgumentParser(prog="twin")
     sub = parser.add_subparsers(dest="command", required=True)
-    analysis.add_cli(sub)
+    analysis_cli.add_cli(sub)
     catenary_tool.add_catenary_cli(sub)
     args = parser.parse_args(argv)
     return args.func(args)

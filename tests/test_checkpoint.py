@@ -9,15 +9,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from twin.contract.checkpoint import (
-    bytes_words,
-    flatten,
-    rng_state,
-    set_rng_state,
-    unflatten,
-    words_bytes,
-)
-from twin.coordinator.summary import RunningStats
+from twin.contract.checkpoint import bytes_words, flatten, unflatten, words_bytes
+from twin.physics.snapshot import rng_state, set_rng_state
+from twin.service.stats import RunningStats
 
 _NAMES = st.text("abcxyz_", min_size=1, max_size=6).filter(lambda s: s != "n")
 _FLOATS = st.floats(allow_nan=False, allow_infinity=False)
@@ -126,7 +120,8 @@ def test_a_restart_without_a_usable_checkpoint_starts_fresh(name: str) -> None:
     import importlib
 
     from twin.contract import scenario
-    from twin.service.resume import Resume, resumed
+    from twin.service.resume import Resume
+    from twin.service.runner import resumed
 
     cls = getattr(importlib.import_module(f"twin.services.{name}"), name.capitalize())
     sc = scenario.load("sea-state-4")

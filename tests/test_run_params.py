@@ -16,7 +16,7 @@ from twin.commands import play
 from twin.contract import msgs, scenario
 from twin.contract.topology import SUPERVISOR
 from twin.coordinator.children import Children
-from twin.coordinator.supervisor import LaunchOptions
+from twin.coordinator.options import LaunchOptions
 from twin.service.command import service_command
 from twin.service.options import parser
 

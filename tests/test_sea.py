@@ -15,16 +15,18 @@ from twin.physics.sea import (
     DriftParams,
     SeaParams,
     WaveField,
+    build_up,
+    jonswap,
+    jonswap_normalisation,
+    pierson_moskowitz,
+)
+from twin.physics.wind import (
     WindModel,
     WindParams,
     beaufort_mean_speed,
     beaufort_range,
-    build_up,
     dryden_length_scales_m,
     dryden_sigma_ratios,
-    jonswap,
-    jonswap_normalisation,
-    pierson_moskowitz,
     power_law_speed,
 )
 

@@ -12,7 +12,8 @@ import io
 from rich.console import Console
 
 from twin.contract import msgs, scenario
-from twin.coordinator.supervisor import LaunchOptions, Supervisor
+from twin.coordinator.options import LaunchOptions
+from twin.coordinator.supervisor import Supervisor
 
 
 def _supervisor() -> Supervisor:

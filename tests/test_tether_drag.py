@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 from twin.contract import msgs, scenario
-from twin.physics import catenary, sea
+from twin.physics import catenary
 from twin.physics import tether_drag as td
 from twin.physics.tether import PlantTether, TetherParams
+from twin.physics.wind import beaufort_mean_speed, power_law_speed
 
 sys.path.insert(0, str(Path(__file__).parent))
 
@@ -25,7 +26,7 @@ A = (0.0, 0.0, 0.8)
 B = (23.0, 0.0, 50.8)  # the scenario's station: dx 23 m, dy 50 m
 L = 57.67
 STATION_M = 50.8
-U_STATION = float(sea.power_law_speed(sea.beaufort_mean_speed(5), STATION_M))  # 9.35 at 10 m
+U_STATION = float(power_law_speed(beaufort_mean_speed(5), STATION_M))  # 9.35 at 10 m
 LINE = td.DragLine(0.042 * 9.81, 2e5, 0.5 * 1.225 * 1.2 * 0.005)
 
 
@@ -98,7 +99,7 @@ def test_the_whole_line_is_in_equilibrium(direction) -> None:
 
 def test_profile_is_the_disturbance_services_power_law() -> None:
     z = np.array([0.3, 1.0, 5.0, 10.0, 50.8, 80.0])
-    ratio = sea.power_law_speed(9.35, z) / sea.power_law_speed(9.35, STATION_M)
+    ratio = power_law_speed(9.35, z) / power_law_speed(9.35, STATION_M)
     np.testing.assert_allclose(td.profile_factor(z, STATION_M, 0.12), ratio, rtol=1e-14)
 
 

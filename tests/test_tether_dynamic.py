@@ -19,17 +19,18 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from twin.physics import catenary, sea
+from twin.physics import catenary
 from twin.physics import tether_drag as td
 from twin.physics import tether_dynamic as tdy
 from twin.physics.tether import PlantTether, TetherParams
+from twin.physics.wind import beaufort_mean_speed, power_law_speed
 
 A = (0.0, 0.0, 0.8)
 B = (23.0, 0.0, 50.8)  # the scenario's station: dx 23 m, dy 50 m
 L = 57.67
 DT = 0.02
 STATION_M = 50.8
-U_STATION = float(sea.power_law_speed(sea.beaufort_mean_speed(5), STATION_M))
+U_STATION = float(power_law_speed(beaufort_mean_speed(5), STATION_M))
 ROOT = Path(__file__).resolve().parents[1]
 
 

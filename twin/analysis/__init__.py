@@ -70,7 +70,6 @@ from twin.analysis.sweep import (
     rob,
     slack_height,
 )
-from twin.commands.analysis import add_cli, main
 
 __all__ = [
     "CONDITIONS",
@@ -89,7 +88,6 @@ __all__ = [
     "GridResult",
     "Optima",
     "Report",
-    "add_cli",
     "analyse",
     "coefficient_error_ulp",
     "compare_fit",
@@ -109,7 +107,6 @@ __all__ = [
     "grid_rows",
     "grid_top",
     "heave_at_robust",
-    "main",
     "markdown",
     "optimum_ratio",
     "optimum_rows",

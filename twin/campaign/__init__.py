@@ -1,9 +1,6 @@
-"""``twin campaign``: many closed-loop missions over a matrix of scenario keys, on Dask.
+"""Many closed-loop missions over a matrix of scenario keys, on Dask (``twin campaign``,
+twin/commands/campaign.py).
 
 spec: the campaign file; run: the missions on a Dask cluster, results.parquet;
-report: figures and report.md from the results; cli: the command line.
+report: figures and report.md from the results; packaged/: the campaigns shipped.
 """
-
-from twin.commands.campaign import add_cli
-
-__all__ = ["add_cli"]

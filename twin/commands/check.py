@@ -54,11 +54,11 @@ from twin.bus.keys import check_twin_id
 from twin.bus.process import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs, scenario
+from twin.contract.defaults import RATE_HZ
 from twin.contract.validate import InvalidMessage, decode
 from twin.service.runner import STALE_S
 
 DEFAULT_CONNECT = DEFAULT_ENDPOINT
-DEFAULT_RATE_HZ = 50.0
 DEFAULT_TOLERANCE = 0.10
 DEFAULT_IDENTITY = "supervisor"
 """Certificate a check presents on a secured twin (it only listens; any identity will do)."""
@@ -281,7 +281,7 @@ def expected_rate(obs: Observation, rate_hz: float | None) -> float:
         return rate_hz
     if obs.clock_dt_s:
         return 1.0 / obs.clock_dt_s
-    return DEFAULT_RATE_HZ
+    return RATE_HZ
 
 
 def _key_verdicts(
@@ -624,7 +624,7 @@ def _arguments(p: argparse.ArgumentParser) -> None:
         "--rate-hz",
         type=float,
         metavar="R",
-        help=f"expected rate (default: the clock's, else {DEFAULT_RATE_HZ:g} Hz)",
+        help=f"expected rate (default: the clock's, else {RATE_HZ:g} Hz)",
     )
     p.add_argument(
         "--tolerance",

@@ -16,6 +16,7 @@ from rich.console import Console
 from twin import __version__, recording
 from twin.bus.config import BusConfig, make_config
 from twin.contract import scenario
+from twin.contract.defaults import RATE_HZ
 from twin.coordinator.launch import LaunchOptions, launch
 from twin.service.options import lease_ms
 from twin.viewers import foxglove_live
@@ -96,7 +97,9 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         help="follow the wall clock (times --speed); for real devices in the loop",
     )
     p.add_argument("--speed", type=float, metavar="X", help="real-time factor for --realtime")
-    p.add_argument("--rate", type=float, metavar="HZ", help="exchange rate (default 50 Hz)")
+    p.add_argument(
+        "--rate", type=float, metavar="HZ", help=f"exchange rate (default {RATE_HZ:g} Hz)"
+    )
     p.add_argument("--seed", type=int, help="random seed of sea, drift and wind")
     p.add_argument("--twin-id", default="default", help="namespace: keys tethertwin/<id>/...")
     p.add_argument(
@@ -329,8 +332,8 @@ def _add_service(sub: argparse._SubParsersAction) -> None:
 #: command's module is imported (matplotlib, Rerun, Dask and foxglove-sdk cost seconds of CPU
 #: at every `twin` start otherwise); with none, or an unknown one, all are (for --help).
 _TOOLS = (
-    (("analyze",), "twin.analysis", "add_cli"),
-    (("campaign",), "twin.campaign", "add_cli"),
+    (("analyze",), "twin.commands.analysis", "add_cli"),
+    (("campaign",), "twin.commands.campaign", "add_cli"),
     (("catenary",), "twin.commands.catenary", "add_catenary_cli"),
     (("info", "recover"), "twin.commands.info", "add_info_cli"),
     (("replay",), "twin.viewers.replay", "add_replay_cli"),

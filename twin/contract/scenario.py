@@ -25,13 +25,15 @@ from pathlib import Path
 from typing import Any
 
 from twin.contract import topology
+from twin.contract.defaults import RATE_HZ
 from twin.physics.airframe import UavParams
 from twin.physics.coupling import check_cutoff
 from twin.physics.drum import WinchParams
 from twin.physics.reference import PlannerParams
-from twin.physics.sea import DriftParams, SeaParams, WindParams, power_law_speed
+from twin.physics.sea import DriftParams, SeaParams
 from twin.physics.tether import TetherParams
 from twin.physics.tether_drag import WindProfile
+from twin.physics.wind import WindParams, mean_profile
 
 SERVICES = topology.SERVICES
 """The simulated services, in the order they are started."""
@@ -65,7 +67,7 @@ class RunParams:
     are the same for any window and grant).
     """
 
-    rate_hz: float = 50.0
+    rate_hz: float = RATE_HZ
     duration_s: float = 600.0
     seed: int = 1
     mode: str = "lockstep"
@@ -272,11 +274,7 @@ class Scenario:
     def mean_wind(self) -> WindProfile:
         """The mean wind at the station height (world, m/s; sheared over height): the
         tether's and the UAV's wind before any ``env/wind``."""
-        w = self.wind
-        h = self.station_height_m
-        speed = float(power_law_speed(w.speed_10m_mps, h, w.reference_height_m, w.shear_exponent))
-        velocity = (speed * math.cos(w.direction_rad), speed * math.sin(w.direction_rad), 0.0)
-        return WindProfile(velocity, h, w.shear_exponent)
+        return mean_profile(self.wind, self.station_height_m)
 
     def with_changes(self, section: str, **changes: Any) -> Scenario:
         """A copy with keys of one scalar table overridden (None: kept), validated."""

@@ -16,6 +16,7 @@ from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError, Message
 
 from twin.contract import msgs
+from twin.physics.sea import HS_RANGE_M, TP_RANGE_S
 
 
 class InvalidMessage(ValueError):
@@ -37,8 +38,8 @@ RANGES: dict[type[Message], tuple[tuple[str, float, float], ...]] = {
         ("winch_velocity", -50.0, 50.0),
         ("heave_m", -30.0, 30.0),
         ("sea_surface_z_m", -30.0, 30.0),
-        ("hs_m", 0.0, 30.0),
-        ("tp_s", 0.0, 60.0),
+        ("hs_m", *HS_RANGE_M),
+        ("tp_s", *TP_RANGE_S),
     ),
     msgs.WindState: (("velocity", -100.0, 100.0), ("mean_speed", 0.0, 100.0)),
     msgs.WinchCommand: (("length_ref_m", 0.0, 1e4), ("rate_ff_mps", -50.0, 50.0)),

@@ -23,10 +23,11 @@ from twin import recording
 from twin.bus.process import StopFlag, stop_processes
 from twin.bus.session import Bus
 from twin.contract import scenario
+from twin.contract.topology import VIEWS
 from twin.service.command import service_command
 
 if TYPE_CHECKING:
-    from twin.coordinator.supervisor import LaunchOptions
+    from twin.coordinator.options import LaunchOptions
 
 GRACE_S = 5.0
 """Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
@@ -149,15 +150,9 @@ class Children:
         """(name, process, token, wait) of each view started."""
         views = []
         if self.foxglove is not None:
-            from twin.viewers import (
-                foxglove_live as foxglove,  # here: only a launch with --foxglove imports it
-            )
-
-            views.append((foxglove.NAME, self.foxglove, foxglove.TOKEN, self.opts.start_timeout_s))
+            views.append(("foxglove", self.foxglove, VIEWS["foxglove"], self.opts.start_timeout_s))
         if self.viewer is not None:
-            from twin.viewers import live as viewer
-
-            views.append((viewer.NAME, self.viewer, viewer.TOKEN, VIEWER_UP_S))
+            views.append(("viewer", self.viewer, VIEWS["viewer"], VIEWER_UP_S))
         return views
 
     def stop_viewer(self) -> None:

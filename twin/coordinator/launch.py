@@ -15,8 +15,9 @@ from rich.table import Table
 
 from twin import recording
 from twin.contract import scenario
+from twin.coordinator.options import LaunchOptions, LaunchResult
 from twin.coordinator.summary import recording_complete
-from twin.coordinator.supervisor import LaunchOptions, LaunchResult, Supervisor
+from twin.coordinator.supervisor import Supervisor
 
 __all__ = ["LaunchOptions", "LaunchResult", "launch", "print_summary"]
 

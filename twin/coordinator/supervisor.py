@@ -18,7 +18,6 @@ import signal
 import subprocess
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
@@ -29,13 +28,15 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from twin import recording
 from twin.bus.config import BusConfig
 from twin.bus.endpoints import DEFAULT_ENDPOINT, loopback_endpoint, remove_endpoint, write_endpoint
-from twin.bus.session import Bus, StopFlag, start_router
+from twin.bus.process import StopFlag
+from twin.bus.session import Bus, start_router
 from twin.bus.trust import provider_of
 from twin.contract import msgs, scenario
 from twin.contract.validate import InvalidMessage, decode
 from twin.coordinator.children import Children
 from twin.coordinator.clock import Grants
 from twin.coordinator.liveness import HUNG_AFTER_S, HUNG_CPU_S, ProcessWatch, exit_reason
+from twin.coordinator.options import LaunchOptions, LaunchResult
 from twin.coordinator.restarts import Restart, Restarts
 from twin.coordinator.summary import Fault, RunRecord, outcome, report
 
@@ -59,46 +60,6 @@ def first_line(text: str) -> str:
         return line
     cut = line.rfind(" ", 0, TEXT_CHARS)
     return line[: cut if cut > 0 else TEXT_CHARS] + " ..."
-
-
-@dataclass
-class LaunchOptions:
-    """What ``twin launch`` was asked for, beyond the scenario."""
-
-    twin_id: str = "default"
-    connect: list[str] = field(default_factory=list)
-    listen: list[str] = field(default_factory=list)
-    without: list[str] = field(default_factory=list)
-    summary_json: str | None = None
-    start_timeout_s: float = 60.0
-    progress: bool = True
-    #: ``--record PATH``: a .mcap file or a directory for a new one; None (--no-record): off.
-    record: str | None = "recordings"
-    #: ``--overwrite``: an explicit ``--record FILE.mcap`` that exists may be replaced.
-    overwrite: bool = False
-    rotate_s: float | None = None
-    #: ``--secure DIR``: mutual TLS and the ACL made by ``twin secure init DIR``.
-    secure: str | None = None
-    #: ``--lease-ms``: Zenoh link lease of the router, the supervisor and the children.
-    lease_ms: int = BusConfig.lease_ms
-    #: ``--foxglove PORT``: the live Foxglove bridge (twin/viewers/foxglove_live.py) on this port.
-    foxglove_port: int | None = None
-    #: ``--viewer``: "auto", "spawn", "web", a viewer's URL or a FILE.rrd; None: no viewer.
-    viewer: str | None = None
-
-
-@dataclass
-class LaunchResult:
-    """How a launch ended: the summary, whether it was complete, and the exit code.
-
-    exit_code: 0 complete, 1 failed to start or ended early, 3 degraded (a service or the
-    recorder lost and not recovered), 4 recording incomplete (``summary["outcome"]``).
-    """
-
-    summary: dict[str, object]
-    completed: bool
-    exit_codes: dict[str, int | None]
-    exit_code: int
 
 
 class EventLines:

@@ -71,6 +71,7 @@ from twin.bus.config import BusConfig
 from twin.bus.process import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs
+from twin.contract.defaults import RATE_HZ
 from twin.contract.validate import InvalidMessage, decode
 from twin.service.input_gate import InputGate
 
@@ -334,7 +335,7 @@ class MavlinkBridge:
         bus: Bus,
         link: UdpLink | MavutilLink,
         frame: FrameMap,
-        rate_hz: float = 50.0,
+        rate_hz: float = RATE_HZ,
         source: str = "mavlink",
         telemetry_timeout_s: float = 0.5,
         position: str = "auto",
@@ -772,7 +773,7 @@ def _arguments(p: argparse.ArgumentParser) -> None:
         help="position source: LOCAL_POSITION_NED, GLOBAL_POSITION_INT, or auto (local while "
         "it comes)",
     )
-    p.add_argument("--rate", type=float, default=50.0, metavar="HZ", help="uav/state rate")
+    p.add_argument("--rate", type=float, default=RATE_HZ, metavar="HZ", help="uav/state rate")
     p.add_argument("--source", default="mavlink", help="header.source of what it publishes")
     p.add_argument(
         "--telemetry-timeout",

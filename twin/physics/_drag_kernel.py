@@ -12,7 +12,7 @@ import math
 from twin.physics._kernels import jit
 
 MIN_HEIGHT_M = 1.0
-"""Below this height the power law uses this height (as ``sea.power_law_speed``); a
+"""Below this height the power law uses this height (as ``wind.power_law_speed``); a
 compile-time constant to numba."""
 
 

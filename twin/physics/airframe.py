@@ -16,11 +16,10 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from twin.contract.checkpoint import attrs_snapshot, restore_attrs
 from twin.physics._kernels import hypot, jit, remainder
 from twin.physics.checks import check_range as _check
-
-G = 9.81  # m/s^2, the project's g (ARCHITECTURE.md)
+from twin.physics.constants import G
+from twin.physics.snapshot import attrs_snapshot, restore_attrs
 
 _Vec3 = tuple[float, float, float]
 """A 3-vector as plain floats, as ``Uav.step`` integrates it."""

@@ -34,10 +34,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from twin.physics.constants import G
+
 LAMBDA_KG_M = 0.042
 """The paper's tether linear density (kg/m)."""
-G = 9.81
-"""Gravity (m/s^2)."""
 
 _LN2 = float(np.log(2.0))
 # ln(sinh u / u) = sum c_k u^(2k), c_k = 2^(2k) B_2k / (2k (2k)!), highest power first.

@@ -14,9 +14,9 @@ from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import NamedTuple
 
-from twin.contract.checkpoint import attrs_snapshot, restore_attrs
 from twin.physics._kernels import jit
 from twin.physics.checks import check_range as _check
+from twin.physics.snapshot import attrs_snapshot, restore_attrs
 
 _FRICTION_SMOOTH_RADPS = 0.5  # tanh width of Coulomb friction: no stick-slip chatter
 

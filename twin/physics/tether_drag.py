@@ -2,7 +2,7 @@
 
 World frame: z up, origin on the mean sea surface. The wind is the disturbance service's:
 a velocity measured at the station height, sheared over height with the power law of
-``twin.physics.sea.power_law_speed`` (U(z) = U_s (z / z_s)^a, heights below 1 m as 1 m), the
+``twin.physics.wind.power_law_speed`` (U(z) = U_s (z / z_s)^a, heights below 1 m as 1 m), the
 whole vector scaled alike (turbulence and gusts fully correlated along the line). Each
 element feels the cross-flow (Morison) drag 0.5 rho Cd d |u_n| u_n per stretched metre, u_n
 the part of the wind normal to the line; the tangential drag and the line's own motion
@@ -93,7 +93,7 @@ class DragSolution:
 
 
 def profile_factor(height_m: npt.ArrayLike, station_height_m: float, exponent: float) -> np.ndarray:
-    """U(z) / U(z_s) of the power law (``sea.power_law_speed``), vectorised."""
+    """U(z) / U(z_s) of the power law (``wind.power_law_speed``), vectorised."""
     z = np.maximum(np.asarray(height_m, dtype=float), MIN_HEIGHT_M)
     return (z / max(station_height_m, MIN_HEIGHT_M)) ** exponent
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 from twin.physics import airframe as uav
 from twin.physics import drum as winch
 from twin.physics import sea, tether
+from twin.physics.wind import WindModel, WindParams
 
 
 def warm_up() -> None:
@@ -22,7 +23,7 @@ def warm_up() -> None:
     waves.heave(0.0, 0.0, 0.0)
     waves.heave_rate(0.0, 0.0, 0.0)
     sea.BoatDrift(sea.DriftParams(), 0).step(0.02)
-    sea.WindModel(sea.WindParams(), 0).step(0.02, 50.0)
+    WindModel(WindParams(), 0).step(0.02, 50.0)
     air = tether.WindProfile((9.0, 0.5, 0.0), 50.8)  # Beaufort 5 toward the UAV: drag's
     line = tether.PlantTether(tether.TetherParams())
     line.solve((0.0, 0.0, 0.8), (23.0, 0.0, 50.8), 57.67, 0.0, True, air)

@@ -7,12 +7,6 @@ import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-from twin.contract import msgs
-
-if TYPE_CHECKING:
-    from twin.service.runner import Service
 
 
 @dataclass(frozen=True)
@@ -49,23 +43,3 @@ class Resume:
     def save(self, path: str | Path) -> None:
         """Write the resume file."""
         Path(path).write_text(json.dumps(dataclasses.asdict(self) | {"values": dict(self.values)}))
-
-
-def resumed(service: Service, resume: Resume) -> Service:
-    """``service`` taking over at ``resume.tick``: from the checkpoint, or from its initial
-    state (an event says so) when there is none or it cannot be restored."""
-    why = "" if resume.values else "no checkpoint (lost before its first one)"
-    if resume.values:
-        try:
-            service.restore(resume.values)
-        except (KeyError, ValueError, TypeError, IndexError) as exc:
-            why = f"its checkpoint of tick {resume.checkpoint_tick} is unusable ({exc!r})"
-            service = type(service)(service.scenario)  # a half-restored model is no model
-    service.first_tick = resume.tick
-    if why:
-        service.event(
-            "restart-fresh",
-            f"restarted at tick {resume.tick} from its initial state: {why}",
-            msgs.SEVERITY_WARNING,
-        )
-    return service

@@ -41,7 +41,7 @@ from twin.contract.validate import InvalidMessage
 from twin.physics import warm
 from twin.service.input_gate import InputGate
 from twin.service.options import bus_config, parser
-from twin.service.resume import Resume, resumed
+from twin.service.resume import Resume
 from twin.service.watchdog import HANG_SIGNAL, Watchdog
 
 log = logging.getLogger(__name__)
@@ -537,6 +537,26 @@ class ServiceRunner:
             self.watchdog.stop()
         self._count_foreign()
         self.publish_health(max(next_tick - 1, 0), max(next_tick - 1, 0) * dt_s)
+
+
+def resumed(service: Service, resume: Resume) -> Service:
+    """``service`` taking over at ``resume.tick``: from the checkpoint, or from its initial
+    state (an event says so) when there is none or it cannot be restored."""
+    why = "" if resume.values else "no checkpoint (lost before its first one)"
+    if resume.values:
+        try:
+            service.restore(resume.values)
+        except (KeyError, ValueError, TypeError, IndexError) as exc:
+            why = f"its checkpoint of tick {resume.checkpoint_tick} is unusable ({exc!r})"
+            service = type(service)(service.scenario)  # a half-restored model is no model
+    service.first_tick = resume.tick
+    if why:
+        service.event(
+            "restart-fresh",
+            f"restarted at tick {resume.tick} from its initial state: {why}",
+            msgs.SEVERITY_WARNING,
+        )
+    return service
 
 
 def checkpoint_ticks(sc: scenario.Scenario) -> int:

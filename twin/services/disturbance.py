@@ -11,7 +11,8 @@ from google.protobuf.message import Message
 
 from twin.contract import msgs, scenario, topology
 from twin.contract.checkpoint import flatten, unflatten
-from twin.physics.sea import BoatDrift, BoatHeave, WaveField, WindModel, build_up
+from twin.physics.sea import BoatDrift, BoatHeave, WaveField, build_up
+from twin.physics.wind import WindModel
 from twin.service.messages import vec3
 from twin.service.runner import Service, main
 

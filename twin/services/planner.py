@@ -10,7 +10,6 @@ from google.protobuf.message import Message
 
 from twin.contract import msgs, scenario, topology
 from twin.contract.checkpoint import flatten, unflatten
-from twin.coordinator.summary import RunningStats
 from twin.physics import catenary, reference
 from twin.physics.reference import (
     LowPass,
@@ -22,6 +21,7 @@ from twin.physics.reference import (
 from twin.service.cache import cache_key, cached_arrays
 from twin.service.messages import vec3, xyz
 from twin.service.runner import Service, main
+from twin.service.stats import RunningStats
 
 _METHODS = {
     "robust": msgs.LENGTH_METHOD_ROBUST,

@@ -10,7 +10,6 @@ from google.protobuf.message import Message
 
 from twin.contract import msgs, scenario, topology
 from twin.contract.checkpoint import bytes_words, flatten, unflatten, words_bytes
-from twin.coordinator.summary import RunningStats
 from twin.physics.drum import Winch as WinchModel
 from twin.physics.drum import WinchMode
 from twin.physics.reference import nominal_length, station
@@ -19,6 +18,7 @@ from twin.physics.tether_drag import WindProfile
 from twin.physics.tether_dynamic import DynamicTether
 from twin.service.messages import vec3, xyz
 from twin.service.runner import Service, main
+from twin.service.stats import RunningStats
 
 _MODES = {
     msgs.WINCH_MODE_TRACK: WinchMode.TRACK,

@@ -55,6 +55,7 @@ from twin.bus.endpoints import default_connect
 from twin.bus.process import StopFlag, die_with_parent
 from twin.bus.session import Bus
 from twin.contract import msgs
+from twin.contract.topology import VIEWS
 from twin.service.argtypes import bounded_int
 
 log = logging.getLogger("foxglove")
@@ -72,7 +73,7 @@ TIME_PERIOD_S = 0.1
 HEALTH_PERIOD_S = 1.0
 """How often ``bridge/health`` is published (wall s)."""
 HEALTH_TOPIC = "bridge/health"
-TOKEN = f"alive/{NAME}"
+TOKEN = VIEWS[NAME]
 """The bridge's liveliness token, declared once it serves (it publishes nothing)."""
 EXIT_REFUSED = 2
 """Exit code when the bridge cannot start: the port is taken, the host does not resolve."""

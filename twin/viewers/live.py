@@ -42,6 +42,7 @@ from twin.bus.process import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.contract.scenario import PROVIDES, PROVIDES_KEYS
+from twin.contract.topology import VIEWS
 from twin.viewers import scene as rerun_scene
 
 BATCH_S = 0.2
@@ -63,7 +64,7 @@ provider counts as heard when its token appears, so a key not yet seen holds too
 no key runs ahead of a slow one by more than a tick; this bounds the wait for a lost one."""
 NAME = "viewer"
 """Its identity with ``--secure`` (a read-only one in the ACL, twin.commands.secure.READ_ONLY)."""
-TOKEN = f"alive/{NAME}"
+TOKEN = VIEWS[NAME]
 """The viewer's liveliness token: declared once it is subscribed."""
 SERVER_UP_S = 20.0
 """Wall time to wait for a started Rerun server's port (s)."""
