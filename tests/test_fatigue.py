@@ -43,7 +43,8 @@ def reference_rainflow(series: list[float]) -> dict[float, float]:
     for x in series:  # peaks and valleys, with the end points, plateaus once
         if peaks and x == peaks[-1]:
             continue
-        if len(peaks) >= 2 and (peaks[-1] - peaks[-2]) * (x - peaks[-1]) > 0:
+        # Directions compared, not multiplied: a product of tiny steps underflows to 0.
+        if len(peaks) >= 2 and (peaks[-1] > peaks[-2]) == (x > peaks[-1]):
             peaks[-1] = x  # still rising (falling): the last point was no reversal
         else:
             peaks.append(x)
