@@ -29,7 +29,7 @@ from mcap.records import Chunk
 
 from twin import recording
 from twin.commands import info, play
-from twin.viewers import replay
+from twin.commands import replay as replay_cli
 from twin.viewers import scene as rerun_scene
 
 pytestmark = pytest.mark.timeout(300)
@@ -161,7 +161,7 @@ def _readers_never_raise(path: Path, tmp: Path) -> dict[str, int]:
         "info": _cli(info._info, files=[str(path)], json=True),
         "recover": _cli(info._recover, file=str(path), output=str(tmp / "rec.mcap")),
         "replay": _cli(
-            replay._replay,
+            replay_cli._replay,
             file=str(path),
             save=str(tmp / "out.rrd"),
             web=False,

@@ -279,7 +279,7 @@ class BareClient:
 
 def _start_bridge(endpoint: str, twin_id: str, *extra: str) -> tuple[subprocess.Popen, int]:
     """``twin foxglove`` on a free port: the process and its port, once it serves."""
-    cmd = [sys.executable, "-m", "twin.viewers.foxglove_live", "--connect", endpoint]
+    cmd = [sys.executable, "-m", "twin.commands.foxglove", "--connect", endpoint]
     cmd += ["--twin-id", twin_id, "--port", "0", *extra]
     proc = subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True

@@ -1,7 +1,7 @@
 """The MAVLink bridge: frames, telemetry -> uav/state, uav/setpoint -> autopilot, bad input.
 
 The autopilot is a test peer written with pymavlink on a UDP socket on loopback; the bridge
-runs as its own process (``python -m twin.devices.mavlink``) on a real Zenoh router.
+runs as its own process (``python -m twin.commands.mavlink``) on a real Zenoh router.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import pytest
 
 from twin.contract import msgs
 from twin.contract.validate import InvalidMessage, decode
-from twin.devices.mavlink import FrameMap
+from twin.devices.mavlink.frames import FrameMap
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -108,7 +108,8 @@ def _wire(encoded, system: int = 1):
 def test_position_sources_power_and_landed(client) -> None:
     from pymavlink.dialects.v20 import common as mav
 
-    from twin.devices.mavlink import MavlinkBridge, UdpLink
+    from twin.devices.mavlink.bridge import MavlinkBridge
+    from twin.devices.mavlink.links import UdpLink
 
     link = UdpLink(f"udpin:127.0.0.1:{_free_udp_port()}", 255, 191)
     m = mav.MAVLink(None)
@@ -207,7 +208,7 @@ def bridge(router, twin_id):
         [
             sys.executable,
             "-m",
-            "twin.devices.mavlink",
+            "twin.commands.mavlink",
             "--mavlink",
             f"udpin:127.0.0.1:{port}",
             "--connect",
@@ -339,7 +340,7 @@ def test_bad_link_and_arguments_exit_2(router) -> None:
         (["--mavlink", "udpin:127.0.0.1:14550", "--origin-ned", "1,2"], "--origin-ned"),
     ):
         out = subprocess.run(
-            [sys.executable, "-m", "twin.devices.mavlink", *args, "--connect", endpoint],
+            [sys.executable, "-m", "twin.commands.mavlink", *args, "--connect", endpoint],
             cwd=ROOT,
             capture_output=True,
             text=True,

@@ -1,4 +1,4 @@
 """Every ``twin`` subcommand: :mod:`.main` (the entry point and ``launch``, ``service``,
 ``replay``), :mod:`.info` (``info``, ``recover``), :mod:`.check`, :mod:`.catenary`,
 :mod:`.play`, :mod:`.secure`, :mod:`.analysis` (``tables``, ``figures``, ``report``),
-:mod:`.campaign`; ``mavlink`` from :mod:`twin.devices.mavlink`."""
+:mod:`.campaign`, :mod:`.mavlink`."""

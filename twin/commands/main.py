@@ -336,13 +336,13 @@ _TOOLS = (
     (("campaign",), "twin.commands.campaign", "add_cli"),
     (("catenary",), "twin.commands.catenary", "add_catenary_cli"),
     (("info", "recover"), "twin.commands.info", "add_info_cli"),
-    (("replay",), "twin.viewers.replay", "add_replay_cli"),
+    (("replay",), "twin.commands.replay", "add_replay_cli"),
     (("play",), "twin.commands.play", "add_play_cli"),
     (("secure",), "twin.commands.secure", "add_secure_cli"),
     (("check",), "twin.commands.check", "add_check_cli"),
-    (("mavlink",), "twin.devices.mavlink", "add_mavlink_cli"),
-    (("foxglove",), "twin.viewers.foxglove_live", "add_foxglove_cli"),
-    (("viewer",), "twin.viewers.live", "add_viewer_cli"),
+    (("mavlink",), "twin.commands.mavlink", "add_mavlink_cli"),
+    (("foxglove",), "twin.commands.foxglove", "add_foxglove_cli"),
+    (("viewer",), "twin.commands.viewer", "add_viewer_cli"),
 )
 _COMMANDS = {name for names, _, _ in _TOOLS for name in names}
 

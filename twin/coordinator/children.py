@@ -163,7 +163,7 @@ class Children:
     def _start_foxglove(self, port: int) -> None:
         """The live Foxglove bridge as a child; it only reads, so the run never waits for it
         (but for it to serve, :meth:`wait_views`)."""
-        cmd = self._view_command("twin.viewers.foxglove_live", "--port", str(port))
+        cmd = self._view_command("twin.commands.foxglove", "--port", str(port))
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.foxglove = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
 
