@@ -61,6 +61,7 @@ EXAMPLES = {
     "state/winch": msgs.Checkpoint,
     "state/*": msgs.Checkpoint,
     "events": msgs.Event,
+    "power/state": msgs.PowerState,
 }
 
 

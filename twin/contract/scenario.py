@@ -29,6 +29,8 @@ from twin.contract.defaults import RATE_HZ
 from twin.physics.airframe import UavParams
 from twin.physics.coupling import check_cutoff
 from twin.physics.drum import WinchParams
+from twin.physics.line_loads import FatigueParams
+from twin.physics.power_line import PowerParams
 from twin.physics.reference import PlannerParams
 from twin.physics.sea import DriftParams, SeaParams
 from twin.physics.tether import TetherParams
@@ -226,6 +228,8 @@ SECTIONS: dict[str, type] = {
     "drift": DriftParams,
     "wind": WindParams,
     "tether": TetherParams,
+    "tether.power": PowerParams,
+    "tether.fatigue": FatigueParams,
     "winch": WinchParams,
     "uav": UavParams,
     "planner": PlannerParams,
@@ -233,7 +237,19 @@ SECTIONS: dict[str, type] = {
     "supervision": SupervisionParams,
     "faults": FaultsParams,
 }
-"""TOML table name -> parameter dataclass."""
+"""TOML table name -> parameter dataclass. A dotted name is a sub-table (``[tether.power]``),
+held by the scenario as ``tether_power``; it is left out of the resolved file and digest
+while it is at its defaults, so adding one changes no earlier scenario's."""
+
+
+def attr(section: str) -> str:
+    """The :class:`Scenario` attribute of a SECTIONS table: ``tether.power`` -> ``tether_power``."""
+    return section.replace(".", "_")
+
+
+def _at_default(section: str, value: Any) -> bool:
+    """A sub-table left at its defaults (not written into resolved files or digests)."""
+    return "." in section and value == SECTIONS[section]()
 
 
 @dataclass(frozen=True)
@@ -248,6 +264,8 @@ class Scenario:
     drift: DriftParams = field(default_factory=DriftParams)
     wind: WindParams = field(default_factory=WindParams)
     tether: TetherParams = field(default_factory=TetherParams)
+    tether_power: PowerParams = field(default_factory=PowerParams)
+    tether_fatigue: FatigueParams = field(default_factory=FatigueParams)
     winch: WinchParams = field(default_factory=WinchParams)
     uav: UavParams = field(default_factory=UavParams)
     planner: PlannerParams = field(default_factory=PlannerParams)
@@ -265,6 +283,11 @@ class Scenario:
                 check_cutoff(cutoff, self.run.dt_s, "tether.coupling_cutoff_hz")
             except ValueError as exc:
                 raise ScenarioError(f"{self.path}: {exc} (or 0: off)") from None
+        if self.tether_fatigue.enabled:
+            try:
+                self.tether_fatigue.curve(self.tether.breaking_strength_n)
+            except ValueError as exc:
+                raise ScenarioError(f"{self.path}: [tether.fatigue] {exc}") from None
 
     @property
     def station_height_m(self) -> float:
@@ -279,9 +302,9 @@ class Scenario:
     def with_changes(self, section: str, **changes: Any) -> Scenario:
         """A copy with keys of one scalar table overridden (None: kept), validated."""
         changes = {k: v for k, v in changes.items() if v is not None}
-        table = {**dataclasses.asdict(getattr(self, section)), **changes}
+        table = {**dataclasses.asdict(getattr(self, attr(section))), **changes}
         return dataclasses.replace(
-            self, **{section: _build(SECTIONS[section], table, self.path, section)}
+            self, **{attr(section): _build(SECTIONS[section], table, self.path, section)}
         )
 
     def with_run(self, **changes: Any) -> Scenario:
@@ -303,7 +326,11 @@ class Scenario:
     def resolved_digest(self) -> str:
         """Hash of every parameter's value, defaults included: two scenarios with the same
         one run the same mission, however their files were written (campaign resume key)."""
-        values = {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
+        values = {
+            name: dataclasses.asdict(v)
+            for name in SECTIONS
+            if not _at_default(name, v := getattr(self, attr(name)))
+        }
         text = json.dumps(values, sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -314,8 +341,18 @@ class Scenario:
         left out: TOML has no null, and it is the default."""
         raw: dict[str, Any] = {"name": self.name}
         for section in SECTIONS:
-            values = dataclasses.asdict(getattr(self, section))
-            raw[section] = {k: v for k, v in values.items() if v is not None}
+            value = getattr(self, attr(section))
+            if _at_default(section, value):
+                continue
+            values = {k: v for k, v in dataclasses.asdict(value).items() if v is not None}
+            parent, _, sub = section.partition(".")
+            if sub:
+                raw[parent][sub] = values  # an inline table in its parent's
+            else:
+                raw[section] = values
+        if self.tether_power.lambda_from_build:  # derived: giving them is an error
+            for key in _BUILD_KEYS:
+                raw["tether"].pop(key, None)
         # json.dumps: a path with a newline must not end the comment
         return f"# {json.dumps(self.path)} resolved: every key as this run uses it\n{dumps(raw)}"
 
@@ -353,8 +390,8 @@ def write_resolved(sc: Scenario, path: str | Path) -> str:
 def _parse_set(item: str) -> tuple[str, str, Any]:
     """``table.key=VALUE`` -> (table, key, value); ScenarioError for a malformed item."""
     key, sep, text = item.partition("=")
-    table, dot, name = key.strip().partition(".")
-    if not sep or not dot or not table or not name or "." in name:
+    table, dot, name = key.strip().rpartition(".")
+    if not sep or not dot or not table or not name:
         raise ScenarioError(f"--set {item!r}: expected TABLE.KEY=VALUE, e.g. sea.hs_m=1.5")
     if table not in SECTIONS:
         raise ScenarioError(f"--set {item}: unknown table {table!r} (known: {', '.join(SECTIONS)})")
@@ -368,14 +405,21 @@ def _parse_set(item: str) -> tuple[str, str, Any]:
 def apply_overrides(raw: dict[str, Any], sets: list[str] | tuple[str, ...]) -> dict[str, Any]:
     """A copy of parsed scenario TOML ``raw`` with ``table.key=VALUE`` items set (not yet
     validated: :func:`loads` of :func:`dumps` of the result does that)."""
-    out = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.items()}
+    out = {k: _copy_table(v) if isinstance(v, dict) else v for k, v in raw.items()}
     for item in sets:
         table, name, value = _parse_set(item)
-        section = out.setdefault(table, {})
-        if not isinstance(section, dict):
-            raise ScenarioError(f"--set {item}: {table} is not a table in the scenario")
+        section = out
+        for part in table.split("."):  # tether.power: the sub-table of [tether]
+            section = section.setdefault(part, {})
+            if not isinstance(section, dict):
+                raise ScenarioError(f"--set {item}: {table} is not a table in the scenario")
         section[name] = value
     return out
+
+
+def _copy_table(table: dict[str, Any]) -> dict[str, Any]:
+    """A copy of a parsed table and its sub-tables (``--set`` must not edit the original)."""
+    return {k: _copy_table(v) if isinstance(v, dict) else v for k, v in table.items()}
 
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
@@ -466,15 +510,21 @@ def loads(text: str, path: str = "<string>", name: str = "custom") -> Scenario:
         raise ScenarioError(f"{path}: more than a scenario's {MAX_SCENARIO_BYTES} bytes")
     data = _parse_toml(text, path)
     built: dict[str, Any] = {}
-    for section, table in data.items():
-        if section == "name":
-            continue
-        cls = SECTIONS.get(section)
-        if cls is None:
-            raise ScenarioError(f"{path}: unknown table [{section}] (known: {', '.join(SECTIONS)})")
-        if not isinstance(table, dict):
-            raise ScenarioError(f"{path}: {section} must be a table, like [{section}]")
-        built[section] = _build(cls, table, path, section)
+    for section, table in _tables(data, path):
+        built[attr(section)] = _build(SECTIONS[section], table, path, section)
+    if (power := built.get("tether_power")) is not None and power.lambda_from_build:
+        given = [k for k in _BUILD_KEYS if k in data.get("tether", {})]
+        if given:
+            raise ScenarioError(
+                f"{path}: tether.{given[0]}: given, and also derived by "
+                "tether.power.lambda_from_build = true: give one"
+            )
+        line = power.build()
+        built["tether"] = dataclasses.replace(
+            built.get("tether", TetherParams()),
+            lam_kg_m=line.mass_kg_per_m,
+            diameter_m=line.outer_diameter_m,
+        )
     scenario_name = data.get("name", name)
     if "name" in data and not (isinstance(scenario_name, str) and _NAME.fullmatch(scenario_name)):
         raise ScenarioError(
@@ -482,6 +532,33 @@ def loads(text: str, path: str = "<string>", name: str = "custom") -> Scenario:
             f"recording files), got {scenario_name!r:.80}"
         )
     return Scenario(name=scenario_name, path=path, text=text, **built)
+
+
+_BUILD_KEYS = ("lam_kg_m", "diameter_m")
+"""The tether's keys that ``tether.power.lambda_from_build`` derives."""
+
+
+def _tables(data: dict[str, Any], path: str) -> list[tuple[str, dict[str, Any]]]:
+    """The (SECTIONS name, table) pairs of parsed TOML, sub-tables split off their parent."""
+    out = []
+    for section, table in data.items():
+        if section == "name":
+            continue
+        if section not in SECTIONS or "." in section:
+            raise ScenarioError(f"{path}: unknown table [{section}] (known: {', '.join(SECTIONS)})")
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{path}: {section} must be a table, like [{section}]")
+        own = {}
+        for key, value in table.items():
+            sub = f"{section}.{key}"
+            if sub in SECTIONS:
+                if not isinstance(value, dict):
+                    raise ScenarioError(f"{path}: {sub} must be a table, like [{sub}]")
+                out.append((sub, value))
+            else:
+                own[key] = value
+        out.append((section, own))
+    return out
 
 
 def _build(cls: type, table: dict[str, Any], path: str, section: str) -> Any:

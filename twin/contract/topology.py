@@ -42,6 +42,7 @@ ROUTES: tuple[Route, ...] = (
     Route("winch/state", "WinchState", "winch", ()),
     Route("tether/state", "TetherState", "winch", ("uav",)),
     Route("uav/state", "UavState", "uav", ("winch", "planner")),
+    Route("power/state", "PowerState", "uav", ()),
     Route("planner/reference", "PlannerReference", "planner", ()),
     Route("winch/command", "WinchCommand", "planner", ("winch",)),
     Route("uav/setpoint", "UavSetpoint", "planner", ("uav",)),

@@ -114,8 +114,9 @@ class RunRecord:
 def combined(name: str, reports: list[msgs.Health]) -> float:
     """One running figure over processes that each started afresh (0.0 without reports).
 
-    By its name: a maximum (``*max*``) is the largest; a time or an energy (``time_*``,
-    ``*energy*``) the sum; a mean or an RMS the average weighted by each process's
+    By its name: a maximum (``*max*``) is the largest, a minimum (``*_min_*``) the least; a
+    time, an energy, a count or a damage (``time_*``, ``*energy*``, ``*count*``,
+    ``*damage*``) the sum; a mean or an RMS the average weighted by each process's
     ``published`` count (its share of the ticks).
     """
     values = [(float(h.stats.get(name, 0.0)), max(int(h.published), 1)) for h in reports]
@@ -123,7 +124,9 @@ def combined(name: str, reports: list[msgs.Health]) -> float:
         return 0.0
     if "max" in name:
         return max(v for v, _ in values)
-    if name.startswith("time_") or "energy" in name:
+    if "_min_" in name:
+        return min(v for v, _ in values)
+    if name.startswith("time_") or any(w in name for w in ("energy", "count", "damage")):
         return sum(v for v, _ in values)
     weight = sum(w for _, w in values)
     if "rms" in name:
@@ -144,8 +147,57 @@ def _first(record: RunRecord, service: str, name: str) -> float | None:
     return min(times, default=None)
 
 
+def _reported(record: RunRecord, service: str, name: str) -> bool:
+    """Whether ``service`` reports the figure ``name`` (the power model's, for instance, only
+    when it is on)."""
+    now = record.health.get(service)
+    return now is not None and name in now.stats
+
+
+def _per_hour(damage: float, sim_time_s: float) -> float:
+    return damage * 3600.0 / sim_time_s if sim_time_s > 0.0 else 0.0
+
+
+def _life_h(per_hour: float) -> float | None:
+    """Hours to Miner's 1 at ``per_hour``; None (JSON null) for no damage: an infinite life."""
+    return 1.0 / per_hour if per_hour > 0.0 else None
+
+
+def design(record: RunRecord) -> dict[str, object]:
+    """The tether designer's figures (issue 26): power over the line, safety factors, snap
+    loads, fatigue; None where the scenario does not ask for them."""
+    sim_time_s = record.ticks * record.dt_s
+    power = _reported(record, "uav", "supply_energy_j")
+    out: dict[str, object] = {
+        "min_v_uav_v": _stat(record, "uav", "v_uav_min_v") if power else None,
+        "brownout_s": _stat(record, "uav", "time_brownout_s") if power else None,
+        "over_temperature_s": _stat(record, "uav", "time_over_temperature_s") if power else None,
+        "line_loss_wh": _stat(record, "uav", "line_loss_energy_j") / 3600.0 if power else None,
+        "supply_wh": _stat(record, "uav", "supply_energy_j") / 3600.0 if power else None,
+        "converter_loss_wh": (
+            _stat(record, "uav", "converter_loss_energy_j") / 3600.0 if power else None
+        ),
+        "line_uav_wh": _stat(record, "uav", "line_uav_energy_j") / 3600.0 if power else None,
+        "max_conductor_temp_c": _stat(record, "uav", "conductor_temp_max_c") if power else None,
+        "lam_kg_m": _stat(record, "uav", "lam_kg_m") if power else None,
+        "snap_count": int(_stat(record, "winch", "snap_count")),
+        "worst_snap_amplification": _stat(record, "winch", "snap_amplification_max"),
+    }
+    bs = _stat(record, "winch", "breaking_strength_n")
+    for end in ("a", "b"):
+        peak = _stat(record, "winch", f"tension_{end}_max_n")
+        given = _reported(record, "winch", "breaking_strength_n")
+        out[f"safety_factor_{end}"] = (bs / peak if peak > 0.0 else None) if given else None
+    for end in ("a", "b"):
+        fatigue = _reported(record, "winch", f"fatigue_damage_{end}")
+        per_hour = _per_hour(_stat(record, "winch", f"fatigue_damage_{end}"), sim_time_s)
+        out[f"fatigue_damage_per_hour_{end}"] = per_hour if fatigue else None
+        out[f"fatigue_life_h_{end}"] = _life_h(per_hour) if fatigue else None
+    return out
+
+
 def report(record: RunRecord) -> dict[str, object]:
-    """The summary as plain data. Units: s, N, m, Wh, W."""
+    """The summary as plain data. Units: s, N, m, Wh, W, V, C."""
     tol = _stat(record, "planner", "heave_tol_mean_m")
     err_max = _stat(record, "winch", "length_error_max_m")
     return {
@@ -174,6 +226,7 @@ def report(record: RunRecord) -> dict[str, object]:
         "time_tether_chain_s": _stat(record, "winch", "time_tether_chain_s"),
         "time_tether_unsettled_s": _stat(record, "winch", "time_tether_unsettled_s"),
         "outside_model_from_s": _first(record, "winch", "outside_model_from_s"),
+        **design(record),
         "events": dict(sorted(record.events.items())),
         "services": {
             name: record.counters(name) for name in sorted({*record.health, *record.retired})

@@ -339,10 +339,12 @@ class Uav:
         wind_velocity: npt.ArrayLike,
         tether_force: npt.ArrayLike,
         yaw_sp_rad: float | None = None,
+        max_thrust_n: float | None = None,
     ) -> UavState:
         """Advance dt (s). setpoint_pos (m), setpoint_vel_ff (m/s), wind_velocity (m/s) and
         tether_force (N, on the UAV at B) are world-frame (3,) vectors; yaw_sp_rad None
-        keeps the previous yaw setpoint."""
+        keeps the previous yaw setpoint; max_thrust_n (N) lowers the thrust limit for this
+        step (a power line's brownout), None keeps the airframe's."""
         _check("Uav.step", "dt", dt, 1e-6, 10.0)
         sp_pos = _vec3("Uav.step", "setpoint_pos", setpoint_pos)
         sp_vel = _vec3("Uav.step", "setpoint_vel_ff", setpoint_vel_ff)
@@ -359,8 +361,12 @@ class Uav:
             _lag(h, tau)
             for tau in (p.thrust_time_constant_s, p.observer_time_constant_s, p.yaw_time_constant_s)
         )
+        airframe = self._airframe
+        if max_thrust_n is not None:
+            _check("Uav.step", "max_thrust_n", max_thrust_n, 0.0, math.inf)
+            airframe = airframe._replace(f_max=min(airframe.f_max, max(max_thrust_n, 1e-3)))
         s = _substeps(
-            tuple(self._airframe),
+            tuple(airframe),
             n,
             h,
             lags,

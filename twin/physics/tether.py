@@ -54,6 +54,9 @@ class TetherParams:
     coupling_cutoff_hz, the cutoff (Hz; 0: off) of the low-pass the line's pull passes
     before the simulated UAV feels it (``twin.physics.coupling``: the tick-delayed exchange
     cannot carry the line's 3–8 Hz axial modes stably; the reported tensions are the line's).
+    breaking_strength_n: the line's (N; None: no safety factor is reported, and the rope
+    form of ``[tether.fatigue]`` cannot be used). Sub-tables: ``[tether.power]``
+    (``twin.physics.power_line``) and ``[tether.fatigue]`` (``twin.physics.line_loads``).
     """
 
     lam_kg_m: float = catenary.LAMBDA_KG_M
@@ -71,6 +74,7 @@ class TetherParams:
     reel_segment_m: float = 0.5
     reel_travel_m: float = 2.5
     coupling_cutoff_hz: float = 2.0
+    breaking_strength_n: float | None = None
 
     @property
     def uav_coupling_hz(self) -> float | None:
@@ -104,6 +108,9 @@ class TetherParams:
             raise ValueError(f"segments={self.segments!r} must be an integer in [2, 500]")
         if self.initial_length_m is not None and not (0.5 <= self.initial_length_m <= 1e4):
             raise ValueError(f"initial_length_m={self.initial_length_m!r} must be in [0.5, 1e4]")
+        bs = self.breaking_strength_n
+        if bs is not None and not (1.0 <= bs <= 1e8):
+            raise ValueError(f"breaking_strength_n={bs!r} must be in [1, 1e8]")
 
 
 @dataclass(frozen=True)

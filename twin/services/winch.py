@@ -12,6 +12,7 @@ from twin.contract import msgs, scenario, topology
 from twin.contract.checkpoint import bytes_words, flatten, unflatten, words_bytes
 from twin.physics.drum import Winch as WinchModel
 from twin.physics.drum import WinchMode
+from twin.physics.line_loads import RainflowCounter, SnapCounter
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether, TetherSample
 from twin.physics.tether_drag import WindProfile
@@ -52,6 +53,12 @@ class Winch(Service):
     loop within the tick (the drum steps on the tension the line had, the line on the length
     the drum paid out), which a bus hop between two services would make a tick late; and a
     restart then carries both in one checkpoint.
+
+    The line's loads are counted as they happen (``twin.physics.line_loads``): snap loads
+    (a take-up after a slack segment, then a peak above k x the mean tension at A or B: a
+    ``snap-load`` event as its window closes, judged against the mean so far; the run's
+    count against the whole run's mean), and with ``[tether.fatigue]`` rainflow with Miner's
+    sum at A and B.
     """
 
     name = "winch"
@@ -91,6 +98,10 @@ class Winch(Service):
         # from then on is outside that model (docs/analysis.md).
         self.outside_model_from_s = -1.0
         self._unsettled_seen, self._was_unsettled = 0, False  # the chain's count a tick ago
+        self.snaps = SnapCounter()
+        fat = sc.tether_fatigue
+        curve = fat.curve(sc.tether.breaking_strength_n) if fat.enabled else None
+        self.fatigue = (RainflowCounter(curve), RainflowCounter(curve)) if curve else None
 
     def stats(self) -> dict[str, float]:
         return {
@@ -111,7 +122,22 @@ class Winch(Service):
             # The quasi-static line's fallback (the chain) and its solves short of equilibrium.
             "time_tether_chain_s": self.tether.chain_solves * self.scenario.run.dt_s,
             "time_tether_unsettled_s": self.tether.unsettled * self.scenario.run.dt_s,
+            **self._load_stats(),
         }
+
+    def _load_stats(self) -> dict[str, float]:
+        """Snap loads, and with their inputs the breaking strength and the fatigue damage."""
+        snaps = self.snaps.report()
+        out = {
+            "snap_count": float(len(snaps)),
+            "snap_amplification_max": max((e.amplification for e in snaps), default=0.0),
+        }
+        if (bs := self.scenario.tether.breaking_strength_n) is not None:
+            out["breaking_strength_n"] = bs
+        if self.fatigue is not None:
+            out["fatigue_damage_a"] = self.fatigue[0].damage()
+            out["fatigue_damage_b"] = self.fatigue[1].damage()
+        return out
 
     def checkpoint(self) -> dict[str, float]:
         return flatten(
@@ -141,6 +167,12 @@ class Winch(Service):
                 "overloaded": self.overloaded,
                 "time_overload_s": self.time_overload_s,
                 "outside_model_from_s": self.outside_model_from_s,
+                "snaps": self.snaps.snapshot(),
+                **(
+                    {"fatigue": dict(zip("ab", (c.snapshot() for c in self.fatigue), strict=True))}
+                    if self.fatigue is not None
+                    else {}
+                ),
             }
         )
 
@@ -172,6 +204,11 @@ class Winch(Service):
         self.time_overload_s = snap.get("time_overload_s", 0.0)
         self._unsettled_seen = self.tether.unsettled
         self.outside_model_from_s = snap.get("outside_model_from_s", -1.0)
+        if "snaps" in snap:
+            self.snaps.restore(snap["snaps"])
+        if self.fatigue is not None and "fatigue" in snap:
+            for counter, end in zip(self.fatigue, "ab", strict=True):
+                counter.restore(snap["fatigue"][end])
 
     @classmethod
     def hint(cls, exc: Exception) -> str:
@@ -292,6 +329,20 @@ class Winch(Service):
             )
         self.overloaded = overloaded
 
+    def _count_loads(self, t_s: float, sample: TetherSample) -> None:
+        """Feed the snap and fatigue counters; an event for a snap as its window closes."""
+        ta, tb = sample.tension_a_n, sample.tension_b_n
+        snap = self.snaps.add(t_s, ta, tb, sample.slack)
+        if snap is not None:
+            self.event(
+                "snap-load",
+                f"snap load at {snap.t_taut_s:.2f} s: peaks T_A {snap.peak_a_n:.1f} N, T_B "
+                f"{snap.peak_b_n:.1f} N, {snap.amplification:.2f}x the mean tension so far",
+            )
+        if self.fatigue is not None:
+            self.fatigue[0].add(ta)
+            self.fatigue[1].add(tb)
+
     def step(
         self, tick: int, t_s: float, dt_s: float, inputs: Mapping[str, Message]
     ) -> dict[str, Message]:
@@ -342,6 +393,7 @@ class Winch(Service):
             self.time_segment_slack_s += dt_s if sample.slack else 0.0
             if cmd is not None:
                 self.length_error.add(abs(m.length_m - cmd.length_ref_m))
+            self._count_loads(t_s, sample)
         quasi_static = self.scenario.tether.model == "quasi-static"
         if sample.regime == "fouled" and quasi_static and self.outside_model_from_s < 0.0:
             self.outside_model_from_s = t_s

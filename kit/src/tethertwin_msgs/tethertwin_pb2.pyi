@@ -238,6 +238,50 @@ class UavState(_message.Message):
     landed: bool
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., position: _Optional[_Union[Vector3, _Mapping]] = ..., velocity: _Optional[_Union[Vector3, _Mapping]] = ..., attitude_rpy: _Optional[_Union[Vector3, _Mapping]] = ..., thrust_n: _Optional[float] = ..., electrical_power_w: _Optional[float] = ..., energy_j: _Optional[float] = ..., landed: _Optional[bool] = ...) -> None: ...
 
+class PowerState(_message.Message):
+    __slots__ = ("header", "demand_w", "wanted_w", "supply_v", "v_uav_v", "current_a", "p_supply_w", "p_input_w", "p_delivered_w", "line_loss_w", "fraction", "brownout", "energised_length_m", "loop_resistance_ohm", "conductor_temp_c", "over_temperature", "supply_energy_j", "uav_energy_j", "converter_loss_j", "line_loss_j")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    DEMAND_W_FIELD_NUMBER: _ClassVar[int]
+    WANTED_W_FIELD_NUMBER: _ClassVar[int]
+    SUPPLY_V_FIELD_NUMBER: _ClassVar[int]
+    V_UAV_V_FIELD_NUMBER: _ClassVar[int]
+    CURRENT_A_FIELD_NUMBER: _ClassVar[int]
+    P_SUPPLY_W_FIELD_NUMBER: _ClassVar[int]
+    P_INPUT_W_FIELD_NUMBER: _ClassVar[int]
+    P_DELIVERED_W_FIELD_NUMBER: _ClassVar[int]
+    LINE_LOSS_W_FIELD_NUMBER: _ClassVar[int]
+    FRACTION_FIELD_NUMBER: _ClassVar[int]
+    BROWNOUT_FIELD_NUMBER: _ClassVar[int]
+    ENERGISED_LENGTH_M_FIELD_NUMBER: _ClassVar[int]
+    LOOP_RESISTANCE_OHM_FIELD_NUMBER: _ClassVar[int]
+    CONDUCTOR_TEMP_C_FIELD_NUMBER: _ClassVar[int]
+    OVER_TEMPERATURE_FIELD_NUMBER: _ClassVar[int]
+    SUPPLY_ENERGY_J_FIELD_NUMBER: _ClassVar[int]
+    UAV_ENERGY_J_FIELD_NUMBER: _ClassVar[int]
+    CONVERTER_LOSS_J_FIELD_NUMBER: _ClassVar[int]
+    LINE_LOSS_J_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    demand_w: float
+    wanted_w: float
+    supply_v: float
+    v_uav_v: float
+    current_a: float
+    p_supply_w: float
+    p_input_w: float
+    p_delivered_w: float
+    line_loss_w: float
+    fraction: float
+    brownout: bool
+    energised_length_m: float
+    loop_resistance_ohm: float
+    conductor_temp_c: float
+    over_temperature: bool
+    supply_energy_j: float
+    uav_energy_j: float
+    converter_loss_j: float
+    line_loss_j: float
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., demand_w: _Optional[float] = ..., wanted_w: _Optional[float] = ..., supply_v: _Optional[float] = ..., v_uav_v: _Optional[float] = ..., current_a: _Optional[float] = ..., p_supply_w: _Optional[float] = ..., p_input_w: _Optional[float] = ..., p_delivered_w: _Optional[float] = ..., line_loss_w: _Optional[float] = ..., fraction: _Optional[float] = ..., brownout: _Optional[bool] = ..., energised_length_m: _Optional[float] = ..., loop_resistance_ohm: _Optional[float] = ..., conductor_temp_c: _Optional[float] = ..., over_temperature: _Optional[bool] = ..., supply_energy_j: _Optional[float] = ..., uav_energy_j: _Optional[float] = ..., converter_loss_j: _Optional[float] = ..., line_loss_j: _Optional[float] = ...) -> None: ...
+
 class UavSetpoint(_message.Message):
     __slots__ = ("header", "position", "velocity_ff", "yaw_rad")
     HEADER_FIELD_NUMBER: _ClassVar[int]

@@ -42,6 +42,7 @@ ROUTES: tuple[Route, ...] = (
     Route("winch/state", "WinchState", "winch", ()),
     Route("tether/state", "TetherState", "winch", ("uav",)),
     Route("uav/state", "UavState", "uav", ("winch", "planner")),
+    Route("power/state", "PowerState", "uav", ()),
     Route("planner/reference", "PlannerReference", "planner", ()),
     Route("winch/command", "WinchCommand", "planner", ("winch",)),
     Route("uav/setpoint", "UavSetpoint", "planner", ("uav",)),
@@ -74,3 +75,6 @@ READS: dict[str, tuple[str, ...]] = {s: reads(s) for s in SERVICES}
 """The data keys each simulated service reads."""
 MESSAGES: dict[str, str] = {key_pattern(r.key): r.message for r in ROUTES}
 """Key pattern (``*`` for a service's name) -> the name of its message type."""
+VIEWS: dict[str, str] = {"foxglove": "alive/foxglove", "viewer": "alive/viewer"}
+"""The views a launch may start (they only read): name -> the liveliness token each declares
+once it serves."""
