@@ -41,7 +41,7 @@ from twin.bus.endpoints import loopback_endpoint  # noqa: E402
 from twin.bus.process import StopFlag  # noqa: E402
 from twin.bus.session import start_router  # noqa: E402
 from twin.contract import msgs  # noqa: E402
-from twin.viewers import replay  # noqa: E402
+from twin.viewers import rrd as replay  # noqa: E402
 
 
 def recorder_throughput(seconds: float, workdir: Path, foxglove: bool) -> dict:

@@ -22,7 +22,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from twin import recording
 from twin.commands import info
-from twin.viewers import replay
+from twin.viewers import rrd as replay
 
 pytestmark = pytest.mark.timeout(300)
 

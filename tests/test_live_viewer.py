@@ -27,7 +27,7 @@ from twin.bus.endpoints import loopback_endpoint
 from twin.bus.session import Bus, start_router
 from twin.contract import msgs
 from twin.viewers import live as viewer
-from twin.viewers import replay
+from twin.viewers import rrd as replay
 
 pytestmark = pytest.mark.timeout(300)
 

@@ -19,7 +19,7 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from twin import recording
 from twin.contract import msgs, scenario
-from twin.viewers import replay
+from twin.viewers import rrd as replay
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 

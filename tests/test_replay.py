@@ -13,7 +13,7 @@ from rerun.chunk import RrdReader
 
 from twin import recording
 from twin.contract import msgs
-from twin.viewers import replay
+from twin.viewers import rrd as replay
 from twin.viewers import scene as rerun_scene
 
 pytestmark = pytest.mark.timeout(120)

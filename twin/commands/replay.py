@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.viewers import scene as rerun_scene
-from twin.viewers.replay import convert, rerun_binary, web_url
+from twin.viewers.rrd import convert, rerun_binary, web_url
 
 
 def _interrupt(_signum: int, _frame: Any) -> None:

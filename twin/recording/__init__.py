@@ -32,7 +32,7 @@ One module a job, bottom up (none imports one listed after it):
 - :mod:`~twin.recording.format`: metadata names, header parsing, schemas, the run record;
 - :mod:`~twin.recording.files`: file names, segments, the ``--record`` target check;
 - :mod:`~twin.recording.seqs`: sequence accounting (stats, ranges, duplicates);
-- :mod:`~twin.recording.foxglove`: the derived Foxglove scene channels;
+- :mod:`~twin.recording.foxglove_scene`: the derived Foxglove scene channels;
 - :mod:`~twin.recording.writer`: :class:`Recorder`;
 - :mod:`~twin.recording.stream`: :class:`FastReader`, records past damage;
 - :mod:`~twin.recording.reader`: scans, payloads and run info of a recording;
@@ -43,7 +43,7 @@ One module a job, bottom up (none imports one listed after it):
 Call sites read ``from twin import recording`` and ``recording.scan(...)``. Recordings back
 out, on top of these and imported only by their commands (they load Rerun or Zenoh):
 :mod:`~twin.viewers.scene` (decoded messages -> Rerun, shared with ``twin viewer``),
-:mod:`~twin.viewers.replay` (``twin replay``) and :mod:`~twin.commands.play` (``twin play``).
+:mod:`~twin.viewers.rrd` (``twin replay``) and :mod:`~twin.commands.play` (``twin play``).
 """
 
 from twin.recording.audit import audit, describe_audit, recorded_per_service
@@ -74,7 +74,7 @@ from twin.recording.format import (
     run_metadata,
     schema_data,
 )
-from twin.recording.foxglove import (
+from twin.recording.foxglove_scene import (
     SCENE_HZ,
     SEA_PATCH_M,
     TOPIC_SCENE,

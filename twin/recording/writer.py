@@ -39,7 +39,7 @@ from twin.recording.format import (
     plausible_time,
     schema_data,
 )
-from twin.recording.foxglove import SCENE_HZ, Foxglove3D
+from twin.recording.foxglove_scene import SCENE_HZ, Foxglove3D
 from twin.recording.seqs import EarlySources, KeyCounts, SeqBook, SeqStats
 
 FLUSH_S = 0.2
