@@ -363,8 +363,14 @@ class Uav:
         )
         airframe = self._airframe
         if max_thrust_n is not None:
-            _check("Uav.step", "max_thrust_n", max_thrust_n, 0.0, math.inf)
-            airframe = airframe._replace(f_max=min(airframe.f_max, max(max_thrust_n, 1e-3)))
+            _check("Uav.step", "max_thrust_n", max_thrust_n, 0.0, 1e9)
+            cap = max(max_thrust_n, 1e-3)
+            airframe = airframe._replace(f_max=min(airframe.f_max, cap))
+            # The power is not there: the thrust drops to the limit at once, not through the
+            # lag of a command (every substep then draws at most the limit's power).
+            norm = float(np.linalg.norm(self.thrust_vector_n))
+            if norm > cap:
+                self.thrust_vector_n = np.asarray(self.thrust_vector_n, dtype=float) * (cap / norm)
         s = _substeps(
             tuple(airframe),
             n,

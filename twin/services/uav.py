@@ -26,7 +26,7 @@ class Uav(Service):
     With ``[tether.power] enabled`` the UAV is fed over the line (``twin.physics.power_line``)
     along the deployed length ``tether/state`` reports: it steps unlimited first; if its
     mean demand over the tick is more than the line delivers, the step is taken again with
-    the thrust limited to what the line delivers (the rotor power's fraction to the 2/3),
+    the thrust limited, at once, to what the line delivers (the rotor power's fraction to the 2/3),
     a brownout (``power-brownout`` as one starts). It publishes ``power/state``."""
 
     name = "uav"
