@@ -17,7 +17,7 @@ from _shared import free_router, new_twin_id
 from twin.burners import burners
 from twin.bus.config import BusConfig
 from twin.bus.session import Bus
-from twin.coordinator.liveness import HUNG_AFTER_S, HUNG_CPU_S, ProcessWatch, read_stat
+from twin.coordinator.liveness import ProcessWatch, read_stat
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -25,13 +25,14 @@ BURNERS_PER_CORE = 4
 """The issue's busy machine: 3-4 burners per core, whatever the suite's own burners are."""
 FLOOD = 100_000
 """Events from a session that holds no token: the recorder's filter holds, then drops, each
-one, and its inboxes hand it all of them in one take (~0.7 s of its CPU, 7 us each)."""
+one (7 us of its CPU each). Its inboxes once pulled the whole flood in one take (~0.7 s of
+CPU without a report: what the old rule took for a hang); now a take pulls at most a batch,
+delivered or not, so its reports go on through the flood."""
 
 
 def test_a_recorder_busy_with_a_flood_on_a_busy_machine_is_not_hung(tmp_path) -> None:
-    """A real recorder, a flood from a stranger, 4 burners per core: its main thread uses
-    more CPU than HUNG_CPU_S in more than HUNG_AFTER_S without a health report (what was
-    judged hung), yet it is never taken for lost, and it reports again and ends cleanly."""
+    """A real recorder, a flood from a stranger, 4 burners per core: it is never taken for
+    lost, it reports again after the flood, and it ends cleanly."""
     twin_id = new_twin_id()
     health: queue.SimpleQueue[float] = queue.SimpleQueue()
     with (
@@ -46,11 +47,8 @@ def test_a_recorder_busy_with_a_flood_on_a_busy_machine_is_not_hung(tmp_path) ->
             bus.put("events", b"\x08" + bytes([i % 256]) * 7)
         quiet = _quiet_windows(watch, health, proc.pid, after=time.monotonic())
         code, out = stop_recorder(proc)
-    longest_s, cpu_s, verdict = quiet
+    verdict = quiet[-1]  # the longest quiet window and its CPU are in the message
     assert verdict is None, (verdict, quiet)
-    # The case of the issue was made: the old rule took exactly this for a hang. (It rests
-    # on Inbox.take pulling the whole flood in one call: bounded, this flood would not.)
-    assert longest_s >= HUNG_AFTER_S and cpu_s >= HUNG_CPU_S, quiet
     assert code == 0, out
 
 

@@ -226,7 +226,9 @@ class Inbox:
         """Up to ``max_n`` queued trusted (suffix, payload) pairs, oldest first; [] when empty.
         Stamped: (suffix, payload, routed_at_s) triples."""
         self.gate.flush()
-        while len(self._ready) < max_n:
+        # At most max_n pulled a call, delivered or not: a flood the filter drops (a stranger's)
+        # must not keep the caller in here, away from its health reports (issue 25).
+        for _ in range(max(0, max_n - len(self._ready))):
             sample = self._sub.try_recv()
             if sample is None:
                 break
