@@ -126,7 +126,7 @@ def main() -> int:
     p.add_argument("--mission-s", type=float, default=60.0, help="sim s per mission")
     p.add_argument("--json", metavar="PATH", help="write the figures as JSON")
     args = p.parse_args()
-    sc = scenario.load(args.scenario).with_run(duration_s=args.duration, mode="lockstep")
+    sc = scenario.load(args.scenario).with_run(duration_s=args.duration, clock="lockstep")
     load_before = os.getloadavg()[0]
     figures = {"inproc": _inproc(sc), "distributed": _distributed(sc, None)}
     with tempfile.TemporaryDirectory() as rec:

@@ -29,7 +29,7 @@ def test_the_resolved_scenario_is_the_same_mission(name: str) -> None:
         scenario.load(name)
         .with_overrides(["sea.hs_m=1.5"])
         .with_external(["uav"])
-        .with_run(rate_hz=25.0, seed=7, mode="realtime", duration_s=3.0)
+        .with_run(rate_hz=25.0, seed=7, clock="realtime", duration_s=3.0)
     )
     again = scenario.loads(sc.resolved_text(), "resolved.toml")
     assert again.resolved_digest == sc.resolved_digest and again.name == sc.name
@@ -41,7 +41,7 @@ def test_children_load_the_resolved_file_and_take_no_run_flags(tmp_path: Path) -
     kids.write_scenario_files(str(tmp_path))
     for name in (*scenario.SERVICES, "recorder"):
         cmd = kids.command(name)
-        assert not {"--rate", "--seed", "--clock"} & set(cmd), cmd
+        assert not {"--rate", "--rate-hz", "--seed", "--clock"} & set(cmd), cmd
         args = parser(name).parse_args(cmd[3:])
         assert scenario.load(args.scenario).resolved_digest == sc.resolved_digest
     assert kids.recorder_args(continued=False)[2:4] == ["--attach", sc.path]  # as written
@@ -53,7 +53,7 @@ def test_play_resolves_an_older_recording_from_its_metadata() -> None:
     calm = scenario.load("calm")
     run = {"scenario": "calm", "seed": "3", "mode": "realtime", "rate_hz": "25.0"}
     played = scenario.loads(play.played_scenario(run, calm.text))
-    assert (played.run.seed, played.run.mode, played.run.rate_hz) == (3, "realtime", 25.0)
+    assert (played.run.seed, played.run.clock, played.run.rate_hz) == (3, "realtime", 25.0)
     assert played.sea == calm.sea and played.name == "calm"
     stored = calm.with_run(seed=9).resolved_text()
     assert play.played_scenario({**run, "scenario_resolved": stored}, calm.text) == stored

@@ -44,7 +44,8 @@ MAX_SPEC_BYTES = 1_000_000
 _CAMPAIGN_OWNED = {
     "run.seed": "give the seeds as campaign.seeds (N, or a list such as [5, 6])",
     "run.duration_s": "give it as campaign.duration_s",
-    "run.mode": "every mission runs in lockstep",
+    "run.clock": "every mission runs in lockstep",
+    "run.mode": "every mission runs in lockstep",  # run.clock's spelling before issue 24
 }
 """Scenario keys the campaign sets for each mission: a [set] or [matrix] value of one would
 be overwritten (a matrix of seeds would lose its cells), so it is refused, with advice."""
@@ -142,7 +143,7 @@ class Spec:
 
     def _timed(self, sc: scenario.Scenario) -> scenario.Scenario:
         """A cell's scenario with the campaign's duration in lockstep: at least one tick."""
-        timed = sc.with_run(duration_s=self.duration_s, mode="lockstep")
+        timed = sc.with_run(duration_s=self.duration_s, clock="lockstep")
         if timed.run.ticks < 1:
             raise SpecError(
                 f"{self.path}: campaign.duration_s: {self.duration_s:g} s is 0 ticks at "

@@ -56,6 +56,7 @@ from twin.bus.session import Bus
 from twin.contract import msgs, scenario
 from twin.contract.defaults import RATE_HZ
 from twin.contract.validate import InvalidMessage, decode
+from twin.service.options import add_twin_options
 from twin.service.runner import STALE_S
 
 DEFAULT_CONNECT = DEFAULT_ENDPOINT
@@ -608,15 +609,7 @@ def add_check_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPa
 
 def _arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("service", metavar="SERVICE", choices=scenario.SERVICES, help="which service")
-    p.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        metavar="EP",
-        help="Zenoh endpoint of the twin's router (repeatable; default: the endpoint file "
-        f"twin launch writes for --twin-id, else {DEFAULT_CONNECT})",
-    )
-    p.add_argument("--twin-id", default="default", help="twin namespace: keys tethertwin/<id>/...")
+    add_twin_options(p)
     p.add_argument(
         "--duration", type=float, default=5.0, metavar="S", help="seconds to watch (default 5)"
     )
@@ -634,11 +627,6 @@ def _arguments(p: argparse.ArgumentParser) -> None:
         help="rate tolerance as a fraction (default 0.1)",
     )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument(
-        "--secure",
-        metavar="DIR",
-        help="a secured twin: the files of `twin secure init DIR` (mutual TLS)",
-    )
     p.add_argument(
         "--identity",
         metavar="NAME",

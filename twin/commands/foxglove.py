@@ -10,6 +10,7 @@ import sys
 
 from twin import recording
 from twin.bus.process import StopFlag, die_with_parent
+from twin.service.options import add_twin_options
 from twin.viewers.foxglove_live import (
     DEFAULT_HOST,
     DEFAULT_PORT,
@@ -23,15 +24,7 @@ from twin.viewers.foxglove_live import (
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``twin foxglove`` (and of ``python -m twin.viewers.foxglove_live``)."""
-    p.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        metavar="EP",
-        help="Zenoh endpoint of the twin's router (repeatable; default: the endpoint file "
-        "twin launch writes for --twin-id, else tcp/127.0.0.1:7447)",
-    )
-    p.add_argument("--twin-id", default="default", help="twin namespace: keys tethertwin/<id>/...")
+    add_twin_options(p)
     p.add_argument(
         "--port",
         type=port_number,
@@ -61,12 +54,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "default %(default)s",
     )
     p.add_argument(
-        "--secure",
-        metavar="DIR",
-        help="the twin's TLS directory (twin secure init DIR): join with mutual TLS as the "
-        f"read-only identity {NAME!r} ({NAME}.pem, {NAME}.key)",
-    )
-    p.add_argument(
         "--parent-pid",
         type=int,
         help="exit when this process (twin launch) dies (Linux PR_SET_PDEATHSIG)",
@@ -77,7 +64,8 @@ DESCRIPTION = (
     "Serve the twin live to Foxglove over WebSocket (foxglove-sdk): every key of the twin "
     "with its protobuf schema, plus the derived 3-D scene channels of recordings, log time = "
     "sim time. Read-only; never slows the twin (drops and counts when behind). In Foxglove: "
-    "Open connection -> Foxglove WebSocket -> ws://127.0.0.1:8765. Stops on Ctrl-C/SIGTERM."
+    "Open connection -> Foxglove WebSocket -> ws://127.0.0.1:8765. Stops on Ctrl-C/SIGTERM. "
+    f"With --secure it joins as the read-only identity {NAME!r} ({NAME}.pem, {NAME}.key)."
 )
 
 

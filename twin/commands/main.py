@@ -18,7 +18,7 @@ from twin.bus.config import BusConfig, make_config
 from twin.contract import scenario
 from twin.contract.defaults import RATE_HZ
 from twin.coordinator.launch import LaunchOptions, launch
-from twin.service.options import lease_ms
+from twin.service.options import HOST, add_clock, add_rate_hz, add_twin_options, lease_ms
 from twin.viewers import foxglove_live
 
 USAGE_ERROR = 2
@@ -81,43 +81,11 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--scenario", default="sea-state-4", help="packaged name or TOML path")
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
-    mode = p.add_mutually_exclusive_group()
-    mode.add_argument(
-        "--lockstep",
-        dest="mode",
-        action="store_const",
-        const="lockstep",
-        help="reproducible, as fast as the services go (default)",
-    )
-    mode.add_argument(
-        "--realtime",
-        dest="mode",
-        action="store_const",
-        const="realtime",
-        help="follow the wall clock (times --speed); for real devices in the loop",
-    )
-    p.add_argument("--speed", type=float, metavar="X", help="real-time factor for --realtime")
-    p.add_argument(
-        "--rate", type=float, metavar="HZ", help=f"exchange rate (default {RATE_HZ:g} Hz)"
-    )
+    add_clock(p, flags=True)
+    p.add_argument("--speed", type=float, metavar="X", help="real-time factor of --clock realtime")
+    add_rate_hz(p, f"exchange rate (default {RATE_HZ:g} Hz)")
     p.add_argument("--seed", type=int, help="random seed of sea, drift and wind")
-    p.add_argument("--twin-id", default="default", help="namespace: keys tethertwin/<id>/...")
-    p.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        type=endpoint,
-        metavar="ENDPOINT",
-        help="join an existing Zenoh network instead of hosting a router",
-    )
-    p.add_argument(
-        "--listen",
-        action="append",
-        default=[],
-        type=endpoint,
-        metavar="ENDPOINT",
-        help="endpoint for the embedded router (default tcp/127.0.0.1:<free port>)",
-    )
+    add_twin_options(p, HOST, endpoint_type=endpoint)
     p.add_argument(
         "--without",
         action="append",
@@ -141,12 +109,6 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         default=60.0,
         metavar="S",
         help="wall time to wait for every service and external provider (default 60)",
-    )
-    p.add_argument(
-        "--secure",
-        metavar="DIR",
-        help="mutual TLS + access control with the files of `twin secure init DIR` "
-        "(docs/security.md)",
     )
     p.add_argument(
         "--lease-ms",
@@ -236,10 +198,10 @@ def _add_launch_viewer(p: argparse.ArgumentParser) -> None:
         nargs="?",
         const="auto",
         metavar="spawn|web|URL|FILE.rrd",
-        help="also show the run live in Rerun (twin viewer): spawn a native viewer, serve the "
-        "web viewer on 127.0.0.1 (its URL is printed), send to a running viewer's URL, or "
-        "save to FILE.rrd; without a value spawn with a display, else web. It never slows "
-        "the clock and never fails the run",
+        help="also show the run live in Rerun (twin viewer --show): spawn a native viewer, "
+        "serve the web viewer on 127.0.0.1 (its URL is printed), send to a running viewer's "
+        "URL, or save to FILE.rrd; without a value spawn with a display, else web. It never "
+        "slows the clock and never fails the run",
     )
 
 
@@ -284,9 +246,9 @@ def _launch_scenario(args: argparse.Namespace) -> scenario.Scenario:
         .with_external(args.external)
         .with_run(
             duration_s=args.duration,
-            mode=args.mode,
+            clock=args.clock,
             speed=args.speed,
-            rate_hz=args.rate,
+            rate_hz=args.rate_hz,
             seed=args.seed,
         )
         .with_changes("supervision", on_loss=args.on_loss)

@@ -18,6 +18,7 @@ from twin.devices.mavlink.bridge import SERVICE, MavlinkBridge
 from twin.devices.mavlink.frames import FrameMap
 from twin.devices.mavlink.links import BridgeError, open_link
 from twin.devices.mavlink.telemetry import _finite
+from twin.service.options import add_rate_hz, add_twin_options
 
 log = logging.getLogger("mavlink")
 
@@ -40,14 +41,7 @@ def _arguments(p: argparse.ArgumentParser) -> None:
         help="pymavlink connection: udpin:HOST:PORT (listen), udpout:HOST:PORT, tcp:HOST:PORT, "
         "or a serial device (with --baud)",
     )
-    p.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        metavar="EP",
-        help="Zenoh endpoint of the twin's router (repeatable; default tcp/127.0.0.1:7447)",
-    )
-    p.add_argument("--twin-id", default="default", help="twin namespace: keys tethertwin/<id>/...")
+    add_twin_options(p)
     p.add_argument(
         "--heading-deg",
         type=float,
@@ -75,7 +69,7 @@ def _arguments(p: argparse.ArgumentParser) -> None:
         help="position source: LOCAL_POSITION_NED, GLOBAL_POSITION_INT, or auto (local while "
         "it comes)",
     )
-    p.add_argument("--rate", type=float, default=RATE_HZ, metavar="HZ", help="uav/state rate")
+    add_rate_hz(p, f"uav/state rate (default {RATE_HZ:g})", default=RATE_HZ)
     p.add_argument("--source", default="mavlink", help="header.source of what it publishes")
     p.add_argument(
         "--telemetry-timeout",
@@ -91,11 +85,6 @@ def _arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--baud", type=int, default=57600, help="serial baud rate")
     p.add_argument("--ignore-yaw", action="store_true", help="do not send the setpoint's yaw")
-    p.add_argument(
-        "--secure",
-        metavar="DIR",
-        help="a secured twin: the files of `twin secure init DIR` (mutual TLS)",
-    )
     p.add_argument(
         "--identity",
         metavar="NAME",
@@ -123,7 +112,7 @@ def add_mavlink_cli(subparsers: argparse._SubParsersAction) -> argparse.Argument
         description=(
             "Publish a MAVLink autopilot's telemetry as uav/state and send the planner's "
             "uav/setpoint to it as SET_POSITION_TARGET_LOCAL_NED. Real time only: run the twin "
-            "with --realtime --external uav. Frames: docs/interfaces.md and the module doc."
+            "with --clock realtime --external uav. Frames: docs/interfaces.md and the module doc."
         ),
     )
     _arguments(p)
@@ -136,8 +125,8 @@ def run_cli(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="mavlink: %(message)s")
     stop = StopFlag()
     try:
-        if not 1.0 <= args.rate <= 1000.0:
-            raise BridgeError(f"--rate must be in [1, 1000] Hz, got {args.rate!r}")
+        if not 1.0 <= args.rate_hz <= 1000.0:
+            raise BridgeError(f"--rate-hz must be in [1, 1000] Hz, got {args.rate_hz!r}")
         if not 0.01 <= args.telemetry_timeout <= 60.0:
             raise BridgeError(
                 f"--telemetry-timeout must be in [0.01, 60] s, got {args.telemetry_timeout!r}"
@@ -180,7 +169,7 @@ def run_cli(args: argparse.Namespace) -> int:
                 bus,
                 link,
                 frame,
-                rate_hz=args.rate,
+                rate_hz=args.rate_hz,
                 source=args.source,
                 telemetry_timeout_s=args.telemetry_timeout,
                 position=args.position,

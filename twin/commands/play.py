@@ -1,7 +1,7 @@
 """Recordings back onto Zenoh: MCAP -> Zenoh (``twin play``).
 
 ``twin play`` publishes a recording back onto Zenoh with its original timing (scaled by
-``--rate``). ``--replace SERVICE`` leaves out that service's keys, starts a fresh process of
+``--speed``). ``--replace SERVICE`` leaves out that service's keys, starts a fresh process of
 it (the code in this checkout) and, for a lockstep recording, paces the recorded clock by the
 fresh service's acknowledgements, so it sees exactly the inputs it saw in the recorded run: a
 deterministic service reproduces its recorded output bit for bit.
@@ -25,6 +25,7 @@ from typing import Any
 from twin import recording
 from twin.contract import msgs, scenario
 from twin.service.command import service_command
+from twin.service.options import HOST, add_twin_options, renamed
 
 
 def _matcher(patterns: list[str]) -> Any:
@@ -38,7 +39,7 @@ def _matcher(patterns: list[str]) -> Any:
 class PlayOptions:
     """What ``twin play`` was asked for."""
 
-    rate: float = 1.0
+    speed: float = 1.0
     loop: bool = False
     only: list[str] = field(default_factory=list)
     replace: list[str] = field(default_factory=list)
@@ -74,7 +75,7 @@ def played_scenario(run: dict[str, str], text: str | None) -> str:
     sc = scenario.loads(text or "", "the recording's scenario", run.get("scenario") or "custom")
     return sc.with_run(
         seed=int(run["seed"]) if run.get("seed") else None,
-        mode=run.get("mode") or None,
+        clock=run.get("mode") or None,  # the metadata's name for it
         rate_hz=float(run["rate_hz"]) if run.get("rate_hz") else None,
     ).resolved_text()
 
@@ -229,8 +230,8 @@ class Player:
                             continue
                         if t0 is None:
                             t0 = log_time
-                        if self.opts.rate > 0:
-                            target = wall0 + (log_time - t0) / 1e9 / self.opts.rate
+                        if self.opts.speed > 0:
+                            target = wall0 + (log_time - t0) / 1e9 / self.opts.speed
                             while not stop and (dt := target - time.monotonic()) > 0:
                                 time.sleep(min(dt, 0.05))
                         if topic == "clock" and self.lockstep and self.opts.replace:
@@ -262,7 +263,7 @@ class Player:
 
 def _play(args: argparse.Namespace) -> int:
     opts = PlayOptions(
-        rate=args.rate,
+        speed=args.speed,
         loop=args.loop,
         only=[k for item in args.only for k in item.split(",") if k],
         replace=args.replace,
@@ -302,7 +303,7 @@ def add_play_cli(sub: argparse._SubParsersAction) -> None:
         help="publish a recording back onto Zenoh (optionally replacing a service)",
         description=(
             "Publish every recorded message (not the derived Foxglove channels) onto Zenoh "
-            "with its recorded timing: sim time, scaled by --rate (0: as fast as possible). "
+            "with its recorded timing: sim time, scaled by --speed (0: as fast as possible). "
             "It hosts a router on a free loopback port unless --connect is given. "
             "--replace SERVICE leaves that service's keys, acks, health and events out and "
             "starts a fresh process of it from this checkout (with the recorded scenario, "
@@ -312,13 +313,14 @@ def add_play_cli(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("file", metavar="FILE.mcap", help="the recording (its first file if rotated)")
-    p.add_argument(
-        "--rate",
+    speed = p.add_argument(
+        "--speed",
         type=float,
         default=1.0,
         metavar="X",
-        help="speed factor (1: real time; 0: as fast as possible)",
+        help="playback factor (1: real time; 0: as fast as possible)",
     )
+    renamed(p, "--rate", speed)
     p.add_argument("--loop", action="store_true", help="start over at the end (until Ctrl-C)")
     p.add_argument(
         "--only",
@@ -345,19 +347,5 @@ def add_play_cli(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="wall time to wait for the replacement and recorder to come up (default 60)",
     )
-    p.add_argument("--twin-id", help="namespace to publish under (default: the recorded one)")
-    p.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="join an existing Zenoh network (e.g. tcp/127.0.0.1:7447) instead of hosting one",
-    )
-    p.add_argument(
-        "--listen",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="endpoint of the router it hosts (default tcp/127.0.0.1:<free port>)",
-    )
+    add_twin_options(p, HOST, twin_id=None, secure=False)
     p.set_defaults(func=_play)

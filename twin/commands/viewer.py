@@ -7,7 +7,9 @@ import sys
 
 import zenoh
 
+from twin.bus.endpoints import default_connect
 from twin.bus.process import StopFlag
+from twin.service.options import add_twin_options, renamed
 from twin.viewers import scene as rerun_scene
 from twin.viewers.live import NAME, QUEUE_MESSAGES, LiveViewer, ViewerOptions
 
@@ -26,17 +28,17 @@ def _viewer(args: argparse.Namespace) -> int:
         return 2
     opts = ViewerOptions(
         twin_id=twin_id,
-        connect=args.connect or ["tcp/127.0.0.1:7447"],
+        connect=args.connect or default_connect(twin_id),
         tls_dir=args.secure,
-        mode=args.mode,
+        show=args.show,
         save=args.save,
         web_port=args.web_port,
         grpc_port=args.grpc_port,
         queue_messages=args.queue,
         serve_after_stop=not args.exit_at_stop,
     )
-    if opts.mode is None and opts.save is None:
-        opts.mode = "spawn" if rerun_scene.has_display() else "web"
+    if opts.show is None and opts.save is None:
+        opts.show = "spawn" if rerun_scene.has_display() else "web"
     stop = StopFlag()
     viewer = LiveViewer(opts)
     try:
@@ -63,24 +65,19 @@ def add_viewer_cli(sub: argparse._SubParsersAction) -> None:
             "lockstep clock set) and show them in Rerun with the layout of twin replay, on "
             "sim time. It never slows the clock: a full queue drops messages and counts them "
             "(printed at the end). It ends after the run's clock stops; a web server keeps "
-            "serving until Ctrl-C. Rerun's analytics are switched off in what it starts."
+            "serving until Ctrl-C. Rerun's analytics are switched off in what it starts. "
+            f"With --secure it joins as the read-only identity {NAME!r} ({NAME}.pem, {NAME}.key)."
         ),
     )
-    p.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="the twin's Zenoh router (default tcp/127.0.0.1:7447)",
-    )
-    p.add_argument("--twin-id", default="default", help="namespace: keys tethertwin/<id>/...")
-    p.add_argument(
-        "--mode",
+    add_twin_options(p)
+    show = p.add_argument(
+        "--show",
         metavar="spawn|web|URL",
         help="spawn: native viewer; web: web viewer on 127.0.0.1 (prints its URL); or the "
         "URL of a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy (default: spawn "
         "with a display, else web; none with only --save)",
     )
+    renamed(p, "--mode", show)
     p.add_argument("--save", metavar="FILE.rrd", help="also write what is shown to this file")
     p.add_argument("--web-port", type=int, default=0, help="HTTP port of web (0: a free one)")
     p.add_argument("--grpc-port", type=int, default=0, help="gRPC port of web/spawn (0: free)")
@@ -95,12 +92,6 @@ def add_viewer_cli(sub: argparse._SubParsersAction) -> None:
         "--exit-at-stop",
         action="store_true",
         help="with web: stop serving when the run ends (what twin launch --viewer does)",
-    )
-    p.add_argument(
-        "--secure",
-        metavar="DIR",
-        help="the twin's TLS directory (twin secure init DIR): join with mutual TLS as the "
-        f"read-only identity {NAME!r} ({NAME}.pem, {NAME}.key)",
     )
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
     p.set_defaults(func=_viewer)

@@ -26,6 +26,7 @@ from typing import Any
 
 from twin.contract import topology
 from twin.contract.defaults import RATE_HZ
+from twin.contract.deprecated import deprecated
 from twin.physics.airframe import UavParams
 from twin.physics.coupling import check_cutoff
 from twin.physics.drum import WinchParams
@@ -39,7 +40,11 @@ from twin.physics.wind import WindParams, mean_profile
 
 SERVICES = topology.SERVICES
 """The simulated services, in the order they are started."""
-MODES = ("lockstep", "realtime")
+CLOCKS = ("lockstep", "realtime")
+"""The clocks of a run (``run.clock``, ``--clock``)."""
+RENAMED = {("run", "mode"): "clock"}
+"""(table, old key) -> the key's name now: the old one is read, with a deprecation line, for
+one release (issue 24: one word per meaning)."""
 PROVIDES = topology.PROVIDES
 """The keys each service publishes (besides health, events and acks):
 :mod:`twin.contract.topology`."""
@@ -61,18 +66,18 @@ class RunParams:
     """How a run is clocked.
 
     rate_hz: exchange rate (ticks per simulated second); duration_s: simulated length;
-    mode: "lockstep" (reproducible, as fast as the services go) or "realtime" (wall clock,
-    times ``speed``); input_timeout_s: wall time a lockstep service waits for an input before
-    it raises an event and uses the last one it has; health_period_s: wall time between
-    health reports; window: lockstep ticks granted ahead of the slowest service, grant:
-    ticks granted per clock message (1 and 1 = strictly one tick at a time; the payloads
-    are the same for any window and grant).
+    clock: "lockstep" (reproducible, as fast as the services go) or "realtime" (wall clock,
+    times ``speed``; ``mode`` before issue 24, still read); input_timeout_s: wall time a
+    lockstep service waits for an input before it raises an event and uses the last one it
+    has; health_period_s: wall time between health reports; window: lockstep ticks granted
+    ahead of the slowest service, grant: ticks granted per clock message (1 and 1 = strictly
+    one tick at a time; the payloads are the same for any window and grant).
     """
 
     rate_hz: float = RATE_HZ
     duration_s: float = 600.0
     seed: int = 1
-    mode: str = "lockstep"
+    clock: str = "lockstep"
     speed: float = 1.0
     input_timeout_s: float = 2.0
     health_period_s: float = 1.0
@@ -84,8 +89,8 @@ class RunParams:
         _range("rate_hz", self.rate_hz, 1.0, 1000.0)
         _range("duration_s", self.duration_s, 0.0, 7 * 24 * 3600.0)
         _range("seed", self.seed, 0, 2**63 - 1)
-        if self.mode not in MODES:
-            raise ValueError(f"mode={self.mode!r} must be one of {list(MODES)}")
+        if self.clock not in CLOCKS:
+            raise ValueError(f"clock={self.clock!r} must be one of {list(CLOCKS)}")
         _range("speed", self.speed, 0.01, 100.0)
         _range("input_timeout_s", self.input_timeout_s, 0.01, 600.0)
         _range("health_period_s", self.health_period_s, 0.05, 60.0)
@@ -367,6 +372,7 @@ class Scenario:
         if not sets:
             return self
         raw = _parse_toml(self.text, self.path)
+        _read_renamed(raw, self.path)  # the file's run.mode and a --set run.clock are one key
         for item in sets:
             raw = apply_overrides(raw, [item])
             try:
@@ -382,7 +388,7 @@ def write_resolved(sc: Scenario, path: str | Path) -> str:
     """Write :meth:`Scenario.resolved_text` to ``path`` (a file); return the path as text.
 
     The launcher writes it once and hands it to every child as ``--scenario``, so they all run
-    the same mission without re-applying ``--rate``, ``--seed`` or ``--realtime``."""
+    the same mission without re-applying ``--rate-hz``, ``--seed`` or ``--clock``."""
     Path(path).write_text(sc.resolved_text(), encoding="utf-8")
     return str(path)
 
@@ -408,6 +414,9 @@ def apply_overrides(raw: dict[str, Any], sets: list[str] | tuple[str, ...]) -> d
     out = {k: _copy_table(v) if isinstance(v, dict) else v for k, v in raw.items()}
     for item in sets:
         table, name, value = _parse_set(item)
+        if (new := RENAMED.get((table, name))) is not None:
+            deprecated(f"{table}.{name}", f"{table}.{new}")
+            name = new
         section = out
         for part in table.split("."):  # tether.power: the sub-table of [tether]
             section = section.setdefault(part, {})
@@ -509,6 +518,7 @@ def loads(text: str, path: str = "<string>", name: str = "custom") -> Scenario:
     if len(text) > MAX_SCENARIO_BYTES:
         raise ScenarioError(f"{path}: more than a scenario's {MAX_SCENARIO_BYTES} bytes")
     data = _parse_toml(text, path)
+    _read_renamed(data, path)
     built: dict[str, Any] = {}
     for section, table in _tables(data, path):
         built[attr(section)] = _build(SECTIONS[section], table, path, section)
@@ -536,6 +546,18 @@ def loads(text: str, path: str = "<string>", name: str = "custom") -> Scenario:
 
 _BUILD_KEYS = ("lam_kg_m", "diameter_m")
 """The tether's keys that ``tether.power.lambda_from_build`` derives."""
+
+
+def _read_renamed(data: dict[str, Any], path: str) -> None:
+    """Move each :data:`RENAMED` key of parsed TOML to its name now, with the deprecation line."""
+    for (table, old), new in RENAMED.items():
+        values = data.get(table)
+        if not (isinstance(values, dict) and old in values):
+            continue
+        if new in values:
+            raise ScenarioError(f"{path}: {table}.{old} and {table}.{new} are one key: give {new}")
+        deprecated(f"{table}.{old}", f"{table}.{new}")
+        values[new] = values.pop(old)
 
 
 def _tables(data: dict[str, Any], path: str) -> list[tuple[str, dict[str, Any]]]:

@@ -129,7 +129,7 @@ class Children:
         if choice.endswith(".rrd"):
             cmd += ["--save", choice]
         elif choice != "auto":
-            cmd += ["--mode", choice]
+            cmd += ["--show", choice]
         self.viewer = subprocess.Popen(
             cmd, env=dict(os.environ, PYTHONUNBUFFERED="1"), stdin=subprocess.DEVNULL
         )

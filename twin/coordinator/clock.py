@@ -61,7 +61,7 @@ class Grants:
         """The next clock message, granting up to ``tick`` (``stop``: the last)."""
         run = self.run
         t = tick * run.dt_s
-        mode = msgs.CLOCK_MODE_LOCKSTEP if run.mode == "lockstep" else msgs.CLOCK_MODE_REALTIME
+        mode = msgs.CLOCK_MODE_LOCKSTEP if run.clock == "lockstep" else msgs.CLOCK_MODE_REALTIME
         clock = msgs.Clock(tick=tick, sim_time_s=t, dt_s=run.dt_s, mode=mode, stop=stop)
         h = clock.header
         h.seq, h.tick, h.sim_time_s, h.source = self.sent, tick, t, "supervisor"

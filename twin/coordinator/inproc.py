@@ -119,7 +119,7 @@ def run(sc: scenario.Scenario, tap: Tap | None = None) -> InprocResult:
             tap(suffix, payload)
 
     bus = LocalBus(observe)
-    run_params = sc.with_run(mode="lockstep").run
+    run_params = sc.with_run(clock="lockstep").run
     every = checkpoint_ticks(sc)
     runners = [
         ServiceRunner(SERVICE_CLASSES[name](sc), bus, run_params, checkpoint_every=every)

@@ -113,7 +113,7 @@ class Supervisor:
         self._sent_events: dict[int, bytes] = {}  # seq -> payload, to tell ours from forgeries
         self.clock_wall_s = 0.0
         self.bus: Bus | None = None
-        self.lockstep = sc.run.mode == "lockstep"
+        self.lockstep = sc.run.clock == "lockstep"
         self._acks: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._tokens: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
@@ -545,7 +545,7 @@ class Supervisor:
         """
         run = self.sc.run
         n = run.ticks
-        lockstep = run.mode == "lockstep"
+        lockstep = run.clock == "lockstep"
         self.clock.start(self.children.clocked())
         step = max(1, min(run.grant, run.window)) if lockstep else 1
         progress = Progress(
@@ -779,7 +779,7 @@ class Supervisor:
         summary.update(
             scenario=self.sc.name,
             seed=self.sc.run.seed,
-            mode=self.sc.run.mode,
+            mode=self.sc.run.clock,
             clock_completed=failure is None,
             exit_codes=codes,
             supervisor_cpu_time_s=time.process_time(),

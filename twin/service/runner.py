@@ -144,7 +144,7 @@ class ServiceRunner:
         self.service = service
         self.bus = bus
         self.run_params = run
-        self.lockstep = run.mode == "lockstep"
+        self.lockstep = run.clock == "lockstep"
         self.checkpoint_every = checkpoint_every
         self.watchdog = Watchdog(hang_timeout_s) if hang_timeout_s > 0 else None
         self.source = service.name
@@ -570,7 +570,7 @@ def main(service_cls: type[Service], argv: list[str] | None = None) -> int:
     args = parser(service_cls.name).parse_args(argv)
     try:
         sc = scenario.load(args.scenario).with_run(
-            seed=args.seed, mode=args.clock, rate_hz=args.rate
+            seed=args.seed, clock=args.clock, rate_hz=args.rate_hz
         )
         resume = Resume.load(args.resume) if args.resume else None
     except (scenario.ScenarioError, ValueError) as exc:

@@ -307,7 +307,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
     """Record until the clock stops (and the twin is quiet) or a signal arrives."""
     try:
         sc = scenario.load(args.scenario).with_run(
-            seed=args.seed, mode=args.clock, rate_hz=args.rate
+            seed=args.seed, clock=args.clock, rate_hz=args.rate_hz
         )
         written = scenario.load(args.attach) if args.attach else sc
     except scenario.ScenarioError as exc:
@@ -325,7 +325,7 @@ def run(args: argparse.Namespace, stop: StopFlag) -> int:
         scenario_path=written.path,
         scenario_digest=written.digest,
         seed=sc.run.seed,
-        mode=sc.run.mode,
+        mode=sc.run.clock,
         rate_hz=sc.run.rate_hz,
         duration_s=args.duration_s if args.duration_s is not None else sc.run.duration_s,
         twin_id=args.twin_id,

@@ -75,7 +75,7 @@ class ViewerOptions:
     #: the twin's TLS directory (twin secure init): mutual TLS as :data:`NAME`
     tls_dir: str | None = None
     #: None (only --save), "spawn", "web" or the URL of a running viewer.
-    mode: str | None = None
+    show: str | None = None
     save: str | None = None
     web_port: int = 0
     grpc_port: int = 0
@@ -152,20 +152,20 @@ class LiveViewer:
 
     def start_sink(self) -> str | None:
         """Start the Rerun server (web, spawn) before anything arrives; the URL to send to."""
-        mode = self.opts.mode
-        if mode is None:
+        show = self.opts.show
+        if show is None:
             return None
-        if mode not in ("web", "spawn"):
-            return mode
+        if show not in ("web", "spawn"):
+            return show
         grpc = self.opts.grpc_port or free_port()
-        if mode == "web":
+        if show == "web":
             web = self.opts.web_port or free_port()
             self.server = rerun_scene.start_web_server(web, grpc)
             _wait_port(web, self.server, SERVER_UP_S)
             print(f"serving the live web viewer (loopback only): {rerun_scene.web_url(web, grpc)}")
         else:
             if not rerun_scene.has_display():
-                raise OSError("--mode spawn needs a display (DISPLAY or WAYLAND_DISPLAY)")
+                raise OSError("--show spawn needs a display (DISPLAY or WAYLAND_DISPLAY)")
             cmd = [rerun_scene.rerun_binary(), "--port", str(grpc)]
             self.server = subprocess.Popen(
                 cmd,
@@ -303,7 +303,7 @@ class LiveViewer:
                         stop.wait(BATCH_S)
                 self.step(flush=True)
             self.result.stopped_by_clock = self._stop_seen
-            if self.server is not None and self.opts.mode == "web" and self.opts.serve_after_stop:
+            if self.server is not None and self.opts.show == "web" and self.opts.serve_after_stop:
                 print("the run has ended; still serving until Ctrl-C", flush=True)
                 while not stop and self.server.poll() is None:
                     stop.wait(0.5)
