@@ -135,7 +135,7 @@ def launch_command(run: Run, args: argparse.Namespace, rec: Path, out: Path, ep:
     cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--scenario", args.scenario]
     cmd += ["--duration", repr(duration), "--seed", str(run.seed), "--twin-id", TWIN_ID]
     cmd += ["--no-progress", "--summary-json", str(out), "--record", str(rec), "--listen", ep]
-    cmd += ["--realtime"] if run.kind == "realtime" else ["--lockstep"]
+    cmd += ["--clock", "realtime" if run.kind == "realtime" else "lockstep"]
     if run.kind == "stop":
         cmd += ["--inject", f"{args.stop_at:g} stop {STOP_TARGET} {STOP_S:g}"]
     return cmd

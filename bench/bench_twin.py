@@ -49,7 +49,7 @@ def lockstep_rtf(rate_hz: float, duration_s: float, record: bool = False) -> flo
     start-up is not in it.
     """
     twin_id = f"bench-{uuid.uuid4().hex[:6]}"
-    args = ["--scenario", "sea-state-4", "--rate", str(rate_hz), "--duration", str(duration_s)]
+    args = ["--scenario", "sea-state-4", "--rate-hz", str(rate_hz), "--duration", str(duration_s)]
     with tempfile.TemporaryDirectory() as tmp:
         args += ["--record", tmp] if record else ["--no-record"]
         return _launch(twin_id, args)["real_time_factor"]
@@ -71,7 +71,15 @@ def realtime_latency(duration_s: float) -> dict[str, float]:
         time.sleep(0.3)
         _launch(
             twin_id,
-            ["--connect", endpoint, "--realtime", "--duration", str(duration_s), "--no-record"],
+            [
+                "--connect",
+                endpoint,
+                "--clock",
+                "realtime",
+                "--duration",
+                str(duration_s),
+                "--no-record",
+            ],
         )
     clock = arrivals["clock"]
     ticks = sorted(clock)

@@ -252,7 +252,7 @@ def test_not_an_mcap_file_is_said_so(content: bytes, tmp_path: Path) -> None:
         (("info", str(path)), 2),
         (("recover", str(path)), 2),
         (("replay", str(path), "--save", str(tmp_path / "x.rrd")), 2),
-        (("play", str(path), "--rate", "0"), 1),
+        (("play", str(path), "--speed", "0"), 1),
     ):
         done = run_twin(*args, check_rc=rc)
         text = done.stdout + done.stderr

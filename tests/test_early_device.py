@@ -47,7 +47,8 @@ def test_health_sent_before_the_recorder_subscribed_is_no_loss(tmp_path: Path, t
             endpoint,
             "--twin-id",
             twin_id,
-            "--realtime",  # a device's cadence is in wall time: lockstep ran 8 s in ~2 s,
+            "--clock",
+            "realtime",  # a device's cadence is in wall time: lockstep ran 8 s in ~2 s,
             "--duration",  # with 2 reports after its schedule restarted at the first clock
             "8",  # its cadence is taken from its next reports: enough of them
             "--no-progress",

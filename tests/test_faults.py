@@ -276,7 +276,7 @@ def test_in_real_time_the_clock_does_not_wait_for_a_restart(router, twin_id, tmp
     """Devices in the loop cannot wait: the winch is restarted while the clock runs on."""
     _, endpoint = router
     twin = TwinUnderTest(
-        endpoint, twin_id, tmp_path, "--realtime", "--duration", "30", "--no-record"
+        endpoint, twin_id, tmp_path, "--clock", "realtime", "--duration", "30", "--no-record"
     )  # long enough for a new process's start-up on a busy machine (15 s was not, once)
     twin.wait_sim(3.0)
     _, at = twin.signal("winch", signal.SIGKILL)

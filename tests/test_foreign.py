@@ -160,7 +160,7 @@ def test_the_unchunked_file_in_the_commands(original: Path, replayed, tmp_path: 
     messages, rows = replayed
     done = run_twin("replay", str(path), "--save", str(tmp_path / "u.rrd"))
     assert f"{messages} messages -> {sum(rows.values())} rows" in done.stdout
-    done = run_twin("play", str(path), "--rate", "0")
+    done = run_twin("play", str(path), "--speed", "0")
     assert f"published {info.describe(original)['messages']} messages" in done.stdout
 
 
@@ -186,7 +186,7 @@ def test_a_file_from_another_system_is_said_to_be_one(robot: Path, tmp_path: Pat
         (("info", str(robot)), 2),
         (("info", "--json", str(robot)), 2),
         (("replay", str(robot), "--save", str(rrd)), 2),
-        (("play", str(robot), "--rate", "0"), 1),
+        (("play", str(robot), "--speed", "0"), 1),
     ):
         done = run_twin(*args, check_rc=rc)
         text = " ".join((done.stdout + done.stderr).split())
@@ -206,5 +206,5 @@ def test_replay_and_play_that_read_nothing_fail(original: Path, tmp_path: Path) 
     rrd = tmp_path / "cut.rrd"
     done = run_twin("replay", str(cut), "--save", str(rrd), check_rc=1)
     assert "no message to show" in done.stderr and not rrd.exists()
-    done = run_twin("play", str(cut), "--rate", "0", check_rc=1)
+    done = run_twin("play", str(cut), "--speed", "0", check_rc=1)
     assert "read no message" in done.stderr

@@ -57,7 +57,8 @@ def _port_free(port: int) -> bool:
 def live() -> Session:
     """A real-time run with the bridge, watched by one Foxglove client from start to end."""
     port = free_port()
-    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--realtime", "--no-record"]
+    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--clock", "realtime"]
+    cmd += ["--no-record"]
     cmd += ["--duration", str(DURATION_S), "--no-progress", "--foxglove", str(port)]
     cmd += ["--twin-id", new_twin_id("fox")]
     s = launch_watched(cmd, port)
@@ -143,7 +144,8 @@ def test_a_bridge_that_cannot_serve_is_a_reason_not_a_stop() -> None:
             "-m",
             "twin.commands.main",
             "launch",
-            "--realtime",
+            "--clock",
+            "realtime",
             "--duration",
             "1",
         ]

@@ -154,7 +154,7 @@ def test_full_queue_drops_and_counts(tmp_path: Path) -> None:
 @needs_chromium
 def test_live_web_viewer_shows_the_run(tmp_path: Path) -> None:
     cmd = twin_cmd(
-        *("launch", "--scenario", "calm", "--realtime", "--duration", "600"),
+        *("launch", "--scenario", "calm", "--clock", "realtime", "--duration", "600"),
         *("--twin-id", "test-live-web", "--no-progress", "--no-record", "--viewer", "web"),
     )
     run = subprocess.Popen(

@@ -42,7 +42,7 @@ def test_fresh_planner_reproduces_the_recorded_one(recorded: Path, tmp_path: Pat
         str(recorded),
         "--replace",
         "planner",
-        "--rate",
+        "--speed",
         "0",
         "--twin-id",
         twin_id,
@@ -80,7 +80,7 @@ def test_play_keeps_the_timing_and_filters_keys(recorded: Path, router, twin_id:
     run_twin(
         "play",
         str(recorded),
-        "--rate",
+        "--speed",
         str(rate),
         "--only",
         "usv/state,health/*",

@@ -473,7 +473,7 @@ def test_a_secured_twin_is_watched_live(tmp_path: Path, tls_dir: Path) -> None:
     """Both views join as their read-only identities: the viewer's file has the run, and a
     Foxglove client gets the run's messages through the bridge."""
     port, rrd = free_port(), tmp_path / "live.rrd"
-    cmd = _secured_launch(tls_dir, "--realtime", "--duration", "4", "--viewer", str(rrd))
+    cmd = _secured_launch(tls_dir, "--clock", "realtime", "--duration", "4", "--viewer", str(rrd))
     seen = launch_watched([*cmd, "--foxglove", str(port)], port)
     assert seen.exit_code == 0, seen.output
     assert "not up" not in seen.output and "Traceback" not in seen.output, seen.output

@@ -28,7 +28,7 @@ and :meth:`Provider.run` does the rest, with zenoh and protobuf only (docs/inter
 * **real time**: one step per clock tick, stamped with the clock's tick and sim time,
   newest inputs. Nothing is published before the first clock (the twin's recorder is up
   by then), unless ``--free-run``: with no clock for 1 s (``twin check`` on a bare router,
-  no twin) it runs on its own wall clock at ``--rate``, stamped with the last clock (0);
+  no twin) it runs on its own wall clock at ``--rate-hz``, stamped with the last clock (0);
 * **checks** its inputs (parse, header, finite floats, ``seq`` increasing per source) and
   drops the rest, counted; publishes ``health/<service>`` once a second and at exit
   (``published`` counts its data messages only, not acks or health);
@@ -401,7 +401,7 @@ class Provider:
         if clock.mode == LOCKSTEP and self.realtime_only:
             say(
                 f"{self.who}: the twin runs in lockstep, but this device runs in real time "
-                "only: start the twin with `twin launch --realtime`"
+                "only: start the twin with `twin launch --clock realtime`"
             )
             self.exit_code = 3
             return
@@ -513,41 +513,58 @@ class Provider:
         self.pubs[key].put(self._stamp(key, health, tick, t_s))
 
 
+class _OldRate(argparse.Action):
+    """``--rate``, ``--rate-hz`` before the twin's issue 24: still read for one release, with
+    one deprecation line (the kit does not import the twin, so it says so itself)."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        print(f"{parser.prog}: --rate is deprecated, use --rate-hz", file=sys.stderr, flush=True)
+        namespace.rate_hz = values
+
+
 def arguments(parser: argparse.ArgumentParser, service: str) -> None:
-    """The options every template shares."""
+    """The options every template shares, spelt as the twin's own processes spell them."""
     parser.add_argument(
         "--connect",
         action="append",
         default=[],
-        metavar="EP",
-        help="router endpoint (default: the launcher's endpoint file, else " + DEFAULT_ENDPOINT,
+        metavar="ENDPOINT",
+        help="Zenoh endpoint of the twin's router, e.g. tcp/127.0.0.1:7447 (repeatable; "
+        f"default: the endpoint file twin launch writes for --twin-id, else {DEFAULT_ENDPOINT})",
     )
-    parser.add_argument("--twin-id", default="default", help="keys live under tethertwin/<id>/")
+    parser.add_argument(
+        "--twin-id",
+        default="default",
+        help="twin namespace: keys tethertwin/<id>/... (default 'default')",
+    )
     parser.add_argument(
         "--name",
         default=f"{service}-device",
         help="device name; header.source is NAME#<session id>, new for every process",
     )
-    parser.add_argument("--rate", type=float, default=50.0, help="--free-run rate (Hz, default 50)")
+    parser.add_argument(
+        "--rate-hz", type=float, default=50.0, metavar="HZ", help="--free-run rate (default 50)"
+    )
+    parser.add_argument("--rate", type=float, action=_OldRate, help=argparse.SUPPRESS)
     parser.add_argument(
         "--free-run",
         action="store_true",
-        help="with no twin clock for 1 s, run on the wall clock at --rate (to check the "
+        help="with no twin clock for 1 s, run on the wall clock at --rate-hz (to check the "
         "device with `twin check` on a bare router); by default it steps on the clock only",
     )
 
 
 def serve(service: str, model: Model, args: argparse.Namespace, **extra: Any) -> int:
     """Run ``model`` as ``service`` with the shared options; the process's exit status."""
-    if not 0.1 <= args.rate <= 1000.0:
-        raise SystemExit(f"provider {service}: --rate must be in [0.1, 1000] Hz")
+    if not 0.1 <= args.rate_hz <= 1000.0:
+        raise SystemExit(f"provider {service}: --rate-hz must be in [0.1, 1000] Hz")
     return Provider(
         service,
         model,
         twin_id=args.twin_id,
         name=args.name,
         connect=args.connect,
-        rate_hz=args.rate,
+        rate_hz=args.rate_hz,
         free_run=args.free_run,
         **extra,
     ).run()

@@ -40,7 +40,7 @@ bridge is told where that world is, in the autopilot's terms:
   setpoint's yaw goes back as yaw = h - yaw_w.
 
 Clocking: real time only (a device cannot acknowledge lockstep ticks). ``uav/state`` is
-published at ``--rate`` (50 Hz) from the newest telemetry (zero-order hold) while a position
+published at ``--rate-hz`` (50 Hz) from the newest telemetry (zero-order hold) while a position
 is at most ``--telemetry-timeout`` (0.5 s) old; headers carry seq 0, 1, 2 ..., the tick and
 sim time of the twin's newest real-time clock (0 before the first) and ``--source``. The
 token ``alive/uav`` is declared once the first valid position is in, after the
@@ -290,7 +290,7 @@ class MavlinkBridge:
                     self._warned_lockstep = True
                     text = (
                         "the twin runs in lockstep, which needs ack/uav for every granted "
-                        "tick: a device cannot; run the twin with --realtime"
+                        "tick: a device cannot; run the twin with --clock realtime"
                     )
                     log.warning(text)
                     self.event("lockstep-unsupported", text, msgs.SEVERITY_ERROR)
