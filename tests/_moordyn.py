@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.physics.tether_dynamic import DEPTH_OFFSET_M, input_file, quiet
+from twin.physics.moordyn_input import DEPTH_OFFSET_M, input_file
+from twin.physics.tether_dynamic import quiet
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ import numpy as np
 
 from twin import recording
 from twin.contract import msgs
+from twin.physics import catenary_elastic
 
 
 def synthetic_messages(
@@ -46,7 +47,7 @@ def synthetic_messages(
     taut = np.hypot(dx, dy)
     length_ref = taut * 1.02
     length = length_ref + 0.05 * np.sin(t / 3.0)
-    pts, low = catenary.shape(dx, dy, length, n=shape_points)
+    pts, low = catenary_elastic.shape(dx, dy, length, n=shape_points)
     st = catenary.solve(dx, dy, length)
     ux, uy = d[:, 0] / dx, d[:, 1] / dx
     wind = np.stack([6.0 + rng.normal(0, 0.8, n), rng.normal(0, 0.5, n), np.zeros(n)], axis=-1)

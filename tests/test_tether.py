@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from twin.physics import catenary
+from twin.physics import catenary, catenary_elastic
 from twin.physics.tether import PlantTether, TetherParams, regime
 from twin.physics.tether_drag import WindProfile
 
@@ -19,7 +19,7 @@ def test_matches_elastic_catenary_in_any_direction() -> None:
     for heading in (0.0, 0.7, 2.5):
         b = (a[0] + 23.0 * math.cos(heading), a[1] + 23.0 * math.sin(heading), a[2] + 50.0)
         s = PlantTether(TetherParams()).solve(a, b, 58.0, 0.0)
-        want = catenary.solve_elastic(23.0, 50.0, 58.0, 2e5)
+        want = catenary_elastic.solve_elastic(23.0, 50.0, 58.0, 2e5)
         assert s.tension_b_n == pytest.approx(float(want.tension_b), rel=1e-9)
         assert s.alpha_rad == pytest.approx(float(want.alpha), abs=1e-9)
         # End points in world frame, and the pull on B points back toward A and down.
@@ -35,7 +35,7 @@ def test_warm_start_follows_the_geometry() -> None:
     t = PlantTether(TetherParams())
     for k in range(200):
         s = t.solve((0.0, 0.0, 0.8 + 0.01 * k), (23.0, 0.0, 50.8), 58.0, 0.0)
-    cold = catenary.solve_elastic(23.0, 50.0 - 1.99, 58.0, 2e5)
+    cold = catenary_elastic.solve_elastic(23.0, 50.0 - 1.99, 58.0, 2e5)
     assert s.tension_b_n == pytest.approx(float(cold.tension_b), rel=1e-9)
 
 
@@ -67,11 +67,11 @@ def test_per_tick_shape_and_stretch_match_the_vectorised_library() -> None:
     a = (0.0, 0.0, 0.8)
     for dx, dy, length in ((23.0, 50.0, 58.0), (23.0, 50.0, 54.9), (40.0, 10.0, 60.0)):
         s = PlantTether(TetherParams(shape_points=24)).solve(a, (dx, 0.0, 0.8 + dy), length, 0.0)
-        points, lowest = catenary.shape(dx, dy, length, n=24, ea=2e5)
+        points, lowest = catenary_elastic.shape(dx, dy, length, n=24, ea=2e5)
         np.testing.assert_allclose([(x, z - 0.8) for x, _, z in s.shape], points, atol=1e-10)
         assert s.lowest_point[0] == pytest.approx(float(lowest[0]), abs=1e-10)
         assert s.lowest_point[2] - 0.8 == pytest.approx(float(lowest[1]), abs=1e-10)
-        want = catenary.solve_elastic(dx, dy, length, 2e5)
+        want = catenary_elastic.solve_elastic(dx, dy, length, 2e5)
         assert s.stretch_m == pytest.approx(float(want.stretch), rel=1e-9)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from twin.contract import msgs, scenario
-from twin.physics import catenary
+from twin.physics import catenary_elastic
 from twin.physics import tether_drag as td
 from twin.physics.tether import PlantTether, TetherParams
 from twin.physics.wind import beaufort_mean_speed, power_law_speed
@@ -38,7 +38,7 @@ TOWARD_UAV, TOWARD_BOAT, CROSS = (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0
 
 
 def test_no_wind_is_todays_catenary_exactly() -> None:
-    want = catenary.solve_elastic(23.0, 50.0, L, 2e5)
+    want = catenary_elastic.solve_elastic(23.0, 50.0, L, 2e5)
     for air in (None, wind(TOWARD_UAV, 0.0)):
         s = PlantTether(TetherParams()).solve(A, B, L, 0.0, True, air)
         assert s.tension_a_n == pytest.approx(float(want.tension_a), rel=1e-12)
@@ -51,7 +51,7 @@ def test_no_wind_is_todays_catenary_exactly() -> None:
 
 
 def test_the_line_solver_in_calm_air_converges_to_the_catenary() -> None:
-    want = catenary.solve_elastic(23.0, 50.0, L, 2e5)
+    want = catenary_elastic.solve_elastic(23.0, 50.0, L, 2e5)
     errors = []
     for steps in (8, 16, 32):
         line = td.DragLine(LINE.w, LINE.ea_n, LINE.k, steps)

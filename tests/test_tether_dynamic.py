@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from twin.physics import catenary
+from twin.physics import catenary_elastic, moordyn_input
 from twin.physics import tether_drag as td
 from twin.physics import tether_dynamic as tdy
 from twin.physics.tether import PlantTether, TetherParams
@@ -55,7 +55,7 @@ def test_params_validate_the_dynamic_fields() -> None:
 def test_static_limit_is_the_elastic_catenary() -> None:
     """Calm air, N = 30 (the default reel on top): T_A and T_B within 0.3 % of solve_elastic,
     and MoorDyn holds the initial chain still (it is its equilibrium)."""
-    want = catenary.solve_elastic(23.0, 50.0, L, 2e5)
+    want = catenary_elastic.solve_elastic(23.0, 50.0, L, 2e5)
     plant = tdy.DynamicTether(dyn(), A, B, L, None)
     first = plant.step(A, B, L, DT, 0.0)
     for _ in range(24):
@@ -77,10 +77,10 @@ def _linear_modes(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eigen-analysis of the n-segment lumped-mass line linearised about the continuous
     elastic catenary: periods (s), mode shapes (free nodes x 3) and the mass matrix."""
     w, ea, lam = 0.042 * 9.81, 2e5, 0.042 + 1.225 * math.pi * 0.005**2 / 4
-    st = catenary.solve_elastic(23.0, 50.0, L, ea)
+    st = catenary_elastic.solve_elastic(23.0, 50.0, L, ea)
     h, v = float(st.horizontal_tension), float(st.vertical_a)
     s = np.linspace(0.0, L, n + 1)
-    xz = np.array([catenary.elastic_point(si, h, v, ea, w) for si in s])
+    xz = np.array([catenary_elastic.elastic_point(si, h, v, ea, w) for si in s])
     nodes = np.column_stack((xz[:, 0], np.zeros(n + 1), xz[:, 1]))
     l0 = L / n
     k = np.zeros((3 * (n + 1), 3 * (n + 1)))
@@ -217,7 +217,7 @@ def test_reel_keeps_short_segments_over_its_travel() -> None:
     does not change; a length beyond it re-lays the line about the present length, its reel
     back in the middle of its travel; a pay-out beyond that in one tick is refused."""
     for length in (50.0, 57.67, 70.0):
-        lay = tdy.layout(dyn(), length)
+        lay = moordyn_input.layout(dyn(), length)
         assert lay.reel_max_m / lay.reel_segments == pytest.approx(0.5)
         assert lay.reel_min_m / lay.reel_segments == pytest.approx(0.3)
         assert lay.main_m + lay.reel_initial_m == pytest.approx(length)

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from twin.physics import moordyn_input, tether_mesh
 from twin.physics import tether_dynamic as tdy
 from twin.physics.tether import PlantTether, TetherParams
 
@@ -27,11 +28,13 @@ def dyn(**kw) -> TetherParams:
     return TetherParams(model="dynamic", **kw)
 
 
-def _chain(segments: np.ndarray) -> tuple[tdy.Mesh, np.ndarray]:
+def _chain(segments: np.ndarray) -> tuple[tether_mesh.Mesh, np.ndarray]:
     """A mesh of these segments (m) from A to B and its chain's static equilibrium (nodes)."""
-    nodes, _ = tdy.chain_equilibrium(23.0, 50.0, segments, EA, W)
+    nodes, _ = tether_mesh.chain_equilibrium(23.0, 50.0, segments, EA, W)
     x = np.column_stack((nodes[:, 0], np.zeros(len(nodes)), A[2] + nodes[:, 1]))
-    mesh = tdy.Mesh(np.concatenate(([0.0], np.cumsum(segments))), 7.5, 0.0, np.full(55, 10.0))
+    mesh = tether_mesh.Mesh(
+        np.concatenate(([0.0], np.cumsum(segments))), 7.5, 0.0, np.full(55, 10.0)
+    )
     return mesh, x
 
 
@@ -42,12 +45,12 @@ def test_remesh_carries_a_static_line_onto_the_new_meshs_equilibrium() -> None:
     own mesh is unchanged."""
     old, x_old = _chain(np.concatenate((np.full(25, 0.3), np.full(30, (L - 7.5) / 30))))
     new, x_new = _chain(np.concatenate((np.full(25, 0.4), np.full(30, (L - 10.0) / 30))))
-    x, v = tdy.remesh(old, x_old, np.zeros_like(x_old), new, EA)
+    x, v = tether_mesh.remesh(old, x_old, np.zeros_like(x_old), new, EA)
     assert np.abs(x - x_new).max() < 1e-9 and not v.any()
-    assert np.abs(tdy._along(new.arc_m, old.arc_m, x_old) - x_new).max() > 0.01
+    assert np.abs(tether_mesh._along(new.arc_m, old.arc_m, x_old) - x_new).max() > 0.01
     moving = np.random.default_rng(1).normal(scale=0.1, size=x_old.shape)
     moving[0] = moving[-1] = 0.0
-    x, v = tdy.remesh(old, x_old, moving, old, EA)
+    x, v = tether_mesh.remesh(old, x_old, moving, old, EA)
     assert np.abs(x - x_old).max() < 1e-9 and np.abs(v - moving).max() < 1e-12
 
 
@@ -77,23 +80,23 @@ def test_every_length_has_a_mesh(length: float) -> None:
     for a tick's pay-out either way; its reel's segments are 0.3-0.5 m and its main line's no
     shorter than 0.3 m, and it costs no more segment-steps per tick than the default plant
     at the station (55 segments x 122 steps)."""
-    lay = tdy.layout(dyn(), length)
+    lay = moordyn_input.layout(dyn(), length)
     room = 0.06 if length < 1.0 else 0.1  # 4.3 m/s, the drum back-driven, for 20 ms
     assert lay.length_lo_m + room <= length <= lay.length_hi_m - room
     if lay.reel_segments:
         assert 0.3 - 1e-12 <= lay.reel_min_m / lay.reel_segments
         assert lay.reel_max_m / lay.reel_segments == pytest.approx(0.5)
-        assert lay.main_m / lay.segments >= 0.3 and lay.main_m >= tdy.MIN_MAIN_M
+        assert lay.main_m / lay.segments >= 0.3 and lay.main_m >= moordyn_input.MIN_MAIN_M
         assert lay.reel_initial_m + lay.main_m == pytest.approx(length)
-    station = tdy.layout(dyn(), L)
-    assert tdy.substep_s(dyn(), station) == pytest.approx(1.639e-4, rel=1e-3)
+    station = moordyn_input.layout(dyn(), L)
+    assert moordyn_input.substep_s(dyn(), station) == pytest.approx(1.639e-4, rel=1e-3)
 
-    def cost(lay: tdy.Layout) -> float:
-        return (lay.reel_segments + lay.segments) * DT / tdy.substep_s(dyn(), lay)
+    def cost(lay: moordyn_input.Layout) -> float:
+        return (lay.reel_segments + lay.segments) * DT / moordyn_input.substep_s(dyn(), lay)
 
     assert cost(lay) <= cost(station) * (1.0 + 1e-9)
     with pytest.raises(ValueError, match="shortest"):
-        tdy.layout(dyn(), 0.2)
+        moordyn_input.layout(dyn(), 0.2)
 
 
 def test_reeling_10_m_in_and_out_is_followed_through_re_lays() -> None:

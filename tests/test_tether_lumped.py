@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from twin.contract import scenario
 from twin.coordinator import inproc
-from twin.physics import catenary, tether_drag, tether_lumped
+from twin.physics import catenary_elastic, tether_drag, tether_lumped
 from twin.physics.reference import nominal_length, station
 from twin.physics.tether import REGIMES, PlantTether, TetherParams
 from twin.physics.tether_drag import WindProfile
@@ -75,7 +75,7 @@ def test_calm_chain_is_the_elastic_catenary() -> None:
     a, b, length = _station()
     chain = tether_lumped.solve(a, b, length, LINE, WindProfile((0.0, 0.0, 0.0), STATION_M))
     dx, dy = math.hypot(b[0] - a[0], b[1] - a[1]), b[2] - a[2]
-    exact = catenary.solve_elastic(dx, dy, length, LINE.ea_n, 1.0, LINE.w)
+    exact = catenary_elastic.solve_elastic(dx, dy, length, LINE.ea_n, 1.0, LINE.w)
     t_a = math.hypot(float(exact.horizontal_tension), float(exact.vertical_a))
     assert math.isclose(math.hypot(*chain.tension_a), t_a, rel_tol=5e-4)
     assert math.isclose(chain.tension_a[0], float(exact.horizontal_tension), rel_tol=5e-4)

@@ -21,7 +21,7 @@ from twin.analysis.sweep import (
     grid_top,
     rob,
 )
-from twin.physics import catenary
+from twin.physics import catenary, catenary_elastic
 from twin.physics import polynomials as poly
 
 if TYPE_CHECKING:
@@ -62,7 +62,7 @@ def figure_shapes(path: Path) -> None:
     dx, dy = 44.0, SECTION_DY
     l_min = float(catenary.min_tension_length(dx, dy))
     lengths = np.linspace(float(np.hypot(dx, dy)), float(grid_top(dx, dy, l_min)), GRID_LENGTHS)
-    points, _ = catenary.shape(dx, dy, lengths, 80)
+    points, _ = catenary_elastic.shape(dx, dy, lengths, 80)
     fig, (ax,) = _figure(1, 6.5, 6.0)
     ax.add_collection(LineCollection(points, colors="0.8", linewidths=0.3))
     marked = {
@@ -72,7 +72,7 @@ def figure_shapes(path: Path) -> None:
         "max grid length": (lengths[-1], "tab:blue"),
     }
     for label, (length, colour) in marked.items():
-        pts, _ = catenary.shape(dx, dy, length, 200)
+        pts, _ = catenary_elastic.shape(dx, dy, length, 200)
         ax.plot(pts[:, 0], pts[:, 1], color=colour, lw=1.6, label=f"{label} ({length:.1f} m)")
     ax.axhline(0.0, color="k", lw=0.6, ls=":", label="winch level (A)")
     ax.set(xlabel="x (m)", ylabel="z (m)", aspect="equal")

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.physics import catenary
+from twin.physics import catenary, catenary_elastic
 
 Row = tuple[str, float | None, str]
 """(label, value or None when undefined, unit)."""
@@ -65,7 +65,9 @@ def describe(
     vertical_angle = math.copysign(0.5 * math.pi, dy)
     alpha = vertical_angle if straight_up else float(s.alpha)
     beta = vertical_angle if straight_up else float(s.beta)
-    lowest = (0.0, min(0.0, dy)) if straight_up else catenary.shape(dx, dy, length, 2, lam, g)[1]
+    lowest = (
+        (0.0, min(0.0, dy)) if straight_up else catenary_elastic.shape(dx, dy, length, 2, lam, g)[1]
+    )
     notes = ["taut: a, x0 and the tensions are infinite"] if bool(s.taut) else []
     lengths: dict[str, float | None] = {
         "taut": _f(catenary.taut_length(dx, dy)),

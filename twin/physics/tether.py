@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin.physics import catenary, tether_drag, tether_lumped
+from twin.physics import catenary, catenary_elastic, tether_drag, tether_lumped
 from twin.physics.tether_drag import WindProfile
 
 REGIMES = ("slack", "semi-slack", "taut", "fouled")
@@ -208,10 +208,12 @@ class PlantTether:
         p = self.params
         if self._guess is not None:
             try:
-                return catenary.elastic_hv(dx, dy, length_m, p.ea_n, self.w, *self._guess)
+                return catenary_elastic.elastic_hv(dx, dy, length_m, p.ea_n, self.w, *self._guess)
             except ArithmeticError:
                 pass  # a jump too large for the warm start: fall back to the cold solver
-        state = catenary.solve_elastic(dx, dy, length_m, p.ea_n, p.lam_kg_m, self.w / p.lam_kg_m)
+        state = catenary_elastic.solve_elastic(
+            dx, dy, length_m, p.ea_n, p.lam_kg_m, self.w / p.lam_kg_m
+        )
         return float(state.horizontal_tension), float(state.vertical_a)
 
     def solve(
@@ -394,7 +396,7 @@ class PlantTether:
         alpha, beta = math.atan2(v, h), math.atan2(vb, h)
         # Lowest point: where the vertical force vanishes, if that lies on the tether.
         s_low = min(max(-v / self.w, 0.0), length_m)
-        lx, lz = catenary.elastic_point(s_low, h, v, p.ea_n, self.w)
+        lx, lz = catenary_elastic.elastic_point(s_low, h, v, p.ea_n, self.w)
         lowest = (a_world[0] + lx * ux, a_world[1] + lx * uy, a_world[2] + lz)
         clearance = lowest[2] - sea_surface_z_m
         min_t = math.hypot(h, v + self.w * s_low)  # T = sqrt(H^2 + V^2) is least where V is
@@ -403,7 +405,9 @@ class PlantTether:
             ax, ay, az = a_world
             shape = [
                 (ax + x * ux, ay + x * uy, az + z)
-                for x, z in catenary.elastic_points(h, v, length_m, p.ea_n, self.w, p.shape_points)
+                for x, z in catenary_elastic.elastic_points(
+                    h, v, length_m, p.ea_n, self.w, p.shape_points
+                )
             ]
         # The tether pulls B back along its tangent: horizontally toward A, down by V_B.
         force = (-h * ux, -h * uy, -vb)
@@ -422,7 +426,9 @@ class PlantTether:
             shape=shape,
             lowest_point=lowest,
             stretch_m=float(
-                catenary.elastic_stretch(h, v, length_m, p.ea_n, self.w, catenary.SCALAR)
+                catenary_elastic.elastic_stretch(
+                    h, v, length_m, p.ea_n, self.w, catenary_elastic.SCALAR
+                )
             ),
             min_segment_tension_n=min_t,
             slack=min_t <= SLACK_N,

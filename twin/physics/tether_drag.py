@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from twin.physics import _drag_kernel, catenary
+from twin.physics import _drag_kernel, catenary_elastic
 from twin.physics._drag_kernel import MIN_HEIGHT_M
 
 RHO_AIR_KG_M3 = 1.225
@@ -198,7 +198,7 @@ def uniform_guess(a: Vec, b: Vec, length_m: float, line: DragLine, wind: WindPro
         else np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
     )
     e_h = e_h / np.linalg.norm(e_h)
-    state = catenary.solve_elastic(max(run, 1e-6), rise, length_m, line.ea_n, q_n, 1.0)
+    state = catenary_elastic.solve_elastic(max(run, 1e-6), rise, length_m, line.ea_n, q_n, 1.0)
     t_a = float(state.horizontal_tension) * e_h + float(state.vertical_a) * up
     return (float(t_a[0]), float(t_a[1]), float(t_a[2]))
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_banded
 
-from twin.physics import catenary
+from twin.physics import catenary_elastic
 from twin.physics._drag_kernel import MIN_HEIGHT_M
 from twin.physics.tether_drag import DragLine, WindProfile, profile_factor
 
@@ -239,9 +239,9 @@ def calm_start(a: Vec, b: Vec, length_m: float, line: DragLine, segments: int) -
     ex, ey = b_[0] - a_[0], b_[1] - a_[1]
     dx = max(float(np.hypot(ex, ey)), 1e-6)
     ux, uy = (ex / dx, ey / dx) if dx > 1e-6 else (1.0, 0.0)
-    state = catenary.solve_elastic(dx, b_[2] - a_[2], length_m, line.ea_n, 1.0, line.w)
+    state = catenary_elastic.solve_elastic(dx, b_[2] - a_[2], length_m, line.ea_n, 1.0, line.w)
     h, v = float(state.horizontal_tension), float(state.vertical_a)
-    xz = np.array(catenary.elastic_points(h, v, length_m, line.ea_n, line.w, segments + 1))
+    xz = np.array(catenary_elastic.elastic_points(h, v, length_m, line.ea_n, line.w, segments + 1))
     x = np.column_stack((a_[0] + xz[:, 0] * ux, a_[1] + xz[:, 0] * uy, a_[2] + xz[:, 1]))
     x[0], x[-1] = a_, b_
     return x

@@ -32,6 +32,7 @@ from google.protobuf.message import DecodeError
 
 from twin import recording
 from twin.contract import msgs
+from twin.physics import catenary_elastic
 
 APP_ID = "tethertwin"
 TIMELINE = "sim_time"
@@ -302,7 +303,6 @@ def reference_shapes(
     ``before``/``after``: the neighbouring batches (files of a rotated recording, or the live
     viewer's previous batch), where the A or B a reference was computed from may sit.
     """
-    from twin.physics import catenary
 
     ref, usv, uav = cols.reference, cols.usv, cols.uav
     if before is not None or after is not None:
@@ -332,7 +332,7 @@ def reference_shapes(
     )
     if not ok.any():
         return empty
-    pts, _low = catenary.shape(dx[ok], dy[ok], length[ok], n=n)
+    pts, _low = catenary_elastic.shape(dx[ok], dy[ok], length[ok], n=n)
     a, b = a[ok], b[ok]
     horiz = b[:, :2] - a[:, :2]
     norm = np.hypot(horiz[:, 0], horiz[:, 1])
