@@ -257,6 +257,30 @@ def _at_default(section: str, value: Any) -> bool:
     return "." in section and value == SECTIONS[section]()
 
 
+DIGEST_SINCE = "3f3f8a5"
+"""The commit whose resolved digests are kept: the campaign results written since resume."""
+_DIGEST_NEW_KEYS: dict[tuple[str, str], Any] = {("tether", "breaking_strength_n"): None}
+"""(table, key) -> default of a key added to a table after DIGEST_SINCE: left out of the
+digest while at that default (as a new sub-table at its defaults is), so adding it changes
+no earlier scenario's digest. A key given a value is hashed, and its missions are new."""
+_DIGEST_SPELLINGS: dict[tuple[str, str], str] = {("run", "clock"): "mode"}
+"""(table, key) -> the name a key renamed after DIGEST_SINCE is hashed under (its first):
+a rename changes no digest (issue 24's run.mode -> run.clock)."""
+
+
+def _digest_values(section: str, value: Any) -> dict[str, Any]:
+    """A table's values as the resolved digest hashes them (:data:`_DIGEST_NEW_KEYS` at their
+    defaults left out, :data:`_DIGEST_SPELLINGS` under their first names)."""
+    values = dataclasses.asdict(value)
+    for (table, key), default in _DIGEST_NEW_KEYS.items():
+        if table == section and key in values and values[key] == default:
+            del values[key]
+    for (table, key), first in _DIGEST_SPELLINGS.items():
+        if table == section and key in values:
+            values[first] = values.pop(key)
+    return values
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A loaded, validated scenario. ``text`` is the file as read (recorded with each run)."""
@@ -330,9 +354,12 @@ class Scenario:
     @property
     def resolved_digest(self) -> str:
         """Hash of every parameter's value, defaults included: two scenarios with the same
-        one run the same mission, however their files were written (campaign resume key)."""
+        one run the same mission, however their files were written (campaign resume key).
+        Keys and sub-tables added since :data:`DIGEST_SINCE`, at their defaults, are left
+        out, and renamed keys hashed under their first names: those commits' digests stand
+        (a campaign's results resume)."""
         values = {
-            name: dataclasses.asdict(v)
+            name: _digest_values(name, v)
             for name in SECTIONS
             if not _at_default(name, v := getattr(self, attr(name)))
         }
