@@ -309,11 +309,8 @@ _TOOLS = (
 _COMMANDS = {name for names, _, _ in _TOOLS for name in names}
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``twin`` console script."""
-    argv = sys.argv[1:] if argv is None else argv
-    if len(argv) >= 2 and argv[0] == "service" and argv[1] in scenario.SERVICES:
-        return _guarded("service", lambda: _run_service(argv[1], argv[2:]))
+def parser(chosen: str | None = None) -> argparse.ArgumentParser:
+    """The ``twin`` parser: launch, service and the ``chosen`` tool (None: every tool)."""
     p = argparse.ArgumentParser(
         prog="twin",
         description="tethertwin: a digital twin of a tethered UAV above a heaving boat.",
@@ -322,10 +319,18 @@ def main(argv: list[str] | None = None) -> int:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_launch(sub)
     _add_service(sub)
-    chosen = argv[0] if argv and argv[0] in _COMMANDS else None
     for names, module, adder in _TOOLS:
         if chosen is None or chosen in names:
             getattr(importlib.import_module(module), adder)(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``twin`` console script."""
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) >= 2 and argv[0] == "service" and argv[1] in scenario.SERVICES:
+        return _guarded("service", lambda: _run_service(argv[1], argv[2:]))
+    p = parser(argv[0] if argv and argv[0] in _COMMANDS else None)
     args = p.parse_args(argv)
     if args.func is None:
         p.parse_args([args.command, "--help"])
