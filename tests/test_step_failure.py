@@ -13,8 +13,8 @@ from google.protobuf.message import Message
 from mcap.reader import make_reader
 
 from twin.contract import msgs, scenario
+from twin.coordinator.console import TEXT_CHARS, first_line
 from twin.coordinator.inproc import LocalBus
-from twin.coordinator.supervisor import TEXT_CHARS, first_line
 from twin.service.runner import Service, ServiceRunner, failure
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
