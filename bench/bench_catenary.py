@@ -20,7 +20,7 @@ What is measured
   ``--n-peer`` of those cases, each call timed on its own, and their end tensions compared
   with ours. Our own ``solve`` called once per case with Python floats is timed too, for a
   like-for-like (scalar call) ratio.
-* With mpmath installed, a 40-digit reference on ``--n-ref`` of the cases and on the worst
+* With mpmath installed, a 40-digit truth on ``--n-ref`` of the cases and on the worst
   disagreement of each peer tells who is off.
 
 Conventions (ours: A = winch, the lower end; B = UAV; dy = height of B over A > 0 here)
@@ -337,7 +337,7 @@ def case_values(i: int, ours: cat.CatenaryState, run: PeerRun) -> dict:
 # --- high-precision referee --------------------------------------------------------------
 
 
-def mp_reference(x: float, y: float, ln: float, u0: float) -> dict[str, float] | None:
+def mp_truth(x: float, y: float, ln: float, u0: float) -> dict[str, float] | None:
     """40-digit T_A, T_B, H, V_A, V_B of the rigid catenary (None without mpmath)."""
     try:
         import mpmath as mp
@@ -359,13 +359,13 @@ def mp_reference(x: float, y: float, ln: float, u0: float) -> dict[str, float] |
 
 
 def referee(idx: np.ndarray, ours: cat.CatenaryState, runs: list[PeerRun]) -> dict | None:
-    """Max relative error vs the mpmath reference for ours and each peer on cases ``idx``."""
+    """Max relative error vs the mpmath truth for ours and each peer on cases ``idx``."""
     errs: dict[str, dict[str, list[float]]] = {
         who: {k: [] for k in ("T_A", "T_B", "H")} for who in ["ours", *(r.name for r in runs)]
     }
     for i in idx:
         u0 = float(ours.dx[i] / (2.0 * ours.a[i]))
-        ref = mp_reference(float(ours.dx[i]), float(ours.dy[i]), float(ours.length[i]), u0)
+        ref = mp_truth(float(ours.dx[i]), float(ours.dy[i]), float(ours.length[i]), u0)
         if ref is None:
             return None
         vals = {"ours": (ours.tension_a[i], ours.tension_b[i], ours.horizontal_tension[i])}
@@ -478,7 +478,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         ex = case_values(wi, ours, r)
         u0 = float(ours.dx[wi] / (2.0 * ours.a[wi]))
-        ex["reference_mpmath"] = mp_reference(ex["dx"], ex["dy"], ex["length"], u0)
+        ex["truth_mpmath"] = mp_truth(ex["dx"], ex["dy"], ex["length"], u0)
         ref_worst[r.name] = ex
 
     # 4. report ----------------------------------------------------------------------------
@@ -550,7 +550,7 @@ def main(argv: list[str] | None = None) -> int:
     console.print(t)
 
     if ref_sample:
-        t = Table(title=f"Error vs 40-digit mpmath reference on {len(ref_idx)} of the cases")
+        t = Table(title=f"Error vs 40-digit mpmath truth on {len(ref_idx)} of the cases")
         for col in (
             "solver",
             "T_A max",
@@ -596,7 +596,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"  worst case #{ex['index']}: dx={ex['dx']!r} dy={ex['dy']!r} "
                 f"L={ex['length']!r} (L/taut-1={ex['excess']:.3g})"
             )
-            for who in ("ours", r.name, "reference_mpmath"):
+            for who in ("ours", r.name, "truth_mpmath"):
                 vals = ex.get(who)
                 if vals:
                     console.print(
@@ -653,7 +653,7 @@ def main(argv: list[str] | None = None) -> int:
                 for s in speeds
             ],
             "agreement": agree,
-            "reference_sample": ref_sample,
+            "truth_sample": ref_sample,
             "worst_cases": ref_worst,
             "failures": {r.name: r.failures for r in runs},
             "notes": {r.name: dict(r.notes) for r in runs},

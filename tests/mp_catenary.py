@@ -1,4 +1,4 @@
-"""High-precision reference: the paper's equations (2), (4), (7), (9) evaluated with mpmath.
+"""High-precision truth: the paper's equations (2), (4), (7), (9) evaluated with mpmath.
 
 Independent of twin.physics.catenary: it root-finds eq. (4) for ``a`` directly and takes
 tensions and angles from the slope of eq. (2) at each end.
