@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin.physics import catenary, tether_drag
+from twin.physics import catenary_elastic, tether_drag
 from twin.physics.tether_drag import WindProfile
 
 
@@ -44,7 +44,7 @@ def chain_equilibrium(
     """
     lumps = 0.5 * w * (seg_m[:-1] + seg_m[1:])
     rise = np.concatenate(([0.0], np.cumsum(lumps)))
-    st = catenary.solve_elastic(max(dx, 1e-6), dz, float(seg_m.sum()), ea_n, 1.0, w)
+    st = catenary_elastic.solve_elastic(max(dx, 1e-6), dz, float(seg_m.sum()), ea_n, 1.0, w)
     x = np.array([float(st.horizontal_tension), float(st.vertical_a) + 0.5 * w * seg_m[0]])
 
     def end(t0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
