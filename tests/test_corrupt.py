@@ -142,7 +142,7 @@ def _play(path: Path) -> int:
     return _cli(
         play._play,
         file=str(path),
-        rate=0.0,
+        speed=0.0,
         loop=False,
         only=["nothing/at/all"],
         replace=[],
