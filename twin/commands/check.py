@@ -55,6 +55,7 @@ from twin.bus.process import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs, scenario
 from twin.contract.defaults import RATE_HZ
+from twin.contract.topology import OPTIONAL
 from twin.contract.validate import InvalidMessage, decode
 from twin.service.options import add_twin_options
 from twin.service.runner import STALE_S
@@ -313,7 +314,10 @@ def _key_verdicts(
         "max_lag_s": ks.max_lag_s if ks.lag_checked else None,
     }
     if ks.messages == 0:
-        say("messages", FAIL, f"nothing received in {obs.duration_s:.1f} s")
+        if ks.key in OPTIONAL:
+            say("messages", PASS, f"none in {obs.duration_s:.1f} s: optional, {OPTIONAL[ks.key]}")
+        else:
+            say("messages", FAIL, f"nothing received in {obs.duration_s:.1f} s")
         return out, figures
     who = ", ".join(repr(s) for s in sorted(ks.sources)) or "no valid message"
     say("messages", PASS, f"{ks.messages} in {obs.duration_s:.1f} s from {who}")

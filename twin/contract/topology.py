@@ -52,6 +52,9 @@ ROUTES: tuple[Route, ...] = (
 )
 """Every key of a twin (liveliness tokens ``alive/<service>``, held by each service and
 watched by the supervisor, are no key: they carry no message)."""
+OPTIONAL: dict[str, str] = {"power/state": "only with the scenario's [tether.power] on"}
+"""Data keys a service publishes only when a scenario option asks for them: a device that
+never does is no less conformant (``twin check``)."""
 
 
 def provides(service: str) -> tuple[str, ...]:
