@@ -24,6 +24,17 @@ from twin.physics import fatigue, power, snap
 from twin.physics.airframe import UavParams, induced_power_w
 from twin.physics.line_loads import RainflowCounter, SnapCounter
 from twin.physics.power_line import PowerLine, PowerParams, thrust_limit_n
+from twin.viewers import rrd as replay
+from twin.viewers import scene as rerun_scene
+
+POWER_ENTITIES = (
+    "/plots/power/supply",
+    "/plots/power/line_loss",
+    "/plots/voltage/uav",
+    "/plots/voltage/supply",
+    "/plots/conductor/temperature",
+)
+"""The Rerun plots of power/state (twin/viewers/scene.py)."""
 
 CURVE = fatigue.TNCurve(100.0, 1.0e6, 4.0)
 
@@ -149,6 +160,35 @@ def _launch(tmp_path, name: str, *sets: str, duration: float = 6.0) -> tuple[dic
     return json.loads(summary.read_text()), by_key
 
 
+def _replayed(tmp_path, name: str, by_key: dict) -> tuple[dict[str, list[float]], list[str]]:
+    """``twin replay``'s .rrd of a _launch's recording, read back: each plot's values in
+    tick order; and the names of the replay blueprint's tabs."""
+    import rerun.blueprint as rrb
+    from rerun.chunk import RrdReader
+
+    rrd = tmp_path / f"{name}.rrd"
+    replay.convert(tmp_path / f"{name}.mcap", save=rrd)
+    values: dict[str, list[tuple[int, float]]] = {}
+    for chunk in RrdReader(rrd).stream():
+        if chunk.is_static or not chunk.entity_path.startswith("/plots/"):
+            continue
+        batch = chunk.to_record_batch()  # (not to_pydict: sim_time's ns are no timedelta)
+        ticks, scalars = batch.column("tick").to_pylist(), batch.column("Scalars:scalars")
+        for tick, v in zip(ticks, scalars.to_pylist(), strict=True):
+            values.setdefault(chunk.entity_path, []).append((tick, float(v[0])))
+    tabs: list[str] = []
+
+    def walk(node: object) -> None:
+        if isinstance(node, rrb.Tabs):
+            tabs.extend(str(c.name) for c in node.contents)
+        if isinstance(node, rrb.Container):
+            for child in node.contents:
+                walk(child)
+
+    walk(rerun_scene.blueprint(rerun_scene.columns_of(by_key)).root_container)
+    return {k: [v for _, v in sorted(pairs)] for k, pairs in values.items()}, tabs
+
+
 def test_a_launch_with_a_brownout(tmp_path) -> None:
     """AWG 26 at 300 V cannot carry the UAV's ~1 kW (eta 250 V x 50 V / 15 ohm = 0.76 kW):
     the UAV browns out, its thrust limited; power/state says so every tick, its energies add
@@ -180,11 +220,28 @@ def test_a_launch_with_a_brownout(tmp_path) -> None:
     assert summary["lam_kg_m"] == pytest.approx(
         PowerParams(gauge_awg=26).build().mass_kg_per_m, rel=1e-12
     )
+    # twin replay plots power/state, every tick, the recorded values.
+    plots, tabs = _replayed(tmp_path, "tether-design", by_key)
+    recorded = {
+        "/plots/power/supply": [m.p_supply_w for m in states],
+        "/plots/power/line_loss": [m.line_loss_w for m in states],
+        "/plots/voltage/uav": [m.v_uav_v for m in states],
+        "/plots/voltage/supply": [m.supply_v for m in states],
+        "/plots/conductor/temperature": [m.conductor_temp_c for m in states],
+    }
+    assert set(recorded) == set(POWER_ENTITIES)
+    for entity, want in recorded.items():
+        assert plots.get(entity) == want, entity
+    assert min(plots["/plots/voltage/uav"]) == pytest.approx(250.0)  # the brownout shows
+    assert tabs[-1] == "power line" and len(tabs) == 4
 
 
 def test_a_launch_without_the_power_model_has_none_of_it(tmp_path) -> None:
     summary, by_key = _launch(tmp_path, "calm", duration=3.0)
     assert "power/state" not in by_key and "uav/state" in by_key
+    plots, tabs = _replayed(tmp_path, "calm", by_key)
+    assert "/plots/power/uav" in plots and not set(POWER_ENTITIES) & set(plots)
+    assert "power line" not in tabs and len(tabs) == 3
     for key in ("min_v_uav_v", "brownout_s", "supply_wh", "safety_factor_a", "fatigue_life_h_a"):
         assert summary[key] is None, key
     assert summary["snap_count"] == 0

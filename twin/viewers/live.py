@@ -51,9 +51,12 @@ LINGER_S = 5.0
 """...once every per-tick key seen has shown the stop's tick; else (a provider that died, or
 one that never steps that tick) once nothing arrived for this long: a provider descheduled
 on a busy machine for more than QUIET_S no longer loses its last message (seen on CI)."""
-PER_TICK = tuple(k for k in rerun_scene.WANTED if k in PROVIDES_KEYS)
+PER_TICK = tuple(
+    k for k in rerun_scene.WANTED if k in PROVIDES_KEYS and k not in rerun_scene.OPTIONAL
+)
 """The keys shown that their providers publish once a tick (scenario.PROVIDES), so at the
-stop's tick too."""
+stop's tick too; not power/state, which the UAV publishes only with its power model on (a
+view would wait for it in every run without)."""
 HOLD_S = 5.0
 """A per-tick key holds newer ticks back while it was heard within this long (wall s; a
 provider counts as heard when its token appears, so a key not yet seen holds too). In lockstep

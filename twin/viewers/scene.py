@@ -49,9 +49,13 @@ WANTED = {
     "uav/state": msgs.UavState,
     "uav/setpoint": msgs.UavSetpoint,
     "planner/reference": msgs.PlannerReference,
+    "power/state": msgs.PowerState,
     "events": msgs.Event,
 }
 """The keys shown, and their message types."""
+OPTIONAL = frozenset({"power/state"})
+"""Keys shown when a run has them: their service publishes them only when a model is on
+(``[tether.power]``), so a live view does not wait for them tick by tick."""
 
 # -- analytics ------------------------------------------------------------------------------
 
@@ -164,6 +168,7 @@ class Columns:
     uav: dict[str, np.ndarray] = field(default_factory=dict)
     setpoint: dict[str, np.ndarray] = field(default_factory=dict)
     reference: dict[str, np.ndarray] = field(default_factory=dict)
+    power: dict[str, np.ndarray] = field(default_factory=dict)
     #: (sim time s, tick, severity, service, text)
     events: list[tuple[float, int, int, str, str]] = field(default_factory=list)
     run: dict[str, str] = field(default_factory=dict)
@@ -274,6 +279,18 @@ def columns_of(by_key: dict[str, list[Any]], run: dict[str, str] | None = None) 
                 "heave_tol_down_m",
             ),
         }
+    if items := by_key.get("power/state"):
+        cols.power = {
+            **_base(items),
+            **_scalars(
+                items,
+                "v_uav_v",
+                "supply_v",
+                "p_supply_w",
+                "line_loss_w",
+                "conductor_temp_c",
+            ),
+        }
     for ev in by_key.get("events", ()):
         who = ev.service or ev.header.source or "unknown"
         line = event_line(ev.kind, ev.text)
@@ -365,7 +382,15 @@ _SERIES = {
     "plots/wind/mean": ("mean (m/s)", [100, 100, 100]),
     "plots/power/uav": ("UAV (W)", [220, 30, 30]),
     "plots/power/winch": ("winch (W)", [30, 120, 220]),
+    "plots/power/supply": ("from the supply (W)", [120, 60, 20]),
+    "plots/power/line_loss": ("line loss I²R (W)", [250, 160, 30]),
+    "plots/voltage/uav": ("at the UAV (V)", [220, 30, 30]),
+    "plots/voltage/supply": ("supply at the winch (V)", [30, 120, 220]),
+    "plots/conductor/temperature": ("conductor (C)", [250, 120, 30]),
 }
+POWER_PLOTS = ("plots/voltage", "plots/conductor")
+"""The power line's own plots (``power/state``, in a tab of their own when a run has it); its
+supply and loss join the power plot."""
 
 _REGIME_COLOURS = {
     # regime -> colour of the flown tether: orange in the operating region, red when it is
@@ -531,6 +556,12 @@ def send(
     if winch:
         series("plots/length/paid_out", winch, winch["length_m"])
         series("plots/power/winch", winch, winch["motor_power_w"])
+    if power := cols.power:
+        series("plots/power/supply", power, power["p_supply_w"])
+        series("plots/power/line_loss", power, power["line_loss_w"])
+        series("plots/voltage/uav", power, power["v_uav_v"])
+        series("plots/voltage/supply", power, power["supply_v"])
+        series("plots/conductor/temperature", power, power["conductor_temp_c"])
     _send_events(cols.events, rec, sent)
     return sent
 
@@ -601,9 +632,11 @@ def _plot(origin: str, name: str, **kw: Any) -> Any:
 
 def blueprint(cols: Columns | None = None, live: bool = False) -> Any:
     """The layout of replay and live viewer: the 3-D scene and a close-up of the winch point
-    on the left; on the right three tabs of two plots each (units in every title and name),
-    and a short events log below them. A replay opens paused at the start of ``sim_time``
-    (a blueprint cannot place the time cursor); ``live`` follows the newest data.
+    on the left; on the right three tabs of two plots each (units in every title and name;
+    a fourth, the power line's voltage and conductor temperature, when ``cols`` has
+    ``power/state``), and a short events log below them. A replay opens paused at the
+    start of ``sim_time`` (a blueprint cannot place the time cursor); ``live`` follows the
+    newest data.
 
     With ``cols`` the whole-scene camera looks at the tether from the side (-y).
     """
@@ -626,6 +659,17 @@ def blueprint(cols: Columns | None = None, live: bool = False) -> Any:
             _plot("plots/wind", "wind speed (m/s)"),
             _plot("plots/power", "power (W)"),
             name="wind, power",
+        ),
+        *(
+            [
+                rrb.Vertical(
+                    _plot(POWER_PLOTS[0], "power line: voltage (V)"),
+                    _plot(POWER_PLOTS[1], "power line: conductor temperature (C)"),
+                    name="power line",
+                )
+            ]
+            if cols is not None and cols.power
+            else []
         ),
         active_tab=0,
     )
