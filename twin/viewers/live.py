@@ -38,7 +38,7 @@ from twin.bus.process import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.contract.scenario import PROVIDES, PROVIDES_KEYS
-from twin.contract.topology import VIEWS
+from twin.contract.topology import OPTIONAL, VIEWS
 from twin.viewers import scene as rerun_scene
 
 BATCH_S = 0.2
@@ -51,9 +51,7 @@ LINGER_S = 5.0
 """...once every per-tick key seen has shown the stop's tick; else (a provider that died, or
 one that never steps that tick) once nothing arrived for this long: a provider descheduled
 on a busy machine for more than QUIET_S no longer loses its last message (seen on CI)."""
-PER_TICK = tuple(
-    k for k in rerun_scene.WANTED if k in PROVIDES_KEYS and k not in rerun_scene.OPTIONAL
-)
+PER_TICK = tuple(k for k in rerun_scene.WANTED if k in PROVIDES_KEYS and k not in OPTIONAL)
 """The keys shown that their providers publish once a tick (scenario.PROVIDES), so at the
 stop's tick too; not power/state, which the UAV publishes only with its power model on (a
 view would wait for it in every run without)."""

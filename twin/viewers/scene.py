@@ -53,9 +53,6 @@ WANTED = {
     "events": msgs.Event,
 }
 """The keys shown, and their message types."""
-OPTIONAL = frozenset({"power/state"})
-"""Keys shown when a run has them: their service publishes them only when a model is on
-(``[tether.power]``), so a live view does not wait for them tick by tick."""
 
 # -- analytics ------------------------------------------------------------------------------
 
