@@ -417,7 +417,11 @@ def test_a_failed_first_mission_keeps_every_figure(failing_first) -> None:
     ran = [r for r in came if not r["error"]]
     names = set(ran[0]) - {"seed", KEY, "error", "mission_wall_s", report.R, "planner.height_m"}
     assert {"tension_b_max_n", "time_fouled_s", "uav_power_mean_w"} <= names  # the figures
-    assert all(types.get(name) == pa.float64() for name in names), types  # were 7 columns
+    want = {name: run.DESIGN_COLUMNS.get(name, pa.float64()) for name in names}
+    assert {name: types.get(name) for name in names} == want  # were 7 columns
+    assert types["snap_count"] == pa.int64()  # the designer's count, an integer
+    # sea-state-4 has no power model, breaking strength or fatigue curve: null, not NaN
+    assert all(r["min_v_uav_v"] is None and r["safety_factor_min"] is None for r in ran)
     assert types[report.R] == pa.float64() and types["planner.height_m"] == pa.int64()
     assert types["seed"] == pa.int64() and types["error"] == pa.string()
     by_key = {r[KEY]: r for r in table.to_pylist()}
@@ -460,7 +464,10 @@ def test_report_counts_failed_missions_per_cell_and_never_ranks_one_best(
     text = report.write_report(path, tmp_path / "by-r", by=[report.R]).read_text()
     assert "| 1.2 | 1 | **1** |" in text and "| 0.46 **best** | 2 | 0 |" in text
     assert "1.2 **best**" not in text and "- all: r = 0.46" in text
-    assert text.count("| 1.2 | 1 | **1** |") == 3  # in each table: fouling, offsets, winch
+    # in each table: fouling, offsets, winch, and the design table (snap loads are counted
+    # in every run; sea-state-4 gives no strength, fatigue or power: no verdict column)
+    assert text.count("| 1.2 | 1 | **1** |") == 4
+    assert "snap loads a mission" in text and "SF ≥" not in text and "brownout" not in text
     assert "1 failed, in 1 of the cells" in text and "Winch.initial_length_m" in text
     for png in ("fouling.png", "offsets.png", "winch.png"):
         assert _red_pixels(tmp_path / "by-r" / png) > 20, png  # the failed cell's ×

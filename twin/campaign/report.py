@@ -14,6 +14,12 @@ is never ranked best. Per cell:
   r of each line (least time fouled or taut, then the lowest peak T_B, among the r without a
   failed mission) marked beside the paper's 0.46 and our static optimum 0.479;
 - the winch speed and torque the mission needed against Hs (the worst and mean over seeds);
+- the tether designer's figures (issue 26), for the columns that have values (a model that
+  is off leaves its column null): the safety factor of the weaker end, snap loads, the
+  fatigue life, the least voltage at the UAV, brownout, the hottest conductor, the line's
+  loss and mass per metre, against Hs and against r; and per cell whether it meets
+  SAFETY_FACTOR (the weaker end's worst over seeds) without a brownout in any seed (a
+  cell with a failed mission never does);
 - and a list of the failed missions with their errors.
 
 Each is a PNG and a table in report.md. Without Hs among the keys the figures' x axis is the
@@ -176,6 +182,85 @@ def _winch(done: list[dict[str, Any]]) -> dict[str, Any]:
 def winch_table(rows: list[dict[str, Any]], keys: list[str]) -> list[dict[str, Any]]:
     """Per cell: the worst and mean peak winch speed (m/s) and torque (N m)."""
     return _per_cell(rows, keys, _winch)
+
+
+SAFETY_FACTOR = 5.0
+"""The least safety factor (breaking strength / peak tension, the weaker end) a cell must keep
+in every seed to fly (with no brownout)."""
+_DESIGN = (
+    # column, the cell's figure over seeds (the worst, or the mean), heading, digits
+    ("safety_factor_min", "min", "safety factor, weaker end", 1),
+    ("snap_count", "mean", "snap loads a mission", 1),
+    ("worst_snap_amplification", "max", "worst snap amplification", 2),
+    ("fatigue_life_min_h", "min", "fatigue life, weaker end (h)", 3),
+    ("min_v_uav_v", "min", "least V at the UAV (V)", 1),
+    ("brownout_s", "mean", "brownout (s a mission)", 2),
+    ("max_conductor_temp_c", "max", "hottest conductor (C)", 1),
+    ("line_loss_wh", "mean", "line loss (Wh a mission)", 3),
+    ("lam_kg_m", "mean", "line mass (kg/m)", 4),
+)
+"""The designer's figures: a cell's worst over seeds (the least safety factor, life or
+voltage; the highest amplification or temperature) or the mean (with its 95 % interval)."""
+
+
+def _values(rows: Iterable[dict[str, Any]], column: str) -> list[float]:
+    """A column's values in ``rows``: null (the model off, a failed mission) and NaN left
+    out; inf (a life without damage) kept."""
+    out = []
+    for r in rows:
+        v = r.get(column)
+        if isinstance(v, int | float) and not isinstance(v, bool) and not math.isnan(v):
+            out.append(float(v))
+    return out
+
+
+def design_columns(rows: list[dict[str, Any]]) -> list[str]:
+    """The designer's columns (:data:`_DESIGN`) with a value in some row that ran."""
+    done = [r for r in rows if ran(r)]
+    return [c for c, *_ in _DESIGN if _values(done, c)]
+
+
+def _worst(values: list[float], how: str) -> float:
+    if not values:
+        return math.nan
+    return min(values) if how == "min" else max(values) if how == "max" else mean_ci(values)[0]
+
+
+def _design(columns: list[str]) -> Callable[[list[dict[str, Any]]], dict[str, Any]]:
+    """A cell's designer's figures: each column's worst (or mean) and its mean with a 95 %
+    half-width over seeds; the missions in brownout; whether it flies."""
+    hows = {c: how for c, how, *_ in _DESIGN}
+
+    def figures(done: list[dict[str, Any]]) -> dict[str, Any]:
+        entry: dict[str, Any] = {}
+        for c in columns:
+            values = _values(done, c)
+            entry[c] = _worst(values, hows[c])
+            finite = [v for v in values if math.isfinite(v)]
+            entry[f"{c}_mean"] = mean_ci(finite) if len(finite) == len(values) else (math.inf, 0.0)
+        brownouts = _values(done, "brownout_s")
+        entry["browned_out"] = sum(v > 0.0 for v in brownouts)
+        return entry
+
+    return figures
+
+
+def design_table(rows: list[dict[str, Any]], keys: list[str]) -> list[dict[str, Any]]:
+    """Per cell: the designer's figures (the columns with values), and ``flies``: every
+    mission ran, the weaker end's safety factor is at least SAFETY_FACTOR in every seed (when
+    a breaking strength is given) and no seed browned out (when the power model is on). A
+    cell with a failed mission never flies: its worst seed is not known."""
+    columns = design_columns(rows)
+    table = _per_cell(rows, keys, _design(columns))
+    for e in table:
+        sf = e.get("safety_factor_min", math.nan)
+        e["flies"] = (
+            e["n"] > 0
+            and not e["failed"]
+            and ("safety_factor_min" not in columns or sf >= SAFETY_FACTOR)
+            and not e["browned_out"]
+        )
+    return table
 
 
 # -- figures -----------------------------------------------------------------------------
@@ -350,6 +435,41 @@ def plot_winch(table: list[dict[str, Any]], keys: list[str], path: Path) -> None
     _finish(fig, axes[-1], path, 110)
 
 
+def plot_design(
+    table: list[dict[str, Any]], keys: list[str], columns: list[str], x_key: str, path: Path
+) -> None:
+    """Each designer's figure with values (its worst, or mean, over seeds) against ``x_key``
+    (Hs or r), a line per value of the other keys (each strategy, gauge, voltage...), failed
+    missions marked; the safety factor's SAFETY_FACTOR dashed; a life of inf (no damage)
+    not drawn."""
+    plt = _plt()
+    lines = _lines(table, x_key)
+    styles = _styles(lines)
+    shown = [d for d in _DESIGN if d[0] in columns]
+    ncols = min(3, len(shown))
+    nrows = -(-len(shown) // ncols)
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(4.2 * ncols, 3.2 * nrows), squeeze=False, layout="constrained"
+    )
+    flat = [ax for row in axes for ax in row]
+    for ax, (column, how, heading, _) in zip(flat, shown, strict=False):
+        for label, entries in lines.items():
+            xs = [_x(e["cell"], x_key) for e in entries]
+            ys = [e[column] if math.isfinite(e[column]) else math.nan for e in entries]
+            ax.plot(xs, ys, "-", label=label, **styles[label])
+            _mark_failed(ax, entries, xs, ys)
+        if column == "safety_factor_min":
+            ax.axhline(SAFETY_FACTOR, color="k", ls="--", lw=0.8)
+        if column == "fatigue_life_min_h":
+            ax.set_yscale("log")
+        worst = {"min": "least over seeds", "max": "most over seeds", "mean": "mean"}[how]
+        ax.set(xlabel=_HEADS.get(x_key, x_key), ylabel=heading, title=worst)
+        ax.grid(alpha=0.3)
+    for ax in flat[len(shown) :]:
+        ax.set_visible(False)
+    _finish(fig, flat[ncols - 1], path, 100)
+
+
 # -- report.md ---------------------------------------------------------------------------
 
 
@@ -423,6 +543,49 @@ def _md_winch(table: list[dict[str, Any]], keys: list[str]) -> list[str]:
     return lines
 
 
+def _design_num(value: float, digits: int) -> str:
+    """A designer's figure: '-' for none, '∞' for a life without damage, 3 significant digits
+    from 10^5 up (a fatigue life runs to 1e15 h), else ``digits`` decimals."""
+    if math.isnan(value):
+        return "-"
+    if math.isinf(value):
+        return "∞"
+    return f"{value:.3g}" if abs(value) >= 1e5 else f"{value:.{digits}f}"
+
+
+def _verdict(columns: list[str]) -> str:
+    """The heading of the cells' verdict: what flying asks of the columns there are ('' when
+    neither a safety factor nor the power model is there: snap loads alone judge nothing)."""
+    parts = [f"SF ≥ {SAFETY_FACTOR:g}"] * ("safety_factor_min" in columns)
+    return ", ".join(parts + ["no brownout"] * ("brownout_s" in columns))
+
+
+def _md_design(table: list[dict[str, Any]], keys: list[str], columns: list[str]) -> list[str]:
+    shown = [d for d in _DESIGN if d[0] in columns]
+    verdict = _verdict(columns)
+    heads = []
+    for column, how, heading, _ in shown:
+        heads.append(f"{heading}, {'worst / mean' if how != 'mean' else 'mean'}")
+        if column == "brownout_s":
+            heads.append("missions in brownout")
+    lines = _head(keys, *heads, *[verdict] * bool(verdict))
+    for e in table:
+        cells = []
+        for column, how, _, digits in shown:
+            mean, half = e[f"{column}_mean"]
+            if how == "mean":
+                ok = math.isfinite(mean)
+                cells.append(_ci((mean, half), digits) if ok else _design_num(mean, digits))
+            else:
+                cells.append(f"{_design_num(e[column], digits)} / {_design_num(mean, digits)}")
+            if column == "brownout_s":
+                cells.append(f"{e['browned_out']} of {e['n']}")
+        if verdict:
+            cells.append("**yes**" if e["flies"] else "no")
+        lines.append(_row(e, *cells))
+    return lines
+
+
 def _md_failed(rows: list[dict[str, Any]]) -> list[str]:
     """The failed missions, their whole cell, seed and error (the first FAILED_LISTED)."""
     failed = [r for r in rows if not ran(r)]
@@ -488,6 +651,28 @@ def write_report(results: str | Path, out: str | Path, by: list[str] | None = No
     plot_winch(winch, keys, out / "winch.png")
     md += ["", "## Winch speed and torque needed", "", "![](winch.png)", ""]
     md += _md_winch(winch, keys)
+    if columns := design_columns(rows):
+        design = design_table(rows, keys)
+        md += ["", "## Tether design: strength, snap loads, fatigue, power", ""]
+        for x_key, png in ((_x_key(keys, HS), "design.png"), (R, "design_r.png")):
+            if x_key in keys:
+                plot_design(design, keys, columns, x_key, out / png)
+                md.append(f"![]({png})")
+        md += [
+            "",
+            "Worst over seeds (the least safety factor, life and voltage; the highest "
+            "amplification and temperature) / mean; ∞: no fatigue damage."
+            + (
+                f" A cell flies ({_verdict(columns)}) with every mission run, the weaker end's "
+                f"safety factor ≥ {SAFETY_FACTOR:g} in every seed (when a breaking strength is "
+                "given) and no seed in brownout (when the power model is on); one with a "
+                "failed mission never does."
+                if _verdict(columns)
+                else ""
+            ),
+            "",
+        ]
+        md += _md_design(design, keys, columns)
     if len(done) < len(rows):
         md += ["", "## Failed missions", "", *_md_failed(rows)]
     path = out / "report.md"

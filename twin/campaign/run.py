@@ -59,6 +59,37 @@ MISSION_COLUMNS = {
     "mission_wall_s": pa.float64(),
 }
 """A row's own columns besides its cell's and its figures (float64, null in a failed row)."""
+_FLOAT = pa.float64()
+DESIGN_COLUMNS: dict[str, pa.DataType] = {
+    # strength: breaking strength / peak tension (tether.breaking_strength_n)
+    "safety_factor_min": _FLOAT,
+    "safety_factor_a": _FLOAT,
+    "safety_factor_b": _FLOAT,
+    # snap loads (always counted)
+    "snap_count": pa.int64(),
+    "worst_snap_amplification": _FLOAT,
+    # fatigue ([tether.fatigue]); a life without damage is inf, not null
+    "fatigue_life_min_h": _FLOAT,
+    "fatigue_life_h_a": _FLOAT,
+    "fatigue_life_h_b": _FLOAT,
+    "fatigue_damage_per_hour_a": _FLOAT,
+    "fatigue_damage_per_hour_b": _FLOAT,
+    # power over the line ([tether.power])
+    "min_v_uav_v": _FLOAT,
+    "brownout_s": _FLOAT,
+    "over_temperature_s": _FLOAT,
+    "max_conductor_temp_c": _FLOAT,
+    "line_loss_wh": _FLOAT,
+    "supply_wh": _FLOAT,
+    "converter_loss_wh": _FLOAT,
+    "line_uav_wh": _FLOAT,
+    "lam_kg_m": _FLOAT,
+}
+"""The tether designer's figures (issue 26) and their types. Unlike the other figures (None
+-> NaN), a model that is off leaves its figures null (None), so a null is "not asked" and
+a NaN never appears; a fatigue life without any damage is ``inf`` (hours), never null, so
+"off" and "lasts for ever" stay apart; ``snap_count`` is an integer. ``safety_factor_min``
+and ``fatigue_life_min_h`` are the lesser of the two ends (A at the winch, B at the UAV)."""
 _REQUIRED = ("seed", KEY, "error")  # what makes a Parquet file a campaign's results
 
 
@@ -67,18 +98,52 @@ class CampaignError(ValueError):
     cannot be reached. The message is one line and names the file or address."""
 
 
-def figures(summary: dict[str, Any]) -> dict[str, float]:
+def figures(summary: dict[str, Any]) -> dict[str, float | int | None]:
     """The run summary's scalar figures under their summary names (None -> NaN), and the
-    UAV's mean power (W), which the summary gives as energy."""
-    out = {
+    UAV's mean power (W), which the summary gives as energy; the designer's figures
+    (:data:`DESIGN_COLUMNS`) typed, None where their model is off."""
+    out: dict[str, float | int | None] = {
         k: math.nan if v is None else float(v)
         for k, v in summary.items()
         if k not in _NOT_FIGURES
+        and k not in DESIGN_COLUMNS
         and (v is None or (isinstance(v, int | float) and not isinstance(v, bool)))
     }
     sim_s = out.get("sim_time_s", 0.0)
     if sim_s > 0:
         out["uav_power_mean_w"] = out["uav_energy_wh"] * 3600.0 / sim_s
+    return out | design_figures(summary)
+
+
+def _number(value: Any) -> float | None:
+    """A summary figure as a float; None (and a bool, or anything else) as None."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    return float(value) if ok else None
+
+
+def design_figures(summary: dict[str, Any]) -> dict[str, float | int | None]:
+    """The :data:`DESIGN_COLUMNS` of a run summary: None where the model is off (and
+    where the summary has no such key, as one from before issue 26), the fatigue life of
+    an end that took no damage inf, the least of both ends."""
+    out: dict[str, float | int | None] = {
+        k: _number(summary.get(k)) for k in DESIGN_COLUMNS if k in summary
+    }
+    for k in DESIGN_COLUMNS:
+        out.setdefault(k, None)
+    if out["snap_count"] is not None:
+        out["snap_count"] = int(out["snap_count"])
+    for end in ("a", "b"):  # fatigue on (a damage rate) but no life: no damage, for ever
+        if (
+            out[f"fatigue_damage_per_hour_{end}"] is not None
+            and out[f"fatigue_life_h_{end}"] is None
+        ):
+            out[f"fatigue_life_h_{end}"] = math.inf
+    for least, a, b in (
+        ("safety_factor_min", "safety_factor_a", "safety_factor_b"),
+        ("fatigue_life_min_h", "fatigue_life_h_a", "fatigue_life_h_b"),
+    ):
+        given = [v for v in (out[a], out[b]) if v is not None]
+        out[least] = min(given) if given else None
     return out
 
 
@@ -148,10 +213,11 @@ def results_schema(
     spec: Spec, rows: list[dict[str, Any]], old: pa.Schema | None = None
 ) -> pa.Schema:
     """One schema for every row, whichever row comes first: the matrix keys (typed by the
-    spec's values), the mission's own columns, an older file's other columns (its types),
-    and every figure any row has (float64; null where a row has none, as a failed one)."""
+    spec's values), the mission's own columns, the designer's (:data:`DESIGN_COLUMNS`), an
+    older file's other columns (its types), and every figure any row has (float64; null
+    where a row has none, as a failed one)."""
     cell = [(k, pa.array(list(v)).type) for k, v in spec.matrix.items()]
-    known = pa.schema([*cell, *MISSION_COLUMNS.items()])
+    known = pa.schema([*cell, *MISSION_COLUMNS.items(), *DESIGN_COLUMNS.items()])
     if old is not None:  # an older spec's keys stay; 1 and 1.5 in one column are float64
         known = pa.unify_schemas([old, known], promote_options="permissive")
     types = {f.name: f.type for f in known}
