@@ -496,3 +496,27 @@ def test_report_rows_are_cells_of_every_matrix_key_or_the_by_keys(
     assert main([*argv[:-1], "sea.hs_m"]) == 2
     err = capsys.readouterr().err
     assert "--by sea.hs_m: not a matrix key" in err and "planner.height_m" in err
+
+
+def test_the_wilson_interval_holds_its_proportion() -> None:
+    """At k = n the upper end came out 1 - 1e-16 (104 of the k <= n < 300 cases missed k/n):
+    an error bar below its point, which stopped the report of a cell fouled in every seed."""
+    for n in range(1, 300):
+        for k in range(n + 1):
+            lo, hi = report.wilson(k, n)
+            assert 0.0 <= lo <= k / n <= hi <= 1.0, (k, n)
+    assert report.wilson(4, 4)[1] == 1.0 and report.wilson(0, 4)[0] == 0.0
+    assert report.wilson(0, 4)[1] == pytest.approx(0.4899, abs=1e-4)  # 4 seeds, none fouled
+
+
+def test_a_cell_that_fouled_in_every_seed_is_reported(failing_first, tmp_path: Path) -> None:
+    path, _ = failing_first
+    rows = read_results(path)
+    for r in rows:  # every mission that ran fouled: P(fouled) = 1 in its cells
+        if not r["error"]:
+            r["time_fouled_s"] = 1.0
+    fouled = tmp_path / "results.parquet"
+    pq.write_table(pa.Table.from_pylist(rows, schema=pq.read_schema(path)), fouled)
+    text = report.write_report(fouled, tmp_path / "report", by=[report.R]).read_text()
+    assert "| 0.46 | 2 | 0 | 1.00 [0.34, 1.00] |" in text
+    assert (tmp_path / "report" / "fouling.png").stat().st_size > 10_000

@@ -52,13 +52,16 @@ class ReportError(ValueError):
 
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k/n (0..1)."""
+    """Wilson score interval of a binomial proportion k/n (0..1), holding k/n: at k = n its
+    upper end is 1 - 1e-16 or so in floating point, below p = 1 (a figure's error bar below
+    its point, which matplotlib refuses: a cell that fouled in all 4 seeds stopped the
+    report)."""
     if n == 0:
         return (0.0, 1.0)
     p = k / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    return (min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half)))
 
 
 def mean_ci(values: list[float], z: float = Z95) -> tuple[float, float]:
