@@ -68,3 +68,148 @@ def integrate(x, y, z, tx, ty, tz, h, ea, k, w, wx, wy, wz, zs, ex, low, out):
     out[n, 3], out[n, 4], out[n, 5] = ax, ay, az
     out[n, 6], out[n, 7], out[n, 8] = tx, ty, tz
     return st
+
+
+TOL_M = 1e-8
+"""End-point miss (m) at which Newton stops: 4e-5 N of axial tension at EA / L = 3.5 kN/m."""
+MAX_ITER = 40
+MAX_HALVINGS = 12
+CONVERGED, FIRST_SHOT_FAILED, SHOT_FAILED, NOT_CONVERGED = 0, 1, 2, 3
+""":func:`newton`'s outcomes: the first shot's failure is the caller's to handle (a new
+start); a failed shot of the Jacobian, or no convergence, ends the solve."""
+
+
+@jit
+def _shot(x, y, z, tx, ty, tz, h, ea, k, w, wx, wy, wz, zs, ex, low, out):
+    """:func:`integrate`, or NaN where it failed: a zero tension on the way, or an end (or
+    stretch) not finite (a tension blown up)."""
+    try:
+        st = integrate(x, y, z, tx, ty, tz, h, ea, k, w, wx, wy, wz, zs, ex, low, out)
+    except Exception:  # ZeroDivisionError: numba raises it as CPython would
+        return math.nan
+    n = out.shape[0] - 1
+    if not math.isfinite(out[n, 0] + out[n, 1] + out[n, 2] + st):
+        return math.nan
+    return st
+
+
+@jit
+def _miss(out, bx, by, bz, two):
+    """Distance (m) of the table's end from B; ``two`` an argument, as CPython's ``x**2``
+    is libm's pow (LLVM would fold a literal 2.0 into x * x, not always the same)."""
+    n = out.shape[0] - 1
+    return math.sqrt((out[n, 0] - bx) ** two + (out[n, 1] - by) ** two + (out[n, 2] - bz) ** two)
+
+
+@jit
+def newton(
+    ax,
+    ay,
+    az,
+    bx,
+    by,
+    bz,
+    length,
+    steps,
+    ea,
+    k,
+    w,
+    wx,
+    wy,
+    wz,
+    zs,
+    ex,
+    low,
+    two,
+    t,
+    jac,
+    has_jac,
+    out,
+    trial,
+):
+    """Damped chord Newton on T_A (N) for the line from A to B (m) of unstretched length (m):
+    the end of the shot from A on B to TOL_M.
+
+    t (3,): T_A in, the solution's out; jac (9,): d(end)/d(T_A) row-major (m/N), used if
+    has_jac, out as the solution's; out (steps + 1, 9): the converged shot's table; trial:
+    scratch of its shape. Returns (outcome, stretch m, whether jac holds a Jacobian). Each
+    step as ``tether_drag``'s Python did it, operation for operation: sums from 0.0 as
+    CPython's ``sum``, Cramer's rule, Broyden's update; a Jacobian by forward differences
+    where there is none, refreshed when an old one leads nowhere or progresses slowly.
+    """
+    h = length / steps
+    n = out.shape[0] - 1
+    t0, t1, t2 = t[0], t[1], t[2]
+    st = _shot(ax, ay, az, t0, t1, t2, h, ea, k, w, wx, wy, wz, zs, ex, low, out)
+    if math.isnan(st):
+        return FIRST_SHOT_FAILED, st, has_jac
+    size, fresh = _miss(out, bx, by, bz, two), False
+    for _ in range(MAX_ITER):
+        if size <= TOL_M:
+            t[0], t[1], t[2] = t0, t1, t2
+            return CONVERGED, st, has_jac
+        e0, e1, e2 = out[n, 0], out[n, 1], out[n, 2]
+        if not has_jac:
+            d = 1e-7 * (math.sqrt(0.0 + t0 * t0 + t1 * t1 + t2 * t2) + w * length)
+            for j in range(3):
+                m0 = t0 + (d if j == 0 else 0.0)
+                m1 = t1 + (d if j == 1 else 0.0)
+                m2 = t2 + (d if j == 2 else 0.0)
+                s2 = _shot(ax, ay, az, m0, m1, m2, h, ea, k, w, wx, wy, wz, zs, ex, low, trial)
+                if math.isnan(s2):
+                    return SHOT_FAILED, s2, False
+                jac[j] = (trial[n, 0] - e0) / d
+                jac[3 + j] = (trial[n, 1] - e1) / d
+                jac[6 + j] = (trial[n, 2] - e2) / d
+            has_jac, fresh = True, True
+        # The step: jac x = end - B by Cramer's rule.
+        r0, r1, r2 = e0 - bx, e1 - by, e2 - bz
+        a, b, c, d, e, f, g, hh, i = (
+            jac[0],
+            jac[1],
+            jac[2],
+            jac[3],
+            jac[4],
+            jac[5],
+            jac[6],
+            jac[7],
+            jac[8],
+        )
+        c0, c1, c2 = e * i - f * hh, f * g - d * i, d * hh - e * g
+        det = a * c0 + b * c1 + c * c2
+        x0 = (0.0 + c0 * r0 + (c * hh - b * i) * r1 + (b * f - c * e) * r2) / det
+        x1 = (0.0 + c1 * r0 + (a * i - c * g) * r1 + (c * d - a * f) * r2) / det
+        x2 = (0.0 + c2 * r0 + (b * g - a * hh) * r1 + (a * e - b * d) * r2) / det
+        # Halved until the miss shrinks.
+        scale, found = 1.0, False
+        for _ in range(MAX_HALVINGS):
+            q0, q1, q2 = t0 - scale * x0, t1 - scale * x1, t2 - scale * x2
+            s2 = _shot(ax, ay, az, q0, q1, q2, h, ea, k, w, wx, wy, wz, zs, ex, low, trial)
+            if not math.isnan(s2):
+                size2 = _miss(trial, bx, by, bz, two)
+                if size2 < size:
+                    found = True
+                    break
+            scale *= 0.5
+        if not found:
+            if fresh:
+                break
+            has_jac = False  # an old Jacobian led nowhere: refresh it and try again
+            continue
+        # Slow progress on an old Jacobian: refresh it for the next step; else update it.
+        if size2 > 0.25 * size and not fresh:
+            has_jac = False
+        else:
+            d0, d1, d2 = q0 - t0, q1 - t1, q2 - t2
+            dd = d0 * d0 + d1 * d1 + d2 * d2
+            if dd != 0.0:
+                f0 = trial[n, 0] - e0 - (0.0 + jac[0] * d0 + jac[1] * d1 + jac[2] * d2)
+                f1 = trial[n, 1] - e1 - (0.0 + jac[3] * d0 + jac[4] * d1 + jac[5] * d2)
+                f2 = trial[n, 2] - e2 - (0.0 + jac[6] * d0 + jac[7] * d1 + jac[8] * d2)
+                for j, dj in enumerate((d0, d1, d2)):
+                    jac[j] = jac[j] + f0 * dj / dd
+                    jac[3 + j] = jac[3 + j] + f1 * dj / dd
+                    jac[6 + j] = jac[6 + j] + f2 * dj / dd
+        t0, t1, t2, st, size, fresh = q0, q1, q2, s2, size2, False
+        out[:, :] = trial
+    return NOT_CONVERGED, st, has_jac

@@ -38,10 +38,6 @@ RHO_AIR_KG_M3 = 1.225
 STEPS = 16
 """RK4 steps along the line (default): 1e-5 relative on the tensions of the scenario's
 station in calm air, 0.5 % on a 1.4 N T_A when the wind pushes the line back (docs)."""
-_TOL_M = 1e-8
-"""End-point miss (m) at which Newton stops: 4e-5 N of axial tension at EA / L = 3.5 kN/m."""
-_MAX_ITER = 40
-_MAX_HALVINGS = 12
 
 Vec = tuple[float, float, float]
 
@@ -108,72 +104,6 @@ def normal_drag(
     u_n = u - np.sum(u * t, axis=-1, keepdims=True) * t
     e = np.asarray(stretch, dtype=float)[..., None]
     return k * e * np.linalg.norm(u_n, axis=-1, keepdims=True) * u_n
-
-
-def _shoot(a: Vec, t_a: Vec, length_m: float, line: DragLine, wind: WindProfile):
-    """Integrate from A with tension t_a (N): (end point, nodes table, stretch m).
-
-    The table is (steps + 1, 9): position, dr/ds and T at each node.
-    Raises ZeroDivisionError for a zero tension on the way, ArithmeticError for an end
-    that is not finite (a tension blown up).
-    """
-    zs = max(wind.station_height_m, MIN_HEIGHT_M)
-    line_and_wind = (length_m / line.steps, line.ea_n, line.k, line.w, *wind.velocity, zs)
-    args = (*a, *t_a, *line_and_wind, wind.exponent, MIN_HEIGHT_M / zs)
-    out = np.empty((line.steps + 1, 9))
-    st = _drag_kernel.integrate(*map(float, args), out)  # floats: one compiled signature
-    end = (float(out[-1, 0]), float(out[-1, 1]), float(out[-1, 2]))
-    if not math.isfinite(end[0] + end[1] + end[2] + st):
-        raise OverflowError("the shot blew up")
-    return end, out, st
-
-
-def _miss(end: Vec, b: Vec) -> float:
-    """Distance (m) of the shot's end from B."""
-    return math.sqrt((end[0] - b[0]) ** 2 + (end[1] - b[1]) ** 2 + (end[2] - b[2]) ** 2)
-
-
-def _try_shoot(a: Vec, t_a: Vec, length_m: float, line: DragLine, wind: WindProfile):
-    """:func:`_shoot`, or None where the trial tension left the physical range."""
-    try:
-        return _shoot(a, t_a, length_m, line, wind)
-    except (ZeroDivisionError, OverflowError, ValueError):
-        return None  # a zero tension on the way, or a huge one
-
-
-def _jacobian(a: Vec, t_a: Vec, end: Vec, length_m: float, line: DragLine, wind: WindProfile):
-    """d(end point)/d(T_A) by forward differences, row-major 3x3."""
-    d = 1e-7 * (math.sqrt(sum(c * c for c in t_a)) + line.w * length_m)
-    cols = []
-    for j in range(3):
-        moved = tuple(t_a[i] + (d if i == j else 0.0) for i in range(3))
-        e2 = _shoot(a, moved, length_m, line, wind)[0]
-        cols.append([(e2[i] - end[i]) / d for i in range(3)])
-    return tuple(cols[j][i] for i in range(3) for j in range(3))
-
-
-def _solve3(m: Sequence[float], r: Sequence[float]) -> Vec:
-    """x with M x = r for a row-major 3x3 M (Cramer's rule: no numpy call per tick)."""
-    a, b, c, d, e, f, g, h, i = m
-    co = (e * i - f * h, f * g - d * i, d * h - e * g)
-    det = a * co[0] + b * co[1] + c * co[2]
-    inv = (
-        (co[0], c * h - b * i, b * f - c * e),
-        (co[1], a * i - c * g, c * d - a * f),
-        (co[2], b * g - a * h, a * e - b * d),
-    )
-    return tuple(sum(inv[k][j] * r[j] for j in range(3)) / det for k in range(3))
-
-
-def _broyden(jac: Sequence[float], x1: Vec, x0: Vec, f1: Vec, f0: Vec) -> tuple[float, ...]:
-    """Broyden's rank-one update of a row-major 3x3 Jacobian after the step x0 -> x1 (N)
-    that moved the end point f0 -> f1 (m): the secant condition J (x1 - x0) = f1 - f0."""
-    dx = [x1[i] - x0[i] for i in range(3)]
-    dd = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]
-    if dd == 0.0:
-        return tuple(jac)
-    r = [f1[i] - f0[i] - sum(jac[3 * i + j] * dx[j] for j in range(3)) for i in range(3)]
-    return tuple(jac[3 * i + j] + r[i] * dx[j] / dd for i in range(3) for j in range(3))
 
 
 def uniform_guess(a: Vec, b: Vec, length_m: float, line: DragLine, wind: WindProfile) -> Vec:
@@ -265,54 +195,32 @@ def _solve_from_a(
     guess: Vec | None,
     jacobian: Sequence[float] | None,
 ) -> DragSolution:
-    """:func:`solve` by shooting from A only."""
-    t_a = tuple(float(c) for c in guess) if guess else uniform_guess(a, b, length_m, line, wind)
-    jac = tuple(jacobian) if jacobian else None
-    shot = _try_shoot(a, t_a, length_m, line, wind)
-    if shot is None:
-        t_a, jac = uniform_guess(a, b, length_m, line, wind), None
-        shot = _shoot(a, t_a, length_m, line, wind)
-    size, fresh = _miss(shot[0], b), False
-    for _ in range(_MAX_ITER):
-        if size <= _TOL_M:
-            return _solution(t_a, shot, length_m / line.steps, jac or ())
-        if jac is None:
-            jac, fresh = _jacobian(a, t_a, shot[0], length_m, line, wind), True
-        found = _damped_step(a, b, t_a, shot, size, jac, length_m, line, wind)
-        if found is None:
-            if fresh:
-                break
-            jac = None  # an old Jacobian led nowhere: refresh it and try again
-            continue
-        # Slow progress on an old Jacobian: refresh it for the next step; else update it.
-        if found[2] > 0.25 * size and not fresh:
-            jac = None
-        else:
-            jac = _broyden(jac, found[0], t_a, found[1][0], shot[0])
-        t_a, shot, size = found
-        fresh = False
-    raise ArithmeticError(f"tether drag did not converge: A={a}, B={b}, L={length_m}")
+    """:func:`solve` by shooting from A only: the compiled Newton (``_drag_kernel.newton``)
+    from ``guess`` (else :func:`uniform_guess`), and once more from :func:`uniform_guess`
+    where the first shot fails."""
+    t = np.array(guess if guess else uniform_guess(a, b, length_m, line, wind), dtype=float)
+    jac = np.array(jacobian, dtype=float) if jacobian else np.zeros(9)
+    out, trial = np.empty((line.steps + 1, 9)), np.empty((line.steps + 1, 9))
+    zs = max(wind.station_height_m, MIN_HEIGHT_M)
+    ends_and_line = (*a, *b, length_m, line.steps, line.ea_n, line.k, line.w)
+    args = (*ends_and_line, *wind.velocity, zs, wind.exponent, MIN_HEIGHT_M / zs, 2.0)
+    args = tuple(map(float, args))  # floats: one compiled signature
+    status, stretch, has_jac = _drag_kernel.newton(*args, t, jac, bool(jacobian), out, trial)
+    if status == _drag_kernel.FIRST_SHOT_FAILED:
+        t[:] = uniform_guess(a, b, length_m, line, wind)
+        status, stretch, has_jac = _drag_kernel.newton(*args, t, jac, False, out, trial)
+    if status == _drag_kernel.CONVERGED:
+        t_a = (float(t[0]), float(t[1]), float(t[2]))
+        jac_out = tuple(jac.tolist()) if has_jac else ()
+        return _solution(t_a, out, float(stretch), length_m / line.steps, jac_out)
+    what = "did not converge" if status == _drag_kernel.NOT_CONVERGED else "shot blew up"
+    raise ArithmeticError(f"tether drag {what}: A={a}, B={b}, L={length_m}")
 
 
-def _solution(t_a: Vec, shot, step_m: float, jac: tuple[float, ...]) -> DragSolution:
+def _solution(t_a: Vec, table, stretch, step_m: float, jac: tuple[float, ...]) -> DragSolution:
     """The converged shot as a :class:`DragSolution` (nodes as tuples of floats)."""
-    _, table, stretch = shot
     nodes, rates, tensions = (list(map(tuple, table[:, j : j + 3].tolist())) for j in (0, 3, 6))
     return DragSolution(t_a, tensions[-1], nodes, rates, tensions, step_m, stretch, jac)
-
-
-def _damped_step(a, b, t_a, shot, size, jac, length_m, line, wind):
-    """The Newton step from t_a, halved until the miss shrinks: (T_A, shot, miss) or None."""
-    end = shot[0]
-    step = _solve3(jac, [end[i] - b[i] for i in range(3)])
-    scale = 1.0
-    for _ in range(_MAX_HALVINGS):
-        trial = (t_a[0] - scale * step[0], t_a[1] - scale * step[1], t_a[2] - scale * step[2])
-        found = _try_shoot(a, trial, length_m, line, wind)
-        if found is not None and _miss(found[0], b) < size:
-            return trial, found, _miss(found[0], b)
-        scale *= 0.5
-    return None
 
 
 def hermite(sol: DragSolution, s_m: float) -> Vec:
