@@ -80,12 +80,14 @@ def _launched(name: str, path: Path) -> tuple[dict, dict[str, list[bytes]]]:
     return result.summary, _by_key(items)
 
 
+@pytest.mark.parametrize("encode", [True, False], ids=["encoded", "handed-over"])
 @pytest.mark.parametrize("name", scenario.packaged())
-def test_inproc_payloads_equal_distributed_byte_for_byte(name: str, distributed) -> None:
-    """Every data key, every payload: equal to the recorded distributed run's."""
+def test_inproc_payloads_equal_distributed_byte_for_byte(name: str, encode, distributed) -> None:
+    """Every data key, every payload: equal to the recorded distributed run's, whether the
+    services' messages go between them as bytes or as the objects put."""
     summary, recorded = distributed(name)
     tapped: list[tuple[str, bytes]] = []
-    result = inproc.run(_scenario(name), tap=lambda s, p: tapped.append((s, p)))
+    result = inproc.run(_scenario(name), tap=lambda s, p: tapped.append((s, p)), encode=encode)
     mine = _by_key(tapped)
     assert set(mine) == set(recorded)
     assert {"tether/state", "uav/state", "winch/command", "state/winch"} <= set(mine)
@@ -117,6 +119,23 @@ def test_local_bus_delivers_serialised_bytes_to_subscribers_in_order() -> None:
     assert seen == [("winch/command", cmd.SerializeToString())]
     assert tapped == ["winch/command", "uav/state"]
     with pytest.raises(TypeError):  # the key's type is enforced as on the bus
+        bus.publisher("winch/command").put(msgs.UavState())
+
+
+def test_local_bus_hands_over_the_message_itself_and_taps_its_bytes() -> None:
+    """Without encoding a put reaches the subscribers as the object put, the tap as the
+    bytes the encoding bus would have delivered; the key's type is still enforced."""
+    from twin import msgs
+
+    seen: list[tuple[str, object]] = []
+    tapped: list[tuple[str, bytes]] = []
+    bus = inproc.LocalBus(lambda s, p: tapped.append((s, p)), encode=False)
+    bus.subscribe("winch/command", lambda s, p: seen.append((s, p)))
+    cmd = msgs.WinchCommand(length_ref_m=3.0)
+    bus.publisher("winch/command").put(cmd)
+    assert seen == [("winch/command", cmd)] and seen[0][1] is cmd
+    assert tapped == [("winch/command", cmd.SerializeToString(deterministic=True))]
+    with pytest.raises(TypeError):
         bus.publisher("winch/command").put(msgs.UavState())
 
 

@@ -103,3 +103,43 @@ def test_non_finite_check_matches_a_full_walk(shape, a_m) -> None:
         with pytest.raises(InvalidMessage) as err:
             decode(msgs.TetherState, msg.SerializeToString())
         assert err.value.kind == "non-finite"
+
+
+_EDGES = (0.0, -0.0, 1.0, -1.0, 30.0, 30.000000000000004, 1e5, -1e5, 1e7, 1.6, 1e308)
+_EDGES += (math.inf, -math.inf, math.nan, 5e-324)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    cls=st.sampled_from([msgs.UsvState, msgs.TetherState, msgs.UavState, msgs.WinchCommand]),
+    picks=st.lists(st.tuples(st.integers(0, 50), st.sampled_from(_EDGES)), max_size=4),
+    shape=st.lists(st.sampled_from(_EDGES), max_size=3),
+)
+def test_checked_gives_decodes_verdict(cls, picks, shape) -> None:
+    """The check of a message handed over in one process (``checked``: one pass over the
+    floats) accepts and rejects exactly as ``decode`` of its bytes, with the same reason."""
+    from twin.runtime.validate import _Plan, checked
+
+    msg = cls()
+    msg.header.source = "x"
+    paths = _Plan.of(cls.DESCRIPTOR).paths
+    for i, value in picks:
+        *parents, name = paths[i % len(paths)].split(".")
+        target = msg
+        for p in parents:
+            target = getattr(target, p)
+        setattr(target, name, value)
+    if cls is msgs.TetherState:
+        for v in shape:
+            msg.shape.add(x=v)
+
+    def verdict(check):
+        try:
+            check()
+        except InvalidMessage as err:
+            return err.kind, str(err)
+        return None
+
+    assert verdict(lambda: checked(cls, msg)) == verdict(
+        lambda: decode(cls, msg.SerializeToString())
+    )

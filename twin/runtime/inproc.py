@@ -9,6 +9,14 @@ steps tick k on the inputs stamped k - 1. So every data payload (every key but `
 run with the same scenario and seed; what differs is only what a bus adds (no clock or acks,
 health once at the end, no liveliness).
 
+By default (``encode=False``) a put hands the message object itself to the subscribers, which
+check it as they would a decoded one (``validate.checked``: finite, in range, in sequence):
+protobuf's doubles, strings and repeated fields round-trip exactly, so the readers see the
+same values and every payload stays the same (``bench/payload_digests.py``,
+``tests/test_inproc.py``), without ~100 us a tick of serialising and parsing. A tap still
+gets the serialised bytes. ``encode=True`` serialises and decodes every message, as the
+distributed twin does.
+
 It is the engine of campaigns (``twin campaign``) and of fast deterministic tests.
 """
 
@@ -21,6 +29,7 @@ from dataclasses import dataclass
 from google.protobuf.message import Message
 
 from twin import msgs
+from twin.msgs import message_type_for
 from twin.runtime import scenario
 from twin.runtime.bus import _serialise
 from twin.runtime.service import ServiceRunner, checkpoint_ticks
@@ -48,8 +57,16 @@ class _LocalPublisher:
         self._bus, self.suffix = bus, suffix
 
     def put(self, msg: Message | bytes) -> None:
-        """Serialise as the Zenoh publisher does and deliver to the key's subscribers."""
-        self._bus.deliver(self.suffix, _serialise(self.suffix, msg))
+        """Deliver to the key's subscribers: serialised as the Zenoh publisher does, or (the
+        bus's ``encode`` off) the message itself, its type checked as a serialisation would."""
+        bus = self._bus
+        if bus.encode or not isinstance(msg, Message):
+            bus.deliver(self.suffix, _serialise(self.suffix, msg))
+            return
+        expected = message_type_for(self.suffix)
+        if expected is not None and not isinstance(msg, expected):
+            _serialise(self.suffix, msg)  # raises its TypeError, naming both types
+        bus.hand_over(self.suffix, msg)
 
 
 class LocalBus:
@@ -61,9 +78,11 @@ class LocalBus:
 
     trust = _NoTrust()
 
-    def __init__(self, tap: Tap | None = None) -> None:
+    def __init__(self, tap: Tap | None = None, encode: bool = True) -> None:
         self._subscribers: dict[str, list[Callable[[str, bytes], None]]] = {}
         self._tap = tap
+        self.encode = encode
+        """Whether subscribers get bytes (as off a network) or the message objects put."""
 
     def publisher(self, suffix: str, *, express: bool = False) -> _LocalPublisher:
         """A publisher on ``suffix`` (``express`` means nothing without a network)."""
@@ -79,6 +98,14 @@ class LocalBus:
             self._tap(suffix, payload)
         for callback in self._subscribers.get(suffix, ()):
             callback(suffix, payload)
+
+    def hand_over(self, suffix: str, msg: Message) -> None:
+        """One message put on ``suffix``, unserialised: to the tap as bytes, then the object to
+        each subscriber (none may change it: they share it)."""
+        if self._tap is not None:
+            self._tap(suffix, _serialise(suffix, msg))
+        for callback in self._subscribers.get(suffix, ()):
+            callback(suffix, msg)
 
     def watch_liveliness(self, pattern: str, callback: Callable[[str, bool], None]) -> None:
         """No tokens come or go in one process."""
@@ -99,27 +126,34 @@ class InprocResult:
     wall_s: float
 
 
+def _as(cls: type[Message], payload: bytes | Message) -> Message:
+    """``payload`` as a ``cls``: parsed from bytes, or the object itself."""
+    return cls.FromString(payload) if isinstance(payload, bytes) else payload
+
+
 class StepStuck(RuntimeError):
     """A service could not step a tick: its inputs never came (a model that failed)."""
 
 
-def run(sc: scenario.Scenario, tap: Tap | None = None) -> InprocResult:
+def run(sc: scenario.Scenario, tap: Tap | None = None, encode: bool = False) -> InprocResult:
     """Run ``sc`` in lockstep in this process, ticks 0..N; ``tap`` sees every payload.
 
-    The scenario's clock mode is ignored: one process has no wall clock to follow.
+    ``encode``: every message serialised and decoded between the services, as on the bus
+    (else handed over as objects: the same payloads). The scenario's clock mode is ignored:
+    one process has no wall clock to follow.
     """
     started = time.perf_counter()
     record = RunRecord(dt_s=sc.run.dt_s)
 
-    def observe(suffix: str, payload: bytes) -> None:
+    def observe(suffix: str, payload: bytes | Message) -> None:
         if suffix == "events":
-            record.add_event(msgs.Event.FromString(payload).kind)
+            record.add_event(_as(msgs.Event, payload).kind)
         elif suffix.startswith("health/"):
-            record.health[suffix.removeprefix("health/")] = msgs.Health.FromString(payload)
-        if tap is not None:
-            tap(suffix, payload)
+            record.health[suffix.removeprefix("health/")] = _as(msgs.Health, payload)
 
-    bus = LocalBus(observe)
+    bus = LocalBus(tap, encode=encode)
+    for suffix in ("events", *(f"health/{name}" for name in scenario.SERVICES)):
+        bus.subscribe(suffix, observe)
     run_params = sc.with_run(mode="lockstep").run
     every = checkpoint_ticks(sc)
     runners = [

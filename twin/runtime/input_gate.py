@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterable, Mapping
 
 from google.protobuf.message import Message
 
-from twin.runtime.validate import InvalidMessage, SeqTracker, decode
+from twin.runtime.validate import InvalidMessage, SeqTracker, checked, decode
 
 MAX_SOURCES = 256
 """Distinct (key, source) pairs tracked; more is a flood, not a twin. A twin has one source per
@@ -44,7 +44,10 @@ class InputGate:
         self._forgotten_dropped = 0  # gaps counted by trackers since forgotten
 
     def accept(
-        self, suffix: str, payload: bytes, check: Callable[[Message], None] | None = None
+        self,
+        suffix: str,
+        payload: bytes | Message,
+        check: Callable[[Message], None] | None = None,
     ) -> Message | None:
         """The decoded message, or None if the key is not read here or the payload is rejected.
 
@@ -55,7 +58,8 @@ class InputGate:
         if cls is None:
             return None
         try:
-            msg = decode(cls, payload)
+            # A message object: handed over in one process (twin.runtime.inproc), unparsed.
+            msg = decode(cls, payload) if isinstance(payload, bytes) else checked(cls, payload)
             if check is not None:
                 check(msg)
             self._tracker(suffix, msg.header.source).check(msg.header)

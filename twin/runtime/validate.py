@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import operator
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -196,11 +197,45 @@ def decode(cls: type[Message], payload: bytes) -> Message:
         msg.ParseFromString(payload)
     except (DecodeError, RuntimeWarning, ValueError) as exc:
         raise InvalidMessage("malformed", f"not a {cls.DESCRIPTOR.full_name}: {exc}") from None
+    return checked(cls, msg)
+
+
+def checked(cls: type[Message], msg: Message) -> Message:
+    """``msg`` (a ``cls``, decoded or handed over in one process) if it passes every check
+    of :func:`decode` after the parse; raises :class:`InvalidMessage` with the reason."""
+    if type(msg) is not cls:
+        raise InvalidMessage("malformed", f"not a {cls.DESCRIPTOR.full_name}: {type(msg)}")
     if not msg.HasField("header"):
         raise InvalidMessage("no-header", f"{cls.DESCRIPTOR.full_name} without a header")
+    plan = _Plan.of(msg.DESCRIPTOR)
+    lo, hi = _bounds(cls, plan)
+    flat = plan.flat(msg)
+    # One pass in C over the flat floats, finite and in range at once (NaN fails both
+    # comparisons, an infinity its bound); only a message that fails it, or whose repeated
+    # and map floats do not sum to a finite value, takes the checks that name the reason.
+    if all(map(operator.le, lo, flat)) and all(map(operator.le, flat, hi)):
+        if not (plan.repeated or plan.maps) or math.isfinite(plan.total(msg)):
+            return msg
     _check_finite(msg)
     _check_ranges(msg)
     return msg
+
+
+_BOUNDS: dict[type[Message], tuple[tuple[float, ...], tuple[float, ...]]] = {}
+
+
+def _bounds(cls: type[Message], plan: _Plan) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Per flat float of ``cls`` (``plan.paths``), its RANGES bounds, else +-the largest
+    double (finite): the limits of :func:`checked`'s one pass."""
+    bounds = _BOUNDS.get(cls)
+    if bounds is None:
+        big = sys.float_info.max
+        lo, hi = dict.fromkeys(plan.paths, -big), dict.fromkeys(plan.paths, big)
+        for name, r_lo, r_hi in RANGES.get(cls, ()):
+            for path in (p for p in plan.paths if p == name or p.startswith(name + ".")):
+                lo[path], hi[path] = max(lo[path], r_lo), min(hi[path], r_hi)
+        bounds = _BOUNDS[cls] = (tuple(lo.values()), tuple(hi.values()))
+    return bounds
 
 
 @dataclass
