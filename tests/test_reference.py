@@ -122,3 +122,22 @@ def test_the_planners_table_cache_is_bit_for_bit(tmp_path, monkeypatch) -> None:
     assert np.array_equal(_reference_table(params, 0.042, n=201)._cols["up"], direct._cols["up"])
     # Another limit is another entry, never the cached one.
     assert cache.cache_key((params, 0.042), ()) != cache.cache_key((PlannerParams(), 0.042), ())
+
+
+def test_the_table_lookups_compiled_interpolation_is_numpys_bit_for_bit() -> None:
+    """The lookup's one compiled pass over the table's columns gives np.interp's values of
+    each, exactly: inside, at and beyond the nodes, on non-finite table values."""
+    from twin.physics.reference import _interp_rows
+
+    rng = np.random.default_rng(1)
+    xp = np.linspace(1e-6, 1.2, 3001)
+    rows = rng.normal(size=(9, xp.size)).cumsum(axis=1)
+    rows[3, 100:200], rows[3, 150] = np.inf, np.nan
+    scale = np.where(np.arange(9) % 2 == 0, 2.5, 1.0)
+    xs = [*rng.uniform(-0.1, 1.3, 3000), *xp[::97], xp[0], xp[-1], -0.0, 1.2000000000000002]
+    out = np.empty(9)
+    for x in map(float, xs):
+        _interp_rows(x, xp, rows, scale, out)
+        want = [float(np.interp(x, xp, rows[i])) * float(scale[i]) for i in range(9)]
+        for got, ref in zip(out.tolist(), want, strict=True):
+            assert got == ref or (math.isnan(got) and math.isnan(ref)), x

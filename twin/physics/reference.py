@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.physics import catenary, polynomials
+from twin.physics._kernels import jit
 
 METHODS = ("robust", "slack", "min_tension", "fixed")
 
@@ -170,6 +171,11 @@ class ReferenceTable:
         self.lam, self.g = lam, g
         self.r = table_r(params, n)
         self._cols = table_columns(params, lam, g, n) if columns is None else columns
+        # The columns as rows of one array for the per-tick lookup, and what scales each: dy
+        # (lengths, heave, tensions) or 1 (angles).
+        self._keys = tuple(self._cols)
+        self._rows = np.array([np.asarray(v, dtype=float) for v in self._cols.values()])
+        self._scale_dy = np.array([k not in ("alpha", "beta") for k in self._keys])
 
     def lookup(self, dx_m: float, dy_m: float) -> Reference:
         """The reference for B at (dx, dy) m from A (dx >= 0)."""
@@ -204,10 +210,10 @@ class ReferenceTable:
             exact = True
         else:
             # Lengths, heave and tensions (lam g folded into the table) scale with dy.
-            cols = {
-                k: float(np.interp(r, self.r, v)) * (1.0 if k in ("alpha", "beta") else dy_m)
-                for k, v in self._cols.items()
-            }
+            scale = np.where(self._scale_dy, dy_m, 1.0)
+            out = np.empty(len(self._keys))
+            _interp_rows(r, self.r, self._rows, scale, out)
+            cols = dict(zip(self._keys, out.tolist(), strict=True))
             exact = False
         from_polynomial = False
         if p.use_polynomial and not exact:
@@ -241,6 +247,36 @@ class ReferenceTable:
             heave_tol_down_m=cols["down"],
             exact=exact,
         )
+
+
+@jit
+def _interp_rows(x, xp, rows, scale, out):
+    """out[i] = np.interp(x, xp, rows[i]) * scale[i], for xp increasing: numpy's own steps
+    (its scalar path: no precomputed slopes, an exact node's value as it is, the other end
+    of the interval where the first gives NaN), so its results bit for bit; the interval is
+    searched once for every row."""
+    n = xp.shape[0]
+    if math.isnan(x):
+        for i in range(rows.shape[0]):
+            out[i] = x * scale[i]
+        return
+    j = np.searchsorted(xp, x, side="right") - 1  # xp[j] <= x < xp[j + 1]
+    for i in range(rows.shape[0]):
+        fp = rows[i]
+        if x < xp[0]:
+            v = fp[0]
+        elif x > xp[n - 1]:
+            v = fp[n - 1]
+        elif j == n - 1 or xp[j] == x:
+            v = fp[j]
+        else:
+            slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+            v = slope * (x - xp[j]) + fp[j]
+            if math.isnan(v):
+                v = slope * (x - xp[j + 1]) + fp[j + 1]
+                if math.isnan(v) and fp[j] == fp[j + 1]:
+                    v = fp[j]
+        out[i] = v * scale[i]
 
 
 class LowPass:

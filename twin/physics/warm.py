@@ -11,7 +11,9 @@ and float64 arrays), no state of a run touched.
 
 from __future__ import annotations
 
-from twin.physics import sea, tether, uav, winch
+import numpy as np
+
+from twin.physics import reference, sea, tether, uav, winch
 
 
 def warm_up() -> None:
@@ -29,3 +31,5 @@ def warm_up() -> None:
     drum = winch.Winch(winch.WinchParams())
     for mode in winch.WinchMode:
         drum.step(0.02, 50.0, 0.0, 10.0, mode)
+    xp, rows = np.linspace(0.0, 1.0, 3), np.zeros((2, 3))  # the planner's table lookup
+    reference._interp_rows(0.5, xp, rows, np.ones(2), np.empty(2))
