@@ -9,6 +9,7 @@ Interpolation error is below 1e-6 dy (tested against the exact solver).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -301,10 +302,14 @@ def station(
     return (boat_xyz[0] + params.offset_ratio * dy, boat_xyz[1], boat_xyz[2] + dy)
 
 
+@functools.lru_cache(maxsize=256)
 def nominal_length(
     params: PlannerParams, lam: float = catenary.LAMBDA_KG_M, g: float = catenary.G
 ) -> float:
-    """Exact reference length (m) at the nominal station: the run's initial paid-out length."""
+    """Exact reference length (m) at the nominal station: the run's initial paid-out length.
+
+    Kept per process (a pure function of its arguments: ~50 ms of root solves, which the
+    winch and the UAV each asked for at every mission's start)."""
     dy = params.height_m
     dx = params.offset_ratio * dy
     if params.method == "fixed" or dx <= 0.0:
