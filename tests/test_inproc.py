@@ -123,8 +123,9 @@ def test_local_bus_delivers_serialised_bytes_to_subscribers_in_order() -> None:
 
 
 def test_local_bus_hands_over_the_message_itself_and_taps_its_bytes() -> None:
-    """Without encoding a put reaches the subscribers as the object put, the tap as the
-    bytes the encoding bus would have delivered; the key's type is still enforced."""
+    """Without encoding a put reaches the subscribers as the object put (checked once for
+    all readers), the tap as the bytes the encoding bus would have delivered; the key's type
+    is still enforced."""
     from twin import msgs
 
     seen: list[tuple[str, object]] = []
@@ -133,7 +134,7 @@ def test_local_bus_hands_over_the_message_itself_and_taps_its_bytes() -> None:
     bus.subscribe("winch/command", lambda s, p: seen.append((s, p)))
     cmd = msgs.WinchCommand(length_ref_m=3.0)
     bus.publisher("winch/command").put(cmd)
-    assert seen == [("winch/command", cmd)] and seen[0][1] is cmd
+    assert [s for s, _ in seen] == ["winch/command"] and seen[0][1].msg is cmd
     assert tapped == [("winch/command", cmd.SerializeToString(deterministic=True))]
     with pytest.raises(TypeError):
         bus.publisher("winch/command").put(msgs.UavState())

@@ -10,7 +10,8 @@ run with the same scenario and seed; what differs is only what a bus adds (no cl
 health once at the end, no liveliness).
 
 By default (``encode=False``) a put hands the message object itself to the subscribers, which
-check it as they would a decoded one (``validate.checked``: finite, in range, in sequence):
+check it as they would a decoded one (``validate.checked``, once for all readers of it;
+the sequence per reader):
 protobuf's doubles, strings and repeated fields round-trip exactly, so the readers see the
 same values and every payload stays the same (``bench/payload_digests.py``,
 ``tests/test_inproc.py``), without ~100 us a tick of serialising and parsing. A tap still
@@ -34,6 +35,7 @@ from twin.runtime import scenario
 from twin.runtime.bus import _serialise
 from twin.runtime.service import ServiceRunner, checkpoint_ticks
 from twin.runtime.summary import RunRecord, report
+from twin.runtime.validate import Handed
 from twin.services.disturbance import Disturbance
 from twin.services.planner import Planner
 from twin.services.uav import Uav
@@ -100,12 +102,14 @@ class LocalBus:
             callback(suffix, payload)
 
     def hand_over(self, suffix: str, msg: Message) -> None:
-        """One message put on ``suffix``, unserialised: to the tap as bytes, then the object to
-        each subscriber (none may change it: they share it)."""
+        """One message put on ``suffix``, unserialised: to the tap as bytes, then to each
+        subscriber as one :class:`Handed` (checked once for all of them; none may change the
+        message: they share it)."""
         if self._tap is not None:
             self._tap(suffix, _serialise(suffix, msg))
+        handed = Handed(msg)
         for callback in self._subscribers.get(suffix, ()):
-            callback(suffix, msg)
+            callback(suffix, handed)
 
     def watch_liveliness(self, pattern: str, callback: Callable[[str, bool], None]) -> None:
         """No tokens come or go in one process."""
@@ -126,9 +130,9 @@ class InprocResult:
     wall_s: float
 
 
-def _as(cls: type[Message], payload: bytes | Message) -> Message:
-    """``payload`` as a ``cls``: parsed from bytes, or the object itself."""
-    return cls.FromString(payload) if isinstance(payload, bytes) else payload
+def _as(cls: type[Message], payload: bytes | Handed) -> Message:
+    """``payload`` as a ``cls``: parsed from bytes, or the message handed over."""
+    return cls.FromString(payload) if isinstance(payload, bytes) else payload.msg
 
 
 class StepStuck(RuntimeError):
@@ -145,7 +149,7 @@ def run(sc: scenario.Scenario, tap: Tap | None = None, encode: bool = False) -> 
     started = time.perf_counter()
     record = RunRecord(dt_s=sc.run.dt_s)
 
-    def observe(suffix: str, payload: bytes | Message) -> None:
+    def observe(suffix: str, payload: bytes | Handed) -> None:
         if suffix == "events":
             record.add_event(_as(msgs.Event, payload).kind)
         elif suffix.startswith("health/"):

@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterable, Mapping
 
 from google.protobuf.message import Message
 
-from twin.runtime.validate import InvalidMessage, SeqTracker, checked, decode
+from twin.runtime.validate import Handed, InvalidMessage, SeqTracker, decode
 
 MAX_SOURCES = 256
 """Distinct (key, source) pairs tracked; more is a flood, not a twin. A twin has one source per
@@ -46,7 +46,7 @@ class InputGate:
     def accept(
         self,
         suffix: str,
-        payload: bytes | Message,
+        payload: bytes | Handed,
         check: Callable[[Message], None] | None = None,
     ) -> Message | None:
         """The decoded message, or None if the key is not read here or the payload is rejected.
@@ -58,8 +58,8 @@ class InputGate:
         if cls is None:
             return None
         try:
-            # A message object: handed over in one process (twin.runtime.inproc), unparsed.
-            msg = decode(cls, payload) if isinstance(payload, bytes) else checked(cls, payload)
+            # Else a message handed over in one process (twin.runtime.inproc), unparsed.
+            msg = decode(cls, payload) if isinstance(payload, bytes) else payload.checked(cls)
             if check is not None:
                 check(msg)
             self._tracker(suffix, msg.header.source).check(msg.header)

@@ -221,6 +221,31 @@ def checked(cls: type[Message], msg: Message) -> Message:
     return msg
 
 
+class Handed:
+    """A message handed over in one process to each of its readers (``twin.runtime.inproc``):
+    checked (:func:`checked`) at the first reader's ask, the verdict kept for the others."""
+
+    __slots__ = ("_cls", "_error", "msg")
+
+    def __init__(self, msg: Message) -> None:
+        self.msg = msg
+        self._cls: type[Message] | None = None
+        self._error: InvalidMessage | None = None
+
+    def checked(self, cls: type[Message]) -> Message:
+        """:func:`checked` of the message as a ``cls``, computed once per ``cls``."""
+        if cls is not self._cls:
+            try:
+                checked(cls, self.msg)
+                self._error = None
+            except InvalidMessage as err:
+                self._error = err
+            self._cls = cls
+        if self._error is not None:
+            raise self._error
+        return self.msg
+
+
 _BOUNDS: dict[type[Message], tuple[tuple[float, ...], tuple[float, ...]]] = {}
 
 
