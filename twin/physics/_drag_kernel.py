@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from twin.physics._kernels import jit
+from twin.physics._kernels import hypot, jit
 
 MIN_HEIGHT_M = 1.0
 """Below this height the power law uses this height (as ``sea.power_law_speed``); a
@@ -213,3 +213,88 @@ def newton(
         t0, t1, t2, st, size, fresh = q0, q1, q2, s2, size2, False
         out[:, :] = trial
     return NOT_CONVERGED, st, has_jac
+
+
+@jit
+def hermite(table, step, s, two):
+    """Position (m) at unstretched arc length s (m) of a shot's table (node spacing step m):
+    cubic Hermite between its RK4 nodes; ``two`` as in :func:`_miss` (CPython's ``x**2``)."""
+    n = table.shape[0] - 1
+    i = min(max(int(s / step), 0), n - 1)
+    u = s / step - i
+    h00, h10 = (1.0 + 2.0 * u) * (1.0 - u) ** two, u * (1.0 - u) ** two
+    h01, h11 = u * u * (3.0 - 2.0 * u), u * u * (u - 1.0)
+    x = h00 * table[i, 0] + h10 * step * table[i, 3] + h01 * table[i + 1, 0]
+    y = h00 * table[i, 1] + h10 * step * table[i, 4] + h01 * table[i + 1, 1]
+    z = h00 * table[i, 2] + h10 * step * table[i, 5] + h01 * table[i + 1, 2]
+    x += h11 * step * table[i + 1, 3]
+    y += h11 * step * table[i + 1, 4]
+    z += h11 * step * table[i + 1, 5]
+    return x, y, z
+
+
+@jit
+def _cubic_min(table, step, j):
+    """Arc length (m) of the minimum of z's Hermite cubic inside interval j, NaN if none."""
+    z0, z1 = table[j, 2], table[j + 1, 2]
+    m0, m1 = table[j, 5] * step, table[j + 1, 5] * step
+    # z(u) = h00 z0 + h10 m0 + h01 z1 + h11 m1; z'(u) = qa u^2 + qb u + qc.
+    qa = 6.0 * z0 + 3.0 * m0 - 6.0 * z1 + 3.0 * m1
+    qb = -6.0 * z0 - 4.0 * m0 + 6.0 * z1 - 2.0 * m1
+    qc = m0
+    r0 = r1 = math.nan
+    if abs(qa) < 1e-300 and qb != 0:
+        r0 = -qc / qb
+    elif qa:
+        disc = qb * qb - 4.0 * qa * qc
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            r0, r1 = (-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)
+    for u in (r0, r1):  # the first root inside where z' rises
+        if 0.0 < u < 1.0 and 2.0 * qa * u + qb > 0.0:
+            return (j + u) * step
+    return math.nan
+
+
+@jit
+def lowest_arc(table, step, two):
+    """Unstretched arc length (m) of the table's lowest point: the lowest node, or the minimum
+    of the Hermite cubic on an interval beside it where that is lower."""
+    i = 0
+    for k in range(1, table.shape[0]):
+        if table[k, 2] < table[i, 2]:  # the first of equal lows, as min() takes
+            i = k
+    best_s, best_z = i * step, table[i, 2]
+    for j in (i - 1, i):
+        if not 0 <= j < table.shape[0] - 1:
+            continue
+        s = _cubic_min(table, step, j)
+        if not math.isnan(s):
+            z = hermite(table, step, s, two)[2]
+            if z < best_z:
+                best_s, best_z = s, z
+    return best_s
+
+
+@jit
+def shape(table, step, length, two, out):
+    """out (n, 3): n points (m) at equal unstretched arc length from A to B, the ends the
+    table's own nodes."""
+    n = out.shape[0]
+    at = length / (n - 1)
+    last = table.shape[0] - 1
+    out[0, 0], out[0, 1], out[0, 2] = table[0, 0], table[0, 1], table[0, 2]
+    for i in range(1, n - 1):
+        out[i, 0], out[i, 1], out[i, 2] = hermite(table, step, i * at, two)
+    out[n - 1, 0], out[n - 1, 1], out[n - 1, 2] = table[last, 0], table[last, 1], table[last, 2]
+
+
+@jit
+def min_tension(table):
+    """The least tension (N) at the table's nodes, |T| as CPython's ``math.hypot``."""
+    least = math.inf
+    for i in range(table.shape[0]):
+        t = hypot(table[i, 6], table[i, 7], table[i, 8])
+        if t < least:
+            least = t
+    return least

@@ -263,7 +263,7 @@ class PlantTether:
     def _taut_enough(sol: tether_drag.DragSolution | None) -> tether_drag.DragSolution | None:
         """The shot where its least tension is at least SHOT_AGAIN_N, else None: below, its 16
         RK4 steps are too coarse (a 0.58 N T_A blown back over the boat comes out 0.72 N)."""
-        if sol is None or min(math.hypot(*t) for t in sol.tensions) < SHOT_AGAIN_N:
+        if sol is None or tether_drag.min_tension_n(sol) < SHOT_AGAIN_N:
             return None
         return sol
 
@@ -320,7 +320,7 @@ class PlantTether:
         """A :class:`TetherSample` of the shot (Hermite between its RK4 nodes)."""
         lowest = tether_drag.hermite(sol, tether_drag.lowest_arc_m(sol))
         shape = tether_drag.points(sol, length_m, self.params.shape_points) if with_shape else []
-        min_t = min(math.hypot(*t) for t in sol.tensions)  # at the RK4 nodes
+        min_t = tether_drag.min_tension_n(sol)  # at the RK4 nodes
         return self._sample(
             sol.tension_a,
             sol.tension_b,

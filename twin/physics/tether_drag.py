@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -86,6 +86,9 @@ class DragSolution:
     step_m: float
     stretch_m: float
     jacobian: tuple[float, ...]
+    table: np.ndarray | None = field(default=None, compare=False, repr=False)
+    """The nodes as one (steps + 1, 9) array (position, dr/ds, T), for the compiled
+    interpolation; None: built from the lists."""
 
 
 def profile_factor(height_m: npt.ArrayLike, station_height_m: float, exponent: float) -> np.ndarray:
@@ -179,7 +182,15 @@ def _reversed(sol: DragSolution) -> DragSolution:
         step_m=sol.step_m,
         stretch_m=sol.stretch_m,
         jacobian=(),
+        table=None if sol.table is None else _reversed_table(sol.table),
     )
+
+
+def _reversed_table(table: np.ndarray) -> np.ndarray:
+    """A shot's table run from its other end: nodes reversed, dr/ds and T negated."""
+    out = table[::-1].copy()
+    out[:, 3:] = -out[:, 3:]
+    return out
 
 
 def _neg(v: Vec) -> Vec:
@@ -220,61 +231,35 @@ def _solve_from_a(
 def _solution(t_a: Vec, table, stretch, step_m: float, jac: tuple[float, ...]) -> DragSolution:
     """The converged shot as a :class:`DragSolution` (nodes as tuples of floats)."""
     nodes, rates, tensions = (list(map(tuple, table[:, j : j + 3].tolist())) for j in (0, 3, 6))
-    return DragSolution(t_a, tensions[-1], nodes, rates, tensions, step_m, stretch, jac)
+    return DragSolution(t_a, tensions[-1], nodes, rates, tensions, step_m, stretch, jac, table)
+
+
+def _table(sol: DragSolution) -> np.ndarray:
+    """The solution's nodes as one (steps + 1, 9) array (its own, else built)."""
+    if sol.table is not None:
+        return sol.table
+    return np.array(
+        [[*p, *r, *t] for p, r, t in zip(sol.nodes, sol.rates, sol.tensions, strict=True)]
+    )
 
 
 def hermite(sol: DragSolution, s_m: float) -> Vec:
     """Position (m) at unstretched arc length s_m, cubic Hermite between RK4 nodes."""
-    n = len(sol.nodes) - 1
-    i = min(max(int(s_m / sol.step_m), 0), n - 1)
-    u = s_m / sol.step_m - i
-    h00, h10 = (1 + 2 * u) * (1 - u) ** 2, u * (1 - u) ** 2
-    h01, h11 = u * u * (3 - 2 * u), u * u * (u - 1)
-    p0, p1, m0, m1 = sol.nodes[i], sol.nodes[i + 1], sol.rates[i], sol.rates[i + 1]
-    h = sol.step_m
-    return tuple(h00 * p0[k] + h10 * h * m0[k] + h01 * p1[k] + h11 * h * m1[k] for k in range(3))
+    return _drag_kernel.hermite(_table(sol), float(sol.step_m), float(s_m), 2.0)
 
 
 def points(sol: DragSolution, length_m: float, n: int) -> list[Vec]:
     """n points (world, m) equally spaced in unstretched arc length from A to B."""
-    step = length_m / (n - 1)
-    return [sol.nodes[0], *(hermite(sol, i * step) for i in range(1, n - 1)), sol.nodes[-1]]
+    out = np.empty((n, 3))
+    _drag_kernel.shape(_table(sol), float(sol.step_m), float(length_m), 2.0, out)
+    return list(map(tuple, out.tolist()))
 
 
 def lowest_arc_m(sol: DragSolution) -> float:
     """Unstretched arc length (m) of the lowest point: where dz/ds changes sign (or an end)."""
-    zs = [p[2] for p in sol.nodes]
-    i = min(range(len(zs)), key=zs.__getitem__)
-    best_s, best_z = i * sol.step_m, zs[i]
-    # The minimum of the Hermite cubic on each interval next to the lowest node.
-    for j in (i - 1, i):
-        if not 0 <= j < len(zs) - 1:
-            continue
-        s = _cubic_min(sol, j)
-        if s is not None and hermite(sol, s)[2] < best_z:
-            best_s, best_z = s, hermite(sol, s)[2]
-    return best_s
+    return _drag_kernel.lowest_arc(_table(sol), float(sol.step_m), 2.0)
 
 
-def _cubic_min(sol: DragSolution, j: int) -> float | None:
-    """Arc length of the minimum of z's Hermite cubic inside interval j, if there is one."""
-    h = sol.step_m
-    z0, z1 = sol.nodes[j][2], sol.nodes[j + 1][2]
-    m0, m1 = sol.rates[j][2] * h, sol.rates[j + 1][2] * h
-    # z(u) = h00 z0 + h10 m0 + h01 z1 + h11 m1; z'(u) = A u^2 + B u + C.
-    qa = 6 * z0 + 3 * m0 - 6 * z1 + 3 * m1
-    qb = -6 * z0 - 4 * m0 + 6 * z1 - 2 * m1
-    qc = m0
-    roots = (
-        [-qc / qb] if abs(qa) < 1e-300 and qb != 0 else _quadratic_roots(qa, qb, qc) if qa else []
-    )
-    inside = [u for u in roots if 0.0 < u < 1.0 and 2 * qa * u + qb > 0.0]
-    return (j + inside[0]) * h if inside else None
-
-
-def _quadratic_roots(qa: float, qb: float, qc: float) -> list[float]:
-    disc = qb * qb - 4 * qa * qc
-    if disc < 0.0:
-        return []
-    sq = math.sqrt(disc)
-    return [(-qb - sq) / (2 * qa), (-qb + sq) / (2 * qa)]
+def min_tension_n(sol: DragSolution) -> float:
+    """The least tension (N) at the RK4 nodes."""
+    return _drag_kernel.min_tension(_table(sol))
