@@ -10,11 +10,10 @@ run with the same scenario and seed; what differs is only what a bus adds (no cl
 health once at the end, no liveliness).
 
 By default (``encode=False``) a put hands the message object itself to the subscribers, which
-check it as they would a decoded one (``validate.checked``, once for all readers of it;
-the sequence per reader):
-protobuf's doubles, strings and repeated fields round-trip exactly, so the readers see the
-same values and every payload stays the same (``bench/payload_digests.py``,
-``tests/test_inproc.py``), without ~100 us a tick of serialising and parsing. A tap still
+check it as they would a decoded one (``validate.checked``, once for all its readers; the
+sequence per reader). Protobuf's doubles, strings and repeated fields round-trip exactly, so
+the readers see the same values and every payload stays the same (``bench/payload_digests.py``,
+``tests/test_inproc.py``), without ~40-90 us a tick of serialising and parsing. A tap still
 gets the serialised bytes. ``encode=True`` serialises and decodes every message, as the
 distributed twin does.
 
