@@ -233,3 +233,57 @@ def test_a_headwind_line_the_shot_from_a_misses_is_solved_from_b() -> None:
     assert np.allclose(fwd.tension_a, rev.tension_a, rtol=1e-4, atol=1e-4)
     assert np.allclose(fwd.tension_b, rev.tension_b, rtol=1e-4, atol=1e-4)
     assert np.allclose(fwd.nodes, rev.nodes, atol=1e-3)
+
+
+# sha256 of _newton_results() computed by the Python Newton before issue 23 (commit 42c6410):
+# cold and warm solves, the latter from perturbed guesses with and without Jacobians.
+_PYTHON_NEWTON_SHA256 = "7427d34e0af9ba516bc177266d8c4fb22021ec3769e6b2d8efc947056363f1ae"
+
+
+def _newton_results() -> str:
+    import hashlib
+
+    rng = np.random.default_rng(23)
+    h = hashlib.sha256()
+    for _ in range(40):
+        a = (*rng.uniform(-2, 2, 2), rng.uniform(-1, 2))
+        hgt = rng.uniform(10, 60)
+        b = (a[0] + rng.uniform(-0.8, 0.8) * hgt, a[1] + rng.uniform(-5, 5), a[2] + hgt)
+        length = math.dist(a, b) * rng.uniform(1.0005, 1.3)
+        air = td.WindProfile(
+            tuple(float(c) for c in (*rng.uniform(-15, 15, 2), rng.uniform(-3, 3))), 50.8
+        )
+        scale, noise = rng.choice([0.0, 1e-3, 0.05, 0.5]), rng.normal(size=12)
+        results: list[td.DragSolution | None] = []
+        try:
+            cold = td.solve(a, b, length, LINE, air)
+            results.append(cold)
+            guess = tuple(
+                float(c * (1 + scale * n)) for c, n in zip(cold.tension_a, noise[:3], strict=True)
+            )
+            # A line solved from B has no Jacobian: () stays ().
+            jac = tuple(
+                float(j * (1 + scale * n)) for j, n in zip(cold.jacobian, noise[3:], strict=False)
+            )
+            for j in (None, jac or None):
+                try:
+                    results.append(td.solve(a, b, length * (1 + 0.01 * scale), LINE, air, guess, j))
+                except ArithmeticError:
+                    results.append(None)
+        except ArithmeticError:
+            results.append(None)
+        for s in results:
+            if s is None:
+                h.update(b"failed")
+                continue
+            flat = [*s.tension_a, *s.tension_b, s.stretch_m, *s.jacobian]
+            flat += [c for v in s.nodes + s.rates + s.tensions for c in v]
+            flat += [td.lowest_arc_m(s), *td.hermite(s, 0.37 * length)]
+            h.update(" ".join(float(x).hex() for x in flat).encode())
+    return h.hexdigest()
+
+
+def test_the_compiled_newton_gives_the_python_newtons_results_bit_for_bit() -> None:
+    """The drag solve's Newton and its interpolation, compiled (issue 23), reproduce what the
+    Python functions they replaced gave, bit for bit, over cold and warm solves."""
+    assert _newton_results() == _PYTHON_NEWTON_SHA256
