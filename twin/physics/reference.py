@@ -9,12 +9,14 @@ Interpolation error is below 1e-6 dy (tested against the exact solver).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from twin.physics import catenary, polynomials
+from twin.physics._kernels import jit
 
 METHODS = ("robust", "slack", "min_tension", "fixed")
 
@@ -170,6 +172,11 @@ class ReferenceTable:
         self.lam, self.g = lam, g
         self.r = table_r(params, n)
         self._cols = table_columns(params, lam, g, n) if columns is None else columns
+        # The columns as rows of one array for the per-tick lookup, and what scales each: dy
+        # (lengths, heave, tensions) or 1 (angles).
+        self._keys = tuple(self._cols)
+        self._rows = np.array([np.asarray(v, dtype=float) for v in self._cols.values()])
+        self._scale_dy = np.array([k not in ("alpha", "beta") for k in self._keys])
 
     def lookup(self, dx_m: float, dy_m: float) -> Reference:
         """The reference for B at (dx, dy) m from A (dx >= 0)."""
@@ -204,10 +211,10 @@ class ReferenceTable:
             exact = True
         else:
             # Lengths, heave and tensions (lam g folded into the table) scale with dy.
-            cols = {
-                k: float(np.interp(r, self.r, v)) * (1.0 if k in ("alpha", "beta") else dy_m)
-                for k, v in self._cols.items()
-            }
+            scale = np.where(self._scale_dy, dy_m, 1.0)
+            out = np.empty(len(self._keys))
+            _interp_rows(r, self.r, self._rows, scale, out)
+            cols = dict(zip(self._keys, out.tolist(), strict=True))
             exact = False
         from_polynomial = False
         if p.use_polynomial and not exact:
@@ -243,6 +250,36 @@ class ReferenceTable:
         )
 
 
+@jit
+def _interp_rows(x, xp, rows, scale, out):
+    """out[i] = np.interp(x, xp, rows[i]) * scale[i], for xp increasing: numpy's own steps
+    (its scalar path: no precomputed slopes, an exact node's value as it is, the other end
+    of the interval where the first gives NaN), so its results bit for bit; the interval is
+    searched once for every row."""
+    n = xp.shape[0]
+    if math.isnan(x):
+        for i in range(rows.shape[0]):
+            out[i] = x * scale[i]
+        return
+    j = np.searchsorted(xp, x, side="right") - 1  # xp[j] <= x < xp[j + 1]
+    for i in range(rows.shape[0]):
+        fp = rows[i]
+        if x < xp[0]:
+            v = fp[0]
+        elif x > xp[n - 1]:
+            v = fp[n - 1]
+        elif j == n - 1 or xp[j] == x:
+            v = fp[j]
+        else:
+            slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+            v = slope * (x - xp[j]) + fp[j]
+            if math.isnan(v):
+                v = slope * (x - xp[j + 1]) + fp[j + 1]
+                if math.isnan(v) and fp[j] == fp[j + 1]:
+                    v = fp[j]
+        out[i] = v * scale[i]
+
+
 class LowPass:
     """First-order low-pass of a vector, stepped with the tick (tau = 0: pass-through)."""
 
@@ -265,10 +302,14 @@ def station(
     return (boat_xyz[0] + params.offset_ratio * dy, boat_xyz[1], boat_xyz[2] + dy)
 
 
+@functools.lru_cache(maxsize=256)
 def nominal_length(
     params: PlannerParams, lam: float = catenary.LAMBDA_KG_M, g: float = catenary.G
 ) -> float:
-    """Exact reference length (m) at the nominal station: the run's initial paid-out length."""
+    """Exact reference length (m) at the nominal station: the run's initial paid-out length.
+
+    Kept per process (a pure function of its arguments: ~50 ms of root solves, which the
+    winch and the UAV each asked for at every mission's start)."""
     dy = params.height_m
     dx = params.offset_ratio * dy
     if params.method == "fixed" or dx <= 0.0:
