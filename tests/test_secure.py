@@ -184,7 +184,7 @@ def test_acl_table() -> None:
 
     assert puts("disturbance") == {"usv/state", "env/wind"} | own("disturbance")
     assert puts("winch") == {"winch/state", "tether/state"} | own("winch")
-    assert puts("uav") == {"uav/state"} | own("uav")
+    assert puts("uav") == {"uav/state", "power/state"} | own("uav")
     assert puts("planner") == {"planner/reference", "winch/command", "uav/setpoint"} | own(
         "planner"
     )
