@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from mp_catenary import solve_mp
 
 from twin.physics import catenary as cat
+from twin.physics import catenary_elastic as cel
 
 WG = 0.042 * 9.81
 FIELDS = ("a", "x0", "tension_a", "tension_b", "alpha", "beta")
@@ -77,7 +78,7 @@ def test_straight_vertical_tether() -> None:
     assert up.tension_a == 0.0 and up.tension_b == pytest.approx(WG * 55.0)
     down = cat.solve(0.0, -5.0, 5.0)
     assert down.alpha == down.beta == pytest.approx(-math.pi / 2)
-    assert np.all(np.isfinite(cat.shape(0.0, 55.0, 55.0, 3)[1]))
+    assert np.all(np.isfinite(cel.shape(0.0, 55.0, 55.0, 3)[1]))
 
 
 def test_taut_limit_and_near_taut() -> None:
@@ -226,7 +227,7 @@ def test_elastic_converges_to_rigid() -> None:
     rigid = cat.solve(44.0, 55.0, 80.0)
     diffs = []
     for ea in (1e5, 1e7, 1e9):
-        el = cat.solve_elastic(44.0, 55.0, 80.0, ea)
+        el = cel.solve_elastic(44.0, 55.0, 80.0, ea)
         diffs.append(abs(float(el.tension_b / rigid.tension_b) - 1))
         assert el.stretch > 0
     assert diffs[2] < 1e-6 and diffs[0] / diffs[1] == pytest.approx(100, rel=0.05)
@@ -237,11 +238,11 @@ def test_elastic_is_finite_at_and_past_taut() -> None:
     chord = math.hypot(dx, dy)
     tensions = []
     for length in (chord * 1.001, chord, chord * 0.999, chord * 0.99):
-        s = cat.solve_elastic(dx, dy, length, ea)
+        s = cel.solve_elastic(dx, dy, length, ea)
         assert np.isfinite(s.tension_b) and s.tension_b > 0
         tensions.append(float(s.tension_b))
     assert tensions == sorted(tensions)
-    s = cat.solve_elastic(dx, dy, chord * 0.99, ea)
+    s = cel.solve_elastic(dx, dy, chord * 0.99, ea)
     assert bool(s.taut)
     # Stretched almost straight: mean tension ~ EA * strain, and the stretched length ~ chord.
     assert (s.tension_a + s.tension_b) / 2 == pytest.approx(ea * (1 / 0.99 - 1), rel=0.02)
@@ -251,7 +252,7 @@ def test_elastic_is_finite_at_and_past_taut() -> None:
 
 
 def test_shape_lies_on_the_catenary() -> None:
-    points, lowest = cat.shape(44.0, 55.0, 80.0, 200)
+    points, lowest = cel.shape(44.0, 55.0, 80.0, 200)
     s = cat.solve(44.0, 55.0, 80.0)
     x, z = points[:, 0], points[:, 1]
     np.testing.assert_allclose(points[0], [0, 0], atol=1e-12)
@@ -261,18 +262,18 @@ def test_shape_lies_on_the_catenary() -> None:
     assert np.sum(np.hypot(np.diff(x), np.diff(z))) == pytest.approx(80.0, rel=1e-4)
     assert lowest[0] == pytest.approx(x0) and lowest[1] <= z.min() + 1e-12
     assert lowest[1] < 0  # this tether dips below the winch point
-    batch, low = cat.shape([20.0, 44.0], 55.0, [60.0, 80.0], 10)
+    batch, low = cel.shape([20.0, 44.0], 55.0, [60.0, 80.0], 10)
     assert batch.shape == (2, 10, 2) and low.shape == (2, 2)
 
 
 def test_shape_vertical_and_taut() -> None:
-    points, lowest = cat.shape(0.0, 50.0, 60.0, 7)
+    points, lowest = cel.shape(0.0, 50.0, 60.0, 7)
     np.testing.assert_allclose(lowest, [0.0, -5.0], atol=1e-12)
     np.testing.assert_allclose(points[:, 0], 0.0, atol=1e-12)
-    points, lowest = cat.shape(3.0, 4.0, 5.0, 3)
+    points, lowest = cel.shape(3.0, 4.0, 5.0, 3)
     np.testing.assert_allclose(points, [[0, 0], [1.5, 2.0], [3.0, 4.0]])
     with pytest.raises(ValueError, match="n"):
-        cat.shape(3.0, 4.0, 6.0, 1)
+        cel.shape(3.0, 4.0, 6.0, 1)
 
 
 @settings(max_examples=200, deadline=None)
