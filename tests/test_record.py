@@ -19,6 +19,7 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from twin import recording
 from twin.contract import msgs, scenario
+from twin.contract.topology import OPTIONAL
 from twin.viewers import rrd as replay
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
@@ -71,6 +72,9 @@ def test_channels_schemas_and_counts_match_the_run(recorded) -> None:
         # Every key of every simulated service, the clock and the acks are there.
         for name, keys in scenario.PROVIDES.items():
             for key in keys:
+                if key in OPTIONAL:  # not asked for in this run
+                    assert key not in counts, key
+                    continue
                 assert counts[key] == ticks + 1, key  # ticks 0..N
             assert counts[f"ack/{name}"] >= 1 and counts[f"health/{name}"] >= 1
         assert counts["clock"] >= 1 and counts["health/recorder"] >= 1

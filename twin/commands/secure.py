@@ -15,7 +15,7 @@
   only its own keys (:data:`PUTS`) and declare only its own liveliness token; the views put
   nothing.
 
-Keys are written 0600, the directory is created 0700. :class:`twin.bus.session.BusConfig` with
+Keys are written 0600, the directory is created 0700. :class:`twin.bus.config.BusConfig` with
 ``tls_dir=DIR`` (and ``identity=<service>`` for a client) uses the files; see docs/security.md.
 
 The pure helpers (:func:`make_ca`, :func:`make_cert`, :func:`acl_config`) do no I/O.
