@@ -78,6 +78,10 @@ def test_sigkilled_recorder_loses_at_most_a_second(tmp_path: Path) -> None:
                 "clock",
                 lambda _s, p: clocks.put((time.monotonic(), msgs.Clock.FromString(p).sim_time_s)),
             )
+            # Subscribed seconds before the kill: a subscription declared just before it may
+            # reach the router after the loss event went out (missed on a loaded CI runner).
+            lost: queue.SimpleQueue[str] = queue.SimpleQueue()
+            bus.subscribe("events", lambda _s, p: lost.put(msgs.Event.FromString(p).service))
             seen: list[tuple[float, float]] = [clocks.get(timeout=START_S)]
             while seen[-1][0] - seen[0][0] < 3.0:  # ~3 s of wall time after tick 0
                 seen.append(clocks.get(timeout=START_S))
@@ -86,8 +90,6 @@ def test_sigkilled_recorder_loses_at_most_a_second(tmp_path: Path) -> None:
             live_text = " ".join(live.stdout.split())
             assert f"still being written (process {recorder} (" in live_text, live_text
             assert "recorder killed?" not in live_text and "missing (" not in live_text
-            lost: queue.SimpleQueue[str] = queue.SimpleQueue()
-            bus.subscribe("events", lambda _s, p: lost.put(msgs.Event.FromString(p).service))
             os.kill(recorder, signal.SIGKILL)
             killed_at = time.monotonic()
             while lost.get(timeout=60) != "recorder":  # reported on the bus
