@@ -259,7 +259,13 @@ def test_bridge_maps_telemetry_setpoints_and_survives_bad_input(
                 latest.append(states.get_nowait())
             return latest[-1] if latest else None
 
-        assert wait_until(lambda: newest() is not None, timeout_s=10.0), proc.stdout
+        def complete() -> bool:
+            # A state goes out once a position is fresh; the attitude and SYS_STATUS of the
+            # same 50 Hz round are separate datagrams and can land after it.
+            s = newest()
+            return s is not None and s.electrical_power_w != 0.0 and s.attitude_rpy.x != 0.0
+
+        assert wait_until(complete, timeout_s=10.0), proc.stdout
         s = newest()
         # ENU world, origin 0.8 m below the EKF origin: (e, n, -d + 0.8).
         assert (s.position.x, s.position.y, s.position.z) == pytest.approx((20.0, 10.0, 30.8))
