@@ -13,7 +13,8 @@ The buoyancy of that fluid is added to the line's mass so its weight in the flui
 tether's weight in air (no added mass: Ca = 0). The setters that leak references in the
 Python wrapper (SetLine*) are never called: each geometry is a fresh input file.
 
-The input file and the stdout silencer are the dynamic plant's (``twin.physics.tether_dynamic``).
+The input file and the stdout silencer are the dynamic plant's (``twin.physics.moordyn_input``,
+``twin.physics.moordyn_wrapper``).
 
 The tension at an end is the continuous line's: the end segment's tension plus the end
 node's own loads (its half segment's weight and drag), signed as the line's pull on A and
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from twin.physics.moordyn_input import DEPTH_OFFSET_M, input_file
-from twin.physics.tether_dynamic import quiet
+from twin.physics.moordyn_wrapper import quiet
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ import scipy.linalg
 from twin.physics import catenary_elastic, moordyn_input
 from twin.physics import tether_drag as td
 from twin.physics import tether_dynamic as tdy
-from twin.physics.tether import PlantTether, TetherParams
+from twin.physics.tether import SLACK_N, PlantTether, TetherParams
 from twin.physics.wind import beaufort_mean_speed, power_law_speed
 
 A = (0.0, 0.0, 0.8)
@@ -152,7 +152,7 @@ def test_snap_at_4_s_heave_of_1_m() -> None:
         slack |= s.slack
         lowest = min(lowest, s.min_segment_tension_n)
     plant.close()
-    assert slack and lowest <= tdy.SLACK_N
+    assert slack and lowest <= SLACK_N
     assert peak > 5.0 * static
 
 
@@ -436,7 +436,7 @@ def test_the_twin_steps_the_dynamic_plant_in_the_winch_service(twin_runs) -> Non
     for m in dynamic:
         # EA x strain of the least-strained segment (the end tensions add damping, weight)
         assert 0.0 <= m.min_segment_tension_n <= max(m.tension_a_n, m.tension_b_n)
-        assert m.slack == (m.min_segment_tension_n <= tdy.SLACK_N)
+        assert m.slack == (m.min_segment_tension_n <= SLACK_N)
     assert not any(m.slack for m in quasi)
 
 

@@ -80,12 +80,9 @@ Checkpoints: :meth:`DynamicTether.snapshot` carries MoorDyn's own serialisation 
 what it does not serialise (the mesh, the reel's length and rate, the frame's height and rate)
 and the last A, B and length; a restored plant continues bit for bit.
 
-MoorDyn 2.7.2's wrapper: its setters (``SetLineUnstretchedLength``, ``...Vel``,
-``Deserialize``, ``SetDt``; ``ExternalWaveKinSet`` was measured not to) return None without
-taking a reference, and on Python 3.11 the interpreter aborts ("none_dealloc") once None's
-count runs out (~9,000 calls in a test process, two per tick here). Each call goes through
-:func:`_call`, which gives None back the references a setter was measured to drop (once per
-process, :func:`_none_losses`; zero where None is immortal or the wrapper is fixed).
+Every call of MoorDyn's Python wrapper that needs it goes through
+:mod:`twin.physics.moordyn_wrapper`: its setters drop references to None, which aborts the
+interpreter after some thousands of ticks.
 
 Where it lives is the winch service's choice (it owns A, B and the length each tick); this
 module is a pure plant with no bus or clock of its own. The simulated UAV feels
@@ -98,17 +95,15 @@ from __future__ import annotations
 
 import base64
 import contextlib
-import ctypes
 import math
-import os
-import sys
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from twin.physics import catenary, tether_drag
+from twin.physics.line_sample import sample_line
 from twin.physics.moordyn_input import (
     DEPTH_OFFSET_M,
     SHORTEST_M,
@@ -120,54 +115,10 @@ from twin.physics.moordyn_input import (
     sea_contact,
     substep_s,
 )
-from twin.physics.tether import SLACK_N, TetherParams, TetherSample, regime
+from twin.physics.moordyn_wrapper import call, none_losses, quiet, state_words
+from twin.physics.tether import TetherParams, TetherSample
 from twin.physics.tether_drag import WindProfile
 from twin.physics.tether_mesh import Mesh, chain_equilibrium, drag_chain_equilibrium, remesh
-
-
-@contextlib.contextmanager
-def quiet() -> Iterator[None]:
-    """File descriptor 1 to /dev/null for the duration (C++ output bypasses sys.stdout)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    with open(os.devnull, "wb") as null:
-        os.dup2(null.fileno(), 1)
-        try:
-            yield
-        finally:
-            os.dup2(saved, 1)
-            os.close(saved)
-
-
-# --- the wrapper's None references -------------------------------------------------------
-
-_LOSSES: dict[str, int] = {}
-_incref = ctypes.pythonapi.Py_IncRef
-_incref.argtypes = [ctypes.py_object]
-_incref.restype = None
-
-
-def _none_losses(name: str, probe) -> int:
-    """References to None one call of setter ``name`` drops, measured once per process by
-    calling ``probe()`` (a state-neutral call of it) 64 times."""
-    if name not in _LOSSES:
-        calls = 64
-        before = sys.getrefcount(None)
-        for _ in range(calls):
-            probe()
-        lost = before - sys.getrefcount(None)
-        for _ in range(max(lost, 0)):
-            _incref(None)  # give back what the probe took
-        _LOSSES[name] = max(0, round(lost / calls))
-    return _LOSSES[name]
-
-
-def _call(name: str, fn, *args):
-    """``fn(*args)``, then the references to None it dropped (see :func:`_none_losses`)."""
-    result = fn(*args)
-    for _ in range(_LOSSES[name]):
-        _incref(None)
-    return result
 
 
 def _finite_vec(name: str, value) -> np.ndarray:
@@ -175,21 +126,6 @@ def _finite_vec(name: str, value) -> np.ndarray:
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{name}={value!r} must be three finite coordinates (m)")
     return v
-
-
-def _state_words(words: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Where MoorDyn's serialised state (``words``, uint64) holds each node (``nodes``, their
-    positions now, each unique): the first word of its position's first copy (a free node's
-    row [r, v] in the integrator's state), and (node, word) for every copy of its position."""
-    bits = np.ascontiguousarray(nodes, dtype="<f8").view("<u8")
-    rows, copies = [], []
-    for k, (x, y, z) in enumerate(bits):
-        at = np.nonzero((words[:-2] == x) & (words[1:-1] == y) & (words[2:] == z))[0]
-        if not len(at):
-            raise RuntimeError("a node's position is not in MoorDyn's serialised state")
-        rows.append(at[0])
-        copies.extend((k, i) for i in at)
-    return np.array(rows), np.array(copies)
 
 
 class DynamicTether:
@@ -315,18 +251,18 @@ class DynamicTether:
         ]  # the free nodes A to B: each line's interior, J once
         self._n_kin = len(md.ExternalWaveKinGetCoordinates(system))
         zeros = [[0.0, 0.0, 0.0]] * self._n_kin
-        _none_losses("ext_wave_set", lambda: md.ExternalWaveKinSet(system, zeros, zeros, 0.0))
-        _call("ext_wave_set", md.ExternalWaveKinSet, system, zeros, zeros, 0.0)
+        none_losses("ext_wave_set", lambda: md.ExternalWaveKinSet(system, zeros, zeros, 0.0))
+        call("ext_wave_set", md.ExternalWaveKinSet, system, zeros, zeros, 0.0)
         line = self._reel or self._main
         ulen = md.GetLineUnstretchedLength(line)
-        _none_losses("ulen", lambda: md.SetLineUnstretchedLength(line, ulen))
-        _none_losses("ulenv", lambda: md.SetLineUnstretchedLengthVel(line, 0.0))
+        none_losses("ulen", lambda: md.SetLineUnstretchedLength(line, ulen))
+        none_losses("ulenv", lambda: md.SetLineUnstretchedLengthVel(line, 0.0))
         self._reel_m = lay.reel_initial_m if lay.reel_segments else lay.main_m
         self._still_fed = True  # the kinematics are zero
         self._words = np.frombuffer(md.Serialize(system), dtype="<u8").copy()
         # The ends' copies too: MoorDyn's wind coordinates read them before its next step
         ends = self._to_md(np.vstack((a, b)))
-        rows, copies = _state_words(self._words, np.vstack((self._free_md()[0], ends)))
+        rows, copies = state_words(self._words, np.vstack((self._free_md()[0], ends)))
         self._rows = rows[:-2, None] + np.arange(6)
         self._copy_node, self._copy_words = copies[:, 0], copies[:, 1:] + np.arange(3)
         self._written: tuple[np.ndarray, np.ndarray] | None = None
@@ -373,8 +309,8 @@ class DynamicTether:
 
     def _deserialize(self, data: bytes) -> None:
         md, system = self._md, self._system
-        _none_losses("deserialize", lambda: md.Deserialize(system, data))
-        _call("deserialize", md.Deserialize, system, data)
+        none_losses("deserialize", lambda: md.Deserialize(system, data))
+        call("deserialize", md.Deserialize, system, data)
 
     def _nodes_md(self) -> np.ndarray:
         """Every node, A to B (J once), in MoorDyn's frame."""
@@ -492,8 +428,8 @@ class DynamicTether:
         sea_rate = (sea_surface_z_m - self._sea_m) / dt_s
         self._move_frame(sea_rate)
         line = self._reel or self._main
-        _call("ulen", md.SetLineUnstretchedLength, line, self._reel_m)
-        _call("ulenv", md.SetLineUnstretchedLengthVel, line, reel_rate)
+        call("ulen", md.SetLineUnstretchedLength, line, self._reel_m)
+        call("ulenv", md.SetLineUnstretchedLengthVel, line, reel_rate)
         self._feed_wind(wind)
         frame = np.array((0.0, 0.0, sea_rate))
         va, vb = (a - self.a) / dt_s - frame, (b - self.b) / dt_s - frame
@@ -528,12 +464,12 @@ class DynamicTether:
             u = f[:, None] * np.asarray(wind.velocity, dtype=float)
         u[:, 2] -= self._sea_rate
         zeros = [[0.0, 0.0, 0.0]] * self._n_kin
-        _call("ext_wave_set", md.ExternalWaveKinSet, self._system, u.tolist(), zeros, self.t)
+        call("ext_wave_set", md.ExternalWaveKinSet, self._system, u.tolist(), zeros, self.t)
         self._still_fed = still
 
     def sample(self, sea_surface_z_m: float = 0.0, with_shape: bool = True) -> TetherSample:
         """The tether now, as :meth:`twin.physics.tether.PlantTether.solve` gives it."""
-        md, p = self._md, self.params
+        md = self._md
         nodes = self._nodes_md()
         nodes[:, 2] += self._sea_m - DEPTH_OFFSET_M
         first, last = self._lines[0], self._main
@@ -542,40 +478,16 @@ class DynamicTether:
         t_a += md.GetLineNodeDrag(first, 0)
         t_b = np.subtract(md.GetLineNodeTen(last, n_last), md.GetLineNodeWeight(last, n_last))
         t_b -= md.GetLineNodeDrag(last, n_last)
-        s = self._arc_m()
-        seg = np.diff(nodes, axis=0)
-        stretched = np.sqrt((seg * seg).sum(axis=1))
-        strain = stretched / np.diff(s) - 1.0
-        min_t = float(max(0.0, p.ea_n * strain.min()))
-        a, b = nodes[0], nodes[-1]
-        dx = max(math.hypot(b[0] - a[0], b[1] - a[1]), 1e-6)
-        dy = float(b[2] - a[2])
-        alpha = math.atan2(t_a[2], math.hypot(t_a[0], t_a[1]))
-        low = int(np.argmin(nodes[:, 2]))
-        lowest = (float(nodes[low, 0]), float(nodes[low, 1]), float(nodes[low, 2]))
-        clearance = lowest[2] - sea_surface_z_m
-        shape: list[tuple[float, float, float]] = []
-        if with_shape:
-            q = np.linspace(0.0, s[-1], p.shape_points)
-            cols = [np.interp(q, s, nodes[:, k]) for k in range(3)]
-            shape = list(zip(*(c.tolist() for c in cols), strict=True))
-        return TetherSample(
-            dx_m=dx,
-            dy_m=dy,
-            length_m=self.length_m,
-            a_m=math.hypot(t_a[0], t_a[1]) / self.w,
-            tension_a_n=float(np.linalg.norm(t_a)),
-            tension_b_n=float(np.linalg.norm(t_b)),
-            alpha_rad=alpha,
-            beta_rad=math.atan2(t_b[2], math.hypot(t_b[0], t_b[1])),
-            clearance_m=clearance,
-            regime=regime(alpha, math.hypot(dx, dy), self.length_m, clearance),
-            force_on_uav=(float(-t_b[0]), float(-t_b[1]), float(-t_b[2])),
-            shape=shape,
-            lowest_point=lowest,
-            stretch_m=float(stretched.sum() - s[-1]),
-            min_segment_tension_n=min_t,
-            slack=min_t <= SLACK_N,
+        return sample_line(
+            nodes,
+            self._arc_m(),
+            t_a,
+            t_b,
+            self.params,
+            self.w,
+            self.length_m,
+            sea_surface_z_m,
+            with_shape,
         )
 
     @property
