@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from twin.commands import main as cli
-from twin.contract import deprecated, scenario
+from twin.contract import deprecated, run_tables, scenario
 from twin.service import options
 from twin.services import recorder
 
@@ -103,7 +103,7 @@ def test_help_shows_the_new_spellings_only() -> None:
         text = p.format_help()
         assert not OLD.search(text), (p.prog, OLD.search(text))
     launch = option(command("launch"), "--clock")
-    assert launch is not None and launch.choices == scenario.CLOCKS
+    assert launch is not None and launch.choices == run_tables.CLOCKS
     viewer = command("viewer").format_help()
     assert "--show spawn|web|URL" in viewer
 

@@ -17,6 +17,7 @@ from twin import __version__, recording
 from twin.bus.config import BusConfig, make_config
 from twin.contract import scenario
 from twin.contract.defaults import RATE_HZ
+from twin.contract.run_tables import LOSS_POLICIES
 from twin.coordinator.launch import LaunchOptions, launch
 from twin.service.options import HOST, add_clock, add_rate_hz, add_twin_options, lease_ms
 from twin.viewers import foxglove_live
@@ -122,7 +123,7 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--on-loss",
-        choices=scenario.LOSS_POLICIES,
+        choices=LOSS_POLICIES,
         help="when a service dies or hangs: restart it from its checkpoint (with back-off), "
         "continue without it, or stop the run (default: the scenario's supervision.on_loss, "
         "restart)",

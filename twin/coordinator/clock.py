@@ -10,7 +10,7 @@ keeps the books of that exchange and makes the messages; the supervisor's loop
 from __future__ import annotations
 
 from twin.contract import msgs
-from twin.contract.scenario import RunParams
+from twin.contract.run_tables import RunParams
 
 
 class Grants:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from twin.contract import msgs
-from twin.contract.scenario import SupervisionParams
+from twin.contract.run_tables import SupervisionParams
 from twin.coordinator.summary import Fault
 from twin.service.resume import Resume
 

@@ -17,8 +17,8 @@ from typing import Any
 
 from twin.bus.config import BusConfig
 from twin.bus.endpoints import DEFAULT_ENDPOINT
-from twin.contract import scenario
 from twin.contract.deprecated import deprecated
+from twin.contract.run_tables import CLOCKS
 from twin.service.argtypes import bounded_int
 
 lease_ms = bounded_int(100)
@@ -133,9 +133,9 @@ def add_clock(p: argparse.ArgumentParser, *, flags: bool = False) -> None:
     """``--clock lockstep|realtime``; ``flags``: also the ``--lockstep``/``--realtime`` of
     ``twin launch`` before issue 24."""
     group = p.add_mutually_exclusive_group()
-    new = group.add_argument("--clock", choices=scenario.CLOCKS, help=CLOCK_HELP)
+    new = group.add_argument("--clock", choices=CLOCKS, help=CLOCK_HELP)
     if flags:
-        for clock in scenario.CLOCKS:
+        for clock in CLOCKS:
             renamed(group, f"--{clock}", new, const=clock)
 
 

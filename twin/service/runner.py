@@ -36,6 +36,7 @@ from google.protobuf.message import Message
 from twin.bus.process import StopFlag, die_with_parent
 from twin.bus.session import Bus, open_when_up
 from twin.contract import msgs, scenario
+from twin.contract.run_tables import RunParams
 from twin.contract.topology import SUPERVISOR
 from twin.contract.validate import InvalidMessage
 from twin.physics import warm
@@ -135,7 +136,7 @@ class ServiceRunner:
         self,
         service: Service,
         bus: Bus,
-        run: scenario.RunParams,
+        run: RunParams,
         absent: list[str] = (),
         checkpoint_every: int = 0,
         resume: Resume | None = None,

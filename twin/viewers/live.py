@@ -37,7 +37,8 @@ from twin.bus.endpoints import free_port
 from twin.bus.process import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs
-from twin.contract.scenario import PROVIDES, PROVIDES_KEYS
+from twin.contract.run_tables import PROVIDES_KEYS
+from twin.contract.scenario import PROVIDES
 from twin.contract.topology import OPTIONAL, VIEWS
 from twin.viewers import scene as rerun_scene
 
