@@ -1,8 +1,9 @@
 """``twin check``: the verdicts on synthetic streams, the bus path, the CLI's exit codes.
 
-The judging (:func:`twin.commands.check.assess`) is tested on streams built here with known
-flaws; the observing (:func:`twin.commands.check.observe`) on a real router, with a lockstep clock
-published by the test and with the simulated twin itself (its own uav service must pass).
+The judging (:func:`twin.commands.check_verdicts.assess`) is tested on streams built here with
+known flaws; the observing (:func:`twin.commands.check_watch.observe`) on a real router, with a
+lockstep clock published by the test and with the simulated twin itself (its own uav service
+must pass).
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ from pathlib import Path
 import pytest
 
 from twin.commands import check
-from twin.commands.check import KeyStats, Observation, assess
-from twin.contract import msgs
+from twin.commands.check_verdicts import assess
+from twin.commands.check_watch import KeyStats, Observation, UsageError
+from twin.contract import msgs, scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 LOCKSTEP, REALTIME = msgs.CLOCK_MODE_LOCKSTEP, msgs.CLOCK_MODE_REALTIME
@@ -152,7 +154,7 @@ def test_liveliness_must_be_there_and_stay() -> None:
 
 
 def test_every_key_of_a_service_is_checked() -> None:
-    keys = {k: KeyStats(k, msgs.message_type_for(k)) for k in check.scenario.PROVIDES["planner"]}
+    keys = {k: KeyStats(k, msgs.message_type_for(k)) for k in scenario.PROVIDES["planner"]}
     for i in range(150):
         for k in ("planner/reference", "winch/command"):
             msg = msgs.message_type_for(k)()
@@ -319,7 +321,7 @@ def test_check_a_secured_twin(tmp_path, twin_id) -> None:
         thread.start()
         report = check.check("uav", [endpoint], twin_id, duration_s=1.0, tls_dir=str(tls))
         assert report["conformant"], report["problems"]
-        with pytest.raises(check.UsageError, match="needs --secure"):
+        with pytest.raises(UsageError, match="needs --secure"):
             check.check("uav", [endpoint], twin_id, duration_s=1.0)
     finally:
         running = False
