@@ -41,6 +41,7 @@ from twin.bus.endpoints import loopback_endpoint  # noqa: E402
 from twin.bus.process import StopFlag  # noqa: E402
 from twin.bus.session import start_router  # noqa: E402
 from twin.contract import msgs  # noqa: E402
+from twin.viewers import rerun_process  # noqa: E402
 from twin.viewers import rrd as replay  # noqa: E402
 
 
@@ -154,7 +155,7 @@ def replay_hour(hours: float, workdir: Path) -> dict:
     native = workdir / "hour-native.rrd"
     t = time.perf_counter()
     subprocess.run(
-        [replay.rerun_binary(), "mcap", "convert", str(src), "-o", str(native)],
+        [rerun_process.rerun_binary(), "mcap", "convert", str(src), "-o", str(native)],
         check=True,
         capture_output=True,
     )

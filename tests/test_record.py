@@ -20,7 +20,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from twin import recording
 from twin.contract import msgs, scenario
 from twin.contract.topology import OPTIONAL
-from twin.viewers import rrd as replay
+from twin.viewers import rerun_process
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 
@@ -220,7 +220,7 @@ def test_derived_log_times_only_go_forward(recorded) -> None:
             derived += 1
     assert derived > 0
     done = subprocess.run(
-        [replay.rerun_binary(), "mcap", "check", str(path)],
+        [rerun_process.rerun_binary(), "mcap", "check", str(path)],
         capture_output=True,
         text=True,
         timeout=120,

@@ -15,6 +15,7 @@ from twin import recording
 from twin.contract import msgs
 from twin.viewers import rrd as replay
 from twin.viewers import scene as rerun_scene
+from twin.viewers.layout import blueprint
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -172,7 +173,7 @@ def test_blueprint_layout() -> None:
         else:
             views.append(type(node).__name__)
 
-    walk(rerun_scene.blueprint(rerun_scene.columns_of({})).root_container)
+    walk(blueprint(rerun_scene.columns_of({})).root_container)
     # Whole scene and close-up; three tabs of two plots (was six stacked); one short log.
     assert sorted(views) == sorted(["Spatial3DView"] * 2 + ["TimeSeriesView"] * 6 + ["TextLogView"])
 

@@ -26,6 +26,7 @@ from twin.physics.line_loads import RainflowCounter, SnapCounter
 from twin.physics.power_line import PowerLine, PowerParams, thrust_limit_n
 from twin.viewers import rrd as replay
 from twin.viewers import scene as rerun_scene
+from twin.viewers.layout import blueprint
 
 POWER_ENTITIES = (
     "/plots/power/supply",
@@ -185,7 +186,7 @@ def _replayed(tmp_path, name: str, by_key: dict) -> tuple[dict[str, list[float]]
             for child in node.contents:
                 walk(child)
 
-    walk(rerun_scene.blueprint(rerun_scene.columns_of(by_key)).root_container)
+    walk(blueprint(rerun_scene.columns_of(by_key)).root_container)
     return {k: [v for _, v in sorted(pairs)] for k, pairs in values.items()}, tabs
 
 

@@ -9,8 +9,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from twin.viewers import rerun_process
 from twin.viewers import scene as rerun_scene
-from twin.viewers.rrd import convert, rerun_binary, web_url
+from twin.viewers.rrd import convert
 
 
 def _interrupt(_signum: int, _frame: Any) -> None:
@@ -25,13 +26,15 @@ def serve_web(rrd: Path, web_port: int, grpc_port: int) -> int:
     Returns the server's exit code, or 0 when stopped by a signal.
     """
     previous = signal.signal(signal.SIGTERM, _interrupt)
-    proc = rerun_scene.start_web_server(web_port, grpc_port, rrd)
+    proc = rerun_process.start_web_server(web_port, grpc_port, rrd)
     try:
-        print(f"serving the web viewer (loopback only): {web_url(web_port, grpc_port)}")
+        print(
+            f"serving the web viewer (loopback only): {rerun_process.web_url(web_port, grpc_port)}"
+        )
         print("Ctrl-C to stop", flush=True)
         return proc.wait()
     except KeyboardInterrupt:
-        rerun_scene.stop_server(proc)
+        rerun_process.stop_server(proc)
         return 0
     finally:
         signal.signal(signal.SIGTERM, previous)
@@ -45,7 +48,7 @@ def _replay(args: argparse.Namespace) -> int:
     out: Path | None = Path(args.save) if args.save else src.with_suffix(".rrd")
     if args.connect and not args.save:
         out = None
-    rerun_scene.analytics_off()
+    rerun_process.analytics_off()
     try:
         cols, sent, wall = convert(src, save=out, connect=args.connect)
     except (OSError, ValueError) as exc:  # not MCAP, not the twin's, cannot write the .rrd
@@ -71,11 +74,11 @@ def _replay(args: argparse.Namespace) -> int:
     at_s = rerun_scene.first_event_s(cols)
     if at_s is not None:  # the viewer opens at the start: say where to look
         print(f"first warning or error at {at_s:.2f} s of sim time (see the events log)")
-    binary = rerun_binary()
+    binary = rerun_process.rerun_binary()
     if args.web:
         return serve_web(out, args.web_port, args.grpc_port)
-    if args.spawn or (not args.save and rerun_scene.has_display()):
-        env = rerun_scene.analytics_off_env()
+    if args.spawn or (not args.save and rerun_process.has_display()):
+        env = rerun_process.analytics_off_env()
         subprocess.Popen([binary, str(out)], start_new_session=True, env=env)
         print(f"opened {out} in the Rerun viewer")
     else:

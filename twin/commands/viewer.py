@@ -10,7 +10,7 @@ import zenoh
 from twin.bus.endpoints import default_connect
 from twin.bus.process import StopFlag
 from twin.service.options import add_twin_options, renamed
-from twin.viewers import scene as rerun_scene
+from twin.viewers import rerun_process
 from twin.viewers.live import NAME, QUEUE_MESSAGES, LiveViewer, ViewerOptions
 
 
@@ -38,7 +38,7 @@ def _viewer(args: argparse.Namespace) -> int:
         serve_after_stop=not args.exit_at_stop,
     )
     if opts.show is None and opts.save is None:
-        opts.show = "spawn" if rerun_scene.has_display() else "web"
+        opts.show = "spawn" if rerun_process.has_display() else "web"
     stop = StopFlag()
     viewer = LiveViewer(opts)
     try:

@@ -39,7 +39,9 @@ from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.contract.scenario import PROVIDES, PROVIDES_KEYS
 from twin.contract.topology import OPTIONAL, VIEWS
+from twin.viewers import rerun_process
 from twin.viewers import scene as rerun_scene
+from twin.viewers.layout import blueprint
 
 BATCH_S = 0.2
 """Wall time between two batches sent to Rerun (s)."""
@@ -161,18 +163,20 @@ class LiveViewer:
         grpc = self.opts.grpc_port or free_port()
         if show == "web":
             web = self.opts.web_port or free_port()
-            self.server = rerun_scene.start_web_server(web, grpc)
+            self.server = rerun_process.start_web_server(web, grpc)
             _wait_port(web, self.server, SERVER_UP_S)
-            print(f"serving the live web viewer (loopback only): {rerun_scene.web_url(web, grpc)}")
+            print(
+                f"serving the live web viewer (loopback only): {rerun_process.web_url(web, grpc)}"
+            )
         else:
-            if not rerun_scene.has_display():
+            if not rerun_process.has_display():
                 raise OSError("--show spawn needs a display (DISPLAY or WAYLAND_DISPLAY)")
-            cmd = [rerun_scene.rerun_binary(), "--port", str(grpc)]
+            cmd = [rerun_process.rerun_binary(), "--port", str(grpc)]
             self.server = subprocess.Popen(
                 cmd,
                 start_new_session=True,
                 stdin=subprocess.DEVNULL,
-                env=rerun_scene.analytics_off_env(),
+                env=rerun_process.analytics_off_env(),
             )
             print(f"opened the Rerun viewer (gRPC port {grpc})")
         _wait_port(grpc, self.server, SERVER_UP_S)
@@ -190,7 +194,7 @@ class LiveViewer:
             sinks.append(rr.FileSink(str(self.opts.save)))
         if self.url:
             sinks.append(rr.GrpcSink(self.url))
-        rec.set_sinks(*sinks, default_blueprint=rerun_scene.blueprint(first, live=True))
+        rec.set_sinks(*sinks, default_blueprint=blueprint(first, live=True))
         rec.send_recording_name(f"live: twin {self.opts.twin_id}")
         rerun_scene.log_styles(rec)
         return rec
@@ -278,11 +282,11 @@ class LiveViewer:
             self._rec.flush()
             self._rec.disconnect()
         if self.server is not None:
-            rerun_scene.stop_server(self.server)
+            rerun_process.stop_server(self.server)
 
     def run(self, stop: StopFlag) -> ViewerResult:
         """Subscribe and show until the run stops (or a signal); returns what it did."""
-        rerun_scene.analytics_off()
+        rerun_process.analytics_off()
         self.url = self.start_sink()
         secure = self.opts.tls_dir
         cfg = BusConfig(

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from twin import recording
 from twin.viewers import scene as rerun_scene
+from twin.viewers.layout import blueprint
 
 APP_ID, TIMELINE = rerun_scene.APP_ID, rerun_scene.TIMELINE
 Columns = rerun_scene.Columns
@@ -49,9 +50,6 @@ def load_files(files: list[Path], dedup: recording.Dedup | None = None) -> Colum
     return cols
 
 
-rerun_binary = rerun_scene.rerun_binary
-
-
 def convert(
     path: str | Path,
     *,
@@ -76,7 +74,7 @@ def convert(
     cols = load_files(files[:1], dedup)
     rid = recording_id or f"{Path(path).stem}"
     rec = rr.RecordingStream(APP_ID, recording_id=rid, send_properties=False)
-    bp = rerun_scene.blueprint(cols)
+    bp = blueprint(cols)
     sinks = []
     if save is not None:
         Path(save).parent.mkdir(parents=True, exist_ok=True)
@@ -110,6 +108,3 @@ def convert(
     rec.flush()
     rec.disconnect()
     return cols, sent, time.perf_counter() - started
-
-
-web_url = rerun_scene.web_url

@@ -2,10 +2,11 @@
 
 Both turn batches of decoded messages into :class:`Columns` (:func:`columns_of`) and send
 them with :func:`send` (one ``send_columns`` call per entity), after :func:`log_styles`
-(colours, widths, labels: static, once per stream), with the layout of :func:`blueprint`.
-``twin replay`` makes one batch per recorded file, the live viewer one per fraction of a
-second of wall time; the entity paths, timelines (``sim_time``, ``tick``) and blueprint are
-the same.
+(colours, widths, labels: static, once per stream), with the layout of
+:func:`twin.viewers.layout.blueprint`. ``twin replay`` makes one batch per recorded file, the
+live viewer one per fraction of a second of wall time; the entity paths, timelines
+(``sim_time``, ``tick``) and blueprint are the same. The Rerun program they send to is started
+by :mod:`twin.viewers.rerun_process`.
 
 Widths and point sizes are in ui points (scale-independent): a 1 px tether in a 60 m frame
 was invisible. The wind arrow is :data:`twin.recording.WIND_ARROW_M_PER_MPS` long per m/s, as in
@@ -14,17 +15,9 @@ the recording's Foxglove scene.
 
 from __future__ import annotations
 
-import contextlib
-import json
-import os
 import re
-import shutil
-import signal
-import subprocess
-import urllib.parse
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -36,10 +29,6 @@ from twin.physics import catenary_elastic
 
 APP_ID = "tethertwin"
 TIMELINE = "sim_time"
-CLOSE_UP_M = 10.0
-"""Size of the close-up 3-D view around the winch point (m)."""
-CLEARANCE_RANGE_M = (-0.5, 2.0)
-"""Fixed y range of the clearance plot (m): a constant 0.8 m must not auto-scale to noise."""
 
 WANTED = {
     "usv/state": msgs.UsvState,
@@ -53,103 +42,6 @@ WANTED = {
     "events": msgs.Event,
 }
 """The keys shown, and their message types."""
-
-# -- analytics ------------------------------------------------------------------------------
-
-
-def analytics_off_env(env: dict[str, str] | None = None) -> dict[str, str]:
-    """``env`` (default: this process's) with Rerun's analytics switched off.
-
-    Rerun (SDK and viewer) reads ``$XDG_CONFIG_HOME/rerun/analytics.json``; the switch is
-    ``analytics_enabled`` in that file, written by ``rerun analytics disable`` (no environment
-    variable turns it off). The twin points ``XDG_CONFIG_HOME`` of what it starts at a
-    directory of its own (``~/.cache/tethertwin/rerun-config``) where it has run that command,
-    leaving the user's own config alone.
-    """
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tethertwin"
-    conf = base / "rerun-config"
-    path = conf / "rerun" / "analytics.json"
-    try:
-        ok = json.loads(path.read_text()).get("analytics_enabled") is False
-    except (OSError, ValueError, AttributeError):
-        ok = False
-    out = dict(os.environ if env is None else env, XDG_CONFIG_HOME=str(conf))
-    if not ok:  # Rerun's own command writes the file it reads (a partial one counts as on)
-        conf.mkdir(parents=True, exist_ok=True)
-        cmd = [rerun_binary(), "analytics", "disable"]
-        subprocess.run(cmd, env=out, stdin=subprocess.DEVNULL, capture_output=True, check=False)
-    return out
-
-
-def analytics_off() -> None:
-    """Switch Rerun's analytics off for this process (call before the first stream)."""
-    os.environ.update(analytics_off_env())
-
-
-def has_display() -> bool:
-    """Whether a native viewer can open here (DISPLAY or WAYLAND_DISPLAY)."""
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def rerun_binary() -> str:
-    """The real ``rerun`` executable shipped in rerun-sdk (not the Python shim on PATH)."""
-    import rerun_cli
-
-    path = Path(rerun_cli.__file__).with_name("rerun")
-    return str(path) if path.exists() else (shutil.which("rerun") or "rerun")
-
-
-def web_url(web_port: int, grpc_port: int) -> str:
-    """The address of a served web viewer, already pointed at its gRPC server."""
-    data = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
-    return f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(data, safe='')}"
-
-
-def first_event_s(cols: Columns) -> float | None:
-    """Sim time of the first warning or error (what ``twin replay`` points the user at)."""
-    times = [e[0] for e in cols.events if e[2] >= msgs.SEVERITY_WARNING]
-    return min(times) if times else None
-
-
-def start_web_server(web_port: int, grpc_port: int, rrd: Path | None = None) -> Any:
-    """Rerun's web viewer and gRPC server on 127.0.0.1 only (a Popen, its own process group),
-    serving ``rrd`` or, without it, what is sent to ``rerun+http://127.0.0.1:GRPC/proxy``.
-
-    ``--serve-web`` only serves: ``--web-viewer`` would also open a browser on this host.
-    """
-    cmd = [rerun_binary(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port)]
-    cmd += ["--web-viewer-port", str(web_port), *([str(rrd)] if rrd is not None else [])]
-    return subprocess.Popen(
-        cmd,
-        start_new_session=True,
-        stdin=subprocess.DEVNULL,
-        env=analytics_off_env(),
-        preexec_fn=_die_with_parent,
-    )
-
-
-def _die_with_parent() -> None:
-    """In the server's process before exec: SIGTERM when its parent dies (Linux
-    PR_SET_PDEATHSIG), so a SIGKILLed viewer or replay leaves no server behind (it leads
-    its own process group, which a kill of the parent's group does not reach)."""
-    import ctypes
-
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None).prctl(1, signal.SIGTERM)
-
-
-def stop_server(proc: Any, grace_s: float = 5.0) -> None:
-    """Stop a server of :func:`start_web_server`: its whole group, SIGTERM then SIGKILL, so
-    no port stays bound."""
-    with contextlib.suppress(ProcessLookupError):
-        os.killpg(proc.pid, signal.SIGTERM)
-    try:
-        proc.wait(timeout=grace_s)
-    except subprocess.TimeoutExpired:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-
 
 # -- messages -> columns --------------------------------------------------------------------
 
@@ -295,6 +187,12 @@ def columns_of(by_key: dict[str, list[Any]], run: dict[str, str] | None = None) 
     return cols
 
 
+def first_event_s(cols: Columns) -> float | None:
+    """Sim time of the first warning or error (what ``twin replay`` points the user at)."""
+    times = [e[0] for e in cols.events if e[2] >= msgs.SEVERITY_WARNING]
+    return min(times) if times else None
+
+
 def _merged(key: str, *tables: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Ticks and ``key`` of several batches' tables, in tick order (stable)."""
     parts = [t for t in tables if t and len(t["tick"])]
@@ -385,9 +283,6 @@ _SERIES = {
     "plots/voltage/supply": ("supply at the winch (V)", [30, 120, 220]),
     "plots/conductor/temperature": ("conductor (C)", [250, 120, 30]),
 }
-POWER_PLOTS = ("plots/voltage", "plots/conductor")
-"""The power line's own plots (``power/state``, in a tab of their own when a run has it); its
-supply and loss join the power plot."""
 
 _REGIME_COLOURS = {
     # regime -> colour of the flown tether: orange in the operating region, red when it is
@@ -586,105 +481,3 @@ def _send_events(
 def _path_part(name: str) -> str:
     """A service name as one entity-path part (``uav#1`` -> ``uav_1``)."""
     return re.sub(r"[^A-Za-z0-9_-]", "_", name) or "unknown"
-
-
-# -- layout ---------------------------------------------------------------------------------
-
-
-def _eyes(cols: Columns | None) -> tuple[Any, Any]:
-    """Cameras of the whole scene (from the side, -y) and of the close-up on the winch point.
-
-    Without columns (a live viewer before its first data): the world frame's origin is
-    below the winch point's mean position, so the close-up looks there.
-    """
-    import rerun.blueprint as rrb
-
-    a = np.array([0.0, 0.0, 0.8])
-    whole = None
-    if cols is not None and cols.usv and len(cols.usv["t"]):
-        a = cols.usv["a"].mean(axis=0)
-        if cols.uav and len(cols.uav["t"]):
-            b = cols.uav["b"].mean(axis=0)
-            mid, span = (a + b) / 2, max(float(np.linalg.norm(b - a)), 5.0)
-            whole = rrb.EyeControls3D(
-                position=mid + np.array([-0.2 * span, -1.5 * span, 0.1 * span]),
-                look_target=mid,
-                eye_up=[0.0, 0.0, 1.0],
-            )
-    d = CLOSE_UP_M
-    close = rrb.EyeControls3D(
-        position=a + np.array([-0.25 * d, -0.9 * d, 0.3 * d]),
-        look_target=a + np.array([0.15 * d, 0.0, 0.0]),
-        eye_up=[0.0, 0.0, 1.0],
-    )
-    return whole, close
-
-
-def _plot(origin: str, name: str, **kw: Any) -> Any:
-    import rerun.blueprint as rrb
-
-    legend = rrb.PlotLegend(corner="LeftTop", visible=True)
-    return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend, **kw)
-
-
-def blueprint(cols: Columns | None = None, live: bool = False) -> Any:
-    """The layout of replay and live viewer: the 3-D scene and a close-up of the winch point
-    on the left; on the right three tabs of two plots each (units in every title and name;
-    a fourth, the power line's voltage and conductor temperature, when ``cols`` has
-    ``power/state``), and a short events log below them. A replay opens paused at the
-    start of ``sim_time`` (a blueprint cannot place the time cursor); ``live`` follows the
-    newest data.
-
-    With ``cols`` the whole-scene camera looks at the tether from the side (-y).
-    """
-    import rerun.blueprint as rrb
-
-    whole, close = _eyes(cols)
-    clearance = rrb.ScalarAxis(range=CLEARANCE_RANGE_M, zoom_lock=False)
-    tabs = rrb.Tabs(
-        rrb.Vertical(
-            _plot("plots/tension", "tension at A, B and least vs planned (N)"),
-            _plot("plots/length", "tether length vs reference (m)"),
-            name="tether",
-        ),
-        rrb.Vertical(
-            _plot("plots/clearance", "lowest point above the sea (m)", axis_y=clearance),
-            _plot("plots/heave", "heave vs tolerance at fixed length (m)"),
-            name="sea",
-        ),
-        rrb.Vertical(
-            _plot("plots/wind", "wind speed (m/s)"),
-            _plot("plots/power", "power (W)"),
-            name="wind, power",
-        ),
-        *(
-            [
-                rrb.Vertical(
-                    _plot(POWER_PLOTS[0], "power line: voltage (V)"),
-                    _plot(POWER_PLOTS[1], "power line: conductor temperature (C)"),
-                    name="power line",
-                )
-            ]
-            if cols is not None and cols.power
-            else []
-        ),
-        active_tab=0,
-    )
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Spatial3DView(origin="world", name="tether, boat and UAV", eye_controls=whole),
-                rrb.Spatial3DView(
-                    origin="world", name=f"winch point, {CLOSE_UP_M:.0f} m", eye_controls=close
-                ),
-                row_shares=[3, 2],
-            ),
-            rrb.Vertical(tabs, rrb.TextLogView(origin="events", name="events"), row_shares=[4, 1]),
-            column_shares=[11, 9],
-        ),
-        rrb.TimePanel(
-            timeline=TIMELINE, state="collapsed", play_state="following" if live else "paused"
-        ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-    )
