@@ -28,7 +28,7 @@ from PIL import Image
 from rich.console import Console
 
 from twin.bus.endpoints import free_port
-from twin.campaign import report, run, spec
+from twin.campaign import report, run, spec, tables
 from twin.campaign.run import KEY, figures, read_results, run_campaign, run_mission
 from twin.commands.main import main
 from twin.contract import scenario
@@ -415,14 +415,14 @@ def test_a_failed_first_mission_keeps_every_figure(failing_first) -> None:
     table = pq.read_table(path)
     types = {f.name: f.type for f in table.schema}
     ran = [r for r in came if not r["error"]]
-    names = set(ran[0]) - {"seed", KEY, "error", "mission_wall_s", report.R, "planner.height_m"}
+    names = set(ran[0]) - {"seed", KEY, "error", "mission_wall_s", tables.R, "planner.height_m"}
     assert {"tension_b_max_n", "time_fouled_s", "uav_power_mean_w"} <= names  # the figures
     want = {name: run.DESIGN_COLUMNS.get(name, pa.float64()) for name in names}
     assert {name: types.get(name) for name in names} == want  # were 7 columns
     assert types["snap_count"] == pa.int64()  # the designer's count, an integer
     # sea-state-4 has no power model, breaking strength or fatigue curve: null, not NaN
     assert all(r["min_v_uav_v"] is None and r["safety_factor_min"] is None for r in ran)
-    assert types[report.R] == pa.float64() and types["planner.height_m"] == pa.int64()
+    assert types[tables.R] == pa.float64() and types["planner.height_m"] == pa.int64()
     assert types["seed"] == pa.int64() and types["error"] == pa.string()
     by_key = {r[KEY]: r for r in table.to_pylist()}
     for row in ran:  # every figure of the missions that ran is in the file, as it came
@@ -461,7 +461,7 @@ def test_report_counts_failed_missions_per_cell_and_never_ranks_one_best(
     # r alone: r = 1.2 pools a mission that ran at 30 m (peak T_B 31.5 N) and the failed one
     # at 50 m; 0.46's two ran (25.2 and 43.4 N, mean 34.3). Leaving the failure out, 1.2
     # would be "best".
-    text = report.write_report(path, tmp_path / "by-r", by=[report.R]).read_text()
+    text = report.write_report(path, tmp_path / "by-r", by=[tables.R]).read_text()
     assert "| 1.2 | 1 | **1** |" in text and "| 0.46 **best** | 2 | 0 |" in text
     assert "1.2 **best**" not in text and "- all: r = 0.46" in text
     # in each table: fouling, offsets, winch, and the design table (snap loads are counted
@@ -481,9 +481,9 @@ def test_report_rows_are_cells_of_every_matrix_key_or_the_by_keys(
 ) -> None:
     path, _ = failing_first
     rows = read_results(path)
-    keys = report.matrix_keys(rows)
-    assert keys == [report.R, "planner.height_m"]  # not only Hs, strategy and r
-    cells = report.fouling_table(rows, keys)
+    keys = tables.matrix_keys(rows)
+    assert keys == [tables.R, "planner.height_m"]  # not only Hs, strategy and r
+    cells = tables.fouling_table(rows, keys)
     every = [(0.46, 30), (0.46, 50), (1.2, 30), (1.2, 50)]
     assert [tuple(e["cell"].values()) for e in cells] == every
     assert [(e["n"], e["failed"]) for e in cells] == [(1, 0), (1, 0), (1, 0), (0, 1)]
@@ -503,10 +503,10 @@ def test_the_wilson_interval_holds_its_proportion() -> None:
     an error bar below its point, which stopped the report of a cell fouled in every seed."""
     for n in range(1, 300):
         for k in range(n + 1):
-            lo, hi = report.wilson(k, n)
+            lo, hi = tables.wilson(k, n)
             assert 0.0 <= lo <= k / n <= hi <= 1.0, (k, n)
-    assert report.wilson(4, 4)[1] == 1.0 and report.wilson(0, 4)[0] == 0.0
-    assert report.wilson(0, 4)[1] == pytest.approx(0.4899, abs=1e-4)  # 4 seeds, none fouled
+    assert tables.wilson(4, 4)[1] == 1.0 and tables.wilson(0, 4)[0] == 0.0
+    assert tables.wilson(0, 4)[1] == pytest.approx(0.4899, abs=1e-4)  # 4 seeds, none fouled
 
 
 def test_a_cell_that_fouled_in_every_seed_is_reported(failing_first, tmp_path: Path) -> None:
@@ -517,6 +517,6 @@ def test_a_cell_that_fouled_in_every_seed_is_reported(failing_first, tmp_path: P
             r["time_fouled_s"] = 1.0
     fouled = tmp_path / "results.parquet"
     pq.write_table(pa.Table.from_pylist(rows, schema=pq.read_schema(path)), fouled)
-    text = report.write_report(fouled, tmp_path / "report", by=[report.R]).read_text()
+    text = report.write_report(fouled, tmp_path / "report", by=[tables.R]).read_text()
     assert "| 0.46 | 2 | 0 | 1.00 [0.34, 1.00] |" in text
     assert (tmp_path / "report" / "fouling.png").stat().st_size > 10_000

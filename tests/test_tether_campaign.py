@@ -22,7 +22,7 @@ import pytest
 from dask.distributed import LocalCluster
 from rich.console import Console
 
-from twin.campaign import report, spec
+from twin.campaign import report, spec, tables
 from twin.campaign.run import DESIGN_COLUMNS, read_results, run_campaign
 
 DURATION_S = 10.0
@@ -44,7 +44,7 @@ POWER_COLUMNS = {
 def _reduced(name: str, duration_s: float, **matrix: tuple) -> spec.Spec:
     """The packaged tether-design campaign with ``matrix``, one seed."""
     packaged = spec.load("tether-design")
-    assert set(packaged.matrix) >= {GAUGE, VOLTS, report.METHOD, report.HS}
+    assert set(packaged.matrix) >= {GAUGE, VOLTS, tables.METHOD, tables.HS}
     assert 300.0 in packaged.matrix[VOLTS] and {18, 26} <= set(packaged.matrix[GAUGE])
     return dataclasses.replace(
         packaged, name=name, duration_s=duration_s, seeds=(1,), matrix=dict(matrix)
@@ -60,15 +60,15 @@ def campaigns(tmp_path_factory: pytest.TempPathFactory) -> dict[str, pa.Table]:
             "gauges",
             DURATION_S,
             **{GAUGE: (18, 26), VOLTS: (300.0,), POWER: (True, False)},
-            **{report.METHOD: ("slack",), report.HS: (3.0,)},
+            **{tables.METHOD: ("slack",), tables.HS: (3.0,)},
         ),
         "failing": _reduced(
             "failing",
             2.0,
-            **{GAUGE: (18,), "planner.offset_ratio": (1.2, 0.46), report.HS: (1.0,)},
+            **{GAUGE: (18,), "planner.offset_ratio": (1.2, 0.46), tables.HS: (1.0,)},
         ),
     }
-    tables = {}
+    results = {}
     with LocalCluster(
         n_workers=2,
         threads_per_worker=1,
@@ -81,8 +81,8 @@ def campaigns(tmp_path_factory: pytest.TempPathFactory) -> dict[str, pa.Table]:
                 camp, out / name, scheduler=cluster.scheduler_address, console=Console(quiet=True)
             )
             assert result.run == camp.size and result.failed == (name == "failing"), name
-            tables[name] = pq.read_table(result.path)
-    return tables
+            results[name] = pq.read_table(result.path)
+    return results
 
 
 def test_rows_carry_the_designers_figures_typed_and_null_where_off(campaigns) -> None:
@@ -130,11 +130,11 @@ def test_the_report_has_the_design_table_and_figures(campaigns, tmp_path) -> Non
     png = tmp_path / "report" / "design.png"
     assert png.stat().st_size > 20_000
     rows = read_results(path)
-    design = report.design_table(rows, report.matrix_keys(rows))
+    design = tables.design_table(rows, tables.matrix_keys(rows))
     by = {(e["cell"][GAUGE], e["cell"][POWER]): e for e in design}
     assert by[26, True]["browned_out"] == 1 and not by[26, True]["flies"]
     assert by[18, True]["browned_out"] == 0
-    assert by[18, True]["flies"] == (by[18, True]["safety_factor_min"] >= report.SAFETY_FACTOR)
+    assert by[18, True]["flies"] == (by[18, True]["safety_factor_min"] >= tables.SAFETY_FACTOR)
     assert math.isnan(by[18, False]["min_v_uav_v"])  # the power model off: no value
     # The cell's row in the design table (the last table with one per cell).
     line = [ln for ln in text.splitlines() if ln.startswith("| 26 | 300.0 | True |")][-1]
@@ -149,11 +149,11 @@ def test_a_failed_mission_is_counted_and_its_cell_never_flies(campaigns, tmp_pat
     failed = [r for r in rows if r["error"]]
     assert len(failed) == 1 and "initial_length_m" in failed[0]["error"]
     assert all(failed[0][c] is None for c in DESIGN_COLUMNS)  # no figure, not a zero
-    keys = report.matrix_keys(rows)
-    alone = {e["cell"]["planner.offset_ratio"]: e for e in report.design_table(rows, keys)}
+    keys = tables.matrix_keys(rows)
+    alone = {e["cell"]["planner.offset_ratio"]: e for e in tables.design_table(rows, keys)}
     assert (alone[0.46]["n"], alone[0.46]["failed"]) == (1, 0) and alone[0.46]["flies"]
     assert (alone[1.2]["n"], alone[1.2]["failed"]) == (0, 1) and not alone[1.2]["flies"]
-    pooled = report.design_table(rows, [GAUGE])
+    pooled = tables.design_table(rows, [GAUGE])
     assert [(e["n"], e["failed"], e["flies"]) for e in pooled] == [(1, 1, False)]
     path = tmp_path / "results.parquet"
     pq.write_table(table, path)

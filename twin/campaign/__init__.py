@@ -2,5 +2,6 @@
 twin/commands/campaign.py).
 
 spec: the campaign file; run: the missions on a Dask cluster, results.parquet;
-report: figures and report.md from the results; packaged/: the campaigns shipped.
+tables, figures: the report's per-cell tables and their PNGs; report: report.md from the
+results; packaged/: the campaigns shipped.
 """
