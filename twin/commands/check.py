@@ -28,7 +28,7 @@ from rich.console import Console
 from rich.table import Table
 
 from twin.bus.config import BusConfig
-from twin.bus.endpoints import DEFAULT_ENDPOINT, default_connect
+from twin.bus.endpoints import default_connect
 from twin.bus.keys import check_twin_id
 from twin.bus.process import StopFlag
 from twin.bus.session import Bus
@@ -38,7 +38,6 @@ from twin.contract import scenario
 from twin.contract.defaults import RATE_HZ
 from twin.service.options import add_twin_options
 
-DEFAULT_CONNECT = DEFAULT_ENDPOINT
 DEFAULT_IDENTITY = "supervisor"
 """Certificate a check presents on a secured twin (it only listens; any identity will do)."""
 
