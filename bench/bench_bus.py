@@ -13,7 +13,7 @@ a fresh subprocess runs an echo service (a client). Nothing is mocked; loopback 
   publishers (the default: cache, publisher detection, heartbeat), with the CPU time per
   message on each side: this process (router + publisher) and the echo (subscriber).
 
-Usage: python bench/bench_bus.py [--pings 5000] [--flood 200000]
+Usage: python -m bench.bench_bus [--pings 5000] [--flood 200000]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Campaign engine ratios, measured side by side in one run (issue 16).
 
-    python bench/bench_campaign.py [--duration 60] [--missions 8] [--mission-s 60]
+    python -m bench.bench_campaign [--duration 60] [--missions 8] [--mission-s 60]
                                    [--scenario sea-state-4] [--json PATH]
 
 1. the in-process runner (twin/coordinator/inproc.py) against the distributed lockstep twin (twin

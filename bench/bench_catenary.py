@@ -3,8 +3,8 @@
 
 Usage::
 
-    python bench/bench_catenary.py                  # defaults below, about 20-40 s
-    python bench/bench_catenary.py --n 200000 --n-peer 500 --json /tmp/bench.json
+    python -m bench.bench_catenary                  # defaults below, about 20-40 s
+    python -m bench.bench_catenary --n 200000 --n-peer 500 --json /tmp/bench.json
 
 What is measured
 ----------------

@@ -9,9 +9,9 @@ supervisor's figure from the loss to the new process's token (the recovery). At 
 faults injected and survived, messages lost (sequence gaps and messages short in the
 recording, against what the services say they published), bad inputs sent and rejected.
 
-    python bench/bench_faults.py [--minutes 10] [--every 60] [--json PATH]
+    python -m bench.bench_faults [--minutes 10] [--every 60] [--json PATH]
 
-It drives the twin with the tests' fault injector (``tests/_faults.py``): one tool for both.
+It drives the twin with the tests' fault injector (``tests/support/faults.py``): one tool for both.
 """
 
 from __future__ import annotations
@@ -24,12 +24,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from _faults import TwinUnderTest
 from rich.console import Console
 from rich.table import Table
 
+from tests.support.faults import TwinUnderTest
 from twin.bus.endpoints import loopback_endpoint
 from twin.bus.session import start_router
 from twin.contract.scenario import SERVICES

@@ -1,7 +1,7 @@
 """The live Foxglove bridge under load: messages bridged per second, what is dropped, and
 what it costs the twin.
 
-    python bench/bench_foxglove.py [--duration 60] [--json out.json]
+    python -m bench.bench_foxglove [--duration 60] [--json out.json]
 
 A lockstep run at full speed (the heaviest load the twin makes: ~10 keys x several hundred
 ticks a second) with ``twin launch --foxglove PORT``, and one WebSocket client subscribed to
@@ -18,7 +18,6 @@ import argparse
 import json
 import re
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -28,6 +27,7 @@ from pathlib import Path
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
+from tests.support.cli import twin_cmd
 from twin import recording
 from twin.bus.endpoints import free_port
 from twin.contract import msgs
@@ -38,7 +38,7 @@ SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 def _launch(args: list[str]) -> tuple[subprocess.Popen, Path]:
     tmp = Path(tempfile.mkdtemp())
     summary = tmp / "summary.json"
-    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--no-progress", "--no-record"]
+    cmd = twin_cmd("launch", "--no-progress", "--no-record")
     cmd += ["--twin-id", f"bench-{uuid.uuid4().hex[:6]}", "--summary-json", str(summary), *args]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     return proc, summary

@@ -11,7 +11,7 @@ complete (goal all), the real-time factor against the baseline's, and how long a
 takes to be reported (``fault-injected`` to ``service-lost`` on the bus, seen by a client of
 the twin's router).
 
-    python bench/bench_load.py [--lockstep-runs 20] [--realtime-runs 3] [--stop-runs 3]
+    python -m bench.bench_load [--lockstep-runs 20] [--realtime-runs 3] [--stop-runs 3]
         [--duration 60] [--realtime-duration 30] [--loads 2 4] [--json PATH]
 
 The defaults take about an hour on 2 cores; a quick check: ``--lockstep-runs 2 --duration 20
@@ -38,7 +38,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from twin.burners import burners
+from tests.support.burners import burners
+from tests.support.cli import twin_cmd
 from twin.bus.config import BusConfig
 from twin.bus.endpoints import loopback_endpoint
 from twin.bus.session import Bus
@@ -132,7 +133,7 @@ def false_losses(summary: dict[str, object]) -> int:
 def launch_command(run: Run, args: argparse.Namespace, rec: Path, out: Path, ep: str) -> list[str]:
     """The ``twin launch`` line of one run."""
     duration = args.realtime_duration if run.kind == "realtime" else args.duration
-    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--scenario", args.scenario]
+    cmd = twin_cmd("launch", "--scenario", args.scenario)
     cmd += ["--duration", repr(duration), "--seed", str(run.seed), "--twin-id", TWIN_ID]
     cmd += ["--no-progress", "--summary-json", str(out), "--record", str(rec), "--listen", ep]
     cmd += ["--clock", "realtime" if run.kind == "realtime" else "lockstep"]

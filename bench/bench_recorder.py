@@ -14,7 +14,7 @@
    ``rerun mcap convert`` (Rerun's own importer, Rust; no blueprint, no derived plots) on the
    same file.
 
-Usage: python bench/bench_recorder.py [--seconds 600] [--hours 1.0] [--skip-replay] [--json P]
+Usage: python -m bench.bench_recorder [--seconds 600] [--hours 1.0] [--skip-replay] [--json P]
 """
 
 from __future__ import annotations
@@ -30,23 +30,19 @@ import time
 import uuid
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))  # the synthetic run, shared with the tests
-
-import _synthetic  # noqa: E402
-
-from twin import recording  # noqa: E402
-from twin.bus.endpoints import loopback_endpoint  # noqa: E402
-from twin.bus.process import StopFlag  # noqa: E402
-from twin.bus.session import start_router  # noqa: E402
-from twin.contract import msgs  # noqa: E402
-from twin.viewers import rrd as replay  # noqa: E402
+from tests.support import synthetic  # the synthetic run, shared with the tests
+from tests.support.paths import ROOT
+from twin import recording
+from twin.bus.endpoints import loopback_endpoint
+from twin.bus.process import StopFlag
+from twin.bus.session import start_router
+from twin.contract import msgs
+from twin.viewers import rrd as replay
 
 
 def recorder_throughput(seconds: float, workdir: Path, foxglove: bool) -> dict:
     """Flood a recorder process with ``seconds`` of synthetic run; returns the figures."""
-    payloads = list(_synthetic.synthetic_messages(seconds))
+    payloads = list(synthetic.synthetic_messages(seconds))
     twin_id = f"bench-rec-{uuid.uuid4().hex[:6]}"
     endpoint = loopback_endpoint()
     out = workdir / f"flood-{'fox' if foxglove else 'raw'}.mcap"
@@ -113,7 +109,7 @@ def writer_rates(seconds: float, workdir: Path) -> dict:
     """The same payloads through Recorder.write in-process, and decoded + re-encoded."""
     from mcap_protobuf.writer import Writer as ProtobufWriter
 
-    payloads = list(_synthetic.synthetic_messages(seconds))
+    payloads = list(synthetic.synthetic_messages(seconds))
     out = {}
     for fox in (False, True):
         path = workdir / f"inproc-{fox}.mcap"
@@ -142,7 +138,7 @@ def replay_hour(hours: float, workdir: Path) -> dict:
     """Write ``hours`` of synthetic 50 Hz run, then time scan, replay and rerun's converter."""
     src = workdir / "hour.mcap"
     t = time.perf_counter()
-    rec = _synthetic.write_synthetic(src, duration_s=3600.0 * hours)
+    rec = synthetic.write_synthetic(src, duration_s=3600.0 * hours)
     write_s = time.perf_counter() - t
     t = time.perf_counter()
     s = recording.scan(src)

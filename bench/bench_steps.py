@@ -1,6 +1,6 @@
 """The services' own cost per tick, in process: model step, serialisation, decoding.
 
-    python bench/bench_steps.py [--ticks 2000] [--repeats 3] [--scenario NAME] [--json PATH]
+    python -m bench.bench_steps [--ticks 2000] [--repeats 3] [--scenario NAME] [--json PATH]
 
 Runs the lockstep twin without a bus: the four simulated services (disturbance, winch, uav,
 planner) step in one process, each on the others' outputs of the previous tick, as the

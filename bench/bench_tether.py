@@ -3,7 +3,7 @@
 
 Usage::
 
-    python bench/bench_tether.py [--ticks 3000] [--moordyn] [--fallback] [--fold]
+    python -m bench.bench_tether [--ticks 3000] [--moordyn] [--fallback] [--fold]
 
 Both plants solve the same sequence: the sea-state-4 station with the boat heaving and
 drifting and the UAV wandering around its station (0.3 m), the wind of the scenario's
@@ -25,7 +25,6 @@ import argparse
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -35,8 +34,6 @@ from twin.physics.reference import nominal_length, station
 from twin.physics.tether import PlantTether, regime
 from twin.physics.tether_drag import WindProfile
 from twin.physics.wind import WindModel, beaufort_mean_speed, power_law_speed
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 
 def _inputs(ticks: int, sets: tuple[str, ...] = ()) -> list[tuple]:
@@ -86,8 +83,7 @@ def bench_cost(ticks: int, repeats: int) -> dict[str, float]:
 
 def bench_moordyn() -> list[tuple[str, float, float, float, float]]:
     """(case, our T_A, MoorDyn's T_A, our T_B, MoorDyn's T_B) for the issue-15 cases."""
-    import _moordyn
-
+    from tests.support import moordyn_static
     from twin.physics import tether_drag as td
 
     a, b, length, station = (0.0, 0.0, 0.8), (23.0, 0.0, 50.8), 57.67, 50.8
@@ -97,7 +93,7 @@ def bench_moordyn() -> list[tuple[str, float, float, float, float]]:
     for name, d in (("toward the UAV", 1.0), ("toward the boat", -1.0), ("crosswind", 0.0)):
         velocity = (speed * d, speed * (d == 0.0), 0.0)
         ours = td.solve(a, b, length, line, td.WindProfile(velocity, station))
-        ref = _moordyn.static(a, b, length, velocity, station, segments=30)
+        ref = moordyn_static.static(a, b, length, velocity, station, segments=30)
         out.append(
             (
                 name,
@@ -135,7 +131,7 @@ def bench_fallback(ticks: int) -> list[tuple[str, float, float, float]]:
 
 def bench_fold() -> list[tuple[str, float, float, float, str]]:
     """(solver, T_A N, T_B N, least tension N, regime) at the frozen tick the shot failed."""
-    import _moordyn
+    from tests.support import moordyn_static
 
     a = (0.005698183270512755, 0.0007005797013076315, 0.9303150001932885)
     b = (29.95589482107991, 0.030599273987055416, 50.787192639392615)
@@ -148,7 +144,7 @@ def bench_fold() -> list[tuple[str, float, float, float, str]]:
         (name, tether_drag.solve(a, b, length, dl, air, chain.tension_a))
         for name, dl in (("shot, 16 RK4 steps", line), ("shot, 256 RK4 steps", fine))
     ]
-    md = _moordyn.static(a, b, length, wind, 50.8, segments=50)
+    md = moordyn_static.static(a, b, length, wind, 50.8, segments=50)
     seg = np.diff(md.nodes, axis=0)
     md_least = float((2e5 * (np.linalg.norm(seg, axis=1) / (length / 50) - 1.0)).min())
 

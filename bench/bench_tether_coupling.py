@@ -1,8 +1,8 @@
 """The dynamic tether in the loop: the UAV's coupling, and the winch's pay-out replayed.
 
-    python bench/bench_tether_coupling.py --coupling [--seconds 60] [--cutoffs 2]  # ~5 min
-    python bench/bench_tether_coupling.py --replay [--seconds 60]                 # ~3 min
-    python bench/bench_tether_coupling.py --start [--seconds 60] [--build-up 10]  # ~9 min
+    python -m bench.bench_tether_coupling --coupling [--seconds 60] [--cutoffs 2]  # ~5 min
+    python -m bench.bench_tether_coupling --replay [--seconds 60]                 # ~3 min
+    python -m bench.bench_tether_coupling --start [--seconds 60] [--build-up 10]  # ~9 min
 
 Coupling: the UAV model (``twin.physics.airframe``) holding station on the dynamic line, A heaving
 in the packaged sea state 4, the compensating length (the planner's robust length at the
@@ -27,17 +27,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench_tether_dynamic import DT, A, B, _lengths, _sea_heave
-
+from bench.bench_tether_dynamic import DT, A, B, _lengths, _sea_heave
 from twin.contract import msgs, scenario
 from twin.coordinator import inproc
 from twin.physics.airframe import Uav, UavParams

@@ -1,11 +1,11 @@
 """The dynamic tether plant (MoorDyn): its cost per tick, and its dynamic amplification.
 
-    python bench/bench_tether_dynamic.py [--ticks 500]          # CPU per 20 ms tick
-    python bench/bench_tether_dynamic.py --table [--json PATH]  # ~10 min of CPU
-    python bench/bench_tether_dynamic.py --irregular [--seconds 600]  # ~10 min of CPU
-    python bench/bench_tether_dynamic.py --held                 # ~1 min
-    python bench/bench_tether_dynamic.py --relay                # ~1 min
-    python bench/bench_tether_dynamic.py --sea                  # ~2 min
+    python -m bench.bench_tether_dynamic [--ticks 500]          # CPU per 20 ms tick
+    python -m bench.bench_tether_dynamic --table [--json PATH]  # ~10 min of CPU
+    python -m bench.bench_tether_dynamic --irregular [--seconds 600]  # ~10 min of CPU
+    python -m bench.bench_tether_dynamic --held                 # ~1 min
+    python -m bench.bench_tether_dynamic --relay                # ~1 min
+    python -m bench.bench_tether_dynamic --sea                  # ~2 min
 
 Speed: CPU time (process_time) per 50 Hz tick of ``DynamicTether.step`` at the scenario's
 station (dx 23 m, dy 50 m, L 57.67 m; the default 30-segment main line and 25-segment reel,
@@ -49,13 +49,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from twin.physics import catenary, sea, tether_dynamic
 from twin.physics import tether_drag as td

@@ -1,6 +1,6 @@
 """The running twin: lockstep real-time factor vs exchange rate, real-time jitter and latency.
 
-    python bench/bench_twin.py [--repeats 3] [--json out.json]
+    python -m bench.bench_twin [--repeats 3] [--json out.json]
 
 Lockstep: 4000 ticks at each rate; the supervisor times its clock loop (tick 0 granted to
 the last acknowledgement), so start-up is not in the real-time factor.
@@ -28,6 +28,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from tests.support.cli import twin_cmd
 from twin.bus.endpoints import loopback_endpoint
 from twin.bus.session import start_router
 from twin.contract import msgs
@@ -36,7 +37,7 @@ from twin.contract import msgs
 def _launch(twin_id: str, args: list[str]) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "summary.json"
-        cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--twin-id", twin_id]
+        cmd = twin_cmd("launch", "--twin-id", twin_id)
         cmd += ["--no-progress", "--summary-json", str(out), *args]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         return json.loads(out.read_text())

@@ -1,7 +1,7 @@
 """sha256 of every data payload of the packaged scenarios, run in process: proof that a change
 moved no result.
 
-    python bench/payload_digests.py [--ticks 3000] [--json PATH] [--against PATH]
+    python -m bench.payload_digests [--ticks 3000] [--json PATH] [--against PATH]
 
 Each packaged scenario (``twin/scenarios/*.toml``) runs ``--ticks`` ticks with
 ``twin.coordinator.inproc.run`` and a tap; per key, the sha256 of its payloads in the order put

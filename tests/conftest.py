@@ -10,11 +10,12 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import _shared
 import pytest
-from _chromium import CHROMIUM
-from _shared import free_router, new_twin_id
 
+from tests.support import burners
+from tests.support.bus import free_router, new_twin_id
+from tests.support.chromium import CHROMIUM
+from tests.support.paths import ROOT
 from twin.bus.config import BusConfig
 from twin.bus.session import Bus
 from twin.physics import warm
@@ -28,9 +29,11 @@ def pytest_configure(config: pytest.Config) -> None:
     again (~0.1 s of CPU a start). Likewise the models' numba kernels (``twin.physics.warm``):
     on a fresh clone each service process of the first twins would compile them (~3.5 s of
     CPU) at once; compiled here, in the first process, they are on disk for every other."""
-    compileall.compile_dir(Path(__file__).resolve().parents[1] / "twin", quiet=1)
+    compileall.compile_dir(ROOT / "twin", quiet=1)
     warm.warm_up()
-    config.addinivalue_line("markers", "needs_chromium: a screenshot test (tests/_chromium.py)")
+    config.addinivalue_line(
+        "markers", "needs_chromium: a screenshot test (tests/support/chromium.py)"
+    )
 
 
 def pytest_runtest_setup(item: pytest.Item) -> None:
@@ -150,6 +153,6 @@ def wait_until() -> WaitUntil:
 @pytest.fixture
 def busy_machine() -> Iterator[int]:
     """Keep every core busy while the test runs: yields the number of CPU burners
-    (:func:`_shared.busy_machine`)."""
-    with _shared.busy_machine() as n:
+    (:func:`tests.support.burners.busy_machine`)."""
+    with burners.busy_machine() as n:
         yield n

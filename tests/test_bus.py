@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from tests.support.paths import ROOT
 from twin.bus.config import BusConfig, make_config
 from twin.bus.endpoints import free_port, loopback_endpoint
 from twin.bus.keys import key, suffix_of
@@ -26,7 +27,6 @@ from twin.bus.session import CACHE_QUERY_S, Bus
 from twin.bus.trust import PIN_WAIT_S, RECONCILE_S, Trust, _Gate, provider_of, split_token
 from twin.contract.msgs import Ack, Event, Header, Health, UavState, UsvState, Vector3, WindState
 
-ROOT = Path(__file__).resolve().parents[1]
 Router = tuple[Bus, str]
 Client = Callable[[], Bus]
 WaitUntil = Callable[..., bool]  # the wait_until fixture (conftest.py)

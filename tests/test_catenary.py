@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mp_catenary import solve_mp
 
+from tests.support.mp_catenary import solve_mp
 from twin.physics import catenary as cat
 from twin.physics import catenary_elastic as cel
 

@@ -14,15 +14,14 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
+from tests.support.paths import ROOT
 from twin.commands import check
 from twin.commands.check import KeyStats, Observation, assess
 from twin.contract import msgs
 
-ROOT = Path(__file__).resolve().parents[1]
 LOCKSTEP, REALTIME = msgs.CLOCK_MODE_LOCKSTEP, msgs.CLOCK_MODE_REALTIME
 
 

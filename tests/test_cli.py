@@ -6,19 +6,19 @@ import argparse
 import json
 import socket
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from tests.support.cli import twin_cmd
 from twin.commands import main as cli
 from twin.contract import scenario
 
 
 def twin(*args: str, cwd: Path, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
-    """``python -m twin.commands.main ARGS`` in ``cwd``, output captured."""
+    """``twin ARGS`` in ``cwd``, output captured."""
     return subprocess.run(
-        [sys.executable, "-m", "twin.commands.main", *args],
+        twin_cmd(*args),
         cwd=cwd,
         capture_output=True,
         text=True,

@@ -8,18 +8,18 @@ from __future__ import annotations
 import argparse
 import re
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
+from tests.support.cli import twin_cmd
+from tests.support.paths import ROOT
 from twin.commands import main as cli
 from twin.contract import deprecated, scenario
 from twin.service import options
 from twin.services import recorder
 
-ROOT = Path(__file__).resolve().parents[1]
 OLD = re.compile(r"(?<![\w-])(--rate|--mode|--lockstep|--realtime)(?![\w-])")
 """An old spelling in a help text (``--rate-hz`` and ``--clock realtime`` are not)."""
 #: Options of the same spelling with another meaning, left alone: replay sends to a Rerun
@@ -49,12 +49,9 @@ def parsers() -> Iterator[argparse.ArgumentParser]:
 
 
 def kit_parser() -> argparse.ArgumentParser:
-    """The provider kit's template options (a package apart: it is imported from kit/src)."""
-    sys.path.insert(0, str(ROOT / "kit" / "src"))
-    try:
-        from tethertwin_msgs import provider
-    finally:
-        sys.path.pop(0)
+    """The provider kit's template options (a package apart: kit/src is on pytest's path)."""
+    from tethertwin_msgs import provider
+
     p = argparse.ArgumentParser(prog="provider uav")
     provider.arguments(p, "uav")
     return p
@@ -203,7 +200,7 @@ def test_the_packaged_files_use_the_new_key(capsys) -> None:
 
 
 def launch(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--scenario", "calm"]
+    cmd = twin_cmd("launch", "--scenario", "calm")
     cmd += ["--no-record", "--no-progress", *args]
     return subprocess.run(
         cmd, cwd=cwd, capture_output=True, text=True, timeout=240, stdin=subprocess.DEVNULL

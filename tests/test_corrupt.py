@@ -17,16 +17,16 @@ import time
 import zlib
 from pathlib import Path
 
-import _synthetic
 import pytest
 import zstandard
-from _recording import run_twin
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk
 
+from tests.support import synthetic
+from tests.support.cli import run_twin
 from twin import recording
 from twin.commands import info, play
 from twin.commands import replay as replay_cli
@@ -82,7 +82,7 @@ def original(tmp_path_factory: pytest.TempPathFactory) -> Original:
     rec = recording.Recorder(
         path, recording.run_metadata(scenario_name="syn"), chunk_size=16 * 1024
     )
-    for suffix, payload in _synthetic.synthetic_messages(6.0, 50.0):
+    for suffix, payload in synthetic.synthetic_messages(6.0, 50.0):
         rec.write(suffix, payload)
     rec.close("synthetic")
     raw = path.read_bytes()

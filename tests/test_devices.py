@@ -20,13 +20,14 @@ from pathlib import Path
 
 import pytest
 
-from tests._net import connect_when_up
+from tests.support.bus import connect_when_up
+from tests.support.cli import twin_cmd
+from tests.support.paths import ROOT
 from twin.bus.endpoints import loopback_endpoint
 from twin.contract import msgs
 from twin.contract.validate import decode
 from twin.recording import scan_recording
 
-ROOT = Path(__file__).resolve().parents[1]
 TEMPLATES = {s: ROOT / "examples" / f"provider_{s}.py" for s in ("disturbance", "winch", "uav")}
 TEMPLATES["planner"] = ROOT / "examples" / "provider_planner.py"
 KILL_AT_TICK = 150
@@ -59,15 +60,7 @@ def _run(service: str, mode: str, tmp_path: Path, provider_first: bool) -> dict:
     env = _env(tmp_path)
     log = tmp_path / f"{service}.log"
     duration = "20" if mode == "lockstep" else "12"
-    launch = [
-        sys.executable,
-        "-m",
-        "twin.commands.main",
-        "launch",
-        f"--{mode}",
-        "--twin-id",
-        twin_id,
-    ]
+    launch = twin_cmd("launch", f"--{mode}", "--twin-id", twin_id)
     launch += ["--listen", endpoint, "--external", service, "--duration", duration]
     launch += ["--no-progress", "--record", str(tmp_path / "run.mcap")]
     launch += ["--summary-json", str(tmp_path / "summary.json")]

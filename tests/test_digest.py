@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
+from tests.support.paths import ROOT
 from twin.campaign import spec
 from twin.contract import scenario
 
-ROOT = Path(__file__).resolve().parents[1]
 OLD = scenario.DIGEST_SINCE
 DIGESTS_AT_OLD = {
     "calm": "e638756af06162ee",

@@ -1,36 +1,41 @@
 """A device that starts before the recorder (issue 25): its health from its start went out
 before anything recorded it, and that is no loss.
 
-A real provider process (tests/_early_provider.py: the disturbance template, reporting health
-at once and every second, on plain publishers: no cache to recover them from) waits for the
-router of a real ``twin launch --external disturbance`` and joins it within 0.05 s, while the
-launcher's recorder is still starting. The run completes (exit 0), the recording says which
+A real provider process (tests/support/early_provider.py: the disturbance template, reporting
+health at once and every second, on plain publishers: no cache to recover them from) waits for
+the router of a real ``twin launch --external disturbance`` and joins it within 0.05 s, while
+the launcher's recorder is still starting. The run completes (exit 0), the recording says which
 sequences went out before it began, and nothing is missing.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from _recording import run_twin
 
+from tests.support.cli import run_twin
+from tests.support.paths import ROOT
 from twin import recording
 from twin.bus.endpoints import loopback_endpoint
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
 
-PROVIDER = Path(__file__).with_name("_early_provider.py")
+PROVIDER = [sys.executable, "-m", "tests.support.early_provider"]
+#: Where it finds itself, its template (examples/) and the kit, run outside the repository.
+PROVIDER_PATH = os.pathsep.join(str(p) for p in (ROOT, ROOT / "examples", ROOT / "kit" / "src"))
 
 
 def test_health_sent_before_the_recorder_subscribed_is_no_loss(tmp_path: Path, twin_id) -> None:
     endpoint = loopback_endpoint()
     device = subprocess.Popen(
-        [sys.executable, str(PROVIDER), "--connect", endpoint, "--twin-id", twin_id],
+        [*PROVIDER, "--connect", endpoint, "--twin-id", twin_id],
         cwd="/",
+        env=dict(os.environ, PYTHONPATH=PROVIDER_PATH),
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,

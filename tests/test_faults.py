@@ -14,11 +14,12 @@ import time
 from dataclasses import dataclass
 
 import pytest
-from _faults import TwinUnderTest, assert_faults, assert_outcome
-from _net import pids_matching
-from _shared import busy_machine, free_router, new_twin_id
 from mcap.reader import make_reader
 
+from tests.support.burners import busy_machine
+from tests.support.bus import free_router, new_twin_id
+from tests.support.faults import TwinUnderTest, assert_faults, assert_outcome
+from tests.support.procs import pids_matching
 from twin.bus.session import Bus
 from twin.contract import msgs, scenario
 from twin.coordinator.liveness import STOPPED_AFTER_S, ProcessWatch, exit_reason, read_stat

@@ -13,13 +13,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import _synthetic
 import foxglove
 import pytest
-from _recording import run_twin
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from mcap.writer import CompressionType, IndexType, Writer
 
+from tests.support import synthetic
+from tests.support.cli import run_twin
 from twin import recording
 from twin.commands import info
 from twin.viewers import rrd as replay
@@ -66,7 +66,7 @@ MCAP_LIBRARY = {
 def original(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """3 s of a synthetic run through the recorder's own writer."""
     path = tmp_path_factory.mktemp("foreign") / "twin.mcap"
-    _synthetic.write_synthetic(path, duration_s=3.0)
+    synthetic.write_synthetic(path, duration_s=3.0)
     return path
 
 

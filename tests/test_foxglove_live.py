@@ -23,8 +23,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from _foxglove import ROOT, SUBPROTOCOLS, Session, launch_watched
-from _shared import new_twin_id
 from foxglove import Context
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import descriptor_pb2
@@ -34,6 +32,10 @@ from websockets.protocol import State
 from websockets.typing import Subprotocol
 from websockets.uri import parse_uri
 
+from tests.support.bus import new_twin_id
+from tests.support.cli import twin_cmd
+from tests.support.foxglove import SUBPROTOCOLS, Session, launch_watched
+from tests.support.paths import ROOT
 from twin.bus.endpoints import free_port
 from twin.bus.session import Bus
 from twin.commands import main as cli
@@ -57,7 +59,7 @@ def _port_free(port: int) -> bool:
 def live() -> Session:
     """A real-time run with the bridge, watched by one Foxglove client from start to end."""
     port = free_port()
-    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--clock", "realtime"]
+    cmd = twin_cmd("launch", "--clock", "realtime")
     cmd += ["--no-record"]
     cmd += ["--duration", str(DURATION_S), "--no-progress", "--foxglove", str(port)]
     cmd += ["--twin-id", new_twin_id("fox")]
@@ -139,16 +141,7 @@ def test_a_bridge_that_cannot_serve_is_a_reason_not_a_stop() -> None:
         sock.bind(("127.0.0.1", 0))
         sock.listen()
         port = sock.getsockname()[1]
-        cmd = [
-            sys.executable,
-            "-m",
-            "twin.commands.main",
-            "launch",
-            "--clock",
-            "realtime",
-            "--duration",
-            "1",
-        ]
+        cmd = twin_cmd("launch", "--clock", "realtime", "--duration", "1")
         cmd += ["--no-record", "--no-progress", "--foxglove", str(port)]
         for service in ("disturbance", "winch", "uav", "planner"):  # the clock alone
             cmd += ["--without", service]

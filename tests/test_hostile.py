@@ -20,10 +20,11 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from _shared import free_router, new_twin_id
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from tests.support.bus import free_router, new_twin_id
+from tests.support.cli import twin_cmd
 from twin.bus.config import BusConfig
 from twin.bus.endpoints import loopback_endpoint
 from twin.bus.session import Bus
@@ -78,7 +79,7 @@ def launch(tmp_path: Path, *args: str) -> Run:
     endpoint, twin_id = loopback_endpoint(), new_twin_id("hostile")
     out = tmp_path / f"summary-{twin_id}.json"
     log = tmp_path / f"launch-{twin_id}.log"
-    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--twin-id", twin_id]
+    cmd = twin_cmd("launch", "--twin-id", twin_id)
     cmd += ["--scenario", str(patient_scenario(tmp_path))]
     cmd += ["--listen", endpoint, "--duration", DURATION_S, "--seed", SEED, "--no-record"]
     cmd += ["--no-progress", "--start-timeout", "240", "--summary-json", str(out), *args]

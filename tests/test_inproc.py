@@ -13,9 +13,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from _shared import new_twin_id
 from rich.console import Console
 
+from tests.support.bus import new_twin_id
 from twin.bus.endpoints import loopback_endpoint
 from twin.contract import scenario
 from twin.coordinator import inproc

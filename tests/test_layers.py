@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.support.paths import ROOT
+
 TWIN = ROOT / "twin"
 
 #: Package (or top-level module) -> its layer, bottom up. A module may import its own layer
@@ -32,9 +33,8 @@ LAYERS = {
     "twin.analysis": 7,
     "twin.commands": 8,
 }
-#: Modules outside the layers: the version, CPU burners for tests and benchmarks, and the
-#: packages that only hold data files.
-FREE = {"twin", "twin.burners", "twin.scenarios", "twin.campaign.packaged"}
+#: Modules outside the layers: the version and the packages that only hold data files.
+FREE = {"twin", "twin.scenarios", "twin.campaign.packaged"}
 GENERATED = re.compile(r"_pb2\.pyi?$")
 
 

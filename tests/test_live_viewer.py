@@ -16,12 +16,19 @@ import time
 from pathlib import Path
 
 import pytest
-from _chromium import chromium, needs_chromium, plotted_pixels, screenshot_until, sea_fraction
-from _net import pids_matching
-from _recording import ROOT, run_twin, twin_cmd
-from _shared import new_twin_id
 from rerun.chunk import RrdReader
 
+from tests.support.bus import new_twin_id
+from tests.support.chromium import (
+    chromium,
+    needs_chromium,
+    plotted_pixels,
+    screenshot_until,
+    sea_fraction,
+)
+from tests.support.cli import run_twin, twin_cmd
+from tests.support.paths import ROOT
+from tests.support.procs import pids_matching
 from twin.bus.config import BusConfig
 from twin.bus.endpoints import loopback_endpoint
 from twin.bus.session import Bus, start_router

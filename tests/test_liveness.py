@@ -11,10 +11,10 @@ import queue
 import time
 
 import pytest
-from _recorder import start_recorder, stop_recorder
-from _shared import free_router, new_twin_id
 
-from twin.burners import burners
+from tests.support.burners import burners
+from tests.support.bus import free_router, new_twin_id
+from tests.support.recorder import start_recorder, stop_recorder
 from twin.bus.config import BusConfig
 from twin.bus.session import Bus
 from twin.coordinator.liveness import ProcessWatch, read_stat

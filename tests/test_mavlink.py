@@ -15,17 +15,14 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.support.paths import ROOT
 from twin.contract import msgs
 from twin.contract.validate import InvalidMessage, decode
 from twin.devices.mavlink.frames import FrameMap
-
-ROOT = Path(__file__).resolve().parents[1]
-
 
 # -- frames (pure) -------------------------------------------------------------------------
 

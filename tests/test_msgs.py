@@ -10,8 +10,7 @@ import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 import twin.contract.msgs as msgs
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.support.paths import ROOT
 
 
 def _gen_msgs() -> ModuleType:
@@ -103,13 +102,8 @@ def test_descriptor_set_is_self_contained() -> None:
 def test_the_kit_states_the_twins_topology() -> None:
     """The provider kit (kit/) carries its own copy of the key tables: they must say what the
     twin's services do (a device built on a stale table misses an input)."""
-    import sys
+    import tethertwin_msgs as kit  # kit/src is on pytest's path (pyproject.toml)
 
-    sys.path.insert(0, str(ROOT / "kit" / "src"))
-    try:
-        import tethertwin_msgs as kit
-    finally:
-        sys.path.pop(0)
     from twin.contract import scenario
     from twin.services import disturbance, planner, uav, winch
 

@@ -39,9 +39,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from _shared import new_twin_id
 from mcap.reader import make_reader
 
+from tests.support.bus import new_twin_id
+from tests.support.cli import run_twin, twin_cmd
 from twin.contract import msgs
 
 pytestmark = pytest.mark.timeout(150)
@@ -255,18 +256,8 @@ class Run:
 
 def _launch_single_host(tmp: Path, twin_id: str) -> dict:
     out = tmp / "single.json"
-    cmd = [
-        sys.executable,
-        "-m",
-        "twin.commands.main",
-        "launch",
-        "--twin-id",
-        twin_id,
-        "--no-progress",
-    ]
-    cmd += ["--duration", DURATION_S, "--seed", SEED, "--no-record", "--summary-json", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    args = ["launch", "--twin-id", twin_id, "--no-progress", "--duration", DURATION_S]
+    run_twin(*args, "--seed", SEED, "--no-record", "--summary-json", str(out), timeout=120)
     return json.loads(out.read_text())
 
 
@@ -297,7 +288,7 @@ def _two_hosts(
     run = Run(tmp)
     timings: dict[str, float] = {}
     try:
-        launch = [sys.executable, "-m", "twin.commands.main", "launch", "--twin-id", twin_id]
+        launch = twin_cmd("launch", "--twin-id", twin_id)
         launch += ["--listen", endpoint, "--external", "winch", "--external", "uav"]
         launch += ["--duration", DURATION_S, "--seed", SEED, "--no-progress", *lease]
         launch += ["--record", str(tmp / "run.mcap"), "--summary-json", str(summary_path)]

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _recording import launch_recorded, run_twin
-from _shared import new_twin_id
 
+from tests.support.bus import new_twin_id
+from tests.support.cli import launch_recorded, run_twin
 from twin import recording
 from twin.commands import play
 from twin.contract import scenario

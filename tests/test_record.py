@@ -7,16 +7,16 @@ import os
 import subprocess
 from pathlib import Path
 
-import _synthetic
 import pytest
-from _recorder import uav_state
-from _recording import launch_recorded
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
+from tests.support import synthetic
+from tests.support.cli import launch_recorded
+from tests.support.recorder import uav_state
 from twin import recording
 from twin.contract import msgs, scenario
 from twin.contract.topology import OPTIONAL
@@ -178,7 +178,7 @@ def test_foxglove_channels_decode_and_match_the_twin(recorded) -> None:
 
 def test_rotation_splits_into_complete_files(tmp_path: Path) -> None:
     first = tmp_path / "long.mcap"
-    rec = _synthetic.write_synthetic(first, duration_s=25.0, rate_hz=20.0, rotate_s=10.0)
+    rec = synthetic.write_synthetic(first, duration_s=25.0, rate_hz=20.0, rotate_s=10.0)
     files = recording.recording_files(first)
     assert [f.name for f in files] == ["long.mcap", "long.001.mcap", "long.002.mcap"]
     assert rec.files == files

@@ -17,10 +17,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from _recorder import HealthWatch, recorder_cmd, start_recorder, stop_recorder, uav_state
-from _recording import ROOT
-from _shared import busy_machine, free_router, new_twin_id
 
+from tests.support.burners import busy_machine
+from tests.support.bus import free_router, new_twin_id
+from tests.support.paths import ROOT
+from tests.support.recorder import (
+    HealthWatch,
+    recorder_cmd,
+    start_recorder,
+    stop_recorder,
+    uav_state,
+)
 from twin import recording
 from twin.bus.config import BusConfig
 from twin.bus.session import Bus

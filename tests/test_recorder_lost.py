@@ -14,9 +14,9 @@ import time
 from pathlib import Path
 
 import pytest
-from _recorder import HealthWatch, start_recorder, stop_recorder, uav_state
-from _recording import run_twin
 
+from tests.support.cli import run_twin
+from tests.support.recorder import HealthWatch, start_recorder, stop_recorder, uav_state
 from twin import recording
 from twin.contract import msgs
 from twin.contract.validate import decode

@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 import zenoh
 import zenoh.ext
-from _recorder import HealthWatch, start_recorder, stop_recorder, uav_state
-from _recording import run_twin
 
+from tests.support.cli import run_twin
+from tests.support.recorder import HealthWatch, start_recorder, stop_recorder, uav_state
 from twin import recording
 from twin.bus.session import Bus
 from twin.contract import msgs

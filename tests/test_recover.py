@@ -16,10 +16,12 @@ import time
 from pathlib import Path
 
 import pytest
-from _net import ask_for_stacks, connect_when_up, pids_matching
-from _recording import ROOT, run_twin, twin_cmd
 from mcap.reader import make_reader
 
+from tests.support.bus import connect_when_up
+from tests.support.cli import run_twin, twin_cmd
+from tests.support.paths import ROOT
+from tests.support.procs import ask_for_stacks, pids_matching
 from twin import recording
 from twin.bus.endpoints import loopback_endpoint
 from twin.contract import msgs

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import _synthetic
 import numpy as np
 import pytest
-from _recording import launch_recorded, run_twin
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
+from tests.support import synthetic
+from tests.support.cli import launch_recorded, run_twin
 from twin import recording
 from twin.contract import msgs
 from twin.viewers import rrd as replay
@@ -59,7 +59,7 @@ def _rows(path: Path) -> tuple[dict[str, int], dict[str, set[str]]]:
 def test_replay_saves_every_sample_on_sim_time(tmp_path: Path) -> None:
     src = tmp_path / "syn.mcap"
     # 29 s at 50 Hz in three rotated files ([0, 10), [10, 20), [20, 30) s of sim time).
-    _synthetic.write_synthetic(src, duration_s=29.0, rate_hz=50.0, rotate_s=10.0)
+    synthetic.write_synthetic(src, duration_s=29.0, rate_hz=50.0, rotate_s=10.0)
     assert len(recording.recording_files(src)) == 3
     out = tmp_path / "syn.rrd"
     proc = run_twin("replay", str(src), "--save", str(out))
@@ -100,7 +100,7 @@ def test_replay_of_a_real_rotated_run(tmp_path: Path) -> None:
 
 def test_reference_tether_ends_at_the_measured_uav(tmp_path: Path) -> None:
     src = tmp_path / "short.mcap"
-    _synthetic.write_synthetic(src, duration_s=4.0)
+    synthetic.write_synthetic(src, duration_s=4.0)
     cols = replay.load(src)
     t, ticks, shapes = replay.reference_shapes(cols)
     assert len(t) == len(cols.reference["t"]) and shapes.shape[1:] == (24, 3)
@@ -113,7 +113,7 @@ def test_reference_tether_ends_at_the_measured_uav(tmp_path: Path) -> None:
 
 def test_replay_of_a_truncated_file(tmp_path: Path) -> None:
     src = tmp_path / "whole.mcap"
-    _synthetic.write_synthetic(src, duration_s=20.0)
+    synthetic.write_synthetic(src, duration_s=20.0)
     broken = tmp_path / "broken.mcap"
     data = src.read_bytes()
     broken.write_bytes(data[: len(data) // 2])
@@ -183,7 +183,7 @@ def test_info_wraps_at_80_columns(tmp_path: Path) -> None:
     from twin.commands import info
 
     src = tmp_path / "info.mcap"
-    _synthetic.write_synthetic(src, duration_s=1.0)
+    synthetic.write_synthetic(src, duration_s=1.0)
     d = info.describe(src)
     console = Console(width=80, record=True, highlight=False)
     info.print_info(d, console)

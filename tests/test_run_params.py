@@ -9,8 +9,8 @@ import time
 from pathlib import Path
 
 import pytest
-from _recorder import start_recorder, stop_recorder
 
+from tests.support.recorder import start_recorder, stop_recorder
 from twin import recording
 from twin.commands import play
 from twin.contract import msgs, scenario

@@ -9,9 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.support.paths import ROOT
 from twin.contract import scenario
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
+DOC = ROOT / "docs" / "scenarios.md"
 
 
 @pytest.mark.parametrize(

@@ -8,7 +8,6 @@ import json
 import queue
 import stat
 import subprocess
-import sys
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -16,11 +15,12 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from _foxglove import launch_watched
 from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from rerun.chunk import RrdReader
 
+from tests.support.cli import twin_cmd
+from tests.support.foxglove import launch_watched
 from twin.bus.config import BusConfig, make_config, tls_endpoint
 from twin.bus.endpoints import free_port
 from twin.bus.session import Bus, start_router
@@ -448,7 +448,7 @@ def test_a_certificate_unknown_to_the_acl_gets_nothing(
 
 def _secured_launch(tls_dir: Path, *args: str) -> list[str]:
     """``twin launch --secure DIR ARGS`` on a twin id of its own, unrecorded."""
-    cmd = [sys.executable, "-m", "twin.commands.main", "launch", "--secure", str(tls_dir), *args]
+    cmd = twin_cmd("launch", "--secure", str(tls_dir), *args)
     cmd += ["--twin-id", f"sec-{uuid.uuid4().hex[:8]}", "--no-record", "--no-progress"]
     return [*cmd, "--start-timeout", "240"]
 

@@ -13,9 +13,9 @@ import signal
 import time
 
 import pytest
-from _faults import TwinUnderTest, assert_faults, assert_outcome
 from mcap.reader import make_reader
 
+from tests.support.faults import TwinUnderTest, assert_faults, assert_outcome
 from twin.recording import parse_header
 
 pytestmark = pytest.mark.timeout(600)

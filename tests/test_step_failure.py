@@ -7,11 +7,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import pytest
-from _faults import TwinUnderTest, assert_outcome
-from _net import pids_matching
 from google.protobuf.message import Message
 from mcap.reader import make_reader
 
+from tests.support.faults import TwinUnderTest, assert_outcome
+from tests.support.procs import pids_matching
 from twin.contract import msgs, scenario
 from twin.coordinator.console import TEXT_CHARS, first_line
 from twin.coordinator.inproc import LocalBus

@@ -14,9 +14,9 @@ import math
 
 import numpy as np
 import pytest
-from _recording import run_twin
-from _shared import new_twin_id
 
+from tests.support.bus import new_twin_id
+from tests.support.cli import run_twin
 from twin import recording
 from twin.bus.endpoints import loopback_endpoint
 from twin.contract import msgs, scenario

@@ -8,8 +8,6 @@ steady flow; the figures of issue 15 (Beaufort 5 at the scenario's station).
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,8 +17,6 @@ from twin.physics import catenary_elastic
 from twin.physics import tether_drag as td
 from twin.physics.tether import PlantTether, TetherParams
 from twin.physics.wind import beaufort_mean_speed, power_law_speed
-
-sys.path.insert(0, str(Path(__file__).parent))
 
 A = (0.0, 0.0, 0.8)
 B = (23.0, 0.0, 50.8)  # the scenario's station: dx 23 m, dy 50 m
@@ -174,11 +170,11 @@ def test_the_winch_service_puts_the_tether_in_the_wind() -> None:
 def test_against_moordyn_static_equilibrium(direction) -> None:
     """Within 1 % of MoorDyn's equilibrium (30 segments) in the same steady sheared wind."""
     pytest.importorskip("moordyn")
-    import _moordyn
+    from tests.support import moordyn_static
 
     air = wind(direction)
     ours = td.solve(A, B, L, LINE, air)
-    ref = _moordyn.static(A, B, L, air.velocity, STATION_M, segments=30)
+    ref = moordyn_static.static(A, B, L, air.velocity, STATION_M, segments=30)
     for mine, theirs in ((ours.tension_a, ref.tension_a), (ours.tension_b, ref.tension_b)):
         assert np.linalg.norm(np.subtract(mine, theirs)) < 0.01 * np.linalg.norm(theirs)
     # The shape: MoorDyn's nodes are at equal unstretched arc lengths, like ours.

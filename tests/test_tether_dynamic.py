@@ -13,12 +13,12 @@ import json
 import math
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.linalg
 
+from tests.support.paths import ROOT
 from twin.physics import catenary_elastic, moordyn_input
 from twin.physics import tether_drag as td
 from twin.physics import tether_dynamic as tdy
@@ -31,7 +31,6 @@ L = 57.67
 DT = 0.02
 STATION_M = 50.8
 U_STATION = float(power_law_speed(beaufort_mean_speed(5), STATION_M))
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def dyn(**kw) -> TetherParams:
@@ -344,9 +343,8 @@ def test_the_wrappers_none_references_are_given_back() -> None:
     """MoorDyn 2.7.2's setters drop a reference to None each call: after ~18,000 calls
     Python 3.11 aborts. 25,000 length-changing steps (50,000 setter calls) in a subprocess
     exit 0 with None's reference count where it was."""
-    code = f"""
+    code = """
 import math, sys
-sys.path.insert(0, {str(ROOT)!r})
 from twin.physics.tether import TetherParams
 from twin.physics.tether_dynamic import DynamicTether
 p = TetherParams(
@@ -362,7 +360,9 @@ plant.close()
 assert abs(drift) < 1000, drift
 print("ok", drift)
 """
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    run = subprocess.run(  # from the root: this checkout's twin
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     assert run.stdout.startswith("ok")
 

@@ -4,10 +4,10 @@ ACL and the kit must say what it says."""
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import pytest
 
+from tests.support.paths import ROOT
 from twin.commands import secure
 from twin.contract import msgs, scenario, topology
 from twin.services.disturbance import Disturbance
@@ -15,7 +15,6 @@ from twin.services.planner import Planner
 from twin.services.uav import Uav
 from twin.services.winch import Winch
 
-ROOT = Path(__file__).resolve().parents[1]
 ROUTES = {r.key: r for r in topology.ROUTES}
 
 

@@ -7,16 +7,17 @@ import math
 import os
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from _faults import assert_faults, assert_outcome
-from _net import connect_when_up, pids_matching
-from _shared import busy_machine, free_router, new_twin_id
 
+from tests.support.burners import busy_machine
+from tests.support.bus import connect_when_up, free_router, new_twin_id
+from tests.support.cli import run_twin, twin_cmd
+from tests.support.faults import assert_faults, assert_outcome
+from tests.support.procs import pids_matching
 from twin.bus.config import BusConfig
 from twin.bus.endpoints import loopback_endpoint
 from twin.bus.process import STACKS_SIGNAL
@@ -31,15 +32,7 @@ busy = pytest.mark.usefixtures("busy_machine")
 
 def _launch_cmd(twin_id: str, *args: str, record_to: Path | None = None) -> list[str]:
     """``twin launch`` for this twin; not recorded unless ``record_to`` (or --no-record given)."""
-    cmd = [
-        sys.executable,
-        "-m",
-        "twin.commands.main",
-        "launch",
-        "--twin-id",
-        twin_id,
-        "--no-progress",
-    ]
+    cmd = twin_cmd("launch", "--twin-id", twin_id, "--no-progress")
     cmd += ["--start-timeout", "240"]  # five Python processes starting on a loaded machine
     if "--no-record" not in args:
         cmd += ["--record", str(record_to)] if record_to else ["--no-record"]
@@ -67,11 +60,7 @@ def secure_calm(tmp_path_factory: pytest.TempPathFactory) -> dict:
     core busy: read by the calm-physics and the secure-twin tests (one launch for both)."""
     tmp_path = tmp_path_factory.mktemp("secure-calm")
     certs = tmp_path / "certs"
-    subprocess.run(
-        [sys.executable, "-m", "twin.commands.main", "secure", "init", str(certs)],
-        check=True,
-        timeout=60,
-    )
+    run_twin("secure", "init", str(certs), timeout=60)
     args = ("--secure", str(certs), "--scenario", "calm", "--duration", "8", "--no-record")
     with busy_machine():
         return _run(new_twin_id(), tmp_path, *args)
@@ -297,15 +286,8 @@ def test_bad_scenario_is_a_clear_error(tmp_path: Path, twin_id: str) -> None:
 
 
 def test_service_help_explains_itself() -> None:
-    env = dict(os.environ)
-    out = subprocess.run(
-        [sys.executable, "-m", "twin.commands.main", "service", "winch", "--help"],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=60,
-    )
-    assert out.returncode == 0 and "--connect" in out.stdout and "winch" in out.stdout
+    out = run_twin("service", "winch", "--help", timeout=60)
+    assert "--connect" in out.stdout and "winch" in out.stdout
 
 
 def test_external_service_joins_the_lockstep_clock(seeded) -> None:

@@ -10,13 +10,13 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 
-import _synthetic
 import pytest
-from _chromium import (
+
+from tests.support import synthetic
+from tests.support.chromium import (
     chromium,
     needs_chromium,
     plotted_pixels,
@@ -24,9 +24,9 @@ from _chromium import (
     sea_fraction,
     stop_group,
 )
-from _net import pids_matching
-from _recording import ROOT
-
+from tests.support.cli import twin_cmd
+from tests.support.paths import ROOT
+from tests.support.procs import pids_matching
 from twin.bus.endpoints import free_port
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("busy_machine")]
@@ -40,9 +40,9 @@ def _port_open(port: int) -> bool:
 
 def test_sigterm_stops_the_served_viewer(tmp_path: Path) -> None:
     src = tmp_path / "term.mcap"
-    _synthetic.write_synthetic(src, duration_s=2.0)
+    synthetic.write_synthetic(src, duration_s=2.0)
     web_port, grpc_port = free_port(), free_port()
-    cmd = [sys.executable, "-m", "twin.commands.main", "replay", str(src), "--web"]
+    cmd = twin_cmd("replay", str(src), "--web")
     web = subprocess.Popen(
         [*cmd, "--web-port", str(web_port), "--grpc-port", str(grpc_port)],
         cwd=ROOT,
@@ -82,9 +82,9 @@ def test_sigterm_stops_the_served_viewer(tmp_path: Path) -> None:
 @needs_chromium
 def test_web_viewer_shows_the_scene(tmp_path: Path) -> None:
     src = tmp_path / "web.mcap"
-    _synthetic.write_synthetic(src, duration_s=10.0)
+    synthetic.write_synthetic(src, duration_s=10.0)
     web_port, grpc_port = free_port(), free_port()
-    cmd = [sys.executable, "-m", "twin.commands.main", "replay", str(src), "--web"]
+    cmd = twin_cmd("replay", str(src), "--web")
     web = subprocess.Popen(
         [*cmd, "--web-port", str(web_port), "--grpc-port", str(grpc_port)],
         cwd=ROOT,

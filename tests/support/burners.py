@@ -1,4 +1,5 @@
-"""CPU burners: a busy machine on demand, for the tests' busy tier and bench/bench_load.py.
+"""CPU burners: a busy machine on demand, for the tests' busy tier (the ``busy_machine``
+fixture) and bench/bench_load.py.
 
 A burner is a plain busy loop at normal priority in its own process, so the twin competes
 for the CPU as it would beside a compiler. Each exits when stopped, when its parent dies, or
@@ -12,6 +13,15 @@ import os
 import subprocess
 import sys
 from collections.abc import Iterator
+
+#: Burners per core for :func:`busy_machine`: 1 keeps every core busy beside the twin (a load
+#: average of about the cores plus the twin); bench/bench_load.py measures 2 and 4 per core.
+BURNERS_PER_CORE = int(os.environ.get("TETHERTWIN_BURNERS_PER_CORE", "1"))
+#: pytest-xdist workers running tests side by side (1 without xdist): they share the burners,
+#: so the machine carries BURNERS_PER_CORE per core however many workers there are.
+WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+#: A burner exits by itself after this long (wall s), should its fixture never stop it.
+BURNER_MAX_S = 900.0
 
 _BURNER = """
 import os, sys, time
@@ -38,3 +48,12 @@ def burners(per_core: float, max_s: float = 900.0) -> Iterator[int]:
             proc.kill()
         for proc in procs:
             proc.wait()
+
+
+@contextlib.contextmanager
+def busy_machine() -> Iterator[int]:
+    """The tests' busy tier: BURNERS_PER_CORE burners per core (TETHERTWIN_BURNERS_PER_CORE,
+    0 turns them off) shared by the xdist workers, each running its share, at least one
+    burner; yields their number."""
+    with burners(BURNERS_PER_CORE / WORKERS, BURNER_MAX_S) as n:
+        yield n

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _cdp import DevTools
 
+from tests.support.cdp import DevTools
 from twin.bus.endpoints import free_port
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -1,4 +1,5 @@
-"""Helpers shared by the recording tests: real ``twin launch`` runs, recorded to a tmp dir."""
+"""The twin as a command: ``twin ARGS`` run with this interpreter from this checkout, and a
+short ``twin launch`` recorded to a tmp dir."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.support.paths import ROOT
 
 
 def twin_cmd(*args: str) -> list[str]:

@@ -1,15 +1,14 @@
 """A ``disturbance`` device that reports its health from its start, before any clock: what
 a device written from docs/interfaces.md with plain publishers may do (the kit's provider
 waits for the first clock). examples/provider_disturbance.py as it is, on a kit provider
-that does so; run by tests/test_early_device.py."""
+that does so; run by tests/test_early_device.py as ``python -m tests.support.early_provider``
+with the repository, examples/ and the kit (kit/src) on ``PYTHONPATH``."""
 
 from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 import provider_disturbance as template
 from tethertwin_msgs import provider
 

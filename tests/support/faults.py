@@ -6,13 +6,12 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
-from _net import pids_matching
-
+from tests.support.cli import twin_cmd
+from tests.support.procs import pids_matching
 from twin.bus.config import BusConfig
 from twin.bus.session import Bus
 from twin.contract import msgs
@@ -43,16 +42,8 @@ class TwinUnderTest:
         self.bus = Bus(BusConfig(twin_id=twin_id, connect=[endpoint]))
         self.bus.subscribe("clock", self._on_clock)
         self.bus.subscribe("events", self._on_event)
-        cmd = [
-            sys.executable,
-            "-m",
-            "twin.commands.main",
-            "launch",
-            "--twin-id",
-            twin_id,
-            "--connect",
-        ]
-        cmd += [endpoint, "--no-progress", "--summary-json", str(self.summary_path)]
+        cmd = twin_cmd("launch", "--twin-id", twin_id, "--connect", endpoint, "--no-progress")
+        cmd += ["--summary-json", str(self.summary_path)]
         # Starting five Python processes on a loaded machine can take minutes.
         cmd += ["--start-timeout", "240", *args]
         with self.log_path.open("w") as log:

@@ -10,12 +10,12 @@ import struct
 import subprocess
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.support.paths import ROOT
+
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]  # the same protocol, renamed
 WANTED = ("uav/state", "tether/state", "foxglove/scene", "bridge/health")
 

@@ -1,4 +1,4 @@
-"""Helpers for tests that run twins: joining a launcher's router, finding its processes."""
+"""A twin's processes, for tests that run twins: finding them, asking a stuck one where it is."""
 
 from __future__ import annotations
 
@@ -7,23 +7,7 @@ import os
 import time
 from pathlib import Path
 
-import zenoh
-
-from twin.bus.config import BusConfig
 from twin.bus.process import STACKS_SIGNAL
-from twin.bus.session import Bus
-
-
-def connect_when_up(endpoint: str, twin_id: str, timeout_s: float = 30.0) -> Bus:
-    """A client of a router that may not be listening yet (a launcher starting up)."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            return Bus(BusConfig(twin_id=twin_id, connect=[endpoint]))
-        except zenoh.ZError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.1)
 
 
 def pids_matching(*needles: str) -> list[int]:

@@ -15,9 +15,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from _net import ask_for_stacks
-from _recording import ROOT
-
+from tests.support.paths import ROOT
+from tests.support.procs import ask_for_stacks
 from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.service.command import service_command

@@ -1,7 +1,6 @@
 """A synthetic lockstep run recorded through the real writer, for tests and benchmarks.
 
-Not a ``twin`` command: the tests import it as ``_synthetic`` (``bench/bench_recorder.py``
-puts ``tests/`` on its path, as ``bench/bench_faults.py`` does for ``_faults``).
+Not a ``twin`` command: the tests and ``bench/bench_recorder.py`` import it.
 """
 
 from __future__ import annotations

@@ -15,10 +15,10 @@ shared half and half by its two nodes. The sea is not a contact (as in the shot:
 the way down; a line below the sea surface is ``fouled``, docs/analysis.md).
 
 The ends' tensions are the continuous line's: the end segment's tension plus the end node's
-half-segment loads (as the dynamic plant and tests/_moordyn.py take them). The least tension
-is taken at the segments and at the nodes, a node's as the mean of its two segments' tension
-vectors: a fold is a node where they point opposite ways, and its tension is near zero,
-as the continuous line's is there.
+half-segment loads (as the dynamic plant and tests/support/moordyn_static.py take them). The
+least tension is taken at the segments and at the nodes, a node's as the mean of its two
+segments' tension vectors: a fold is a node where they point opposite ways, and its tension is
+near zero, as the continuous line's is there.
 """
 
 from __future__ import annotations
