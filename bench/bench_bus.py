@@ -30,7 +30,7 @@ import uuid
 
 from twin.bus.config import BusConfig
 from twin.bus.endpoints import loopback_endpoint
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag
 from twin.bus.session import Bus, start_router
 from twin.contract.msgs import Ack, Clock, Header
 

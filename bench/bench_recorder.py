@@ -34,7 +34,7 @@ from tests.support import synthetic  # the synthetic run, shared with the tests
 from tests.support.paths import ROOT
 from twin import recording
 from twin.bus.endpoints import loopback_endpoint
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag
 from twin.bus.session import start_router
 from twin.contract import msgs
 from twin.viewers import rrd as replay

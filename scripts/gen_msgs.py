@@ -6,8 +6,9 @@ Usage::
     python scripts/gen_msgs.py           # rewrite *_pb2.py and *_pb2.pyi in twin/msgs and the kit
     python scripts/gen_msgs.py --check   # exit 1 if the committed files are stale
 
-It also copies ``twin/contract/topology.py`` (who publishes and reads each key, pure data) into
-the kit, which must not import the twin.
+It also copies into the kit, which must not import the twin, the two modules it shares with
+the twin: ``twin/contract/topology.py`` (who publishes and reads each key, pure data) and
+``twin/bus/lifecycle.py`` (the endpoint file, ``StopFlag``: standard library only).
 
 The generator is ``grpc_tools.protoc`` (pinned through the ``test`` extra), run with
 ``--proto_path=schemas`` so a file ``schemas/tethertwin.proto`` becomes module
@@ -27,15 +28,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA_DIR = ROOT / "schemas"
 OUT_DIR = ROOT / "twin" / "contract" / "msgs"
+KIT_DIR = ROOT / "kit" / "src" / "tethertwin_msgs"
 #: The provider kit (kit/, package tethertwin-msgs) carries the same generated module.
-OUT_DIRS = (OUT_DIR, ROOT / "kit" / "src" / "tethertwin_msgs")
+OUT_DIRS = (OUT_DIR, KIT_DIR)
 #: Files the kit carries as copies of the twin's (source -> copy).
 COPIES = {
-    ROOT / "twin" / "contract" / "topology.py": ROOT
-    / "kit"
-    / "src"
-    / "tethertwin_msgs"
-    / "topology.py"
+    ROOT / "twin" / "contract" / "topology.py": KIT_DIR / "topology.py",
+    ROOT / "twin" / "bus" / "lifecycle.py": KIT_DIR / "lifecycle.py",
 }
 # Only these generated files are managed here; anything else in twin/msgs is hand-written.
 GENERATED_SUFFIXES = ("_pb2.py", "_pb2.pyi")

@@ -36,7 +36,7 @@ WaitUntil = Callable[..., bool]  # the wait_until fixture (conftest.py)
 CHILD = """
 import sys
 from twin.bus.session import Bus, BusConfig
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag
 from twin.contract.msgs import Header, UavState
 
 endpoint, twin_id, mode = sys.argv[1:4]

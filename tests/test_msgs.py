@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import ast
 import importlib.util
+import sys
 from pathlib import Path
 from types import ModuleType
 
@@ -33,7 +35,18 @@ def test_generated_code_is_current(tmp_path: Path) -> None:
                 f"{committed} is stale: run scripts/gen_msgs.py"
             )
         assert gen.stale_files(out_dir) == []
-    assert gen.stale_copies() == [], "the kit's topology is stale: run scripts/gen_msgs.py"
+    assert gen.stale_copies() == [], "the kit's copies are stale: run scripts/gen_msgs.py"
+
+
+def test_what_the_kit_copies_imports_only_the_standard_library() -> None:
+    """The kit must not import the twin, nor need more than zenoh and protobuf: the modules
+    it carries as copies (scripts/gen_msgs.py's COPIES) import the standard library alone."""
+    for source in _gen_msgs().COPIES:
+        tree = ast.parse(source.read_text())
+        imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        imported |= {n.module or "." for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        outside = {m for m in imported if m.split(".")[0] not in sys.stdlib_module_names}
+        assert not outside, f"{source.relative_to(ROOT)} imports {sorted(outside)}"
 
 
 def test_every_proto_type_is_exported() -> None:

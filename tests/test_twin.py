@@ -20,7 +20,7 @@ from tests.support.faults import assert_faults, assert_outcome
 from tests.support.procs import pids_matching
 from twin.bus.config import BusConfig
 from twin.bus.endpoints import loopback_endpoint
-from twin.bus.process import STACKS_SIGNAL
+from twin.bus.lifecycle import STACKS_SIGNAL
 from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.service.command import service_command

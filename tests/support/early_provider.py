@@ -11,6 +11,7 @@ import time
 
 import provider_disturbance as template
 from tethertwin_msgs import provider
+from tethertwin_msgs.lifecycle import StopFlag
 
 EARLY_HEALTH_S = 1.0
 """Its health before the first clock, from the moment it joined (s)."""
@@ -20,9 +21,9 @@ class EarlyHealth(provider.Provider):
     """The kit's provider, but its health goes out at once and every EARLY_HEALTH_S until
     the first clock."""
 
-    def _loop(self, stop: provider.StopFlag) -> None:
+    def _loop(self, stop: StopFlag) -> None:
         due = time.monotonic()
-        while self.clock is None and not stop.requested:
+        while self.clock is None and not stop.is_set():
             if time.monotonic() >= due:
                 self._health()
                 due += EARLY_HEALTH_S

@@ -7,7 +7,7 @@ import os
 import time
 from pathlib import Path
 
-from twin.bus.process import STACKS_SIGNAL
+from twin.bus.lifecycle import STACKS_SIGNAL
 
 
 def pids_matching(*needles: str) -> list[int]:
@@ -27,7 +27,7 @@ def pids_matching(*needles: str) -> list[int]:
 
 def ask_for_stacks(pid: int, wait_s: float = 2.0) -> None:
     """Have a twin process that does not stop print its threads' stacks to its stderr
-    (:data:`twin.bus.process.STACKS_SIGNAL`) and give it ``wait_s`` to write them."""
+    (:data:`twin.bus.lifecycle.STACKS_SIGNAL`) and give it ``wait_s`` to write them."""
     with contextlib.suppress(ProcessLookupError):  # it may end just now
         os.kill(pid, STACKS_SIGNAL)
     time.sleep(wait_s)

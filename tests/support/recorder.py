@@ -61,7 +61,7 @@ def stop_recorder(proc: subprocess.Popen) -> tuple[int, str]:
     """SIGTERM (the file is finished cleanly); returns the exit code and its output.
 
     A recorder still running after STOP_TIMEOUT_S is asked for its threads' stacks
-    (:data:`twin.bus.process.STACKS_SIGNAL`), killed, and the test fails with them.
+    (:data:`twin.bus.lifecycle.STACKS_SIGNAL`), killed, and the test fails with them.
     """
     proc.send_signal(signal.SIGTERM)
     try:

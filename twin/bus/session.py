@@ -23,7 +23,8 @@ Rules baked in here (docs/architecture.md, "Pitfalls we measured"):
 - A publisher cannot tell when a remote subscriber is in place: subscribers declare a liveliness
   token after their subscriptions and publishers wait for it (:meth:`Bus.wait_alive`).
 - SIGINT/SIGTERM are blocked while the session spawns its threads, so signals land in
-  Python's threads; handle them with :class:`StopFlag` (set a flag, poll it with short sleeps).
+  Python's threads; handle them with :class:`twin.bus.lifecycle.StopFlag` (set a flag, poll
+  it with short sleeps).
 - Open sessions only in the process that uses them: a process forked after opening a session
   hangs. Start services with ``subprocess`` (or multiprocessing's ``spawn``).
 
@@ -37,12 +38,10 @@ import dataclasses
 import datetime
 import itertools
 import logging
-import signal
 import threading
 import time
 import weakref
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from types import TracebackType
 from typing import Any
 
@@ -51,9 +50,8 @@ import zenoh.ext
 from google.protobuf.message import Message
 
 from twin.bus.config import HEARTBEAT_S, LEASE_MS, BusConfig, make_config
-from twin.bus.endpoints import default_connect
 from twin.bus.keys import ROOT, key
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag, default_connect, signals_blocked
 from twin.bus.trust import (
     PIN_WAIT_S,
     TOKEN_QUERY_S,
@@ -127,21 +125,6 @@ def _serialise(suffix: str, msg: Payload) -> bytes:
     if isinstance(msg, bytes | bytearray | memoryview):
         return bytes(msg)
     raise TypeError(f"payload must be a protobuf message or bytes, not {type(msg).__name__}")
-
-
-@contextmanager
-def _signals_blocked() -> Iterator[None]:
-    """Block SIGINT/SIGTERM in this thread while Zenoh spawns its runtime threads.
-
-    Threads inherit the signal mask, so Zenoh's threads never take these signals and the
-    kernel delivers them to a Python thread, where handlers run and blocking calls wake up.
-    """
-    sigs = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _close_session(session: zenoh.Session) -> None:
@@ -286,7 +269,7 @@ class Bus:
         self.twin_id = self.cfg.twin_id
         self._prefix = f"{ROOT}/{self.twin_id}/"
         zcfg = make_config(self.cfg)
-        with _signals_blocked():
+        with signals_blocked():
             self._session = zenoh.open(zcfg)
         # Safety net: close on garbage collection or at interpreter exit even if the owner
         # forgot, because an open session with callbacks hangs the interpreter at exit.
@@ -484,7 +467,7 @@ class Bus:
             suffix = self._suffix(str(sample.key_expr))
             gate.offer(suffix, sample_zid(sample), sample.payload.to_bytes())
 
-        with _signals_blocked():  # the callback's Python thread is spawned here
+        with signals_blocked():  # the callback's Python thread is spawned here
             sub = self._session.declare_subscriber(self.key(pattern_suffix), on_sample)
         return self._keep(sub)
 
@@ -587,7 +570,7 @@ class Bus:
             if self.trust.token(suffix, sample.kind == zenoh.SampleKind.PUT):
                 self._flush_gates()
 
-        with _signals_blocked():
+        with signals_blocked():
             sub = self._session.liveliness().declare_subscriber(
                 self.key("**"), on_token, history=True
             )

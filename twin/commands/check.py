@@ -49,9 +49,8 @@ from rich.console import Console
 from rich.table import Table
 
 from twin.bus.config import BusConfig
-from twin.bus.endpoints import DEFAULT_ENDPOINT, default_connect
 from twin.bus.keys import check_twin_id
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import DEFAULT_ENDPOINT, StopFlag, default_connect
 from twin.bus.session import Bus
 from twin.contract import msgs, scenario
 from twin.contract.defaults import RATE_HZ

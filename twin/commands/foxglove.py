@@ -9,7 +9,8 @@ import logging
 import sys
 
 from twin import recording
-from twin.bus.process import StopFlag, die_with_parent
+from twin.bus.lifecycle import StopFlag
+from twin.bus.process import die_with_parent
 from twin.service.options import add_twin_options
 from twin.viewers.foxglove_live import (
     DEFAULT_HOST,

@@ -10,8 +10,7 @@ import sys
 import zenoh
 
 from twin.bus.config import BusConfig
-from twin.bus.endpoints import default_connect
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag, default_connect
 from twin.bus.session import Bus, open_when_up
 from twin.contract.defaults import RATE_HZ
 from twin.devices.mavlink.bridge import SERVICE, MavlinkBridge

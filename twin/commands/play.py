@@ -163,7 +163,8 @@ class Player:
         """Publish the recording; returns what was done."""
         from twin.bus.config import BusConfig
         from twin.bus.endpoints import free_port
-        from twin.bus.process import StopFlag, stop_processes
+        from twin.bus.lifecycle import StopFlag
+        from twin.bus.process import stop_processes
         from twin.bus.session import Bus, start_router
         from twin.contract.validate import InvalidMessage, decode
 

@@ -7,8 +7,7 @@ import sys
 
 import zenoh
 
-from twin.bus.endpoints import default_connect
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag, default_connect
 from twin.service.options import add_twin_options, renamed
 from twin.viewers import scene as rerun_scene
 from twin.viewers.live import NAME, QUEUE_MESSAGES, LiveViewer, ViewerOptions

@@ -20,7 +20,8 @@ from typing import TYPE_CHECKING
 from rich.console import Console
 
 from twin import recording
-from twin.bus.process import StopFlag, stop_processes
+from twin.bus.lifecycle import StopFlag
+from twin.bus.process import stop_processes
 from twin.bus.session import Bus
 from twin.contract import scenario
 from twin.contract.topology import VIEWS

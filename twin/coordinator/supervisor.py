@@ -27,8 +27,8 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from twin import recording
 from twin.bus.config import BusConfig
-from twin.bus.endpoints import DEFAULT_ENDPOINT, loopback_endpoint, remove_endpoint, write_endpoint
-from twin.bus.process import StopFlag
+from twin.bus.endpoints import loopback_endpoint, remove_endpoint, write_endpoint
+from twin.bus.lifecycle import DEFAULT_ENDPOINT, StopFlag
 from twin.bus.session import Bus, start_router
 from twin.bus.trust import provider_of
 from twin.contract import msgs, scenario

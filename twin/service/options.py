@@ -16,7 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from twin.bus.config import BusConfig
-from twin.bus.endpoints import DEFAULT_ENDPOINT
+from twin.bus.lifecycle import DEFAULT_ENDPOINT
 from twin.contract import scenario
 from twin.contract.deprecated import deprecated
 from twin.service.argtypes import bounded_int

@@ -33,7 +33,8 @@ from typing import ClassVar
 
 from google.protobuf.message import Message
 
-from twin.bus.process import StopFlag, die_with_parent
+from twin.bus.lifecycle import StopFlag
+from twin.bus.process import die_with_parent
 from twin.bus.session import Bus, open_when_up
 from twin.contract import msgs, scenario
 from twin.contract.topology import SUPERVISOR

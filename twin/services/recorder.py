@@ -48,7 +48,8 @@ import zenoh
 from google.protobuf.message import DecodeError
 
 from twin import recording
-from twin.bus.process import StopFlag, die_with_parent
+from twin.bus.lifecycle import StopFlag
+from twin.bus.process import die_with_parent
 from twin.bus.session import Bus, Inbox, Publisher
 from twin.bus.trust import PIN_WAIT_S, TOKEN_QUERY_S
 from twin.contract import msgs, scenario

@@ -51,8 +51,7 @@ from google.protobuf.message import DecodeError, Message
 
 from twin import recording
 from twin.bus.config import BusConfig
-from twin.bus.endpoints import default_connect
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag, default_connect
 from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.contract.topology import VIEWS

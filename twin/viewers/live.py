@@ -34,7 +34,7 @@ from typing import Any
 
 from twin.bus.config import BusConfig
 from twin.bus.endpoints import free_port
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.contract.scenario import PROVIDES, PROVIDES_KEYS

@@ -6,7 +6,9 @@ suffix (under ``tethertwin/<twin-id>/``) to its message class, :data:`PROVIDES` 
 service and :data:`READS` its inputs, all from :mod:`tethertwin_msgs.topology` (a copy of the
 twin's ``twin/contract/topology.py``, kept equal by ``scripts/gen_msgs.py`` and a test).
 :mod:`tethertwin_msgs.provider` is the runtime every template in ``examples/`` uses (finding
-the twin, the clock protocol, coming back).
+the twin, the clock protocol, coming back), on :mod:`tethertwin_msgs.lifecycle` (the endpoint
+file, stopping on a signal: a copy of the twin's ``twin/bus/lifecycle.py``, kept equal the
+same way).
 Depends on ``protobuf`` and ``eclipse-zenoh`` only.
 """
 

@@ -9,8 +9,9 @@ A provider replaces one of the twin's services (``disturbance``, ``winch``, ``ua
 and :meth:`Provider.run` does the rest, with zenoh and protobuf only (docs/interfaces.md):
 
 * **finds the twin**: ``--connect EP``, else the endpoint file the launcher writes
-  (:func:`endpoint_file`), else ``tcp/127.0.0.1:7447``; until the router is up it waits and
-  retries every 0.5 s, reading the file again each time (start it before or after the twin);
+  (:mod:`tethertwin_msgs.lifecycle`, the twin's own rule), else ``tcp/127.0.0.1:7447``; until
+  the router is up it waits and retries every 0.5 s, reading the file again each time (start
+  it before or after the twin);
 * **declares** its subscriptions (``clock`` and the service's inputs), then the liveliness
   token ``alive/<service>/<zid>``; every sample carries its source info;
 * **stamps** ``header.source`` = ``<name>#<first 8 hex of its session's zid>``: a name of
@@ -32,7 +33,8 @@ and :meth:`Provider.run` does the rest, with zenoh and protobuf only (docs/inter
 * **checks** its inputs (parse, header, finite floats, ``seq`` increasing per source) and
   drops the rest, counted; publishes ``health/<service>`` once a second and at exit
   (``published`` counts its data messages only, not acks or health);
-* stops on SIGINT/SIGTERM (exit 0) or the clock's stop.
+* stops on SIGINT/SIGTERM (exit 0) or the clock's stop; SIGUSR2 prints every thread's stack
+  to stderr (:class:`tethertwin_msgs.lifecycle.StopFlag`, as in the twin's processes).
 """
 
 from __future__ import annotations
@@ -40,22 +42,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import queue
-import signal
 import sys
-import tempfile
 import time
-from contextlib import contextmanager
-from pathlib import Path
 from typing import Any, Protocol
 
 import zenoh
 from google.protobuf.message import Message
 
 from tethertwin_msgs import KEYS, PROVIDES, READS, Ack, Clock, Health, tethertwin_pb2
+from tethertwin_msgs.lifecycle import DEFAULT_ENDPOINT, StopFlag, default_connect, signals_blocked
 
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 RETRY_S = 0.5
 FREE_RUN_AFTER_S = 1.0
 """Real time: no clock for this long (wall s), and the provider steps on its own clock."""
@@ -78,63 +75,8 @@ class Model(Protocol):
     def stats(self) -> dict[str, float]: ...
 
 
-def endpoint_file(twin_id: str) -> Path:
-    """Where ``twin launch`` writes its router's endpoint (the rule of ``twin.bus.session``):
-    ``$TETHERTWIN_RUNTIME_DIR``, else ``$XDG_RUNTIME_DIR/tethertwin``, else
-    ``<tmp>/tethertwin-<uid>``; the file is ``<twin-id>.endpoint``."""
-    if os.environ.get("TETHERTWIN_RUNTIME_DIR"):
-        base = Path(os.environ["TETHERTWIN_RUNTIME_DIR"])
-    elif os.environ.get("XDG_RUNTIME_DIR"):
-        base = Path(os.environ["XDG_RUNTIME_DIR"]) / "tethertwin"
-    else:
-        base = Path(tempfile.gettempdir()) / f"tethertwin-{os.getuid()}"
-    return base / f"{twin_id}.endpoint"
-
-
-def find_twin(twin_id: str, connect: list[str]) -> list[str]:
-    """The endpoints to try: given, else the endpoint file, else the default."""
-    if connect:
-        return connect
-    try:
-        found = endpoint_file(twin_id).read_text().strip()
-    except OSError:
-        found = ""
-    return [found or DEFAULT_ENDPOINT]
-
-
 def say(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
-
-
-@contextmanager
-def signals_blocked():
-    """Block SIGINT/SIGTERM while Zenoh spawns threads: they inherit the mask, so signals
-    land in Python's main thread, where the handler runs."""
-    sigs = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-class StopFlag:
-    """Set by SIGINT/SIGTERM; the loop polls it (no Zenoh call in a signal handler)."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._handler)
-
-    def _handler(self, signum, frame) -> None:
-        self.requested = True
-
-    def sleep(self, seconds: float) -> bool:
-        """Sleep in short steps; True once a stop was asked for."""
-        end = time.monotonic() + seconds
-        while not self.requested and time.monotonic() < end:
-            time.sleep(min(0.05, max(end - time.monotonic(), 0.0)))
-        return self.requested
 
 
 def zenoh_config(connect: list[str]) -> zenoh.Config:
@@ -151,13 +93,13 @@ def zenoh_config(connect: list[str]) -> zenoh.Config:
 def open_session(twin_id: str, connect: list[str], stop: StopFlag, who: str):
     """A session to the twin, waiting and retrying until its router is up (None: stopped)."""
     told = False
-    while not stop.requested:
-        where = find_twin(twin_id, connect)
+    while not stop.is_set():
+        where = connect or default_connect(twin_id)
         try:
             with signals_blocked():
                 session = zenoh.open(zenoh_config(where))
             if told:  # the router has just come up: let its own session settle first
-                stop.sleep(RETRY_S)
+                stop.wait(RETRY_S)
             return session
         except zenoh.ZError as exc:
             if "Unable to connect" not in str(exc):  # a bad endpoint: no point in waiting
@@ -166,7 +108,7 @@ def open_session(twin_id: str, connect: list[str], stop: StopFlag, who: str):
         if not told:
             say(f"{who}: waiting for the twin at {', '.join(where)} (retrying every {RETRY_S} s)")
             told = True
-        stop.sleep(RETRY_S)
+        stop.wait(RETRY_S)
     return None
 
 
@@ -341,7 +283,7 @@ class Provider:
 
     def _loop(self, stop: StopFlag) -> None:
         next_health = next_free = time.monotonic()
-        while not stop.requested and self.exit_code == 0:
+        while not stop.is_set() and self.exit_code == 0:
             self._drain(timeout_s=0.005)
             now = time.monotonic()
             if (

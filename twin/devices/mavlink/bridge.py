@@ -61,7 +61,7 @@ from typing import Any
 
 import zenoh
 
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.contract.defaults import RATE_HZ
