@@ -15,16 +15,15 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
+from tests.support.paths import ROOT
 from twin.commands import check
 from twin.commands.check_verdicts import assess
 from twin.commands.check_watch import KeyStats, Observation, UsageError
 from twin.contract import msgs, scenario
 
-ROOT = Path(__file__).resolve().parents[1]
 LOCKSTEP, REALTIME = msgs.CLOCK_MODE_LOCKSTEP, msgs.CLOCK_MODE_REALTIME
 
 

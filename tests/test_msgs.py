@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import ast
 import importlib.util
+import sys
 from pathlib import Path
 from types import ModuleType
 
@@ -10,8 +12,7 @@ import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 import twin.contract.msgs as msgs
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.support.paths import ROOT
 
 
 def _gen_msgs() -> ModuleType:
@@ -34,7 +35,18 @@ def test_generated_code_is_current(tmp_path: Path) -> None:
                 f"{committed} is stale: run scripts/gen_msgs.py"
             )
         assert gen.stale_files(out_dir) == []
-    assert gen.stale_copies() == [], "the kit's topology is stale: run scripts/gen_msgs.py"
+    assert gen.stale_copies() == [], "the kit's copies are stale: run scripts/gen_msgs.py"
+
+
+def test_what_the_kit_copies_imports_only_the_standard_library() -> None:
+    """The kit must not import the twin, nor need more than zenoh and protobuf: the modules
+    it carries as copies (scripts/gen_msgs.py's COPIES) import the standard library alone."""
+    for source in _gen_msgs().COPIES:
+        tree = ast.parse(source.read_text())
+        imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        imported |= {n.module or "." for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        outside = {m for m in imported if m.split(".")[0] not in sys.stdlib_module_names}
+        assert not outside, f"{source.relative_to(ROOT)} imports {sorted(outside)}"
 
 
 def test_every_proto_type_is_exported() -> None:
@@ -103,13 +115,8 @@ def test_descriptor_set_is_self_contained() -> None:
 def test_the_kit_states_the_twins_topology() -> None:
     """The provider kit (kit/) carries its own copy of the key tables: they must say what the
     twin's services do (a device built on a stale table misses an input)."""
-    import sys
+    import tethertwin_msgs as kit  # kit/src is on pytest's path (pyproject.toml)
 
-    sys.path.insert(0, str(ROOT / "kit" / "src"))
-    try:
-        import tethertwin_msgs as kit
-    finally:
-        sys.path.pop(0)
     from twin.contract import scenario
     from twin.services import disturbance, planner, uav, winch
 

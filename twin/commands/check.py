@@ -28,9 +28,8 @@ from rich.console import Console
 from rich.table import Table
 
 from twin.bus.config import BusConfig
-from twin.bus.endpoints import default_connect
 from twin.bus.keys import check_twin_id
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag, default_connect
 from twin.bus.session import Bus
 from twin.commands.check_verdicts import DEFAULT_TOLERANCE, FAIL, PASS, WARN, assess
 from twin.commands.check_watch import UsageError, observe

@@ -15,9 +15,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from _net import ask_for_stacks
-from _recording import ROOT
-
+from tests.support.paths import ROOT
+from tests.support.procs import ask_for_stacks
 from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.service.command import service_command
@@ -62,7 +61,7 @@ def stop_recorder(proc: subprocess.Popen) -> tuple[int, str]:
     """SIGTERM (the file is finished cleanly); returns the exit code and its output.
 
     A recorder still running after STOP_TIMEOUT_S is asked for its threads' stacks
-    (:data:`twin.bus.process.STACKS_SIGNAL`), killed, and the test fails with them.
+    (:data:`twin.bus.lifecycle.STACKS_SIGNAL`), killed, and the test fails with them.
     """
     proc.send_signal(signal.SIGTERM)
     try:
