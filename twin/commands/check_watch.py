@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 from google.protobuf.message import Message
 
-from twin.bus.process import StopFlag
+from twin.bus.lifecycle import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs, scenario
 from twin.contract.validate import InvalidMessage, decode
