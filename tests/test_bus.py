@@ -254,6 +254,9 @@ def test_inbox_keeps_everything_in_order_past_its_capacity(
     for name in ("one", "two"):
         a.declare_token(f"alive/{name}")
     ready(b, a)
+    # Until b knows a provider's token its samples are held, then released behind the other
+    # key's (seen once on a busy machine): the order across keys holds between trusted ones.
+    assert wait_until(lambda: b.trust.known("alive/one") and b.trust.known("alive/two"))
     pubs = [a.publisher("ack/one"), a.publisher("ack/two")]
     done = threading.Event()
 
