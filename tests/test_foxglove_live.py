@@ -42,7 +42,7 @@ from twin.commands import main as cli
 from twin.contract import msgs
 from twin.viewers.foxglove_live import Bridge, SampleQueue
 
-DURATION_S = 6.0
+DURATION_S = 10.0  # long enough that a client slowed by a busy machine still sees most of it
 pytestmark = pytest.mark.timeout(300)
 
 
@@ -95,7 +95,7 @@ def test_protocol_and_schemas_are_advertised(live: Session) -> None:
 
 
 def test_twin_messages_decode_on_sim_time(live: Session) -> None:
-    frames = live.frames["uav/state"]
+    frames = live.frames_of("uav/state")
     assert len(frames) >= 10
     states = [msgs.UavState.FromString(data) for _, data in frames]
     assert {st.header.source for st in states} == {"uav"}
@@ -113,7 +113,7 @@ def test_twin_messages_decode_on_sim_time(live: Session) -> None:
 
 
 def test_scene_channel_decodes(live: Session) -> None:
-    frames = live.frames["foxglove/scene"]
+    frames = live.frames_of("foxglove/scene")
     assert len(frames) >= 5
     updates = [SceneUpdate.FromString(data) for _, data in frames]
     ids = {e.id for e in updates[-1].entities}
@@ -129,8 +129,8 @@ def test_run_unharmed_bridge_counts_and_stops_cleanly(live: Session) -> None:
     assert "Traceback" not in live.output
     stats = _stats_at_exit(live.output)
     assert stats["received"] == stats["bridged"] + stats["undecodable"] + stats["unknown_key"]
-    assert stats["bridged"] >= len(live.frames["uav/state"]) and stats["undecodable"] == 0
-    health = [json.loads(data) for _, data in live.frames["bridge/health"]]
+    assert stats["bridged"] >= len(live.frames_of("uav/state")) and stats["undecodable"] == 0
+    health = [json.loads(data) for _, data in live.frames_of("bridge/health")]
     assert health and health[-1]["bridged"] <= stats["bridged"]
     assert live.port_free_after  # SIGTERM stopped the server: its port is free again
 

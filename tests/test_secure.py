@@ -477,7 +477,7 @@ def test_a_secured_twin_is_watched_live(tmp_path: Path, tls_dir: Path) -> None:
     seen = launch_watched([*cmd, "--foxglove", str(port)], port)
     assert seen.exit_code == 0, seen.output
     assert "not up" not in seen.output and "Traceback" not in seen.output, seen.output
-    states = [msgs.UavState.FromString(data) for _, data in seen.frames["uav/state"]]
+    states = [msgs.UavState.FromString(data) for _, data in seen.frames_of("uav/state")]
     assert len(states) >= 50 and {s.header.source for s in states} == {"uav"}
     rows = sum(c.num_rows for c in RrdReader(rrd).stream() if c.entity_path == "/world/uav")
     assert rows >= 150, seen.output  # 201 ticks in 4 s; a busy machine's real time may skip

@@ -24,6 +24,7 @@ WANTED = ("uav/state", "tether/state", "foxglove/scene", "bridge/health")
 class Session:
     """What a Foxglove client saw of one live run, and how the run ended."""
 
+    started: float = 0.0  # monotonic s of the launch
     subprotocol: str | None = None
     server_info: dict = field(default_factory=dict)
     channels: dict[str, dict] = field(default_factory=dict)  # topic -> advertised channel
@@ -32,6 +33,20 @@ class Session:
     output: str = ""
     exit_code: int | None = None
     port_free_after: bool = False
+    #: Wall seconds from the launch to the connection and to each topic's subscription.
+    connected_after_s: float | None = None
+    subscribed_after_s: dict[str, float] = field(default_factory=dict)
+
+    def frames_of(self, topic: str) -> list[tuple[int, bytes]]:
+        """The frames of ``topic``; none is a failure that says what the client saw."""
+        got = self.frames.get(topic)
+        assert got, (
+            f"no {topic} frame: frames { ({t: len(f) for t, f in self.frames.items()}) }, "
+            f"connected after {self.connected_after_s} s, subscribed after "
+            f"{self.subscribed_after_s}, {len(self.server_times_ns)} time frames, exit code "
+            f"{self.exit_code}; the launcher's output ends:\n{self.output[-3000:]}"
+        )
+        return got
 
 
 def _connect(port: int, deadline: float, launcher: subprocess.Popen):
@@ -60,6 +75,7 @@ def _subscribe_new(ws, s: Session, subs: dict[int, str]) -> None:
             )
         )
         subs.update(ids)
+        s.subscribed_after_s.update({t: round(time.monotonic() - s.started, 2) for t in new})
 
 
 def _read(ws, s: Session, subs: dict[int, str]) -> None:
@@ -82,6 +98,7 @@ def _read(ws, s: Session, subs: dict[int, str]) -> None:
 def watch(port: int, launcher: subprocess.Popen, s: Session) -> None:
     """Read the live run until the launcher has stopped the bridge."""
     ws = _connect(port, time.monotonic() + 240, launcher)
+    s.connected_after_s = round(time.monotonic() - s.started, 2)
     s.subprotocol = ws.subprotocol
     subs: dict[int, str] = {}
     with ws:
@@ -101,7 +118,7 @@ def launch_watched(cmd: list[str], port: int) -> Session:
     launcher = subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
-    s = Session()
+    s = Session(started=time.monotonic())
     try:
         watch(port, launcher, s)
         s.output, _ = launcher.communicate(timeout=120)
