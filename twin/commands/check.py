@@ -57,8 +57,8 @@ from twin.contract import msgs, scenario
 from twin.contract.defaults import RATE_HZ
 from twin.contract.topology import OPTIONAL
 from twin.contract.validate import InvalidMessage, decode
+from twin.service.inputs import STALE_S
 from twin.service.options import add_twin_options
-from twin.service.runner import STALE_S
 
 DEFAULT_CONNECT = DEFAULT_ENDPOINT
 DEFAULT_TOLERANCE = 0.10
