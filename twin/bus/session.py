@@ -1,5 +1,5 @@
-"""A Zenoh session for one twin (:class:`Bus`), its publishers and inboxes, and the embedded
-router (:func:`start_router`).
+"""A Zenoh session for one twin (:class:`Bus`) and the embedded router (:func:`start_router`);
+what it declares to put and to take in batches: :mod:`twin.bus.publisher`, :mod:`twin.bus.inbox`.
 
 One :class:`Bus` is one Zenoh session bound to one twin: keys are ``tethertwin/<twin-id>/<suffix>``
 and every method takes the suffix only. The topology is a star: the launcher hosts an embedded
@@ -35,7 +35,6 @@ from __future__ import annotations
 import atexit
 import dataclasses
 import datetime
-import itertools
 import logging
 import signal
 import threading
@@ -48,12 +47,13 @@ from typing import Any
 
 import zenoh
 import zenoh.ext
-from google.protobuf.message import Message
 
 from twin.bus.config import HEARTBEAT_S, LEASE_MS, BusConfig, make_config
 from twin.bus.endpoints import default_connect
+from twin.bus.inbox import Inbox
 from twin.bus.keys import ROOT, key
 from twin.bus.process import StopFlag
+from twin.bus.publisher import Payload, Publisher, encoding_for
 from twin.bus.trust import (
     PIN_WAIT_S,
     TOKEN_QUERY_S,
@@ -65,7 +65,6 @@ from twin.bus.trust import (
     sample_zid,
     split_token,
 )
-from twin.contract.msgs import message_type_for
 
 log = logging.getLogger(__name__)
 #: Period (s) of a history inbox's queries for samples it may have missed last: only matters
@@ -75,8 +74,6 @@ RECOVERY_QUERY_S = 1.0
 CACHE_QUERY_S = 10.0
 #: Wall time (s) past a query's own timeout that its caller waits for Zenoh to end it.
 QUERY_GRACE_S = 5.0
-
-Payload = Message | bytes | bytearray | memoryview
 
 
 def open_when_up(
@@ -103,30 +100,6 @@ def open_when_up(
             return None
         if stop is None:
             time.sleep(0.5)
-
-
-def _encoding_for(suffix: str) -> zenoh.Encoding:
-    """application/protobuf with the message's full name as schema, when the key is known."""
-    cls = message_type_for(suffix)
-    if cls is None:
-        return zenoh.Encoding.APPLICATION_OCTET_STREAM
-    return zenoh.Encoding.APPLICATION_PROTOBUF.with_schema(cls.DESCRIPTOR.full_name)
-
-
-def _serialise(suffix: str, msg: Payload) -> bytes:
-    """Bytes to put on ``suffix``; a message must be of the type
-    :data:`twin.contract.msgs.KEYS` says."""
-    if isinstance(msg, Message):
-        expected = message_type_for(suffix)
-        if expected is not None and not isinstance(msg, expected):
-            raise TypeError(
-                f"key {suffix!r} carries {expected.DESCRIPTOR.full_name}, "
-                f"not {msg.DESCRIPTOR.full_name}"
-            )
-        return msg.SerializeToString(deterministic=True)  # map fields in key order
-    if isinstance(msg, bytes | bytearray | memoryview):
-        return bytes(msg)
-    raise TypeError(f"payload must be a protobuf message or bytes, not {type(msg).__name__}")
 
 
 @contextmanager
@@ -168,108 +141,6 @@ def _close_open_sessions() -> None:
 # a plain atexit hook never gets its turn. threading._register_atexit (CPython 3.9+, what
 # concurrent.futures uses) runs before that join; fall back to atexit elsewhere.
 getattr(threading, "_register_atexit", atexit.register)(_close_open_sessions)
-
-
-def routed_at_s(sample: zenoh.Sample) -> float | None:
-    """When the router took ``sample`` in (Unix s, its clock), or None if it is unstamped.
-
-    Zenoh's routers stamp what they forward with their hybrid logical clock (NTP64 from the
-    Unix epoch).
-    """
-    ts = sample.timestamp
-    return None if ts is None else ts.get_time_as_ntp64().as_secs_f64()
-
-
-class Inbox:
-    """A subscription whose samples wait in Zenoh's queue (:meth:`Bus.inbox`).
-
-    ``stamped``: :meth:`take` gives each sample's :func:`routed_at_s` as a third element.
-    """
-
-    def __init__(
-        self,
-        sub: zenoh.Subscriber,
-        pattern_suffix: str,
-        suffix_of: Callable[[str], str],
-        gate: Callable,
-        stamped: bool = False,
-    ) -> None:
-        self._sub = sub
-        self.pattern_suffix = pattern_suffix
-        self._suffix_of = suffix_of
-        self._stamped = stamped
-        self._ready: list[tuple] = []
-        self._undeclared = False
-        # A stamped sample goes through the filter as (payload, stamp): it holds it opaque.
-        if stamped:
-            self.gate = gate(lambda s, p: self._ready.append((s, *p)))
-        else:
-            self.gate = gate(lambda s, p: self._ready.append((s, p)))
-
-    def offer(self, sample: zenoh.Sample) -> None:
-        """Queue a sample as if the subscription had received it (filtered the same way)."""
-        if sample.kind == zenoh.SampleKind.PUT:  # a delete carries no message
-            suffix = self._suffix_of(str(sample.key_expr))
-            data = sample.payload.to_bytes()
-            if self._stamped:
-                data = (data, routed_at_s(sample))
-            self.gate.offer(suffix, sample_zid(sample), data)
-
-    def undeclare(self) -> None:
-        """Stop the subscription and drop what it queued (Zenoh refuses to take from an
-        undeclared subscriber). Idempotent."""
-        if not self._undeclared:
-            self._undeclared = True
-            self._sub.undeclare()
-
-    def take(self, max_n: int = 5000) -> list[tuple]:
-        """Up to ``max_n`` queued trusted (suffix, payload) pairs, oldest first; [] when empty.
-        Stamped: (suffix, payload, routed_at_s) triples."""
-        self.gate.flush()
-        # At most max_n pulled a call, delivered or not: a flood the filter drops (a stranger's)
-        # must not keep the caller in here, away from its health reports (issue 25).
-        for _ in range(max(0, max_n - len(self._ready))):
-            sample = self._sub.try_recv()
-            if sample is None:
-                break
-            self.offer(sample)
-        with self.gate.lock:
-            out, self._ready = self._ready[:max_n], self._ready[max_n:]
-        return out
-
-
-class Publisher:
-    """A declared publisher on one key: reliable, congestion control BLOCK, source info set.
-
-    ``put`` blocks when the network queues towards a subscriber are full, instead of dropping.
-    A subscriber declared elsewhere only receives puts made after its declaration reached the
-    router; wait for the subscriber's liveliness token (:meth:`Bus.wait_alive`) first. Zenoh's
-    own matching status cannot tell: a client's publisher reports "matched" from the start.
-    """
-
-    def __init__(self, zpub: zenoh.Publisher | zenoh.ext.AdvancedPublisher, suffix: str) -> None:
-        self._pub = zpub
-        self.suffix = suffix
-        # An advanced publisher stamps its source info itself; a plain one is told to.
-        self._id = None if isinstance(zpub, zenoh.ext.AdvancedPublisher) else zpub.id
-        self._sn = itertools.count(1)
-
-    @property
-    def key_expr(self) -> str:
-        """The full key this publisher puts on."""
-        return str(self._pub.key_expr)
-
-    def put(self, msg: Payload) -> None:
-        """Publish a protobuf message (serialised here) or pre-serialised bytes."""
-        data = _serialise(self.suffix, msg)
-        if self._id is None:
-            self._pub.put(data)
-        else:
-            self._pub.put(data, source_info=zenoh.SourceInfo(self._id, next(self._sn)))
-
-    def undeclare(self) -> None:
-        """Stop publishing on this key."""
-        self._pub.undeclare()
 
 
 class Bus:
@@ -376,7 +247,7 @@ class Bus:
         """
         self._check_open()
         qos: dict[str, Any] = dict(
-            encoding=_encoding_for(suffix),
+            encoding=encoding_for(suffix),
             congestion_control=zenoh.CongestionControl.BLOCK,
             reliability=zenoh.Reliability.RELIABLE,
             express=express,

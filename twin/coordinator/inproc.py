@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 from google.protobuf.message import Message
 
-from twin.bus.session import _serialise
+from twin.bus.publisher import serialise
 from twin.contract import msgs, scenario
 from twin.contract.msgs import message_type_for
 from twin.contract.validate import Handed
@@ -61,11 +61,11 @@ class _LocalPublisher:
         bus's ``encode`` off) the message itself, its type checked as a serialisation would."""
         bus = self._bus
         if bus.encode or not isinstance(msg, Message):
-            bus.deliver(self.suffix, _serialise(self.suffix, msg))
+            bus.deliver(self.suffix, serialise(self.suffix, msg))
             return
         expected = message_type_for(self.suffix)
         if expected is not None and not isinstance(msg, expected):
-            _serialise(self.suffix, msg)  # raises its TypeError, naming both types
+            serialise(self.suffix, msg)  # raises its TypeError, naming both types
         bus.hand_over(self.suffix, msg)
 
 
@@ -104,7 +104,7 @@ class LocalBus:
         subscriber as one :class:`Handed` (checked once for all of them; none may change the
         message: they share it)."""
         if self._tap is not None:
-            self._tap(suffix, _serialise(suffix, msg))
+            self._tap(suffix, serialise(suffix, msg))
         handed = Handed(msg)
         for callback in self._subscribers.get(suffix, ()):
             callback(suffix, handed)

@@ -48,8 +48,10 @@ import zenoh
 from google.protobuf.message import DecodeError
 
 from twin import recording
+from twin.bus.inbox import Inbox
 from twin.bus.process import StopFlag, die_with_parent
-from twin.bus.session import Bus, Inbox, Publisher
+from twin.bus.publisher import Publisher
+from twin.bus.session import Bus
 from twin.bus.trust import PIN_WAIT_S, TOKEN_QUERY_S
 from twin.contract import msgs, scenario
 from twin.service.options import bus_config, parser
