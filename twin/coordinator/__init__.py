@@ -2,9 +2,10 @@
 process.
 
 - :mod:`.launch`: ``twin launch``, its console summary;
-- :mod:`.supervisor`: one run: router, start-up, liveness, the clock loop, outcome; with
-  :mod:`.children` (the processes it starts), :mod:`.restarts` (the loss policy),
-  :mod:`.clock` (grants and acknowledgements) and :mod:`.liveness` (hung or stopped);
+- :mod:`.supervisor`: one run: the clock loop, lost services, outcome; with :mod:`.startup`
+  (router, endpoint file, the children up), :mod:`.children` (the processes it starts),
+  :mod:`.restarts` (the loss policy), :mod:`.clock` (grants and acknowledgements),
+  :mod:`.presence` (tokens and links), :mod:`.liveness` (hung or stopped) and :mod:`.drills`;
 - :mod:`.summary`: the run summary from the last health reports;
 - :mod:`.inproc`: the same services stepping in one process (campaigns).
 """

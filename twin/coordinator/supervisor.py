@@ -1,51 +1,48 @@
-"""The supervisor behind ``twin launch``: router, start-up, liveness, the clock loop, outcome.
+"""The supervisor behind ``twin launch``: the run from start-up to outcome, the clock loop.
 
 It hosts an embedded Zenoh router on a free loopback port (or joins ``--connect``), starts
-the children (:mod:`twin.coordinator.children`), waits for their liveliness tokens, drives the
-clock, and on the end or Ctrl-C stops every child: clock ``stop`` first, SIGTERM after a
-grace period, SIGKILL last. What becomes of a lost service is :mod:`twin.coordinator.restarts`.
+the children and waits for their liveliness tokens (:mod:`twin.coordinator.startup`), drives
+the clock, and on the end or Ctrl-C stops every child: clock ``stop`` first, SIGTERM after a
+grace period, SIGKILL last. What becomes of a lost service is :mod:`twin.coordinator.restarts`;
+the drills it does to its own twin, :mod:`twin.coordinator.drills`.
 
-Liveness: for a child it started, the process is the authority (:mod:`twin.coordinator.liveness`):
-an exit is seen at once, a stop or a hang within seconds, and a vanished token of a process
-that runs on is a link problem, waited out rather than killed. A provider from outside has
-only its token: lost when it goes, taken back into the clock set when it returns.
+Liveness (:mod:`twin.coordinator.presence`): for a child it started, the process is the
+authority (:mod:`twin.coordinator.liveness`): an exit is seen at once, a stop or a hang within
+seconds, and a vanished token of a process that runs on is a link problem, waited out rather
+than killed. A provider from outside has only its token: lost when it goes, taken back into
+the clock set when it returns.
 """
 
 from __future__ import annotations
 
 import queue
 import signal
-import subprocess
 import tempfile
 import time
 from pathlib import Path
 
-import zenoh
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from twin import recording
-from twin.bus.config import BusConfig
-from twin.bus.endpoints import DEFAULT_ENDPOINT, loopback_endpoint, remove_endpoint, write_endpoint
+from twin.bus.endpoints import remove_endpoint
 from twin.bus.process import StopFlag
-from twin.bus.session import Bus, start_router
+from twin.bus.session import Bus
 from twin.bus.trust import provider_of
 from twin.contract import msgs, scenario
 from twin.contract.validate import InvalidMessage, decode
 from twin.coordinator.children import Children
 from twin.coordinator.clock import Grants
 from twin.coordinator.console import EventLines, first_line
-from twin.coordinator.liveness import HUNG_AFTER_S, HUNG_CPU_S, ProcessWatch, exit_reason
+from twin.coordinator.drills import Drills
+from twin.coordinator.liveness import HUNG_AFTER_S, HUNG_CPU_S, exit_reason
 from twin.coordinator.options import LaunchOptions, LaunchResult
+from twin.coordinator.presence import Presence
 from twin.coordinator.restarts import Restart, Restarts
+from twin.coordinator.startup import open_bus, publish_endpoint, start_children
 from twin.coordinator.summary import Fault, RunRecord, outcome, report
 
-LINK_GRACE_S = 0.5
-"""A child's token gone while its process runs is reported (``link-lost``) after this; an
-external provider's, lost after this (a shorter flap is none)."""
-RELINK_S = 10.0
-"""... and, still gone this long, the child is killed and handled as lost."""
 SUPERVISOR_TOKEN = "alive/supervisor"
 
 
@@ -70,19 +67,16 @@ class Supervisor:
         self.lockstep = sc.run.clock == "lockstep"
         self._acks: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
-        self._tokens: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
         self.checkpoints: dict[str, msgs.Checkpoint] = {}
-        self._drills = sc.faults.drills
-        self._to_continue: list[tuple[float, subprocess.Popen]] = []  # (when, stopped drill)
+        self._drills = Drills(sc.faults.drills)
         self._names = {*scenario.SERVICES, "recorder"}
-        self._tokens_up: set[str] = set()  # whose liveliness token is alive now
-        self._watches: dict[str, ProcessWatch] = {}  # children from their first token on
-        self._link_gone: dict[str, float] = {}  # child -> when its token went, process running
-        self._link_told: set[str] = set()
+        self.presence = Presence(
+            self._names,
+            hung_after_s=max(HUNG_AFTER_S, 2.0 * sc.run.health_period_s),
+            # What a service's own watchdog lets a step use is no hang here either.
+            hung_cpu_s=max(HUNG_CPU_S, sc.supervision.hang_timeout_s),
+        )
         self._away: dict[str, Fault] = {}  # external providers lost, until they are back
-        self._hung_after_s = max(HUNG_AFTER_S, 2.0 * sc.run.health_period_s)
-        # What a service's own watchdog lets a step use is no hang here either.
-        self._hung_cpu_s = max(HUNG_CPU_S, sc.supervision.hang_timeout_s)
         self._lines = EventLines(console)
         self._stop_reason: str | None = None
         self._failed_tick: int | None = None  # lockstep: the first step that raised
@@ -96,7 +90,7 @@ class Supervisor:
         bus.subscribe("ack/*", lambda s, payload: self._acks.put((s, payload)))
         for pattern in ("events", "health/*", "state/*"):
             bus.subscribe(pattern, lambda s, payload: self._observed.put((s, payload)))
-        bus.watch_liveliness("alive/*", lambda s, up: self._tokens.put((s.split("/")[-1], up)))
+        bus.watch_liveliness("alive/*", self.presence.on_token)
         # After the subscriptions, like every token: services take clocks from its session.
         bus.declare_token(SUPERVISOR_TOKEN)
 
@@ -137,8 +131,7 @@ class Supervisor:
                 continue
             if isinstance(msg, msgs.Health):
                 self.run_record.health[name] = msg
-                if name in self._watches:
-                    self._watches[name].progress()
+                self.presence.progress(name)
             else:
                 self.checkpoints[name] = msg
 
@@ -164,55 +157,22 @@ class Supervisor:
         """What the clock loop does while it waits: reports, tokens, the children's health,
         stopped drills to resume."""
         self._take_observed()
-        self._take_tokens()
+        for name, up in self.presence.changes():
+            (self._token_up if up else self._token_down)(name)
         now = time.monotonic()
         self._check_children(now)
-        for due, proc in [c for c in self._to_continue if c[0] <= now]:
-            self._to_continue.remove((due, proc))
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGCONT)
+        self._drills.continue_stopped(now)
         self._lines.flush()
 
     def _drill(self, bus: Bus) -> None:
         """Inject the scenario's faults (``[faults]``, ``--inject``) due by the granted time."""
         t_s = self.clock.granted_s
-        while self._drills and self._drills[0].at_s <= t_s + 1e-9:
-            d = self._drills.pop(0)
-            proc = self.children.procs.get(d.target)
-            if d.kind == "flood":
-                pub = bus.publisher(d.target)
-                for i in range(int(d.arg)):
-                    pub.put(b"\x08" + bytes([i % 256]) * (i % 7))  # no header: malformed
-                what = f"{int(d.arg)} malformed messages on {d.target}"
-            elif proc is None or proc.poll() is not None:
-                what = f"{d.kind} {d.target}: not running here, skipped"
-            else:
-                sig = {"kill": signal.SIGKILL, "stop": signal.SIGSTOP, "hang": signal.SIGUSR1}
-                proc.send_signal(sig[d.kind])
-                what = f"{d.kind} {d.target}" + (f" for {d.arg:g} s" if d.kind == "stop" else "")
-                if d.kind == "stop":
-                    self._to_continue.append((time.monotonic() + d.arg, proc))
+        for d, what in self._drills.inject(t_s, bus, self.children.procs):
             self.run_record.injected.append({"at_s": d.at_s, "kind": d.kind, "target": d.target})
             self.console.print(f"[magenta]drill at t={t_s:.2f} s: {what}")
             self._put_event("fault-injected", d.target, f"drill: {what}", msgs.SEVERITY_WARNING)
 
     # -- liveness ------------------------------------------------------------------------
-
-    def _take_tokens(self) -> None:
-        """Apply the liveliness changes the Zenoh thread queued."""
-        while True:
-            try:
-                name, up = self._tokens.get_nowait()
-            except queue.Empty:
-                return
-            if name not in self._names:
-                continue  # the supervisor's own token, or a stranger's
-            if up:
-                self._tokens_up.add(name)
-                self._token_up(name)
-            else:
-                self._tokens_up.discard(name)
-                self._token_down(name)
 
     def _token_up(self, name: str) -> None:
         """A token appeared: a child is watched from now on, a lost link or provider is back."""
@@ -220,11 +180,10 @@ class Supervisor:
             return  # the restart takes it up (_advance_restarts)
         now = time.monotonic()
         proc = self.children.procs.get(name)
-        if proc is not None and name not in self._watches and proc.poll() is None:
-            self._watch(name, proc)
-        since = self._link_gone.pop(name, None)
-        if since is not None and name in self._link_told:
-            self._link_told.discard(name)
+        if proc is not None and name not in self.presence.watches and proc.poll() is None:
+            self.presence.watch(name, proc)
+        since = self.presence.link_back(name)
+        if since is not None:
             self._back(name, f"{name} is back after {now - since:.1f} s, same process: kept")
         fault = self._away.pop(name, None)
         if fault is not None:
@@ -255,66 +214,35 @@ class Supervisor:
         if self.clock.sent and not self.clock.stop_sent:
             self._put_clock(self.bus, self.clock.granted, False)
 
-    def _watch(self, name: str, proc: subprocess.Popen) -> None:
-        """Watch a child's process from now on (its token is up)."""
-        self._watches[name] = ProcessWatch(proc, self._hung_after_s, self._hung_cpu_s)
-
     def _token_down(self, name: str) -> None:
         """A token vanished: an external provider is lost; a child's process is asked first."""
         if self._stopping or name in self.restarts.names():
             return
         external = name not in self.children.procs and name in self.clock.clocked
-        if name in self._watches or external:
-            self._link_gone.setdefault(name, time.monotonic())  # _check_children decides
+        if name in self.presence.watches or external:
+            self.presence.link_down(name)  # _check_children decides
 
     def _check_children(self, now: float) -> None:
         """Declare lost each child that exited, stayed stopped, hung, or lost its link."""
         if self._stopping:  # children leave at the end: take them out of the wait only
-            self.clock.clocked -= {n for n, w in self._watches.items() if w.proc.poll() is not None}
+            self.clock.clocked -= self.presence.exited()
             return
-        for name, watch in list(self._watches.items()):
-            reason = watch.verdict(now, self._holds_clock(name))
-            if reason is None and name in self._link_gone:
-                reason = self._link_verdict(name, watch, now)
-            if reason is not None:
-                self._lost(name, reason)
-        # A provider from outside has only its token; a flap shorter than the grace is none.
-        for name, since in list(self._link_gone.items()):
-            if name not in self._watches and now - since >= LINK_GRACE_S:
-                self._lost(
-                    name,
-                    f"its liveliness token is gone for {now - since:.1f} s "
-                    "(external: no process here to ask)",
-                )
+        for name, reason in self.presence.verdicts(now, self._holds_clock, self._link_lost):
+            self._lost(name, reason)
 
     def _holds_clock(self, name: str) -> bool:
         """Lockstep: the clock waits for its ack of a granted tick."""
         return self.lockstep and self.clock.sent > 0 and name in self.clock.late(self.clock.granted)
 
-    def _link_verdict(self, name: str, watch: ProcessWatch, now: float) -> str | None:
-        """A child whose token is gone while its process runs: waited for, then let go."""
-        gone_s = now - self._link_gone[name]
-        if gone_s >= RELINK_S:
-            return f"its liveliness token stayed gone for {gone_s:.1f} s while its process ran"
-        stopped = watch.sample is not None and watch.sample.stopped  # that has its own verdict
-        if gone_s >= LINK_GRACE_S and name not in self._link_told and not stopped:
-            self._link_told.add(name)
-            text = (
-                f"{name}: liveliness token gone, but its process {watch.proc.pid} is "
-                f"{watch.describe(now)}: a link problem or a busy machine, not a death; "
-                f"waiting up to {RELINK_S:.0f} s for it to come back"
-            )
-            self.console.print(f"[yellow]{text}")
-            self._put_event("link-lost", name, text, msgs.SEVERITY_WARNING)
-        return None
+    def _link_lost(self, name: str, text: str) -> None:
+        self.console.print(f"[yellow]{text}")
+        self._put_event("link-lost", name, text, msgs.SEVERITY_WARNING)
 
     def _lost(self, name: str, reason: str) -> None:
         """A service is lost: out of the clock set, killed if it still runs, then the policy
         (``supervision.on_loss``; the recorder is always restarted at once)."""
         self.clock.clocked.discard(name)
-        self._watches.pop(name, None)
-        self._link_gone.pop(name, None)
-        self._link_told.discard(name)
+        self.presence.forget(name)
         proc = self.children.procs.get(name)
         killed = proc is not None and proc.poll() is None
         if killed:  # stopped, hung or unreachable: it must not come back stale
@@ -388,9 +316,9 @@ class Supervisor:
                     self._spawn(r)
                 continue
             proc = self.children.procs[name]
-            if name in self._tokens_up:
+            if name in self.presence.up:
                 self.restarts.queue.remove(r)
-                self._watch(name, proc)
+                self.presence.watch(name, proc)
                 fault.action = "restarted"
                 fault.recovered_after_s = now - self._started - fault.wall_s
                 after = f"{fault.recovered_after_s:.2f} s after the loss"
@@ -421,7 +349,7 @@ class Supervisor:
         name = r.fault.service
         self._take_observed()  # the last health of the lost process, before it is retired
         self.run_record.retire(name)
-        self._tokens_up.discard(name)
+        self.presence.up.discard(name)
         r.spawned = True
         r.deadline = time.monotonic() + self.opts.start_timeout_s
         if name == "recorder":
@@ -437,13 +365,6 @@ class Supervisor:
     def _put_clock(self, bus: Bus, tick: int, stop: bool) -> None:
         bus.put("clock", self.clock.message(tick, stop))
 
-    def _state_of(self, name: str, now: float) -> str:
-        """A late service's state, for the ack-timeout message."""
-        if name in self._link_gone:
-            return "liveliness token gone"
-        watch = self._watches.get(name)
-        return watch.describe(now) if watch is not None else "external"
-
     def _take_ack(self, suffix: str, payload: bytes) -> None:
         """An ack counts for the service of its key, and only for a tick granted."""
         try:
@@ -457,8 +378,8 @@ class Supervisor:
         if refused is not None:
             where = suffix if refused.endswith("not clocked") else f"{suffix} of tick {ack.tick}"
             self._reject(refused, where)
-        elif name in self._watches:
-            self._watches[name].progress()
+        else:
+            self.presence.progress(name)
 
     def _collect_acks(self, until_tick: int, stop: StopFlag) -> None:
         """Take acks until every clocked service has acknowledged ``until_tick``.
@@ -482,7 +403,7 @@ class Supervisor:
                     continue
                 late = self.clock.late(until_tick)
                 self.run_record.add_event("ack-timeout")
-                states = ", ".join(f"{s} ({self._state_of(s, now)})" for s in late)
+                states = ", ".join(f"{s} ({self.presence.state_of(s, now)})" for s in late)
                 self.console.print(f"[yellow]tick {until_tick}: still waiting for {states}")
                 deadline = now + timeout_s
                 continue
@@ -561,132 +482,12 @@ class Supervisor:
             return tick
         return max(min(tick, self._failed_tick - 1), 0)
 
-    def _wait_started(self, bus: Bus, wanted: list[str], stop: StopFlag) -> str | None:
-        """Wait for every service; give up early when a child exits or on Ctrl-C.
-
-        A simulated service is up when its liveliness token is. An external one (a device,
-        another machine) likewise; in real time its first message on one of its keys will do.
-        Returns None once all are up, else why not.
-        """
-        external = [s for s in self.children.clocked() if s in self.sc.services.external]
-        heard: set[str] = set()
-        if not self.lockstep:
-            for name in external:
-                for key in scenario.PROVIDES[name]:
-                    bus.subscribe(key, lambda _s, _p, name=name: heard.add(name))
-        for name in external:
-            keys = ", ".join(scenario.PROVIDES[name])
-            how = (
-                "and acknowledge granted ticks on ack/" + name
-                if self.lockstep
-                else (f"or publish one of {keys}")
-            )
-            self.console.print(
-                f"waiting for external [bold]{name}[/]: declare liveliness alive/{name} {how}"
-            )
-        deadline = time.monotonic() + self.opts.start_timeout_s
-        while not stop and time.monotonic() < deadline:
-            pending = [w for w in wanted if w.split("/")[-1] not in heard]
-            if bus.wait_alive(pending, timeout_s=0.5):
-                return None
-            dead = self.children.exited()
-            if dead:
-                why = f"{', '.join(dead)} exited during start-up (see above)"
-                self.console.print(f"[red]{why}")
-                return why
-        if stop:
-            return "interrupted during start-up"
-        alive = set(bus.alive("alive/*"))
-        missing = sorted(w for w in wanted if w not in alive and w.split("/")[-1] not in heard)
-        why = f"not up after {self.opts.start_timeout_s} s: {', '.join(missing)}"
-        self.console.print(f"[red]{why}")
-        for name in (m.split("/")[-1] for m in missing):
-            if name in external:
-                self.console.print(
-                    f"[red]  external {name} publishes {', '.join(scenario.PROVIDES[name])}; "
-                    f"check it with: twin check {name} --connect {self.children.endpoint}"
-                )
-        return why
-
-    def _open_bus(self) -> Bus:
-        """The router (or, with --connect, a client session) the supervisor runs on."""
-        if self.opts.connect:
-            secure = self.opts.secure
-            self.children.endpoint = self.opts.connect[0]
-            return Bus(
-                BusConfig(
-                    twin_id=self.opts.twin_id,
-                    connect=self.opts.connect,
-                    lease_ms=self.opts.lease_ms,
-                    tls_dir=secure,
-                    identity="supervisor" if secure else None,
-                )
-            )
-        if self.opts.listen:
-            self.children.endpoint = self.opts.listen[0]
-            return self._router(self.opts.listen)
-        return self._default_router()
-
-    def _router(self, listen: list[str]) -> Bus:
-        return start_router(
-            listen, twin_id=self.opts.twin_id, lease_ms=self.opts.lease_ms, tls_dir=self.opts.secure
-        )
-
-    def _default_router(self) -> Bus:
-        """No --listen: Zenoh's usual tcp/127.0.0.1:7447 when it is free, else a free port,
-        said in one line (another twin or zenohd may hold 7447)."""
-        try:
-            bus = self._router([DEFAULT_ENDPOINT])
-            self.children.endpoint = DEFAULT_ENDPOINT
-            return bus
-        except zenoh.ZError as exc:
-            if "Address already in use" not in str(exc):
-                raise
-        for attempt in range(3):  # a free port may be taken between probing and binding
-            self.children.endpoint = loopback_endpoint()
-            try:
-                bus = self._router([self.children.endpoint])
-                break
-            except zenoh.ZError:
-                if attempt == 2:
-                    raise
-        self.console.print(
-            f"[yellow]{DEFAULT_ENDPOINT} is taken (another twin or a zenohd?): this twin's "
-            f"router listens on {self.children.endpoint} instead"
-        )
-        return bus
-
-    def _publish_endpoint(self) -> None:
-        """Write the endpoint file that the providers and twin check/service/viewer read."""
-        try:
-            path = write_endpoint(self.opts.twin_id, self.children.endpoint)
-        except OSError as exc:
-            self.console.print(f"[yellow]could not write the endpoint file: {exc}")
-            return
-        self._endpoint_path = path
-        self.console.print(
-            f"twin [bold]{self.opts.twin_id}[/] listening on [bold]{self.children.endpoint}[/] "
-            f"(written to {path}: providers and twin check/service/viewer/foxglove find it there)"
-        )
-
     def _run_twin(self, bus: Bus, stop: StopFlag) -> str | None:
         """Start the children, wait for them, drive the clock; None if it reached the end,
         else why the run failed or ended early."""
-        refused = self.children.check_recording_target()
-        if refused is not None:
-            self.console.print(f"[red]{escape(refused)}")
-            return refused
-        self.children.start_all()
-        wanted = [f"alive/{s}" for s in self.children.clocked()]
-        if self.children.recording_path is not None:  # nothing is missed: it is up at tick 0
-            wanted.append("alive/recorder")
-        self.console.print(
-            f"twin [bold]{self.opts.twin_id}[/] on {self.children.endpoint}: waiting for "
-            f"{', '.join(self.children.clocked())}"
-        )
-        not_started = self._wait_started(bus, wanted, stop)
+        not_started = start_children(bus, self.sc, self.opts, self.children, self.console, stop)
         if not_started is not None:
-            return f"failed to start: {not_started}"
+            return not_started
         for view, why in self.children.wait_views(bus, stop):  # asked for: not up is a reason
             wall_s = time.monotonic() - self._started
             fault = Fault(view, 0, 0.0, wall_s, "the run went on without it", f"not up: {why}")
@@ -702,9 +503,9 @@ class Supervisor:
         """The whole launch, from router to summary."""
         stop = StopFlag()
         self._started = time.monotonic()
-        bus = self.bus = self._open_bus()
+        bus = self.bus = open_bus(self.opts, self.children, self.console)
         if not self.opts.connect:
-            self._publish_endpoint()
+            self._endpoint_path = publish_endpoint(self.opts, self.children.endpoint, self.console)
         with bus, tempfile.TemporaryDirectory(prefix="tethertwin-resume-") as resume_dir:
             self._resume_dir = resume_dir
             self.children.write_scenario_files(resume_dir)
