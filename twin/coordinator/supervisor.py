@@ -485,9 +485,9 @@ class Supervisor:
     def _run_twin(self, bus: Bus, stop: StopFlag) -> str | None:
         """Start the children, wait for them, drive the clock; None if it reached the end,
         else why the run failed or ended early."""
-        not_started = start_children(bus, self.sc, self.opts, self.children, self.console, stop)
-        if not_started is not None:
-            return not_started
+        failure = start_children(bus, self.sc, self.opts, self.children, self.console, stop)
+        if failure is not None:
+            return failure
         for view, why in self.children.wait_views(bus, stop):  # asked for: not up is a reason
             wall_s = time.monotonic() - self._started
             fault = Fault(view, 0, 0.0, wall_s, "the run went on without it", f"not up: {why}")
