@@ -29,7 +29,7 @@ from twin.commands.check_watch import KeyStats, Observation
 from twin.contract import msgs
 from twin.contract.defaults import RATE_HZ
 from twin.contract.topology import OPTIONAL
-from twin.service.runner import STALE_S
+from twin.service.inputs import STALE_S
 
 DEFAULT_TOLERANCE = 0.10
 MAX_LOSS = 0.01

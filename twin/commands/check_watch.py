@@ -18,7 +18,7 @@ from twin.bus.lifecycle import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs, scenario
 from twin.contract.validate import InvalidMessage, decode
-from twin.service.runner import STALE_S
+from twin.service.inputs import STALE_S
 
 JOIN_AFTER_S = 0.3
 """A token appearing this long (wall s) into the watch is a process (re)started meanwhile."""
