@@ -30,7 +30,7 @@ from rich.table import Table
 from tests.support.faults import TwinUnderTest
 from twin.bus.endpoints import loopback_endpoint
 from twin.bus.session import start_router
-from twin.contract.scenario import SERVICES
+from twin.contract.topology import SERVICES
 from twin.coordinator.liveness import STOPPED_AFTER_S
 
 FLOOD = 5000

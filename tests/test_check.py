@@ -22,7 +22,7 @@ from tests.support.paths import ROOT
 from twin.commands import check
 from twin.commands.check_verdicts import assess
 from twin.commands.check_watch import KeyStats, Observation, UsageError
-from twin.contract import msgs, scenario
+from twin.contract import msgs, topology
 
 LOCKSTEP, REALTIME = msgs.CLOCK_MODE_LOCKSTEP, msgs.CLOCK_MODE_REALTIME
 
@@ -153,7 +153,7 @@ def test_liveliness_must_be_there_and_stay() -> None:
 
 
 def test_every_key_of_a_service_is_checked() -> None:
-    keys = {k: KeyStats(k, msgs.message_type_for(k)) for k in scenario.PROVIDES["planner"]}
+    keys = {k: KeyStats(k, msgs.message_type_for(k)) for k in topology.PROVIDES["planner"]}
     for i in range(150):
         for k in ("planner/reference", "winch/command"):
             msg = msgs.message_type_for(k)()

@@ -16,7 +16,7 @@ import pytest
 from tests.support.cli import twin_cmd
 from tests.support.paths import ROOT
 from twin.commands import main as cli
-from twin.contract import deprecated, run_tables, scenario
+from twin.contract import deprecated, run_tables, scenario, topology
 from twin.service import options
 from twin.services import recorder
 
@@ -43,7 +43,7 @@ def parsers() -> Iterator[argparse.ArgumentParser]:
         for action in p._actions:
             if isinstance(action, argparse._SubParsersAction):
                 stack.extend(action.choices.values())
-    for name in scenario.SERVICES:
+    for name in topology.SERVICES:
         yield options.parser(name)
     yield recorder.build_parser()
 

@@ -13,6 +13,7 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 import twin.contract.msgs as msgs
 from tests.support.paths import ROOT
+from twin.contract import topology
 
 
 def _gen_msgs() -> ModuleType:
@@ -117,12 +118,11 @@ def test_the_kit_states_the_twins_topology() -> None:
     twin's services do (a device built on a stale table misses an input)."""
     import tethertwin_msgs as kit  # kit/src is on pytest's path (pyproject.toml)
 
-    from twin.contract import scenario
     from twin.services import disturbance, planner, uav, winch
 
     assert set(kit.KEYS) == set(msgs.KEYS)
     assert {k: set(v) for k, v in kit.PROVIDES.items()} == {
-        k: set(v) for k, v in scenario.PROVIDES.items() if k in kit.PROVIDES
+        k: set(v) for k, v in topology.PROVIDES.items() if k in kit.PROVIDES
     }
     for module, cls in (
         (disturbance, "Disturbance"),

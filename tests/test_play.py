@@ -13,7 +13,7 @@ from tests.support.bus import new_twin_id
 from tests.support.cli import launch_recorded, run_twin
 from twin import recording
 from twin.commands import play
-from twin.contract import scenario
+from twin.contract import topology
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.usefixtures("busy_machine")]
 START_TIMEOUT = "240"
@@ -51,7 +51,7 @@ def test_fresh_planner_reproduces_the_recorded_one(recorded: Path, tmp_path: Pat
         "--start-timeout",
         START_TIMEOUT,
     )
-    planner = set(scenario.PROVIDES["planner"])
+    planner = set(topology.PROVIDES["planner"])
     inputs = {"usv/state", "uav/state", "tether/state", "winch/state", "env/wind"}
     before = _payloads(recorded, planner | inputs)
     after = _payloads(again, planner | inputs)

@@ -18,7 +18,7 @@ from tests.support import synthetic
 from tests.support.cli import launch_recorded
 from tests.support.recorder import uav_state
 from twin import recording
-from twin.contract import msgs, scenario
+from twin.contract import msgs, scenario, topology
 from twin.contract.topology import OPTIONAL
 from twin.viewers import rerun_process
 
@@ -39,7 +39,7 @@ def test_launch_summary_reports_a_complete_lossless_recording(recorded) -> None:
     assert summary["completed"]
     assert rec["path"] == str(path) and rec["files"] == [str(path)]
     assert rec["missing"] == 0, rec
-    for name in scenario.SERVICES:
+    for name in topology.SERVICES:
         assert rec["services"][name]["published"] == rec["services"][name]["recorded"] > 0
     # Complete, or every loss named. Only health reports published before the recorder was
     # up can be missing (until the services' publishers keep a cache the recorder reads).
@@ -70,7 +70,7 @@ def test_channels_schemas_and_counts_match_the_run(recorded) -> None:
             assert schema.name == cls.DESCRIPTOR.full_name
             assert schema.data == fds  # the full FileDescriptorSet
         # Every key of every simulated service, the clock and the acks are there.
-        for name, keys in scenario.PROVIDES.items():
+        for name, keys in topology.PROVIDES.items():
             for key in keys:
                 if key in OPTIONAL:  # not asked for in this run
                     assert key not in counts, key
@@ -106,7 +106,7 @@ def test_channels_schemas_and_counts_match_the_run(recorded) -> None:
         for (topic, source), seq in seqs.items():
             if topic != "clock" and not topic.startswith(("ack/", "health/")):
                 by_source[source] = by_source.get(source, 0) + len(seq)
-        for name in scenario.SERVICES:
+        for name in topology.SERVICES:
             assert by_source[name] == summary["services"][name]["published"], name
         # The recorder's own last health: everything it received was written (and then that
         # health itself, which the recorder records as it publishes it).

@@ -13,7 +13,7 @@ import pytest
 from tests.support.recorder import start_recorder, stop_recorder
 from twin import recording
 from twin.commands import play
-from twin.contract import msgs, scenario
+from twin.contract import msgs, scenario, topology
 from twin.contract.topology import SUPERVISOR
 from twin.coordinator.children import Children
 from twin.coordinator.options import LaunchOptions
@@ -39,7 +39,7 @@ def test_children_load_the_resolved_file_and_take_no_run_flags(tmp_path: Path) -
     sc = scenario.load("calm").with_run(rate_hz=25.0, seed=7, duration_s=3.0)
     kids = Children(sc, LaunchOptions(record=None), console=None)
     kids.write_scenario_files(str(tmp_path))
-    for name in (*scenario.SERVICES, "recorder"):
+    for name in (*topology.SERVICES, "recorder"):
         cmd = kids.command(name)
         assert not {"--rate", "--rate-hz", "--seed", "--clock"} & set(cmd), cmd
         args = parser(name).parse_args(cmd[3:])

@@ -26,7 +26,7 @@ from twin.bus.endpoints import free_port
 from twin.bus.session import Bus, start_router
 from twin.commands import secure
 from twin.contract import msgs
-from twin.contract.scenario import PROVIDES
+from twin.contract.topology import PROVIDES
 from twin.viewers import foxglove_live as foxglove
 from twin.viewers import live as viewer
 

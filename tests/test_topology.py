@@ -9,7 +9,7 @@ import pytest
 
 from tests.support.paths import ROOT
 from twin.commands import secure
-from twin.contract import msgs, scenario, topology
+from twin.contract import msgs, topology
 from twin.services.disturbance import Disturbance
 from twin.services.planner import Planner
 from twin.services.uav import Uav
@@ -54,7 +54,6 @@ def test_every_key_has_its_message_type() -> None:
 def test_each_service_declares_what_the_topology_says(service) -> None:
     assert set(service.inputs) == set(topology.READS[service.name])
     assert set(service.outputs) == set(topology.PROVIDES[service.name])
-    assert scenario.PROVIDES[service.name] == topology.PROVIDES[service.name]
 
 
 def _may_put(acl: dict, name: str, key: str) -> bool:

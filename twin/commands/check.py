@@ -1,7 +1,7 @@
 """``twin check SERVICE``: is whatever provides a service's keys conformant?
 
 Joins a running twin network for a while, listens to every key the service provides
-(:data:`twin.contract.scenario.PROVIDES`), to the clock and to the liveliness token
+(:data:`twin.contract.topology.PROVIDES`), to the clock and to the liveliness token
 ``alive/<service>`` (:mod:`twin.commands.check_watch`), and judges the provider the way the
 rest of the twin will see it: decode, ranges, stamps, gaps, rate, silence, lag, sources,
 liveliness (:mod:`twin.commands.check_verdicts`, with the limits of each).
@@ -33,7 +33,7 @@ from twin.bus.lifecycle import StopFlag, default_connect
 from twin.bus.session import Bus
 from twin.commands.check_verdicts import DEFAULT_TOLERANCE, FAIL, PASS, WARN, assess
 from twin.commands.check_watch import UsageError, observe
-from twin.contract import scenario
+from twin.contract import topology
 from twin.contract.defaults import RATE_HZ
 from twin.service.options import add_twin_options
 
@@ -91,8 +91,8 @@ def _short(exc: BaseException) -> str:
 def _validate_args(
     service: str, twin_id: str, duration_s: float, rate_hz: float | None, tolerance: float
 ) -> None:
-    if service not in scenario.PROVIDES:
-        raise UsageError(f"unknown service {service!r} (known: {', '.join(scenario.SERVICES)})")
+    if service not in topology.PROVIDES:
+        raise UsageError(f"unknown service {service!r} (known: {', '.join(topology.SERVICES)})")
     try:
         check_twin_id(twin_id)
     except ValueError as exc:
@@ -162,7 +162,7 @@ def add_check_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPa
 
 
 def _arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("service", metavar="SERVICE", choices=scenario.SERVICES, help="which service")
+    p.add_argument("service", metavar="SERVICE", choices=topology.SERVICES, help="which service")
     add_twin_options(p)
     p.add_argument(
         "--duration", type=float, default=5.0, metavar="S", help="seconds to watch (default 5)"
@@ -200,7 +200,7 @@ def run_cli(args: argparse.Namespace) -> int:
     stop = StopFlag()  # Ctrl-C ends the watch early; the report covers what was seen
     if not args.json:
         err.print(
-            f"watching {', '.join(scenario.PROVIDES.get(args.service, ()))} and "
+            f"watching {', '.join(topology.PROVIDES.get(args.service, ()))} and "
             f"alive/{args.service} for {args.duration:g} s ..."
         )
     try:

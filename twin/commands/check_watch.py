@@ -16,7 +16,7 @@ from google.protobuf.message import Message
 
 from twin.bus.lifecycle import StopFlag
 from twin.bus.session import Bus
-from twin.contract import msgs, scenario
+from twin.contract import msgs, topology
 from twin.contract.validate import InvalidMessage, decode
 from twin.service.inputs import STALE_S
 
@@ -151,11 +151,11 @@ def observe(bus: Bus, service: str, duration_s: float, stop: StopFlag | None = N
     Zenoh callbacks only stamp the arrival time and queue the payload; decoding happens here.
     ``stop`` (Ctrl-C) ends the observation early.
     """
-    if service not in scenario.PROVIDES:
-        raise UsageError(f"unknown service {service!r} (known: {', '.join(scenario.SERVICES)})")
+    if service not in topology.PROVIDES:
+        raise UsageError(f"unknown service {service!r} (known: {', '.join(topology.SERVICES)})")
     inbox: queue.SimpleQueue[tuple[str, bytes, float, str | None]] = queue.SimpleQueue()
     tokens: queue.SimpleQueue[bool] = queue.SimpleQueue()
-    keys = {k: KeyStats(k, msgs.message_type_for(k)) for k in scenario.PROVIDES[service]}
+    keys = {k: KeyStats(k, msgs.message_type_for(k)) for k in topology.PROVIDES[service]}
     obs = Observation(service, bus.twin_id, math.inf, 0.0, keys)  # started: when it does
 
     def on_sample(suffix: str, payload: bytes) -> None:

@@ -15,7 +15,7 @@ from rich.console import Console
 
 from twin import __version__, recording
 from twin.bus.config import BusConfig, make_config
-from twin.contract import scenario
+from twin.contract import scenario, topology
 from twin.contract.defaults import RATE_HZ
 from twin.contract.run_tables import LOSS_POLICIES
 from twin.coordinator.launch import LaunchOptions, launch
@@ -91,7 +91,7 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         "--without",
         action="append",
         default=[],
-        choices=scenario.SERVICES,
+        choices=topology.SERVICES,
         metavar="SERVICE",
         help="run without this service (its inputs are not waited for)",
     )
@@ -99,7 +99,7 @@ def _add_launch(sub: argparse._SubParsersAction) -> None:
         "--external",
         action="append",
         default=[],
-        choices=scenario.SERVICES,
+        choices=topology.SERVICES,
         metavar="SERVICE",
         help="do not start this service: wait for a provider (a device or another machine) "
         "to declare alive/SERVICE, then carry on with it (repeatable)",
@@ -287,7 +287,7 @@ def _add_service(sub: argparse._SubParsersAction) -> None:
         "service's own (twin service NAME --help).",
         add_help=False,
     )
-    p.add_argument("name", choices=scenario.SERVICES, help="which service")
+    p.add_argument("name", choices=topology.SERVICES, help="which service")
     p.set_defaults(func=None)
 
 
@@ -329,7 +329,7 @@ def parser(chosen: str | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``twin`` console script."""
     argv = sys.argv[1:] if argv is None else argv
-    if len(argv) >= 2 and argv[0] == "service" and argv[1] in scenario.SERVICES:
+    if len(argv) >= 2 and argv[0] == "service" and argv[1] in topology.SERVICES:
         return _guarded("service", lambda: _run_service(argv[1], argv[2:]))
     p = parser(argv[0] if argv and argv[0] in _COMMANDS else None)
     args = p.parse_args(argv)

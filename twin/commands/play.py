@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from twin import recording
-from twin.contract import msgs, scenario
+from twin.contract import msgs, scenario, topology
 from twin.service.command import service_command
 from twin.service.options import HOST, add_twin_options, renamed
 
@@ -93,9 +93,9 @@ class Player:
         self.run, text = recording.run_info(self.files[0])
         self.twin_id = opts.twin_id or self.run.get("twin_id") or "default"
         self.lockstep = self.run.get("mode", "lockstep") == "lockstep"
-        unknown = [s for s in opts.replace if s not in scenario.SERVICES]
+        unknown = [s for s in opts.replace if s not in topology.SERVICES]
         if unknown:
-            raise ValueError(f"--replace: unknown service(s) {unknown}; known {scenario.SERVICES}")
+            raise ValueError(f"--replace: unknown service(s) {unknown}; known {topology.SERVICES}")
         if opts.loop and opts.replace and self.lockstep:
             raise ValueError("--loop cannot drive a replacement in lockstep (ticks rewind)")
         self._tmp = Path(tempfile.mkdtemp(prefix="twin-play-"))
@@ -111,7 +111,7 @@ class Player:
             self.resolved_path.write_text(played_scenario(self.run, text), encoding="utf-8")
         omit: set[str] = set()
         for s in opts.replace:
-            omit |= {*scenario.PROVIDES.get(s, ()), f"ack/{s}", f"health/{s}"}
+            omit |= {*topology.PROVIDES.get(s, ()), f"ack/{s}", f"health/{s}"}
         self.omit = omit
         self.only = _matcher(opts.only) if opts.only else None
         self.children: dict[str, subprocess.Popen] = {}
@@ -335,7 +335,7 @@ def add_play_cli(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="SERVICE",
-        help=f"run a fresh SERVICE instead of its recorded output ({', '.join(scenario.SERVICES)})",
+        help=f"run a fresh SERVICE instead of its recorded output ({', '.join(topology.SERVICES)})",
     )
     p.add_argument(
         "--no-start", action="store_true", help="do not start the replacement: wait for yours"

@@ -25,7 +25,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from twin.contract import topology
 from twin.contract.deprecated import deprecated
 from twin.contract.run_tables import FaultsParams, RunParams, ServicesParams, SupervisionParams
 from twin.physics.airframe import UavParams
@@ -39,14 +38,9 @@ from twin.physics.tether import TetherParams
 from twin.physics.tether_drag import WindProfile
 from twin.physics.wind import WindParams, mean_profile
 
-SERVICES = topology.SERVICES
-"""The simulated services, in the order they are started."""
 RENAMED = {("run", "mode"): "clock"}
 """(table, old key) -> the key's name now: the old one is read, with a deprecation line, for
 one release (issue 24: one word per meaning)."""
-PROVIDES = topology.PROVIDES
-"""The keys each service publishes (besides health, events and acks):
-:mod:`twin.contract.topology`."""
 
 
 MAX_SCENARIO_BYTES = 1_000_000

@@ -23,7 +23,7 @@ from twin import recording
 from twin.bus.lifecycle import StopFlag
 from twin.bus.process import stop_processes
 from twin.bus.session import Bus
-from twin.contract import scenario
+from twin.contract import scenario, topology
 from twin.contract.topology import VIEWS
 from twin.service.command import service_command
 
@@ -65,11 +65,11 @@ class Children:
     def simulated(self) -> list[str]:
         """Services this launcher starts itself."""
         skip = set(self.opts.without) | set(self.sc.services.external)
-        return [s for s in scenario.SERVICES if s not in skip]
+        return [s for s in topology.SERVICES if s not in skip]
 
     def clocked(self) -> list[str]:
         """Services that step on the clock and acknowledge each tick."""
-        return [s for s in scenario.SERVICES if s not in self.opts.without]
+        return [s for s in topology.SERVICES if s not in self.opts.without]
 
     def command(self, name: str) -> list[str]:
         return service_command(

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from google.protobuf.message import Message
 
 from twin.bus.publisher import serialise
-from twin.contract import msgs, scenario
+from twin.contract import msgs, scenario, topology
 from twin.contract.msgs import message_type_for
 from twin.contract.validate import Handed
 from twin.coordinator.summary import RunRecord, report
@@ -40,7 +40,7 @@ from twin.services.uav import Uav
 from twin.services.winch import Winch
 
 SERVICE_CLASSES = {cls.name: cls for cls in (Disturbance, Winch, Uav, Planner)}
-"""The simulated services by name (the order of ``scenario.SERVICES``)."""
+"""The simulated services by name (the order of ``topology.SERVICES``)."""
 Tap = Callable[[str, bytes], None]
 """Called with (key suffix, payload) of every message put, in the order put."""
 
@@ -154,13 +154,13 @@ def run(sc: scenario.Scenario, tap: Tap | None = None, encode: bool = False) -> 
             record.health[suffix.removeprefix("health/")] = _as(msgs.Health, payload)
 
     bus = LocalBus(tap, encode=encode)
-    for suffix in ("events", *(f"health/{name}" for name in scenario.SERVICES)):
+    for suffix in ("events", *(f"health/{name}" for name in topology.SERVICES)):
         bus.subscribe(suffix, observe)
     run_params = sc.with_run(clock="lockstep").run
     every = checkpoint_ticks(sc)
     runners = [
         ServiceRunner(SERVICE_CLASSES[name](sc), bus, run_params, checkpoint_every=every)
-        for name in scenario.SERVICES
+        for name in topology.SERVICES
     ]
     n = run_params.ticks
     for tick in range(n + 1):

@@ -14,7 +14,7 @@ from twin.bus.config import BusConfig
 from twin.bus.endpoints import loopback_endpoint, write_endpoint
 from twin.bus.lifecycle import DEFAULT_ENDPOINT, StopFlag
 from twin.bus.session import Bus, start_router
-from twin.contract import scenario
+from twin.contract import scenario, topology
 from twin.coordinator.children import Children
 from twin.coordinator.options import LaunchOptions
 
@@ -132,10 +132,10 @@ def _wait_started(
     heard: set[str] = set()
     if not lockstep:
         for name in external:
-            for key in scenario.PROVIDES[name]:
+            for key in topology.PROVIDES[name]:
                 bus.subscribe(key, lambda _s, _p, name=name: heard.add(name))
     for name in external:
-        keys = ", ".join(scenario.PROVIDES[name])
+        keys = ", ".join(topology.PROVIDES[name])
         how = (
             "and acknowledge granted ticks on ack/" + name
             if lockstep
@@ -163,7 +163,7 @@ def _wait_started(
     for name in (m.split("/")[-1] for m in missing):
         if name in external:
             console.print(
-                f"[red]  external {name} publishes {', '.join(scenario.PROVIDES[name])}; "
+                f"[red]  external {name} publishes {', '.join(topology.PROVIDES[name])}; "
                 f"check it with: twin check {name} --connect {children.endpoint}"
             )
     return why

@@ -30,7 +30,7 @@ from twin.bus.endpoints import remove_endpoint
 from twin.bus.lifecycle import StopFlag
 from twin.bus.session import Bus
 from twin.bus.trust import provider_of
-from twin.contract import msgs, scenario
+from twin.contract import msgs, scenario, topology
 from twin.contract.validate import InvalidMessage, decode
 from twin.coordinator.children import Children
 from twin.coordinator.clock import Grants
@@ -69,7 +69,7 @@ class Supervisor:
         self._observed: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self.checkpoints: dict[str, msgs.Checkpoint] = {}
         self._drills = Drills(sc.faults.drills)
-        self._names = {*scenario.SERVICES, "recorder"}
+        self._names = {*topology.SERVICES, "recorder"}
         self.presence = Presence(
             self._names,
             hung_after_s=max(HUNG_AFTER_S, 2.0 * sc.run.health_period_s),

@@ -12,7 +12,7 @@ from typing import Any
 
 from rich.markup import escape
 
-from twin.contract import scenario
+from twin.contract import topology
 from twin.recording.reader import scan_recording
 from twin.recording.seqs import SeqBook
 
@@ -85,13 +85,13 @@ def audit(first: str | Path, health: dict[str, dict[str, float]] | None = None) 
     }
 
 
-_PROVIDER = {k: name for name, ks in scenario.PROVIDES.items() for k in ks}
+_PROVIDER = {k: name for name, ks in topology.PROVIDES.items() for k in ks}
 
 
 def recorded_per_service(seqs: SeqBook) -> dict[str, int]:
     """Messages recorded per service, by who provides the key, never by the name in
     ``header.source`` (a device may call itself anything): a data key counts for its
-    provider (:data:`twin.contract.scenario.PROVIDES`), ``state/<name>`` for ``<name>``, an event
+    provider (:data:`twin.contract.topology.PROVIDES`), ``state/<name>`` for ``<name>``, an event
     for the service whose data keys carry its source (else the source up to ``#``, the name of
     a restarted process ``<name>#<n>``). Clock, acks and health are not counted."""
     return _by_service({k: r.count for k, r in seqs.items()}, _owners(seqs))

@@ -18,7 +18,8 @@ from collections.abc import Callable
 from google.protobuf.message import Message
 
 from twin.bus.session import Bus
-from twin.contract import msgs, scenario
+from twin.contract import msgs, topology
+from twin.contract.run_tables import RunParams
 from twin.contract.topology import SUPERVISOR
 from twin.contract.validate import InvalidMessage
 from twin.service.input_gate import InputGate
@@ -45,7 +46,7 @@ class Inputs:
         self,
         keys: tuple[str, ...],
         bus: Bus,
-        run: scenario.RunParams,
+        run: RunParams,
         absent: list[str],
         event: Callable[..., None],
         note_error: Callable[[str], None],
@@ -66,8 +67,8 @@ class Inputs:
         self._by_tick: dict[str, dict[int, Message]] = {s: {} for s in keys}
         # Lockstep waits only for inputs whose provider takes part in this run and is alive:
         # a provider whose liveliness token vanishes is not waited for until it is back.
-        self._provider = {k: name for name, keys in scenario.PROVIDES.items() for k in keys}
-        gone = {key for name in absent for key in scenario.PROVIDES.get(name, ())}
+        self._provider = {k: name for name, keys in topology.PROVIDES.items() for k in keys}
+        gone = {key for name in absent for key in topology.PROVIDES.get(name, ())}
         self._waited = {s for s in keys if s not in gone}
         self._expected = set(self._waited)
         self._lost: set[str] = set()

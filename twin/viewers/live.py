@@ -38,8 +38,7 @@ from twin.bus.lifecycle import StopFlag
 from twin.bus.session import Bus
 from twin.contract import msgs
 from twin.contract.run_tables import PROVIDES_KEYS
-from twin.contract.scenario import PROVIDES
-from twin.contract.topology import OPTIONAL, VIEWS
+from twin.contract.topology import OPTIONAL, PROVIDES, VIEWS
 from twin.viewers import rerun_process
 from twin.viewers import scene as rerun_scene
 from twin.viewers.layout import blueprint
@@ -55,7 +54,7 @@ LINGER_S = 5.0
 one that never steps that tick) once nothing arrived for this long: a provider descheduled
 on a busy machine for more than QUIET_S no longer loses its last message (seen on CI)."""
 PER_TICK = tuple(k for k in rerun_scene.WANTED if k in PROVIDES_KEYS and k not in OPTIONAL)
-"""The keys shown that their providers publish once a tick (scenario.PROVIDES), so at the
+"""The keys shown that their providers publish once a tick (topology.PROVIDES), so at the
 stop's tick too; not power/state, which the UAV publishes only with its power model on (a
 view would wait for it in every run without)."""
 HOLD_S = 5.0

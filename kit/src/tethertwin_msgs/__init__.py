@@ -59,7 +59,7 @@ __all__ = [
 #: Key suffix -> message class (``*``: one chunk, the service's name).
 KEYS = {key: getattr(tethertwin_pb2, name) for key, name in topology.MESSAGES.items()}
 
-#: The data keys each service publishes (the twin's ``twin.contract.scenario.PROVIDES``).
+#: The data keys each service publishes (the twin's ``twin.contract.topology.PROVIDES``).
 PROVIDES = topology.PROVIDES
 
 #: The data keys each service reads (a lockstep step k waits for them stamped k - 1).

@@ -2,9 +2,9 @@
 
 Pure data and small functions, importing nothing: the provider kit carries this very file
 (``kit/src/tethertwin_msgs/topology.py``, copied by ``scripts/gen_msgs.py``, a test keeps them
-equal). Everything else derives from it: :data:`twin.contract.scenario.PROVIDES`, each service's
-``inputs`` and ``outputs``, the ACL of :mod:`twin.commands.secure`, the kit's ``PROVIDES`` and
-``READS``; a test checks the README's key table against :data:`ROUTES`.
+equal). Everything else derives from it: each service's ``inputs`` and ``outputs`` (from
+:data:`PROVIDES` and :data:`READS`), the ACL of :mod:`twin.commands.secure`, the kit's
+``PROVIDES`` and ``READS``; a test checks the README's key table against :data:`ROUTES`.
 
 A key is a suffix under ``tethertwin/<twin-id>/``; ``<service>`` stands for one key chunk,
 a service's name. Besides the named services, a route's publisher or readers may be a group
