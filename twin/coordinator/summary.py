@@ -122,6 +122,10 @@ def combined(name: str, reports: list[msgs.Health]) -> float:
     values = [(float(h.stats.get(name, 0.0)), max(int(h.published), 1)) for h in reports]
     if not values:
         return 0.0
+    if len(values) == 1:
+        # Exactly the process's figure: sqrt(v^2 w / w) can differ from v in its last bit,
+        # and w (what it published, events included) varies with a busy machine's timing.
+        return values[0][0]
     if "max" in name:
         return max(v for v, _ in values)
     if "_min_" in name:
