@@ -1,7 +1,8 @@
 """The tether designer's answers wired into the twin (issue 26).
 
-Truths: the batch functions already tested against the standards (``fatigue.rainflow`` on
-ASTM E1049, ``snap.find_snaps``), fed the same histories; Ohm's law and I^2 R by hand;
+Truths: fatpack's rainflow (``fatigue.rainflow``, tested on ASTM E1049) fed the same
+histories as the incremental counter; the snap counter of both ends against each end's record
+alone (``snap.find_snaps``, tested on hand-placed snaps); Ohm's law and I^2 R by hand;
 the identity supply = UAV + converter loss + line loss; the momentum power the thrust limit
 inverts. The twin itself in real processes on loopback (``twin launch``), its MCAP file read
 back.
@@ -22,8 +23,9 @@ from twin.bus.endpoints import loopback_endpoint
 from twin.contract import msgs, scenario
 from twin.physics import fatigue, power, snap
 from twin.physics.airframe import UavParams, induced_power_w
-from twin.physics.line_loads import RainflowCounter, SnapCounter
+from twin.physics.line_loads import RainflowCounter
 from twin.physics.power_line import PowerLine, PowerParams, thrust_limit_n
+from twin.physics.snap import SnapCounter
 from twin.viewers import rrd as replay
 from twin.viewers import scene as rerun_scene
 from twin.viewers.layout import blueprint

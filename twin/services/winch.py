@@ -12,8 +12,9 @@ from twin.contract import msgs, scenario, topology
 from twin.contract.checkpoint import bytes_words, flatten, unflatten, words_bytes
 from twin.physics.drum import Winch as WinchModel
 from twin.physics.drum import WinchMode
-from twin.physics.line_loads import RainflowCounter, SnapCounter
+from twin.physics.line_loads import RainflowCounter
 from twin.physics.reference import nominal_length, station
+from twin.physics.snap import SnapCounter
 from twin.physics.tether import PlantTether, TetherSample
 from twin.physics.tether_drag import WindProfile
 from twin.physics.tether_dynamic import DynamicTether
