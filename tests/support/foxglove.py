@@ -6,6 +6,7 @@ the Foxglove bridge's tests and the secured twin's."""
 from __future__ import annotations
 
 import json
+import re
 import struct
 import subprocess
 import time
@@ -30,6 +31,7 @@ class Session:
     channels: dict[str, dict] = field(default_factory=dict)  # topic -> advertised channel
     frames: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)  # (log ns, data)
     server_times_ns: list[int] = field(default_factory=list)
+    statuses: list[str] = field(default_factory=list)  # the server's status messages
     output: str = ""
     exit_code: int | None = None
     port_free_after: bool = False
@@ -43,7 +45,8 @@ class Session:
         assert got, (
             f"no {topic} frame: frames { ({t: len(f) for t, f in self.frames.items()}) }, "
             f"connected after {self.connected_after_s} s, subscribed after "
-            f"{self.subscribed_after_s}, {len(self.server_times_ns)} time frames, exit code "
+            f"{self.subscribed_after_s}, {len(self.server_times_ns)} time frames, statuses "
+            f"{self.statuses}, exit code "
             f"{self.exit_code}; the launcher's output ends:\n{self.output[-3000:]}"
         )
         return got
@@ -59,9 +62,11 @@ def _connect(port: int, deadline: float, launcher: subprocess.Popen):
             time.sleep(0.2)
 
 
-def _subscribe_new(ws, s: Session, subs: dict[int, str]) -> None:
-    """Subscribe to each wanted topic once it is advertised (subscription id -> topic)."""
-    new = [t for t in WANTED if t in s.channels and t not in subs.values()]
+def _subscribe_new(ws, s: Session, subs: dict[int, str], active: dict[str, int]) -> None:
+    """Subscribe to each wanted topic once it is advertised, and again when it is advertised
+    on another channel or its subscription was refused (``subs``: every subscription id ->
+    its topic; ``active``: topic -> the channel id subscribed to)."""
+    new = [t for t in WANTED if t in s.channels and active.get(t) != s.channels[t]["id"]]
     if new:
         ids = {len(subs) + i + 1: t for i, t in enumerate(new)}
         ws.send(
@@ -75,11 +80,19 @@ def _subscribe_new(ws, s: Session, subs: dict[int, str]) -> None:
             )
         )
         subs.update(ids)
+        active.update({t: s.channels[t]["id"] for t in new})
         s.subscribed_after_s.update({t: round(time.monotonic() - s.started, 2) for t in new})
 
 
-def _read(ws, s: Session, subs: dict[int, str]) -> None:
-    """One frame: JSON control messages, binary messageData (op 1) and time (op 2)."""
+def _forget(active: dict[str, int], channel_ids: set[int]) -> None:
+    """Drop the subscriptions of these channels (gone, or refused by the server)."""
+    for topic in [t for t, c in active.items() if c in channel_ids]:
+        del active[topic]
+
+
+def _read(ws, s: Session, subs: dict[int, str], active: dict[str, int]) -> None:
+    """One frame: JSON control messages (serverInfo, advertise, unadvertise, status),
+    binary messageData (op 1) and time (op 2)."""
     msg = ws.recv(timeout=1.0)
     if isinstance(msg, str):
         d = json.loads(msg)
@@ -87,6 +100,17 @@ def _read(ws, s: Session, subs: dict[int, str]) -> None:
             s.server_info = d
         elif d["op"] == "advertise":
             s.channels.update({c["topic"]: c for c in d["channels"]})
+        elif d["op"] == "unadvertise":
+            gone = set(d["channelIds"])
+            s.channels = {t: c for t, c in s.channels.items() if c["id"] not in gone}
+            _forget(active, gone)
+        elif d["op"] == "status":
+            s.statuses.append(d.get("message", ""))
+            # A subscription the server refused is asked for again (a busy machine once saw
+            # "Unknown channel ID" for a channel it had advertised).
+            refused = re.fullmatch(r"Unknown channel ID: (\d+)", d.get("message", ""))
+            if refused:
+                _forget(active, {int(refused[1])})
         return
     if msg[0] == 1:
         _op, sub_id, log_ns = struct.unpack_from("<BIQ", msg)
@@ -101,15 +125,16 @@ def watch(port: int, launcher: subprocess.Popen, s: Session) -> None:
     s.connected_after_s = round(time.monotonic() - s.started, 2)
     s.subprotocol = ws.subprotocol
     subs: dict[int, str] = {}
+    active: dict[str, int] = {}
     with ws:
         while True:
             try:
-                _read(ws, s, subs)
+                _read(ws, s, subs, active)
             except TimeoutError:
                 pass
             except ConnectionClosed:
                 return  # the run ended: the launcher stopped the bridge
-            _subscribe_new(ws, s, subs)
+            _subscribe_new(ws, s, subs, active)
 
 
 def launch_watched(cmd: list[str], port: int) -> Session:

@@ -9,9 +9,9 @@ A provider replaces one of the twin's services (``disturbance``, ``winch``, ``ua
 and :meth:`Provider.run` does the rest, with zenoh and protobuf only (docs/interfaces.md):
 
 * **finds the twin**: ``--connect EP``, else the endpoint file the launcher writes
-  (:mod:`tethertwin_msgs.lifecycle`, the twin's own rule), else ``tcp/127.0.0.1:7447``; until
-  the router is up it waits and retries every 0.5 s, reading the file again each time (start
-  it before or after the twin);
+  (:mod:`tethertwin_msgs.lifecycle`, the twin's own rule), else ``tcp/127.0.0.1:7447`` once a
+  twin of its id is on that router; until then it waits and retries every 0.5 s, reading the
+  file again each time (start it before or after the twin);
 * **declares** its subscriptions (``clock`` and the service's inputs), then the liveliness
   token ``alive/<service>/<zid>``; every sample carries its source info;
 * **stamps** ``header.source`` = ``<name>#<first 8 hex of its session's zid>``: a name of
@@ -51,7 +51,7 @@ import zenoh
 from google.protobuf.message import Message
 
 from tethertwin_msgs import KEYS, PROVIDES, READS, Ack, Clock, Health, tethertwin_pb2
-from tethertwin_msgs.lifecycle import DEFAULT_ENDPOINT, StopFlag, default_connect, signals_blocked
+from tethertwin_msgs.lifecycle import DEFAULT_ENDPOINT, StopFlag, read_endpoint, signals_blocked
 
 RETRY_S = 0.5
 FREE_RUN_AFTER_S = 1.0
@@ -90,21 +90,35 @@ def zenoh_config(connect: list[str]) -> zenoh.Config:
     return conf
 
 
+def _twin_on(session, twin_id: str) -> bool:
+    """Whether any liveliness token of twin ``twin_id`` (its supervisor's, a service's) is on
+    the router of ``session``."""
+    replies = session.liveliness().get(f"tethertwin/{twin_id}/alive/**", timeout=1.0)
+    return any(reply.ok is not None for reply in replies)
+
+
 def open_session(twin_id: str, connect: list[str], stop: StopFlag, who: str):
     """A session to the twin, waiting and retrying until its router is up (None: stopped)."""
     told = False
     while not stop.is_set():
-        where = connect or default_connect(twin_id)
+        found = read_endpoint(twin_id)
+        where = connect or [found or DEFAULT_ENDPOINT]
         try:
             with signals_blocked():
                 session = zenoh.open(zenoh_config(where))
-            if told:  # the router has just come up: let its own session settle first
-                stop.wait(RETRY_S)
-            return session
         except zenoh.ZError as exc:
             if "Unable to connect" not in str(exc):  # a bad endpoint: no point in waiting
                 why = str(exc).split(" at /")[0]
                 raise SystemExit(f"{who}: cannot join the twin: {why}") from None
+        else:
+            # With neither --connect nor an endpoint file the default endpoint is a guess: a
+            # router there with no twin of this id on it (another twin's, while this one's
+            # launcher has not written its file yet) is not joined; the file is read again.
+            if connect or found or _twin_on(session, twin_id):
+                if told:  # the router has just come up: let its own session settle first
+                    stop.wait(RETRY_S)
+                return session
+            session.close()
         if not told:
             say(f"{who}: waiting for the twin at {', '.join(where)} (retrying every {RETRY_S} s)")
             told = True
