@@ -47,6 +47,7 @@ and T_B. And a line lowered onto a calm sea (A 0.8 m, B 10 m out and 6.8 m up, p
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import time
@@ -67,6 +68,10 @@ DT = 0.02
 PERIODS_S = (4.0, 6.0, 8.0, 10.0, 14.0)
 AMPLITUDES_M = (0.5, 1.0, 1.5)
 
+DYNAMIC = TetherParams(model="dynamic")
+"""The dynamic plant every measurement builds; ``--tether KEY=VALUE`` changes it (a reel
+design against the default, say)."""
+
 
 def bench_speed(ticks: int) -> list[tuple[str, float, float]]:
     """(case, dynamic µs/tick, quasi-static µs/tick)."""
@@ -80,7 +85,7 @@ def bench_speed(ticks: int) -> list[tuple[str, float, float]]:
         ("calm, A heaving 1 m at 8 s", None, 1.0),
         ("Beaufort 5 toward the UAV, A heaving", wind, 1.0),
     ):
-        plant = DynamicTether(TetherParams(model="dynamic"), A, B, L, air)
+        plant = DynamicTether(DYNAMIC, A, B, L, air)
         qs = PlantTether(TetherParams())
         geometry = [
             (A[0], A[1], A[2] + heave * math.sin(2 * math.pi * k * DT / 8.0))
@@ -125,9 +130,7 @@ def _drive(za: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     and the quasi-static one, both driven through A's heights za[1:] and lengths[1:] with
     B fixed, calm air: per tick T_A, T_B (dynamic), T_A, T_B (quasi-static), slack (0/1)."""
     a0 = (A[0], A[1], float(za[0]))
-    plant = DynamicTether(
-        TetherParams(model="dynamic"), a0, B, float(lengths[0]), None, sea_surface_z_m=a0[2] - A[2]
-    )
+    plant = DynamicTether(DYNAMIC, a0, B, float(lengths[0]), None, sea_surface_z_m=a0[2] - A[2])
     qs = PlantTether(TetherParams())
     rows = []
     for z, length in zip(za[1:], lengths[1:], strict=True):
@@ -219,7 +222,7 @@ def held() -> list[dict]:
     seconds = 24.0
 
     def run(period: float, amplitude: float, tick: float, hold: bool) -> float:
-        plant = DynamicTether(TetherParams(model="dynamic"), A, B, L, None, tick_s=tick)
+        plant = DynamicTether(DYNAMIC, A, B, L, None, tick_s=tick)
         t = np.arange(1, round(seconds / tick) + 1) * tick
         za = A[2] + amplitude * np.minimum(t / 8.0, 1.0) * np.sin(2 * math.pi * t / period)
         t_a = []
@@ -269,7 +272,7 @@ def _interpolated(old, x, v, new, ea_n):
 
 def _reel(span_m: float, seconds: float = 20.0) -> dict:
     """The default plant reeling ``span_m`` (module docstring: relay), with the quasi-static."""
-    plant = DynamicTether(TetherParams(model="dynamic"), A, B, L, None)
+    plant = DynamicTether(DYNAMIC, A, B, L, None)
     qs = PlantTether(TetherParams())
     rows, relays, cpu = [], [], []
     for k in range(1, round((seconds + 4.0) / DT) + 1):
@@ -334,9 +337,7 @@ def _rough_sea(contact_heaves: bool, seconds: float = 120.0) -> dict:
     za = A[2] + heave.heave(np.arange(0, round(seconds / DT) + 1) * DT)
     a0 = (A[0], A[1], float(za[0]))
     plane = (lambda z: z - A[2]) if contact_heaves else (lambda z: 0.0)
-    plant = DynamicTether(
-        TetherParams(model="dynamic"), a0, B, L, None, sea_surface_z_m=plane(za[0])
-    )
+    plant = DynamicTether(DYNAMIC, a0, B, L, None, sea_surface_z_m=plane(za[0]))
     peaks = np.zeros(2)
     for z in za[1:]:
         s = plant.step((A[0], A[1], float(z)), B, L, DT, plane(float(z)), with_shape=False)
@@ -348,7 +349,7 @@ def _rough_sea(contact_heaves: bool, seconds: float = 120.0) -> dict:
 def _landing() -> dict:
     """A line lowered onto a calm sea (module docstring): clearance and vertical balance."""
     a, b, start, end = (0.0, 0.0, 0.8), (10.0, 0.0, 6.8), 12.0, 20.0
-    plant = DynamicTether(TetherParams(model="dynamic"), a, b, start, None)
+    plant = DynamicTether(DYNAMIC, a, b, start, None)
     lowest, balance = math.inf, []
     for k in range(1, round(30.0 / DT) + 1):
         length = start + 0.5 * (end - start) * (1.0 - math.cos(math.pi * min(k * DT / 10.0, 1.0)))
@@ -388,6 +389,19 @@ def sea_contact() -> list[dict]:
     return results
 
 
+def _with_fields(params: TetherParams, items: list[str]) -> TetherParams:
+    """``params`` with each ``KEY=VALUE`` set (the value as the field's type), validated."""
+    changes: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in {f.name for f in dataclasses.fields(params)}:
+            raise ValueError(f"--tether {item!r}: not KEY=VALUE with KEY a TetherParams field")
+        changes[key] = type(getattr(params, key))(value)
+    out = dataclasses.replace(params, **changes)
+    out.validate()
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=500)
@@ -400,7 +414,19 @@ def main() -> None:
     parser.add_argument("--sea", action="store_true", help="the sea's contact plane")
     parser.add_argument("--seconds", type=float, help="simulated s (--irregular: 600)")
     parser.add_argument("--json", type=Path, help="write the results here")
+    parser.add_argument(
+        "--tether",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a field of the dynamic plant's TetherParams, e.g. reel_segment_m=1.0 (repeatable)",
+    )
     args = parser.parse_args()
+    global DYNAMIC
+    try:
+        DYNAMIC = _with_fields(DYNAMIC, args.tether)
+    except ValueError as exc:
+        parser.error(str(exc))
     if args.table:
         results: object = table()
     elif args.irregular:
