@@ -22,7 +22,7 @@ from twin.bus.config import BusConfig
 from twin.bus.endpoints import loopback_endpoint
 from twin.bus.lifecycle import STACKS_SIGNAL
 from twin.bus.session import Bus
-from twin.contract import msgs
+from twin.contract import msgs, topology
 from twin.service.command import service_command
 
 pytestmark = pytest.mark.timeout(600)
@@ -288,6 +288,9 @@ def test_bad_scenario_is_a_clear_error(tmp_path: Path, twin_id: str) -> None:
 def test_service_help_explains_itself() -> None:
     out = run_twin("service", "winch", "--help", timeout=60)
     assert "--connect" in out.stdout and "winch" in out.stdout
+    # Without a service name, --help names the services (it was an error, exit 2).
+    which = run_twin("service", "--help", timeout=60)
+    assert which.returncode == 0 and all(name in which.stdout for name in topology.SERVICES)
 
 
 def test_external_service_joins_the_lockstep_clock(seeded) -> None:

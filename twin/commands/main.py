@@ -285,7 +285,6 @@ def _add_service(sub: argparse._SubParsersAction) -> None:
         help="run one service on a network (what twin launch starts for you)",
         description="Run one service in this process; the rest of the options are the "
         "service's own (twin service NAME --help).",
-        add_help=False,
     )
     p.add_argument("name", choices=topology.SERVICES, help="which service")
     p.set_defaults(func=None)
