@@ -14,34 +14,16 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Callable
 
 
-def stop_processes(
-    procs: dict[str, subprocess.Popen],
-    grace_s: float,
-    at_work: Callable[[subprocess.Popen], bool] | None = None,
-    most_s: float = 0.0,
-) -> dict[str, int | None]:
-    """Wait up to ``grace_s`` for the processes to exit, then SIGTERM, then SIGKILL.
-
-    ``at_work``: asked each second past the grace, whether a process is still working its way
-    out (a busy machine's starved child finishing its last tick); such a one is waited for up
-    to ``most_s`` (s from the call) before its SIGTERM."""
-    start = time.monotonic()
-    deadline = start + grace_s
+def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float) -> dict[str, int | None]:
+    """Wait up to ``grace_s`` for the processes to exit, then SIGTERM, then SIGKILL."""
+    deadline = time.monotonic() + grace_s
     for proc in procs.values():
-        while True:
-            try:
-                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-                break
-            except subprocess.TimeoutExpired:
-                now = time.monotonic()
-                if at_work is not None and now < start + most_s and at_work(proc):
-                    deadline = min(start + most_s, now + 1.0)
-                    continue
-                proc.terminate()
-                break
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.terminate()
     for proc in procs.values():
         try:
             proc.wait(timeout=2.0)

@@ -25,18 +25,13 @@ from twin.bus.process import stop_processes
 from twin.bus.session import Bus
 from twin.contract import scenario, topology
 from twin.contract.topology import VIEWS
-from twin.coordinator.liveness import at_work
 from twin.service.command import service_command
 
 if TYPE_CHECKING:
     from twin.coordinator.options import LaunchOptions
 
 GRACE_S = 5.0
-"""Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL); one
-still using CPU gets up to :data:`STOP_MOST_S`."""
-STOP_MOST_S = 30.0
-"""Wall time a child still using CPU gets to exit after the clock stops (a starved one on a
-busy machine finishing its last tick), before SIGTERM."""
+"""Wall time children get to exit after the clock stops, before SIGTERM (then SIGKILL)."""
 VIEWER_UP_S = 30.0
 """Wall time the live viewer gets to come up before tick 0, and to finish after the run (s)."""
 
@@ -189,9 +184,8 @@ class Children:
             self.console.print(f"[yellow]the live Foxglove bridge ended with exit code {code}")
 
     def stop_all(self) -> dict[str, int | None]:
-        """Wait GRACE_S for the children to exit (up to STOP_MOST_S for one still at work),
-        then SIGTERM, then SIGKILL."""
-        return stop_processes(self.procs, GRACE_S, at_work(), STOP_MOST_S)
+        """Wait GRACE_S for the children to exit, then SIGTERM, then SIGKILL."""
+        return stop_processes(self.procs, GRACE_S)
 
     def check_recording_target(self) -> str | None:
         """Why the recording target is unusable (checked before anything starts), or None."""

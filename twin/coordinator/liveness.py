@@ -26,7 +26,6 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 
 from twin.service.watchdog import EXIT_HUNG
@@ -104,34 +103,6 @@ def read_stat(pid: int) -> ProcSample | None:
         utime, stime = int(fields[11]), int(fields[12])
         return ProcSample(state=fields[0], cpu_s=(utime + stime) / _CLK_TCK)
     return ProcSample(state=fields[0], cpu_s=run_ns / 1e9, wait_s=wait_ns / 1e9)
-
-
-def process_cpu_s(pid: int) -> float | None:
-    """CPU time all threads of a process used so far (s); None if it is gone."""
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as f:
-            text = f.read().decode("ascii", "replace")
-    except OSError:
-        return None
-    fields = text[text.rindex(")") + 2 :].split()
-    return (int(fields[11]) + int(fields[12])) / _CLK_TCK
-
-
-def at_work() -> Callable[[subprocess.Popen], bool]:
-    """A judge for :func:`twin.bus.process.stop_processes`: a process is at work while any of
-    its threads used CPU since it was last asked (first asked: it is given the benefit). One
-    blocked for good (a deadlock, a wait on nothing) uses none."""
-    last: dict[int, float] = {}
-
-    def judge(proc: subprocess.Popen) -> bool:
-        cpu = process_cpu_s(proc.pid)
-        if cpu is None:
-            return False
-        before = last.get(proc.pid)
-        last[proc.pid] = cpu
-        return before is None or cpu > before
-
-    return judge
 
 
 def exit_reason(returncode: int) -> str:
