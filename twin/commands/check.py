@@ -32,7 +32,7 @@ from twin.bus.keys import check_twin_id
 from twin.bus.lifecycle import StopFlag, default_connect
 from twin.bus.session import Bus
 from twin.commands.check_verdicts import DEFAULT_TOLERANCE, FAIL, PASS, WARN, assess
-from twin.commands.check_watch import UsageError, observe
+from twin.commands.check_watch import UsageError, observe, require_service
 from twin.contract import topology
 from twin.contract.defaults import RATE_HZ
 from twin.service.options import add_twin_options
@@ -91,8 +91,7 @@ def _short(exc: BaseException) -> str:
 def _validate_args(
     service: str, twin_id: str, duration_s: float, rate_hz: float | None, tolerance: float
 ) -> None:
-    if service not in topology.PROVIDES:
-        raise UsageError(f"unknown service {service!r} (known: {', '.join(topology.SERVICES)})")
+    require_service(service)
     try:
         check_twin_id(twin_id)
     except ValueError as exc:

@@ -145,14 +145,19 @@ class Observation:
         return self.ended - self.started
 
 
+def require_service(service: str) -> None:
+    """Raise :class:`UsageError` unless ``service`` is one of the twin's services."""
+    if service not in topology.PROVIDES:
+        raise UsageError(f"unknown service {service!r} (known: {', '.join(topology.SERVICES)})")
+
+
 def observe(bus: Bus, service: str, duration_s: float, stop: StopFlag | None = None) -> Observation:
     """Listen to ``service``'s keys, the clock and its token for ``duration_s`` of wall time.
 
     Zenoh callbacks only stamp the arrival time and queue the payload; decoding happens here.
     ``stop`` (Ctrl-C) ends the observation early.
     """
-    if service not in topology.PROVIDES:
-        raise UsageError(f"unknown service {service!r} (known: {', '.join(topology.SERVICES)})")
+    require_service(service)
     inbox: queue.SimpleQueue[tuple[str, bytes, float, str | None]] = queue.SimpleQueue()
     tokens: queue.SimpleQueue[bool] = queue.SimpleQueue()
     keys = {k: KeyStats(k, msgs.message_type_for(k)) for k in topology.PROVIDES[service]}
